@@ -1,0 +1,43 @@
+"""The `dragon` command. Each subcommand lives in its own module `tools/cmd_<name>.py` exposing
+`register(subparsers)`; modules import their heavy dependencies inside the handlers so the CLI starts fast."""
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# subcommand name -> module; keep in the order `dragon --help` shows them
+COMMANDS = {
+    "analyze": "tools.cmd_analyze",
+    "param": "tools.cmd_param",
+}
+
+
+class CommandError(Exception):
+    """A user-facing failure: printed as 'dragon: <message>' with exit status 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="dragon", description="DRAGON flight stack: SITL, ground tools, analysis")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+    for mod in COMMANDS.values():
+        importlib.import_module(mod).register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        rc = args.handler(args)
+    except CommandError as e:
+        print(f"dragon: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    return int(rc or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
