@@ -17,6 +17,13 @@ class CommandError(Exception):
     """A user-facing failure: printed as 'dragon: <message>' with exit status 2."""
 
 
+def _user_errors() -> tuple[type[Exception], ...]:
+    """ValueError subclasses that describe bad user input (file, key, value, allowed range): printed, not traced."""
+    from flightstack.parameters.paramdef import ParameterError
+    from params.robot_description import DescriptionError
+    return (ParameterError, DescriptionError)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dragon", description="DRAGON flight stack: SITL, ground tools, analysis")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -31,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         rc = args.handler(args)
-    except CommandError as e:
+    except (CommandError, *_user_errors()) as e:
         print(f"dragon: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
