@@ -526,3 +526,37 @@ def chain_description(n_links: int, base: str | Path | None = None) -> RobotDesc
     data["poses"] = {"straight": {"q": [0.0] * (2 * (n_links - 1))},
                      "normal": {"q": [0.0, 2 * math.pi / n_links] * (n_links - 1)}}
     return description_from_dict(data, f"<{n_links}-link chain>")
+
+
+def description_to_dict(desc: RobotDescription) -> dict:
+    """The explicit mapping form of a description (no *_defaults); description_from_dict of it gives it back."""
+    def body(b: MassBody) -> dict:
+        return {"mass": b.mass, "com": list(b.com), "inertia": list(b.inertia)}
+
+    def link(l: Link) -> dict:
+        g = l.gimbal
+        return {"name": l.name, "length": l.length, "mass": l.body.mass, "com": list(l.body.com),
+                "inertia": list(l.body.inertia),
+                "gimbal": {"position": list(g.position), "pitch_offset": g.pitch_offset,
+                           "roll_module": body(g.roll_module), "pitch_module": body(g.pitch_module),
+                           "fans": {"count": g.fans.count, "mass": g.fans.mass, "offset_y": g.fans.offset_y,
+                                    "inertia": list(g.fans.inertia)},
+                           "roll_limit": list(g.roll_limit), "pitch_limit": list(g.pitch_limit)}}
+
+    def dc(obj) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in obj.__dict__.items()}
+
+    return {
+        "name": desc.name, "format_version": 1, "gravity": desc.gravity,
+        "links": [link(l) for l in desc.links],
+        "joints": [{"name": j.name, "offset": j.offset, "inter_joint": body(j.inter_joint),
+                    "pitch_limit": list(j.pitch_limit), "yaw_limit": list(j.yaw_limit)} for j in desc.joints],
+        "end_effectors": [dc(e) for e in desc.end_effectors],
+        "payloads": [{"name": p.name, "link": p.link, **body(p.body)} for p in desc.payloads],
+        "flight_controller": dc(desc.flight_controller), "mocap": dc(desc.mocap),
+        "rotor": dc(desc.rotor), "joint_servo": dc(desc.joint_servo), "gimbal_servo": dc(desc.gimbal_servo),
+        "esc": {"duty_min": desc.esc.duty_min, "duty_max": desc.esc.duty_max, "duty_idle": desc.esc.duty_idle,
+                "references": [dc(r) for r in desc.esc.references]},
+        "battery": dc(desc.battery),
+        "poses": {n: {"q": list(p.q), "body_rpy": list(p.body_rpy)} for n, p in desc.poses.items()},
+    }

@@ -1,0 +1,229 @@
+"""Forward kinematics, CoG, inertia and the wrench matrices of the multilinked model (numba kernels).
+
+Frames (paper Fig. 3): {L_1} is the root. Joint i: pitch (y) at x = length_i of {L_i}, then offset_i further along
+the rotated x the yaw (z), giving {L_i+1}. Gimbal i: roll phi_i about {L_i} x at the gimbal position ({G_i}), then
+the pitch axis at pitch_offset along the rolled z, pitch theta_i about its y, giving {F_i}; thrust along +z of {F_i}.
+
+The CoG frame {CoG} sits at the whole-body centre of gravity with orientation R_{CoG,L1} = R_des, the pose's desired
+body attitude (R_{W,CoG} = R_{W,L1} R_des^T), so the controller regulates a level {CoG} for any pose (as the lab's
+stack does). All kernels work in root coordinates and rotate the results into {CoG} once.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from .arrays import G_PITCH_MASS, G_PITCH_OFF, G_ROLL_MASS
+
+
+@njit(cache=True)
+def rot_x(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+@njit(cache=True)
+def rot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+@njit(cache=True)
+def rot_z(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@njit(cache=True)
+def drot_x(a):
+    """d rot_x / d a."""
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[0.0, 0.0, 0.0], [0.0, -s, -c], [0.0, c, -s]])
+
+
+@njit(cache=True)
+def drot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[-s, 0.0, c], [0.0, 0.0, 0.0], [-c, 0.0, -s]])
+
+
+@njit(cache=True)
+def cross3(a, b):
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+
+
+@njit(cache=True)
+def link_frames(link_length, joint_offset, q, link_R, link_o, joint_R, joint_o):
+    """Root-frame rotation/origin of every link frame {L_i} and inter-joint frame (after the pitch hinge).
+
+    q = [q1_pitch, q1_yaw, q2_pitch, ...]. Writes link_R[N,3,3], link_o[N,3], joint_R[N-1,3,3], joint_o[N-1,3];
+    joint_o[i] is the pitch axis point of joint i (the yaw axis point is joint_o + joint_R[:,0] * offset)."""
+    n = link_length.shape[0]
+    link_R[0] = np.eye(3)
+    link_o[0] = 0.0
+    for i in range(n - 1):
+        Rp = link_R[i] @ rot_y(q[2 * i])
+        pj = link_o[i] + link_R[i][:, 0] * link_length[i]
+        joint_R[i] = Rp
+        joint_o[i] = pj
+        link_R[i + 1] = Rp @ rot_z(q[2 * i + 1])
+        link_o[i + 1] = pj + Rp[:, 0] * joint_offset[i]
+
+
+@njit(cache=True)
+def fixed_mass_moment(link_R, link_o, joint_R, joint_o, link_mass, link_com, joint_mass, joint_com,
+                      extra_link, extra_mass, extra_com):
+    """First mass moment sum(m p) of every segment that does not move with the gimbals (root coordinates)."""
+    s = np.zeros(3)
+    for i in range(link_mass.shape[0]):
+        s += link_mass[i] * (link_o[i] + link_R[i] @ link_com[i])
+    for i in range(joint_mass.shape[0]):
+        s += joint_mass[i] * (joint_o[i] + joint_R[i] @ joint_com[i])
+    for k in range(extra_mass.shape[0]):
+        li = extra_link[k]
+        s += extra_mass[k] * (link_o[li] + link_R[li] @ extra_com[k])
+    return s
+
+
+@njit(cache=True)
+def gimbal_points(link_R, link_o, gimbal, phi, theta, rotor_p, rotor_u, roll_c, pitch_c):
+    """Rotor positions p_{F_i}, thrust directions u_i (eq 1), and gimbal module CoMs, in root coordinates."""
+    n = link_R.shape[0]
+    for i in range(n):
+        RG = link_R[i] @ rot_x(phi[i])
+        g = link_o[i] + link_R[i] @ gimbal[i, 0:3]
+        pf = g + RG[:, 2] * gimbal[i, G_PITCH_OFF]
+        RF = RG @ rot_y(theta[i])
+        rotor_p[i] = pf
+        rotor_u[i] = RF[:, 2]
+        roll_c[i] = g + RG @ gimbal[i, 5:8]
+        pitch_c[i] = pf + RF @ gimbal[i, 9:12]
+
+
+@njit(cache=True)
+def cog_root(s_fixed, total_mass, gimbal, roll_c, pitch_c):
+    """Whole-body CoG in root coordinates."""
+    s = s_fixed.copy()
+    for i in range(gimbal.shape[0]):
+        s += gimbal[i, G_ROLL_MASS] * roll_c[i] + gimbal[i, G_PITCH_MASS] * pitch_c[i]
+    return s / total_mass
+
+
+@njit(cache=True)
+def _add_segment_inertia(acc, m, R, inertia, p, c):
+    d = p - c
+    acc += R @ inertia @ R.T + m * ((d @ d) * np.eye(3) - np.outer(d, d))
+
+
+@njit(cache=True)
+def inertia_about_cog(link_R, link_o, joint_R, joint_o, arrays_link_mass, link_com, link_inertia, joint_mass,
+                      joint_com, joint_inertia, extra_link, extra_mass, extra_com, extra_inertia, gimbal, roll_inertia,
+                      pitch_inertia, phi, theta, roll_c, pitch_c, cog):
+    """Composite inertia of all segments about the CoG, root coordinates (eq 127 of the paper's appendix)."""
+    acc = np.zeros((3, 3))
+    for i in range(arrays_link_mass.shape[0]):
+        _add_segment_inertia(acc, arrays_link_mass[i], link_R[i], link_inertia[i],
+                             link_o[i] + link_R[i] @ link_com[i], cog)
+        RG = link_R[i] @ rot_x(phi[i])
+        _add_segment_inertia(acc, gimbal[i, G_ROLL_MASS], RG, roll_inertia[i], roll_c[i], cog)
+        _add_segment_inertia(acc, gimbal[i, G_PITCH_MASS], RG @ rot_y(theta[i]), pitch_inertia[i], pitch_c[i], cog)
+    for i in range(joint_mass.shape[0]):
+        _add_segment_inertia(acc, joint_mass[i], joint_R[i], joint_inertia[i],
+                             joint_o[i] + joint_R[i] @ joint_com[i], cog)
+    for k in range(extra_mass.shape[0]):
+        li = extra_link[k]
+        _add_segment_inertia(acc, extra_mass[k], link_R[li], extra_inertia[k],
+                             link_o[li] + link_R[li] @ extra_com[k], cog)
+    return acc
+
+
+@njit(cache=True)
+def wrench_matrix(R_des, rotor_p, rotor_u, cog, Q):
+    """Q of eqs 3-4 in {CoG}: column i = [u_i; p_{F_i} x u_i], p relative to the CoG."""
+    n = rotor_p.shape[0]
+    for i in range(n):
+        u = R_des @ rotor_u[i]
+        p = R_des @ (rotor_p[i] - cog)
+        v = cross3(p, u)
+        for r in range(3):
+            Q[r, i] = u[r]
+            Q[3 + r, i] = v[r]
+
+
+@njit(cache=True)
+def vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt):
+    """Q~ of eqs 48-49: block i = [E; [p_{F_i} x]] R_{CoG,L_i} (6 x 3N), maps link-frame forces to the CoG wrench."""
+    n = rotor_p.shape[0]
+    for i in range(n):
+        Rc = R_des @ link_R[i]
+        p = R_des @ (rotor_p[i] - cog)
+        for c in range(3):
+            col = Rc[:, c]
+            v = cross3(p, col)
+            for r in range(3):
+                Qt[r, 3 * i + c] = col[r]
+                Qt[3 + r, 3 * i + c] = v[r]
+
+
+@njit(cache=True)
+def roll_fixed_force_matrix(R_des, link_R, rotor_p, cog, phi, Qt2):
+    """Q~' of eq 69: block i = [E; [p x]] R_{CoG,L_i} R_x(phi_i) [[1,0],[0,0],[0,1]] (6 x 2N)."""
+    n = rotor_p.shape[0]
+    for i in range(n):
+        RG = R_des @ link_R[i] @ rot_x(phi[i])
+        p = R_des @ (rotor_p[i] - cog)
+        for k in range(2):
+            col = RG[:, 0] if k == 0 else RG[:, 2]
+            v = cross3(p, col)
+            for r in range(3):
+                Qt2[r, 2 * i + k] = col[r]
+                Qt2[3 + r, 2 * i + k] = v[r]
+
+
+@njit(cache=True)
+def wrench_gimbal_derivatives(R_des, link_R, gimbal, phi, theta, lam, rotor_p, rotor_u, cog, total_mass,
+                              dW_dphi, dW_dtheta):
+    """d(Q(theta, phi) lambda)/d phi_i and /d theta_i (6 x N each), including the CoG shift that rotating a gimbal
+    causes (the p of every rotor is measured from the CoG): the partial derivatives of eqs 58-59.
+
+    Also returns dc_dphi, dc_dtheta (3 x N, CoG displacement in {CoG}) for external-wrench terms (eq 29)."""
+    n = rotor_p.shape[0]
+    f = np.zeros(3)
+    for i in range(n):
+        f += lam[i] * (R_des @ rotor_u[i])
+    dc_dphi = np.zeros((3, n))
+    dc_dtheta = np.zeros((3, n))
+    for i in range(n):
+        R = link_R[i]
+        Rx, dRx = rot_x(phi[i]), drot_x(phi[i])
+        Ry, dRy = rot_y(theta[i]), drot_y(theta[i])
+        d = gimbal[i, G_PITCH_OFF]
+        ez_d = np.array([0.0, 0.0, d])
+        pc = gimbal[i, 9:12]
+        # rotor point and thrust direction derivatives (root coordinates)
+        dp_dphi = R @ dRx @ ez_d
+        du_dphi = R @ dRx @ Ry[:, 2].copy()
+        du_dtheta = R @ Rx @ dRy[:, 2].copy()
+        # CoG derivatives: roll module and pitch module move with phi; the pitch module with theta
+        dcp = (gimbal[i, G_ROLL_MASS] * (R @ dRx @ gimbal[i, 5:8])
+               + gimbal[i, G_PITCH_MASS] * (R @ dRx @ (ez_d + Ry @ pc))) / total_mass
+        dct = gimbal[i, G_PITCH_MASS] * (R @ Rx @ dRy @ pc) / total_mass
+        dcp_c = R_des @ dcp
+        dct_c = R_des @ dct
+        dc_dphi[:, i] = dcp_c
+        dc_dtheta[:, i] = dct_c
+        p_c = R_des @ (rotor_p[i] - cog)
+        u_c = R_des @ rotor_u[i]
+        dup = R_des @ du_dphi
+        dut = R_des @ du_dtheta
+        dpp = R_des @ dp_dphi
+        df_p = lam[i] * dup
+        df_t = lam[i] * dut
+        dtau_p = lam[i] * (cross3(dpp, u_c) + cross3(p_c, dup)) - cross3(dcp_c, f)
+        dtau_t = lam[i] * cross3(p_c, dut) - cross3(dct_c, f)
+        for r in range(3):
+            dW_dphi[r, i] = df_p[r]
+            dW_dphi[3 + r, i] = dtau_p[r]
+            dW_dtheta[r, i] = df_t[r]
+            dW_dtheta[3 + r, i] = dtau_t[r]
+    return dc_dphi, dc_dtheta

@@ -1,0 +1,125 @@
+"""RobotModel: one snapshot of the multilinked model per control tick (quasi-static assumption, eqs 19-21).
+
+A thin Python object over the numba kernels of `kinematics`; it owns preallocated buffers so updating it allocates
+little. Everything downstream (pose control, allocation, controllability) reads one snapshot.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from params.frames import rot_from_rpy
+from params.robot_description import RobotDescription
+
+from . import kinematics as kin
+from .arrays import ModelArrays, build_arrays
+
+
+class RobotModel:
+    """Kinematic/inertial snapshot for joint angles q, gimbal rolls phi and pitches theta, and the pose's R_des.
+
+    Attributes after update() (all in {CoG} unless named *_root):
+      mass, cog_root [3], inertia [3,3] (about the CoG), link_R [N,3,3] (R_{CoG,L_i}), rotor_p [N,3] (p_{F_i} from
+      the CoG), rotor_u [N,3] (u_i), Q [6,N] (eq 4), Qt [6,3N] (Q~, eq 48).
+    """
+
+    def __init__(self, desc: RobotDescription):
+        self.desc = desc
+        self.arrays: ModelArrays = build_arrays(desc)
+        n = self.n = desc.n_links
+        self.link_R_root = np.zeros((n, 3, 3))
+        self.link_o_root = np.zeros((n, 3))
+        self.joint_R_root = np.zeros((max(n - 1, 0), 3, 3))
+        self.joint_o_root = np.zeros((max(n - 1, 0), 3))
+        self.rotor_p_root = np.zeros((n, 3))
+        self.rotor_u_root = np.zeros((n, 3))
+        self.roll_c_root = np.zeros((n, 3))
+        self.pitch_c_root = np.zeros((n, 3))
+        self.Q = np.zeros((6, n))
+        self.Qt = np.zeros((6, 3 * n))
+        self.q = np.zeros(desc.n_joints)
+        self.phi = np.zeros(n)
+        self.theta = np.zeros(n)
+        self.R_des = np.eye(3)
+        self.mass = self.arrays.total_mass
+        self.update(self.q, self.phi, self.theta)
+
+    # ------------------------------------------------------------------ update
+    def update(self, q, phi, theta, R_des=None) -> "RobotModel":
+        a = self.arrays
+        self.q = np.asarray(q, dtype=float).copy()
+        self.phi = np.asarray(phi, dtype=float).copy()
+        self.theta = np.asarray(theta, dtype=float).copy()
+        if R_des is not None:
+            self.R_des = np.asarray(R_des, dtype=float).copy()
+        kin.link_frames(a.link_length, a.joint_offset, self.q, self.link_R_root, self.link_o_root,
+                        self.joint_R_root, self.joint_o_root)
+        self.s_fixed = kin.fixed_mass_moment(self.link_R_root, self.link_o_root, self.joint_R_root, self.joint_o_root,
+                                             a.link_mass, a.link_com, a.joint_mass, a.joint_com, a.extra_link,
+                                             a.extra_mass, a.extra_com)
+        self._gimbal_update()
+        return self
+
+    def set_pose_attitude(self, rpy) -> None:
+        """Use a pose's desired body attitude (roll, pitch, yaw of {L_1} relative to the level {CoG})."""
+        self.R_des = rot_from_rpy(*rpy)
+        self._gimbal_update()
+
+    def _gimbal_update(self) -> None:
+        a = self.arrays
+        kin.gimbal_points(self.link_R_root, self.link_o_root, a.gimbal, self.phi, self.theta, self.rotor_p_root,
+                          self.rotor_u_root, self.roll_c_root, self.pitch_c_root)
+        self.cog_root = kin.cog_root(self.s_fixed, a.total_mass, a.gimbal, self.roll_c_root, self.pitch_c_root)
+        inertia_root = kin.inertia_about_cog(
+            self.link_R_root, self.link_o_root, self.joint_R_root, self.joint_o_root, a.link_mass, a.link_com,
+            a.link_inertia, a.joint_mass, a.joint_com, a.joint_inertia, a.extra_link, a.extra_mass, a.extra_com,
+            a.extra_inertia, a.gimbal, a.roll_inertia, a.pitch_inertia, self.phi, self.theta, self.roll_c_root,
+            self.pitch_c_root, self.cog_root)
+        Rd = self.R_des
+        self.inertia = Rd @ inertia_root @ Rd.T
+        self.link_R = np.einsum("ij,njk->nik", Rd, self.link_R_root)
+        self.rotor_p = (self.rotor_p_root - self.cog_root) @ Rd.T
+        self.rotor_u = self.rotor_u_root @ Rd.T
+        kin.wrench_matrix(Rd, self.rotor_p_root, self.rotor_u_root, self.cog_root, self.Q)
+        kin.vectored_force_matrix(Rd, self.link_R_root, self.rotor_p_root, self.cog_root, self.Qt)
+
+    # ------------------------------------------------------------------ derived quantities
+    def roll_fixed_force_matrix(self, phi=None) -> np.ndarray:
+        """Q~' of eq 69 for the given (default: current) rolls."""
+        out = np.zeros((6, 2 * self.n))
+        kin.roll_fixed_force_matrix(self.R_des, self.link_R_root, self.rotor_p_root, self.cog_root,
+                                    np.asarray(self.phi if phi is None else phi, dtype=float), out)
+        return out
+
+    def wrench(self, lam) -> np.ndarray:
+        """Q(theta, phi) lambda (eq 3)."""
+        return self.Q @ np.asarray(lam, dtype=float)
+
+    def wrench_derivatives(self, lam):
+        """(dW/dphi [6,N], dW/dtheta [6,N], dc/dphi [3,N], dc/dtheta [3,N]) at the current gimbal angles."""
+        dphi = np.zeros((6, self.n))
+        dtheta = np.zeros((6, self.n))
+        dc_p, dc_t = kin.wrench_gimbal_derivatives(self.R_des, self.link_R_root, self.arrays.gimbal, self.phi,
+                                                   self.theta, np.asarray(lam, dtype=float), self.rotor_p_root,
+                                                   self.rotor_u_root, self.cog_root, self.arrays.total_mass,
+                                                   dphi, dtheta)
+        return dphi, dtheta, dc_p, dc_t
+
+    def point_root(self, link: int, position) -> np.ndarray:
+        """A point fixed to link `link` (given in {L_link}) in root coordinates."""
+        return self.link_o_root[link] + self.link_R_root[link] @ np.asarray(position, dtype=float)
+
+    def point_cog(self, link: int, position) -> np.ndarray:
+        """The same point relative to the CoG, in {CoG}."""
+        return self.R_des @ (self.point_root(link, position) - self.cog_root)
+
+    def end_effector_points_cog(self) -> np.ndarray:
+        return np.array([self.point_cog(e.link, e.position) for e in self.desc.end_effectors])
+
+    # ------------------------------------------------------------------ world frame
+    def cog_world(self, root_position, R_world_root):
+        """CoG position and {CoG} orientation in the world: r = r_L1 + R_L1 c, R_{W,CoG} = R_{W,L1} R_des^T."""
+        R = np.asarray(R_world_root, dtype=float)
+        return np.asarray(root_position, dtype=float) + R @ self.cog_root, R @ self.R_des.T
+
+    def hover_thrust_total(self) -> float:
+        return self.mass * self.desc.gravity
