@@ -10,28 +10,29 @@ import argparse
 import sys
 
 
+def _emit(text: str, out: str | None) -> int:
+    """Write `text` to `out` (atomically) or to stdout."""
+    if not out:
+        sys.stdout.write(text)
+        return 0
+    from flightstack.parameters.files import write_text_atomically
+    from tools.cli import CommandError
+    try:
+        write_text_atomically(out, text)
+    except OSError as e:
+        raise CommandError(f"cannot write {out}: {e.strerror or e}") from None
+    print(f"wrote {out}", file=sys.stderr)
+    return 0
+
+
 def _docs(args: argparse.Namespace) -> int:
     from flightstack.parameters import parameter_docs_markdown
-    text = parameter_docs_markdown()
-    if args.out:
-        from pathlib import Path
-        Path(args.out).write_text(text, encoding="utf-8")
-        print(f"wrote {args.out}", file=sys.stderr)
-    else:
-        sys.stdout.write(text)
-    return 0
+    return _emit(parameter_docs_markdown(), args.out)
 
 
 def _defaults(args: argparse.Namespace) -> int:
     from flightstack.parameters import defaults_parm_text
-    text = defaults_parm_text()
-    if args.out:
-        from flightstack.parameters.files import _write_atomically
-        _write_atomically(args.out, text)
-        print(f"wrote {args.out}", file=sys.stderr)
-    else:
-        sys.stdout.write(text)
-    return 0
+    return _emit(defaults_parm_text(), args.out)
 
 
 def _check(args: argparse.Namespace) -> int:

@@ -184,13 +184,15 @@ def _checked_items(values: dict[str, float]) -> list[tuple[str, float]]:
     return sorted((n, float(v)) for n, v in values.items())
 
 
-def _write_atomically(path: str | Path, text: str) -> None:
-    # a crash mid-write must not leave a truncated parameter file behind
+def write_text_atomically(path: str | Path, text: str) -> None:
+    """Write via a temporary file and rename, so a crash mid-write never leaves a truncated file behind."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
+        # mkstemp makes the file private; keep an existing file's mode, else the usual rw-r--r--
+        os.chmod(tmp, path.stat().st_mode & 0o777 if path.exists() else 0o644)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -207,7 +209,7 @@ def format_parm(values: dict[str, float], header: str | None = None) -> str:
 
 def write_parm(path: str | Path, values: dict[str, float], header: str | None = None) -> None:
     """Write a .parm file (sorted by name, one 'NAME VALUE' per line) that MAVProxy's `param load` reads."""
-    _write_atomically(path, format_parm(values, header))
+    write_text_atomically(path, format_parm(values, header))
 
 
 def format_qgc_params(values: dict[str, float], sysid: int = 1, compid: int = 1) -> str:
@@ -224,7 +226,7 @@ def format_qgc_params(values: dict[str, float], sysid: int = 1, compid: int = 1)
 
 def write_qgc_params(path: str | Path, values: dict[str, float], sysid: int = 1, compid: int = 1) -> None:
     """Write a QGroundControl .params file (values as the REAL32 the vehicle reports)."""
-    _write_atomically(path, format_qgc_params(values, sysid, compid))
+    write_text_atomically(path, format_qgc_params(values, sysid, compid))
 
 
 def write_param_file(path: str | Path, values: dict[str, float], sysid: int = 1, compid: int = 1) -> None:
