@@ -254,3 +254,11 @@ def test_property_in_range_values_are_accepted_and_stable_over_the_wire(data):
     # echoing every value back through REAL32 changes nothing
     assert reg.set_many({n: wire_value(reg[n]) for n in values}) == {}
     assert reg.version == version
+
+
+def test_unknown_name_suggests_the_closest_parameter():
+    reg = ParameterRegistry()
+    assert reg.check("POS_KP_XX", 1.0) == "unknown parameter 'POS_KP_XX'; did you mean POS_KP_X?"
+    with pytest.raises(ParameterError, match="did you mean ATT_KD_R"):
+        reg.set_many({"ATT_KD_RR": 1.0})
+    assert reg.check("ZZZZ", 1.0) == "unknown parameter 'ZZZZ'"

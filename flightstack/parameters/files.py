@@ -19,7 +19,7 @@ import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .paramdef import ParameterError, coerce_value, format_number, name_problem, wire_value
+from .paramdef import ParameterError, coerce_value, format_number, name_problem, unknown_name_message, wire_value
 
 MAV_PARAM_TYPE_REAL32 = 9
 _NUMBER_RE = re.compile(r"[+-]?(\d+\.?\d*|\.\d+)([eE][+-]?\d+)?\Z")
@@ -118,12 +118,12 @@ def read_param_file(path: str | Path) -> dict[str, float]:
 
 # --------------------------------------------------------------------------------------------- against a registry
 def validate_entries(registry, entries: list[ParamEntry], source: str) -> dict[str, float]:
-    """Check every entry against `registry` (anything with `check`, `definition` and `__contains__`); return the
+    """Check every entry against `registry` (anything with `names`, `definition` and `__contains__`); return the
     values to store (ints rounded), or raise ParameterError listing every unknown or out-of-range entry."""
     problems, staged = [], {}
     for e in entries:
         if e.name not in registry:
-            problems.append(f"{source}:{e.line}: unknown parameter {e.name} (value {format_number(e.value)})")
+            problems.append(f"{source}:{e.line}: {unknown_name_message(e.name, registry.names(), e.value)}")
             continue
         stored, reason = coerce_value(registry.definition(e.name), e.value)
         if reason:
@@ -149,7 +149,7 @@ class Partition:
 
 
 def partition_values(registry, values: dict[str, float]) -> Partition:
-    """Sort {name: value} into valid / unknown / out-of-range against `registry`."""
+    """Sort {name: value} into valid / unknown / out-of-range against `registry` (`definition`, `__contains__`)."""
     part = Partition()
     for name, value in values.items():
         if name not in registry:

@@ -5,9 +5,11 @@ MAVLink: a value read back from the wire and written again must neither fail its
 """
 from __future__ import annotations
 
+import difflib
 import math
 import numbers
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,6 +48,14 @@ def name_problem(name: object) -> str | None:
     if not NAME_RE.match(name):
         return f"parameter name {name!r} has characters other than A-Z, 0-9 and _"
     return None
+
+
+def unknown_name_message(name: object, known: Sequence[str], value: float | None = None) -> str:
+    """'unknown parameter X' plus the value (if given) and the closest known name, to catch typos."""
+    shown = repr(name) if value is None else f"{name} (value {format_number(value)})"
+    message = f"unknown parameter {shown}"
+    close = difflib.get_close_matches(str(name), known, n=1, cutoff=0.75) if isinstance(name, str) else []
+    return f"{message}; did you mean {close[0]}?" if close else message
 
 
 def to_f32(value: float) -> np.float32:

@@ -7,7 +7,8 @@ from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 
 from .definitions import DEFINITIONS
-from .paramdef import ParamDef, ParameterError, UnknownParameterError, coerce_value, same_on_wire
+from .paramdef import (ParamDef, ParameterError, UnknownParameterError, coerce_value, same_on_wire,
+                       unknown_name_message)
 
 Callback = Callable[[str, float], None]
 
@@ -51,7 +52,7 @@ class ParameterRegistry:
         try:
             return self._defs[name]
         except (KeyError, TypeError):
-            raise UnknownParameterError(f"unknown parameter {name!r}") from None
+            raise UnknownParameterError(unknown_name_message(name, self._names)) from None
 
     def index_of(self, name: str) -> int:
         """0-based MAVLink param_index of `name`."""
@@ -100,7 +101,7 @@ class ParameterRegistry:
     def check(self, name: str, value: object) -> str | None:
         """Non-raising validation for the MAVLink side: None if `set(name, value)` would succeed, else the reason."""
         if name not in self._defs:
-            return f"unknown parameter {name!r}"
+            return unknown_name_message(name, self._names)
         return coerce_value(self._defs[name], value)[1]
 
     def _validated(self, name: str, value: object) -> float:
@@ -114,18 +115,22 @@ class ParameterRegistry:
     def set(self, name: str, value: object) -> float:
         """Validate and store one value (ints rounded); returns the stored value. A value equal as REAL32 to the
         current one is not a change (the current value is kept, version unchanged, nobody notified)."""
-        return self._apply({name: self._validated(name, value)}).get(name, (None, self.get(name)))[1]
+        self._apply({name: self._validated(name, value)})
+        return self._values[name]
 
     def set_many(self, mapping: Mapping[str, object]) -> dict[str, tuple[float, float]]:
         """Atomic: validate every entry first; if any is bad raise ParameterError listing all problems and change
         nothing. Returns {name: (old, new)} for the entries that actually changed."""
         problems, staged = [], {}
         for name, value in mapping.items():
-            reason = self.check(name, value)
+            if name not in self._defs:
+                problems.append(unknown_name_message(name, self._names))
+                continue
+            stored, reason = coerce_value(self._defs[name], value)
             if reason:
                 problems.append(reason)
             else:
-                staged[name] = coerce_value(self._defs[name], value)[0]
+                staged[name] = stored
         if problems:
             raise ParameterError("; ".join(problems), problems)
         return self._apply(staged)
