@@ -1,0 +1,43 @@
+"""Hardware abstraction layer: drivers in hardware units behind small interfaces (imports `params` only).
+
+Internal units and frames everywhere above the HAL: SI, world ENU, bodies FLU, quaternions (w, x, y, z) body ->
+world. The wire (MAVLink standard messages) is NED/FRD; drivers convert exactly once with `params.frames`.
+
+Data (hal.types)
+    ImuSample(t, gyro[3] rad/s FLU, accel[3] m/s^2 FLU specific force)
+    MocapSample(t_taken, position[3] ENU, quaternion[4] FLU->ENU)
+    ServoStates(t, angle[n] rad, velocity[n] rad/s, torque[n] N m, error[n] uint8)   servo order below
+    BatteryState(t, voltage V, current A, remaining 0..1)
+    ObjectPose(t, position, quaternion), GroundTruth(t, root_position, root_quaternion, cog_position,
+        cog_velocity, root_rates)
+    SensorFrame(t, frame_seq, period, lockstep, imu: list, mocap: list, servos, battery, objects: name -> pose,
+        ground_truth | None, rejected)
+    SensorError(ValueError): a message a driver refuses; the driver's state is unchanged.
+
+Drivers
+    EscDriver(desc).duty_from_thrust(thrust_per_module[n_rotors] N, voltage V | None, armed, on_ground)
+        -> duty per fan [n_rotors * fans]; .max_module_thrust(voltage)
+    ServoDriver(desc).counts_from_angles(q, phi, theta) -> int counts [n_servo] (clamped to the limits,
+        .clamped = mask); .angles_from_counts(counts) -> (q, phi, theta); .decode_state(msg) -> ServoStates;
+        .torque_enable_mask(joints=True, gimbals=True) -> int; .split_angles(angles) -> (q, phi, theta)
+        Servo order: joints [q1_pitch, q1_yaw, q2_pitch, ...], then (roll, pitch) of each link's gimbal.
+    MocapDriver(max_age, min_rate, jump_distance, jump_angle, ...).decode(ODOMETRY | ATT_POS_MOCAP)
+        -> MocapSample; .health(now) -> MocapHealth(rate_hz, age_s, jump, healthy)
+    ImuDriver(imu_id=0).decode(HIGHRES_IMU) -> ImuSample
+    BatteryDriver(desc).decode(BATTERY_STATUS, t) -> BatteryState
+
+Transport (hal.sitl, imports the MAVLink dialect)
+    SitlTransport(host='127.0.0.1', port=4560, desc=None): connect(timeout), next_frame(timeout) -> SensorFrame,
+        send_command(frame_seq, time_usec, esc_duty, servo_counts, armed, torque_enable_mask), close(), stats.
+        Raises SitlTimeout / SitlDisconnected; never raises on garbage input.
+"""
+from .battery import BatteryDriver
+from .esc import EscDriver
+from .imu import ImuDriver
+from .mocap import MocapDriver, MocapHealth
+from .servo import ServoDriver
+from .types import (BatteryState, GroundTruth, ImuSample, MocapSample, ObjectPose, SensorError, SensorFrame,
+                    ServoStates)
+
+__all__ = ["BatteryDriver", "EscDriver", "ImuDriver", "MocapDriver", "MocapHealth", "ServoDriver", "BatteryState",
+           "GroundTruth", "ImuSample", "MocapSample", "ObjectPose", "SensorError", "SensorFrame", "ServoStates"]

@@ -1,0 +1,91 @@
+"""ESC driver: rotor-module thrust (N) -> duty cycle per fan (0..1).
+
+Source: the lab's spinal firmware `AttitudeController::pwmConversion()` (reference/jsk_dragon.md section 2.4):
+a DRAGON module's thrust is split equally between its fans; for the reference entry whose voltage is nearest
+the battery voltage V, the per-fan thrust is scaled by the voltage factor v = (V_ref / V)^1.5, then
+x = 0.1 F_e, pwm% = sum_j c_j x^j, duty = pwm% / 100 clamped to [duty_min, duty_max].
+Armed on the ground the fans idle at duty_idle; disarmed every duty is 0.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from params.robot_description import Esc, RobotDescription
+
+
+def nearest_reference(esc: Esc, voltage: float) -> int:
+    """Index of the reference entry whose voltage is nearest `voltage` (ties: the first listed)."""
+    best, best_d = 0, math.inf
+    for i, ref in enumerate(esc.references):
+        d = abs(ref.voltage - voltage)
+        if d < best_d:
+            best, best_d = i, d
+    return best
+
+
+def voltage_factor(reference_voltage: float, voltage: float) -> float:
+    """v = (V_ref / V)^1.5 (polynomial conversion mode): a weaker battery needs more duty per newton."""
+    return (reference_voltage / voltage) ** 1.5
+
+
+def duty_from_fan_thrust(fan_thrust: np.ndarray, poly: tuple[float, ...], max_thrust: float, duty_min: float,
+                         duty_max: float) -> np.ndarray:
+    """duty = clip(sum_j c_j (0.1 F_e)^j / 100, duty_min, duty_max), F_e = voltage-compensated thrust per fan.
+
+    F_e is first clipped to [0, max_thrust]: the fitted polynomial holds only there (its leading coefficient
+    is negative, so beyond the fit it would turn a larger thrust into a smaller duty)."""
+    x = 0.1 * np.clip(fan_thrust, 0.0, max_thrust)
+    pwm = np.zeros_like(x)
+    for c in reversed(poly):  # Horner
+        pwm = pwm * x + c
+    return np.clip(pwm * 0.01, duty_min, duty_max)
+
+
+class EscDriver:
+    """Thrust per rotor module -> duty per fan, fans in link order (module i owns fans i*k .. i*k+k-1)."""
+
+    def __init__(self, desc: RobotDescription):
+        self.esc = desc.esc
+        self.n_modules = desc.n_rotors
+        counts = {l.gimbal.fans.count for l in desc.links}
+        if len(counts) != 1:
+            raise ValueError(f"EscDriver: every module must have the same number of fans, got {sorted(counts)}")
+        self.fans_per_module = counts.pop()
+        self.n_fans = self.n_modules * self.fans_per_module
+        self._idle = np.full(self.n_fans, self.esc.duty_idle)
+
+    def reference_for(self, voltage: float | None) -> tuple[int, float]:
+        """(reference index, voltage factor) for a battery voltage; None = unknown: first reference, factor 1."""
+        if voltage is None:
+            return 0, 1.0
+        if not (isinstance(voltage, (int, float)) and math.isfinite(voltage) and voltage > 0.0):
+            raise ValueError(f"EscDriver: battery voltage {voltage!r} is invalid; allowed: a positive finite "
+                             f"number of volts, or None when unknown")
+        i = nearest_reference(self.esc, float(voltage))
+        return i, voltage_factor(self.esc.references[i].voltage, float(voltage))
+
+    def max_module_thrust(self, voltage: float | None) -> float:
+        """Thrust a module reaches at the reference's full duty for this voltage: fans * max_thrust / v."""
+        i, v = self.reference_for(voltage)
+        return self.fans_per_module * self.esc.references[i].max_thrust / v
+
+    def duty_from_thrust(self, thrust_per_module, voltage: float | None, armed: bool,
+                         on_ground: bool) -> np.ndarray:
+        """Duty per fan (n_modules * fans_per_module). Disarmed: zeros. Armed on the ground: idle duty.
+
+        Raises ValueError (and computes nothing) for a wrong length or a non-finite thrust or voltage."""
+        lam = np.asarray(thrust_per_module, dtype=float)
+        if lam.shape != (self.n_modules,):
+            raise ValueError(f"EscDriver: thrust_per_module has shape {lam.shape}; allowed: ({self.n_modules},)")
+        if not np.all(np.isfinite(lam)):
+            raise ValueError(f"EscDriver: thrust_per_module {lam.tolist()} has non-finite values")
+        i, v = self.reference_for(voltage)
+        if not armed:
+            return np.zeros(self.n_fans)
+        if on_ground:
+            return self._idle.copy()
+        fan = np.repeat(lam * (v / self.fans_per_module), self.fans_per_module)
+        ref = self.esc.references[i]
+        return duty_from_fan_thrust(fan, ref.poly, ref.max_thrust, self.esc.duty_min, self.esc.duty_max)

@@ -1,0 +1,47 @@
+"""IMU driver: HIGHRES_IMU (body FRD) -> ImuSample (body FLU).
+
+FRD -> FLU is diag(1, -1, -1) (params/frames.py). The accelerometer gives specific force: at rest it reads
++g along the body's up axis (FLU z), -g along FRD z. The IMU frame is the root link frame at the description's
+flight-controller site (no mounting rotation).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from params import frames
+
+from .types import ImuSample, SensorError
+
+HIGHRES_IMU_ACCEL_GYRO = 0b111111  # fields_updated bits: xacc, yacc, zacc, xgyro, ygyro, zgyro
+
+
+class ImuDriver:
+    """Decodes one IMU instance (`imu_id`); values beyond the ranges (rad/s, m/s^2) are garbage, not motion."""
+
+    def __init__(self, imu_id: int = 0, gyro_range: float = 35.0, accel_range: float = 16 * 9.80665):
+        if not (gyro_range > 0 and accel_range > 0):
+            raise ValueError(f"ImuDriver: ranges must be positive, got gyro {gyro_range}, accel {accel_range}")
+        self.imu_id, self.gyro_range, self.accel_range = imu_id, gyro_range, accel_range
+        self.last_t = -math.inf
+
+    def decode(self, msg) -> ImuSample:
+        """SensorError (state unchanged) for another instance, missing accel/gyro fields, non-finite or
+        out-of-range values, or a stamp not newer than the previous one."""
+        if msg.id != self.imu_id:
+            raise SensorError(f"HIGHRES_IMU: instance id {msg.id}; this driver reads id {self.imu_id}")
+        if msg.fields_updated & HIGHRES_IMU_ACCEL_GYRO != HIGHRES_IMU_ACCEL_GYRO:
+            raise SensorError(f"HIGHRES_IMU: fields_updated 0x{msg.fields_updated:x} lacks accel and gyro (0x3f)")
+        gyro = frames.vec_frd_to_flu((msg.xgyro, msg.ygyro, msg.zgyro))
+        accel = frames.vec_frd_to_flu((msg.xacc, msg.yacc, msg.zacc))
+        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
+            raise SensorError(f"HIGHRES_IMU: non-finite gyro {gyro.tolist()} or accel {accel.tolist()}")
+        if np.max(np.abs(gyro)) > self.gyro_range or np.max(np.abs(accel)) > self.accel_range:
+            raise SensorError(f"HIGHRES_IMU: gyro {gyro.tolist()} or accel {accel.tolist()} out of range; allowed: "
+                              f"|gyro| <= {self.gyro_range} rad/s, |accel| <= {self.accel_range} m/s^2")
+        t = msg.time_usec * 1e-6
+        if t <= self.last_t:
+            raise SensorError(f"HIGHRES_IMU: stamp {t:.6f} s is not newer than the previous {self.last_t:.6f} s")
+        self.last_t = t
+        return ImuSample(t, gyro, accel)

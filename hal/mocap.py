@@ -1,0 +1,132 @@
+"""Motion-capture driver: ODOMETRY / ATT_POS_MOCAP (NED, FRD) -> MocapSample (ENU, FLU), with stream health.
+
+Frames (reference/mavlink.md section 2.13, params/frames.py): position ENU = (y, x, -z) of NED; attitude
+R_enu_flu = T_enu_ned R_ned_frd T_frd_flu. The stamp is the time the pose was taken (docs/sitl_protocol.md), so
+the estimator can fuse it at that time. Health (after the lab's mocap plugin: health_timeout, jump rejection,
+reference/jsk_dragon.md section 3.3): rate over a recent window, age of the newest sample, and a jump flag held
+for a while after a position or attitude step larger than the motion allowed since the previous sample.
+"""
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from params import frames
+
+from .types import MocapSample, ObjectPose, SensorError
+
+MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD, MAV_FRAME_LOCAL_FRD = 1, 12, 20
+MAX_POSITION_M = 1e4  # farther than any mocap volume: garbage
+
+
+def pose_from_ned(position_ned, q_ned_frd, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Validate and convert a NED position and FRD->NED quaternion to ENU and FLU->ENU (unit, w >= 0)."""
+    p = np.asarray(position_ned, dtype=float)
+    q = np.asarray(q_ned_frd, dtype=float)
+    if p.shape != (3,) or q.shape != (4,) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+        raise SensorError(f"{what}: non-finite or malformed pose p={p.tolist()} q={q.tolist()}")
+    if np.max(np.abs(p)) > MAX_POSITION_M:
+        raise SensorError(f"{what}: position {p.tolist()} m is out of range; allowed: |x|,|y|,|z| <= {MAX_POSITION_M}")
+    n = float(np.linalg.norm(q))
+    if not 0.9 <= n <= 1.1:  # far from unit: corrupted, not just float rounding
+        raise SensorError(f"{what}: quaternion {q.tolist()} has norm {n:.3f}; allowed: 1 +- 0.1")
+    return frames.vec_ned_to_enu(p), frames.quat_ned_frd_to_enu_flu(q / n)
+
+
+def quat_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Angle (rad) of the rotation between two unit quaternions."""
+    return 2.0 * math.acos(min(1.0, abs(float(np.dot(a, b)))))
+
+
+@dataclass(frozen=True, slots=True)
+class MocapHealth:
+    rate_hz: float
+    age_s: float
+    jump: bool
+    healthy: bool
+
+
+class MocapDriver:
+    """Decodes the root link's mocap stream and tracks its health.
+
+    max_age: newest sample older than this (s) -> unhealthy; min_rate: rate below this (Hz) -> unhealthy;
+    jump_distance (m) / jump_angle (rad): a step larger than this plus max_speed (m/s) / max_rate (rad/s)
+    times the time since the previous sample is a jump; a jump keeps `jump` set for jump_hold s.
+    """
+
+    def __init__(self, max_age: float = 0.1, min_rate: float = 50.0, jump_distance: float = 0.1,
+                 jump_angle: float = 0.3, max_speed: float = 3.0, max_rate: float = 10.0,
+                 jump_hold: float = 0.5, rate_window: float = 0.5):
+        for name, v in (("max_age", max_age), ("min_rate", min_rate), ("jump_distance", jump_distance),
+                        ("jump_angle", jump_angle), ("max_speed", max_speed), ("max_rate", max_rate),
+                        ("jump_hold", jump_hold), ("rate_window", rate_window)):
+            if not (math.isfinite(v) and v >= 0.0):
+                raise ValueError(f"MocapDriver: {name}={v!r}; allowed: a finite number >= 0")
+        self.max_age, self.min_rate, self.jump_hold, self.rate_window = max_age, min_rate, jump_hold, rate_window
+        self.jump_distance, self.jump_angle, self.max_speed, self.max_rate = jump_distance, jump_angle, max_speed, max_rate
+        self._times: deque[float] = deque()
+        self._last: MocapSample | None = None
+        self._last_jump_t = -math.inf
+        self.jumps = 0
+
+    def decode(self, msg) -> MocapSample:
+        """ODOMETRY (frame LOCAL_NED or LOCAL_FRD, child BODY_FRD, quality >= 0) or ATT_POS_MOCAP -> MocapSample.
+
+        SensorError (state unchanged) on a wrong frame, failed quality, garbage values or a stamp not newer
+        than the previous sample's."""
+        kind = msg.get_type()
+        if kind == "ODOMETRY":
+            if msg.frame_id not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD) or msg.child_frame_id != MAV_FRAME_BODY_FRD:
+                raise SensorError(f"ODOMETRY: frame_id {msg.frame_id}, child_frame_id {msg.child_frame_id}; allowed: "
+                                  f"frame_id {MAV_FRAME_LOCAL_NED} or {MAV_FRAME_LOCAL_FRD}, child {MAV_FRAME_BODY_FRD}")
+            if msg.quality < 0:
+                raise SensorError(f"ODOMETRY: quality {msg.quality} (tracking failed)")
+            p_ned = (msg.x, msg.y, msg.z)
+        elif kind == "ATT_POS_MOCAP":
+            p_ned = (msg.x, msg.y, msg.z)
+        else:
+            raise SensorError(f"MocapDriver: cannot decode {kind}")
+        t = msg.time_usec * 1e-6
+        if self._last is not None and t <= self._last.t_taken:
+            raise SensorError(f"{kind}: stamp {t:.6f} s is not newer than the previous {self._last.t_taken:.6f} s")
+        p, q = pose_from_ned(p_ned, msg.q, kind)
+        sample = MocapSample(t, p, q)
+        self._record(sample)
+        return sample
+
+    def _record(self, s: MocapSample) -> None:
+        prev = self._last
+        if prev is not None:
+            dt = s.t_taken - prev.t_taken
+            step = float(np.linalg.norm(s.position - prev.position))
+            turn = quat_angle(s.quaternion, prev.quaternion)
+            if step > self.jump_distance + self.max_speed * dt or turn > self.jump_angle + self.max_rate * dt:
+                self._last_jump_t = s.t_taken
+                self.jumps += 1
+        self._last = s
+        self._times.append(s.t_taken)
+        while self._times[0] < s.t_taken - self.rate_window:
+            self._times.popleft()
+
+    def health(self, now: float) -> MocapHealth:
+        """Stream health at time `now` (same clock as the stamps)."""
+        if self._last is None:
+            return MocapHealth(0.0, math.inf, False, False)
+        n = len(self._times)
+        rate = (n - 1) / (self._times[-1] - self._times[0]) if n >= 2 else 0.0
+        age = now - self._last.t_taken
+        jump = now - self._last_jump_t <= self.jump_hold
+        return MocapHealth(rate, age, jump, age <= self.max_age and rate >= self.min_rate and not jump)
+
+
+def decode_object_pose(msg) -> tuple[str, ObjectPose]:
+    """DRAGON_OBJECT_POSE -> (name, ObjectPose in ENU/FLU); SensorError on an empty name or garbage pose."""
+    name = msg.name if isinstance(msg.name, str) else bytes(msg.name).decode("ascii", errors="replace")
+    name = name.strip("\x00")
+    if not name or not name.isprintable():
+        raise SensorError(f"DRAGON_OBJECT_POSE: invalid object name {name!r}")
+    p, q = pose_from_ned(msg.position, msg.q, f"DRAGON_OBJECT_POSE '{name}'")
+    return name, ObjectPose(msg.time_usec * 1e-6, p, q)

@@ -1,0 +1,102 @@
+"""Servo driver: joint and gimbal angles (rad) <-> servo counts, limits, torque enable, state decoding.
+
+Counts (reference/jsk_dragon.md section 1.7, docs/sitl_protocol.md): count = count_zero + angle / count_scale,
+rounded to the nearest integer, so a round trip is exact to within count_scale / 2. Servo order: the joints in
+joint order [q1_pitch, q1_yaw, q2_pitch, ...], then (roll, pitch) of each link's gimbal. Load is reported in the
+servo's torque units: torque = load * torque_scale.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from params.robot_description import RobotDescription
+
+from .types import SensorError, ServoStates
+
+INT16_MIN, INT16_MAX = -32768, 32767
+SERVO_ERROR_STUCK, SERVO_ERROR_OVERLOAD = 1, 2
+
+
+class ServoDriver:
+    def __init__(self, desc: RobotDescription):
+        self.n_joints = desc.n_joints
+        self.n_gimbals = desc.n_links
+        self.n_servo = self.n_joints + 2 * self.n_gimbals
+        js, gs = desc.joint_servo, desc.gimbal_servo
+        nj, ng = self.n_joints, 2 * self.n_gimbals
+        self.count_scale = np.array([js.count_scale] * nj + [gs.count_scale] * ng)
+        self.count_zero = np.array([js.count_zero] * nj + [gs.count_zero] * ng, dtype=float)
+        self.torque_scale = np.array([js.torque_scale] * nj + [gs.torque_scale] * ng)
+        lims = [lim for j in desc.joints for lim in (j.pitch_limit, j.yaw_limit)]
+        lims += [lim for l in desc.links for lim in (l.gimbal.roll_limit, l.gimbal.pitch_limit)]
+        self.lower = np.array([lo for lo, _ in lims])
+        self.upper = np.array([hi for _, hi in lims])
+        lo_c = self.count_zero + self.lower / self.count_scale
+        hi_c = self.count_zero + self.upper / self.count_scale
+        if lo_c.min() < INT16_MIN or hi_c.max() > INT16_MAX:
+            raise ValueError("ServoDriver: the description's limits do not fit int16 servo counts")
+        self.clamped = np.zeros(self.n_servo, dtype=bool)  # which targets the last command clamped
+        self.all_enabled_mask = (1 << self.n_servo) - 1
+
+    # ------------------------------------------------------------------------------------------ commands
+    def pack_angles(self, q, phi, theta) -> np.ndarray:
+        """Servo-order vector [q..., phi1, theta1, phi2, theta2, ...]; ValueError on wrong length or NaN."""
+        q, phi, theta = (np.asarray(a, dtype=float) for a in (q, phi, theta))
+        if q.shape != (self.n_joints,) or phi.shape != (self.n_gimbals,) or theta.shape != (self.n_gimbals,):
+            raise ValueError(f"ServoDriver: angle shapes q{q.shape} phi{phi.shape} theta{theta.shape}; allowed: "
+                             f"q ({self.n_joints},), phi and theta ({self.n_gimbals},)")
+        out = np.empty(self.n_servo)
+        out[:self.n_joints] = q
+        out[self.n_joints::2] = phi
+        out[self.n_joints + 1::2] = theta
+        if not np.all(np.isfinite(out)):
+            raise ValueError(f"ServoDriver: non-finite servo target {out.tolist()}")
+        return out
+
+    def split_angles(self, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Servo-order vector -> (q, phi, theta)."""
+        a = np.asarray(angles, dtype=float)
+        return a[:self.n_joints].copy(), a[self.n_joints::2].copy(), a[self.n_joints + 1::2].copy()
+
+    def clamp_angles(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(angles clipped to the description's limits, mask of servos that were clipped)."""
+        clipped = np.clip(angles, self.lower, self.upper)
+        return clipped, clipped != angles
+
+    def counts_from_angles(self, q, phi, theta) -> np.ndarray:
+        """Servo targets in counts (int64 array, servo order), clamped to the limits; `self.clamped` says which."""
+        angles, mask = self.clamp_angles(self.pack_angles(q, phi, theta))
+        self.clamped = mask
+        return np.rint(self.count_zero + angles / self.count_scale).astype(np.int64)
+
+    def angles_from_counts(self, counts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, phi, theta) in radians from servo-order counts."""
+        c = np.asarray(counts, dtype=float)
+        if c.shape != (self.n_servo,):
+            raise ValueError(f"ServoDriver: counts shape {c.shape}; allowed: ({self.n_servo},)")
+        return self.split_angles((c - self.count_zero) * self.count_scale)
+
+    def torque_enable_mask(self, joints=True, gimbals=True) -> int:
+        """Bitmask (bit i = servo i) from a bool or a per-servo bool sequence for the joints and the gimbals
+        (gimbals in servo order: roll, pitch per link)."""
+        jf = np.broadcast_to(np.asarray(joints, dtype=bool), (self.n_joints,))
+        gf = np.broadcast_to(np.asarray(gimbals, dtype=bool), (2 * self.n_gimbals,))
+        mask = 0
+        for i, on in enumerate(np.concatenate([jf, gf])):
+            if on:
+                mask |= 1 << i
+        return mask
+
+    # ------------------------------------------------------------------------------------------- states
+    def decode_state(self, msg) -> ServoStates:
+        """DRAGON_SERVO_STATE -> ServoStates (angles rad, torque N m). SensorError on a wrong servo count or
+        non-finite values."""
+        if msg.n_servo != self.n_servo:
+            raise SensorError(f"DRAGON_SERVO_STATE: n_servo {msg.n_servo}; allowed: {self.n_servo}")
+        n = self.n_servo
+        vel = np.array(msg.velocity[:n], dtype=float)
+        if not np.all(np.isfinite(vel)):
+            raise SensorError(f"DRAGON_SERVO_STATE: non-finite velocity {vel.tolist()}")
+        angle = (np.array(msg.position[:n], dtype=float) - self.count_zero) * self.count_scale
+        torque = np.array(msg.load[:n], dtype=float) * self.torque_scale
+        return ServoStates(msg.time_usec * 1e-6, angle, vel, torque, np.array(msg.error[:n], dtype=np.uint8))

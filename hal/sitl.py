@@ -1,0 +1,315 @@
+"""SITL transport: the flight stack's side of the bridge link (docs/sitl_protocol.md).
+
+TCP client of the bridge (MAVLink 2, sysid 1, compid 1). `next_frame` reads until DRAGON_SIM_FRAME and returns
+one SensorFrame decoded by the HAL drivers; `send_command` answers with DRAGON_ACTUATOR_COMMAND. Lockstep and
+free-running bridges use the same path (the frame says which). Bad input never raises out of `next_frame`:
+bytes that are not a MAVLink packet are skipped one at a time until the next start marker (so a false start
+cannot swallow the good packets behind it), packets failing their CRC are dropped, and messages the drivers
+reject are counted in `stats` (and in the frame's `rejected`) and dropped.
+"""
+from __future__ import annotations
+
+import os
+import socket
+import time
+from collections import deque
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import numpy as np  # noqa: E402
+
+from params import frames  # noqa: E402
+from params.mavlink import dragon as mavlink  # noqa: E402
+from params.robot_description import RobotDescription, load_description  # noqa: E402
+
+from .battery import BatteryDriver  # noqa: E402
+from .imu import ImuDriver  # noqa: E402
+from .mocap import MocapDriver, decode_object_pose, pose_from_ned  # noqa: E402
+from .servo import ServoDriver  # noqa: E402
+from .types import GroundTruth, SensorError, SensorFrame  # noqa: E402
+
+SYSID, COMPID = 1, 1
+MAX_ESC, MAX_SERVO = 16, 24
+_V1, _V2 = mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2
+_MAX_PACKET = 10 + 255 + 2 + 13
+
+
+class SitlTimeout(TimeoutError):
+    """No complete frame (or no bridge) within the timeout."""
+
+
+class SitlDisconnected(ConnectionError):
+    """The bridge closed the link."""
+
+
+@dataclass
+class LinkStats:
+    frames: int = 0
+    frames_skipped: int = 0     # gaps in frame_seq (free-running bridge, or frames lost)
+    packets: int = 0            # packets decoded
+    garbage_bytes: int = 0      # bytes skipped while looking for a packet start
+    bad_packets: int = 0        # framed packets that failed CRC or decoding
+    rejected: int = 0           # decoded messages the drivers refused
+    ignored: int = 0            # valid messages this link does not use (HEARTBEAT, COMMAND_ACK, ...)
+    commands_sent: int = 0
+    last_error: str = ""
+
+
+def split_packets(buf: bytearray, decode, stats: LinkStats) -> list:
+    """Decode every complete MAVLink packet at the front of `buf` and remove the bytes consumed.
+
+    Framing (MAVLink v1/v2 headers): v2 = 10-byte header + payload + 2 CRC (+13 if signed), v1 = 6 + payload
+    + 2. A packet that fails to decode costs one byte: parsing restarts at the next start marker after its
+    first byte. An incomplete packet at the end stays in `buf` for the next read."""
+    out = []
+    i, n = 0, len(buf)
+    while i < n:
+        b = buf[i]
+        if b != _V2 and b != _V1:
+            j = i + 1
+            while j < n and buf[j] != _V2 and buf[j] != _V1:
+                j += 1
+            stats.garbage_bytes += j - i
+            i = j
+            continue
+        if n - i < 3:
+            break
+        if b == _V2:
+            size = 12 + buf[i + 1] + (13 if buf[i + 2] & mavlink.MAVLINK_IFLAG_SIGNED else 0)
+        else:
+            size = 8 + buf[i + 1]
+        if n - i < size:
+            break
+        try:
+            out.append(decode(buf[i:i + size]))
+            stats.packets += 1
+            i += size
+        except Exception as e:  # noqa: BLE001 - any failure of a garbage packet: drop one byte, resync
+            stats.bad_packets += 1
+            stats.last_error = f"bad packet: {e}"
+            i += 1
+    del buf[:i]
+    return out
+
+
+class SitlTransport:
+    """The bridge link. `desc` (default: the quad) sizes the servo and battery drivers; the drivers are
+    attributes (`imu`, `mocap`, `servo`, `battery`) so their health and settings can be read and set."""
+
+    def __init__(self, host: str = "127.0.0.1", port: int = 4560, desc: RobotDescription | None = None,
+                 mocap: MocapDriver | None = None, imu: ImuDriver | None = None, stall_timeout: float = 0.2):
+        self.host, self.port = host, port
+        # an incomplete packet at the head that gets no more bytes for this long was a false start: resync
+        self.stall_timeout = stall_timeout
+        desc = desc if desc is not None else load_description()
+        self.imu = imu if imu is not None else ImuDriver()
+        self.mocap = mocap if mocap is not None else MocapDriver()
+        self.servo = ServoDriver(desc)
+        self.battery = BatteryDriver(desc)
+        self.stats = LinkStats()
+        self._sock: socket.socket | None = None
+        self._mav = mavlink.MAVLink(None, SYSID, COMPID)
+        self._mav.robust_parsing = True
+        self._rx = bytearray()
+        self._pending: deque = deque()
+        self._last_seq: int | None = None
+        self._servos = None
+        self._battery = None
+        self._objects: dict = {}
+        self._frame_t = 0.0  # time of the last completed frame (the battery message carries no stamp)
+        self._new_frame()
+        M = mavlink
+        self._handlers = {
+            M.MAVLINK_MSG_ID_HIGHRES_IMU: self._on_imu,
+            M.MAVLINK_MSG_ID_ODOMETRY: self._on_mocap,
+            M.MAVLINK_MSG_ID_ATT_POS_MOCAP: self._on_mocap,
+            M.MAVLINK_MSG_ID_DRAGON_SERVO_STATE: self._on_servo,
+            M.MAVLINK_MSG_ID_BATTERY_STATUS: self._on_battery,
+            M.MAVLINK_MSG_ID_DRAGON_OBJECT_POSE: self._on_object,
+            M.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH: self._on_ground_truth,
+        }
+        self._esc_buf = [0.0] * MAX_ESC
+        self._servo_buf = [0] * MAX_SERVO
+
+    # ------------------------------------------------------------------------------------------ link
+    def connect(self, timeout: float = 10.0) -> None:
+        """Connect to the bridge, retrying until it listens; SitlTimeout after `timeout` s."""
+        self.close()
+        deadline = time.monotonic() + timeout
+        last = None
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise SitlTimeout(f"no SITL bridge at {self.host}:{self.port} within {timeout} s ({last})")
+            try:
+                sock = socket.create_connection((self.host, self.port), timeout=min(left, 1.0))
+                break
+            except OSError as e:
+                last = e
+                time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self._sock = sock
+        self._rx.clear()
+        self._pending.clear()
+        self._last_seq = None
+        self._new_frame()
+
+    def close(self) -> None:
+        if self._sock is not None:
+            try:
+                self._sock.close()
+            finally:
+                self._sock = None
+
+    @property
+    def connected(self) -> bool:
+        return self._sock is not None
+
+    def _read(self, deadline: float) -> None:
+        if self._sock is None:
+            raise SitlDisconnected("not connected")
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise SitlTimeout("no complete SITL frame within the timeout")
+        stalled = bool(self._rx) and self.stall_timeout < left
+        self._sock.settimeout(self.stall_timeout if stalled else left)
+        try:
+            data = self._sock.recv(65536)
+        except (socket.timeout, BlockingIOError):
+            if not stalled:
+                raise SitlTimeout("no complete SITL frame within the timeout") from None
+            del self._rx[0]  # the head never completed: not a packet start
+            self.stats.garbage_bytes += 1
+            self._pending.extend(split_packets(self._rx, self._mav.decode, self.stats))
+            return
+        except OSError as e:
+            self.close()
+            raise SitlDisconnected(f"SITL link lost: {e}") from None
+        if not data:
+            self.close()
+            raise SitlDisconnected("the SITL bridge closed the link")
+        self._rx += data
+        self._pending.extend(split_packets(self._rx, self._mav.decode, self.stats))
+
+    def next_frame(self, timeout: float = 1.0) -> SensorFrame:
+        """Read until DRAGON_SIM_FRAME; returns that frame's sensor data. Messages after it stay queued for the
+        next call. Raises SitlTimeout (partial data kept) or SitlDisconnected."""
+        deadline = time.monotonic() + timeout
+        pending = self._pending
+        while True:
+            while pending:
+                msg = pending.popleft()
+                if msg.id == mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME:
+                    return self._finish_frame(msg)
+                handler = self._handlers.get(msg.id)
+                if handler is None:
+                    self.stats.ignored += 1
+                    continue
+                try:
+                    handler(msg)
+                except (SensorError, ValueError, TypeError, IndexError) as e:
+                    self.stats.rejected += 1
+                    self.stats.last_error = str(e)
+                    self._frame_rejected += 1
+            self._read(deadline)
+
+    def send_command(self, frame_seq: int, time_usec: int, esc_duty, servo_counts, armed: bool,
+                     torque_enable_mask: int) -> None:
+        """DRAGON_ACTUATOR_COMMAND answering frame `frame_seq`. ValueError (nothing sent) on duties outside
+        [0, 1] or non-finite, counts outside int16, too many outputs, or fields out of their wire range."""
+        duty = [float(d) for d in esc_duty]
+        counts = [int(c) for c in servo_counts]
+        if len(duty) > MAX_ESC or len(counts) > MAX_SERVO:
+            raise ValueError(f"send_command: {len(duty)} ESC / {len(counts)} servo outputs; allowed: "
+                             f"<= {MAX_ESC} / <= {MAX_SERVO}")
+        for d in duty:
+            if not 0.0 <= d <= 1.0:  # also rejects NaN
+                raise ValueError(f"send_command: ESC duty {duty}; allowed: finite values in [0, 1]")
+        for c in counts:
+            if not -32768 <= c <= 32767:
+                raise ValueError(f"send_command: servo counts {counts}; allowed: int16")
+        if not (0 <= frame_seq < 2 ** 32 and 0 <= time_usec < 2 ** 64 and 0 <= torque_enable_mask < 2 ** 32):
+            raise ValueError(f"send_command: frame_seq {frame_seq}, time_usec {time_usec} or torque mask "
+                             f"{torque_enable_mask} out of its wire range")
+        if self._sock is None:
+            raise SitlDisconnected("not connected")
+        esc = self._esc_buf
+        esc[:len(duty)] = duty
+        esc[len(duty):] = [0.0] * (MAX_ESC - len(duty))
+        srv = self._servo_buf
+        srv[:len(counts)] = counts
+        srv[len(counts):] = [0] * (MAX_SERVO - len(counts))
+        msg = mavlink.MAVLink_dragon_actuator_command_message(
+            int(time_usec), int(frame_seq), len(duty), len(counts), 1 if armed else 0, int(torque_enable_mask),
+            esc, srv)
+        self._send_bytes(msg.pack(self._mav))
+        self.stats.commands_sent += 1
+
+    def send(self, msg) -> None:
+        """Send any MAVLink message on the link (e.g. COMMAND_LONG MAV_CMD_DRAGON_SIM_EVENT)."""
+        if self._sock is None:
+            raise SitlDisconnected("not connected")
+        self._send_bytes(msg.pack(self._mav))
+
+    def _send_bytes(self, data: bytes) -> None:
+        self._mav.seq = (self._mav.seq + 1) % 256
+        try:
+            self._sock.settimeout(1.0)
+            self._sock.sendall(data)
+        except OSError as e:
+            self.close()
+            raise SitlDisconnected(f"SITL link lost while sending: {e}") from None
+
+    # ------------------------------------------------------------------------------------ frame assembly
+    def _new_frame(self) -> None:
+        self._frame_imu = []
+        self._frame_mocap = []
+        self._frame_gt = None
+        self._frame_rejected = 0
+
+    def _finish_frame(self, msg) -> SensorFrame:
+        seq = msg.frame_seq
+        if self._last_seq is not None and seq > self._last_seq + 1:
+            self.stats.frames_skipped += seq - self._last_seq - 1
+        self._last_seq = seq
+        self.stats.frames += 1
+        frame = SensorFrame(msg.time_usec * 1e-6, seq, msg.period_us * 1e-6, bool(msg.lockstep),
+                            self._frame_imu, self._frame_mocap, self._servos, self._battery,
+                            dict(self._objects), self._frame_gt, self._frame_rejected)
+        self._new_frame()
+        self._frame_t = frame.t
+        return frame
+
+    def _on_imu(self, msg) -> None:
+        self._frame_imu.append(self.imu.decode(msg))
+
+    def _on_mocap(self, msg) -> None:
+        self._frame_mocap.append(self.mocap.decode(msg))
+
+    def _on_servo(self, msg) -> None:
+        self._servos = self.servo.decode_state(msg)
+
+    def _on_battery(self, msg) -> None:
+        # stamped with the newest time known on the link: the latest IMU sample of this frame if any
+        t = self._frame_imu[-1].t if self._frame_imu else self._frame_t
+        self._battery = self.battery.decode(msg, t)
+
+    def _on_object(self, msg) -> None:
+        name, pose = decode_object_pose(msg)
+        self._objects[name] = pose
+
+    def _on_ground_truth(self, msg) -> None:
+        self._frame_gt = decode_ground_truth(msg)
+
+
+def decode_ground_truth(msg) -> GroundTruth:
+    """DRAGON_GROUND_TRUTH (NED/FRD) -> GroundTruth (ENU/FLU)."""
+    p, q = pose_from_ned(msg.root_position, msg.root_q, "DRAGON_GROUND_TRUTH")
+    cog = np.asarray(msg.cog_position, dtype=float)
+    vel = np.asarray(msg.cog_velocity, dtype=float)
+    rates = np.asarray(msg.root_rates, dtype=float)
+    if not (np.all(np.isfinite(cog)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(rates))):
+        raise SensorError("DRAGON_GROUND_TRUTH: non-finite CoG position, velocity or rates")
+    return GroundTruth(msg.time_usec * 1e-6, p, q, frames.vec_ned_to_enu(cog), frames.vec_ned_to_enu(vel),
+                       frames.vec_frd_to_flu(rates))

@@ -1,0 +1,103 @@
+"""ESC map against hand-evaluated polynomials and voltage factors (reference/jsk_dragon.md section 2.4)."""
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+
+from hal.esc import EscDriver, nearest_reference
+from params.robot_description import load_description
+
+DESC = load_description()
+
+
+@pytest.fixture(scope="module")
+def esc():
+    return EscDriver(DESC)
+
+
+def test_sizes(esc):
+    assert esc.n_modules == 4 and esc.fans_per_module == 2 and esc.n_fans == 8
+
+
+def test_reference_hover_example_by_hand(esc):
+    # ref1 (25.2 V, v = 1): module thrust 17.12 N -> 8.56 N per fan, x = 0.856 (the lab's example: duty ~ 0.74)
+    x = 0.856
+    pwm = 51.9765 + 32.1770 * x - 16.6202 * x ** 2 + 13.6194 * x ** 3 - 3.4723 * x ** 4
+    duty = esc.duty_from_thrust([17.12] * 4, 25.2, armed=True, on_ground=False)
+    assert duty.shape == (8,)
+    assert np.allclose(duty, pwm / 100.0, atol=1e-12)
+    assert duty[0] == pytest.approx(0.74020, abs=1e-4)
+
+
+def test_voltage_compensation_uses_nearest_reference(esc):
+    # 24.0 V: nearest reference is 24.2 V (ref2), factor (24.2 / 24.0)^1.5
+    v = (24.2 / 24.0) ** 1.5
+    lam = np.array([10.0, 12.0, 14.0, 16.0])
+    x = 0.1 * v * lam / 2.0
+    c = [51.9765, 32.7766, -17.2454, 14.3950, -3.7384]
+    pwm = c[0] + c[1] * x + c[2] * x ** 2 + c[3] * x ** 3 + c[4] * x ** 4
+    duty = esc.duty_from_thrust(lam, 24.0, armed=True, on_ground=False)
+    assert np.allclose(duty, np.repeat(np.clip(pwm / 100.0, 0.55, 0.95), 2), atol=1e-12)
+    # both fans of a module get the same duty, modules in link order
+    assert np.all(duty[0::2] == duty[1::2]) and np.all(np.diff(duty[0::2]) > 0)
+
+
+def test_nearest_reference_choice():
+    assert [nearest_reference(DESC.esc, v) for v in (26.0, 25.0, 24.5, 23.9, 22.9, 22.5, 18.0)] == [0, 0, 1, 1, 2, 3, 3]
+
+
+def test_lower_voltage_needs_more_duty(esc):
+    # same reference (22.2 V), lower voltage -> larger factor -> larger duty
+    hi = esc.duty_from_thrust([12.0] * 4, 22.4, True, False)
+    lo = esc.duty_from_thrust([12.0] * 4, 21.8, True, False)
+    assert np.all(lo > hi)
+
+
+def test_clamping(esc):
+    duty = esc.duty_from_thrust([0.0, -3.0, 60.0, 1e4], 25.2, True, False)
+    # zero and negative thrust: pwm = c0 = 51.98 % < duty_min -> duty_min; beyond the fit -> duty_max
+    assert np.allclose(duty, [0.55, 0.55, 0.55, 0.55, 0.95, 0.95, 0.95, 0.95])
+
+
+def test_full_thrust_of_the_fit_reaches_duty_max(esc):
+    # ref1 max_thrust 16.4 N per fan: x = 1.64, pwm = 95.0 % (the fit ends at duty_max)
+    x = 1.64
+    pwm = 51.9765 + 32.1770 * x - 16.6202 * x ** 2 + 13.6194 * x ** 3 - 3.4723 * x ** 4
+    assert pwm == pytest.approx(95.0, abs=0.05)
+    assert np.allclose(esc.duty_from_thrust([2 * 16.4] * 4, 25.2, True, False), min(pwm / 100, 0.95))
+    # thrust above the fit is not mapped through the polynomial (which turns down beyond it)
+    x = 3.0
+    assert 51.9765 + 32.1770 * x - 16.6202 * x ** 2 + 13.6194 * x ** 3 - 3.4723 * x ** 4 < 90.0
+    assert np.all(esc.duty_from_thrust([60.0] * 4, 25.2, True, False) == 0.95)
+
+
+def test_idle_and_disarmed_rules(esc):
+    assert np.all(esc.duty_from_thrust([20.0] * 4, 24.0, armed=True, on_ground=True) == 0.50)
+    assert np.all(esc.duty_from_thrust([20.0] * 4, 24.0, armed=False, on_ground=False) == 0.0)
+    assert np.all(esc.duty_from_thrust([20.0] * 4, 24.0, armed=False, on_ground=True) == 0.0)
+
+
+def test_unknown_voltage_uses_first_reference_uncompensated(esc):
+    assert np.array_equal(esc.duty_from_thrust([15.0] * 4, None, True, False),
+                          esc.duty_from_thrust([15.0] * 4, 25.2, True, False))
+
+
+def test_max_module_thrust(esc):
+    assert esc.max_module_thrust(25.2) == pytest.approx(2 * 16.4)
+    assert esc.max_module_thrust(22.0) == pytest.approx(2 * 15.5 / (22.2 / 22.0) ** 1.5)
+
+
+@pytest.mark.parametrize("thrust,voltage", [([1.0] * 3, 24.0), ([1.0, 2.0, np.nan, 1.0], 24.0),
+                                            ([1.0] * 4, float("nan")), ([1.0] * 4, -1.0), ([1.0] * 4, 0.0),
+                                            ([1.0] * 4, "24")])
+def test_bad_input_is_a_clear_error(esc, thrust, voltage):
+    with pytest.raises(ValueError, match="EscDriver"):
+        esc.duty_from_thrust(thrust, voltage, True, False)
+
+
+@given(st.lists(st.floats(0.0, 40.0), min_size=4, max_size=4), st.floats(20.0, 26.0))
+def test_duty_in_range_and_monotone_in_thrust(lam, v):
+    esc = EscDriver(DESC)
+    d = esc.duty_from_thrust(lam, v, True, False)
+    assert np.all((d >= 0.55) & (d <= 0.95))
+    d2 = esc.duty_from_thrust(np.asarray(lam) + 0.5, v, True, False)
+    assert np.all(d2 >= d - 1e-12)  # the map is monotone over the flight envelope
