@@ -1,0 +1,187 @@
+"""Controller: the model snapshot, pose control and allocation of one tick, wired to the parameter registry.
+
+Per tick: `update_model` (measured joints and gimbal angles -> CoG state), `step` (pose control -> allocation).
+Three njit calls per tick (model, pose control, allocation); everything else is preallocated glue.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightstack.model.controllability import (fixed_roll_force_generators, fixed_roll_torque_generators,
+                                               free_torque_generators, guaranteed_min_force, guaranteed_min_torque)
+from flightstack.model.robot_model import RobotModel
+from params.frames import rot_from_rpy
+from params.robot_description import RobotDescription
+
+from . import pose_control as pc
+from .two_stage import (INFO_CONVERGED, INFO_ITER, INFO_ITER_REFINED, INFO_RESIDUAL, INFO_SATURATED, N_INFO,
+                        METHOD_CONVENTIONAL, allocate)
+
+
+def pose_gains(registry) -> np.ndarray:
+    """The gains vector of pose_control from the registry (layout constants in pose_control)."""
+    g = np.zeros(pc.N_GAINS)
+    get = registry.get
+    for base, prefix, axes in ((pc.KP_POS, "POS_KP_", "XYZ"), (pc.KI_POS, "POS_KI_", "XYZ"),
+                               (pc.KD_POS, "POS_KD_", "XYZ"), (pc.KP_ATT, "ATT_KP_", "RPY"),
+                               (pc.KI_ATT, "ATT_KI_", "RPY"), (pc.KD_ATT, "ATT_KD_", "RPY")):
+        for k, a in enumerate(axes):
+            g[base + k] = get(prefix + a)
+    g[pc.I_MAX_POS] = get("POS_I_MAX_XY")
+    g[pc.I_MAX_POS + 1] = get("POS_I_MAX_Z")
+    g[pc.ACC_MAX_POS] = get("POS_ACC_MAX_XY")
+    g[pc.ACC_MAX_POS + 1] = get("POS_ACC_MAX_Z")
+    g[pc.ERR_MAX_POS] = get("POS_ERR_MAX")
+    g[pc.I_MAX_ATT] = get("ATT_I_MAX")
+    g[pc.ACC_MAX_ATT] = get("ATT_ACC_MAX")
+    g[pc.ERR_MAX_ATT] = get("ATT_ERR_MAX")
+    return g
+
+
+@dataclass
+class CogState:
+    """CoG state of the quasi-static model (world ENU; {CoG} rate)."""
+    position: np.ndarray
+    velocity: np.ndarray
+    R: np.ndarray          # R_{W,CoG}
+    omega: np.ndarray      # CoG-frame angular velocity
+
+
+@dataclass
+class Targets:
+    position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    R: np.ndarray = field(default_factory=lambda: np.eye(3))       # desired R_{W,CoG}
+    omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @staticmethod
+    def hold(position, yaw: float = 0.0) -> "Targets":
+        return Targets(np.asarray(position, float).copy(), np.zeros(3), rot_from_rpy(0.0, 0.0, yaw), np.zeros(3))
+
+
+@dataclass
+class ControlOutput:
+    thrust: np.ndarray
+    phi: np.ndarray
+    theta: np.ndarray
+    thrust_tr: np.ndarray
+    theta_tr: np.ndarray
+    w_des: np.ndarray
+    w_tr: np.ndarray
+    errors: np.ndarray       # [e_r world (3), e_R body (3)]
+    info: np.ndarray         # two_stage.INFO_* layout
+
+    @property
+    def iterations(self) -> int:
+        return int(self.info[INFO_ITER])
+
+    @property
+    def iterations_refined(self) -> int:
+        return int(self.info[INFO_ITER_REFINED])
+
+    @property
+    def residual(self) -> float:
+        return float(self.info[INFO_RESIDUAL])
+
+    @property
+    def saturated(self) -> bool:
+        return bool(self.info[INFO_SATURATED])
+
+    @property
+    def converged(self) -> bool:
+        return bool(self.info[INFO_CONVERGED])
+
+
+class Controller:
+    """Splitted pose control + two-stage allocation (or the conventional method), from the registry's values."""
+
+    def __init__(self, desc: RobotDescription, registry):
+        self.desc = desc
+        self.registry = registry
+        self.model = RobotModel(desc)
+        n = self.n = desc.n_links
+        self.int_pos = np.zeros(3)
+        self.int_att = np.zeros(3)
+        self.f_ex_world = np.zeros(3)
+        self.tau_ff = np.zeros(3)
+        self.f_in = np.zeros((n, 3))
+        self.roll_lo = np.array([l.gimbal.roll_limit[0] for l in desc.links])
+        self.roll_hi = np.array([l.gimbal.roll_limit[1] for l in desc.links])
+        self.pitch_lo = np.array([l.gimbal.pitch_limit[0] for l in desc.links])
+        self.pitch_hi = np.array([l.gimbal.pitch_limit[1] for l in desc.links])
+        self._phi_cmd = np.zeros(n)
+        self._theta_cmd = np.zeros(n)
+        self._params_version = -1
+        self._refresh_params()
+
+    # ------------------------------------------------------------------ parameters
+    def _refresh_params(self) -> None:
+        if self.registry.version == self._params_version:
+            return
+        self._params_version = self.registry.version
+        self.gains = pose_gains(self.registry)
+        self.method = int(self.registry.get("CTRL_METHOD"))
+        self.tol = float(self.registry.get("ALLOC_TOL"))
+        self.iter_max = int(self.registry.get("ALLOC_ITER_MAX"))
+
+    def reset_integrators(self) -> None:
+        self.int_pos[:] = 0.0
+        self.int_att[:] = 0.0
+
+    # ------------------------------------------------------------------ model
+    def update_model(self, q, phi, theta, body_rpy=(0.0, 0.0, 0.0)) -> RobotModel:
+        """Snapshot from measured joints and gimbal angles (eqs 19-21); body_rpy is the pose's desired attitude."""
+        self.model.update(q, phi, theta, rot_from_rpy(*body_rpy))
+        return self.model
+
+    def cog_state(self, root_position, root_velocity, R_world_root, omega_root) -> CogState:
+        """CoG state from the root link state by forward kinematics (joints quasi-static)."""
+        m = self.model
+        R = np.asarray(R_world_root, float)
+        c_w = R @ m.cog_root
+        w_root = np.asarray(omega_root, float)
+        return CogState(np.asarray(root_position, float) + c_w,
+                        np.asarray(root_velocity, float) + R @ np.cross(w_root, m.cog_root),
+                        R @ m.R_des.T, m.R_des @ w_root)
+
+    # ------------------------------------------------------------------ control
+    def step(self, state: CogState, targets: Targets, dt: float, integrate: bool = True,
+             phi_guess=None, theta_guess=None) -> ControlOutput:
+        """Pose control (eqs 40-44 / 23-29) then allocation (sections 3.3 / eqs 31-32) for one tick."""
+        self._refresh_params()
+        m = self.model
+        a = m.arrays
+        w_des = np.zeros(6)
+        w_tr = np.zeros(6)
+        err = np.zeros(6)
+        pc.pose_control(self.gains, m.mass, m.inertia, self.desc.gravity, state.position, state.velocity, state.R,
+                        state.omega, targets.position, targets.velocity, targets.R, targets.omega, self.f_ex_world,
+                        self.tau_ff, self.int_pos, self.int_att, float(dt), bool(integrate), w_des, w_tr, err)
+        n = self.n
+        lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
+        lam_tr, theta_tr = np.zeros(n), np.zeros(n)
+        info = np.zeros(N_INFO)
+        allocate(self.method, w_des, w_tr, m.link_R_root, m.link_o_root, m.s_fixed, a.total_mass, a.gimbal,
+                 m.R_des, self._phi_cmd if phi_guess is None else np.asarray(phi_guess, float),
+                 self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in,
+                 self.tol, self.iter_max, self.desc.rotor.thrust_min, self.desc.rotor.thrust_max,
+                 self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, lam, phi, theta, lam_tr, theta_tr, info)
+        self._phi_cmd = phi
+        self._theta_cmd = theta
+        return ControlOutput(lam, phi, theta, lam_tr, theta_tr, w_des, w_tr, err, info)
+
+    # ------------------------------------------------------------------ status
+    def controllability(self, phi=None, theta=None) -> tuple[float, float, float, float]:
+        """(f_min, tau_min) with free angles and (f'_min, tau'_min) with the rolls at phi (default: last command)."""
+        m = self.model
+        phi = self._phi_cmd if phi is None else phi
+        theta = self._theta_cmd if theta is None else theta
+        return (float(m.n), float(guaranteed_min_torque(free_torque_generators(m.rotor_p))),
+                float(guaranteed_min_force(fixed_roll_force_generators(m.link_R, phi, theta))),
+                float(guaranteed_min_torque(fixed_roll_torque_generators(m.link_R, m.rotor_p, phi))))
+
+    @property
+    def is_conventional(self) -> bool:
+        return self.method == METHOD_CONVENTIONAL

@@ -1,0 +1,53 @@
+"""Small dense solvers for the 6-row allocation problems, in numba without LAPACK dispatch overhead."""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def cholesky_solve(A, b):
+    """Solve A x = b for a symmetric positive definite A (n <= ~12) by Cholesky; returns x.
+
+    A tiny diagonal regularisation (1e-12 of the mean diagonal) keeps near-singular systems finite."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    reg = 1e-12 * (np.trace(A) / n + 1e-300)
+    for i in range(n):
+        for j in range(i + 1):
+            s = A[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            if i == j:
+                s += reg
+                L[i, i] = np.sqrt(s) if s > 0.0 else 1e-150
+            else:
+                L[i, j] = s / L[j, j]
+    y = np.zeros(n)
+    for i in range(n):
+        s = b[i]
+        for k in range(i):
+            s -= L[i, k] * y[k]
+        y[i] = s / L[i, i]
+    x = np.zeros(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
+@njit(cache=True)
+def min_norm_solve(A, b):
+    """Minimum-norm solution of A x = b for a full-row-rank A (m x n, m <= n): x = A^T (A A^T)^-1 b = A^# b."""
+    return A.T @ cholesky_solve(A @ A.T, b)
+
+
+@njit(cache=True)
+def damped_min_norm_solve(A, b, eps):
+    """SR-inverse (eq 76): x = A^T (A A^T + eps E)^-1 b."""
+    M = A @ A.T
+    for i in range(M.shape[0]):
+        M[i, i] += eps
+    return A.T @ cholesky_solve(M, b)
