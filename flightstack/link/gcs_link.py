@@ -1,0 +1,296 @@
+"""GcsLink: the vehicle's MAVLink endpoint towards ground stations, serviced by the control loop between ticks.
+
+`service(now_s, telemetry)` drains every transport without blocking, dispatches what arrived (commands, parameter
+protocol, FTP NAK, TIMESYNC, PING, missions), and sends what is due: HEARTBEAT at 1 Hz, the telemetry streams at
+their intervals, a few values of any parameter list stream, and queued STATUSTEXT. Replies go to the link and peer
+a request came from; telemetry, PARAM_SET echoes and STATUSTEXT go to every link. Every packet in or out is
+recorded in the .tlog by a writer thread. No other thread touches the handler or controller state.
+
+All links share one packet sequence, so telemetry is packed once; a link sees gaps in `seq` only where a reply
+went to another link.
+"""
+from __future__ import annotations
+
+import logging
+from importlib import metadata
+
+from .api import CommandHandler
+from .commands import Command, CommandDispatcher
+from .dialect import PacketEncoder, mavlink as m
+from .encode import DEFAULT_STREAM_HZ, TELEMETRY_ENCODERS, encode_autopilot_version, encode_heartbeat, \
+    encode_sys_status
+from .modes import VEHICLE_MAV_TYPE
+from .param_protocol import ParamService
+from .statustext import SEVERITY_WARNING, StatusTextQueue
+from .streams import StreamSchedule
+from .telemetry import VehicleTelemetry
+from .tlog import TlogWriter
+from .transport import Transport, open_transport
+
+log = logging.getLogger(__name__)
+
+HEARTBEAT_PERIOD_S = 1.0
+PREARM_REPEAT_S = 30.0               # re-announce failing pre-arm checks while disarmed, like ArduPilot
+MAV_TYPE_GCS = 6
+FTP_OP_ACK, FTP_OP_NAK = 128, 129
+FTP_ERR_UNKNOWN_COMMAND = 7
+
+
+def _package_version() -> tuple[int, int, int]:
+    """(major, minor, patch) of the installed dragon-flightstack package, (0, 0, 0) when not installed."""
+    try:
+        parts = metadata.version("dragon-flightstack").split(".")
+        return tuple((int(p) if p.isdigit() else 0) for p in (parts + ["0", "0", "0"])[:3])
+    except (metadata.PackageNotFoundError, ValueError):
+        return (0, 0, 0)
+
+
+def ftp_nak_payload(request: bytes | list[int]) -> list[int] | None:
+    """The 251-byte FILE_TRANSFER_PROTOCOL payload that NAKs `request` with ERR_UnknownCommand, or None if the
+    request is itself a reply (ACK/NAK) or too short to be one. This vehicle has no MAVLink-FTP server; an immediate
+    NAK makes MAVProxy fall back to PARAM_REQUEST_LIST at once instead of timing out."""
+    req = bytes(bytearray(request))
+    if len(req) < 12:
+        return None
+    seq = req[0] | (req[1] << 8)
+    session, opcode = req[2], req[3]
+    if opcode in (FTP_OP_ACK, FTP_OP_NAK):
+        return None
+    nxt = (seq + 1) & 0xFFFF
+    header = [nxt & 0xFF, nxt >> 8, session, FTP_OP_NAK, 1, opcode, 0, 0, 0, 0, 0, 0]
+    return header + [FTP_ERR_UNKNOWN_COMMAND] + [0] * (251 - 13)
+
+
+class GcsLink:
+    """MAVLink vehicle endpoint (sysid/compid, default 1/1) on one or more URLs; see the module docstring."""
+
+    def __init__(self, urls, registry, handler: CommandHandler, *, sysid: int = 1, compid: int = 1,
+                 tlog_path=None, mav_type: int = VEHICLE_MAV_TYPE, stream_hz: dict[int, float] | None = None,
+                 param_rate_hz: float = 200.0, announce_prearm: bool = True,
+                 sw_version: tuple[int, int, int] | None = None, uid: int = 0) -> None:
+        if isinstance(urls, str):
+            urls = [urls]
+        if not urls:
+            raise ValueError("GcsLink needs at least one link URL")
+        for name, value in (("sysid", sysid), ("compid", compid)):
+            if not isinstance(value, int) or not 1 <= value <= 255:
+                raise ValueError(f"GcsLink {name} {value!r} must be 1..255")
+        unknown = set(stream_hz or {}) - set(TELEMETRY_ENCODERS)
+        if unknown:
+            raise ValueError(f"GcsLink stream_hz: message ids {sorted(unknown)} cannot be streamed")
+        self.sysid, self.compid, self.mav_type = sysid, compid, mav_type
+        self._encoder = PacketEncoder(sysid, compid)
+        self.mav = self._encoder.mav
+        self.transports: list[Transport] = []
+        try:
+            for url in urls:
+                self.transports.append(open_transport(url))
+        except (OSError, ValueError):
+            self._close_transports()
+            raise
+        self.tlog = TlogWriter(tlog_path) if tlog_path else None
+        self.telemetry = VehicleTelemetry()
+        self.schedule = StreamSchedule({**DEFAULT_STREAM_HZ, **(stream_hz or {})})
+        self.texts = StatusTextQueue()
+        self.params = ParamService(self.mav, registry, self, rate_hz=param_rate_hz)
+        self.commands = CommandDispatcher(self.mav, handler, self, self.schedule, self._build_message,
+                                          lambda: list(self.telemetry.prearm_reasons))
+        self.announce_prearm = announce_prearm
+        self.sw_version = sw_version or _package_version()
+        self.uid = uid
+        self.last_gcs_heartbeat_s: float | None = None   # vehicle clock time of the last GCS HEARTBEAT
+        self.rx_messages = 0
+        self.rx_ignored = 0          # valid packets not for us (other target, our own echo)
+        self.handler_errors = 0
+        self._next_heartbeat_s: float | None = None
+        self._prearm_said: tuple[frozenset, float] | None = None
+        self._encode_failed: set[int] = set()
+        self._closed = False
+        self._dispatch = {
+            "HEARTBEAT": self._on_heartbeat,
+            "PARAM_REQUEST_LIST": lambda r, msg, now: self.params.handle_request_list(r, msg),
+            "PARAM_REQUEST_READ": lambda r, msg, now: self.params.handle_request_read(r, msg),
+            "PARAM_SET": lambda r, msg, now: self.params.handle_set(r, msg),
+            "COMMAND_LONG": lambda r, msg, now: self.commands.handle_command(r, Command.from_long(msg), now),
+            "COMMAND_INT": lambda r, msg, now: self.commands.handle_command(r, Command.from_int(msg), now),
+            "SET_MODE": lambda r, msg, now: self.commands.handle_set_mode_message(r, msg),
+            "DRAGON_TRANSFORM_REQUEST": lambda r, msg, now: self.commands.handle_transform_request(r, msg),
+            "SET_POSITION_TARGET_LOCAL_NED": lambda r, msg, now: self.commands.handle_position_target(r, msg, now),
+            "MISSION_REQUEST_LIST": self._on_mission_request_list,
+            "FILE_TRANSFER_PROTOCOL": self._on_ftp,
+            "TIMESYNC": self._on_timesync,
+            "PING": self._on_ping,
+            # REQUEST_DATA_STREAM (MAVProxy sends ALL at 4 Hz every ~15 s) is deliberately ignored: our rates are
+            # set per message with SET_MESSAGE_INTERVAL, and the legacy request would throttle everything to 4 Hz
+        }
+
+    # ------------------------------------------------------------------ public API
+    def service(self, now_s: float, telemetry: VehicleTelemetry | None = None) -> None:
+        """Handle all pending input and send what is due at vehicle time `now_s`; never blocks, never raises
+        because of what a ground station sent."""
+        if self._closed:
+            return
+        if telemetry is not None:
+            self.telemetry = telemetry
+        for transport in self.transports:
+            for peer, msg in transport.receive():
+                self._record(msg.get_msgbuf())
+                self._handle((transport, peer), msg, now_s)
+        self._send_heartbeat_if_due(now_s)
+        for msg_id in self.schedule.due(now_s):
+            msg = self._encode(msg_id)
+            if msg is not None:
+                self.broadcast(msg)
+        self.params.service(now_s)
+        if self.announce_prearm:
+            self._announce_prearm(now_s)
+        for chunk in self.texts.due(now_s):
+            self.broadcast(self.mav.statustext_encode(chunk.severity, chunk.text, chunk.id, chunk.chunk_seq))
+
+    def statustext(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT for every ground station (thread-safe; ValueError for a bad severity or empty text)."""
+        self.texts.push(severity, text)
+
+    def local_addresses(self) -> list[tuple[str, int]]:
+        """(host, port) each transport is bound to, in URL order (useful with port 0)."""
+        return [t.local_address() for t in self.transports]
+
+    def close(self) -> None:
+        """Close every transport and flush the .tlog (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
+        self._close_transports()
+        if self.tlog is not None:
+            self.tlog.close()
+
+    def __enter__(self) -> "GcsLink":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ Outbox (used by the protocol handlers)
+    def reply(self, route, msg) -> None:
+        """Send `msg` to the transport and peer a request came from."""
+        transport, peer = route
+        data = self._encoder.pack(msg)
+        self._record(data)
+        transport.send(data, peer)
+
+    def broadcast(self, msg) -> None:
+        """Send `msg` to every peer of every transport."""
+        data = self._encoder.pack(msg)
+        self._record(data)
+        for transport in self.transports:
+            transport.send(data)
+
+    # ------------------------------------------------------------------ input
+    def _handle(self, route, msg, now_s: float) -> None:
+        if not self._for_us(msg):
+            self.rx_ignored += 1
+            return
+        self.rx_messages += 1
+        fn = self._dispatch.get(msg.get_type())
+        if fn is None:
+            return
+        try:
+            fn(route, msg, now_s)
+        except Exception:  # noqa: BLE001 - hostile or odd input must never reach the control loop as an exception
+            self.handler_errors += 1
+            log.exception("GCS link: error handling %s", msg.get_type())
+
+    def _for_us(self, msg) -> bool:
+        """Not our own echo, and addressed to us or broadcast (0) where the message has target fields."""
+        if msg.get_srcSystem() == self.sysid and msg.get_srcComponent() == self.compid:
+            return False
+        target_system = getattr(msg, "target_system", 0)
+        target_component = getattr(msg, "target_component", 0)
+        return target_system in (0, self.sysid) and target_component in (0, self.compid)
+
+    def _on_heartbeat(self, route, msg, now_s: float) -> None:
+        if msg.type == MAV_TYPE_GCS:
+            self.last_gcs_heartbeat_s = now_s
+
+    def _on_mission_request_list(self, route, msg, now_s: float) -> None:
+        # no missions on this vehicle: an empty list, so QGC's connect sequence completes
+        self.reply(route, self.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
+                                                        msg.mission_type))
+
+    def _on_ftp(self, route, msg, now_s: float) -> None:
+        payload = ftp_nak_payload(msg.payload)
+        if payload is not None:
+            self.reply(route, self.mav.file_transfer_protocol_encode(0, msg.get_srcSystem(), msg.get_srcComponent(),
+                                                                     payload))
+
+    def _on_timesync(self, route, msg, now_s: float) -> None:
+        if msg.tc1 == 0:  # a request; tc1 != 0 is someone's reply
+            now_ns = max(1, int(now_s * 1e9))  # tc1 = 0 would read as a request
+            self.reply(route, self.mav.timesync_encode(now_ns, msg.ts1))
+
+    def _on_ping(self, route, msg, now_s: float) -> None:
+        if msg.target_system == 0 and msg.target_component == 0:  # a request; targeted pings are replies
+            self.reply(route, self.mav.ping_encode(msg.time_usec, msg.seq, msg.get_srcSystem(),
+                                                   msg.get_srcComponent()))
+
+    # ------------------------------------------------------------------ output
+    def _send_heartbeat_if_due(self, now_s: float) -> None:
+        nxt = self._next_heartbeat_s
+        clock_went_back = nxt is not None and now_s < nxt - HEARTBEAT_PERIOD_S  # earlier than the last send
+        if nxt is not None and now_s < nxt and not clock_went_back:
+            return
+        self.broadcast(encode_heartbeat(self.mav, self.telemetry, self.mav_type))
+        if nxt is None or clock_went_back or now_s >= nxt + HEARTBEAT_PERIOD_S:
+            self._next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S  # (re)start the phase instead of bursting
+        else:
+            self._next_heartbeat_s = nxt + HEARTBEAT_PERIOD_S
+
+    def _encode(self, msg_id: int):
+        """Telemetry message `msg_id` from the latest snapshot, or None (logged once) if the snapshot is unusable."""
+        try:
+            if msg_id == m.MAVLINK_MSG_ID_SYS_STATUS:
+                errors = sum(t.rx_dropped for t in self.transports)
+                return encode_sys_status(self.mav, self.telemetry, errors)
+            return TELEMETRY_ENCODERS[msg_id](self.mav, self.telemetry)
+        except Exception:  # noqa: BLE001 - a malformed telemetry field must not stop the other streams
+            if msg_id not in self._encode_failed:
+                self._encode_failed.add(msg_id)
+                log.exception("GCS link: cannot encode message %d from the telemetry snapshot", msg_id)
+            return None
+
+    def _build_message(self, msg_id: int):
+        """Answer to MAV_CMD_REQUEST_MESSAGE: the message, None if not available now, LookupError if never."""
+        if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
+            return encode_heartbeat(self.mav, self.telemetry, self.mav_type)
+        if msg_id == m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            return encode_autopilot_version(self.mav, self.sw_version, self.uid)
+        if msg_id == m.MAVLINK_MSG_ID_HOME_POSITION and self.telemetry.home_position_enu is None:
+            return None
+        if msg_id in TELEMETRY_ENCODERS:
+            return self._encode(msg_id)
+        raise LookupError(msg_id)
+
+    def _announce_prearm(self, now_s: float) -> None:
+        """STATUSTEXT "PreArm: <reason>" for each newly failing check, and all of them every PREARM_REPEAT_S while
+        disarmed and not ready."""
+        t = self.telemetry
+        reasons = frozenset(t.prearm_reasons) if not t.armed else frozenset()
+        said = self._prearm_said  # (reasons last reported, time of the last full report)
+        if said is None or now_s < said[1] or (reasons and now_s - said[1] >= PREARM_REPEAT_S):
+            fresh, since = reasons, now_s
+        else:
+            fresh, since = reasons - said[0], said[1]
+        for reason in sorted(fresh):
+            self.texts.push(SEVERITY_WARNING, f"PreArm: {reason}")
+        self._prearm_said = (reasons, since)
+
+    def _record(self, packet: bytes) -> None:
+        if self.tlog is not None:
+            self.tlog.record(packet)
+
+    def _close_transports(self) -> None:
+        for transport in self.transports:
+            try:
+                transport.close()
+            except OSError:
+                pass

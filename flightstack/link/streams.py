@@ -1,0 +1,62 @@
+"""Telemetry stream schedule: one interval per message id, changed at run time by MAV_CMD_SET_MESSAGE_INTERVAL.
+
+Due times are on the vehicle clock (`now_s` of `GcsLink.service`), so in lockstep SITL streams follow simulation
+time. First due times are staggered over one interval so that streams of equal rate do not all land in one tick.
+"""
+from __future__ import annotations
+
+import math
+
+
+class StreamSchedule:
+    """Which messages are due; intervals in seconds, 0 = not streamed (still available on request)."""
+
+    def __init__(self, default_hz: dict[int, float]) -> None:
+        self._default = {mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in default_hz.items()}
+        self._interval = dict(self._default)
+        self._next: dict[int, float] = {}
+        self._last_now: float | None = None
+
+    def known(self, msg_id: int) -> bool:
+        return msg_id in self._default
+
+    def interval_us(self, msg_id: int) -> int:
+        """MESSAGE_INTERVAL.interval_us: -1 disabled, 0 unknown/not available, else the interval."""
+        if msg_id not in self._interval:
+            return 0
+        interval = self._interval[msg_id]
+        return -1 if interval == 0 else int(round(interval * 1e6))
+
+    def set_interval_us(self, msg_id: int, interval_us: float) -> None:
+        """Apply SET_MESSAGE_INTERVAL semantics: -1 disables, 0 restores the default, > 0 sets the interval.
+        ValueError for an unknown id or a value that is none of these."""
+        if msg_id not in self._default:
+            raise ValueError(f"message {msg_id} cannot be streamed")
+        if not math.isfinite(interval_us) or (interval_us < 0 and interval_us != -1):
+            raise ValueError(f"interval {interval_us} us is not -1, 0 or a positive number")
+        if interval_us == -1:
+            self._interval[msg_id] = 0.0
+        elif interval_us == 0:
+            self._interval[msg_id] = self._default[msg_id]
+        else:
+            self._interval[msg_id] = interval_us * 1e-6
+        self._next.pop(msg_id, None)  # re-phase from now
+
+    def due(self, now_s: float) -> list[int]:
+        """Message ids due at `now_s`; a stream that fell behind skips the missed slots instead of bursting."""
+        if self._last_now is not None and now_s < self._last_now:  # vehicle clock reset (new SITL run)
+            self._next.clear()
+        self._last_now = now_s
+        out = []
+        active = [mid for mid, iv in self._interval.items() if iv > 0]
+        for k, mid in enumerate(active):
+            interval = self._interval[mid]
+            nxt = self._next.get(mid)
+            if nxt is None:
+                self._next[mid] = now_s + interval * (k + 1) / (len(active) + 1)
+                continue
+            if now_s >= nxt:
+                out.append(mid)
+                nxt += interval
+                self._next[mid] = nxt if nxt > now_s else now_s + interval
+        return out
