@@ -9,7 +9,9 @@ import sys
 # subcommand name -> module; keep in the order `dragon --help` shows them
 COMMANDS = {
     "analyze": "tools.cmd_analyze",
+    "bench": "tools.cmd_bench",
     "param": "tools.cmd_param",
+    "sim": "tools.cmd_sim",
 }
 
 

@@ -1,0 +1,105 @@
+"""What crosses the SITL link, as Python objects: one sensor frame (bridge -> flight stack) and one actuator
+command (flight stack -> bridge), in wire units and frames (NED/FRD, counts, duty; docs/sitl_protocol.md).
+The MAVLink codec maps these 1:1 onto messages; the in-process Simulator API returns and takes them directly.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ImuSample:
+    time_s: float
+    gyro: np.ndarray  # rad/s, FRD
+    accel: np.ndarray  # m/s^2 specific force, FRD
+
+
+@dataclass(frozen=True)
+class PoseSample:
+    """A motion-capture pose: `time_s` is when it was taken (latency is in when it is delivered)."""
+    time_s: float
+    position: np.ndarray  # NED
+    q: np.ndarray  # w, x, y, z, FRD -> NED
+
+
+@dataclass(frozen=True)
+class ObjectPoseSample:
+    object_id: int
+    name: str
+    pose: PoseSample
+
+
+@dataclass(frozen=True)
+class ServoStates:
+    time_s: float
+    position: np.ndarray  # int16 counts, wire order (joints, then gimbal roll/pitch per link)
+    velocity: np.ndarray  # rad/s
+    load: np.ndarray  # int16 torque units
+    error: np.ndarray  # uint8: 0 ok, 1 stuck, 2 overload
+
+
+@dataclass(frozen=True)
+class BatteryState:
+    time_s: float
+    voltage: float  # V (pack)
+    current: float  # A
+    remaining_percent: int
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    time_s: float
+    root_position: np.ndarray  # NED
+    root_q: np.ndarray  # FRD -> NED
+    cog_position: np.ndarray  # NED
+    cog_velocity: np.ndarray  # NED
+    root_rates: np.ndarray  # FRD
+
+
+@dataclass(frozen=True)
+class SensorFrame:
+    """Everything the bridge sends for frame `seq` at simulation time `time_s` (in protocol order)."""
+    seq: int
+    time_s: float
+    period_s: float
+    lockstep: bool
+    imu: tuple[ImuSample, ...]
+    mocap: tuple[PoseSample, ...]
+    servo: ServoStates
+    battery: BatteryState | None
+    objects: tuple[ObjectPoseSample, ...]
+    truth: GroundTruth
+    events: tuple = ()  # SimEvents applied in the period that ended with this frame
+
+    @property
+    def time_usec(self) -> int:
+        return int(round(self.time_s * 1e6))
+
+
+@dataclass(frozen=True)
+class ActuatorCommand:
+    """DRAGON_ACTUATOR_COMMAND: ESC duty per fan, servo targets in counts, torque-enable bitmask."""
+    frame_seq: int
+    time_usec: int
+    armed: bool
+    esc_duty: np.ndarray
+    servo_target: np.ndarray  # int counts
+    servo_torque_enable: int = 0xFFFFFFFF
+    extras: dict = field(default_factory=dict, compare=False)
+
+    def validate(self, n_fans: int, n_servos: int) -> None:
+        """Raise ValueError (the message says what) unless the command fits the robot and the wire ranges."""
+        duty = np.asarray(self.esc_duty, dtype=float)
+        tgt = np.asarray(self.servo_target)
+        if duty.shape != (n_fans,):
+            raise ValueError(f"expected {n_fans} ESC duties, got {duty.shape[0] if duty.ndim else 'a scalar'}")
+        if tgt.shape != (n_servos,):
+            raise ValueError(f"expected {n_servos} servo targets, got {tgt.shape[0] if tgt.ndim else 'a scalar'}")
+        if not np.all(np.isfinite(duty)) or np.any(duty < 0) or np.any(duty > 1):
+            raise ValueError("ESC duties must be finite and in [0, 1]")
+        if not np.all(np.isfinite(tgt.astype(float))) or np.any(tgt < -32768) or np.any(tgt > 32767):
+            raise ValueError("servo targets must be int16 counts")
+        if self.frame_seq < 0 or self.time_usec < 0:
+            raise ValueError("frame_seq and time_usec must be non-negative")

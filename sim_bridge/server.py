@@ -1,0 +1,257 @@
+"""The bridge's MAVLink server (docs/sitl_protocol.md): TCP, one flight-stack client, the bridge is the clock.
+
+Lockstep: send frame k, wait for DRAGON_ACTUATOR_COMMAND(frame_seq=k), step, send frame k+1, ...
+Free-running (`lockstep=False`): step paced to the wall clock with the latest command; clients may come and go.
+Scene events arrive as COMMAND_LONG(MAV_CMD_DRAGON_SIM_EVENT) on the TCP link or the UDP control port and are
+answered with COMMAND_ACK (DENIED, with a STATUSTEXT saying why, when they cannot be applied).
+"""
+from __future__ import annotations
+
+import os
+import selectors
+import socket
+import sys
+import time
+from dataclasses import dataclass, field
+
+os.environ.setdefault("MAVLINK20", "1")
+from params.mavlink import dragon as mavlink  # noqa: E402
+
+from sim_bridge.codec import BRIDGE_COMPID, BRIDGE_SYSID, FrameEncoder, command_from_message  # noqa: E402
+from sim_bridge.events import EventError, event_from_command  # noqa: E402
+from sim_bridge.simulator import Simulator  # noqa: E402
+
+
+@dataclass
+class ServerStats:
+    frames: int = 0
+    commands: int = 0
+    rejected_commands: int = 0
+    stale_commands: int = 0
+    late_frames: int = 0  # free-running: frames that could not keep up with the wall clock
+    reason: str = ""
+    clients: int = 0
+    events: list = field(default_factory=list)
+
+
+class BridgeServer:
+    def __init__(self, sim: Simulator, host: str = "127.0.0.1", port: int = 4560, lockstep: bool = True,
+                 control_port: int | None = 4561, duration: float | None = None, timeout: float = 30.0,
+                 speed: float = 1.0, log=None, frame_hooks=()):
+        if host not in ("127.0.0.1", "localhost"):
+            raise ValueError("the bridge listens on loopback only")
+        self.sim, self.host, self.port, self.lockstep = sim, host, port, lockstep
+        self.control_port, self.duration, self.timeout, self.speed = control_port, duration, timeout, speed
+        self.log = log or (lambda msg: print(f"dragon sim: {msg}", file=sys.stderr, flush=True))
+        self.frame_hooks = list(frame_hooks)
+        self.encoder = FrameEncoder(sim.cfg.sensors.mocap_position_noise, sim.cfg.sensors.mocap_attitude_noise)
+        self.parser = mavlink.MAVLink(None, BRIDGE_SYSID, BRIDGE_COMPID)
+        self.parser.robust_parsing = True
+        self.udp_parser = mavlink.MAVLink(None, BRIDGE_SYSID, BRIDGE_COMPID)
+        self.udp_parser.robust_parsing = True
+        self.stats = ServerStats()
+        self.listener = self.udp = self.client = None
+        self.sel = selectors.DefaultSelector()
+        self._answered = False
+        self._warned = 0
+
+    # ------------------------------------------------------------------------------------------ sockets
+    def bind(self) -> int:
+        """Open the listening TCP socket (and the UDP control port); returns the TCP port (useful with 0)."""
+        self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.listener.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.listener.bind((self.host, self.port))
+        self.listener.listen(1)
+        self.port = self.listener.getsockname()[1]
+        self.sel.register(self.listener, selectors.EVENT_READ, "accept")
+        if self.control_port:
+            try:
+                self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                self.udp.bind((self.host, self.control_port))
+                self.udp.setblocking(False)
+                self.sel.register(self.udp, selectors.EVENT_READ, "udp")
+            except OSError as e:
+                self.log(f"UDP control port {self.control_port} unavailable ({e.strerror}); events only via TCP")
+                self.udp = None
+        return self.port
+
+    def close(self) -> None:
+        for s in (self.client, self.listener, self.udp):
+            if s is not None:
+                try:
+                    self.sel.unregister(s)
+                except (KeyError, ValueError):
+                    pass
+                s.close()
+        self.client = self.listener = self.udp = None
+
+    def _accept(self) -> None:
+        conn, _ = self.listener.accept()
+        if self.client is not None:  # one flight stack at a time
+            conn.close()
+            return
+        conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # lockstep latency: no Nagle
+        self.client = conn
+        self.sel.register(conn, selectors.EVENT_READ, "client")
+        self.stats.clients += 1
+        self.log("flight stack connected")
+
+    def _drop_client(self) -> None:
+        if self.client is not None:
+            self.sel.unregister(self.client)
+            self.client.close()
+            self.client = None
+            self.log("flight stack disconnected")
+
+    def _send(self, data: bytes) -> None:
+        if self.client is None:
+            return
+        try:
+            self.client.sendall(data)
+        except OSError:
+            self._drop_client()
+
+    # ------------------------------------------------------------------------------------------ input
+    def _poll(self, timeout: float | None) -> None:
+        for key, _ in self.sel.select(timeout):
+            if key.data == "accept":
+                self._accept()
+            elif key.data == "client":
+                try:
+                    data = self.client.recv(65536)
+                except OSError:
+                    data = b""
+                if not data:
+                    self._drop_client()
+                    return
+                self._handle(self.parser.parse_buffer(data) or [], None)
+            elif key.data == "udp":
+                try:
+                    data, addr = self.udp.recvfrom(65536)
+                except OSError:
+                    continue
+                self._handle(self.udp_parser.parse_buffer(data) or [], addr)
+
+    def _handle(self, msgs, udp_addr) -> None:
+        sim = self.sim
+        for msg in msgs:
+            mtype = msg.get_type()
+            if mtype == "DRAGON_ACTUATOR_COMMAND" and udp_addr is None:
+                try:
+                    cmd = command_from_message(msg, sim.n_fans, sim.n_servos)
+                except ValueError as e:
+                    self.stats.rejected_commands += 1
+                    self._warn(f"rejected actuator command: {e}")
+                    if self.lockstep and msg.frame_seq == sim.frame_seq:
+                        self._answered = True  # answered, badly: hold the previous command
+                    continue
+                if self.lockstep and cmd.frame_seq != sim.frame_seq:
+                    self.stats.stale_commands += 1
+                    continue
+                self._command = cmd
+                self._answered = True
+                self.stats.commands += 1
+            elif mtype == "COMMAND_LONG":
+                self._command_long(msg, udp_addr)
+
+    def _command_long(self, msg, udp_addr) -> None:
+        if msg.target_component not in (0, BRIDGE_COMPID):
+            return
+        if msg.command != mavlink.MAV_CMD_DRAGON_SIM_EVENT:
+            self._reply(self.encoder.ack(msg.command, mavlink.MAV_RESULT_UNSUPPORTED, msg.get_srcSystem(),
+                                         msg.get_srcComponent()), udp_addr)
+            return
+        sim = self.sim
+        try:
+            ev = event_from_command(msg.param1, msg.param2, msg.param3, sim.desc.n_rotors, sim.n_servos,
+                                    sim.scene_name, sim.time)
+            sim.queue_event(ev.name, ev.args)
+            result = mavlink.MAV_RESULT_ACCEPTED
+            self.log(f"event {ev.name} {list(ev.args)} queued at t={sim.time:.3f}")
+        except EventError as e:
+            result = mavlink.MAV_RESULT_DENIED
+            self._reply(self.encoder.statustext(mavlink.MAV_SEVERITY_WARNING, f"sim event: {e}"), udp_addr)
+        self._reply(self.encoder.ack(msg.command, result, msg.get_srcSystem(), msg.get_srcComponent()), udp_addr)
+
+    def _reply(self, data: bytes, udp_addr) -> None:
+        if udp_addr is not None:
+            try:
+                self.udp.sendto(data, udp_addr)
+            except OSError:
+                pass
+        else:
+            self._send(data)
+
+    def _warn(self, text: str) -> None:
+        self._warned += 1
+        if self._warned <= 10 or self._warned % 1000 == 0:
+            self.log(text)
+        self._send(self.encoder.statustext(mavlink.MAV_SEVERITY_WARNING, text[:50]))
+
+    # ------------------------------------------------------------------------------------------ loops
+    def _emit(self, frame) -> None:
+        self.stats.frames += 1
+        self.stats.events += [e.as_dict() for e in frame.events]
+        for hook in self.frame_hooks:
+            hook(frame, self.sim)
+        self._send(self.encoder.encode(frame))
+
+    def _done(self) -> bool:
+        return self.duration is not None and self.sim.time >= self.duration - 1e-9
+
+    def serve(self) -> dict:
+        """Run until the duration is reached, the client leaves (lockstep) or Ctrl-C; returns a summary."""
+        if self.listener is None:
+            self.bind()
+        self._command = None
+        wall0 = time.perf_counter()
+        try:
+            self.stats.reason = self._serve_lockstep() if self.lockstep else self._serve_realtime()
+        except KeyboardInterrupt:
+            self.stats.reason = "interrupted"
+        finally:
+            self.close()
+        wall = time.perf_counter() - wall0
+        s = self.stats
+        return {"frames": s.frames, "sim_time_s": round(self.sim.time, 6), "wall_time_s": round(wall, 3),
+                "realtime_factor": round(self.sim.time / wall, 3) if wall > 0 else None, "commands": s.commands,
+                "rejected_commands": s.rejected_commands, "stale_commands": s.stale_commands,
+                "late_frames": s.late_frames, "clients": s.clients, "reason": s.reason, "events": s.events,
+                "lockstep": self.lockstep, "port": self.port}
+
+    def _serve_lockstep(self) -> str:
+        self.log(f"lockstep: waiting for the flight stack on {self.host}:{self.port}")
+        while self.client is None:
+            self._poll(None)
+        self._emit(self.sim.last_frame)
+        while not self._done():
+            self._answered = False
+            deadline = time.monotonic() + self.timeout
+            while not self._answered:
+                if self.client is None:
+                    return "client disconnected"
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    self.log(f"no actuator command for frame {self.sim.frame_seq} within {self.timeout} s")
+                    return "timeout"
+                self._poll(left)
+            self._emit(self.sim.step(self._command))
+            self._command = None
+        return "duration"
+
+    def _serve_realtime(self) -> str:
+        self.log(f"free-running at {self.speed}x real time on {self.host}:{self.port}")
+        wall0 = time.perf_counter()
+        self._emit(self.sim.last_frame)
+        while not self._done():
+            self._poll(0.0)
+            frame = self.sim.step(self._command)
+            self._command = None  # the simulator holds the last accepted one
+            self._emit(frame)
+            due = wall0 + frame.time_s / self.speed
+            if due <= time.perf_counter():
+                self.stats.late_frames += 1
+            while (ahead := due - time.perf_counter()) > 0:
+                self._poll(ahead)  # sleep in select: commands and clients are serviced meanwhile
+        return "duration"
+

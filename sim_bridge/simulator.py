@@ -1,0 +1,319 @@
+"""The in-process simulator: robot + scene physics, actuator models (ESC, rotor lag, servos with delay and speed
+limit), sensor models, scene events and faults. `step(command) -> SensorFrame` is the whole bridge minus the
+sockets, so tests and benchmarks run it directly; the MAVLink server (sim_bridge/server.py) wraps it.
+
+Timeline: frame k is the sensor state at t_k = k T; the command answering frame k is held over [t_k, t_k + T),
+then frame k+1 is produced. Events due by t_k (scheduled or received live) are applied before that period.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from params.robot_description import RobotDescription, load_description
+from sim_bridge.backend import MujocoBackend
+from sim_bridge.events import EventError, SimEvent, check_event
+from sim_bridge.hardware import BatteryModel, ServoScales, duty_to_thrust
+from sim_bridge.link_types import (ActuatorCommand, BatteryState, GroundTruth, ObjectPoseSample, SensorFrame,
+                                   ServoStates)
+from sim_bridge.model import ModelOptions, build_model
+from sim_bridge.scenes import SceneOptions
+from sim_bridge.sensors import ImuModel, MocapModel, SensorConfig, frd_vector, ned_frd_quat, ned_position, rotate
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    rate_hz: float = 100.0  # sensor frame / control rate
+    model: ModelOptions = field(default_factory=ModelOptions)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    scene: SceneOptions = field(default_factory=SceneOptions)
+    thrust_noise: float = 0.1  # N, std dev of white noise on each fan's thrust target per physics step
+    initial_soc: float = 1.0
+    initial_pose: str = "normal"
+    initial_position: tuple[float, float, float] | None = None  # root origin ENU; None = resting on the floor
+    initial_yaw: float = 0.0
+    initial_thrust: tuple[float, ...] | None = None  # per fan, rotors already spinning (tests start in the air)
+    lockstep: bool = True  # only reported in DRAGON_SIM_FRAME
+    rotor_loss: tuple[tuple[int, float], ...] = ()  # (module, remaining fraction) from t = 0
+    stuck_servos: tuple[int, ...] = ()
+    noise_scale: float = 1.0
+
+    def __post_init__(self):
+        if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= self.model.physics_hz):
+            raise ValueError(f"rate_hz={self.rate_hz!r} must be in [1, physics_hz]")
+        if abs(self.model.physics_hz / self.rate_hz - round(self.model.physics_hz / self.rate_hz)) > 1e-9:
+            raise ValueError(f"physics_hz ({self.model.physics_hz}) must be an integer multiple of rate_hz "
+                             f"({self.rate_hz})")
+        for name, hz in (("imu_hz", self.sensors.imu_hz), ("mocap_hz", self.sensors.mocap_hz)):
+            r = self.model.physics_hz / hz
+            if r < 1 or abs(r - round(r)) > 1e-9:
+                raise ValueError(f"{name} ({hz}) must divide physics_hz ({self.model.physics_hz})")
+        if not (0 <= self.thrust_noise <= 10 and 0 <= self.initial_soc <= 1 and 0 <= self.noise_scale <= 100):
+            raise ValueError("thrust_noise in [0, 10] N, initial_soc in [0, 1], noise_scale in [0, 100]")
+
+
+class Simulator:
+    """SITL physics with hardware-unit I/O. Deterministic: same seed, same config, same commands -> the same
+    frames, bit for bit (all noise from one seeded numpy SeedSequence, split per stream)."""
+
+    def __init__(self, desc: RobotDescription | None = None, scene: str = "empty", config: SimConfig | None = None,
+                 seed: int = 0, events: tuple[SimEvent, ...] = ()):
+        self.desc = desc or load_description()
+        self.scene_name = scene
+        self.cfg = config or SimConfig()
+        self.seed = int(seed)
+        if self.desc.n_links > 8 or 4 * self.desc.n_links - 2 > 24:
+            raise ValueError("the SITL link carries at most 16 ESCs and 24 servos (6 links)")
+        self.built = build_model(self.desc, scene, self.cfg.model, self.cfg.scene)
+        self.backend = MujocoBackend(self.built, self.desc)
+        b = self.backend
+        self.n_fans, self.n_servos, self.n_joints = b.n_fans, len(b.servo_act), self.desc.n_joints
+        self.fans_per_module = np.array([l.gimbal.fans.count for l in self.desc.links])
+        self.fan_module = np.repeat(np.arange(self.desc.n_links), self.fans_per_module)
+        js, gs = self.desc.joint_servo, self.desc.gimbal_servo
+        nj, ng = self.n_joints, self.n_servos - self.n_joints
+        self.scales = ServoScales(np.r_[np.full(nj, js.count_scale), np.full(ng, gs.count_scale)],
+                                  np.r_[np.full(nj, js.count_zero), np.full(ng, gs.count_zero)].astype(float),
+                                  np.r_[np.full(nj, js.torque_scale), np.full(ng, gs.torque_scale)])
+        self.max_torque = np.r_[np.full(nj, js.max_torque), np.full(ng, gs.max_torque)]
+        self.speed_limit = np.r_[np.full(nj, js.servo_speed_limit), np.full(ng, gs.max_speed)]
+        self.servo_delay = np.r_[np.zeros(nj), np.full(ng, gs.delay)]
+        self._delay_groups = [(k, self.servo_delay == k) for k in np.unique(self.servo_delay)]
+        self.dt = b.physics_dt
+        self.n_sub = int(round(self.cfg.model.physics_hz / self.cfg.rate_hz))
+        self.period = self.n_sub * self.dt
+        self._slew_steps = self.dt * np.arange(1, self.n_sub + 1)[:, None] * self.speed_limit
+        self.imu_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.imu_hz))
+        self.mocap_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.mocap_hz))
+        self.battery_frames = max(1, int(round(self.cfg.rate_hz / self.cfg.sensors.battery_hz)))
+        self.initial_q = np.array(self.desc.pose(self.cfg.initial_pose).q)
+        self._scheduled = sorted(events, key=lambda e: e.time)
+        for e in self._scheduled:
+            self.check_event(e.name, e.args, e.time)
+        self.reset()
+
+    # ------------------------------------------------------------------------------------------ setup
+    def check_event(self, name: str, args=(), time: float | None = None) -> SimEvent:
+        return check_event(name, args, self.desc.n_rotors, self.n_servos, self.scene_name,
+                           self.time if time is None else time)
+
+    def reset(self) -> SensorFrame:
+        """Back to t = 0 with fresh noise streams from the seed; returns frame 0."""
+        cfg = self.cfg
+        streams = np.random.SeedSequence(self.seed).spawn(5)
+        self.rng_thrust, rng_imu, rng_mocap, self.rng_battery, _ = (np.random.default_rng(s) for s in streams)
+        self.imu = ImuModel(cfg.sensors, rng_imu)
+        self.mocap = MocapModel(cfg.sensors, rng_mocap)
+        yaw = cfg.initial_yaw
+        self.backend.reset(self.initial_q, cfg.initial_position, (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)))
+        self.battery = BatteryModel(self.desc.battery, cfg.initial_soc)
+        self.fan_scale = np.ones(self.n_fans)
+        for module, frac in cfg.rotor_loss:
+            self._apply(check_event("rotor_loss", (module, frac), self.desc.n_rotors, self.n_servos, self.scene_name))
+        if cfg.initial_thrust is not None:
+            thrust = np.asarray(cfg.initial_thrust, dtype=float)
+            if thrust.shape != (self.n_fans,):
+                raise ValueError(f"initial_thrust needs {self.n_fans} values")
+            self.backend.set_fan_thrust_state(thrust)
+            self.battery.current = self.battery.current_for(thrust)
+        self.step_count = 0
+        self.frame_seq = 0
+        self.setpoint = self.backend.servo_angles()  # servo setpoints after the speed limit
+        self.initial_targets = self.setpoint.copy()
+        self.target_history = [(-math.inf, self.setpoint.copy())]  # (time received, targets) for servo delay
+        self.enabled = np.ones(self.n_servos, dtype=bool)
+        self.stuck = np.zeros(self.n_servos, dtype=bool)
+        self.stuck_angle = np.zeros(self.n_servos)
+        for s in cfg.stuck_servos:
+            self._apply(check_event("servo_stuck", (s,), self.desc.n_rotors, self.n_servos, self.scene_name))
+        self.noise_scale = cfg.noise_scale
+        self.command: ActuatorCommand | None = None
+        self.plate_push_until = -math.inf
+        self._due = list(self._scheduled)
+        self._live: list[SimEvent] = []
+        self.applied_events: list[SimEvent] = []
+        self._pending_imu = []
+        self._sample_sensors(imu=True, mocap=True)
+        self.last_frame = self._frame(())
+        return self.last_frame
+
+    @property
+    def time(self) -> float:
+        return self.step_count * self.dt
+
+    # ------------------------------------------------------------------------------------------ events
+    def queue_event(self, name: str, args=()) -> SimEvent:
+        """Validate a live event now (raises EventError) and apply it at the next step."""
+        ev = self.check_event(name, args, self.time)
+        self._state_check(ev)
+        self._live.append(ev)
+        return ev
+
+    def _state_check(self, ev: SimEvent) -> None:
+        if ev.name == "release_object" and not self.backend.hand_holding():
+            raise EventError("release_object: the hand holds no object")
+        if ev.name == "grab_object" and self.backend.hand_holding():
+            raise EventError("grab_object: the hand already holds the object")
+
+    def _apply(self, ev: SimEvent) -> None:
+        b = self.backend
+        if ev.name == "release_object":
+            b.release_object()
+        elif ev.name == "grab_object":
+            b.grab_object()
+        elif ev.name == "push_plate" and ev.args:
+            b.set_plate_force((ev.args[0], ev.args[1], 0.0))
+            self.plate_push_until = self.time + ev.args[2]
+        elif ev.name == "mocap_dropout":
+            self.mocap.dropout_until = self.time + ev.args[0]
+        elif ev.name == "mocap_latency":
+            self.mocap.extra_latency = ev.args[0]
+        elif ev.name == "rotor_loss":
+            self.fan_scale[self.fan_module == int(ev.args[0])] = ev.args[1]
+        elif ev.name == "servo_stuck":
+            s = int(ev.args[0])
+            stuck = len(ev.args) < 2 or ev.args[1] != 0
+            self.stuck[s] = stuck
+            self.stuck_angle[s] = b.servo_angles()[s]
+        elif ev.name == "noise_scale":
+            self.noise_scale = ev.args[0]
+
+    def _apply_due_events(self) -> list[SimEvent]:
+        now = self.time + 1e-9
+        done = []
+        while self._due and self._due[0].time <= now:
+            ev = self._due.pop(0)
+            try:
+                self._state_check(ev)
+            except EventError:
+                continue  # e.g. a scheduled release when nothing is held: skipped, not applied
+            done.append(ev)
+        done += self._live
+        self._live = []
+        for ev in done:
+            self._apply(ev)
+        self.applied_events += done
+        return done
+
+    # ------------------------------------------------------------------------------------------ stepping
+    def step(self, command: ActuatorCommand | None = None) -> SensorFrame:
+        """Hold `command` (None: keep the previous one) over one period and return the next frame. A command
+        that does not fit the robot raises ValueError and changes nothing."""
+        if command is not None:
+            command.validate(self.n_fans, self.n_servos)
+        events = self._apply_due_events()
+        if command is not None:
+            self.command = command
+        b, cmd, t0 = self.backend, self.command, self.time
+        if t0 >= self.plate_push_until and math.isfinite(self.plate_push_until):
+            b.set_plate_force((0.0, 0.0, 0.0))
+            self.plate_push_until = -math.inf
+
+        # fans: duty -> thrust at the present battery voltage, rotor-loss fault; zero unless armed
+        if cmd is None or not cmd.armed:
+            thrust = np.zeros(self.n_fans)
+        else:
+            thrust = duty_to_thrust(cmd.esc_duty, self.battery.voltage, self.desc.esc) * self.fan_scale
+        # servos: counts -> angle within the joint range; torque-enable; stuck servos hold their angle
+        if cmd is None:
+            target, enabled = self.initial_targets, np.ones(self.n_servos, dtype=bool)
+        else:
+            target = np.clip(self.scales.to_angle(cmd.servo_target), b.servo_range[:, 0], b.servo_range[:, 1])
+            enabled = ((int(cmd.servo_torque_enable) >> np.arange(self.n_servos)) & 1).astype(bool)
+        target = np.where(self.stuck, self.stuck_angle, target)
+        enabled = enabled | self.stuck
+        if not np.array_equal(enabled, self.enabled):
+            b.set_servo_enabled(enabled)
+            self.enabled = enabled
+        angles = b.servo_angles()
+        self.setpoint = np.where(enabled, self.setpoint, angles)  # a limp servo's setpoint follows it
+        if not np.array_equal(target, self.target_history[-1][1]):
+            self.target_history.append((t0, target))
+            # keep what any delay can still reach: entries newer than the horizon and the last one before it
+            horizon = t0 - float(self.servo_delay.max()) - self.period
+            old = [k for k, h in enumerate(self.target_history) if h[0] <= horizon]
+            if old:
+                del self.target_history[:old[-1]]
+
+        rows = np.empty((self.n_sub, b.nu))
+        rows[:, :self.n_fans] = thrust + self.cfg.thrust_noise * self.rng_thrust.standard_normal(
+            (self.n_sub, self.n_fans))
+        rows[:, self.n_fans:] = self._servo_setpoints(t0, enabled, angles)
+
+        # physics in chunks between sensor sample instants
+        s0, s_end = self.step_count, self.step_count + self.n_sub
+        marks = sorted({s for s in range(s0 + 1, s_end + 1) if s % self.imu_steps == 0 or s % self.mocap_steps == 0}
+                       | {s_end})
+        start = s0
+        for s in marks:
+            b.step((s - start) * self.dt, rows[start - s0:s - s0])
+            self.step_count = s
+            start = s
+            self._sample_sensors(imu=s % self.imu_steps == 0, mocap=s % self.mocap_steps == 0)
+        self.battery.update(b.fan_thrust(), self.period)
+        self.frame_seq += 1
+        self.last_frame = self._frame(tuple(events))
+        return self.last_frame
+
+    def _servo_setpoints(self, t0: float, enabled, angles) -> np.ndarray:
+        """Per-physics-step servo setpoints over the period: the target in effect after each servo's delay,
+        approached at no more than the servo's speed limit (the servo's own trajectory)."""
+        times = t0 + self.dt * np.arange(self.n_sub)
+        eff = np.empty((self.n_sub, self.n_servos))
+        hist_t = np.array([h[0] for h in self.target_history])
+        hist_v = np.array([h[1] for h in self.target_history])
+        for k, cols in self._delay_groups:
+            idx = np.searchsorted(hist_t, times - k + 1e-9, side="right") - 1
+            eff[:, cols] = hist_v[np.maximum(idx, 0)][:, cols]
+        out = np.empty_like(eff)
+        sp = self.setpoint
+        # segments of constant effective target (a new command, or a delayed one arriving mid-period)
+        bounds = [0, *(np.flatnonzero(np.any(eff[1:] != eff[:-1], axis=1)) + 1), self.n_sub]
+        for j, j1 in zip(bounds[:-1], bounds[1:]):
+            steps = self._slew_steps[:j1 - j]
+            out[j:j1] = sp + np.clip(eff[j] - sp, -steps, steps)
+            sp = out[j1 - 1]
+        self.setpoint = np.where(enabled, sp, angles)
+        return out
+
+    # ------------------------------------------------------------------------------------------ sensors
+    def _sample_sensors(self, imu: bool, mocap: bool) -> None:
+        b, t = self.backend, self.time
+        if imu:
+            gyro, acc = b.imu_truth()
+            self._pending_imu.append(self.imu.sample(t, gyro, acc, self.noise_scale))
+        if mocap:
+            pos, q = b.root_pose()
+            self.mocap.sample(t, (pos + rotate(q, b.mocap_pos), q), b.object_poses(), self.noise_scale)
+
+    def _frame(self, events) -> SensorFrame:
+        b, t = self.backend, self.time
+        imu, self._pending_imu = tuple(self._pending_imu), []
+        delivered = self.mocap.deliver(t)
+        mocap = tuple(r for _, r, _ in delivered)
+        objects = tuple(ObjectPoseSample(k, name, p) for _, _, objs in delivered for k, name, p in objs)
+        angles, torques = b.servo_angles(), b.servo_torques()
+        error = np.where(self.stuck, 1, np.where(np.abs(torques) >= 0.999 * self.max_torque, 2, 0)).astype(np.uint8)
+        servo = ServoStates(t, self.scales.to_counts(angles), b.servo_velocities(), self.scales.to_load(torques),
+                            error)
+        battery = None
+        if self.frame_seq % self.battery_frames == 0:
+            v = self.battery.voltage + self.cfg.sensors.battery_voltage_noise * self.noise_scale \
+                * self.rng_battery.standard_normal()
+            battery = BatteryState(t, float(v), self.battery.current, self.battery.remaining_percent)
+        pos, q = b.root_pose()
+        _, w = b.root_velocity()
+        cog, cog_vel = b.cog()
+        truth = GroundTruth(t, ned_position(pos), ned_frd_quat(q), ned_position(cog), ned_position(cog_vel),
+                            frd_vector(w))
+        return SensorFrame(self.frame_seq, t, self.period, self.cfg.lockstep, imu, mocap, servo, battery, objects,
+                           truth, events)
+
+    # ------------------------------------------------------------------------------------------ helpers
+    def command_from_physical(self, fan_duty, servo_angles, armed: bool = True,
+                              torque_enable: int = 0xFFFFFFFF) -> ActuatorCommand:
+        """An ActuatorCommand for the current frame from duties and servo angles [rad] (tests, benchmarks)."""
+        return ActuatorCommand(self.frame_seq, self.last_frame.time_usec, armed, np.asarray(fan_duty, dtype=float),
+                               self.scales.to_counts(servo_angles), torque_enable)

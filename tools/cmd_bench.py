@@ -1,0 +1,33 @@
+"""`dragon bench control|sitl [--json]`: speed is measured here, never asserted by timed tests."""
+from __future__ import annotations
+
+import importlib
+import json
+
+
+def register(sub) -> None:
+    p = sub.add_parser("bench", help="benchmarks (control loop, SITL physics)")
+    bsub = p.add_subparsers(dest="bench", metavar="WHAT")
+    bsub.required = True
+    c = bsub.add_parser("control", help="control-loop kernels (tools.bench_control)")
+    c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.set_defaults(handler=_runner("tools.bench_control", "bench_control"))
+    s = bsub.add_parser("sitl", help="SITL bridge physics: physics_rtf, physics_contacts_rtf")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per case (default 5)")
+    s.add_argument("--repeats", type=int, default=2, help="best of N (default 2)")
+    s.add_argument("--no-link", action="store_true", help="skip the lockstep TCP loopback case")
+    s.set_defaults(handler=_runner("tools.bench_sitl", "bench_sitl"))
+
+
+def _runner(module: str, func: str):
+    def run(args) -> int:
+        result = getattr(importlib.import_module(module), func)(args)  # lazy: heavy imports only when asked
+        if args.json:
+            print(json.dumps(result))
+        else:
+            width = max(len(k) for k in result) if result else 0
+            for k, v in result.items():
+                print(f"{k:<{width}}  {v}")
+        return 0
+    return run

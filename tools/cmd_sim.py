@@ -1,0 +1,130 @@
+"""`dragon sim --scene NAME ...`: the SITL physics bridge alone (free-running in real time by default,
+`--lockstep` for lockstep; `dragon sitl` starts it in lockstep)."""
+from __future__ import annotations
+
+import json
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sim", help="run the SITL physics bridge (MuJoCo) alone",
+                       description="Run the SITL physics bridge. The flight stack connects over TCP "
+                                   "(docs/sitl_protocol.md).")
+    p.add_argument("--scene", default="empty", help="empty | plate | box | cylinder (default empty)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument("--lockstep", action="store_true", help="wait for each actuator command (bridge is the clock)")
+    mode.add_argument("--realtime", action="store_true", help="free-running, paced to the wall clock (default)")
+    p.add_argument("--speed", type=float, default=1.0, help="free-running pace, x real time (default 1)")
+    p.add_argument("--port", type=int, default=4560, help="TCP port (default 4560; 0 = any free port)")
+    p.add_argument("--control-port", type=int, default=4561, help="UDP port for live events (0 = none)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
+    p.add_argument("--rate-hz", type=float, default=100.0, help="sensor frame / control rate (default 100)")
+    p.add_argument("--physics-hz", type=float, default=1000.0, help="physics rate (default 1000)")
+    p.add_argument("--imu-hz", type=float, default=200.0)
+    p.add_argument("--event", action="append", default=[], metavar="T:NAME[:ARG..]",
+                   help="scheduled scene event or fault, e.g. 3.0:release_object, 5:rotor_loss:2:0.5 (repeatable)")
+    p.add_argument("--duration", type=float, default=None, help="stop after S simulated seconds")
+    p.add_argument("--timeout", type=float, default=30.0, help="lockstep: give up after S s without a command")
+    p.add_argument("--initial-pose", default="normal", help="named pose of the joints at start (default normal)")
+    p.add_argument("--object-pos", default=None, metavar="X,Y,Z", help="plate centre / held object position, ENU m")
+    f = p.add_argument_group("faults")
+    f.add_argument("--mocap-latency", type=float, default=0.0, help="motion-capture latency, s")
+    f.add_argument("--mocap-dropout", type=float, default=0.0, help="probability that a mocap sample is lost")
+    f.add_argument("--noise-scale", type=float, default=1.0, help="sensor noise scale factor")
+    f.add_argument("--thrust-noise", type=float, default=0.1, help="thrust noise per fan, N (std dev)")
+    f.add_argument("--rotor-loss", action="append", default=[], metavar="I:FRACTION",
+                   help="rotor module I keeps FRACTION of its thrust from t=0 (repeatable)")
+    f.add_argument("--servo-stuck", action="append", type=int, default=[], metavar="I",
+                   help="servo I (wire order) stuck from t=0 (repeatable)")
+    f.add_argument("--mass-error", type=float, default=0.0, help="simulated masses = description x (1 + E)")
+    f.add_argument("--inertia-error", type=float, default=0.0, help="simulated inertias = description x (1 + E)")
+    f.add_argument("--drag-imbalance", type=float, default=0.0, help="net fan-pair yaw drag, Nm per N")
+    p.add_argument("--render", default=None, metavar="FILE.mp4|FILE.png",
+                   help="render offscreen (MUJOCO_GL=egl): a video, or the last frame as an image")
+    p.add_argument("--render-fps", type=float, default=30.0)
+    p.add_argument("--json", action="store_true", help="print the run summary as one JSON object")
+    p.set_defaults(handler=run)
+
+
+def _parse_rotor_loss(items):
+    from tools.cli import CommandError
+    out = []
+    for text in items:
+        try:
+            i, frac = text.split(":")
+            out.append((int(i), float(frac)))
+        except ValueError:
+            raise CommandError(f"--rotor-loss '{text}': expected I:FRACTION, e.g. 2:0.5") from None
+    return tuple(out)
+
+
+def build_simulator(args):
+    """Simulator from the parsed options (shared with `dragon sitl`); raises CommandError on bad options."""
+    from params.robot_description import DescriptionError, load_description
+    from sim_bridge.events import EventError, parse_event
+    from sim_bridge.model import ModelOptions
+    from sim_bridge.scenes import SCENES, SceneOptions
+    from sim_bridge.sensors import SensorConfig
+    from sim_bridge.simulator import SimConfig, Simulator
+    from tools.cli import CommandError
+
+    if args.scene not in SCENES:
+        raise CommandError(f"unknown scene '{args.scene}'; known scenes: {', '.join(SCENES)}")
+    try:
+        desc = load_description(args.robot)
+        desc.pose(args.initial_pose)
+        obj = None
+        if args.object_pos:
+            obj = tuple(float(v) for v in args.object_pos.split(","))
+        model = ModelOptions(physics_hz=args.physics_hz, mass_scale=1.0 + args.mass_error,
+                             inertia_scale=1.0 + args.inertia_error, drag_imbalance=args.drag_imbalance)
+        sensors = SensorConfig(imu_hz=args.imu_hz, mocap_latency=args.mocap_latency,
+                               mocap_dropout_prob=args.mocap_dropout)
+        cfg = SimConfig(rate_hz=args.rate_hz, model=model, sensors=sensors, scene=SceneOptions(object_position=obj),
+                        thrust_noise=args.thrust_noise, initial_pose=args.initial_pose, lockstep=args.lockstep,
+                        rotor_loss=_parse_rotor_loss(args.rotor_loss), stuck_servos=tuple(args.servo_stuck),
+                        noise_scale=args.noise_scale)
+        n_servos = desc.n_joints + 2 * desc.n_links
+        events = tuple(parse_event(e, desc.n_rotors, n_servos, args.scene) for e in args.event)
+        return Simulator(desc, args.scene, cfg, seed=args.seed, events=events)
+    except (DescriptionError, EventError, ValueError) as e:
+        raise CommandError(str(e)) from None
+
+
+def run(args) -> int:
+    from tools.cli import CommandError
+
+    if args.duration is not None and not args.duration > 0:
+        raise CommandError("--duration must be positive")
+    if not args.speed > 0:
+        raise CommandError("--speed must be positive")
+    sim = build_simulator(args)
+    hooks = []
+    recorder = None
+    if args.render:
+        from sim_bridge.render import FrameRecorder, RenderError
+        try:
+            recorder = FrameRecorder(sim, args.render, fps=args.render_fps)
+        except RenderError as e:
+            raise CommandError(str(e)) from None
+        hooks.append(recorder.on_frame)
+    from sim_bridge.server import BridgeServer
+    server = BridgeServer(sim, port=args.port, lockstep=args.lockstep, control_port=args.control_port or None,
+                          duration=args.duration, timeout=args.timeout, speed=args.speed, frame_hooks=hooks)
+    try:
+        port = server.bind()
+    except OSError as e:
+        raise CommandError(f"cannot listen on 127.0.0.1:{args.port}: {e.strerror}") from None
+    print(f"dragon sim: listening on 127.0.0.1:{port} (scene {args.scene}, "
+          f"{'lockstep' if args.lockstep else 'free-running'})", file=sys.stderr, flush=True)
+    summary = server.serve()
+    if recorder is not None:
+        summary["render"] = recorder.close()
+    summary["scene"] = args.scene
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"dragon sim: {summary['frames']} frames, {summary['sim_time_s']} s simulated in "
+              f"{summary['wall_time_s']} s ({summary['reason']})", file=sys.stderr)
+    return 0 if summary["reason"] in ("duration", "client disconnected", "interrupted") else 1
