@@ -13,7 +13,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Callable
 
-from .api import (MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_FAILED, MAV_RESULT_UNSUPPORTED, RESULT_NAMES,
+from .api import (MAV_RESULT_ACCEPTED, MAV_RESULT_COMMAND_INT_ONLY, MAV_RESULT_DENIED, MAV_RESULT_FAILED, MAV_RESULT_UNSUPPORTED, RESULT_NAMES,
                   CommandHandler, CommandResult)
 from .dialect import mavlink as m
 from .encode import heading_enu
@@ -209,7 +209,7 @@ class CommandDispatcher:
 
     def _reposition(self, cmd: Command) -> Outcome:
         if cmd.frame is None:
-            return Outcome(CommandResult(m.MAV_RESULT_COMMAND_INT_ONLY, "Reposition: send as COMMAND_INT"))
+            return Outcome(CommandResult(MAV_RESULT_COMMAND_INT_ONLY, "Reposition: send as COMMAND_INT"))
         if cmd.frame != m.MAV_FRAME_LOCAL_NED:
             return _denied(f"Reposition: frame {cmd.frame} unsupported (use MAV_FRAME_LOCAL_NED)")
         yaw = cmd.p(4)
@@ -252,10 +252,14 @@ class CommandDispatcher:
 
     # ------------------------------------------------------------------ link-answered commands
     def _send_message(self, msg_id: int) -> Outcome:
+        """ACK ACCEPTED + the message; FAILED if it is not available now (e.g. no home yet); DENIED (param1) if
+        this vehicle never provides that message."""
         try:
             msg = self.build_message(msg_id)
-        except LookupError as e:
-            return Outcome(CommandResult(MAV_RESULT_FAILED, str(e.args[0]) if e.args else None))
+        except LookupError:
+            return _denied(None, 1)
+        if msg is None:
+            return Outcome(CommandResult(MAV_RESULT_FAILED))
         return Outcome(CommandResult(MAV_RESULT_ACCEPTED), [msg])
 
     def _request_message(self, cmd: Command) -> Outcome:
@@ -265,10 +269,7 @@ class CommandDispatcher:
         if int(msg_id) == m.MAVLINK_MSG_ID_MESSAGE_INTERVAL:  # asks for the interval of message p2
             return self._get_message_interval(Command(cmd.command, (cmd.p(2),) + cmd.params[1:], cmd.sysid,
                                                       cmd.compid))
-        outcome = self._send_message(int(msg_id))
-        if outcome.result.result == MAV_RESULT_FAILED and outcome.result.text is None:
-            return _denied(None, 1)  # a message id we do not provide: invalid parameter
-        return outcome
+        return self._send_message(int(msg_id))
 
     def _set_message_interval(self, cmd: Command) -> Outcome:
         msg_id, interval = cmd.p(1), cmd.p(2)

@@ -84,7 +84,7 @@ class GcsLink:
         self.transports: list[Transport] = []
         try:
             for url in urls:
-                self.transports.append(open_transport(url))
+                self.transports.append(url if isinstance(url, Transport) else open_transport(url))
         except (OSError, ValueError):
             self._close_transports()
             raise
@@ -191,6 +191,7 @@ class GcsLink:
             self.rx_ignored += 1
             return
         self.rx_messages += 1
+        route[0].note_peer(route[1])
         fn = self._dispatch.get(msg.get_type())
         if fn is None:
             return
@@ -259,7 +260,8 @@ class GcsLink:
             return None
 
     def _build_message(self, msg_id: int):
-        """Answer to MAV_CMD_REQUEST_MESSAGE: the message, None if not available now, LookupError if never."""
+        """Answer to MAV_CMD_REQUEST_MESSAGE: the message, None if not available now (no home yet, or the snapshot
+        cannot be encoded), LookupError if this vehicle never sends it."""
         if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
             return encode_heartbeat(self.mav, self.telemetry, self.mav_type)
         if msg_id == m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:

@@ -2,8 +2,8 @@
 
 A transport hands out parsed messages together with the peer they came from, and sends raw packets to one peer or
 to all of them. Nothing here ever blocks or raises on network trouble: errors are counted and the link carries on
-(a dropped GCS must never stall the control loop). A UDP sender becomes a telemetry peer only after it has sent one
-valid MAVLink packet, so a garbage datagram changes nothing. Peer bookkeeping uses the wall clock (time.monotonic),
+(a dropped GCS must never stall the control loop). A UDP sender becomes a telemetry peer only once the link has
+accepted a valid packet from it addressed to us, so garbage or another vehicle's traffic changes nothing. Peer bookkeeping uses the wall clock (time.monotonic),
 not the vehicle clock, because it is about the network.
 
 URLs: `udpin:HOST:PORT` (listen; reply to whoever talks to us), `udpout:HOST:PORT` (send to a fixed GCS),
@@ -95,6 +95,9 @@ class Transport:
     def peers(self) -> list[object]:
         raise NotImplementedError
 
+    def note_peer(self, peer: object) -> None:
+        """`peer` sent something addressed to us: let it receive telemetry (only udpin needs to remember)."""
+
     def local_address(self) -> tuple[str, int]:
         raise NotImplementedError
 
@@ -152,12 +155,11 @@ class UdpInTransport(_UdpBase):
             if not msgs:
                 self.rx_dropped += 1
                 continue
-            self._remember(addr)
             self.rx_packets += len(msgs)
             out.extend((addr, msg) for msg in msgs)
         return out
 
-    def _remember(self, addr) -> None:
+    def note_peer(self, addr) -> None:
         self._peers[addr] = time.monotonic()
         self._peers.move_to_end(addr)
         while len(self._peers) > MAX_UDP_PEERS:
