@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from params import frames
 
 from .types import ImuSample, SensorError
@@ -33,15 +31,16 @@ class ImuDriver:
             raise SensorError(f"HIGHRES_IMU: instance id {msg.id}; this driver reads id {self.imu_id}")
         if msg.fields_updated & HIGHRES_IMU_ACCEL_GYRO != HIGHRES_IMU_ACCEL_GYRO:
             raise SensorError(f"HIGHRES_IMU: fields_updated 0x{msg.fields_updated:x} lacks accel and gyro (0x3f)")
-        gyro = frames.vec_frd_to_flu((msg.xgyro, msg.ygyro, msg.zgyro))
-        accel = frames.vec_frd_to_flu((msg.xacc, msg.yacc, msg.zacc))
-        if not (np.all(np.isfinite(gyro)) and np.all(np.isfinite(accel))):
-            raise SensorError(f"HIGHRES_IMU: non-finite gyro {gyro.tolist()} or accel {accel.tolist()}")
-        if np.max(np.abs(gyro)) > self.gyro_range or np.max(np.abs(accel)) > self.accel_range:
-            raise SensorError(f"HIGHRES_IMU: gyro {gyro.tolist()} or accel {accel.tolist()} out of range; allowed: "
+        g = (msg.xgyro, msg.ygyro, msg.zgyro)
+        a = (msg.xacc, msg.yacc, msg.zacc)
+        # plain-float checks: a few numpy calls here would cost more than the rest of the decode
+        if not all(map(math.isfinite, g + a)):
+            raise SensorError(f"HIGHRES_IMU: non-finite gyro {list(g)} or accel {list(a)} (FRD)")
+        if max(map(abs, g)) > self.gyro_range or max(map(abs, a)) > self.accel_range:
+            raise SensorError(f"HIGHRES_IMU: gyro {list(g)} or accel {list(a)} (FRD) out of range; allowed: "
                               f"|gyro| <= {self.gyro_range} rad/s, |accel| <= {self.accel_range} m/s^2")
         t = msg.time_usec * 1e-6
         if t <= self.last_t:
             raise SensorError(f"HIGHRES_IMU: stamp {t:.6f} s is not newer than the previous {self.last_t:.6f} s")
         self.last_t = t
-        return ImuSample(t, gyro, accel)
+        return ImuSample(t, frames.vec_frd_to_flu(g), frames.vec_frd_to_flu(a))

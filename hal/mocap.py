@@ -22,18 +22,34 @@ MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD, MAV_FRAME_LOCAL_FRD = 1, 12, 20
 MAX_POSITION_M = 1e4  # farther than any mocap volume: garbage
 
 
+def quat_ned_frd_to_enu_flu(w: float, x: float, y: float, z: float) -> np.ndarray:
+    """Closed form of params.frames.quat_ned_frd_to_enu_flu (the tests check it against that, the convention's
+    authority), at a tenth of its cost: q_enu_flu = q_a (x) q (x) q_b with q_a = (0, s, s, 0) (pi about the
+    NE diagonal) and q_b = (0, 1, 0, 0) (pi about x), s = sqrt(1/2), gives s (w + z, x + y, x - y, w - z);
+    sign chosen so that w >= 0 like frames.rot_to_quat."""
+    s = _SQRT_HALF if w + z >= 0.0 else -_SQRT_HALF
+    return np.array([s * (w + z), s * (x + y), s * (x - y), s * (w - z)])
+
+
+_SQRT_HALF = math.sqrt(0.5)
+
+
 def pose_from_ned(position_ned, q_ned_frd, what: str) -> tuple[np.ndarray, np.ndarray]:
     """Validate and convert a NED position and FRD->NED quaternion to ENU and FLU->ENU (unit, w >= 0)."""
-    p = np.asarray(position_ned, dtype=float)
-    q = np.asarray(q_ned_frd, dtype=float)
-    if p.shape != (3,) or q.shape != (4,) or not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
-        raise SensorError(f"{what}: non-finite or malformed pose p={p.tolist()} q={q.tolist()}")
-    if np.max(np.abs(p)) > MAX_POSITION_M:
-        raise SensorError(f"{what}: position {p.tolist()} m is out of range; allowed: |x|,|y|,|z| <= {MAX_POSITION_M}")
-    n = float(np.linalg.norm(q))
+    try:
+        px, py, pz = (float(v) for v in position_ned)
+        qw, qx, qy, qz = (float(v) for v in q_ned_frd)
+    except (TypeError, ValueError):
+        raise SensorError(f"{what}: malformed pose p={position_ned!r} q={q_ned_frd!r}") from None
+    if not all(map(math.isfinite, (px, py, pz, qw, qx, qy, qz))):
+        raise SensorError(f"{what}: non-finite pose p={[px, py, pz]} q={[qw, qx, qy, qz]}")
+    if max(abs(px), abs(py), abs(pz)) > MAX_POSITION_M:
+        raise SensorError(f"{what}: position {[px, py, pz]} m is out of range; allowed: |x|,|y|,|z| <= "
+                          f"{MAX_POSITION_M}")
+    n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
     if not 0.9 <= n <= 1.1:  # far from unit: corrupted, not just float rounding
-        raise SensorError(f"{what}: quaternion {q.tolist()} has norm {n:.3f}; allowed: 1 +- 0.1")
-    return frames.vec_ned_to_enu(p), frames.quat_ned_frd_to_enu_flu(q / n)
+        raise SensorError(f"{what}: quaternion {[qw, qx, qy, qz]} has norm {n:.3f}; allowed: 1 +- 0.1")
+    return frames.vec_ned_to_enu((px, py, pz)), quat_ned_frd_to_enu_flu(qw / n, qx / n, qy / n, qz / n)
 
 
 def quat_angle(a: np.ndarray, b: np.ndarray) -> float:

@@ -7,6 +7,8 @@ servo's torque units: torque = load * torque_scale.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from params.robot_description import RobotDescription
@@ -95,7 +97,7 @@ class ServoDriver:
             raise SensorError(f"DRAGON_SERVO_STATE: n_servo {msg.n_servo}; allowed: {self.n_servo}")
         n = self.n_servo
         vel = np.array(msg.velocity[:n], dtype=float)
-        if not np.all(np.isfinite(vel)):
+        if not math.isfinite(vel.sum()):  # one reduction: NaN or inf anywhere poisons the sum
             raise SensorError(f"DRAGON_SERVO_STATE: non-finite velocity {vel.tolist()}")
         angle = (np.array(msg.position[:n], dtype=float) - self.count_zero) * self.count_scale
         torque = np.array(msg.load[:n], dtype=float) * self.torque_scale

@@ -3,12 +3,13 @@
 TCP client of the bridge (MAVLink 2, sysid 1, compid 1). `next_frame` reads until DRAGON_SIM_FRAME and returns
 one SensorFrame decoded by the HAL drivers; `send_command` answers with DRAGON_ACTUATOR_COMMAND. Lockstep and
 free-running bridges use the same path (the frame says which). Bad input never raises out of `next_frame`:
-bytes that are not a MAVLink packet are skipped one at a time until the next start marker (so a false start
-cannot swallow the good packets behind it), packets failing their CRC are dropped, and messages the drivers
-reject are counted in `stats` (and in the frame's `rejected`) and dropped.
+bytes that are not a MAVLink packet are skipped until the next start marker, a packet failing its CRC costs
+one byte (so a false start cannot swallow the good packets behind it, see `split_packets`), and messages the
+drivers reject are counted in `stats` (and in the frame's `rejected`) and dropped.
 """
 from __future__ import annotations
 
+import math
 import os
 import socket
 import time
@@ -17,22 +18,19 @@ from dataclasses import dataclass
 
 os.environ.setdefault("MAVLINK20", "1")
 
-import numpy as np  # noqa: E402
-
 from params import frames  # noqa: E402
 from params.mavlink import dragon as mavlink  # noqa: E402
 from params.robot_description import RobotDescription, load_description  # noqa: E402
 
 from .battery import BatteryDriver  # noqa: E402
 from .imu import ImuDriver  # noqa: E402
+from .mavlink_framing import FramingStats, split_packets  # noqa: E402
 from .mocap import MocapDriver, decode_object_pose, pose_from_ned  # noqa: E402
 from .servo import ServoDriver  # noqa: E402
 from .types import GroundTruth, SensorError, SensorFrame  # noqa: E402
 
 SYSID, COMPID = 1, 1
 MAX_ESC, MAX_SERVO = 16, 24
-_V1, _V2 = mavlink.PROTOCOL_MARKER_V1, mavlink.PROTOCOL_MARKER_V2
-_MAX_PACKET = 10 + 255 + 2 + 13
 
 
 class SitlTimeout(TimeoutError):
@@ -44,53 +42,12 @@ class SitlDisconnected(ConnectionError):
 
 
 @dataclass
-class LinkStats:
+class LinkStats(FramingStats):
     frames: int = 0
     frames_skipped: int = 0     # gaps in frame_seq (free-running bridge, or frames lost)
-    packets: int = 0            # packets decoded
-    garbage_bytes: int = 0      # bytes skipped while looking for a packet start
-    bad_packets: int = 0        # framed packets that failed CRC or decoding
     rejected: int = 0           # decoded messages the drivers refused
     ignored: int = 0            # valid messages this link does not use (HEARTBEAT, COMMAND_ACK, ...)
     commands_sent: int = 0
-    last_error: str = ""
-
-
-def split_packets(buf: bytearray, decode, stats: LinkStats) -> list:
-    """Decode every complete MAVLink packet at the front of `buf` and remove the bytes consumed.
-
-    Framing (MAVLink v1/v2 headers): v2 = 10-byte header + payload + 2 CRC (+13 if signed), v1 = 6 + payload
-    + 2. A packet that fails to decode costs one byte: parsing restarts at the next start marker after its
-    first byte. An incomplete packet at the end stays in `buf` for the next read."""
-    out = []
-    i, n = 0, len(buf)
-    while i < n:
-        b = buf[i]
-        if b != _V2 and b != _V1:
-            j = i + 1
-            while j < n and buf[j] != _V2 and buf[j] != _V1:
-                j += 1
-            stats.garbage_bytes += j - i
-            i = j
-            continue
-        if n - i < 3:
-            break
-        if b == _V2:
-            size = 12 + buf[i + 1] + (13 if buf[i + 2] & mavlink.MAVLINK_IFLAG_SIGNED else 0)
-        else:
-            size = 8 + buf[i + 1]
-        if n - i < size:
-            break
-        try:
-            out.append(decode(buf[i:i + size]))
-            stats.packets += 1
-            i += size
-        except Exception as e:  # noqa: BLE001 - any failure of a garbage packet: drop one byte, resync
-            stats.bad_packets += 1
-            stats.last_error = f"bad packet: {e}"
-            i += 1
-    del buf[:i]
-    return out
 
 
 class SitlTransport:
@@ -98,10 +55,8 @@ class SitlTransport:
     attributes (`imu`, `mocap`, `servo`, `battery`) so their health and settings can be read and set."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 4560, desc: RobotDescription | None = None,
-                 mocap: MocapDriver | None = None, imu: ImuDriver | None = None, stall_timeout: float = 0.2):
+                 mocap: MocapDriver | None = None, imu: ImuDriver | None = None):
         self.host, self.port = host, port
-        # an incomplete packet at the head that gets no more bytes for this long was a false start: resync
-        self.stall_timeout = stall_timeout
         desc = desc if desc is not None else load_description()
         self.imu = imu if imu is not None else ImuDriver()
         self.mocap = mocap if mocap is not None else MocapDriver()
@@ -109,8 +64,7 @@ class SitlTransport:
         self.battery = BatteryDriver(desc)
         self.stats = LinkStats()
         self._sock: socket.socket | None = None
-        self._mav = mavlink.MAVLink(None, SYSID, COMPID)
-        self._mav.robust_parsing = True
+        self._mav = mavlink.MAVLink(None, SYSID, COMPID)  # packs our commands (seq, ids)
         self._rx = bytearray()
         self._pending: deque = deque()
         self._last_seq: int | None = None
@@ -172,17 +126,11 @@ class SitlTransport:
         left = deadline - time.monotonic()
         if left <= 0:
             raise SitlTimeout("no complete SITL frame within the timeout")
-        stalled = bool(self._rx) and self.stall_timeout < left
-        self._sock.settimeout(self.stall_timeout if stalled else left)
+        self._sock.settimeout(left)
         try:
             data = self._sock.recv(65536)
         except (socket.timeout, BlockingIOError):
-            if not stalled:
-                raise SitlTimeout("no complete SITL frame within the timeout") from None
-            del self._rx[0]  # the head never completed: not a packet start
-            self.stats.garbage_bytes += 1
-            self._pending.extend(split_packets(self._rx, self._mav.decode, self.stats))
-            return
+            raise SitlTimeout("no complete SITL frame within the timeout") from None
         except OSError as e:
             self.close()
             raise SitlDisconnected(f"SITL link lost: {e}") from None
@@ -190,7 +138,7 @@ class SitlTransport:
             self.close()
             raise SitlDisconnected("the SITL bridge closed the link")
         self._rx += data
-        self._pending.extend(split_packets(self._rx, self._mav.decode, self.stats))
+        self._pending.extend(split_packets(self._rx, self.stats))
 
     def next_frame(self, timeout: float = 1.0) -> SensorFrame:
         """Read until DRAGON_SIM_FRAME; returns that frame's sensor data. Messages after it stay queued for the
@@ -200,9 +148,10 @@ class SitlTransport:
         while True:
             while pending:
                 msg = pending.popleft()
-                if msg.id == mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME:
+                msg_id = msg.get_msgId()  # not msg.id: HIGHRES_IMU has a field named id
+                if msg_id == mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME:
                     return self._finish_frame(msg)
-                handler = self._handlers.get(msg.id)
+                handler = self._handlers.get(msg_id)
                 if handler is None:
                     self.stats.ignored += 1
                     continue
@@ -306,10 +255,8 @@ class SitlTransport:
 def decode_ground_truth(msg) -> GroundTruth:
     """DRAGON_GROUND_TRUTH (NED/FRD) -> GroundTruth (ENU/FLU)."""
     p, q = pose_from_ned(msg.root_position, msg.root_q, "DRAGON_GROUND_TRUTH")
-    cog = np.asarray(msg.cog_position, dtype=float)
-    vel = np.asarray(msg.cog_velocity, dtype=float)
-    rates = np.asarray(msg.root_rates, dtype=float)
-    if not (np.all(np.isfinite(cog)) and np.all(np.isfinite(vel)) and np.all(np.isfinite(rates))):
+    cog, vel, rates = msg.cog_position, msg.cog_velocity, msg.root_rates
+    if len(cog) != 3 or len(vel) != 3 or len(rates) != 3 or not all(map(math.isfinite, (*cog, *vel, *rates))):
         raise SensorError("DRAGON_GROUND_TRUTH: non-finite CoG position, velocity or rates")
     return GroundTruth(msg.time_usec * 1e-6, p, q, frames.vec_ned_to_enu(cog), frames.vec_ned_to_enu(vel),
                        frames.vec_frd_to_flu(rates))

@@ -4,11 +4,12 @@ import os
 
 import numpy as np
 import pytest
+from hypothesis import assume, given, strategies as st
 
 os.environ.setdefault("MAVLINK20", "1")
 from hal.battery import BatteryDriver  # noqa: E402
 from hal.imu import ImuDriver  # noqa: E402
-from hal.mocap import MocapDriver, decode_object_pose  # noqa: E402
+from hal.mocap import MocapDriver, decode_object_pose, quat_ned_frd_to_enu_flu  # noqa: E402
 from hal.types import SensorError  # noqa: E402
 from params import frames  # noqa: E402
 from params.mavlink import dragon as mavlink  # noqa: E402
@@ -170,3 +171,14 @@ def test_battery_units_and_unknowns():
 def test_battery_rejects_implausible(mv, rem, match):
     with pytest.raises(SensorError, match=match):
         BatteryDriver(load_description()).decode(batt_msg(mv, rem=rem), 0.0)
+
+
+@given(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
+def test_closed_form_quaternion_conversion_matches_frames(w, x, y, z):
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    assume(n > 1e-3)
+    q = np.array([w, x, y, z]) / n
+    fast = quat_ned_frd_to_enu_flu(*q)
+    oracle = frames.quat_ned_frd_to_enu_flu(q)
+    assert fast[0] >= 0.0 and np.linalg.norm(fast) == pytest.approx(1.0)
+    assert np.allclose(frames.quat_to_rot(fast), frames.quat_to_rot(oracle), atol=1e-9)

@@ -1,0 +1,265 @@
+"""SITL transport against a small fake bridge speaking docs/sitl_protocol.md over loopback TCP."""
+import math
+import os
+import random
+import socket
+import threading
+import time
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MAVLINK20", "1")
+from hal.sitl import SitlDisconnected, SitlTimeout, SitlTransport  # noqa: E402
+from params import frames  # noqa: E402
+from params.mavlink import dragon as mavlink  # noqa: E402
+
+NAN = float("nan")
+G = 9.80665
+
+
+class FakeBridge:
+    """The server side: listens on a free loopback port, sends frames, reads commands (every wait bounded)."""
+
+    def __init__(self, port=0):
+        self.server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        self.server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        self.server.bind(("127.0.0.1", port))
+        self.server.listen(1)
+        self.port = self.server.getsockname()[1]
+        self.conn = None
+        self.mav = mavlink.MAVLink(None, 1, 220)
+        self.rx = mavlink.MAVLink(None, 0, 0)
+        self.rx.robust_parsing = True
+        self.inbox = []
+
+    def accept(self, timeout=2.0):
+        self.server.settimeout(timeout)
+        self.conn, _ = self.server.accept()
+        self.conn.settimeout(timeout)
+
+    def pack(self, msg):
+        b = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return b
+
+    def frame_bytes(self, k, period_us=10_000, imu_rate=400, mocap=True, lockstep=1, extra=b""):
+        t_us = k * period_us
+        out = bytearray()
+        n_imu = period_us * imu_rate // 1_000_000
+        for i in range(n_imu):
+            ts = t_us - (n_imu - 1 - i) * (1_000_000 // imu_rate)
+            out += self.pack(mavlink.MAVLink_highres_imu_message(ts, 0.1, 0.2, -G, 0.01, 0.02, 0.03, 0, 0, 0, 0, 0, 0,
+                                                                 0, 0x3F))
+        if mocap:
+            out += self.pack(mavlink.MAVLink_odometry_message(
+                max(t_us - 20_000, 1) + k, 1, 12, 1.0, 2.0, -3.0, [1, 0, 0, 0], NAN, NAN, NAN, NAN, NAN, NAN,
+                [NAN] * 21, [NAN] * 21, 0, 6, 100))
+        out += self.pack(mavlink.MAVLink_dragon_servo_state_message(
+            t_us, 14, [2047 + 100] + [2047] * 13 + [0] * 10, [0.5] + [0.0] * 23, [10] + [0] * 23, [0] * 24))
+        if k % 10 == 0:
+            out += self.pack(mavlink.MAVLink_battery_status_message(0, 0, 0, 0, [24500] + [65535] * 9, 2000, -1, -1, 90))
+        out += self.pack(mavlink.MAVLink_dragon_object_pose_message(t_us, 0, b"box", [1.0, 0.0, -0.1], [1, 0, 0, 0]))
+        out += self.pack(mavlink.MAVLink_dragon_ground_truth_message(t_us, [1.0, 2.0, -3.0], [1, 0, 0, 0],
+                                                                     [1.1, 2.0, -3.0], [0.1, 0.0, -0.2],
+                                                                     [0.1, 0.2, 0.3]))
+        out += extra
+        out += self.pack(mavlink.MAVLink_dragon_sim_frame_message(t_us, k, period_us, lockstep))
+        return bytes(out)
+
+    def send(self, data):
+        self.conn.sendall(data)
+
+    def command(self, timeout=2.0):
+        deadline = time.monotonic() + timeout
+        while not self.inbox:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            self.conn.settimeout(left)
+            try:
+                data = self.conn.recv(4096)
+            except socket.timeout:
+                return None
+            if not data:
+                return None
+            self.inbox += [m for m in (self.rx.parse_buffer(data) or []) if m.get_type() != "BAD_DATA"]
+        return self.inbox.pop(0)
+
+    def close(self):
+        for s in (self.conn, self.server):
+            if s is not None:
+                s.close()
+
+
+@pytest.fixture
+def link():
+    bridge = FakeBridge()
+    hal = SitlTransport(port=bridge.port)
+    hal.connect(timeout=2.0)
+    bridge.accept()
+    yield bridge, hal
+    hal.close()
+    bridge.close()
+
+
+def test_frame_decoded_in_internal_frames(link):
+    bridge, hal = link
+    bridge.send(bridge.frame_bytes(10))
+    f = hal.next_frame(timeout=2.0)
+    assert (f.frame_seq, f.t, f.period, f.lockstep, f.rejected) == (10, pytest.approx(0.1), pytest.approx(0.01),
+                                                                   True, 0)
+    assert len(f.imu) == 4 and [s.t for s in f.imu] == pytest.approx([0.0925, 0.095, 0.0975, 0.1])
+    assert np.allclose(f.imu[0].accel, [0.1, -0.2, G], atol=1e-5)          # FRD -> FLU
+    assert np.allclose(f.imu[0].gyro, [0.01, -0.02, -0.03], atol=1e-6)
+    (m,) = f.mocap
+    assert m.t_taken == pytest.approx(0.08001)                              # the time it was taken
+    assert np.allclose(m.position, [2.0, 1.0, 3.0], atol=1e-6)              # NED -> ENU
+    assert np.allclose(frames.quat_to_rot(m.quaternion), frames.rot_from_rpy(0, 0, math.pi / 2), atol=1e-6)
+    assert f.servos.angle[0] == pytest.approx(100 * 0.00076699) and f.servos.torque[0] == pytest.approx(0.106)
+    assert f.battery.voltage == pytest.approx(24.5) and f.battery.current == pytest.approx(20.0)
+    assert f.battery.t == pytest.approx(0.1)
+    assert set(f.objects) == {"box"} and np.allclose(f.objects["box"].position, [0.0, 1.0, 0.1], atol=1e-6)
+    gt = f.ground_truth
+    assert np.allclose(gt.root_position, [2.0, 1.0, 3.0], atol=1e-6)
+    assert np.allclose(gt.cog_velocity, [0.0, 0.1, 0.2], atol=1e-6)
+    assert np.allclose(gt.root_rates, [0.1, -0.2, -0.3], atol=1e-6)
+    assert hal.stats.frames == 1 and hal.stats.bad_packets == 0 and hal.stats.garbage_bytes == 0
+
+
+def test_two_frames_in_one_read_and_latest_known_states_carried(link):
+    bridge, hal = link
+    bridge.send(bridge.frame_bytes(20) + bridge.frame_bytes(21, mocap=False))
+    f1, f2 = hal.next_frame(2.0), hal.next_frame(2.0)
+    assert (f1.frame_seq, f2.frame_seq) == (20, 21)
+    assert len(f2.mocap) == 0 and len(f2.imu) == 4
+    assert f2.battery is f1.battery                      # 10 Hz battery: latest known, with its own time
+    assert f2.servos.t == pytest.approx(0.21)
+    assert f1.ground_truth.t == pytest.approx(0.2) and f2.ground_truth.t == pytest.approx(0.21)
+
+
+def test_garbage_bad_crc_truncated_and_false_starts_do_not_crash(link):
+    bridge, hal = link
+    rng = random.Random(7)
+    good = bridge.pack(mavlink.MAVLink_highres_imu_message(100_200, 0, 0, -G, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x3F))
+    bad_crc = bytearray(bridge.pack(mavlink.MAVLink_highres_imu_message(96_000, 0, 0, -G, 0, 0, 0, 0, 0, 0, 0, 0, 0,
+                                                                        0, 0x3F)))
+    bad_crc[12] ^= 0xFF
+    truncated = good[:20]
+    noise = bytes(rng.randrange(256) for _ in range(300))
+    extra = noise + bytes(bad_crc) + truncated + b"\xfd\xff\x00" + good
+    bridge.send(bridge.frame_bytes(10, extra=extra))
+    f = hal.next_frame(2.0)
+    assert f.frame_seq == 10 and len(f.mocap) == 1 and f.ground_truth is not None and f.servos is not None
+    assert [s.t for s in f.imu] == pytest.approx([0.0925, 0.095, 0.0975, 0.1, 0.1002])  # the good one behind
+    assert f.rejected == 0
+    assert hal.stats.garbage_bytes > 0 and hal.stats.bad_packets > 0
+    # the link is still in step: the next frame decodes cleanly
+    bridge.send(bridge.frame_bytes(11))
+    assert hal.next_frame(2.0).frame_seq == 11
+
+
+def test_false_start_with_a_long_length_cannot_stall_the_link(link):
+    bridge, hal = link
+    # a start marker claiming a 255-byte payload, then a short complete frame and silence: the head would never
+    # complete; the valid packet inside it proves it a false start
+    short = bridge.pack(mavlink.MAVLink_dragon_sim_frame_message(5000, 3, 10_000, 1))
+    bridge.send(b"\xfd\xff\x00\x00" + short)
+    f = hal.next_frame(2.0)
+    assert f.frame_seq == 3
+    assert hal.stats.garbage_bytes >= 4
+
+
+def test_rejected_sensor_messages_are_counted_and_dropped(link):
+    bridge, hal = link
+    nan_imu = bridge.pack(mavlink.MAVLink_highres_imu_message(99_000, NAN, 0, -G, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x3F))
+    hb = bridge.pack(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
+    bridge.send(bridge.frame_bytes(10, extra=nan_imu + hb))
+    f = hal.next_frame(2.0)
+    assert f.rejected == 1 and len(f.imu) == 4
+    assert hal.stats.rejected == 1 and hal.stats.ignored == 1 and "non-finite" in hal.stats.last_error
+
+
+def test_send_command_reaches_the_bridge(link):
+    bridge, hal = link
+    duty = np.linspace(0.55, 0.9, 8)
+    counts = np.arange(2000, 2014)
+    hal.send_command(42, 420_000, duty, counts, True, 0x3FFF)
+    c = bridge.command()
+    assert c.get_type() == "DRAGON_ACTUATOR_COMMAND"
+    assert (c.frame_seq, c.time_usec, c.n_esc, c.n_servo, c.armed, c.servo_torque_enable) == (42, 420_000, 8, 14, 1,
+                                                                                              0x3FFF)
+    assert np.allclose(c.esc_duty[:8], duty, atol=1e-7) and c.esc_duty[8:] == [0.0] * 8
+    assert list(c.servo_target[:14]) == counts.tolist()
+    assert (c.get_srcSystem(), c.get_srcComponent()) == (1, 1)
+
+
+@pytest.mark.parametrize("duty,counts,mask", [([NAN] + [0.5] * 7, [2047] * 14, 0), ([1.5] * 8, [2047] * 14, 0),
+                                              ([0.5] * 17, [2047] * 14, 0), ([0.5] * 8, [40000] * 14, 0),
+                                              ([0.5] * 8, [2047] * 14, -1), ([0.5] * 8, [2047] * 25, 0)])
+def test_send_command_rejects_bad_output_and_sends_nothing(link, duty, counts, mask):
+    bridge, hal = link
+    with pytest.raises(ValueError, match="send_command"):
+        hal.send_command(1, 10_000, duty, counts, True, mask)
+    hal.send_command(2, 20_000, [0.5] * 8, [2047] * 14, False, 0)
+    c = bridge.command()
+    assert c.frame_seq == 2 and c.armed == 0  # the first thing the bridge sees is the valid command
+    assert hal.stats.commands_sent == 1
+
+
+def test_lockstep_exchange_and_skipped_frames(link):
+    bridge, hal = link
+    for k in list(range(1, 30)) + [35]:  # free-running bridge skipped 30..34
+        bridge.send(bridge.frame_bytes(k, imu_rate=200))
+        f = hal.next_frame(2.0)
+        hal.send_command(f.frame_seq, int(round(f.t * 1e6)), [0.0] * 8, [2047] * 14, False, 0)
+        assert bridge.command().frame_seq == k
+    assert hal.stats.frames == 30 and hal.stats.frames_skipped == 5
+
+
+def test_timeout_keeps_partial_frame_and_disconnect_is_reported(link):
+    bridge, hal = link
+    data = bridge.frame_bytes(10)
+    bridge.send(data[:-5])
+    with pytest.raises(SitlTimeout):
+        hal.next_frame(0.3)
+    bridge.send(data[-5:])
+    assert hal.next_frame(2.0).frame_seq == 10
+    bridge.conn.close()
+    bridge.conn = None
+    with pytest.raises(SitlDisconnected):
+        hal.next_frame(2.0)
+    with pytest.raises(SitlDisconnected):
+        hal.send_command(1, 0, [0.0] * 8, [2047] * 14, False, 0)
+
+
+def test_connect_retries_until_the_bridge_listens():
+    probe = socket.socket()
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    started = {}
+
+    def late_bridge():
+        time.sleep(0.3)
+        started["bridge"] = FakeBridge(port)
+
+    th = threading.Thread(target=late_bridge)
+    th.start()
+    hal = SitlTransport(port=port)
+    try:
+        hal.connect(timeout=5.0)
+        assert hal.connected
+    finally:
+        th.join(5.0)
+        hal.close()
+        started["bridge"].close()
+
+
+def test_connect_times_out_without_a_bridge():
+    probe = socket.socket()
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    with pytest.raises(SitlTimeout, match=str(port)):
+        SitlTransport(port=port).connect(timeout=0.3)
