@@ -39,15 +39,41 @@ def cholesky_solve(A, b):
 
 
 @njit(cache=True)
+def gram(A, eps):
+    """A A^T + eps E by hand (small matrices: avoids BLAS call overhead)."""
+    m, n = A.shape
+    M = np.empty((m, m))
+    for i in range(m):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(n):
+                s += A[i, k] * A[j, k]
+            M[i, j] = s
+            M[j, i] = s
+        M[i, i] += eps
+    return M
+
+
+@njit(cache=True)
+def transpose_times(A, y):
+    """A^T y by hand."""
+    m, n = A.shape
+    x = np.zeros(n)
+    for k in range(n):
+        s = 0.0
+        for i in range(m):
+            s += A[i, k] * y[i]
+        x[k] = s
+    return x
+
+
+@njit(cache=True)
 def min_norm_solve(A, b):
     """Minimum-norm solution of A x = b for a full-row-rank A (m x n, m <= n): x = A^T (A A^T)^-1 b = A^# b."""
-    return A.T @ cholesky_solve(A @ A.T, b)
+    return transpose_times(A, cholesky_solve(gram(A, 0.0), b))
 
 
 @njit(cache=True)
 def damped_min_norm_solve(A, b, eps):
     """SR-inverse (eq 76): x = A^T (A A^T + eps E)^-1 b."""
-    M = A @ A.T
-    for i in range(M.shape[0]):
-        M[i, i] += eps
-    return A.T @ cholesky_solve(M, b)
+    return transpose_times(A, cholesky_solve(gram(A, eps), b))

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flightstack.model.kinematics import cross3
+from flightstack.model.kinematics import cross3, mm, mtv, mv, vec3
 
 # layout of the gains vector (built from the parameter registry by controller.pose_gains)
 KP_POS, KI_POS, KD_POS = 0, 3, 6
@@ -26,25 +26,25 @@ N_GAINS = 26
 @njit(cache=True)
 def vee(S):
     """Inverse of the skew map: [a x]^vee = a."""
-    return np.array([S[2, 1], S[0, 2], S[1, 0]])
+    return vec3(S[2, 1], S[0, 2], S[1, 0])
 
 
 @njit(cache=True)
 def attitude_error(R, R_des):
     """e_R = 1/2 [R^T R_des - R_des^T R]^vee (eq 27): the rotation from R towards R_des, body frame."""
-    return 0.5 * vee(R.T @ R_des - R_des.T @ R)
+    return 0.5 * vee(mm(R.T.copy(), R_des) - mm(R_des.T.copy(), R))
 
 
 @njit(cache=True)
 def rate_error(R, R_des, omega, omega_des):
     """e_omega = R^T R_des omega_des - omega (eq 28), body frame."""
-    return R.T @ (R_des @ omega_des) - omega
+    return mtv(R, mv(R_des, omega_des)) - omega
 
 
 @njit(cache=True)
 def _clamp3(v, lim_x, lim_y, lim_z):
     """Per-component clamp (the registry's limits are per component, like the lab's PID limits)."""
-    return np.array([min(max(v[0], -lim_x), lim_x), min(max(v[1], -lim_y), lim_y), min(max(v[2], -lim_z), lim_z)])
+    return vec3(min(max(v[0], -lim_x), lim_x), min(max(v[1], -lim_y), lim_y), min(max(v[2], -lim_z), lim_z))
 
 
 @njit(cache=True)
@@ -97,11 +97,11 @@ def pose_control(gains, mass, inertia, gravity, r, v, R, omega, r_des, v_des, R_
     acc_tr = _clamp3(acc_pi, axy, axy, az)
     alpha_full = _clamp3(alpha_pi + alpha_d, aa, aa, aa)
     alpha_tr = _clamp3(alpha_pi, aa, aa, aa)
-    f_ff = np.array([0.0, 0.0, mass * gravity]) - f_ex_world          # eq 25, world frame
-    f_tr = R.T @ (mass * acc_tr + f_ff)                                  # eq 41
-    f_full = R.T @ (mass * acc_full + f_ff)                              # eqs 23 / 40
-    tau_tr = inertia @ alpha_tr + tau_ff                                 # eq 43
-    tau_full = inertia @ alpha_full + cross3(omega, inertia @ omega) + tau_ff   # eqs 26 / 42
+    f_ff = vec3(0.0, 0.0, mass * gravity) - f_ex_world          # eq 25, world frame
+    f_tr = mtv(R, mass * acc_tr + f_ff)                                # eq 41
+    f_full = mtv(R, mass * acc_full + f_ff)                            # eqs 23 / 40
+    tau_tr = mv(inertia, alpha_tr) + tau_ff                               # eq 43
+    tau_full = mv(inertia, alpha_full) + cross3(omega, mv(inertia, omega)) + tau_ff   # eqs 26 / 42
     for k in range(3):
         w_tr[k] = f_tr[k]
         w_tr[3 + k] = tau_tr[k]

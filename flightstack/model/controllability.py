@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .kinematics import cross3, rot_x, rot_y
+from .kinematics import col, cross3, mm, rot_x, rot_y
 
 
 @njit(cache=True)
@@ -89,7 +89,7 @@ def fixed_roll_force_generators(link_R_cog, phi, theta):
     n = link_R_cog.shape[0]
     u = np.zeros((n, 2))
     for i in range(n):
-        t = link_R_cog[i] @ rot_x(phi[i]) @ rot_y(theta[i])
+        t = mm(mm(link_R_cog[i], rot_x(phi[i])), rot_y(theta[i]))
         u[i, 0] = t[0, 0]
         u[i, 1] = t[1, 0]
     return u
@@ -101,9 +101,9 @@ def fixed_roll_torque_generators(link_R_cog, rotor_p, phi):
     n = rotor_p.shape[0]
     v = np.zeros((2 * n, 3))
     for i in range(n):
-        RG = link_R_cog[i] @ rot_x(phi[i])
-        v[2 * i] = cross3(rotor_p[i], RG[:, 0].copy())
-        v[2 * i + 1] = cross3(rotor_p[i], RG[:, 2].copy())
+        RG = mm(link_R_cog[i], rot_x(phi[i]))
+        v[2 * i] = cross3(rotor_p[i], col(RG, 0))
+        v[2 * i + 1] = cross3(rotor_p[i], col(RG, 2))
     return v
 
 

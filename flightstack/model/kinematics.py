@@ -17,39 +17,87 @@ from .arrays import G_PITCH_MASS, G_PITCH_OFF, G_ROLL_MASS
 
 
 @njit(cache=True)
+def _mat3(a00, a01, a02, a10, a11, a12, a20, a21, a22):
+    # element-wise fill: np.array of nested lists is slow in numba
+    R = np.empty((3, 3))
+    R[0, 0], R[0, 1], R[0, 2] = a00, a01, a02
+    R[1, 0], R[1, 1], R[1, 2] = a10, a11, a12
+    R[2, 0], R[2, 1], R[2, 2] = a20, a21, a22
+    return R
+
+
+@njit(cache=True)
+def vec3(x, y, z):
+    v = np.empty(3)
+    v[0], v[1], v[2] = x, y, z
+    return v
+
+
+@njit(cache=True)
 def rot_x(a):
     c, s = np.cos(a), np.sin(a)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+    return _mat3(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 
 
 @njit(cache=True)
 def rot_y(a):
     c, s = np.cos(a), np.sin(a)
-    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return _mat3(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
 
 
 @njit(cache=True)
 def rot_z(a):
     c, s = np.cos(a), np.sin(a)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return _mat3(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0)
 
 
 @njit(cache=True)
 def drot_x(a):
     """d rot_x / d a."""
     c, s = np.cos(a), np.sin(a)
-    return np.array([[0.0, 0.0, 0.0], [0.0, -s, -c], [0.0, c, -s]])
+    return _mat3(0.0, 0.0, 0.0, 0.0, -s, -c, 0.0, c, -s)
 
 
 @njit(cache=True)
 def drot_y(a):
     c, s = np.cos(a), np.sin(a)
-    return np.array([[-s, 0.0, c], [0.0, 0.0, 0.0], [-c, 0.0, -s]])
+    return _mat3(-s, 0.0, c, 0.0, 0.0, 0.0, -c, 0.0, -s)
+
+
+@njit(cache=True)
+def mm(A, B):
+    """3x3 product by hand: numba's @ dispatches to BLAS, whose call overhead dwarfs a 3x3 product."""
+    C = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            C[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+    return C
+
+
+@njit(cache=True)
+def mv(A, v):
+    """3x3 matrix times 3-vector by hand."""
+    return vec3(A[0, 0] * v[0] + A[0, 1] * v[1] + A[0, 2] * v[2],
+                A[1, 0] * v[0] + A[1, 1] * v[1] + A[1, 2] * v[2],
+                A[2, 0] * v[0] + A[2, 1] * v[1] + A[2, 2] * v[2])
+
+
+@njit(cache=True)
+def mtv(A, v):
+    """A^T v by hand."""
+    return vec3(A[0, 0] * v[0] + A[1, 0] * v[1] + A[2, 0] * v[2],
+                A[0, 1] * v[0] + A[1, 1] * v[1] + A[2, 1] * v[2],
+                A[0, 2] * v[0] + A[1, 2] * v[1] + A[2, 2] * v[2])
+
+
+@njit(cache=True)
+def col(A, j):
+    return vec3(A[0, j], A[1, j], A[2, j])
 
 
 @njit(cache=True)
 def cross3(a, b):
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
+    return vec3(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
 @njit(cache=True)
@@ -62,11 +110,11 @@ def link_frames(link_length, joint_offset, q, link_R, link_o, joint_R, joint_o):
     link_R[0] = np.eye(3)
     link_o[0] = 0.0
     for i in range(n - 1):
-        Rp = link_R[i] @ rot_y(q[2 * i])
+        Rp = mm(link_R[i], rot_y(q[2 * i]))
         pj = link_o[i] + link_R[i][:, 0] * link_length[i]
         joint_R[i] = Rp
         joint_o[i] = pj
-        link_R[i + 1] = Rp @ rot_z(q[2 * i + 1])
+        link_R[i + 1] = mm(Rp, rot_z(q[2 * i + 1]))
         link_o[i + 1] = pj + Rp[:, 0] * joint_offset[i]
 
 
@@ -76,12 +124,12 @@ def fixed_mass_moment(link_R, link_o, joint_R, joint_o, link_mass, link_com, joi
     """First mass moment sum(m p) of every segment that does not move with the gimbals (root coordinates)."""
     s = np.zeros(3)
     for i in range(link_mass.shape[0]):
-        s += link_mass[i] * (link_o[i] + link_R[i] @ link_com[i])
+        s += link_mass[i] * (link_o[i] + mv(link_R[i], link_com[i]))
     for i in range(joint_mass.shape[0]):
-        s += joint_mass[i] * (joint_o[i] + joint_R[i] @ joint_com[i])
+        s += joint_mass[i] * (joint_o[i] + mv(joint_R[i], joint_com[i]))
     for k in range(extra_mass.shape[0]):
         li = extra_link[k]
-        s += extra_mass[k] * (link_o[li] + link_R[li] @ extra_com[k])
+        s += extra_mass[k] * (link_o[li] + mv(link_R[li], extra_com[k]))
     return s
 
 
@@ -90,14 +138,14 @@ def gimbal_points(link_R, link_o, gimbal, phi, theta, rotor_p, rotor_u, roll_c, 
     """Rotor positions p_{F_i}, thrust directions u_i (eq 1), and gimbal module CoMs, in root coordinates."""
     n = link_R.shape[0]
     for i in range(n):
-        RG = link_R[i] @ rot_x(phi[i])
-        g = link_o[i] + link_R[i] @ gimbal[i, 0:3]
+        RG = mm(link_R[i], rot_x(phi[i]))
+        g = link_o[i] + mv(link_R[i], gimbal[i, 0:3])
         pf = g + RG[:, 2] * gimbal[i, G_PITCH_OFF]
-        RF = RG @ rot_y(theta[i])
+        RF = mm(RG, rot_y(theta[i]))
         rotor_p[i] = pf
         rotor_u[i] = RF[:, 2]
-        roll_c[i] = g + RG @ gimbal[i, 5:8]
-        pitch_c[i] = pf + RF @ gimbal[i, 9:12]
+        roll_c[i] = g + mv(RG, gimbal[i, 5:8])
+        pitch_c[i] = pf + mv(RF, gimbal[i, 9:12])
 
 
 @njit(cache=True)
@@ -112,7 +160,12 @@ def cog_root(s_fixed, total_mass, gimbal, roll_c, pitch_c):
 @njit(cache=True)
 def _add_segment_inertia(acc, m, R, inertia, p, c):
     d = p - c
-    acc += R @ inertia @ R.T + m * ((d @ d) * np.eye(3) - np.outer(d, d))
+    RI = mm(R, inertia)
+    dd = d[0] * d[0] + d[1] * d[1] + d[2] * d[2]
+    for i in range(3):
+        for j in range(3):
+            acc[i, j] += RI[i, 0] * R[j, 0] + RI[i, 1] * R[j, 1] + RI[i, 2] * R[j, 2] - m * d[i] * d[j]
+        acc[i, i] += m * dd
 
 
 @njit(cache=True)
@@ -123,17 +176,17 @@ def inertia_about_cog(link_R, link_o, joint_R, joint_o, arrays_link_mass, link_c
     acc = np.zeros((3, 3))
     for i in range(arrays_link_mass.shape[0]):
         _add_segment_inertia(acc, arrays_link_mass[i], link_R[i], link_inertia[i],
-                             link_o[i] + link_R[i] @ link_com[i], cog)
-        RG = link_R[i] @ rot_x(phi[i])
+                             link_o[i] + mv(link_R[i], link_com[i]), cog)
+        RG = mm(link_R[i], rot_x(phi[i]))
         _add_segment_inertia(acc, gimbal[i, G_ROLL_MASS], RG, roll_inertia[i], roll_c[i], cog)
-        _add_segment_inertia(acc, gimbal[i, G_PITCH_MASS], RG @ rot_y(theta[i]), pitch_inertia[i], pitch_c[i], cog)
+        _add_segment_inertia(acc, gimbal[i, G_PITCH_MASS], mm(RG, rot_y(theta[i])), pitch_inertia[i], pitch_c[i], cog)
     for i in range(joint_mass.shape[0]):
         _add_segment_inertia(acc, joint_mass[i], joint_R[i], joint_inertia[i],
-                             joint_o[i] + joint_R[i] @ joint_com[i], cog)
+                             joint_o[i] + mv(joint_R[i], joint_com[i]), cog)
     for k in range(extra_mass.shape[0]):
         li = extra_link[k]
         _add_segment_inertia(acc, extra_mass[k], link_R[li], extra_inertia[k],
-                             link_o[li] + link_R[li] @ extra_com[k], cog)
+                             link_o[li] + mv(link_R[li], extra_com[k]), cog)
     return acc
 
 
@@ -142,8 +195,8 @@ def wrench_matrix(R_des, rotor_p, rotor_u, cog, Q):
     """Q of eqs 3-4 in {CoG}: column i = [u_i; p_{F_i} x u_i], p relative to the CoG."""
     n = rotor_p.shape[0]
     for i in range(n):
-        u = R_des @ rotor_u[i]
-        p = R_des @ (rotor_p[i] - cog)
+        u = mv(R_des, rotor_u[i])
+        p = mv(R_des, rotor_p[i] - cog)
         v = cross3(p, u)
         for r in range(3):
             Q[r, i] = u[r]
@@ -155,8 +208,8 @@ def vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt):
     """Q~ of eqs 48-49: block i = [E; [p_{F_i} x]] R_{CoG,L_i} (6 x 3N), maps link-frame forces to the CoG wrench."""
     n = rotor_p.shape[0]
     for i in range(n):
-        Rc = R_des @ link_R[i]
-        p = R_des @ (rotor_p[i] - cog)
+        Rc = mm(R_des, link_R[i])
+        p = mv(R_des, rotor_p[i] - cog)
         for c in range(3):
             col = Rc[:, c]
             v = cross3(p, col)
@@ -170,8 +223,8 @@ def roll_fixed_force_matrix(R_des, link_R, rotor_p, cog, phi, Qt2):
     """Q~' of eq 69: block i = [E; [p x]] R_{CoG,L_i} R_x(phi_i) [[1,0],[0,0],[0,1]] (6 x 2N)."""
     n = rotor_p.shape[0]
     for i in range(n):
-        RG = R_des @ link_R[i] @ rot_x(phi[i])
-        p = R_des @ (rotor_p[i] - cog)
+        RG = mm(mm(R_des, link_R[i]), rot_x(phi[i]))
+        p = mv(R_des, rotor_p[i] - cog)
         for k in range(2):
             col = RG[:, 0] if k == 0 else RG[:, 2]
             v = cross3(p, col)
@@ -190,7 +243,7 @@ def wrench_gimbal_derivatives(R_des, link_R, gimbal, phi, theta, lam, rotor_p, r
     n = rotor_p.shape[0]
     f = np.zeros(3)
     for i in range(n):
-        f += lam[i] * (R_des @ rotor_u[i])
+        f += lam[i] * mv(R_des, rotor_u[i])
     dc_dphi = np.zeros((3, n))
     dc_dtheta = np.zeros((3, n))
     for i in range(n):
@@ -198,25 +251,27 @@ def wrench_gimbal_derivatives(R_des, link_R, gimbal, phi, theta, lam, rotor_p, r
         Rx, dRx = rot_x(phi[i]), drot_x(phi[i])
         Ry, dRy = rot_y(theta[i]), drot_y(theta[i])
         d = gimbal[i, G_PITCH_OFF]
-        ez_d = np.array([0.0, 0.0, d])
+        ez_d = vec3(0.0, 0.0, d)
         pc = gimbal[i, 9:12]
         # rotor point and thrust direction derivatives (root coordinates)
-        dp_dphi = R @ dRx @ ez_d
-        du_dphi = R @ dRx @ Ry[:, 2].copy()
-        du_dtheta = R @ Rx @ dRy[:, 2].copy()
+        RdRx = mm(R, dRx)
+        RRx = mm(R, Rx)
+        dp_dphi = mv(RdRx, ez_d)
+        du_dphi = mv(RdRx, col(Ry, 2))
+        du_dtheta = mv(RRx, col(dRy, 2))
         # CoG derivatives: roll module and pitch module move with phi; the pitch module with theta
-        dcp = (gimbal[i, G_ROLL_MASS] * (R @ dRx @ gimbal[i, 5:8])
-               + gimbal[i, G_PITCH_MASS] * (R @ dRx @ (ez_d + Ry @ pc))) / total_mass
-        dct = gimbal[i, G_PITCH_MASS] * (R @ Rx @ dRy @ pc) / total_mass
-        dcp_c = R_des @ dcp
-        dct_c = R_des @ dct
+        dcp = (gimbal[i, G_ROLL_MASS] * mv(RdRx, gimbal[i, 5:8])
+               + gimbal[i, G_PITCH_MASS] * mv(RdRx, ez_d + mv(Ry, pc))) / total_mass
+        dct = gimbal[i, G_PITCH_MASS] * mv(RRx, mv(dRy, pc)) / total_mass
+        dcp_c = mv(R_des, dcp)
+        dct_c = mv(R_des, dct)
         dc_dphi[:, i] = dcp_c
         dc_dtheta[:, i] = dct_c
-        p_c = R_des @ (rotor_p[i] - cog)
-        u_c = R_des @ rotor_u[i]
-        dup = R_des @ du_dphi
-        dut = R_des @ du_dtheta
-        dpp = R_des @ dp_dphi
+        p_c = mv(R_des, rotor_p[i] - cog)
+        u_c = mv(R_des, rotor_u[i])
+        dup = mv(R_des, du_dphi)
+        dut = mv(R_des, du_dtheta)
+        dpp = mv(R_des, dp_dphi)
         df_p = lam[i] * dup
         df_t = lam[i] * dut
         dtau_p = lam[i] * (cross3(dpp, u_c) + cross3(p_c, dup)) - cross3(dcp_c, f)
@@ -227,3 +282,29 @@ def wrench_gimbal_derivatives(R_des, link_R, gimbal, phi, theta, lam, rotor_p, r
             dW_dtheta[r, i] = df_t[r]
             dW_dtheta[3 + r, i] = dtau_t[r]
     return dc_dphi, dc_dtheta
+
+
+@njit(cache=True)
+def model_snapshot(link_length, joint_offset, link_mass, link_com, link_inertia, joint_mass, joint_com,
+                   joint_inertia, extra_link, extra_mass, extra_com, extra_inertia, gimbal, roll_inertia,
+                   pitch_inertia, total_mass, q, phi, theta, R_des,
+                   link_R, link_o, joint_R, joint_o, rotor_p, rotor_u, roll_c, pitch_c,
+                   link_R_cog, rotor_p_cog, rotor_u_cog, Q, Qt, inertia_cog, cog, s_fixed):
+    """The whole per-tick model update in one call: frames, CoG, inertia about the CoG, and (in {CoG}) the link
+    rotations, rotor positions/directions, Q (eq 4) and Q~ (eq 48). Root-coordinate results go to the first
+    buffers, {CoG} results to the *_cog ones; cog and s_fixed (3-vectors) are written in place."""
+    link_frames(link_length, joint_offset, q, link_R, link_o, joint_R, joint_o)
+    s_fixed[:] = fixed_mass_moment(link_R, link_o, joint_R, joint_o, link_mass, link_com, joint_mass, joint_com,
+                                   extra_link, extra_mass, extra_com)
+    gimbal_points(link_R, link_o, gimbal, phi, theta, rotor_p, rotor_u, roll_c, pitch_c)
+    cog[:] = cog_root(s_fixed, total_mass, gimbal, roll_c, pitch_c)
+    inertia_root = inertia_about_cog(link_R, link_o, joint_R, joint_o, link_mass, link_com, link_inertia, joint_mass,
+                                     joint_com, joint_inertia, extra_link, extra_mass, extra_com, extra_inertia,
+                                     gimbal, roll_inertia, pitch_inertia, phi, theta, roll_c, pitch_c, cog)
+    inertia_cog[:, :] = mm(mm(R_des, inertia_root), R_des.T.copy())
+    for i in range(link_R.shape[0]):
+        link_R_cog[i] = mm(R_des, link_R[i])
+        rotor_p_cog[i] = mv(R_des, rotor_p[i] - cog)
+        rotor_u_cog[i] = mv(R_des, rotor_u[i])
+    wrench_matrix(R_des, rotor_p, rotor_u, cog, Q)
+    vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt)

@@ -36,6 +36,12 @@ class RobotModel:
         self.pitch_c_root = np.zeros((n, 3))
         self.Q = np.zeros((6, n))
         self.Qt = np.zeros((6, 3 * n))
+        self.link_R = np.zeros((n, 3, 3))
+        self.rotor_p = np.zeros((n, 3))
+        self.rotor_u = np.zeros((n, 3))
+        self.inertia = np.zeros((3, 3))
+        self.cog_root = np.zeros(3)
+        self.s_fixed = np.zeros(3)
         self.q = np.zeros(desc.n_joints)
         self.phi = np.zeros(n)
         self.theta = np.zeros(n)
@@ -45,42 +51,28 @@ class RobotModel:
 
     # ------------------------------------------------------------------ update
     def update(self, q, phi, theta, R_des=None) -> "RobotModel":
-        a = self.arrays
-        self.q = np.asarray(q, dtype=float).copy()
-        self.phi = np.asarray(phi, dtype=float).copy()
-        self.theta = np.asarray(theta, dtype=float).copy()
+        """New snapshot for measured joints q and gimbal angles (phi, theta); one numba call."""
+        self.q = np.array(q, dtype=float)
+        self.phi = np.array(phi, dtype=float)
+        self.theta = np.array(theta, dtype=float)
         if R_des is not None:
-            self.R_des = np.asarray(R_des, dtype=float).copy()
-        kin.link_frames(a.link_length, a.joint_offset, self.q, self.link_R_root, self.link_o_root,
-                        self.joint_R_root, self.joint_o_root)
-        self.s_fixed = kin.fixed_mass_moment(self.link_R_root, self.link_o_root, self.joint_R_root, self.joint_o_root,
-                                             a.link_mass, a.link_com, a.joint_mass, a.joint_com, a.extra_link,
-                                             a.extra_mass, a.extra_com)
-        self._gimbal_update()
+            self.R_des = np.array(R_des, dtype=float)
+        self._snapshot()
         return self
 
     def set_pose_attitude(self, rpy) -> None:
         """Use a pose's desired body attitude (roll, pitch, yaw of {L_1} relative to the level {CoG})."""
         self.R_des = rot_from_rpy(*rpy)
-        self._gimbal_update()
+        self._snapshot()
 
-    def _gimbal_update(self) -> None:
+    def _snapshot(self) -> None:
         a = self.arrays
-        kin.gimbal_points(self.link_R_root, self.link_o_root, a.gimbal, self.phi, self.theta, self.rotor_p_root,
-                          self.rotor_u_root, self.roll_c_root, self.pitch_c_root)
-        self.cog_root = kin.cog_root(self.s_fixed, a.total_mass, a.gimbal, self.roll_c_root, self.pitch_c_root)
-        inertia_root = kin.inertia_about_cog(
-            self.link_R_root, self.link_o_root, self.joint_R_root, self.joint_o_root, a.link_mass, a.link_com,
-            a.link_inertia, a.joint_mass, a.joint_com, a.joint_inertia, a.extra_link, a.extra_mass, a.extra_com,
-            a.extra_inertia, a.gimbal, a.roll_inertia, a.pitch_inertia, self.phi, self.theta, self.roll_c_root,
-            self.pitch_c_root, self.cog_root)
-        Rd = self.R_des
-        self.inertia = Rd @ inertia_root @ Rd.T
-        self.link_R = np.einsum("ij,njk->nik", Rd, self.link_R_root)
-        self.rotor_p = (self.rotor_p_root - self.cog_root) @ Rd.T
-        self.rotor_u = self.rotor_u_root @ Rd.T
-        kin.wrench_matrix(Rd, self.rotor_p_root, self.rotor_u_root, self.cog_root, self.Q)
-        kin.vectored_force_matrix(Rd, self.link_R_root, self.rotor_p_root, self.cog_root, self.Qt)
+        kin.model_snapshot(a.link_length, a.joint_offset, a.link_mass, a.link_com, a.link_inertia, a.joint_mass,
+                           a.joint_com, a.joint_inertia, a.extra_link, a.extra_mass, a.extra_com, a.extra_inertia,
+                           a.gimbal, a.roll_inertia, a.pitch_inertia, a.total_mass, self.q, self.phi, self.theta,
+                           self.R_des, self.link_R_root, self.link_o_root, self.joint_R_root, self.joint_o_root,
+                           self.rotor_p_root, self.rotor_u_root, self.roll_c_root, self.pitch_c_root, self.link_R,
+                           self.rotor_p, self.rotor_u, self.Q, self.Qt, self.inertia, self.cog_root, self.s_fixed)
 
     # ------------------------------------------------------------------ derived quantities
     def roll_fixed_force_matrix(self, phi=None) -> np.ndarray:
