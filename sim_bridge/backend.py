@@ -69,6 +69,7 @@ class MujocoBackend:
         self.hand_eq = m.equality(scene.hand_weld).id if scene and scene.hand_weld else -1
         self.plate_body = m.body(scene.plate_body).id if scene and scene.plate_body else -1
         self.gravity = np.array(m.opt.gravity, dtype=float)
+        self.root_weld = m.equality(names.root_weld).id if names.root_weld else -1
         self._collision_geoms = [g for g in range(m.ngeom) if m.geom_contype[g] & 2 and m.geom_bodyid[g] != 0
                                  and self._in_robot(m.geom_bodyid[g])]
 
@@ -104,6 +105,9 @@ class MujocoBackend:
             d.qpos[self.root_qadr + 2] = -self.lowest_point()
         else:
             d.qpos[self.root_qadr:self.root_qadr + 3] = root_pos
+        if self.root_weld >= 0:  # test stand: hold the root where it starts
+            m.eq_data[self.root_weld, 3:6] = d.qpos[self.root_qadr:self.root_qadr + 3]
+            m.eq_data[self.root_weld, 6:10] = d.qpos[self.root_qadr + 3:self.root_qadr + 7]
         d.ctrl[:] = 0.0
         d.ctrl[self.servo_act] = q
         mujoco.mj_forward(m, d)
@@ -189,8 +193,14 @@ class MujocoBackend:
         return [(n, q[a:a + 3].copy(), q[a + 3:a + 7].copy()) for n, a in zip(self.object_names, self.object_qadr)]
 
     def cog(self):
-        """Whole-robot centre of gravity (ENU) and its velocity, from the last physics step's kinematics."""
-        mujoco.mj_subtreeVel(self.m, self.d)
+        """Whole-robot centre of gravity (ENU) and its velocity at self.time (after mj_step the kinematics in
+        mjData are one step old, so they are refreshed: positions, CoM frames, velocities; the next step
+        recomputes all of it anyway)."""
+        m, d = self.m, self.d
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+        mujoco.mj_subtreeVel(m, d)
         return self.d.subtree_com[self.root_body].copy(), self.d.subtree_linvel[self.root_body].copy()
 
     # ------------------------------------------------------------------------------------------ actions

@@ -250,8 +250,8 @@ def add_robot(spec: mujoco.MjSpec, desc: RobotDescription, opts: ModelOptions,
     if opts.fix_root:
         eq = spec.add_equality()
         eq.name, eq.type, eq.objtype = "root_stand", mujoco.mjtEq.mjEQ_WELD, mujoco.mjtObj.mjOBJ_BODY
-        eq.name1 = desc.links[0].name
-        eq.name2 = "world"
+        eq.name1, eq.name2 = "world", desc.links[0].name  # relpose set to the initial root pose at reset
+        eq.data = [0, 0, 0, 0, 0, 0, 1, 0, 0, 0, 1] + [0.0] * (len(eq.data) - 11)
         root_weld = eq.name
     return RobotNames(desc.links[0].name, tuple(link_bodies), tuple(joint_names), tuple(gimbal_names),
                       tuple(fan_sites), tuple(fan_acts), tuple(servo_acts), root_weld=root_weld)

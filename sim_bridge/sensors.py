@@ -90,7 +90,8 @@ class SensorConfig:
 
 
 class ImuModel:
-    """gyro = w + b_g + n_g, accel = f + b_a + n_a on the flight-controller site, reported FRD."""
+    """gyro = w + s (b_g + n_g), accel = f + s (b_a + n_a) on the flight-controller site, reported FRD; s is the
+    noise-scale fault factor (0 = perfect sensors)."""
 
     def __init__(self, cfg: SensorConfig, rng: np.random.Generator):
         self.cfg, self.rng = cfg, rng
@@ -98,9 +99,9 @@ class ImuModel:
         self.accel_bias = rng.normal(0.0, cfg.accel_bias, 3)
 
     def sample(self, t: float, gyro_flu, accel_flu, noise_scale: float) -> ImuSample:
-        n = self.rng.standard_normal(6) * noise_scale
-        g = gyro_flu + self.gyro_bias + self.cfg.gyro_noise * n[:3]
-        a = accel_flu + self.accel_bias + self.cfg.accel_noise * n[3:]
+        n = self.rng.standard_normal(6)
+        g = gyro_flu + noise_scale * (self.gyro_bias + self.cfg.gyro_noise * n[:3])
+        a = accel_flu + noise_scale * (self.accel_bias + self.cfg.accel_noise * n[3:])
         return ImuSample(t, frd_vector(g), frd_vector(a))
 
 
