@@ -118,6 +118,10 @@ def test_sys_status_bits_load_and_battery():
     ready = wire(e.encode_sys_status, VehicleTelemetry(prearm_ok=True))
     assert ready.onboard_control_sensors_health & prearm
     assert (ready.voltage_battery, ready.current_battery, ready.battery_remaining) == (65535, -1, -1)  # unknown
+    fence = d.MAV_SYS_STATUS_GEOFENCE
+    assert not ready.onboard_control_sensors_present & fence and ready.onboard_control_sensors_health & fence
+    breached = wire(e.encode_sys_status, VehicleTelemetry(geofence_ok=False))
+    assert breached.onboard_control_sensors_enabled & fence and not breached.onboard_control_sensors_health & fence
     armed = wire(e.encode_sys_status, VehicleTelemetry(armed=True, prearm_ok=False))
     assert armed.onboard_control_sensors_health & prearm  # "always healthy when armed"
     assert armed.onboard_control_sensors_enabled & d.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION

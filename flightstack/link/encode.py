@@ -112,6 +112,13 @@ def sensor_bits(t: VehicleTelemetry) -> tuple[int, int, int]:
     present |= control
     health |= control
     enabled |= control if t.armed else 0
+    # geofence: health means "not breached", set also without a fence (as ArduPilot does), else ground stations
+    # such as MAVProxy announce a breach
+    fence = m.MAV_SYS_STATUS_GEOFENCE
+    if t.geofence_ok is not None:
+        present |= fence
+        enabled |= fence
+    health |= fence if t.geofence_ok is not False else 0
     # QGC shows "ready to fly" from PREARM_CHECK in health; the spec says it is always healthy when armed
     prearm = m.MAV_SYS_STATUS_PREARM_CHECK
     present |= prearm

@@ -48,6 +48,7 @@ class VehicleTelemetry:
     escs_healthy: bool | None = True           # motor outputs bit
     battery_healthy: bool | None = True
     logging_healthy: bool | None = None
+    geofence_ok: bool | None = None            # None = no fence configured; False = breached
 
     # --- state estimate (ATTITUDE*, LOCAL_POSITION_NED)
     root_position_enu: Vec = _zeros(3)         # root link {L_1} origin
