@@ -199,3 +199,20 @@ def test_decimal_from_real32_is_the_same_float32_and_short(value):
     text = decimal_from_real32(wire)
     assert np.float32(text) == np.float32(value)
     assert len(repr(text)) <= len(repr(wire))
+
+
+def test_sixteen_character_names_and_odd_bytes_in_param_id():
+    from flightstack.link import GcsLink
+    from flightstack.parameters import ParamDef, ParameterRegistry
+    from .test_link_support import MemoryTransport, SimpleCommander
+    registry = ParameterRegistry([ParamDef("GRASP_FORCE_MAXN", 5.0, 0.0, 10.0, "N", "a name of exactly 16 chars")])
+    transport = MemoryTransport()
+    link = GcsLink([transport], registry, SimpleCommander())
+    enc = d.MAVLink(None, srcSystem=255, srcComponent=190)
+    transport.feed(d.MAVLink_param_set_message(1, 1, b"GRASP_FORCE_MAXN", 7.5, 9).pack(enc))  # no NUL on the wire
+    transport.feed(d.MAVLink_param_set_message(1, 1, b"\xff\xfeX", 7.5, 9).pack(enc))
+    link.service(0.01)
+    (echo,) = transport.sent_messages("PARAM_VALUE")
+    assert (echo.param_id, echo.param_value, registry.get("GRASP_FORCE_MAXN")) == ("GRASP_FORCE_MAXN", 7.5, 7.5)
+    assert [e.error for e in transport.sent_messages("PARAM_ERROR")] == [d.MAV_PARAM_ERROR_DOES_NOT_EXIST]
+    assert link.handler_errors == 0
