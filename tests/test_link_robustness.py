@@ -248,3 +248,14 @@ def test_bad_constructor_arguments_are_refused():
         GcsLink(["udpin:127.0.0.1:0"], ParameterRegistry(), SimpleCommander(), stream_hz={4321: 1.0})
     with pytest.raises(ValueError, match="at least one"):
         GcsLink([], ParameterRegistry(), SimpleCommander())
+
+
+def test_a_tlog_that_cannot_be_opened_leaves_no_port_open(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    transport = MemoryTransport()
+    closed = []
+    transport.close = lambda: closed.append(True)
+    with pytest.raises(OSError):
+        GcsLink([transport], ParameterRegistry(), SimpleCommander(), tlog_path=blocker / "sub" / "x.tlog")
+    assert closed == [True]

@@ -13,7 +13,8 @@ Use from the fixed-rate loop (single thread; the link never blocks and never rai
 
 - `GcsLink(urls, registry, handler, *, sysid=1, compid=1, tlog_path=None, mav_type=43, stream_hz=None,
   param_rate_hz=200, announce_prearm=True, sw_version=None, uid=0)`; URLs `udpin:`, `udpout:`, `tcp:`, `tcpin:`
-  (several allowed, e.g. a second operator GCS); `service(now_s, telemetry=None)`; `statustext(severity, text)`
+  (several allowed, e.g. a second operator GCS; an already open `transport.Transport` is accepted too);
+  `service(now_s, telemetry=None)`; `statustext(severity, text)`
   (thread-safe, for messages from anywhere); `local_addresses()`; `last_gcs_heartbeat_s`; `close()`.
 - `VehicleTelemetry`: the snapshot the link encodes, internal frames ENU/FLU (converted to NED/FRD only here).
 - `CommandHandler`: what the commander implements (arm, disarm, takeoff, land, set_mode, transform, hold, grasp,

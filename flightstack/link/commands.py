@@ -66,7 +66,8 @@ class Outcome:
     result_param2: int = 0                            # which parameter was invalid, for DENIED
 
 
-def _denied(text: str, param: int = 0) -> Outcome:
+def _denied(text: str | None, param: int = 0) -> Outcome:
+    """DENIED (invalid parameters); `param` is the 1-based index of the bad one (COMMAND_ACK.result_param2)."""
     return Outcome(CommandResult(MAV_RESULT_DENIED, text), result_param2=param)
 
 

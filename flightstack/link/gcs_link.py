@@ -62,7 +62,12 @@ def ftp_nak_payload(request: bytes | list[int]) -> list[int] | None:
 
 
 class GcsLink:
-    """MAVLink vehicle endpoint (sysid/compid, default 1/1) on one or more URLs; see the module docstring."""
+    """MAVLink vehicle endpoint (sysid/compid, default 1/1) on one or more links; see the module docstring.
+
+    `urls`: link URLs (see transport.py) or open Transport objects. `stream_hz` overrides default rates per
+    message id (0 = on request only). `mav_type` is the HEARTBEAT type (MAV_TYPE_GENERIC_MULTIROTOR by default,
+    see modes.py). Raises ValueError for bad arguments and OSError if a port cannot be opened (nothing stays open).
+    """
 
     def __init__(self, urls, registry, handler: CommandHandler, *, sysid: int = 1, compid: int = 1,
                  tlog_path=None, mav_type: int = VEHICLE_MAV_TYPE, stream_hz: dict[int, float] | None = None,
@@ -85,10 +90,10 @@ class GcsLink:
         try:
             for url in urls:
                 self.transports.append(url if isinstance(url, Transport) else open_transport(url))
+            self.tlog = TlogWriter(tlog_path) if tlog_path else None
         except (OSError, ValueError):
             self._close_transports()
             raise
-        self.tlog = TlogWriter(tlog_path) if tlog_path else None
         self.telemetry = VehicleTelemetry()
         self.schedule = StreamSchedule({**DEFAULT_STREAM_HZ, **(stream_hz or {})})
         self.texts = StatusTextQueue()
