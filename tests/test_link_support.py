@@ -12,6 +12,7 @@ import select
 import socket
 import threading
 import time
+from contextlib import contextmanager
 
 os.environ.setdefault("MAVLINK20", "1")
 
@@ -22,7 +23,19 @@ from flightstack.link.dialect import mavlink as dialect, parse_datagram  # noqa:
 from flightstack.link.transport import Endpoint, Transport  # noqa: E402
 from flightstack.parameters import ParameterRegistry  # noqa: E402
 
-mavutil.mavlink = dialect  # the GCS side decodes the DRAGON dialect too
+
+
+@contextmanager
+def dragon_dialect():
+    """Let mavutil build its parser from the DRAGON dialect, without leaving the module global changed for other
+    tests (a mavutil connection keeps the parser it was built with)."""
+    saved = mavutil.mavlink
+    mavutil.mavlink = dialect
+    try:
+        yield
+    finally:
+        mavutil.mavlink = saved
+
 
 WAIT_S = 3.0  # upper bound for any single network wait
 
@@ -135,8 +148,9 @@ class Gcs:
     """A ground station on pymavlink's mavutil (udpout to the vehicle's udpin port)."""
 
     def __init__(self, port: int, sysid: int = 255, compid: int = 190) -> None:
-        self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
-                                               source_component=compid)
+        with dragon_dialect():
+            self.conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=sysid,
+                                                   source_component=compid)
         self.mav = self.conn.mav
         self.received: list = []
         self.command_mark = 0  # mark() just before the last command() was sent

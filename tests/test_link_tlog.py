@@ -7,12 +7,13 @@ from pymavlink import mavutil
 
 from flightstack.link import TlogWriter, tlog_record
 from flightstack.link.dialect import mavlink as d
-from .test_link_support import Gcs, Vehicle
+from .test_link_support import Gcs, Vehicle, dragon_dialect
 
 
 def read_tlog(path):
-    """Every message in a tlog as pymavlink's log reader sees it (dialect set by test_link_support)."""
-    log = mavutil.mavlink_connection(str(path))
+    """Every message in a tlog as pymavlink's log reader sees it."""
+    with dragon_dialect():
+        log = mavutil.mavlink_connection(str(path))
     out = []
     while True:
         msg = log.recv_match()
