@@ -1,6 +1,9 @@
 """The .tlog of all GCS traffic: the record format, and pymavlink's mavutil reading back exactly what went over the
 link in both directions."""
+import os
 import struct
+import subprocess
+import sys
 import time
 
 from pymavlink import mavutil
@@ -56,6 +59,11 @@ def test_tlog_holds_both_directions_and_mavutil_reads_it(tmp_path):
     assert [m.get_seq() for m in gcs.received if m.get_srcSystem() == 1] == sent_seqs[:len(gcs.received)]
     stamps = [m._timestamp for m in msgs]
     assert stamps == sorted(stamps) and t0 - 1 <= stamps[0] <= stamps[-1] <= time.time() + 1
+    # and mavlogdump.py, the tool users reach for, shows the same acknowledgements
+    dump = subprocess.run([sys.executable, "-m", "pymavlink.tools.mavlogdump", "--types", "COMMAND_ACK", str(path)],
+                          capture_output=True, text=True, timeout=60, env=dict(os.environ, MAVLINK20="1"))
+    acks = [m for m in msgs if m.get_type() == "COMMAND_ACK"]
+    assert dump.stdout.count("COMMAND_ACK {command : 400, result : 0") == len(acks) == 1, dump.stderr
 
 
 def test_writer_close_flushes_and_counts(tmp_path):
