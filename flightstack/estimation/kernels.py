@@ -1,0 +1,262 @@
+"""njit kernels of the root-state estimator: quaternion helpers, IMU propagation, mocap update, replay buffer.
+
+State x (NX = 16): q (w, x, y, z; root FLU -> ENU), gyro bias b_g (FLU), IMU-point position p and velocity v
+(ENU), accelerometer bias b_a (FLU). Covariance P (9 x 9) over the translational error [p, v, b_a].
+
+* Attitude: explicit complementary filter on SO(3) with gyro-bias estimation (Mahony, Hamel, Pflimlin,
+  "Nonlinear complementary filters on the special orthogonal group", IEEE TAC 2008): R' = R [w - b_g]x, and per
+  mocap sample with e = log(R^T R_m): R <- R exp(alpha e), b_g <- b_g - beta e (alpha = 1 - exp(-k_P dt),
+  beta = k_I dt: a PI loop s^2 + k_P s + k_I on the attitude error).
+* Translation: linear time-varying Kalman filter (Kalman 1960) of the IMU point, driven by the accelerometer:
+  p' = v, v' = R (f - b_a) - g e_z, b_a' = 0 + w_ba. The accelerometer measures the specific force *of its own
+  point*, so filtering the IMU point needs no lever-arm term (no angular acceleration); the root origin is
+  p - R r_imu and its velocity v - R (w x r_imu). Mocap measures z = p_m + R_m (r_imu - r_mocap), H = [I 0 0].
+  Discretisation (trapezoid in w and R f over one IMU interval): F = [[I, dt I, -dt^2/2 R], [0, I, -dt R],
+  [0, 0, I]], Q from white acceleration noise q_a (pp dt^3/3, pv dt^2/2, vv dt) and bias random walk q_ba dt.
+  Update in Joseph form.
+* Latency: IMU samples and the state after each are kept in a ring; a mocap sample taken at t_m is fused into
+  the state at t_m (propagated from the newest snapshot before it with the IMU interpolated linearly) and the
+  later samples are replayed, like the lab's KF delay buffer (reference/jsk_dragon.md section 3.3).
+
+Hand-written small-matrix loops: numba's @ dispatches to BLAS, whose call overhead dominates at 9 x 9.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+NX = 16
+X_Q, X_BG, X_P, X_V, X_BA = 0, 4, 7, 10, 13
+SNAP_W = 1 + NX + 81          # snapshot row: [t, x, P.ravel()]
+HIST_W = 7                    # IMU row: [t, gyro, accel]
+
+# prm layout
+P_G, P_QA, P_QBA, P_RM, P_KP, P_KI, P_GATE, P_ATT_GATE, P_RIMU, P_RMOC, P_V0, P_BA0, P_MAXDT, P_MAXREJ = (
+    0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 14, 15, 16, 17)
+P_COMPENSATE, P_DELAY = 18, 19
+N_PRM = 20
+# meta (int64) layout
+M_HEAD, M_COUNT, M_INIT, M_REJECT_RUN = 0, 1, 2, 3
+N_META = 4
+# fmeta (float64) layout
+F_LAST_MOCAP, F_LAST_ATT_DT = 0, 1
+N_FMETA = 2
+
+# statuses
+IMU_OK, IMU_OUT_OF_ORDER, IMU_NON_FINITE = 0, 1, 2
+MOCAP_FUSED, MOCAP_INIT, MOCAP_RESET, MOCAP_REJECTED, MOCAP_OUT_OF_ORDER, MOCAP_TOO_OLD, MOCAP_NO_IMU, \
+    MOCAP_NON_FINITE = 0, 1, 2, 3, 4, 5, 6, 7
+
+
+# ------------------------------------------------------------------------------------------- quaternions
+@njit(cache=True)
+def quat_mul(a, b):
+    """Hamilton product a (x) b, (w, x, y, z)."""
+    out = np.empty(4)
+    out[0] = a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3]
+    out[1] = a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2]
+    out[2] = a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1]
+    out[3] = a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0]
+    return out
+
+
+@njit(cache=True)
+def quat_exp(v0, v1, v2):
+    """Unit quaternion of the rotation vector v (angle |v| about v / |v|)."""
+    th = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+    out = np.empty(4)
+    if th < 1e-8:
+        out[0] = 1.0 - th * th / 8.0
+        s = 0.5 - th * th / 48.0
+    else:
+        out[0] = math.cos(0.5 * th)
+        s = math.sin(0.5 * th) / th
+    out[1] = s * v0
+    out[2] = s * v1
+    out[3] = s * v2
+    return out
+
+
+@njit(cache=True)
+def quat_log(q):
+    """Rotation vector of a unit quaternion (the shorter of q and -q), |result| <= pi."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    n = math.sqrt(x * x + y * y + z * z)
+    out = np.empty(3)
+    if n < 1e-12:
+        k = 2.0
+    else:
+        k = 2.0 * math.atan2(n, w) / n
+    out[0] = k * x
+    out[1] = k * y
+    out[2] = k * z
+    return out
+
+
+@njit(cache=True)
+def quat_to_rot(q, R):
+    """Fill R (3 x 3) with the rotation of the unit quaternion q (w, x, y, z)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    R[0, 0] = 1.0 - 2.0 * (y * y + z * z)
+    R[0, 1] = 2.0 * (x * y - w * z)
+    R[0, 2] = 2.0 * (x * z + w * y)
+    R[1, 0] = 2.0 * (x * y + w * z)
+    R[1, 1] = 1.0 - 2.0 * (x * x + z * z)
+    R[1, 2] = 2.0 * (y * z - w * x)
+    R[2, 0] = 2.0 * (x * z - w * y)
+    R[2, 1] = 2.0 * (y * z + w * x)
+    R[2, 2] = 1.0 - 2.0 * (x * x + y * y)
+
+
+@njit(cache=True)
+def _normalise(q):
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for i in range(4):
+        q[i] /= n
+
+
+# ------------------------------------------------------------------------------------------ filter steps
+@njit(cache=True)
+def propagate(x, P, dt, w0, f0, w1, f1, prm):
+    """Advance x, P (in place) by dt with gyro/accel w0, f0 at the start and w1, f1 at the end (trapezoid)."""
+    if dt <= 0.0:
+        return
+    Ra = np.empty((3, 3))
+    Rb = np.empty((3, 3))
+    quat_to_rot(x[X_Q:X_Q + 4], Ra)
+    dq = quat_exp((0.5 * (w0[0] + w1[0]) - x[X_BG]) * dt, (0.5 * (w0[1] + w1[1]) - x[X_BG + 1]) * dt,
+                  (0.5 * (w0[2] + w1[2]) - x[X_BG + 2]) * dt)
+    q = quat_mul(x[X_Q:X_Q + 4], dq)
+    _normalise(q)
+    x[X_Q:X_Q + 4] = q
+    quat_to_rot(q, Rb)
+    acc = np.zeros(3)
+    for i in range(3):
+        for j in range(3):
+            acc[i] += 0.5 * (Ra[i, j] * (f0[j] - x[X_BA + j]) + Rb[i, j] * (f1[j] - x[X_BA + j]))
+    acc[2] -= prm[P_G]
+    for i in range(3):
+        x[X_P + i] += x[X_V + i] * dt + 0.5 * acc[i] * dt * dt
+        x[X_V + i] += acc[i] * dt
+    # F = [[I, dt I, -dt^2/2 Rm], [0, I, -dt Rm], [0, 0, I]], Rm = (Ra + Rb) / 2
+    F = np.zeros((9, 9))
+    for i in range(9):
+        F[i, i] = 1.0
+    for i in range(3):
+        F[i, 3 + i] = dt
+        for j in range(3):
+            rm = 0.5 * (Ra[i, j] + Rb[i, j])
+            F[i, 6 + j] = -0.5 * dt * dt * rm
+            F[3 + i, 6 + j] = -dt * rm
+    FP = np.zeros((9, 9))
+    for i in range(9):
+        for k in range(9):
+            fik = F[i, k]
+            if fik != 0.0:
+                for j in range(9):
+                    FP[i, j] += fik * P[k, j]
+    for i in range(9):
+        for j in range(9):
+            s = 0.0
+            for k in range(9):
+                s += FP[i, k] * F[j, k]
+            P[i, j] = s
+    qa, qba = prm[P_QA], prm[P_QBA]
+    for i in range(3):
+        P[i, i] += qa * dt * dt * dt / 3.0
+        P[i, 3 + i] += qa * dt * dt / 2.0
+        P[3 + i, i] += qa * dt * dt / 2.0
+        P[3 + i, 3 + i] += qa * dt
+        P[6 + i, 6 + i] += qba * dt
+
+
+@njit(cache=True)
+def _inv3(S, out):
+    """Inverse of a symmetric positive definite 3 x 3 (cofactors); returns the determinant."""
+    a, b, c = S[0, 0], S[0, 1], S[0, 2]
+    d, e, f = S[1, 0], S[1, 1], S[1, 2]
+    g, h, k = S[2, 0], S[2, 1], S[2, 2]
+    A, B, C = e * k - f * h, -(d * k - f * g), d * h - e * g
+    det = a * A + b * B + c * C
+    out[0, 0], out[1, 0], out[2, 0] = A / det, B / det, C / det
+    out[0, 1], out[1, 1], out[2, 1] = -(b * k - c * h) / det, (a * k - c * g) / det, -(a * h - b * g) / det
+    out[0, 2], out[1, 2], out[2, 2] = (b * f - c * e) / det, -(a * f - c * d) / det, (a * e - b * d) / det
+    return det
+
+
+@njit(cache=True)
+def position_update(x, P, z, r_var, gate):
+    """Kalman update of [p, v, b_a] with a position measurement z (var r_var per axis), Joseph form.
+
+    Returns the normalised innovation squared y^T S^-1 y; when it exceeds `gate` nothing is changed."""
+    y = np.empty(3)
+    for i in range(3):
+        y[i] = z[i] - x[X_P + i]
+    S = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            S[i, j] = P[i, j]
+        S[i, i] += r_var
+    Si = np.empty((3, 3))
+    _inv3(S, Si)
+    nis = 0.0
+    for i in range(3):
+        for j in range(3):
+            nis += y[i] * Si[i, j] * y[j]
+    if not nis <= gate:  # also catches NaN
+        return nis
+    K = np.zeros((9, 3))
+    for i in range(9):
+        for j in range(3):
+            s = 0.0
+            for k in range(3):
+                s += P[i, k] * Si[k, j]
+            K[i, j] = s
+    for i in range(9):
+        dx = K[i, 0] * y[0] + K[i, 1] * y[1] + K[i, 2] * y[2]
+        x[X_P + i] += dx  # p, v, b_a are contiguous in x
+    # Joseph: P = (I - K H) P (I - K H)^T + K R K^T, H = [I 0 0]
+    A = np.zeros((9, 9))
+    for i in range(9):
+        A[i, i] = 1.0
+        for j in range(3):
+            A[i, j] -= K[i, j]
+    AP = np.zeros((9, 9))
+    for i in range(9):
+        for k in range(9):
+            aik = A[i, k]
+            if aik != 0.0:
+                for j in range(9):
+                    AP[i, j] += aik * P[k, j]
+    for i in range(9):
+        for j in range(i + 1):
+            s = 0.0
+            for k in range(9):
+                s += AP[i, k] * A[j, k]
+            s += r_var * (K[i, 0] * K[j, 0] + K[i, 1] * K[j, 1] + K[i, 2] * K[j, 2])
+            P[i, j] = s
+            P[j, i] = s
+    return nis
+
+
+@njit(cache=True)
+def attitude_error(q, qm):
+    """e = log(R^T R_m) as a body-frame rotation vector (from the estimate to the measurement)."""
+    qc = np.empty(4)
+    qc[0], qc[1], qc[2], qc[3] = q[0], -q[1], -q[2], -q[3]
+    return quat_log(quat_mul(qc, qm))
+
+
+@njit(cache=True)
+def attitude_correct(x, e, alpha, beta):
+    """R <- R exp(alpha e), b_g <- b_g - beta e (complementary filter correction with bias integration)."""
+    dq = quat_exp(alpha * e[0], alpha * e[1], alpha * e[2])
+    q = quat_mul(x[X_Q:X_Q + 4], dq)
+    _normalise(q)
+    x[X_Q:X_Q + 4] = q
+    for i in range(3):
+        x[X_BG + i] -= beta * e[i]
