@@ -156,6 +156,3 @@ class ParamService:
     def streaming(self) -> bool:
         """True while a list stream is in progress."""
         return bool(self._streams)
-
-    def forget_route(self, route) -> None:
-        self._streams.pop(route, None)
