@@ -13,7 +13,7 @@ import numpy as np
 
 from params.robot_description import RobotDescription
 from sim_bridge.model import BuiltModel
-from sim_bridge.sensors import cross3
+from sim_bridge.sensors import cross3, rotate, rotate_inverse
 
 
 class PhysicsBackend(Protocol):
@@ -57,8 +57,8 @@ class MujocoBackend:
         # (kp, bias_v = -kv) per servo as compiled, restored when torque is re-enabled
         self.servo_gains = np.column_stack([m.actuator_gainprm[self.servo_act, 0].copy(),
                                             m.actuator_biasprm[self.servo_act, 2].copy()])
-        self.fc_pos = np.array(self.desc.flight_controller.position, dtype=float)
-        self.mocap_pos = np.array(self.desc.mocap.position, dtype=float)
+        self.fc_pos_t = tuple(float(v) for v in self.desc.flight_controller.position)
+        self.mocap_pos_t = tuple(float(v) for v in self.desc.mocap.position)
         self.fan_site = np.array([m.site(n).id for n in names.fan_sites], dtype=int)
         scene = built.scene
         self.object_names = tuple(o.name for o in scene.objects) if scene else ()
@@ -153,26 +153,27 @@ class MujocoBackend:
         a = self.root_vadr
         return self.d.qvel[a:a + 3].copy(), self.d.qvel[a + 3:a + 6].copy()
 
-    def site_pose_on_root(self, offset):
-        pos, quat = self.root_pose()
-        R = np.empty(9)
-        mujoco.mju_quat2Mat(R, quat)
-        return pos + R.reshape(3, 3) @ offset, quat
+    def mocap_marker_pose(self):
+        """Motion-capture marker on the root link: position (ENU) and attitude (FLU -> ENU), plain floats."""
+        qa = self.root_qadr
+        p = self.d.qpos[qa:qa + 3].tolist()
+        q = self.d.qpos[qa + 3:qa + 7].tolist()
+        o = rotate(q, self.mocap_pos_t)
+        return (p[0] + o[0], p[1] + o[1], p[2] + o[2]), q
 
     def imu_truth(self):
         """True gyro [rad/s] and specific force [m/s^2] at the flight-controller site, root frame FLU.
         a_site = a_0 + alpha x r + w x (w x r); specific force = R^T (a_0 - g) + alpha x r + w x (w x r), with the
         accelerations of the last physics step (qacc)."""
-        d, a = self.d, self.root_vadr
-        w = d.qvel[a + 3:a + 6]
-        alpha = d.qacc[a + 3:a + 6]
-        acc0 = d.qacc[a:a + 3]
-        R = np.empty(9)
-        mujoco.mju_quat2Mat(R, d.qpos[self.root_qadr + 3:self.root_qadr + 7])
-        R = R.reshape(3, 3)
-        r = self.fc_pos
-        f = R.T @ (acc0 - self.gravity) + cross3(alpha, r) + cross3(w, cross3(w, r))
-        return w.copy(), f
+        d, a, qa = self.d, self.root_vadr, self.root_qadr
+        w = d.qvel[a + 3:a + 6].tolist()
+        alpha = d.qacc[a + 3:a + 6].tolist()
+        acc0 = (d.qacc[a:a + 3] - self.gravity).tolist()
+        f0 = rotate_inverse(d.qpos[qa + 3:qa + 7].tolist(), acc0)
+        r = self.fc_pos_t
+        ar = cross3(alpha, r)
+        wwr = cross3(w, cross3(w, r))
+        return tuple(w), (f0[0] + ar[0] + wwr[0], f0[1] + ar[1] + wwr[1], f0[2] + ar[2] + wwr[2])
 
     def servo_angles(self):
         return self.d.qpos[self.servo_qadr].copy()

@@ -6,6 +6,8 @@ robot description. Pure functions over numpy arrays; no MuJoCo here.
 """
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,44 +29,59 @@ def _pwm_percent(x, poly):
     return acc
 
 
+_INVERSE_TABLES: dict = {}
+
+
+def _inverse_table(ref: EscReference):
+    """Dense monotone table pwm%(x) on [0, 1.2 x(max_thrust)] for the initial guess of the inversion."""
+    key = (ref.voltage, ref.max_thrust, ref.poly)
+    if key not in _INVERSE_TABLES:
+        x = np.linspace(0.0, 0.12 * ref.max_thrust, 4097)
+        poly = np.asarray(ref.poly, dtype=float)
+        pwm = _pwm_percent(x, poly)
+        if np.any(np.diff(pwm) <= 0):
+            raise ValueError(f"ESC polynomial of the {ref.voltage} V reference is not increasing on its range")
+        _INVERSE_TABLES[key] = (pwm.tolist(), x.tolist(), tuple(ref.poly),
+                                tuple(c * j for j, c in enumerate(ref.poly) if j > 0))
+    return _INVERSE_TABLES[key]
+
+
+def _horner(x: float, poly) -> float:
+    acc = 0.0
+    for c in reversed(poly):
+        acc = acc * x + c
+    return acc
+
+
 def duty_to_thrust(duty, voltage: float, esc: Esc) -> np.ndarray:
     """Thrust per fan [N] that a duty cycle produces at battery voltage `voltage`: the inverse of the description's
     map F_e = (V_ref/V)^1.5 F_fan, x = 0.1 F_e, pwm% = sum_j c_j x^j, duty = pwm%/100 (jsk_dragon.md 2.4).
 
     Duty at or below duty_idle stops the fan (0 N). Above it the duty is clamped to [.., duty_max] (the ESC's
-    saturation, i.e. max_thrust of the reference) and the polynomial is inverted for x >= 0 by safeguarded Newton
-    iterations on [0, x(duty_max)]; a duty below the polynomial's zero-thrust value gives 0 N.
+    saturation, i.e. max_thrust of the reference) and the polynomial, increasing on its range (checked), is
+    inverted: table look-up and linear interpolation, then Newton steps to round-off. A duty below the
+    polynomial's zero-thrust value gives 0 N. (Plain floats: a few fans are cheaper than numpy calls.)
     """
-    duty = np.asarray(duty, dtype=float)
-    if not np.isfinite(voltage) or voltage <= 0:
+    if not math.isfinite(voltage) or voltage <= 0:
         raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
     ref = nearest_reference(esc, voltage)
-    poly = np.asarray(ref.poly, dtype=float)
-    target = 100.0 * np.minimum(duty, esc.duty_max)
-    x_hi = 0.1 * ref.max_thrust
-    # bracket [lo, hi] on which pwm%(x) - target changes sign; the map is monotone on [0, x_hi] for every
-    # reference of the description (checked by the tests), so bisection-safeguarded Newton converges
-    lo = np.zeros_like(target)
-    hi = np.full_like(target, x_hi * 1.2)
-    x = np.clip((target - poly[0]) / max(poly[1], 1e-9) if len(poly) > 1 else lo, 0.0, hi)
-    dpoly = poly[1:] * np.arange(1, len(poly)) if len(poly) > 1 else np.zeros(1)
-    for _ in range(60):
-        f = _pwm_percent(x, poly) - target
-        lo = np.where(f < 0, x, lo)
-        hi = np.where(f > 0, x, hi)
-        df = _pwm_percent(x, dpoly) if len(dpoly) else np.ones_like(x)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xn = x - f / df
-        bad = ~np.isfinite(xn) | (xn <= lo) | (xn >= hi)
-        xn = np.where(bad, 0.5 * (lo + hi), xn)
-        if np.all(np.abs(xn - x) < 1e-13):
-            x = xn
-            break
-        x = xn
-    below_zero_thrust = target <= poly[0]
-    thrust_e = np.where(below_zero_thrust, 0.0, 10.0 * x)
-    thrust = thrust_e * (voltage / ref.voltage) ** 1.5
-    return np.where(duty <= esc.duty_idle, 0.0, thrust)
+    pwm_table, x_table, poly, dpoly = _inverse_table(ref)
+    scale = 10.0 * (voltage / ref.voltage) ** 1.5
+    arr = np.asarray(duty, dtype=float)
+    out = []
+    last = len(pwm_table) - 2
+    for d in arr.ravel().tolist():
+        target = 100.0 * min(d, esc.duty_max)
+        if d <= esc.duty_idle or target <= poly[0]:
+            out.append(0.0)
+            continue
+        k = min(max(bisect.bisect_right(pwm_table, target) - 1, 0), last)
+        p0, p1 = pwm_table[k], pwm_table[k + 1]
+        x = x_table[k] + (x_table[k + 1] - x_table[k]) * (target - p0) / (p1 - p0)
+        for _ in range(3):  # the interpolant is within ~1e-7 of the root
+            x -= (_horner(x, poly) - target) / _horner(x, dpoly)
+        out.append(scale * max(x, 0.0))
+    return np.array(out).reshape(arr.shape)
 
 
 def thrust_to_duty(thrust, voltage: float, esc: Esc) -> np.ndarray:

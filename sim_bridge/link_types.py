@@ -97,9 +97,12 @@ class ActuatorCommand:
             raise ValueError(f"expected {n_fans} ESC duties, got {duty.shape[0] if duty.ndim else 'a scalar'}")
         if tgt.shape != (n_servos,):
             raise ValueError(f"expected {n_servos} servo targets, got {tgt.shape[0] if tgt.ndim else 'a scalar'}")
-        if not np.all(np.isfinite(duty)) or np.any(duty < 0) or np.any(duty > 1):
+        if n_fans and not (duty.min() >= 0.0 and duty.max() <= 1.0):  # also false for NaN
             raise ValueError("ESC duties must be finite and in [0, 1]")
-        if not np.all(np.isfinite(tgt.astype(float))) or np.any(tgt < -32768) or np.any(tgt > 32767):
+        if tgt.dtype.kind not in "iu":
+            if not np.all(np.isfinite(tgt)) or np.any(tgt != np.round(tgt)):
+                raise ValueError("servo targets must be integer counts")
+        if n_servos and not (tgt.min() >= -32768 and tgt.max() <= 32767):
             raise ValueError("servo targets must be int16 counts")
         if self.frame_seq < 0 or self.time_usec < 0:
             raise ValueError("frame_seq and time_usec must be non-negative")

@@ -50,7 +50,10 @@ class ReferenceClient:
                 out.append(m)
                 if m.get_type() == "DRAGON_SIM_FRAME":
                     return out
-            data = self.sock.recv(65536)
+            try:
+                data = self.sock.recv(65536)
+            except ConnectionResetError:  # the bridge closed with our last command unread
+                return None
             if not data:
                 return None
             self.pending += self.mav.parse_buffer(data) or []

@@ -12,55 +12,65 @@ import numpy as np
 from sim_bridge.link_types import ImuSample, PoseSample
 
 _S = math.sqrt(0.5)
-_Q_ENU_TO_NED = np.array([0.0, _S, _S, 0.0])  # 180 deg about (1, 1, 0)/sqrt 2: (x, y, z) -> (y, x, -z)
-_Q_FRD_TO_FLU = np.array([0.0, 1.0, 0.0, 0.0])  # 180 deg about x
 
 
-def quat_mul(a, b) -> np.ndarray:
+# Small-vector maths in plain floats: numpy's per-call overhead dominates for 3- and 4-vectors.
+def quat_mul(a, b) -> tuple:
     """Hamilton product a (x) b of quaternions w, x, y, z."""
     w1, x1, y1, z1 = a
     w2, x2, y2, z2 = b
-    return np.array([w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-                     w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2])
+    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
 
 
-def quat_exp(rotvec) -> np.ndarray:
+def quat_exp(rotvec) -> tuple:
     """Unit quaternion of a rotation vector."""
-    th = math.sqrt(float(rotvec[0] ** 2 + rotvec[1] ** 2 + rotvec[2] ** 2))
+    x, y, z = rotvec
+    th = math.sqrt(x * x + y * y + z * z)
     if th < 1e-12:
-        return np.array([1.0, 0.5 * rotvec[0], 0.5 * rotvec[1], 0.5 * rotvec[2]])
+        return (1.0, 0.5 * x, 0.5 * y, 0.5 * z)
     s = math.sin(0.5 * th) / th
-    return np.array([math.cos(0.5 * th), s * rotvec[0], s * rotvec[1], s * rotvec[2]])
+    return (math.cos(0.5 * th), s * x, s * y, s * z)
 
 
-def cross3(a, b) -> np.ndarray:
-    """a x b for 3-vectors (np.cross costs ~50 us per call for this size)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+def cross3(a, b) -> tuple:
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return (a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0)
 
 
-def ned_position(p_enu) -> np.ndarray:
-    return np.array([p_enu[1], p_enu[0], -p_enu[2]])
-
-
-def frd_vector(v_flu) -> np.ndarray:
-    return np.array([v_flu[0], -v_flu[1], -v_flu[2]])
-
-
-def ned_frd_quat(q_enu_flu) -> np.ndarray:
-    """Attitude FLU->ENU to FRD->NED: q_NED<-ENU (x) q (x) q_FLU<-FRD, normalised with w >= 0."""
-    q = quat_mul(quat_mul(_Q_ENU_TO_NED, q_enu_flu), _Q_FRD_TO_FLU)
-    q /= np.linalg.norm(q)
-    return q if q[0] >= 0 else -q
-
-
-def rotate(q, v) -> np.ndarray:
-    """Rotate vector v by unit quaternion q."""
+def rotate(q, v) -> tuple:
+    """Rotate vector v by unit quaternion q (w, x, y, z): v + 2w (u x v) + 2 u x (u x v)."""
     w, x, y, z = q
-    u = np.array([x, y, z])
-    t = 2.0 * cross3(u, v)
-    return v + w * t + cross3(u, t)
+    u = (x, y, z)
+    t = cross3(u, v)
+    t = (2 * t[0], 2 * t[1], 2 * t[2])
+    c = cross3(u, t)
+    return (v[0] + w * t[0] + c[0], v[1] + w * t[1] + c[1], v[2] + w * t[2] + c[2])
+
+
+def rotate_inverse(q, v) -> tuple:
+    """R(q)^T v."""
+    return rotate((q[0], -q[1], -q[2], -q[3]), v)
+
+
+def ned_position(p_enu) -> tuple:
+    return (float(p_enu[1]), float(p_enu[0]), -float(p_enu[2]))
+
+
+def frd_vector(v_flu) -> tuple:
+    return (float(v_flu[0]), -float(v_flu[1]), -float(v_flu[2]))
+
+
+def ned_frd_quat(q_enu_flu) -> tuple:
+    """Attitude FLU->ENU to FRD->NED: q_NED<-ENU (x) q (x) q_FLU<-FRD, normalised with w >= 0, where
+    q_NED<-ENU = (0, 1/sqrt2, 1/sqrt2, 0) (180 deg about (1, 1, 0)) and q_FLU<-FRD = (0, 1, 0, 0)."""
+    w, x, y, z = (float(c) for c in q_enu_flu)
+    # closed form of the product above
+    q = (_S * (w + z), _S * (x + y), _S * (x - y), _S * (w - z))  # (the product's overall sign flipped)
+    q = (-q[0], -q[1], -q[2], -q[3]) if q[0] < 0 else q
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
 
 
 @dataclass(frozen=True)
@@ -95,13 +105,14 @@ class ImuModel:
 
     def __init__(self, cfg: SensorConfig, rng: np.random.Generator):
         self.cfg, self.rng = cfg, rng
-        self.gyro_bias = rng.normal(0.0, cfg.gyro_bias, 3)
-        self.accel_bias = rng.normal(0.0, cfg.accel_bias, 3)
+        self.gyro_bias = rng.normal(0.0, cfg.gyro_bias, 3).tolist()
+        self.accel_bias = rng.normal(0.0, cfg.accel_bias, 3).tolist()
 
     def sample(self, t: float, gyro_flu, accel_flu, noise_scale: float) -> ImuSample:
-        n = self.rng.standard_normal(6)
-        g = gyro_flu + noise_scale * (self.gyro_bias + self.cfg.gyro_noise * n[:3])
-        a = accel_flu + noise_scale * (self.accel_bias + self.cfg.accel_noise * n[3:])
+        n = self.rng.standard_normal(6).tolist()
+        gb, ab, sg, sa = self.gyro_bias, self.accel_bias, self.cfg.gyro_noise, self.cfg.accel_noise
+        g = [gyro_flu[i] + noise_scale * (gb[i] + sg * n[i]) for i in range(3)]
+        a = [accel_flu[i] + noise_scale * (ab[i] + sa * n[3 + i]) for i in range(3)]
         return ImuSample(t, frd_vector(g), frd_vector(a))
 
 
@@ -117,9 +128,10 @@ class MocapModel:
         self.dropped = 0
 
     def _noisy(self, t: float, pos_enu, q_enu, noise_scale: float) -> PoseSample:
-        n = self.rng.standard_normal(6) * noise_scale
-        p = pos_enu + self.cfg.mocap_position_noise * n[:3]
-        q = quat_mul(q_enu, quat_exp(self.cfg.mocap_attitude_noise * n[3:]))  # body-frame perturbation
+        n = (self.rng.standard_normal(6) * noise_scale).tolist()
+        sp, sa = self.cfg.mocap_position_noise, self.cfg.mocap_attitude_noise
+        p = [pos_enu[i] + sp * n[i] for i in range(3)]
+        q = quat_mul(q_enu, quat_exp((sa * n[3], sa * n[4], sa * n[5])))  # body-frame perturbation
         return PoseSample(t, ned_position(p), ned_frd_quat(q))
 
     def sample(self, t: float, robot_pose, object_poses, noise_scale: float) -> None:

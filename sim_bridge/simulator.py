@@ -20,7 +20,7 @@ from sim_bridge.link_types import (ActuatorCommand, BatteryState, GroundTruth, O
                                    ServoStates)
 from sim_bridge.model import ModelOptions, build_model
 from sim_bridge.scenes import SceneOptions
-from sim_bridge.sensors import ImuModel, MocapModel, SensorConfig, frd_vector, ned_frd_quat, ned_position, rotate
+from sim_bridge.sensors import ImuModel, MocapModel, SensorConfig, frd_vector, ned_frd_quat, ned_position
 
 
 @dataclass(frozen=True)
@@ -80,6 +80,8 @@ class Simulator:
         self.max_torque = np.r_[np.full(nj, js.max_torque), np.full(ng, gs.max_torque)]
         self.speed_limit = np.r_[np.full(nj, js.servo_speed_limit), np.full(ng, gs.max_speed)]
         self.servo_delay = np.r_[np.zeros(nj), np.full(ng, gs.delay)]
+        self._mask_cache: dict = {}
+        self._marks_cache: dict = {}
         self._delay_groups = [(k, self.servo_delay == k) for k in np.unique(self.servo_delay)]
         self.dt = b.physics_dt
         self.n_sub = int(round(self.cfg.model.physics_hz / self.cfg.rate_hz))
@@ -221,7 +223,7 @@ class Simulator:
             target, enabled = self.initial_targets, np.ones(self.n_servos, dtype=bool)
         else:
             target = np.clip(self.scales.to_angle(cmd.servo_target), b.servo_range[:, 0], b.servo_range[:, 1])
-            enabled = ((int(cmd.servo_torque_enable) >> np.arange(self.n_servos)) & 1).astype(bool)
+            enabled = self._enable_mask(int(cmd.servo_torque_enable))
         target = np.where(self.stuck, self.stuck_angle, target)
         enabled = enabled | self.stuck
         if not np.array_equal(enabled, self.enabled):
@@ -243,11 +245,9 @@ class Simulator:
         rows[:, self.n_fans:] = self._servo_setpoints(t0, enabled, angles)
 
         # physics in chunks between sensor sample instants
-        s0, s_end = self.step_count, self.step_count + self.n_sub
-        marks = sorted({s for s in range(s0 + 1, s_end + 1) if s % self.imu_steps == 0 or s % self.mocap_steps == 0}
-                       | {s_end})
+        s0 = self.step_count
         start = s0
-        for s in marks:
+        for s in self._marks(s0):
             b.step((s - start) * self.dt, rows[start - s0:s - s0])
             self.step_count = s
             start = s
@@ -257,13 +257,39 @@ class Simulator:
         self.last_frame = self._frame(tuple(events))
         return self.last_frame
 
+    def _enable_mask(self, bits: int) -> np.ndarray:
+        if bits not in self._mask_cache:
+            self._mask_cache[bits] = ((bits >> np.arange(self.n_servos)) & 1).astype(bool)
+        return self._mask_cache[bits]
+
+    def _marks(self, s0: int) -> list[int]:
+        """Physics-step counts in (s0, s0 + n_sub] at which to stop and sample sensors (period end included)."""
+        key = s0 % (self.imu_steps * self.mocap_steps * self.n_sub)
+        if key not in self._marks_cache:
+            s_end = s0 + self.n_sub
+            self._marks_cache[key] = [s - s0 for s in sorted(
+                {s for s in range(s0 + 1, s_end + 1) if s % self.imu_steps == 0 or s % self.mocap_steps == 0}
+                | {s_end})]
+        return [s0 + k for k in self._marks_cache[key]]
+
     def _servo_setpoints(self, t0: float, enabled, angles) -> np.ndarray:
         """Per-physics-step servo setpoints over the period: the target in effect after each servo's delay,
         approached at no more than the servo's speed limit (the servo's own trajectory)."""
-        times = t0 + self.dt * np.arange(self.n_sub)
-        eff = np.empty((self.n_sub, self.n_servos))
         hist_t = np.array([h[0] for h in self.target_history])
         hist_v = np.array([h[1] for h in self.target_history])
+        ends = np.array([t0, t0 + self.dt * (self.n_sub - 1)])
+        row, constant = np.empty(self.n_servos), True
+        for k, cols in self._delay_groups:
+            i0, i1 = np.searchsorted(hist_t, ends - k + 1e-9, side="right") - 1
+            constant &= bool(i0 == i1)
+            row[cols] = hist_v[max(i0, 0)][cols]
+        if constant:  # the usual case: one effective target per servo over the whole period
+            sp = self.setpoint
+            out = sp + np.clip(row - sp, -self._slew_steps, self._slew_steps)
+            self.setpoint = np.where(enabled, out[-1], angles)
+            return out
+        times = t0 + self.dt * np.arange(self.n_sub)
+        eff = np.empty((self.n_sub, self.n_servos))
         for k, cols in self._delay_groups:
             idx = np.searchsorted(hist_t, times - k + 1e-9, side="right") - 1
             eff[:, cols] = hist_v[np.maximum(idx, 0)][:, cols]
@@ -285,8 +311,7 @@ class Simulator:
             gyro, acc = b.imu_truth()
             self._pending_imu.append(self.imu.sample(t, gyro, acc, self.noise_scale))
         if mocap:
-            pos, q = b.root_pose()
-            self.mocap.sample(t, (pos + rotate(q, b.mocap_pos), q), b.object_poses(), self.noise_scale)
+            self.mocap.sample(t, b.mocap_marker_pose(), b.object_poses(), self.noise_scale)
 
     def _frame(self, events) -> SensorFrame:
         b, t = self.backend, self.time

@@ -1,0 +1,114 @@
+"""`dragon bench sitl`: how fast the SITL bridge's physics runs on this machine (real-time factors).
+
+physics_rtf: robot alone in the air at its hover thrust (normal form), 1 kHz physics, the bridge's whole
+per-period work except sockets (ESC inversion, rotor lag, servo models, sensor models) at a 100 Hz frame rate.
+physics_contacts_rtf: the same in the plate scene with the robot resting on the floor (robot-floor contacts,
+the plate asleep on its frame). Also: the raw MuJoCo step cost, the frame encode cost and, unless --no-link,
+a lockstep TCP loopback run against the minimal reference client in a second process."""
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+
+def _hover_fans(sim):
+    b = sim.backend
+    c = b.d.subtree_com[b.root_body]
+    p = b.d.site_xpos[[b.m.site(f"thrust{i + 1}").id for i in range(sim.desc.n_links)]]
+    a = np.vstack([np.ones(len(p)), p[:, 1] - c[1], -(p[:, 0] - c[0])])
+    lam = np.linalg.lstsq(a, [b.m.body_subtreemass[b.root_body] * sim.desc.gravity, 0, 0], rcond=None)[0]
+    return np.repeat(lam / 2, 2)
+
+
+def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
+    from sim_bridge.hardware import thrust_to_duty
+    from sim_bridge.simulator import SimConfig, Simulator
+    pos = (0.0, 0.0, 2.0) if airborne else None
+    sim = Simulator(scene=scene, config=SimConfig(initial_position=pos))
+    fans = _hover_fans(sim) if airborne else np.zeros(sim.n_fans)
+    sim = Simulator(scene=scene, config=SimConfig(initial_position=pos,
+                                                   initial_thrust=tuple(fans) if airborne else None))
+    q = sim.backend.servo_angles()
+    duty = thrust_to_duty(fans, sim.battery.voltage, sim.desc.esc) if airborne else np.zeros(sim.n_fans)
+    cmd = sim.command_from_physical(duty, q, armed=airborne)
+    for _ in range(50):  # warm up (objects fall asleep)
+        sim.step(cmd)
+    n = int(round(seconds * sim.cfg.rate_hz))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        sim.step(cmd)
+    wall = time.perf_counter() - t0
+    raw = _raw_step_us(sim)
+    return n / sim.cfg.rate_hz / wall, raw
+
+
+def _raw_step_us(sim, n: int = 2000) -> float:
+    import mujoco
+    b = sim.backend
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(b.m, b.d)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def _encode_us(n: int = 500) -> float:
+    from sim_bridge.codec import FrameEncoder
+    from sim_bridge.simulator import Simulator
+    sim = Simulator(scene="box")
+    frame = sim.step(None)
+    enc = FrameEncoder()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        enc.encode(frame)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+_CLIENT = """
+import sys, numpy as np
+from sim_bridge.reference_client import ReferenceClient
+from sim_bridge.link_types import ActuatorCommand
+c = ReferenceClient(int(sys.argv[1]))
+tgt = np.array([int(x) for x in sys.argv[2].split(",")])
+while True:
+    msgs = c.read_frame(timeout=60)
+    if msgs is None:
+        break
+    f = msgs[-1]
+    c.send_command(ActuatorCommand(f.frame_seq, f.time_usec, False, np.zeros(8), tgt))
+"""
+
+
+def _link_rtf(seconds: float) -> float:
+    from sim_bridge.server import BridgeServer
+    from sim_bridge.simulator import Simulator
+    sim = Simulator(scene="empty")
+    server = BridgeServer(sim, port=0, lockstep=True, control_port=None, duration=seconds, log=lambda m: None)
+    port = server.bind()
+    tgt = ",".join(str(int(c)) for c in sim.scales.to_counts(sim.backend.servo_angles()))
+    proc = subprocess.Popen([sys.executable, "-c", _CLIENT, str(port), tgt])
+    try:
+        summary = server.serve()
+    finally:
+        proc.wait(timeout=60)
+    return summary["realtime_factor"]
+
+
+def bench_sitl(args) -> dict:
+    seconds = float(getattr(args, "seconds", 5.0))
+    repeats = max(1, int(getattr(args, "repeats", 2)))
+    air = [_run("empty", seconds, True) for _ in range(repeats)]
+    contact = [_run("plate", seconds, False) for _ in range(repeats)]
+    out = {
+        "physics_rtf": round(max(r for r, _ in air), 2),
+        "physics_contacts_rtf": round(max(r for r, _ in contact), 2),
+        "mj_step_us_air": round(min(u for _, u in air), 2),
+        "mj_step_us_contacts": round(min(u for _, u in contact), 2),
+        "frame_encode_us": round(_encode_us(), 1),
+        "physics_hz": 1000, "rate_hz": 100, "seconds": seconds, "repeats": repeats,
+    }
+    if not getattr(args, "no_link", False):
+        out["lockstep_link_rtf"] = round(max(_link_rtf(min(seconds, 5.0)) for _ in range(repeats)), 2)
+    return out
