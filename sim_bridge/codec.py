@@ -49,7 +49,8 @@ class FrameEncoder:
         self.mav.robust_parsing = True
         self.pose_cov = pose_covariance(position_sigma, attitude_sigma)
 
-    def encode(self, f: SensorFrame) -> bytes:
+    def encode(self, f: SensorFrame, lockstep: bool | None = None) -> bytes:
+        """All messages of one frame; `lockstep` overrides the frame's flag (the server knows its mode)."""
         mav, send = self.mav, self.mav.send
         for s in f.imu:
             a, g = s.accel, s.gyro
@@ -79,7 +80,8 @@ class FrameEncoder:
         t = f.truth
         send(mav.dragon_ground_truth_encode(f.time_usec, list(t.root_position), list(t.root_q),
                                             list(t.cog_position), list(t.cog_velocity), list(t.root_rates)))
-        send(mav.dragon_sim_frame_encode(f.time_usec, f.seq, int(round(f.period_s * 1e6)), int(f.lockstep)))
+        send(mav.dragon_sim_frame_encode(f.time_usec, f.seq, int(round(f.period_s * 1e6)),
+                                           int(f.lockstep if lockstep is None else lockstep)))
         return self.sink.take()
 
     def ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:

@@ -194,7 +194,7 @@ class BridgeServer:
         self.stats.events += [e.as_dict() for e in frame.events]
         for hook in self.frame_hooks:
             hook(frame, self.sim)
-        self._send(self.encoder.encode(frame))
+        self._send(self.encoder.encode(frame, self.lockstep))
 
     def _done(self) -> bool:
         return self.duration is not None and self.sim.time >= self.duration - 1e-9

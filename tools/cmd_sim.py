@@ -99,6 +99,11 @@ def run(args) -> int:
         raise CommandError("--duration must be positive")
     if not args.speed > 0:
         raise CommandError("--speed must be positive")
+    if args.render:
+        import os
+        os.environ.setdefault("MUJOCO_GL", "egl")  # read when mujoco is first imported (below)
+        if not args.render.lower().endswith((".mp4", ".png")):
+            raise CommandError(f"--render {args.render}: the file must end in .mp4 or .png")
     sim = build_simulator(args)
     hooks = []
     recorder = None
