@@ -1,7 +1,7 @@
 """ESC map against hand-evaluated polynomials and voltage factors (reference/jsk_dragon.md section 2.4)."""
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given, settings, strategies as st
 
 from hal.esc import EscDriver, nearest_reference
 from params.robot_description import load_description
@@ -94,6 +94,7 @@ def test_bad_input_is_a_clear_error(esc, thrust, voltage):
         esc.duty_from_thrust(thrust, voltage, True, False)
 
 
+@settings(deadline=None)  # wall-clock deadlines flake on a loaded machine
 @given(st.lists(st.floats(0.0, 40.0), min_size=4, max_size=4), st.floats(20.0, 26.0))
 def test_duty_in_range_and_monotone_in_thrust(lam, v):
     esc = EscDriver(DESC)

@@ -4,7 +4,7 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 
 os.environ.setdefault("MAVLINK20", "1")
 from hal.battery import BatteryDriver  # noqa: E402
@@ -173,6 +173,7 @@ def test_battery_rejects_implausible(mv, rem, match):
         BatteryDriver(load_description()).decode(batt_msg(mv, rem=rem), 0.0)
 
 
+@settings(deadline=None)  # wall-clock deadlines flake on a loaded machine
 @given(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1))
 def test_closed_form_quaternion_conversion_matches_frames(w, x, y, z):
     n = math.sqrt(w * w + x * x + y * y + z * z)

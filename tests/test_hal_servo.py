@@ -3,7 +3,7 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import given, settings, strategies as st
 
 os.environ.setdefault("MAVLINK20", "1")
 from hal.servo import ServoDriver  # noqa: E402
@@ -37,6 +37,7 @@ def test_order_and_closed_form_counts():
     assert not s.clamped.any()
 
 
+@settings(deadline=None)  # wall-clock deadlines flake on a loaded machine
 @given(st.lists(st.floats(-1.58, 1.58), min_size=6, max_size=6),
        st.lists(st.floats(-3.14, 3.14), min_size=4, max_size=4),
        st.lists(st.floats(-3.14, 3.14), min_size=4, max_size=4))

@@ -186,7 +186,7 @@ class RootStateEstimator:
         o = self._out
         if init:
             Rp.root_output(self.hist, self.snap, self.meta, self.prm, o)
-            q = o[Rp.OUT_Q:Rp.OUT_Q + 4].copy()
+            q = o[Rp.OUT_Q:Rp.OUT_Q + 4].copy()  # normalised by every kernel step
             rot = np.empty((3, 3))
             K.quat_to_rot(q, rot)
         else:
@@ -197,8 +197,8 @@ class RootStateEstimator:
         now = o[Rp.OUT_T] if now is None else now
         imu_ok = now - self.last_imu_time <= self.imu_timeout
         mocap_ok = init and now - self.last_mocap_time <= self.mocap_timeout
-        return RootState(float(o[Rp.OUT_T]), o[Rp.OUT_P:Rp.OUT_P + 3].copy(), o[Rp.OUT_V:Rp.OUT_V + 3].copy(), rot, q,
-                         o[Rp.OUT_W:Rp.OUT_W + 3].copy(), o[Rp.OUT_PSTD:Rp.OUT_PSTD + 3].copy(),
-                         o[Rp.OUT_VSTD:Rp.OUT_VSTD + 3].copy(), o[Rp.OUT_BG:Rp.OUT_BG + 3].copy(),
-                         o[Rp.OUT_BA:Rp.OUT_BA + 3].copy(), init, bool(imu_ok), bool(mocap_ok),
-                         bool(init and imu_ok and mocap_ok))
+        c = o.copy()  # one fresh buffer; the fields are views of it, never of the estimator's arrays
+        return RootState(float(c[Rp.OUT_T]), c[Rp.OUT_P:Rp.OUT_P + 3], c[Rp.OUT_V:Rp.OUT_V + 3], rot, q,
+                         c[Rp.OUT_W:Rp.OUT_W + 3], c[Rp.OUT_PSTD:Rp.OUT_PSTD + 3], c[Rp.OUT_VSTD:Rp.OUT_VSTD + 3],
+                         c[Rp.OUT_BG:Rp.OUT_BG + 3], c[Rp.OUT_BA:Rp.OUT_BA + 3], init, bool(imu_ok),
+                         bool(mocap_ok), bool(init and imu_ok and mocap_ok))

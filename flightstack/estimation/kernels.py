@@ -142,29 +142,36 @@ def propagate(x, P, dt, w0, f0, w1, f1, prm):
     for i in range(3):
         x[X_P + i] += x[X_V + i] * dt + 0.5 * acc[i] * dt * dt
         x[X_V + i] += acc[i] * dt
-    # F = [[I, dt I, -dt^2/2 Rm], [0, I, -dt Rm], [0, 0, I]], Rm = (Ra + Rb) / 2
-    F = np.zeros((9, 9))
-    for i in range(9):
-        F[i, i] = 1.0
+    # P <- F P F^T with F = [[I, dt I, A], [0, I, B], [0, 0, I]], A = -dt^2/2 Rm, B = -dt Rm, Rm = (Ra + Rb)/2,
+    # by blocks (a third of the dense product's work)
+    A = np.empty((3, 3))
+    B = np.empty((3, 3))
     for i in range(3):
-        F[i, 3 + i] = dt
         for j in range(3):
             rm = 0.5 * (Ra[i, j] + Rb[i, j])
-            F[i, 6 + j] = -0.5 * dt * dt * rm
-            F[3 + i, 6 + j] = -dt * rm
-    FP = np.zeros((9, 9))
-    for i in range(9):
-        for k in range(9):
-            fik = F[i, k]
-            if fik != 0.0:
-                for j in range(9):
-                    FP[i, j] += fik * P[k, j]
-    for i in range(9):
-        for j in range(9):
-            s = 0.0
-            for k in range(9):
-                s += FP[i, k] * F[j, k]
-            P[i, j] = s
+            A[i, j] = -0.5 * dt * dt * rm
+            B[i, j] = -dt * rm
+    FP = np.empty((9, 9))  # F P: row blocks
+    for c in range(9):
+        for i in range(3):
+            sa = 0.0
+            sb = 0.0
+            for k in range(3):
+                sa += A[i, k] * P[6 + k, c]
+                sb += B[i, k] * P[6 + k, c]
+            FP[i, c] = P[i, c] + dt * P[3 + i, c] + sa
+            FP[3 + i, c] = P[3 + i, c] + sb
+            FP[6 + i, c] = P[6 + i, c]
+    for r in range(9):  # (F P) F^T: column blocks
+        for j in range(3):
+            sa = 0.0
+            sb = 0.0
+            for k in range(3):
+                sa += FP[r, 6 + k] * A[j, k]
+                sb += FP[r, 6 + k] * B[j, k]
+            P[r, j] = FP[r, j] + dt * FP[r, 3 + j] + sa
+            P[r, 3 + j] = FP[r, 3 + j] + sb
+            P[r, 6 + j] = FP[r, 6 + j]
     qa, qba = prm[P_QA], prm[P_QBA]
     for i in range(3):
         P[i, i] += qa * dt * dt * dt / 3.0
