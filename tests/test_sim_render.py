@@ -29,9 +29,10 @@ def test_dragon_sim_renders_offscreen(tmp_path, name, scene):
     assert summary["render"]["frames"] == 11  # 0 .. 0.5 s at 20 fps
     assert (tmp_path / name).stat().st_size > 2000
     if name.endswith(".png"):
+        import numpy as np
         from PIL import Image
-        img = Image.open(tmp_path / name)
-        assert img.size == (640, 480) and len(set(img.getdata())) > 50  # a picture, not a blank
+        img = np.asarray(Image.open(tmp_path / name))
+        assert img.shape[:2] == (480, 640) and img.std() > 5  # a picture, not a blank
 
 
 def test_render_rejects_unknown_file_types(tmp_path, capsys):
