@@ -6,8 +6,9 @@ from hypothesis import given, settings, strategies as st, HealthCheck
 from params.robot_description import chain_description, load_description
 from flightstack.control import allocation as al
 from flightstack.control.reference import ReferenceAllocator
+from flightstack.control import two_stage as ts
 from flightstack.control.two_stage import (INFO_ITER, INFO_RESIDUAL, INFO_SATURATED, METHOD_CONVENTIONAL,
-                                           METHOD_PROPOSED, N_INFO, allocate)
+                                           METHOD_PROPOSED, N_INFO, N_SING, allocate)
 from flightstack.model.robot_model import RobotModel
 
 from .control_cases import random_case
@@ -18,16 +19,26 @@ MODELS = {4: RobotModel(QUAD), 6: RobotModel(HEX)}
 hyp = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-def run(method, model, w_des, w_tr, phi0=None, theta0=None, f_in=None, thrust_max=1e6):
+def plain_cfg(thrust_max=1e6):
+    """Only the two stages: singularity avoidance and Alg. 1 off (they are tested on their own)."""
+    cfg = np.zeros(ts.N_CFG)
+    cfg[ts.CFG_TOL], cfg[ts.CFG_ITER_MAX] = 1e-9, 30
+    cfg[ts.CFG_THRUST_MIN], cfg[ts.CFG_THRUST_MAX] = 0.0, thrust_max
+    return cfg
+
+
+def run(method, model, w_des, w_tr, phi0=None, theta0=None, f_in=None, thrust_max=1e6, cfg=None, sing=None,
+        f_ex_cog=None):
     n = model.n
     a = model.arrays
     out = [np.zeros(n) for _ in range(5)]
     info = np.zeros(N_INFO)
     big = np.full(n, 1e6)
-    allocate(method, w_des, w_tr, model.link_R_root, model.link_o_root, model.s_fixed, a.total_mass, a.gimbal,
+    allocate(method, w_des, w_tr, np.zeros(3) if f_ex_cog is None else f_ex_cog, model.cog_root,
+             model.link_R_root, model.link_o_root, model.s_fixed, a.total_mass, a.gimbal,
              model.R_des, np.zeros(n) if phi0 is None else phi0, np.zeros(n) if theta0 is None else theta0,
-             np.zeros((n, 3)) if f_in is None else f_in, 1e-9, 30, 0.0, thrust_max, -big, big, -big, big,
-             *out, info)
+             np.zeros((n, 3)) if f_in is None else f_in, plain_cfg(thrust_max) if cfg is None else cfg,
+             -big, big, -big, big, np.zeros(N_SING) if sing is None else sing, *out, info)
     return (*out, info)
 
 
@@ -58,8 +69,9 @@ def test_numba_kernels_equal_numpy_oracle(n, seed):
     # the raw stage kernels (no angle wrapping) against the oracle, same guesses and iteration cap
     lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
     a = model.arrays
-    args = (model.link_R_root, model.link_o_root, model.s_fixed, a.total_mass, a.gimbal, model.R_des)
-    steps, err = al.rough_allocation(w_tr, *args, zeros, zeros, np.zeros((n, 3)), 1e-9, 30, lam, phi, theta)
+    args = (np.zeros(3), model.cog_root, model.link_R_root, model.link_o_root, model.s_fixed, a.total_mass, a.gimbal,
+            model.R_des)
+    steps, err = al.rough_allocation(w_tr, *args, zeros, zeros, np.zeros((n, 3)), -1, 0.0, 1e-9, 30, lam, phi, theta)
     r_lam, r_phi, r_theta, r_steps, r_err = ref.rough(w_tr, zeros, zeros, tol=1e-9, iter_max=30)
     assert steps == r_steps
     assert np.allclose(lam, r_lam, atol=1e-9) and np.allclose(phi, r_phi, atol=1e-9)

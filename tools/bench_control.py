@@ -33,7 +33,9 @@ def _flight_cases(desc, rng, n_configs):
 def bench_control(args) -> dict:
     from flightstack.control import pose_control as pc
     from flightstack.control.controller import Controller, Targets
-    from flightstack.control.two_stage import N_INFO, allocate
+    from flightstack.control.two_stage import (BRANCH_SINGULARITY, BRANCH_SR_INVERSE, CFG_SING_ENABLE, CFG_SR_ENABLE,
+                                               INFO_BRANCH, INFO_RESIDUAL_REFINED, INFO_SATURATED, N_INFO, N_SING,
+                                               allocate)
     from flightstack.control.reference import ReferenceAllocator
     from flightstack.parameters import ParameterRegistry
     from params.frames import rot_from_rpy
@@ -57,11 +59,18 @@ def bench_control(args) -> dict:
             st = ctl.cog_state(np.zeros(3), np.zeros(3), rot_from_rpy(*rpy), np.zeros(3))
             ctl.step(st, Targets.hold(st.position), 0.01, integrate=False)
 
-    model_ns, pose_ns, alloc_ns, tick_ns, iters = [], [], [], [], []
+    model_ns, pose_ns, alloc_ns, tick_ns, iters, plain_ns = [], [], [], [], [], []
+    plain_cfg = ctl.cfg.copy()
+    plain_cfg[CFG_SING_ENABLE] = 0.0
+    plain_cfg[CFG_SR_ENABLE] = 0.0
+    plain_sing = np.zeros(N_SING)
+    lam2, phi2, theta2, lam_tr2, theta_tr2 = (np.zeros(n) for _ in range(5))
+    info2 = np.zeros(N_INFO)
     residual_max = 0.0
-    unsaturated = 0
+    unsaturated = sr_ticks = sing_ticks = 0
     done = 0
     ref_cases = []
+    zero3 = np.zeros(3)
     for q, rpy in cases:
         phi_m, theta_m = np.zeros(n), np.zeros(n)
         for k in range(TICKS_PER_CONFIG):
@@ -69,13 +78,15 @@ def bench_control(args) -> dict:
                 break
             offset = 0.05 * rng.normal(size=3)
             q_meas = q + 0.002 * rng.normal(size=q.shape)   # joints creep, as measured servo angles do
+            v_root, w_root, R_root = 0.1 * rng.normal(size=3), 0.05 * rng.normal(size=3), rot_from_rpy(*rpy)
+            R_target = rot_from_rpy(0.0, 0.0, 0.05 * np.sin(k))
             t0 = time.perf_counter_ns()
             ctl.update_model(q_meas, phi_m, theta_m)
-            st = ctl.cog_state(np.zeros(3), 0.1 * rng.normal(size=3), rot_from_rpy(*rpy), 0.05 * rng.normal(size=3))
+            st = ctl.cog_state(zero3, v_root, R_root, w_root)
             t1 = time.perf_counter_ns()
             m = ctl.model
             a = m.arrays
-            tg = Targets(st.position + offset, np.zeros(3), rot_from_rpy(0.0, 0.0, 0.05 * np.sin(k)), np.zeros(3))
+            tg = Targets(st.position + offset, zero3, R_target, zero3)
             w_des, w_tr, err = np.zeros(6), np.zeros(6), np.zeros(6)
             lam, phi, theta, lam_tr, theta_tr = (np.zeros(n) for _ in range(5))
             info = np.zeros(N_INFO)
@@ -83,18 +94,26 @@ def bench_control(args) -> dict:
                             tg.position, tg.velocity, tg.R, tg.omega, ctl.f_ex_world, ctl.tau_ff, ctl.int_pos,
                             ctl.int_att, 0.01, False, w_des, w_tr, err)
             t2 = time.perf_counter_ns()
-            allocate(0, w_des, w_tr, m.link_R_root, m.link_o_root, m.s_fixed, a.total_mass, a.gimbal, m.R_des,
-                     phi_m, theta_m, ctl.f_in, ctl.tol, ctl.iter_max, desc.rotor.thrust_min, desc.rotor.thrust_max,
-                     ctl.roll_lo, ctl.roll_hi, ctl.pitch_lo, ctl.pitch_hi, lam, phi, theta, lam_tr, theta_tr, info)
+            allocate(0, w_des, w_tr, ctl.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root, m.s_fixed,
+                     a.total_mass, a.gimbal, m.R_des, phi_m, theta_m, ctl.f_in, ctl.cfg, ctl.roll_lo, ctl.roll_hi,
+                     ctl.pitch_lo, ctl.pitch_hi, ctl.sing_state, lam, phi, theta, lam_tr, theta_tr, info)
             t3 = time.perf_counter_ns()
+            # the same tick with only the two stages (Alg. 1 and singularity avoidance off), for issue-3's figure
+            allocate(0, w_des, w_tr, ctl.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root, m.s_fixed,
+                     a.total_mass, a.gimbal, m.R_des, phi_m, theta_m, ctl.f_in, plain_cfg, ctl.roll_lo, ctl.roll_hi,
+                     ctl.pitch_lo, ctl.pitch_hi, plain_sing, lam2, phi2, theta2, lam_tr2, theta_tr2, info2)
+            t4 = time.perf_counter_ns()
+            plain_ns.append(t4 - t3)
+            iters.append(info2[0])
             model_ns.append(t1 - t0)
             pose_ns.append(t2 - t1)
             alloc_ns.append(t3 - t2)
             tick_ns.append(t3 - t0)
-            iters.append(info[0])
-            if info[3] == 0:
+            if info[INFO_SATURATED] == 0:
                 unsaturated += 1
-                residual_max = max(residual_max, float(info[2]))
+                residual_max = max(residual_max, float(info[INFO_RESIDUAL_REFINED]))
+            sr_ticks += int(info[INFO_BRANCH]) & BRANCH_SR_INVERSE != 0
+            sing_ticks += int(info[INFO_BRANCH]) & BRANCH_SINGULARITY != 0
             if len(ref_cases) < 1000 and k > 0:
                 ref_cases.append((q_meas.copy(), rpy, w_des.copy(), w_tr.copy(), phi_m.copy(), theta_m.copy()))
             phi_m, theta_m = phi, theta   # the servos follow the command by the next tick
@@ -111,13 +130,14 @@ def bench_control(args) -> dict:
         ref_ns.append(time.perf_counter_ns() - t0)
 
     it = np.asarray(iters)
-    alloc = _stats(alloc_ns)
+    alloc = _stats(plain_ns)
     reference = _stats(ref_ns)
     return {
         "ticks": done,
         "model_update_us": _stats(model_ns),
         "pose_control_us": _stats(pose_ns),
         "allocation_us": alloc,
+        "allocation_with_strategies_us": _stats(alloc_ns),
         "tick_us": _stats(tick_ns),
         "reference_allocation_us": reference,
         "speedup_vs_reference": round(reference["p50"] / alloc["p50"], 2),
@@ -125,5 +145,7 @@ def bench_control(args) -> dict:
                        "within_3": round(float(np.mean(it <= 3)), 4)},
         "residual_max": residual_max,
         "unsaturated_ticks": unsaturated,
+        "sr_inverse_ticks": sr_ticks,
+        "singularity_avoidance_ticks": sing_ticks,
         "seed": seed,
     }

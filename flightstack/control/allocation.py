@@ -1,19 +1,25 @@
-"""Control allocation: rough (eqs 45-61), refined with the rolls fixed (eqs 62-69), and the conventional full
-allocation of Zhao et al. 2021 (eqs 31-32), as numba kernels over the model's link frames.
+"""Control allocation kernels: rough (eqs 45-61, internal forces eqs 73-74), rough with one roll fixed (eqs 86-89),
+refined with the rolls fixed (eqs 62-69), the iterative SR-inverse of Alg. 1 (eqs 75-76), as numba kernels over the
+model's link frames.
 
-The iterations are Gauss-Newton steps on the wrench residual eps = w - Q(theta, phi) lambda with the minimum-norm
-pseudo-inverse of the exact Jacobian d(Q lambda)/d(lambda, phi, theta) (eqs 56-59, CoG shift included), starting from
-the closed-form vectored-force solution (eqs 50-53). (Eq. 60 writes the step as +J_w^# eps with J_w = d eps/dx = -that
-Jacobian; the step that drives eps to zero is x <- x - J_w^# eps = x + (dQl/dx)^# eps, which is what is done here.)
+The iterations are Gauss-Newton steps on the wrench residual eps = w(x) - Q(theta, phi) lambda with the minimum-norm
+pseudo-inverse of the exact Jacobian (eqs 56-59: CoG shift included, and d w / d(phi, theta) of the external-force
+torque of eq 29, sec. 3.5.1), starting from the closed-form vectored-force solution (eqs 50-53). (Eq. 60 writes the
+step as +J_w^# eps with J_w = d eps/dx; the step that drives eps to zero is x <- x - J_w^# eps, done here.)
+
+External forces: w was computed by pose control with the CoG at `cog_ref` (root coordinates, the model snapshot);
+when the gimbals move the CoG to c, the feed-forward torque of eq 29 becomes tau_ff + (c - c_ref) x F_ex, F_ex the sum
+of the external forces in {CoG} (p_ex = point - c). The kernels evaluate w at the iterate accordingly.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
+from flightstack.model import controllability as ctl
 from flightstack.model import kinematics as kin
 
-from .linalg import min_norm_solve
+from .linalg import damped_min_norm_solve, min_norm_solve
 
 
 @njit(cache=True)
@@ -35,6 +41,16 @@ def angles_from_vectored_force(f):
 
 
 @njit(cache=True)
+def wrench_at(w, f_ex_cog, R_des, cog, cog_ref):
+    """w(x): the desired wrench with the external-force torque re-evaluated at the CoG c of the iterate."""
+    out = w.copy()
+    t = kin.cross3(kin.mv(R_des, cog - cog_ref), f_ex_cog)
+    for r in range(3):
+        out[3 + r] += t[r]
+    return out
+
+
+@njit(cache=True)
 def _residual(w, Q, lam, eps):
     nr = lam.shape[0]
     norm2 = 0.0
@@ -48,32 +64,10 @@ def _residual(w, Q, lam, eps):
 
 
 @njit(cache=True)
-def rough_allocation(w, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess, theta_guess, f_in, tol,
-                     iter_max, lam, phi, theta):
-    """Stage 1 (eqs 45-61, with the internal forces of eqs 73-74): min ||lambda||^2 s.t. w = Q(theta, phi) lambda.
-
-    F = Q~^# w (eq 50) with Q~ evaluated at the guess angles, per rotor f' = f + f_in (link frame), angles from eqs
-    51-53, then Gauss-Newton on (lambda, phi, theta) until ||eps|| <= tol or iter_max steps. Writes lam, phi, theta;
-    returns (steps taken, final ||eps||)."""
-    n = link_R.shape[0]
-    rotor_p = np.zeros((n, 3))
-    rotor_u = np.zeros((n, 3))
-    roll_c = np.zeros((n, 3))
-    pitch_c = np.zeros((n, 3))
-    Q = np.zeros((6, n))
-    Qt = np.zeros((6, 3 * n))
-    cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess, theta_guess, rotor_p, rotor_u,
-                   roll_c, pitch_c, Q)
-    kin.vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt)
-    F = min_norm_solve(Qt, w)
-    for i in range(n):
-        lam[i], phi[i], theta[i] = angles_from_vectored_force(F[3 * i:3 * i + 3] + f_in[i])
-    return gauss_newton(w, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta, True, tol, iter_max)
-
-
-@njit(cache=True)
-def gauss_newton(w, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta, free_roll, tol, iter_max):
-    """Iterate x <- x + J^# eps on x = (lambda, phi, theta) (free_roll) or (lambda, theta) (rolls fixed, eqs 62-64).
+def gauss_newton(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta,
+                 roll_free, tol, iter_max):
+    """x <- x + J^# eps on x = (lambda, the free phi (mask roll_free), theta) until ||eps|| <= tol or iter_max steps.
+    All rolls free: eqs 60-61; none free: eqs 62-64; one fixed: the re-solve of eqs 87-89.
     Updates lam, phi, theta in place; returns (steps, final ||eps||)."""
     n = link_R.shape[0]
     rotor_p = np.zeros((n, 3))
@@ -84,59 +78,125 @@ def gauss_newton(w, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi
     dW_dphi = np.zeros((6, n))
     dW_dtheta = np.zeros((6, n))
     eps = np.zeros(6)
-    nb = 3 if free_roll else 2
-    J = np.zeros((6, nb * n))
+    n_free = 0
+    for i in range(n):
+        if roll_free[i]:
+            n_free += 1
+    J = np.zeros((6, 2 * n + n_free))
     cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, rotor_p, rotor_u, roll_c,
                    pitch_c, Q)
-    err = _residual(w, Q, lam, eps)
+    err = _residual(wrench_at(w, f_ex_cog, R_des, cog, cog_ref), Q, lam, eps)
     steps = 0
     while err > tol and steps < iter_max:
-        kin.wrench_gimbal_derivatives(R_des, link_R, gimbal, phi, theta, lam, rotor_p, rotor_u, cog, total_mass,
-                                      dW_dphi, dW_dtheta)
+        dc_p, dc_t = kin.wrench_gimbal_derivatives(R_des, link_R, gimbal, phi, theta, lam, rotor_p, rotor_u, cog,
+                                                   total_mass, dW_dphi, dW_dtheta)
+        for i in range(n):
+            # d w / d(phi, theta) of the external torque (eq 58-59's dw/dx): d/dx[(c - c_ref) x F] = dc/dx x F
+            tp = kin.cross3(kin.col(dc_p, i), f_ex_cog)
+            tt = kin.cross3(kin.col(dc_t, i), f_ex_cog)
+            for r in range(3):
+                dW_dphi[3 + r, i] -= tp[r]
+                dW_dtheta[3 + r, i] -= tt[r]
         for r in range(6):
+            k = n
             for i in range(n):
                 J[r, i] = Q[r, i]
-                if free_roll:
-                    J[r, n + i] = dW_dphi[r, i]
-                    J[r, 2 * n + i] = dW_dtheta[r, i]
-                else:
-                    J[r, n + i] = dW_dtheta[r, i]
+                if roll_free[i]:
+                    J[r, k] = dW_dphi[r, i]
+                    k += 1
+            for i in range(n):
+                J[r, n + n_free + i] = dW_dtheta[r, i]
         dx = min_norm_solve(J, eps)
+        k = n
         for i in range(n):
             lam[i] += dx[i]
-            if free_roll:
-                phi[i] += dx[n + i]
-                theta[i] += dx[2 * n + i]
-            else:
-                theta[i] += dx[n + i]
+            if roll_free[i]:
+                phi[i] += dx[k]
+                k += 1
+            theta[i] += dx[n + n_free + i]
         steps += 1
         cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, rotor_p, rotor_u, roll_c,
                        pitch_c, Q)
-        err = _residual(w, Q, lam, eps)
+        err = _residual(wrench_at(w, f_ex_cog, R_des, cog, cog_ref), Q, lam, eps)
     return steps, err
 
 
 @njit(cache=True)
-def refined_initial_guess(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, lam_tr, theta_tr, lam,
-                          theta):
-    """Initial (lambda_0, theta_0) of stage 2, eqs 65-67, written in the increment form of eq 75 (with eps_sr = 0):
-    F~ = F~_tr + Q~'^# (w_des - w_tr), where F~_tr holds the stage-1 forces in the rolled frames {G_i} (2D: x, z)
-    and Q~' is eq 69 at the fixed rolls. Since the stage-1 forces already satisfy w_tr (internal forces of eq 74
-    included), this equals eq 65's solution up to the null space, and it returns the stage-1 command unchanged when
-    w_des = w_tr (the ideal hover of sec. 3.2), keeping the command continuous. lambda_0 = ||f~_i||,
-    theta_0 = atan2(f~_x, f~_z)."""
+def rough_allocation(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess,
+                     theta_guess, f_in, fixed_idx, fixed_phi, tol, iter_max, lam, phi, theta):
+    """Stage 1 (eqs 45-61, internal forces of eqs 73-74): min ||lambda||^2 s.t. w = Q(theta, phi) lambda.
+
+    F = Q~^# w (eq 50) with Q~ at the guess angles; per rotor f' = f + f_in (link frame) and eqs 51-53; then
+    Gauss-Newton on (lambda, phi, theta). With fixed_idx >= 0 that rotor's roll is held at fixed_phi: its block of
+    Q~ is replaced by the 2-column block of Q~' (eqs 87-89, 69) and its phi is not iterated.
+    Writes lam, phi, theta; returns (steps, final ||eps||)."""
     n = link_R.shape[0]
     rotor_p = np.zeros((n, 3))
     rotor_u = np.zeros((n, 3))
     roll_c = np.zeros((n, 3))
     pitch_c = np.zeros((n, 3))
     Q = np.zeros((6, n))
+    pg = phi_guess.copy()
+    if fixed_idx >= 0:
+        pg[fixed_idx] = fixed_phi
+    cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, pg, theta_guess, rotor_p, rotor_u,
+                   roll_c, pitch_c, Q)
+    wg = wrench_at(w, f_ex_cog, R_des, cog, cog_ref)
+    Qt = np.zeros((6, 3 * n))
+    kin.vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt)
+    roll_free = np.ones(n, dtype=np.bool_)
+    if fixed_idx < 0:
+        F = min_norm_solve(Qt, wg)
+        for i in range(n):
+            lam[i], phi[i], theta[i] = angles_from_vectored_force(F[3 * i:3 * i + 3] + f_in[i])
+    else:
+        roll_free[fixed_idx] = False
+        Qt2 = np.zeros((6, 2 * n))
+        kin.roll_fixed_force_matrix(R_des, link_R, rotor_p, cog, pg, Qt2)
+        Qm = np.zeros((6, 3 * n - 1))   # Q~'' of eq 88: the fixed rotor contributes 2 columns
+        k = 0
+        for i in range(n):
+            if i == fixed_idx:
+                Qm[:, k] = Qt2[:, 2 * i]
+                Qm[:, k + 1] = Qt2[:, 2 * i + 1]
+                k += 2
+            else:
+                Qm[:, k:k + 3] = Qt[:, 3 * i:3 * i + 3]
+                k += 3
+        F = min_norm_solve(Qm, wg)
+        k = 0
+        for i in range(n):
+            if i == fixed_idx:
+                fin = kin.mtv(kin.rot_x(fixed_phi), f_in[i])
+                fx, fz = F[k] + fin[0], F[k + 1] + fin[2]
+                lam[i] = np.sqrt(fx * fx + fz * fz)
+                phi[i] = fixed_phi
+                theta[i] = np.arctan2(fx, fz)
+                k += 2
+            else:
+                lam[i], phi[i], theta[i] = angles_from_vectored_force(F[k:k + 3] + f_in[i])
+                k += 3
+    return gauss_newton(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta,
+                        roll_free, tol, iter_max)
+
+
+@njit(cache=True)
+def roll_fixed_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta):
+    """Q~' of eq 69 at the stage-1 geometry (rolls phi, pitches theta)."""
+    n = link_R.shape[0]
+    rotor_p = np.zeros((n, 3))
+    Q = np.zeros((6, n))
+    cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, rotor_p, np.zeros((n, 3)),
+                   np.zeros((n, 3)), np.zeros((n, 3)), Q)
     Qt2 = np.zeros((6, 2 * n))
-    cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr, rotor_p, rotor_u, roll_c,
-                   pitch_c, Q)
     kin.roll_fixed_force_matrix(R_des, link_R, rotor_p, cog, phi, Qt2)
-    dF = min_norm_solve(Qt2, w - w_tr)
-    for i in range(n):
+    return Qt2
+
+
+@njit(cache=True)
+def forces_from_increment(dF, lam_tr, theta_tr, lam, theta):
+    """F~ = F~_tr + dF in the rolled frames (2D x, z per rotor) -> lambda (eq 66) and theta (eq 67)."""
+    for i in range(lam_tr.shape[0]):
         fx = lam_tr[i] * np.sin(theta_tr[i]) + dF[2 * i]
         fz = lam_tr[i] * np.cos(theta_tr[i]) + dF[2 * i + 1]
         lam[i] = np.sqrt(fx * fx + fz * fz)
@@ -144,22 +204,111 @@ def refined_initial_guess(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, 
 
 
 @njit(cache=True)
-def refined_allocation(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, lam_tr, theta_tr, tol,
-                       iter_max, lam, theta):
-    """Stage 2 (eqs 62-69): lambda and theta for the full w_des with the rolls fixed at phi (= phi_tr)."""
-    refined_initial_guess(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, lam_tr, theta_tr, lam,
-                          theta)
-    return gauss_newton(w, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta, False, tol, iter_max)
+def refined_allocation(w, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, lam_tr,
+                       theta_tr, tol, iter_max, lam, theta):
+    """Stage 2 (eqs 62-69): lambda and theta for the full w_des with the rolls fixed at phi (= phi_tr).
+
+    Initial guess (eqs 65-67) in the increment form of eq 75 with eps_sr = 0: F~ = F~_tr + Q~'^# (w_des - w_tr),
+    F~_tr the stage-1 forces in the rolled frames. The stage-1 forces already satisfy w_tr (internal forces of eq 74
+    included), so this is eq 65's solution up to the null space, and it returns the stage-1 command unchanged when
+    w_des = w_tr (the ideal hover of sec. 3.2): the command stays continuous."""
+    Qt2 = roll_fixed_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr)
+    forces_from_increment(min_norm_solve(Qt2, w - w_tr), lam_tr, theta_tr, lam, theta)
+    roll_free = np.zeros(link_R.shape[0], dtype=np.bool_)
+    return gauss_newton(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta,
+                        roll_free, tol, iter_max)
 
 
 @njit(cache=True)
-def wrench_residual(w, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta):
-    """||w - Q(theta, phi) lambda|| for a command."""
+def sr_inverse_allocation(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, lam_tr, theta_tr,
+                          d_lambda, d_w, eps0, iter_max, lam, theta):
+    """Large thrust force avoidance, Alg. 1 with eqs 75-76: F~ = Q~*(w_des - w_tr) + F~_tr, Q~* = Q~'^T (Q~' Q~'^T +
+    eps_sr E)^-1, eps_sr starting at eps0 and halved.
+
+    The two criteria pull in opposite directions (eps_sr -> inf gives lambda -> lambda_tr, eps_sr -> 0 gives the full
+    w_des); the search keeps the thrust gap ||lambda - lambda_tr||_inf within d_lambda and, within that, halves eps_sr
+    until the wrench gap ||w_des - w(F~)|| is within d_w (w(F~) = w_tr + Q~' (F~ - F~_tr), the linear map of eq 75).
+    If eps0 already violates the thrust gap, eps_sr is doubled instead until it holds. Writes lam, theta; returns
+    (eps_sr used, thrust gap, wrench gap, candidates tried)."""
+    n = lam_tr.shape[0]
+    Qt2 = roll_fixed_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr)
+    dw = w - w_tr
+    eps = eps0
+    have = False
+    best_eps, best_gap, best_werr = eps0, 0.0, 0.0
+    cand_l = np.zeros(n)
+    cand_t = np.zeros(n)
+    growing = False
+    tries = 0
+    while tries < iter_max:
+        tries += 1
+        dF = damped_min_norm_solve(Qt2, dw, eps)
+        forces_from_increment(dF, lam_tr, theta_tr, cand_l, cand_t)
+        gap = 0.0
+        for i in range(n):
+            gap = max(gap, abs(cand_l[i] - lam_tr[i]))
+        achieved = Qt2 @ dF
+        werr = 0.0
+        for r in range(6):
+            werr += (dw[r] - achieved[r]) ** 2
+        werr = np.sqrt(werr)
+        if gap > d_lambda:
+            if have:
+                break
+            growing = True
+            eps *= 2.0
+            continue
+        have = True
+        lam[:] = cand_l
+        theta[:] = cand_t
+        best_eps, best_gap, best_werr = eps, gap, werr
+        if werr <= d_w or growing:
+            break
+        eps *= 0.5
+    if not have:   # no eps_sr within the budget met the thrust gap: fall back to the truncated command
+        lam[:] = lam_tr
+        theta[:] = theta_tr
+        best_eps, best_gap = np.inf, 0.0
+        best_werr = np.sqrt(np.sum(dw * dw))
+    return best_eps, best_gap, best_werr, tries
+
+
+@njit(cache=True)
+def vertical_rolls(R_des, link_R):
+    """v_i of eq 84: the roll that makes rotor i entirely vertical (thrust along {CoG} z), from eq 52."""
+    n = link_R.shape[0]
+    v = np.zeros(n)
+    for i in range(n):
+        d = kin.mtv(kin.mm(R_des, link_R[i]), kin.vec3(0.0, 0.0, 1.0))
+        v[i] = np.arctan2(-d[1], d[2])
+    return v
+
+
+@njit(cache=True)
+def fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta):
+    """(f'_min, tau'_min) of eqs 77-81 for the rolls phi frozen, at the geometry (phi, theta)."""
+    n = link_R.shape[0]
+    rotor_p = np.zeros((n, 3))
+    Q = np.zeros((6, n))
+    cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, rotor_p, np.zeros((n, 3)),
+                   np.zeros((n, 3)), np.zeros((n, 3)), Q)
+    link_R_cog = np.zeros((n, 3, 3))
+    p_cog = np.zeros((n, 3))
+    for i in range(n):
+        link_R_cog[i] = kin.mm(R_des, link_R[i])
+        p_cog[i] = kin.mv(R_des, rotor_p[i] - cog)
+    return (ctl.guaranteed_min_force(ctl.fixed_roll_force_generators(link_R_cog, phi, theta)),
+            ctl.guaranteed_min_torque(ctl.fixed_roll_torque_generators(link_R_cog, p_cog, phi)))
+
+
+@njit(cache=True)
+def wrench_residual(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta):
+    """||w(x) - Q(theta, phi) lambda|| for a command."""
     n = link_R.shape[0]
     Q = np.zeros((6, n))
-    model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, np.zeros((n, 3)), np.zeros((n, 3)),
-             np.zeros((n, 3)), np.zeros((n, 3)), Q)
-    return _residual(w, Q, lam, np.zeros(6))
+    cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, np.zeros((n, 3)),
+                   np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3)), Q)
+    return _residual(wrench_at(w, f_ex_cog, R_des, cog, cog_ref), Q, lam, np.zeros(6))
 
 
 @njit(cache=True)

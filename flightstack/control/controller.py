@@ -10,14 +10,41 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightstack.model.controllability import (fixed_roll_force_generators, fixed_roll_torque_generators,
-                                               free_torque_generators, guaranteed_min_force, guaranteed_min_torque)
+                                               free_force_generators, free_torque_generators, guaranteed_min_force,
+                                               guaranteed_min_torque)
+from flightstack.model.kinematics import cog_state_from_root
 from flightstack.model.robot_model import RobotModel
 from params.frames import rot_from_rpy
 from params.robot_description import RobotDescription
 
 from . import pose_control as pc
-from .two_stage import (INFO_CONVERGED, INFO_ITER, INFO_ITER_REFINED, INFO_RESIDUAL, INFO_SATURATED, N_INFO,
-                        METHOD_CONVENTIONAL, allocate)
+from . import two_stage as ts
+from .external import ExternalWrench, external_feedforward
+from .two_stage import (INFO_BRANCH, INFO_CONVERGED, INFO_ITER, INFO_ITER_REFINED, INFO_RESIDUAL, INFO_SATURATED,
+                        METHOD_CONVENTIONAL, N_INFO, N_SING, allocate)
+
+
+def allocation_config(registry, desc: RobotDescription, dt: float) -> np.ndarray:
+    """The cfg vector of two_stage.allocate from the registry (layout constants in two_stage)."""
+    get = registry.get
+    c = np.zeros(ts.N_CFG)
+    c[ts.CFG_TOL] = get("ALLOC_TOL")
+    c[ts.CFG_ITER_MAX] = get("ALLOC_ITER_MAX")
+    c[ts.CFG_SING_ENABLE] = get("SING_ENABLE")
+    c[ts.CFG_SING_F_MIN] = get("SING_F_MIN")
+    c[ts.CFG_SING_TAU_MIN] = get("SING_TAU_MIN")
+    c[ts.CFG_SING_DPHI] = get("SING_DPHI")
+    c[ts.CFG_SING_DPHI_MAX] = max(get("SING_DPHI_MAX"), get("SING_DPHI"))
+    c[ts.CFG_SING_STEP] = get("SING_PHI_RATE") * dt
+    c[ts.CFG_SING_HYST] = get("SING_HYST_TICKS")
+    c[ts.CFG_SR_ENABLE] = get("ALLOC_SR_ENABLE")
+    c[ts.CFG_SR_DLAM] = get("ALLOC_SR_DLAM")
+    c[ts.CFG_SR_DW] = get("ALLOC_SR_DW")
+    c[ts.CFG_SR_EPS0] = get("ALLOC_SR_EPS0")
+    c[ts.CFG_SR_ITER] = get("ALLOC_SR_ITER")
+    c[ts.CFG_THRUST_MIN] = desc.rotor.thrust_min
+    c[ts.CFG_THRUST_MAX] = desc.rotor.thrust_max
+    return c
 
 
 def pose_gains(registry) -> np.ndarray:
@@ -86,6 +113,18 @@ class ControlOutput:
         return float(self.info[INFO_RESIDUAL])
 
     @property
+    def branch(self) -> int:
+        return int(self.info[INFO_BRANCH])
+
+    @property
+    def f_min_fixed_roll(self) -> float:
+        return float(self.info[ts.INFO_F_FIXED])
+
+    @property
+    def tau_min_fixed_roll(self) -> float:
+        return float(self.info[ts.INFO_TAU_FIXED])
+
+    @property
     def saturated(self) -> bool:
         return bool(self.info[INFO_SATURATED])
 
@@ -104,9 +143,13 @@ class Controller:
         n = self.n = desc.n_links
         self.int_pos = np.zeros(3)
         self.int_att = np.zeros(3)
-        self.f_ex_world = np.zeros(3)
-        self.tau_ff = np.zeros(3)
-        self.f_in = np.zeros((n, 3))
+        self.f_ex_world = np.zeros(3)      # sum of the modelled external forces (world), eq 25
+        self.tau_ff = np.zeros(3)          # eq 29 feed-forward ({CoG})
+        self.f_ex_cog = np.zeros(3)        # sum of the external forces in {CoG} (for d p_ex / d(phi, theta))
+        self.external: list[ExternalWrench] = []
+        self.f_in = np.zeros((n, 3))       # internal vectored forces per rotor, link frames (eqs 70-74)
+        self.sing_state = np.zeros(N_SING)
+        self.dt = 0.01
         self.roll_lo = np.array([l.gimbal.roll_limit[0] for l in desc.links])
         self.roll_hi = np.array([l.gimbal.roll_limit[1] for l in desc.links])
         self.pitch_lo = np.array([l.gimbal.pitch_limit[0] for l in desc.links])
@@ -114,6 +157,7 @@ class Controller:
         self._phi_cmd = np.zeros(n)
         self._theta_cmd = np.zeros(n)
         self._params_version = -1
+        self._body_rpy, self._R_body = (0.0, 0.0, 0.0), np.eye(3)
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -125,34 +169,56 @@ class Controller:
         self.method = int(self.registry.get("CTRL_METHOD"))
         self.tol = float(self.registry.get("ALLOC_TOL"))
         self.iter_max = int(self.registry.get("ALLOC_ITER_MAX"))
+        self.cfg = allocation_config(self.registry, self.desc, self.dt)
 
     def reset_integrators(self) -> None:
         self.int_pos[:] = 0.0
         self.int_att[:] = 0.0
 
+    # ------------------------------------------------------------------ external and internal wrenches
+    def set_external_wrenches(self, wrenches) -> None:
+        """Modelled external wrenches (sec. 3.5.1), compensated by feed-forward from the next tick on."""
+        self.external = list(wrenches)
+        if not self.external:
+            self.f_ex_world = np.zeros(3)
+            self.tau_ff = np.zeros(3)
+            self.f_ex_cog = np.zeros(3)
+
+    def set_internal_forces(self, f_in_link) -> None:
+        """Internal vectored forces per rotor in link frames (sec. 3.5.2, eqs 70-74); zeros to clear."""
+        f = np.asarray(f_in_link, dtype=float)
+        if f.shape != (self.n, 3) or not np.all(np.isfinite(f)):
+            raise ValueError(f"internal forces must be a finite {self.n} x 3 array (one link-frame force per rotor)")
+        self.f_in = f.copy()
+
     # ------------------------------------------------------------------ model
     def update_model(self, q, phi, theta, body_rpy=(0.0, 0.0, 0.0)) -> RobotModel:
         """Snapshot from measured joints and gimbal angles (eqs 19-21); body_rpy is the pose's desired attitude."""
-        self.model.update(q, phi, theta, rot_from_rpy(*body_rpy))
+        key = tuple(body_rpy)
+        if key != self._body_rpy:
+            self._body_rpy, self._R_body = key, rot_from_rpy(*key)
+        self.model.update(q, phi, theta, self._R_body)
         return self.model
 
     def cog_state(self, root_position, root_velocity, R_world_root, omega_root) -> CogState:
         """CoG state from the root link state by forward kinematics (joints quasi-static)."""
         m = self.model
-        R = np.asarray(R_world_root, float)
-        c_w = R @ m.cog_root
-        w_root = np.asarray(omega_root, float)
-        return CogState(np.asarray(root_position, float) + c_w,
-                        np.asarray(root_velocity, float) + R @ np.cross(w_root, m.cog_root),
-                        R @ m.R_des.T, m.R_des @ w_root)
+        return CogState(*cog_state_from_root(np.asarray(root_position, float), np.asarray(root_velocity, float),
+                                             np.asarray(R_world_root, float), np.asarray(omega_root, float),
+                                             m.cog_root, m.R_des))
 
     # ------------------------------------------------------------------ control
     def step(self, state: CogState, targets: Targets, dt: float, integrate: bool = True,
              phi_guess=None, theta_guess=None) -> ControlOutput:
         """Pose control (eqs 40-44 / 23-29) then allocation (sections 3.3 / eqs 31-32) for one tick."""
+        if dt != self.dt:
+            self.dt = float(dt)
+            self._params_version = -1
         self._refresh_params()
         m = self.model
         a = m.arrays
+        if self.external:
+            self.f_ex_world, self.tau_ff, self.f_ex_cog = external_feedforward(m, state.R, self.external)
         w_des = np.zeros(6)
         w_tr = np.zeros(6)
         err = np.zeros(6)
@@ -163,11 +229,11 @@ class Controller:
         lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
         lam_tr, theta_tr = np.zeros(n), np.zeros(n)
         info = np.zeros(N_INFO)
-        allocate(self.method, w_des, w_tr, m.link_R_root, m.link_o_root, m.s_fixed, a.total_mass, a.gimbal,
-                 m.R_des, self._phi_cmd if phi_guess is None else np.asarray(phi_guess, float),
-                 self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in,
-                 self.tol, self.iter_max, self.desc.rotor.thrust_min, self.desc.rotor.thrust_max,
-                 self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, lam, phi, theta, lam_tr, theta_tr, info)
+        allocate(self.method, w_des, w_tr, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root, m.s_fixed,
+                 a.total_mass, a.gimbal, m.R_des, self._phi_cmd if phi_guess is None else np.asarray(phi_guess, float),
+                 self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in, self.cfg,
+                 self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, self.sing_state, lam, phi, theta, lam_tr,
+                 theta_tr, info)
         self._phi_cmd = phi
         self._theta_cmd = theta
         return ControlOutput(lam, phi, theta, lam_tr, theta_tr, w_des, w_tr, err, info)
@@ -178,7 +244,8 @@ class Controller:
         m = self.model
         phi = self._phi_cmd if phi is None else phi
         theta = self._theta_cmd if theta is None else theta
-        return (float(m.n), float(guaranteed_min_torque(free_torque_generators(m.rotor_p))),
+        return (float(guaranteed_min_force(free_force_generators(m.n))),
+                float(guaranteed_min_torque(free_torque_generators(m.rotor_p))),
                 float(guaranteed_min_force(fixed_roll_force_generators(m.link_R, phi, theta))),
                 float(guaranteed_min_torque(fixed_roll_torque_generators(m.link_R, m.rotor_p, phi))))
 

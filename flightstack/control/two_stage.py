@@ -1,16 +1,36 @@
-"""The allocation entry point of one control tick: proposed two-stage (sections 3.3) or conventional (eqs 31-32).
-
-One njit call per tick; both methods share every kernel, they differ only in which wrench sets the rolls.
+"""The allocation entry point of one control tick: proposed two-stage (sec. 3.3, with the strategies of sec. 3.6)
+or conventional (eqs 31-32). One njit call per tick; both methods share every kernel.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from .allocation import apply_limits, refined_allocation, rough_allocation, wrench_residual
+from .allocation import (apply_limits, fixed_roll_minima, refined_allocation, rough_allocation,
+                         sr_inverse_allocation, vertical_rolls, wrench_residual)
 
 METHOD_PROPOSED = 0
 METHOD_CONVENTIONAL = 1
+
+# branch bits (same values as the dialect's DRAGON_ALLOC_BRANCH)
+BRANCH_TWO_STAGE = 1
+BRANCH_CONVENTIONAL = 2
+BRANCH_SR_INVERSE = 4
+BRANCH_SINGULARITY = 8
+BRANCH_SATURATED = 16
+BRANCH_NOT_CONVERGED = 32
+
+# cfg vector layout (AllocConfig.from_registry builds it)
+CFG_TOL, CFG_ITER_MAX = 0, 1
+CFG_SING_ENABLE, CFG_SING_F_MIN, CFG_SING_TAU_MIN, CFG_SING_DPHI, CFG_SING_DPHI_MAX = 2, 3, 4, 5, 6
+CFG_SING_STEP, CFG_SING_HYST = 7, 8        # roll offset change per tick (rate * dt), hysteresis ticks
+CFG_SR_ENABLE, CFG_SR_DLAM, CFG_SR_DW, CFG_SR_EPS0, CFG_SR_ITER = 9, 10, 11, 12, 13
+CFG_THRUST_MIN, CFG_THRUST_MAX = 14, 15
+N_CFG = 16
+
+# singularity-avoidance state carried across ticks
+SING_ACTIVE, SING_SIGN, SING_OFFSET, SING_COUNTER, SING_TARGET = 0, 1, 2, 3, 4
+N_SING = 5
 
 # info vector layout
 INFO_ITER = 0          # stage-1 Gauss-Newton steps
@@ -19,36 +39,164 @@ INFO_RESIDUAL = 2      # ||w_des - Q lambda|| of the final (limited) command
 INFO_SATURATED = 3     # 1 when a limit clipped the command
 INFO_RESIDUAL_TR = 4   # stage-1 ||w_tr - Q lambda_tr||
 INFO_CONVERGED = 5     # 1 when stage 1 reached the tolerance
-N_INFO = 6
+INFO_BRANCH = 6        # BRANCH_* bits
+INFO_F_FIXED = 7       # f'_min at the commanded rolls
+INFO_TAU_FIXED = 8     # tau'_min at the commanded rolls
+INFO_F_FIXED_TR = 9    # f'_min at the stage-1 rolls before singularity avoidance
+INFO_TAU_FIXED_TR = 10
+INFO_SING_OFFSET = 11  # roll offset applied to rotor N_r/2 (rad, signed)
+INFO_SR_EPS = 12       # eps_sr used by Alg. 1 (0 when not run)
+INFO_SR_GAP = 13       # ||lambda - lambda_tr||_inf after Alg. 1
+INFO_ITER_SING = 14    # Gauss-Newton steps of the fixed-roll re-solve (eqs 87-89)
+INFO_RESIDUAL_REFINED = 15  # stage-2 ||w_des - Q lambda|| before Alg. 1 and limits
+N_INFO = 16
 
 
 @njit(cache=True)
-def allocate(method, w_des, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess, theta_guess, f_in,
-             tol, iter_max, thrust_min, thrust_max, roll_lo, roll_hi, pitch_lo, pitch_hi,
-             lam, phi, theta, lam_tr, theta_tr, info):
+def _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, theta_guess, f_in, cfg,
+                 k, phi):
+    """Direction of the roll offset. Eq 84 keeps the side of the vertical roll v the stage-1 roll is on,
+    sgn(phi - v); when phi sits almost on v (the singular poses themselves: |phi - v| of a few hundredths) that sign
+    is decided by noise, so both directions are evaluated with Delta-phi and the one with the larger tau'_min
+    (then f'_min) is taken; eq 84's sign wins ties and clear cases."""
+    v = vertical_rolls(R_des, link_R)
+    s84 = 1.0 if phi[k] - v[k] >= 0.0 else -1.0
+    if abs(phi[k] - v[k]) > 0.1:
+        return s84
+    n = link_R.shape[0]
+    cl, cp, ct = np.zeros(n), np.zeros(n), np.zeros(n)
+    best, best_sign = -1.0, s84
+    for sign in (s84, -s84):
+        rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
+                         theta_guess, f_in, k, phi[k] + sign * cfg[CFG_SING_DPHI], cfg[CFG_TOL],
+                         int(cfg[CFG_ITER_MAX]), cl, cp, ct)
+        f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
+        score = min(t1 / max(cfg[CFG_SING_TAU_MIN], 1e-9), f1 / max(cfg[CFG_SING_F_MIN], 1e-9))
+        if score > best + 1e-9:
+            best, best_sign = score, sign
+    return best_sign
+
+
+@njit(cache=True)
+def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, theta_guess,
+                           f_in, cfg, sing, lam_tr, phi, theta_tr, info):
+    """Sec. 3.6.2: with f'_min / tau'_min of the stage-1 rolls below the bounds (eqs 82-83), offset the roll of rotor
+    N_r/2 by Delta-phi sgn(phi - v) (eqs 84-86), re-solve the others with that roll fixed (eqs 87-89), enlarging
+    Delta-phi until both bounds hold (up to SING_DPHI_MAX). Switching on/off needs SING_HYST consecutive ticks, and
+    the applied offset ramps by at most SING_STEP per tick, so phi never jumps. Updates lam_tr, phi, theta_tr."""
+    n = link_R.shape[0]
+    k = n // 2 - 1 if n >= 2 else 0          # the N_r/2-th rotor (1-based in the paper)
+    f_bound, tau_bound = cfg[CFG_SING_F_MIN], cfg[CFG_SING_TAU_MIN]
+    need = info[INFO_F_FIXED_TR] < f_bound or info[INFO_TAU_FIXED_TR] < tau_bound
+    active = sing[SING_ACTIVE] > 0.5
+    if need != active:
+        sing[SING_COUNTER] += 1.0
+        if sing[SING_COUNTER] >= cfg[CFG_SING_HYST]:
+            active = need
+            sing[SING_ACTIVE] = 1.0 if active else 0.0
+            sing[SING_COUNTER] = 0.0
+            if active and sing[SING_OFFSET] <= 1e-12:
+                sing[SING_SIGN] = _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
+                                               R_des, theta_guess, f_in, cfg, k, phi)
+    else:
+        sing[SING_COUNTER] = 0.0
+    base = phi[k]
+    cl, cp, ct = np.zeros(n), np.zeros(n), np.zeros(n)
+    tol, iters = cfg[CFG_TOL], int(cfg[CFG_ITER_MAX])
+    evaluated = -1.0
+    if active:
+        # Delta-phi only grows while active (restarting from the last one found), so usually one evaluation a tick
+        step = 0.5 * cfg[CFG_SING_DPHI]
+        cand = max(sing[SING_TARGET], cfg[CFG_SING_DPHI])
+        while True:
+            rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
+                             theta_guess, f_in, k, base + sing[SING_SIGN] * cand, tol, iters, cl, cp, ct)
+            evaluated = cand
+            f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
+            if (f1 >= f_bound and t1 >= tau_bound) or cand + step > cfg[CFG_SING_DPHI_MAX] + 1e-12:
+                break
+            cand += step
+        sing[SING_TARGET] = cand
+    else:
+        sing[SING_TARGET] = 0.0
+    delta = sing[SING_TARGET] - sing[SING_OFFSET]
+    rate = cfg[CFG_SING_STEP]
+    sing[SING_OFFSET] += min(max(delta, -rate), rate)
+    if sing[SING_OFFSET] > 1e-9:
+        off = sing[SING_SIGN] * sing[SING_OFFSET]
+        if abs(sing[SING_OFFSET] - evaluated) < 1e-12:      # ramp finished: the evaluated candidate is the command
+            lam_tr[:] = cl
+            phi[:] = cp
+            theta_tr[:] = ct
+            steps = 0
+        else:
+            steps, _ = rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
+                                        phi, theta_guess, f_in, k, base + off, tol, iters, lam_tr, phi, theta_tr)
+        info[INFO_ITER_SING] = steps
+        info[INFO_SING_OFFSET] = off
+        info[INFO_BRANCH] += BRANCH_SINGULARITY
+    else:
+        sing[SING_OFFSET] = 0.0
+
+
+@njit(cache=True)
+def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess,
+             theta_guess, f_in, cfg, roll_lo, roll_hi, pitch_lo, pitch_hi, sing, lam, phi, theta, lam_tr, theta_tr,
+             info):
     """Allocate (lambda, phi, theta) for the tick.
 
-    proposed: stage 1 on w_tr gives phi (phi_des = phi_tr, eq 60 ff.) and (lambda_tr, theta_tr); stage 2 refines
-    (lambda, theta) against the full w_des with phi fixed (eqs 62-69), so the D terms never move the rolls.
-    conventional: all of (lambda, phi, theta) from w_des (eqs 31-32), lambda_tr/theta_tr = the same.
-    The command is then limited (apply_limits) and the residual of what will actually be commanded reported."""
+    proposed: stage 1 on w_tr gives phi (phi_des = phi_tr) and (lambda_tr, theta_tr); singularity avoidance may
+    offset a roll (sec. 3.6.2); stage 2 refines (lambda, theta) against the full w_des with phi fixed (eqs 62-69), so
+    the D terms never move the rolls; Alg. 1 (sec. 3.6.1) bounds the thrust gap to stage 1.
+    conventional: all of (lambda, phi, theta) from w_des (eqs 31-32); lambda_tr/theta_tr = the same.
+    Then the command is limited and the residual of what will actually be commanded is reported (info)."""
+    tol, iters = cfg[CFG_TOL], int(cfg[CFG_ITER_MAX])
+    info[:] = 0.0
     if method == METHOD_CONVENTIONAL:
-        steps, err = rough_allocation(w_des, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess,
-                                      theta_guess, f_in, tol, iter_max, lam, phi, theta)
+        steps, err = rough_allocation(w_des, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
+                                      phi_guess, theta_guess, f_in, -1, 0.0, tol, iters, lam, phi, theta)
         lam_tr[:] = lam
         theta_tr[:] = theta
-        info[INFO_ITER] = steps
-        info[INFO_ITER_REFINED] = 0
-        info[INFO_RESIDUAL_TR] = err
+        info[INFO_BRANCH] = BRANCH_CONVENTIONAL
     else:
-        steps, err = rough_allocation(w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess,
-                                      theta_guess, f_in, tol, iter_max, lam_tr, phi, theta_tr)
-        info[INFO_ITER] = steps
-        info[INFO_RESIDUAL_TR] = err
-        steps2, _ = refined_allocation(w_des, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, lam_tr,
-                                       theta_tr, tol, iter_max, lam, theta)
-        info[INFO_ITER_REFINED] = steps2
+        steps, err = rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
+                                      phi_guess, theta_guess, f_in, -1, 0.0, tol, iters, lam_tr, phi, theta_tr)
+        info[INFO_BRANCH] = BRANCH_TWO_STAGE
+    info[INFO_ITER] = steps
+    info[INFO_RESIDUAL_TR] = err
     info[INFO_CONVERGED] = 1.0 if err <= tol else 0.0
-    clipped = apply_limits(lam, phi, theta, thrust_min, thrust_max, roll_lo, roll_hi, pitch_lo, pitch_hi)
+    if err > tol:
+        info[INFO_BRANCH] += BRANCH_NOT_CONVERGED
+    f0, t0 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr)
+    info[INFO_F_FIXED_TR] = f0
+    info[INFO_TAU_FIXED_TR] = t0
+    if method != METHOD_CONVENTIONAL:
+        if cfg[CFG_SING_ENABLE] > 0.5:
+            _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
+                                   theta_guess, f_in, cfg, sing, lam_tr, phi, theta_tr, info)
+        steps2, err2 = refined_allocation(w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
+                                       R_des, phi, lam_tr, theta_tr, tol, iters, lam, theta)
+        info[INFO_ITER_REFINED] = steps2
+        info[INFO_RESIDUAL_REFINED] = err2
+        if cfg[CFG_SR_ENABLE] > 0.5:
+            gap = 0.0
+            for i in range(lam.shape[0]):
+                gap = max(gap, abs(lam[i] - lam_tr[i]))
+            if gap > cfg[CFG_SR_DLAM]:
+                eps, gap2, _, _ = sr_inverse_allocation(w_des, w_tr, link_R, link_o, s_fixed, total_mass, gimbal,
+                                                        R_des, phi, lam_tr, theta_tr, cfg[CFG_SR_DLAM],
+                                                        cfg[CFG_SR_DW], cfg[CFG_SR_EPS0], int(cfg[CFG_SR_ITER]),
+                                                        lam, theta)
+                info[INFO_BRANCH] += BRANCH_SR_INVERSE
+                info[INFO_SR_EPS] = eps
+                info[INFO_SR_GAP] = gap2
+    f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta)
+    info[INFO_F_FIXED] = f1
+    info[INFO_TAU_FIXED] = t1
+    clipped = apply_limits(lam, phi, theta, cfg[CFG_THRUST_MIN], cfg[CFG_THRUST_MAX], roll_lo, roll_hi, pitch_lo,
+                           pitch_hi)
     info[INFO_SATURATED] = 1.0 if clipped else 0.0
-    info[INFO_RESIDUAL] = wrench_residual(w_des, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta)
+    if clipped:
+        info[INFO_BRANCH] += BRANCH_SATURATED
+    info[INFO_RESIDUAL] = wrench_residual(w_des, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
+                                          lam, phi, theta)

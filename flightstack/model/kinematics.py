@@ -308,3 +308,12 @@ def model_snapshot(link_length, joint_offset, link_mass, link_com, link_inertia,
         rotor_u_cog[i] = mv(R_des, rotor_u[i])
     wrench_matrix(R_des, rotor_p, rotor_u, cog, Q)
     vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt)
+
+
+@njit(cache=True)
+def cog_state_from_root(root_p, root_v, R_world_root, omega_root, cog_root, R_des):
+    """CoG position/velocity (world), R_{W,CoG} = R_{W,L1} R_des^T and the {CoG} rate from the root link state, joints
+    quasi-static (eqs 19-20): r = r_L1 + R c, v = v_L1 + R (omega x c)."""
+    p = root_p + mv(R_world_root, cog_root)
+    v = root_v + mv(R_world_root, cross3(omega_root, cog_root))
+    return p, v, mm(R_world_root, R_des.T.copy()), mv(R_des, omega_root)

@@ -47,32 +47,31 @@ class RobotModel:
         self.theta = np.zeros(n)
         self.R_des = np.eye(3)
         self.mass = self.arrays.total_mass
-        self.update(self.q, self.phi, self.theta)
-
-    # ------------------------------------------------------------------ update
-    def update(self, q, phi, theta, R_des=None) -> "RobotModel":
-        """New snapshot for measured joints q and gimbal angles (phi, theta); one numba call."""
-        self.q = np.array(q, dtype=float)
-        self.phi = np.array(phi, dtype=float)
-        self.theta = np.array(theta, dtype=float)
-        if R_des is not None:
-            self.R_des = np.array(R_des, dtype=float)
-        self._snapshot()
-        return self
-
-    def set_pose_attitude(self, rpy) -> None:
-        """Use a pose's desired body attitude (roll, pitch, yaw of {L_1} relative to the level {CoG})."""
-        self.R_des = rot_from_rpy(*rpy)
-        self._snapshot()
-
-    def _snapshot(self) -> None:
         a = self.arrays
-        kin.model_snapshot(a.link_length, a.joint_offset, a.link_mass, a.link_com, a.link_inertia, a.joint_mass,
+        # every buffer is preallocated and filled in place: one kernel call per update, arguments bound once
+        self._snap_args = (a.link_length, a.joint_offset, a.link_mass, a.link_com, a.link_inertia, a.joint_mass,
                            a.joint_com, a.joint_inertia, a.extra_link, a.extra_mass, a.extra_com, a.extra_inertia,
                            a.gimbal, a.roll_inertia, a.pitch_inertia, a.total_mass, self.q, self.phi, self.theta,
                            self.R_des, self.link_R_root, self.link_o_root, self.joint_R_root, self.joint_o_root,
                            self.rotor_p_root, self.rotor_u_root, self.roll_c_root, self.pitch_c_root, self.link_R,
                            self.rotor_p, self.rotor_u, self.Q, self.Qt, self.inertia, self.cog_root, self.s_fixed)
+        self.update(self.q, self.phi, self.theta)
+
+    # ------------------------------------------------------------------ update
+    def update(self, q, phi, theta, R_des=None) -> "RobotModel":
+        """New snapshot for measured joints q and gimbal angles (phi, theta); one numba call."""
+        self.q[:] = q
+        self.phi[:] = phi
+        self.theta[:] = theta
+        if R_des is not None:
+            self.R_des[:, :] = R_des
+        kin.model_snapshot(*self._snap_args)
+        return self
+
+    def set_pose_attitude(self, rpy) -> None:
+        """Use a pose's desired body attitude (roll, pitch, yaw of {L_1} relative to the level {CoG})."""
+        self.R_des[:, :] = rot_from_rpy(*rpy)
+        kin.model_snapshot(*self._snap_args)
 
     # ------------------------------------------------------------------ derived quantities
     def roll_fixed_force_matrix(self, phi=None) -> np.ndarray:
