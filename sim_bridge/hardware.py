@@ -78,7 +78,7 @@ def duty_to_thrust(duty, voltage: float, esc: Esc) -> np.ndarray:
         k = min(max(bisect.bisect_right(pwm_table, target) - 1, 0), last)
         p0, p1 = pwm_table[k], pwm_table[k + 1]
         x = x_table[k] + (x_table[k + 1] - x_table[k]) * (target - p0) / (p1 - p0)
-        for _ in range(3):  # the interpolant is within ~1e-7 of the root
+        for _ in range(2):  # the interpolant is within ~1e-8 of the root; Newton squares the error
             x -= (_horner(x, poly) - target) / _horner(x, dpoly)
         out.append(scale * max(x, 0.0))
     return np.array(out).reshape(arr.shape)
