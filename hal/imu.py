@@ -22,6 +22,10 @@ class ImuDriver:
         if not (gyro_range > 0 and accel_range > 0):
             raise ValueError(f"ImuDriver: ranges must be positive, got gyro {gyro_range}, accel {accel_range}")
         self.imu_id, self.gyro_range, self.accel_range = imu_id, gyro_range, accel_range
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the last stamp (a new run of the source)."""
         self.last_t = -math.inf
 
     def decode(self, msg) -> ImuSample:

@@ -83,6 +83,10 @@ class MocapDriver:
                 raise ValueError(f"MocapDriver: {name}={v!r}; allowed: a finite number >= 0")
         self.max_age, self.min_rate, self.jump_hold, self.rate_window = max_age, min_rate, jump_hold, rate_window
         self.jump_distance, self.jump_angle, self.max_speed, self.max_rate = jump_distance, jump_angle, max_speed, max_rate
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stream (a new run of the source): no samples, no jumps."""
         self._times: deque[float] = deque()
         self._last: MocapSample | None = None
         self._last_jump_t = -math.inf

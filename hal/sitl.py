@@ -104,9 +104,15 @@ class SitlTransport:
                 time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._sock = sock
+        # a new connection is a new run of the bridge: its clock may start over
         self._rx.clear()
         self._pending.clear()
         self._last_seq = None
+        self.imu.reset()
+        self.mocap.reset()
+        self._servos = self._battery = None
+        self._objects = {}
+        self._frame_t = 0.0
         self._new_frame()
 
     def close(self) -> None:

@@ -1,5 +1,4 @@
 """Estimator kernels against independent oracles: scipy rotations, filterpy's KalmanFilter, plain numpy."""
-import math
 
 import numpy as np
 import pytest

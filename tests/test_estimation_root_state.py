@@ -1,5 +1,4 @@
 """Root-state estimator on synthetic trajectories with known truth: accuracy, latency, dropout, lever arm."""
-import math
 
 import numpy as np
 import pytest

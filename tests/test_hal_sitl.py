@@ -263,3 +263,23 @@ def test_connect_times_out_without_a_bridge():
     probe.close()
     with pytest.raises(SitlTimeout, match=str(port)):
         SitlTransport(port=port).connect(timeout=0.3)
+
+
+def test_reconnect_starts_a_new_run():
+    bridge = FakeBridge()
+    hal = SitlTransport(port=bridge.port)
+    try:
+        hal.connect(timeout=2.0)
+        bridge.accept()
+        bridge.send(bridge.frame_bytes(50))
+        assert len(hal.next_frame(2.0).imu) == 4
+        bridge.conn.close()
+        hal.connect(timeout=2.0)          # the bridge restarted: its clock starts over
+        bridge.accept()
+        bridge.send(bridge.frame_bytes(1))
+        f = hal.next_frame(2.0)
+        assert f.frame_seq == 1 and len(f.imu) == 4 and len(f.mocap) == 1 and f.rejected == 0
+        assert f.battery is None         # nothing carried over from the previous run (battery only at k % 10)
+    finally:
+        hal.close()
+        bridge.close()
