@@ -48,6 +48,7 @@ class LinkStats(FramingStats):
     rejected: int = 0           # decoded messages the drivers refused
     ignored: int = 0            # valid messages this link does not use (HEARTBEAT, COMMAND_ACK, ...)
     commands_sent: int = 0
+    bridge_text: str = ""       # the bridge's last STATUSTEXT (e.g. why it rejected a command)
 
 
 class SitlTransport:
@@ -82,6 +83,7 @@ class SitlTransport:
             M.MAVLINK_MSG_ID_BATTERY_STATUS: self._on_battery,
             M.MAVLINK_MSG_ID_DRAGON_OBJECT_POSE: self._on_object,
             M.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH: self._on_ground_truth,
+            M.MAVLINK_MSG_ID_STATUSTEXT: self._on_statustext,
         }
         self._esc_buf = [0.0] * MAX_ESC
         self._servo_buf = [0] * MAX_SERVO
@@ -256,6 +258,10 @@ class SitlTransport:
 
     def _on_ground_truth(self, msg) -> None:
         self._frame_gt = decode_ground_truth(msg)
+
+    def _on_statustext(self, msg) -> None:
+        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", errors="replace")
+        self.stats.bridge_text = text.rstrip("\x00")
 
 
 def decode_ground_truth(msg) -> GroundTruth:

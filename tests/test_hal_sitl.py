@@ -174,10 +174,12 @@ def test_rejected_sensor_messages_are_counted_and_dropped(link):
     bridge, hal = link
     nan_imu = bridge.pack(mavlink.MAVLink_highres_imu_message(99_000, NAN, 0, -G, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0x3F))
     hb = bridge.pack(mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 0, 3))
-    bridge.send(bridge.frame_bytes(10, extra=nan_imu + hb))
+    txt = bridge.pack(mavlink.MAVLink_statustext_message(4, b"command rejected: n_esc 7"))
+    bridge.send(bridge.frame_bytes(10, extra=nan_imu + hb + txt))
     f = hal.next_frame(2.0)
     assert f.rejected == 1 and len(f.imu) == 4
     assert hal.stats.rejected == 1 and hal.stats.ignored == 1 and "non-finite" in hal.stats.last_error
+    assert hal.stats.bridge_text == "command rejected: n_esc 7"
 
 
 def test_send_command_reaches_the_bridge(link):
