@@ -22,14 +22,14 @@ def hover_allocation(model, cfg, settle_ticks: int = 1):
     plo = np.array([l.gimbal.pitch_limit[0] for l in model.desc.links])
     pitch_hi = np.array([l.gimbal.pitch_limit[1] for l in model.desc.links])
     sing = np.zeros(ts.N_SING)
-    phi, theta = np.zeros(n), np.zeros(n)
-    lam = np.zeros(n)
+    lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
     info = np.zeros(ts.N_INFO)
     for _ in range(settle_ticks):
         out = [np.zeros(n) for _ in range(5)]
+        # zero guesses every tick: near gimbal lock stage 1 has several solutions, the analysis wants one
         ts.allocate(ts.METHOD_PROPOSED, w, w, np.zeros(3), model.cog_root, model.link_R_root, model.link_o_root,
-                    model.s_fixed, a.total_mass, a.gimbal, model.R_des, phi, theta, np.zeros((n, 3)), cfg, lo, hi,
-                    plo, pitch_hi, sing, *out, info)
+                    model.s_fixed, a.total_mass, a.gimbal, model.R_des, np.zeros(n), np.zeros(n), np.zeros((n, 3)),
+                    cfg, lo, hi, plo, pitch_hi, sing, *out, info)
         lam, phi, theta = out[0], out[1], out[2]
     return lam, phi, theta, info
 

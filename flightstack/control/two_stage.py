@@ -53,6 +53,12 @@ N_INFO = 16
 
 
 @njit(cache=True)
+def _bound_score(f_fixed, tau_fixed, f_bound, tau_bound):
+    """min of f'_min / f-bound and tau'_min / tau-bound: >= 1 when both bounds of eqs 82-83 hold."""
+    return min(f_fixed / max(f_bound, 1e-9), tau_fixed / max(tau_bound, 1e-9))
+
+
+@njit(cache=True)
 def _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, theta_guess, f_in, cfg,
                  k, phi):
     """Direction of the roll offset. Eq 84 keeps the side of the vertical roll v the stage-1 roll is on,
@@ -71,7 +77,7 @@ def _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, g
                          theta_guess, f_in, k, phi[k] + sign * cfg[CFG_SING_DPHI], cfg[CFG_TOL],
                          int(cfg[CFG_ITER_MAX]), cl, cp, ct)
         f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
-        score = min(t1 / max(cfg[CFG_SING_TAU_MIN], 1e-9), f1 / max(cfg[CFG_SING_F_MIN], 1e-9))
+        score = _bound_score(f1, t1, cfg[CFG_SING_F_MIN], cfg[CFG_SING_TAU_MIN])
         if score > best + 1e-9:
             best, best_sign = score, sign
     return best_sign
@@ -96,6 +102,7 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
             sing[SING_ACTIVE] = 1.0 if active else 0.0
             sing[SING_COUNTER] = 0.0
             if active and sing[SING_OFFSET] <= 1e-12:
+                sing[SING_TARGET] = 0.0
                 sing[SING_SIGN] = _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
                                                R_des, theta_guess, f_in, cfg, k, phi)
     else:
@@ -104,22 +111,37 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
     cl, cp, ct = np.zeros(n), np.zeros(n), np.zeros(n)
     tol, iters = cfg[CFG_TOL], int(cfg[CFG_ITER_MAX])
     evaluated = -1.0
-    if active:
-        # Delta-phi only grows while active (restarting from the last one found), so usually one evaluation a tick
+    if active and sing[SING_TARGET] >= 0.0:
         step = 0.5 * cfg[CFG_SING_DPHI]
-        cand = max(sing[SING_TARGET], cfg[CFG_SING_DPHI])
-        while True:
+        score0 = _bound_score(info[INFO_F_FIXED_TR], info[INFO_TAU_FIXED_TR], f_bound, tau_bound)
+        if sing[SING_TARGET] == 0.0:
+            # fresh activation: enlarge Delta-phi from SING_DPHI until both bounds hold (step 3 of sec. 3.6.2);
+            # if none does, take the best candidate, and none at all if no offset improves on the plain rolls
+            best, best_score = -1.0, score0
+            cand = cfg[CFG_SING_DPHI]
+            last = -1.0
+            while cand <= cfg[CFG_SING_DPHI_MAX] + 1e-12:
+                rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
+                                 theta_guess, f_in, k, base + sing[SING_SIGN] * cand, tol, iters, cl, cp, ct)
+                f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
+                sc = _bound_score(f1, t1, f_bound, tau_bound)
+                last = cand
+                if sc > best_score + 1e-9:
+                    best, best_score = cand, sc
+                if sc >= 1.0:
+                    break
+                cand += step
+            sing[SING_TARGET] = best          # -1: searched, no offset helps (until the need goes away)
+            evaluated = best if last == best else -1.0   # cl, cp, ct hold the last candidate evaluated
+        else:
+            # keep the found Delta-phi; refresh its allocation (the command once the ramp is done)
             rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
-                             theta_guess, f_in, k, base + sing[SING_SIGN] * cand, tol, iters, cl, cp, ct)
-            evaluated = cand
-            f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
-            if (f1 >= f_bound and t1 >= tau_bound) or cand + step > cfg[CFG_SING_DPHI_MAX] + 1e-12:
-                break
-            cand += step
-        sing[SING_TARGET] = cand
-    else:
+                             theta_guess, f_in, k, base + sing[SING_SIGN] * sing[SING_TARGET], tol, iters, cl, cp, ct)
+            evaluated = sing[SING_TARGET]
+    elif not active:
         sing[SING_TARGET] = 0.0
-    delta = sing[SING_TARGET] - sing[SING_OFFSET]
+    target = max(sing[SING_TARGET], 0.0)
+    delta = target - sing[SING_OFFSET]
     rate = cfg[CFG_SING_STEP]
     sing[SING_OFFSET] += min(max(delta, -rate), rate)
     if sing[SING_OFFSET] > 1e-9:
