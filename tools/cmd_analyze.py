@@ -17,6 +17,20 @@ def register(sub) -> None:
                    help="frozen gimbal rolls (rad) for f'_min and tau'_min")
     v.add_argument("--json", action="store_true", help="print one JSON object")
     v.set_defaults(handler=run_volume)
+    s = asub.add_parser("stability", help="Routh-Hurwitz stability of the proposed and conventional methods "
+                                          "(Appendices C-D: eqs 137, 147, 163; eqs 38-39)")
+    s.add_argument("--pose", default="normal", help="named pose of the robot description")
+    s.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
+    s.add_argument("--params", default=None, metavar="FILE",
+                   help="flight parameter file (.parm/.params) for the gains (default: Table 2 defaults)")
+    s.add_argument("--kd", default=None, metavar="K_PHI_D",
+                   help="analyse with this servo damping k_phi,d (1/s) instead of the description's kd_roll")
+    s.add_argument("--kd-sweep", action="store_true",
+                   help="find by bisection the k_phi,d below which each method loses stability")
+    s.add_argument("--kd-max", default=None, metavar="K", help="upper end of the k_phi,d sweep (1/s, default 1000)")
+    s.add_argument("--kd-tol", default=None, metavar="TOL", help="bisection tolerance on k_phi,d (default 1e-6)")
+    s.add_argument("--json", action="store_true", help="print one JSON object")
+    s.set_defaults(handler=run_stability)
 
 
 def _parse_rolls(text: str, n: int) -> list[float]:
@@ -59,4 +73,99 @@ def run_volume(args) -> int:
         if rolls is not None:
             print(f"  rolls frozen at {rolls}: f'_min = {rep['f_min_fixed_roll']:.4f}, "
                   f"tau'_min = {rep['tau_min_fixed_roll']:.4f} Nm")
+    return 0
+
+
+def _positive(option: str, text: str, allow_zero: bool = False) -> float:
+    import math
+    try:
+        v = float(text)
+    except ValueError:
+        raise CommandError(f"{option} {text!r}: expected a number") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise CommandError(f"{option} {text!r}: expected a finite number {'>= 0' if allow_zero else '> 0'}")
+    return v
+
+
+def _g(x: float) -> str:
+    """A number for the text report; finite-difference noise below 1e-9 prints as 0."""
+    return "0" if abs(x) < 1e-9 else f"{x:.4g}"
+
+
+def _fmt_poles(pairs) -> str:
+    out = []
+    for re, im in pairs:
+        out.append(f"{re:.4g}" if abs(im) < 1e-12 else f"{re:.4g}{'+' if im > 0 else '-'}{abs(im):.4g}j")
+    return ", ".join(out)
+
+
+def _print_stability(rep: dict) -> None:
+    sv = rep["servo"]
+    print(f"pose {rep['pose']}: k_phi,p = {sv['k_phi_p']:g} 1/s^2, k_phi,d = {sv['k_phi_d']:g} 1/s, "
+          f"I_phi = {', '.join(f'{x:.4g}' for x in sv['I_phi'])} kg m^2")
+    for name in ("beta", "gamma"):
+        unit = " (rad/Nm)" if name == "beta" else ""
+        rows = "; ".join(f"{ax} [{', '.join(_g(x) for x in v)}]" for ax, v in rep[name].items())
+        print(f"  {name}{unit} per rotor: {rows}")
+    c = ", ".join(f"{ax} {_g(v)}" for ax, v in rep["c"].items())
+    print(f"  c (eq 157, rad/Nm): {c}; eq 168 bound |c| <= {rep['c_bound_eq168']:.4g}")
+    sing = [i + 1 for i, s in enumerate(rep["hover"]["gimbal_singular"]) if s]
+    if sing:
+        print(f"  note: gimbal pitch ~ 90 deg at rotor(s) {sing}: their beta is an allocation singularity")
+    for method in ("proposed", "conventional"):
+        m = rep[method]
+        print(f"{method}: {'STABLE' if m['stable'] else 'UNSTABLE'}")
+        for ax, a in m["axes"].items():
+            print(f"  {ax:<5} {'stable  ' if a['stable'] else 'UNSTABLE'} poles {_fmt_poles(m['poles'][ax])}")
+        if method == "conventional":
+            cond = ", ".join(f"{x:.4g}" for x in m["pole_condition"])
+            print(f"  pole condition k_phi,d - k' > 0 (eqs 38-39) per rotor: [{cond}] "
+                  f"{'holds' if m['pole_condition_ok'] else 'VIOLATED'}")
+    sw = rep.get("kd_sweep")
+    if sw:
+        for method in ("conventional", "proposed"):
+            r = sw[method]
+            if r["lower"] is None:
+                print(f"k_phi,d sweep, {method}: unstable at the nominal k_phi,d = {sw['nominal']:g}; "
+                      f"stable intervals {r['stable_intervals']}")
+                continue
+            line = (f"k_phi,d sweep, {method}: loses stability below k_phi,d = {r['lower']:.6g} "
+                    f"(stable on [{r['lower']:.6g}, {r['upper']:.6g}]")
+            line += ")" if r["upper"] < sw["range"][1] else ", the end of the sweep)"
+            if method == "conventional":
+                line += f"; pole condition alone: k_phi,d > {r['pole_condition_lower']:.4g}"
+            if r["lower_without_inertia_coupling"] is not None:
+                line += f"; without the I_phi coupling: {r['lower_without_inertia_coupling']:.6g}"
+            print(line)
+
+
+def run_stability(args) -> int:
+    from flightstack.analysis.stability import analyze_stability
+    from flightstack.parameters import ParameterRegistry
+    from params.robot_description import load_description
+
+    desc = load_description(args.robot)
+    desc.pose(args.pose)   # unknown pose: DescriptionError before any work
+    registry = ParameterRegistry()
+    if args.params:
+        registry.load_file(args.params)
+    kd = _positive("--kd", args.kd, allow_zero=True) if args.kd is not None else None
+    kd_max = tol = None
+    if args.kd_sweep:
+        kd_max = _positive("--kd-max", "1000" if args.kd_max is None else args.kd_max)
+        tol = _positive("--kd-tol", "1e-6" if args.kd_tol is None else args.kd_tol)
+        nominal = desc.gimbal_servo.kd_roll if kd is None else kd
+        if kd_max <= nominal:
+            raise CommandError(f"--kd-max {args.kd_max}: must exceed the analysed k_phi,d = {nominal:g}")
+        if tol >= kd_max:
+            raise CommandError(f"--kd-tol {args.kd_tol}: must be smaller than --kd-max {kd_max:g}")
+    elif args.kd_max is not None or args.kd_tol is not None:
+        raise CommandError("--kd-max and --kd-tol only apply with --kd-sweep")
+    rep = analyze_stability(desc, registry, args.pose, kd=kd, sweep_kd_max=kd_max, sweep_tol=tol or 1e-6)
+    if not rep["hover"]["converged"]:
+        raise CommandError(f"pose {args.pose!r}: the hover allocation did not converge; no linearisation to analyse")
+    if args.json:
+        print(json.dumps(rep))
+    else:
+        _print_stability(rep)
     return 0

@@ -1,0 +1,2 @@
+"""Offline analyses of the flight stack: closed-loop stability of the conventional and proposed methods
+(Appendices C and D of the paper)."""
