@@ -15,6 +15,10 @@ def register(sub) -> None:
     v.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
     v.add_argument("--gimbal-roll", default=None, metavar="PHI1,..,PHIN",
                    help="frozen gimbal rolls (rad) for f'_min and tau'_min")
+    v.add_argument("--params", default=None, metavar="FILE",
+                   help="flight parameter file for the singularity-avoidance bounds (default: the defaults)")
+    v.add_argument("--plot", default=None, metavar="FILE.png",
+                   help="draw the force polygons and torque convexes with their inscribed circle/sphere (Figs. 4, 7, 8)")
     v.add_argument("--json", action="store_true", help="print one JSON object")
     v.set_defaults(handler=run_volume)
     s = asub.add_parser("stability", help="Routh-Hurwitz stability of the proposed and conventional methods "
@@ -43,36 +47,58 @@ def _parse_rolls(text: str, n: int) -> list[float]:
     return vals
 
 
-def volume_report(desc, pose_name: str, rolls=None) -> dict:
+def volume_report(desc, pose_name: str, rolls=None, registry=None) -> dict:
+    """Free-angle minima, the minima with the rolls frozen at the hover allocation and after singularity avoidance
+    (tools.analyze_volume), and with --gimbal-roll the minima for the given frozen rolls."""
     import numpy as np
 
     from flightstack.model.controllability import controllability
     from flightstack.model.robot_model import RobotModel
+    from flightstack.parameters import ParameterRegistry
+    from tools.analyze_volume import volume_at_hover
 
-    pose = desc.pose(pose_name)
-    model = RobotModel(desc).update(pose.q, np.zeros(desc.n_links), np.zeros(desc.n_links))
-    model.set_pose_attitude(pose.body_rpy)
-    f_min, tau_min = controllability(model)
-    out = {"pose": pose_name, "n_rotors": desc.n_rotors, "mass_kg": model.mass, "f_min": f_min, "tau_min": tau_min}
+    rep = volume_at_hover(desc, pose_name, registry or ParameterRegistry())
     if rolls is not None:
+        pose = desc.pose(pose_name)
+        model = RobotModel(desc).update(pose.q, np.asarray(rolls, float), np.zeros(desc.n_links))
+        model.set_pose_attitude(pose.body_rpy)
         f_fix, tau_fix = controllability(model, fixed_roll=True, phi=np.asarray(rolls, float))
-        out.update(gimbal_roll=list(rolls), f_min_fixed_roll=f_fix, tau_min_fixed_roll=tau_fix)
-    return out
+        rep.update(gimbal_roll=list(rolls), f_min_given_roll=f_fix, tau_min_given_roll=tau_fix)
+    return rep
 
 
 def run_volume(args) -> int:
+    from flightstack.parameters import ParameterRegistry
     from params.robot_description import load_description
 
     desc = load_description(args.robot)
+    desc.pose(args.pose)   # unknown pose: DescriptionError naming the known ones
     rolls = _parse_rolls(args.gimbal_roll, desc.n_links) if args.gimbal_roll else None
-    rep = volume_report(desc, args.pose, rolls)
+    registry = ParameterRegistry()
+    if args.params:
+        registry.load_file(args.params)
+    rep = volume_report(desc, args.pose, rolls, registry)
+    if args.plot:
+        from tools.analyze_volume import plot_volume
+        plot_volume(rep, args.plot)
+        rep["plot"] = args.plot
+    public = {k: v for k, v in rep.items() if not k.startswith("_")}
     if args.json:
-        print(json.dumps(rep))
+        print(json.dumps(public))
     else:
-        print(f"pose {rep['pose']}: f_min = {rep['f_min']:.4f}, tau_min = {rep['tau_min']:.4f} Nm")
+        print(f"pose {rep['pose']}: free angles f_min = {rep['f_min']:.4f}, tau_min = {rep['tau_min']:.4f} Nm")
+        print(f"  rolls frozen at hover: f'_min = {rep['f_min_fixed_roll']:.4f}, "
+              f"tau'_min = {rep['tau_min_fixed_roll']:.4f} Nm")
+        state = (f"roll offset {rep['avoidance_roll_offset']:+.3f} rad" if rep["avoidance_active"]
+                 else "not needed" if rep["f_min_fixed_roll"] >= rep["bounds"]["f_min"]
+                 and rep["tau_min_fixed_roll"] >= rep["bounds"]["tau_min"] else "no offset helps")
+        print(f"  after singularity avoidance ({state}): f'_min = {rep['f_min_after_avoidance']:.4f}, "
+              f"tau'_min = {rep['tau_min_after_avoidance']:.4f} Nm")
         if rolls is not None:
-            print(f"  rolls frozen at {rolls}: f'_min = {rep['f_min_fixed_roll']:.4f}, "
-                  f"tau'_min = {rep['tau_min_fixed_roll']:.4f} Nm")
+            print(f"  rolls frozen at {rolls}: f'_min = {rep['f_min_given_roll']:.4f}, "
+                  f"tau'_min = {rep['tau_min_given_roll']:.4f} Nm")
+        if args.plot:
+            print(f"  plot written to {args.plot}")
     return 0
 
 
