@@ -1,0 +1,496 @@
+"""The commander: flight modes, arming checks, setpoint generation and the mocap failsafe.
+
+Modes (flightstack.link.modes.FlightMode, the HEARTBEAT custom_mode):
+
+    DISARMED --arm--> IDLE --takeoff--> TAKEOFF --(ramp done)--> HOVER --transform--> TRANSFORM --(done)--> HOVER
+        ^               |                  |                       |  \\--land--> LAND --(touchdown)--> DISARMED
+        +----disarm-----+                  +--------land-----------+
+
+- IDLE: armed on the ground, fans at the ESC idle duty, integrators off.
+- TAKEOFF: the CoG altitude target ramps from the ground at TKOFF_SPEED (with that velocity as feed-forward) to
+  home + the requested altitude; the integrators stay off until the CoG has risen AIRBORNE_HEIGHT above home.
+- HOVER: holds the CoG at the target position with the {CoG} frame level at the target yaw (MAV_CMD_DO_REPOSITION
+  and SET_POSITION_TARGET_LOCAL_NED move the target).
+- TRANSFORM (paper section 5.2.1): the joints move to a named pose along a synchronised trapezoidal profile whose
+  fastest joint never exceeds JOINT_SPEED_MAX, and the pose's desired body attitude R_des (its body_rpy, which
+  defines {CoG} = {L_1} R_des^T, jsk_dragon.md 1.3) slews along the geodesic at no more than ATT_SLEW_RATE on the
+  same profile; the controller keeps the {CoG} frame level meanwhile. Back to HOVER when both are done.
+- LAND: the altitude target descends at LAND_SPEED; touchdown (the target well below the CoG, which no longer
+  descends) disarms.
+
+Arming checks ("PreArm: <reason>", stable texts so the link announces each once): estimator initialised, IMU and
+mocap healthy, servo states fresh and without faults, battery at or above ARM_BATT_MIN_V, measured joints within
+ARM_JOINT_TOL of the commanded pose. Failsafe (minimal; the full set is a later issue): while flying, mocap silent
+for longer than FS_MOCAP_TMO -> LAND.
+
+The commander implements the GCS link's CommandHandler: commands arrive between ticks and act from the next tick;
+a refused command changes nothing. Per tick, `update(inputs)` advances the mode machine and returns the setpoints
+(reused objects; nothing here does IO).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightstack.control.controller import Targets
+from flightstack.link.api import MAV_RESULT_UNSUPPORTED, CommandResult
+from flightstack.link.modes import FlightMode
+from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
+from flightstack.link.telemetry import (LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF,
+                                        MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STATE_STANDBY)
+from params.frames import rot_from_rpy, rpy_from_rot
+from params.robot_description import RobotDescription
+
+SEVERITY_CRITICAL = 2
+AIRBORNE_HEIGHT = 0.05        # m above home before the integrators run
+SERVO_STALE_S = 0.1           # servo states older than this are stale
+RAMP_TIME_S = 0.5             # acceleration phase of the joint / attitude profiles
+LAND_BELOW_S = 0.1            # touchdown: target this far below the CoG ...
+LAND_STILL_VZ = 0.1           # ... while |v_z| stays below this (m/s) ...
+LAND_STILL_S = 0.5            # ... for this long
+LAND_FLOOR = 0.5              # the descending target stops this far below home
+LAND_NO_INT_HEIGHT = 0.2      # no integration below this height above home while landing
+
+FLYING = (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.LAND)
+_LANDED_STATE = {FlightMode.TAKEOFF: LANDED_TAKEOFF, FlightMode.HOVER: LANDED_IN_AIR,
+                 FlightMode.TRANSFORM: LANDED_IN_AIR, FlightMode.LAND: LANDED_LANDING}
+
+
+@dataclass
+class TickInputs:
+    """What the commander reads each tick (filled by the vehicle; internal frames, SI)."""
+    now: float = 0.0
+    dt: float = 0.01                         # s, this tick's period
+    cog_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    cog_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    cog_R: np.ndarray = field(default_factory=lambda: np.eye(3))          # R_{W,CoG}
+    estimator_initialized: bool = False
+    imu_healthy: bool = False
+    mocap_healthy: bool = False
+    last_mocap_t: float = -math.inf          # capture time of the newest fused mocap sample
+    q_meas: np.ndarray | None = None
+    servo_t: float | None = None
+    servo_fault: bool = False
+    battery_v: float | None = None
+
+
+@dataclass
+class Setpoints:
+    """The commander's output for one tick."""
+    targets: Targets
+    q_cmd: np.ndarray
+    armed: bool = False
+    on_ground: bool = True               # ESC idle duty when armed on the ground
+    integrate: bool = False
+    reset_integrators: bool = False
+
+
+def yaw_of(R) -> float:
+    return math.atan2(R[1, 0], R[0, 0])
+
+
+def so3_log(R) -> np.ndarray:
+    """Rotation vector of R (|angle| <= pi)."""
+    c = min(1.0, max(-1.0, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)))
+    angle = math.acos(c)
+    w = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if angle < 1e-9:
+        return 0.5 * w
+    if angle > math.pi - 1e-6:  # near pi: axis from the symmetric part
+        k = int(np.argmax(np.diag(R)))
+        axis = (R[:, k] + np.eye(3)[k]) / math.sqrt(max(2.0 * (1.0 + R[k, k]), 1e-12))
+        return angle * axis
+    return angle / (2.0 * math.sin(angle)) * w
+
+
+def so3_exp(v) -> np.ndarray:
+    th = float(np.linalg.norm(v))
+    if th < 1e-12:
+        return np.eye(3)
+    k = np.asarray(v, float) / th
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + math.sin(th) * K + (1.0 - math.cos(th)) * (K @ K)
+
+
+class Profile:
+    """Normalised trapezoidal profile s(t): 0 -> 1 over `duration` with acceleration phases of `ramp` s; the
+    normalised rate peaks at 1 / (duration - ramp)."""
+
+    def __init__(self, t0: float, duration: float, ramp: float = RAMP_TIME_S):
+        self.t0 = t0
+        self.T = max(duration, 1e-6)
+        self.tr = min(ramp, 0.5 * self.T)
+        self.rate = 1.0 / (self.T - self.tr)
+        self.acc = self.rate / self.tr if self.tr > 0 else 0.0
+
+    @staticmethod
+    def duration_for(distance: float, speed: float, ramp: float = RAMP_TIME_S) -> float:
+        """Shortest duration whose peak rate keeps `distance` within `speed`."""
+        return distance / speed + ramp if distance > 0 else 0.0
+
+    def s(self, t: float) -> float:
+        x = t - self.t0
+        if x <= 0.0:
+            return 0.0
+        if x >= self.T:
+            return 1.0
+        if x < self.tr:
+            return 0.5 * self.acc * x * x
+        if x < self.T - self.tr:
+            return 0.5 * self.acc * self.tr * self.tr + self.rate * (x - self.tr)
+        y = self.T - x
+        return 1.0 - 0.5 * self.acc * y * y
+
+    def done(self, t: float) -> bool:
+        return t - self.t0 >= self.T
+
+
+class Commander:
+    """Mode machine and setpoints (see the module docstring). `statustext(severity, text)` reports to the GCS."""
+
+    def __init__(self, desc: RobotDescription, registry, statustext=None):
+        self.desc = desc
+        self.registry = registry
+        self._say = statustext or (lambda severity, text: None)
+        self.mode = FlightMode.DISARMED
+        self.failsafe: str | None = None
+        self.n_joints = desc.n_joints
+        self.q_cmd = np.zeros(self.n_joints)
+        self.q_initialized = False
+        self.pose_name = ""
+        self.body_R = np.eye(3)                   # the model's R_des (current body attitude setpoint)
+        self.body_rpy = (0.0, 0.0, 0.0)
+        self.home: np.ndarray | None = None
+        self.yaw_target = 0.0
+        self.targets = Targets()
+        self.setpoints = Setpoints(self.targets, self.q_cmd)
+        self.inputs = TickInputs()
+        self.airborne = False
+        self._reasons: list[str] = ["estimator not initialised"]
+        self._reset_pending = False
+        self._alt_final = 0.0
+        self._land_still_since: float | None = None
+        self._transform = None                    # (Profile, q0, q1, R0, log(R0^T R1), pose name)
+        self.events: list[tuple[float, str]] = []  # (time, text) of mode changes, for logs and tests
+
+    # ------------------------------------------------------------------ helpers
+    def _p(self, name: str) -> float:
+        return self.registry.get(name)
+
+    def _set_mode(self, mode: FlightMode, text: str | None = None, severity: int = SEVERITY_INFO) -> None:
+        if mode != self.mode:
+            self.mode = mode
+            self.events.append((self.inputs.now, mode.name))
+        if text:
+            self._say(severity, text)
+
+    @property
+    def armed(self) -> bool:
+        return self.mode != FlightMode.DISARMED
+
+    def _hold_here(self) -> None:
+        """Target = the current CoG position, level at the current yaw, no velocity."""
+        inp = self.inputs
+        self.targets.position[:] = inp.cog_position
+        self.targets.velocity[:] = 0.0
+        self.yaw_target = yaw_of(inp.cog_R)
+        self.targets.R[:] = rot_from_rpy(0.0, 0.0, self.yaw_target)
+
+    def _set_body(self, R) -> None:
+        self.body_R = np.array(R, dtype=float)
+        r, p, y = rpy_from_rot(self.body_R)
+        self.body_rpy = (float(r), float(p), float(y))
+
+    def _nearest_pose(self, q) -> tuple[str, float]:
+        best, best_err = "", math.inf
+        for name, pose in self.desc.poses.items():
+            err = float(np.max(np.abs(np.asarray(pose.q) - q))) if self.n_joints else 0.0
+            if err < best_err:
+                best, best_err = name, err
+        return best, best_err
+
+    def _init_joints(self, q_meas) -> None:
+        """First servo reading: command the named pose the joints are at (within ARM_JOINT_TOL, which also sets
+        the pose's body attitude), else hold the joints where they are (no named pose)."""
+        name, err = self._nearest_pose(q_meas)
+        if name and err <= self._p("ARM_JOINT_TOL"):
+            pose = self.desc.pose(name)
+            self.q_cmd[:] = pose.q
+            self.pose_name = name
+            self._set_body(rot_from_rpy(*pose.body_rpy))
+        else:
+            self.q_cmd[:] = q_meas
+            self.pose_name = ""
+        self.q_initialized = True
+
+    # ------------------------------------------------------------------ arming checks
+    def prearm_reasons(self) -> list[str]:
+        """Why arming would be refused now (empty: ready). Texts are stable (no live numbers)."""
+        inp = self.inputs
+        reasons = []
+        if not inp.estimator_initialized:
+            reasons.append("estimator not initialised")
+        if not inp.imu_healthy:
+            reasons.append("IMU unhealthy")
+        if not inp.mocap_healthy:
+            reasons.append("mocap unhealthy")
+        if inp.servo_t is None or inp.now - inp.servo_t > SERVO_STALE_S:
+            reasons.append("servo states stale")
+        elif inp.servo_fault:
+            reasons.append("servo fault")
+        vmin = self._p("ARM_BATT_MIN_V")
+        if vmin > 0:
+            if inp.battery_v is None or not math.isfinite(inp.battery_v):
+                reasons.append("battery voltage unknown")
+            elif inp.battery_v < vmin:
+                reasons.append("battery below ARM_BATT_MIN_V")
+        if inp.q_meas is not None and self.q_initialized:
+            if self.n_joints and float(np.max(np.abs(inp.q_meas - self.q_cmd))) > self._p("ARM_JOINT_TOL"):
+                reasons.append("joints not at the commanded pose")
+        return reasons
+
+    # ------------------------------------------------------------------ per tick
+    def update(self, inp: TickInputs) -> Setpoints:
+        """Advance the mode machine by one tick and return the setpoints."""
+        self.inputs = inp
+        now = inp.now
+        if not self.q_initialized and inp.q_meas is not None:
+            self._init_joints(inp.q_meas)
+        self._reasons = self.prearm_reasons()
+        mode = self.mode
+        if mode == FlightMode.DISARMED:
+            self._hold_here()
+        elif mode == FlightMode.IDLE:
+            self._hold_here()
+        else:
+            if mode in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM) \
+                    and now - inp.last_mocap_t > self._p("FS_MOCAP_TMO"):
+                self.failsafe = "mocap lost"
+                self._start_land(f"Failsafe: mocap lost for > {self._p('FS_MOCAP_TMO'):g} s, landing",
+                                 SEVERITY_CRITICAL)
+            height = inp.cog_position[2] - self.home[2]
+            if not self.airborne and height > AIRBORNE_HEIGHT:
+                self.airborne = True
+            mode = self.mode
+            if mode == FlightMode.TAKEOFF:
+                self._step_takeoff()
+            elif mode == FlightMode.TRANSFORM:
+                self._step_transform()
+            elif mode == FlightMode.LAND:
+                self._step_land()
+        sp = self.setpoints
+        sp.armed = self.armed
+        sp.on_ground = self.mode in (FlightMode.DISARMED, FlightMode.IDLE)
+        sp.integrate = self.airborne and not sp.on_ground and not (
+            self.mode == FlightMode.LAND and inp.cog_position[2] - self.home[2] < LAND_NO_INT_HEIGHT)
+        sp.reset_integrators = self._reset_pending
+        self._reset_pending = False
+        return sp
+
+    def _dt(self) -> float:
+        return self.inputs.dt
+
+    def _step_takeoff(self) -> None:
+        tg = self.targets
+        v = self._p("TKOFF_SPEED")
+        z = tg.position[2] + v * self._dt()
+        if z >= self._alt_final:
+            tg.position[2] = self._alt_final
+            tg.velocity[2] = 0.0
+            self._set_mode(FlightMode.HOVER, f"Takeoff complete, hovering at {self._alt_final - self.home[2]:.2f} m")
+        else:
+            tg.position[2] = z
+            tg.velocity[2] = v
+
+    def _step_transform(self) -> None:
+        prof, q0, q1, R0, w, name = self._transform
+        now = self.inputs.now
+        s = prof.s(now)
+        self.q_cmd[:] = q0 + s * (q1 - q0)
+        if w is not None:
+            self._set_body(R0 @ so3_exp(s * w))
+        if prof.done(now):
+            self.q_cmd[:] = q1
+            if w is not None:
+                self._set_body(R0 @ so3_exp(w))
+            self.pose_name = name
+            self._transform = None
+            self._set_mode(FlightMode.HOVER, f"Transform to '{name}' complete")
+
+    def _start_land(self, text: str, severity: int = SEVERITY_INFO) -> None:
+        if self._transform is not None:   # stop the joints where they are
+            self._transform = None
+            self.pose_name = ""
+        tg = self.targets
+        tg.position[2] = min(tg.position[2], self.inputs.cog_position[2])
+        tg.velocity[:] = 0.0
+        self._land_still_since = None
+        self._set_mode(FlightMode.LAND, text, severity)
+
+    def _step_land(self) -> None:
+        inp, tg = self.inputs, self.targets
+        v = self._p("LAND_SPEED")
+        floor = self.home[2] - LAND_FLOOR
+        z = tg.position[2] - v * self._dt()
+        if z <= floor:
+            tg.position[2] = floor
+            tg.velocity[2] = 0.0
+        else:
+            tg.position[2] = z
+            tg.velocity[2] = -v
+        resting = tg.position[2] < inp.cog_position[2] - LAND_BELOW_S and abs(inp.cog_velocity[2]) < LAND_STILL_VZ
+        if not resting:
+            self._land_still_since = None
+            return
+        if self._land_still_since is None:
+            self._land_still_since = inp.now
+        elif inp.now - self._land_still_since >= LAND_STILL_S:
+            self._touchdown()
+
+    def _touchdown(self) -> None:
+        self.airborne = False
+        self._reset_pending = True
+        self.failsafe = None
+        self._set_mode(FlightMode.DISARMED, "Landed, disarmed")
+
+    # ------------------------------------------------------------------ telemetry
+    def fill_telemetry(self, tel) -> None:
+        """Mode, arming state and targets into a VehicleTelemetry."""
+        mode = self.mode
+        tel.mode_name = mode.name
+        tel.custom_mode = int(mode)
+        tel.armed = self.armed
+        tel.landed_state = _LANDED_STATE.get(mode, LANDED_ON_GROUND)
+        tel.system_status = MAV_STATE_CRITICAL if self.failsafe else (
+            MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY)
+        tel.prearm_reasons = self._reasons
+        tel.prearm_ok = not self._reasons
+        tel.cog_target_enu = self.targets.position
+        tel.yaw_target = self.yaw_target
+        tel.pose_name = self.pose_name
+        tel.joint_q_target = self.q_cmd
+        if self.home is not None:
+            tel.home_position_enu = self.home
+
+    # ------------------------------------------------------------------ CommandHandler
+    def pose_names(self) -> list[str]:
+        return list(self.desc.poses)
+
+    def arm(self, force: bool) -> CommandResult:
+        if self.mode != FlightMode.DISARMED:
+            return CommandResult.denied("Arm: already armed")
+        if not force and self._reasons:
+            return CommandResult.denied(f"PreArm: {self._reasons[0]}")
+        if not self.inputs.estimator_initialized:
+            return CommandResult.denied("Arm: no state estimate")   # even forced: nothing to control with
+        self._hold_here()
+        self.home = self.targets.position.copy()
+        self.airborne = False
+        self._reset_pending = True
+        self.failsafe = None
+        self._set_mode(FlightMode.IDLE, "Armed" + (" (forced)" if force else ""))
+        return CommandResult.accepted()
+
+    def disarm(self, force: bool) -> CommandResult:
+        if self.mode == FlightMode.DISARMED:
+            return CommandResult.denied("Disarm: already disarmed")
+        if self.mode != FlightMode.IDLE and not force:
+            return CommandResult.denied(f"Disarm: flying ({self.mode.name}); land first or force")
+        self.airborne = False
+        self._transform = None
+        self._reset_pending = True
+        self._set_mode(FlightMode.DISARMED, "Disarmed" + (" (forced)" if force else ""),
+                       SEVERITY_WARNING if force and self.mode != FlightMode.IDLE else SEVERITY_INFO)
+        return CommandResult.accepted()
+
+    def takeoff(self, altitude_m: float) -> CommandResult:
+        if self.mode == FlightMode.DISARMED:
+            return CommandResult.denied("Takeoff: not armed")
+        if self.mode != FlightMode.IDLE:
+            return CommandResult.denied(f"Takeoff: already flying ({self.mode.name})")
+        if not self.inputs.mocap_healthy:
+            return CommandResult.denied("Takeoff: mocap unhealthy")
+        self._hold_here()
+        self.targets.position[:2] = self.home[:2]
+        self._alt_final = self.home[2] + float(altitude_m)
+        self.airborne = False
+        self._set_mode(FlightMode.TAKEOFF, f"Takeoff to {altitude_m:.2f} m")
+        return CommandResult.accepted()
+
+    def land(self) -> CommandResult:
+        if self.mode not in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM):
+            return CommandResult.denied("Land: not flying" if self.mode != FlightMode.LAND else
+                                        "Land: already landing")
+        self._start_land("Landing")
+        return CommandResult.accepted()
+
+    def hold(self, x: float, y: float, z: float, yaw: float | None) -> CommandResult:
+        if self.mode not in (FlightMode.HOVER, FlightMode.TRANSFORM):
+            return CommandResult.denied(f"Hold: only while hovering (mode {self.mode.name})")
+        if self.home is not None and z < self.home[2] + AIRBORNE_HEIGHT:
+            return CommandResult.denied("Hold: target below the takeoff height; use land")
+        self.targets.position[:] = (x, y, z)
+        self.targets.velocity[:] = 0.0
+        if yaw is not None:
+            self.yaw_target = float(yaw)
+            self.targets.R[:] = rot_from_rpy(0.0, 0.0, self.yaw_target)
+        return CommandResult.accepted()
+
+    def transform(self, pose: str, duration_s: float) -> CommandResult:
+        if self.mode == FlightMode.TRANSFORM:
+            return CommandResult.rejected("Transform: already transforming")
+        if self.mode != FlightMode.HOVER:
+            return CommandResult.denied(f"Transform: only while hovering (mode {self.mode.name})")
+        target = self.desc.pose(pose)
+        q0, q1 = self.q_cmd.copy(), np.asarray(target.q, dtype=float)
+        R0, R1 = self.body_R.copy(), rot_from_rpy(*target.body_rpy)
+        w = so3_log(R0.T @ R1)
+        angle = float(np.linalg.norm(w))
+        dq = float(np.max(np.abs(q1 - q0))) if self.n_joints else 0.0
+        T = max(Profile.duration_for(dq, self._p("JOINT_SPEED_MAX")),
+                Profile.duration_for(angle, self._p("ATT_SLEW_RATE")), float(duration_s))
+        if T <= 0.0:
+            self.pose_name = pose
+            return CommandResult.accepted(f"Transform: already at '{pose}'")
+        self._transform = (Profile(self.inputs.now, T), q0, q1, R0, w if angle > 1e-9 else None, pose)
+        self.pose_name = ""
+        self._set_mode(FlightMode.TRANSFORM, f"Transform to '{pose}' ({T:.1f} s)")
+        return CommandResult.accepted()
+
+    def set_mode(self, base_mode: int, custom_mode: int) -> CommandResult:
+        target = FlightMode(custom_mode)
+        if target == self.mode:
+            return CommandResult.accepted()
+        if target == FlightMode.DISARMED:
+            return self.disarm(False)
+        if target == FlightMode.IDLE:
+            return self.arm(False) if self.mode == FlightMode.DISARMED else CommandResult.denied(
+                f"Mode: IDLE only from DISARMED (mode {self.mode.name})")
+        if target == FlightMode.TAKEOFF:
+            return self.takeoff(self._p("TKOFF_ALT"))
+        if target == FlightMode.LAND:
+            return self.land()
+        if target == FlightMode.HOVER:
+            if self.mode == FlightMode.TAKEOFF:
+                self._hold_here()
+                self.targets.position[:2] = self.home[:2]
+                self._set_mode(FlightMode.HOVER, "Takeoff stopped, hovering")
+                return CommandResult.accepted()
+            return CommandResult.denied(f"Mode: HOVER only from TAKEOFF (mode {self.mode.name})")
+        if target == FlightMode.TRANSFORM:
+            return CommandResult.denied("Mode: use MAV_CMD_DRAGON_TRANSFORM to transform")
+        return CommandResult(MAV_RESULT_UNSUPPORTED, f"Mode: {target.name} is not available yet")
+
+    def grasp(self, contact_force: float) -> CommandResult:
+        return CommandResult(MAV_RESULT_UNSUPPORTED, "Grasp: not available in this build")
+
+    def release(self) -> CommandResult:
+        return CommandResult(MAV_RESULT_UNSUPPORTED, "Release: not available in this build")
+
+    def manipulate(self, start: bool) -> CommandResult:
+        return CommandResult(MAV_RESULT_UNSUPPORTED, "Manipulate: not available in this build")
+
+
+__all__ = ["Commander", "Setpoints", "TickInputs", "Profile", "FLYING"]

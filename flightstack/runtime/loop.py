@@ -1,0 +1,128 @@
+"""The fixed-rate loop: what starts a tick and what clock it runs on.
+
+One code path, two pacers:
+
+- `LockstepPacer` (SITL, lockstep bridge): a tick starts when the bridge's sensor frame arrives; the loop clock is
+  the frame's simulation time. The bridge waits for our actuator command before it steps, so the loop runs as fast
+  as both processes can go and wall-clock jitter does not exist for the controller.
+- `RealtimePacer` (free-running bridge, hardware): ticks at absolute deadlines `t0 + k T` on the monotonic clock.
+  It sleeps until `SPIN_NS` before the deadline and busy-waits the rest (the sleep-only lateness of ~100 us on this
+  kind of VM is Linux timer slack plus wake-up latency; the spin tail removes it, reference mavlink.md 6.3). When a
+  tick overran so far that deadlines were missed, the missed slots are skipped (counted, never bursted through).
+  Then the sensor source is polled without blocking for everything that arrived.
+
+Either way the loop calls `tick(frames, now)` and `between(now)` of the vehicle and records the tick's busy time;
+see `run_loop`.
+"""
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import gc
+import time
+from typing import Callable, Protocol
+
+SPIN_NS = 300_000              # busy-wait tail before each real-time deadline
+PR_SET_TIMERSLACK = 29
+
+
+class Pacer(Protocol):
+    lockstep: bool
+
+    def wait(self) -> tuple[list, float, int, int]:
+        """Block until the next tick is due; (frames, loop-clock now s, interval ns since the previous tick on
+        the loop clock, deadlines skipped)."""
+
+
+def reduce_timer_slack() -> bool:
+    """prctl(PR_SET_TIMERSLACK, 1 ns) for this thread (best effort; SCHED_FIFO threads have none anyway)."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        return libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+class LockstepPacer:
+    """Ticks on the bridge's frames. `first` is the frame that was read while connecting (ticked first)."""
+
+    lockstep = True
+
+    def __init__(self, next_frame: Callable[[], object], first=None):
+        self._next_frame = next_frame
+        self._pending = first
+        self._last_t: float | None = None
+
+    def wait(self):
+        frame = self._pending if self._pending is not None else self._next_frame()
+        self._pending = None
+        interval = 0 if self._last_t is None else int(round((frame.t - self._last_t) * 1e9))
+        self._last_t = frame.t
+        return [frame], frame.t, interval, 0
+
+
+class RealtimePacer:
+    """Absolute deadlines every `period_s` on `clock` (ns); `poll()` returns the frames that arrived (maybe none)
+    and `now_of(frames)` the loop time to use (the sensor clock of the newest data)."""
+
+    lockstep = False
+
+    def __init__(self, period_s: float, poll: Callable[[], list], now_of: Callable[[list], float],
+                 clock: Callable[[], int] = time.perf_counter_ns, sleep: Callable[[float], None] = time.sleep,
+                 spin_ns: int = SPIN_NS):
+        self.period_ns = int(round(period_s * 1e9))
+        self._poll, self._now_of = poll, now_of
+        self._clock, self._sleep, self._spin = clock, sleep, spin_ns
+        self._next: int | None = None
+        self._last_start: int | None = None
+        self.skipped_total = 0
+
+    def wait_deadline(self) -> tuple[int, int]:
+        """Sleep/spin to the next deadline; (interval ns since the previous tick start, deadlines skipped)."""
+        clock = self._clock
+        now = clock()
+        if self._next is None:
+            self._next = now
+        remaining = self._next - now
+        if remaining > self._spin:
+            self._sleep((remaining - self._spin) * 1e-9)
+        while clock() < self._next:
+            pass
+        start = clock()
+        skipped = 0
+        late = start - self._next
+        if late >= self.period_ns:          # missed whole slots: resynchronise instead of bursting
+            skipped = late // self.period_ns
+            self._next += skipped * self.period_ns
+            self.skipped_total += skipped
+        self._next += self.period_ns
+        interval = 0 if self._last_start is None else start - self._last_start
+        self._last_start = start
+        return interval, skipped
+
+    def wait(self):
+        interval, skipped = self.wait_deadline()
+        frames = self._poll()
+        return frames, self._now_of(frames), interval, skipped
+
+
+def run_loop(pacer, tick: Callable[[list, float], None], between: Callable[[float], None], stats,
+             running: Callable[[], bool], idle: Callable[[float], None] | None = None,
+             clock: Callable[[], int] = time.perf_counter_ns) -> None:
+    """The loop: wait for the tick, run it, service everything else, record the busy time in `stats`.
+
+    `tick(frames, now)` is the control tick (no IO but the actuator command, no allocation to speak of, no
+    logging); `between(now)` services the GCS link, the statistics window and anything slow; `idle(now)`, if
+    given, runs after the tick's busy time is recorded (waits that are not loop work, like the SITL scenario
+    driver's sync). The garbage collector is frozen for the long-lived objects built before the loop, so a
+    collection only scans what the loop itself allocated."""
+    gc.collect()
+    gc.freeze()
+    while running():
+        frames, now, interval, skipped = pacer.wait()
+        t0 = clock()
+        tick(frames, now)
+        between(now)
+        stats.record(interval, clock() - t0, skipped)
+        if idle is not None:
+            idle(now)

@@ -1,0 +1,199 @@
+"""Lockstep with a scripted ground station (`dragon fly --sync URL`, used by `dragon sitl`'s scenario driver).
+
+The bridge makes the flight stack deterministic, but a GCS command arriving over UDP would land on a tick that
+depends on OS scheduling. So the driver joins the lockstep: every `period` of simulation time (default 0.1 s),
+between two ticks, the vehicle
+
+1. services its GCS link as usual (the telemetry due at this time goes out),
+2. sends a sync marker on the sync link: DEBUG_FLOAT_ARRAY name "SYNC", time_usec = the loop time, array_id = the
+   marker's index, data = the statistics of the window since the previous marker (layout below),
+3. waits, servicing the link, until the driver's DEBUG_FLOAT_ARRAY "SYNC_ACK" with the same time_usec arrives
+   (its data[0] = 1 asks the vehicle to stop after this marker: the scenario is over).
+
+The driver reads everything up to the marker (UDP between two loopback sockets keeps its order), decides, sends
+its commands and heartbeat, then the ack, and nothing else until the next marker. Every driver command is
+therefore handled at the tick of a marker, whatever the scheduling, and its COMMAND_ACK reaches the driver before
+the next marker. Same seed -> same flight -> same report. The wait is not loop work (not in the tick time).
+
+The window statistics are sums over every tick of the window, so the driver's RMS figures use every tick (the
+paper's e_r, e_R of eqs 23/26 from the controller, and the same errors against the simulator's ground truth when
+the bridge sends DRAGON_GROUND_TRUTH), not a decimated telemetry stream.
+"""
+from __future__ import annotations
+
+import math
+import select
+import time
+
+import numpy as np
+
+from flightstack.link.transport import Transport
+
+MARKER_NAME = "SYNC"
+ACK_NAME = "SYNC_ACK"
+DATA_LEN = 58
+
+# window statistics layout (DEBUG_FLOAT_ARRAY.data, float32)
+W_TICKS = 0            # ticks in the window
+W_ER2 = 1              # 1..3: sum of e_r^2 (world x, y, z), controller
+W_EATT2 = 4            # 4..6: sum of e_R^2 (body roll, pitch, yaw), controller
+W_EATT_MAX = 7         # max |e_R| component
+W_ER_MAX = 8           # 8..10: max |e_r| per axis
+W_GT_TICKS = 11        # ticks with ground truth
+W_GT_ER2 = 12          # 12..14: sum of squared CoG position error against the truth
+W_GT_EATT2 = 15        # 15..17: sum of squared {CoG} attitude error against the truth
+W_GT_EATT_MAX = 18
+W_GT_ER_MAX = 19       # 19..21
+W_GT_TILT_MAX = 22     # largest tilt of the true {CoG} z axis from vertical, rad
+W_MODE = 23            # custom_mode at the marker
+W_ARMED = 24
+W_COG = 25             # 25..27: estimated CoG position, ENU
+W_TARGET = 28          # 28..30: CoG target, ENU
+W_GT_COG = 31          # 31..33: true CoG position, ENU (NaN without truth)
+W_Q_ERR_MAX = 34       # max |q_meas - q_cmd| at the marker
+W_SATURATED = 35       # ticks of the window whose allocation saturated
+W_Q = 40               # 40..: measured joint angles at the marker (up to 18)
+N_Q_MAX = DATA_LEN - W_Q
+
+
+class WindowStats:
+    """Accumulates the per-tick errors of one sync window (preallocated; `add_*` allocate nothing)."""
+
+    def __init__(self) -> None:
+        self.data = np.zeros(DATA_LEN)
+
+    def reset(self) -> None:
+        self.data[:] = 0.0
+
+    def add_control(self, errors, saturated: bool) -> None:
+        d = self.data
+        d[W_TICKS] += 1.0
+        for k in range(3):
+            e = errors[k]
+            d[W_ER2 + k] += e * e
+            a = abs(e)
+            if a > d[W_ER_MAX + k]:
+                d[W_ER_MAX + k] = a
+            e = errors[3 + k]
+            d[W_EATT2 + k] += e * e
+            a = abs(e)
+            if a > d[W_EATT_MAX]:
+                d[W_EATT_MAX] = a
+        if saturated:
+            d[W_SATURATED] += 1.0
+
+    def add_truth(self, e_pos, e_att, tilt: float) -> None:
+        d = self.data
+        d[W_GT_TICKS] += 1.0
+        for k in range(3):
+            e = e_pos[k]
+            d[W_GT_ER2 + k] += e * e
+            a = abs(e)
+            if a > d[W_GT_ER_MAX + k]:
+                d[W_GT_ER_MAX + k] = a
+            e = e_att[k]
+            d[W_GT_EATT2 + k] += e * e
+            a = abs(e)
+            if a > d[W_GT_EATT_MAX]:
+                d[W_GT_EATT_MAX] = a
+        if tilt > d[W_GT_TILT_MAX]:
+            d[W_GT_TILT_MAX] = tilt
+
+
+class SyncTransport(Transport):
+    """A GCS transport (the driver's link) that notices the driver's sync acks as messages pass through it to
+    the GcsLink; everything else is the wrapped transport's."""
+
+    def __init__(self, inner: Transport) -> None:
+        super().__init__(inner.endpoint)
+        self.inner = inner
+        self.acked_usec = -1
+        self.stop_requested = False
+
+    def receive(self):
+        msgs = self.inner.receive()
+        for _, msg in msgs:
+            if msg.get_type() == "DEBUG_FLOAT_ARRAY" and _name(msg.name) == ACK_NAME:
+                self.acked_usec = max(self.acked_usec, int(msg.time_usec))
+                if msg.data and msg.data[0] == 1.0:
+                    self.stop_requested = True
+        return msgs
+
+    def wait_readable(self, timeout: float) -> None:
+        sock = getattr(self.inner, "sock", None)
+        if sock is None:
+            time.sleep(min(timeout, 0.001))
+            return
+        select.select([sock], [], [], max(0.0, timeout))
+
+    # delegation
+    def send(self, data: bytes, peer=None) -> None:
+        self.inner.send(data, peer)
+
+    def peers(self):
+        return self.inner.peers()
+
+    def note_peer(self, peer) -> None:
+        self.inner.note_peer(peer)
+
+    def local_address(self):
+        return self.inner.local_address()
+
+    def close(self) -> None:
+        self.inner.close()
+
+    @property
+    def rx_dropped(self):  # read by the link for SYS_STATUS
+        return self.inner.rx_dropped
+
+    @rx_dropped.setter
+    def rx_dropped(self, value) -> None:
+        pass
+
+
+def _name(raw) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return str(raw).split("\x00")[0]
+
+
+class SyncLost(RuntimeError):
+    """The driver did not acknowledge a marker in time."""
+
+
+class SyncPoint:
+    """The vehicle side: `due(now)` and `sync(now, link, telemetry)` at the marker cadence."""
+
+    def __init__(self, transport: SyncTransport, period: float, timeout: float = 60.0) -> None:
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"sync period {period!r} must be a positive number of seconds")
+        self.transport, self.period, self.timeout = transport, float(period), float(timeout)
+        self.window = WindowStats()
+        self.index = 0
+        self._next = None
+        self.wait_s = 0.0            # wall time spent waiting for the driver, in total
+
+    def due(self, now: float) -> bool:
+        return self._next is None or now >= self._next - 1e-9
+
+    def sync(self, now: float, link, telemetry) -> None:
+        """Send the marker with the window's statistics, then service the link until the driver acks it."""
+        t_us = int(round(now * 1e6))
+        data = [float(v) for v in self.window.data]
+        msg = link.mav.debug_float_array_encode(t_us, MARKER_NAME.encode(), self.index & 0xFFFF, data)
+        link.reply((self.transport, None), msg)
+        self.index += 1
+        self._next = (now if self._next is None else self._next) + self.period
+        if self._next <= now:
+            self._next = now + self.period
+        self.window.reset()
+        t0 = time.monotonic()
+        deadline = t0 + self.timeout
+        while self.transport.acked_usec < t_us:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise SyncLost(f"the scenario driver did not acknowledge sync marker t={now:.3f} s within "
+                               f"{self.timeout:g} s")
+            self.transport.wait_readable(min(left, 0.5))
+            link.service(now, telemetry)
+        self.wait_s += time.monotonic() - t0

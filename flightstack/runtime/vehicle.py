@@ -1,0 +1,351 @@
+"""The onboard program: HAL -> estimator -> commander -> controller -> HAL, with the GCS link between ticks.
+
+One tick (`Vehicle.tick`, DESIGN.md "One control tick"):
+
+1. the sensor frame(s) of the tick (HAL transport) go through the root-state estimator (mocap + IMU);
+2. the robot model is updated from the *measured* joint and gimbal angles and the commander's current body
+   attitude setpoint (the pose's R_des, which defines {CoG} = {L_1} R_des^T), and the CoG state follows by forward
+   kinematics;
+3. the commander advances its mode machine and gives the targets (CoG position/velocity, level {CoG} at the target
+   yaw), the joint targets of its trajectory, and whether to integrate;
+4. the controller runs pose control and the allocation (thrust, gimbal roll/pitch per rotor);
+5. the ESC driver turns thrusts into duties (battery-voltage compensated; zero disarmed, idle armed on the ground),
+   the servo driver turns joint targets and gimbal angles into counts, and the transport sends the command.
+
+Between ticks (`between`): telemetry snapshot, GCS link service (commands reach the commander here), loop
+statistics window, instrumentation (ground-truth errors in SITL). `idle` does the scenario driver's sync, if any.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flightstack.control.controller import Controller
+from flightstack.estimation import RootStateEstimator
+from flightstack.link import GcsLink, VehicleTelemetry
+from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
+from flightstack.link.tlog import TlogWriter
+from flightstack.link.transport import open_transport
+from flightstack.parameters import ParameterRegistry
+from hal import EscDriver
+from hal.types import SensorFrame
+from params.frames import quat_to_rot
+from params.robot_description import RobotDescription
+
+from .commander import Commander, TickInputs
+from .loop import LockstepPacer, RealtimePacer, reduce_timer_slack, run_loop
+from .stats import LoopStats
+from .sync import (W_ARMED, W_COG, W_GT_COG, W_MODE, W_Q, W_Q_ERR_MAX, W_TARGET, N_Q_MAX, SyncPoint,
+                   SyncTransport)
+
+PERF_TEXT_INTERVAL_S = 10.0     # at most one "PERF:" warning per this much loop time
+POLL_TIMEOUT_S = 2e-4           # real-time pacer: how long one non-blocking frame poll may wait
+
+
+@dataclass
+class VehicleConfig:
+    gcs_urls: list[str] = field(default_factory=lambda: ["udpout:127.0.0.1:14550"])
+    sync_url: str | None = None       # scenario driver link (joins the lockstep, see runtime.sync)
+    sync_period: float = 0.1
+    sync_timeout: float = 60.0
+    tlog_path: str | None = None
+    duration: float | None = None     # stop after this much loop time (s)
+    frame_timeout: float = 30.0       # lockstep: give up when the bridge sends nothing for this long (s)
+
+
+def attitude_error(R, R_des) -> np.ndarray:
+    """e_R = 1/2 [R^T R_des - R_des^T R]^vee (eq 27), body frame (same as the controller's kernel)."""
+    M = R.T @ R_des
+    return 0.5 * np.array([M[2, 1] - M[1, 2], M[0, 2] - M[2, 0], M[1, 0] - M[0, 1]])
+
+
+class Vehicle:
+    """The flight stack on one HAL transport (`transport`: SitlTransport-like: next_frame, send_command, servo)."""
+
+    def __init__(self, desc: RobotDescription, registry: ParameterRegistry, transport, config: VehicleConfig,
+                 log=None):
+        self.desc, self.registry, self.transport, self.cfg = desc, registry, transport, config
+        self.log = log or (lambda text: None)
+        registry.mark_booted()
+        self.rate_hz = float(registry.get("LOOP_RATE_HZ"))
+        self.period = 1.0 / self.rate_hz
+        self.estimator = RootStateEstimator(desc, mocap_latency=float(registry.get("EST_MOCAP_DELAY")))
+        self.controller = Controller(desc, registry)
+        self.esc = EscDriver(desc)
+        self.servo = transport.servo
+        self.torque_mask = self.servo.torque_enable_mask(True, True)
+        self.stats = LoopStats(self.rate_hz)
+        self.telemetry = VehicleTelemetry()
+        self.telemetry.loop_rate_hz = self.rate_hz
+        self.telemetry.method = int(registry.get("CTRL_METHOD"))
+        self.telemetry.imu_healthy = self.telemetry.mocap_healthy = self.telemetry.estimator_healthy = False
+        urls: list = list(config.gcs_urls)
+        self.sync: SyncPoint | None = None
+        if config.sync_url:
+            sync_transport = SyncTransport(open_transport(config.sync_url))
+            urls.insert(0, sync_transport)
+            self.sync = SyncPoint(sync_transport, config.sync_period, config.sync_timeout)
+        self.commander = Commander(desc, registry, statustext=self._statustext)
+        self.link = GcsLink(urls, registry, self.commander)
+        self.inputs = TickInputs(dt=self.period)
+        self.frame: SensorFrame | None = None
+        self.state = None
+        self.cog = None
+        self.out = None
+        self.duty = np.zeros(self.esc.n_fans)
+        self.counts = None
+        self.output_errors = 0
+        self.loop_clock0: float | None = None
+        self._stop = False
+        self.exit_reason = ""
+        self._perf_said = -math.inf
+        self._tlog_clock0 = None
+        if config.tlog_path:
+            # stamped with the loop clock (simulation time in SITL) from the wall time at start, so a lockstep
+            # log replays at simulation speed
+            wall0 = time.time()
+            self._tlog_clock0 = wall0
+            self.link.tlog = TlogWriter(config.tlog_path, clock=lambda: wall0 + self._loop_now())
+        self._now = 0.0
+
+    # ------------------------------------------------------------------ helpers
+    def _statustext(self, severity: int, text: str) -> None:
+        self.link.statustext(severity, text)
+        self.log(text)
+
+    def _loop_now(self) -> float:
+        return self._now - (self.loop_clock0 or 0.0)
+
+    def stop(self) -> None:
+        self._stop = True
+
+    def warm_up(self) -> None:
+        """Compile (or load from the cache) every numba kernel of the tick before the bridge is waiting for us:
+        a throwaway controller and estimator run one tick on the description's first pose."""
+        from hal.types import ImuSample, MocapSample
+        from flightstack.control.controller import Targets
+        n = self.desc.n_links
+        q = np.asarray(next(iter(self.desc.poses.values())).q if self.desc.poses else np.zeros(self.desc.n_joints))
+        ctl = Controller(self.desc, self.registry)
+        ctl.update_model(q, np.zeros(n), np.zeros(n), (0.0, 0.0, 0.0))
+        cs = ctl.cog_state(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+        ctl.step(cs, Targets.hold(cs.position), self.period, integrate=True)
+        ctl.controllability()
+        est = RootStateEstimator(self.desc)
+        g = np.array([0.0, 0.0, self.desc.gravity])
+        imu = [ImuSample(0.005 * k, np.zeros(3), g) for k in range(1, 4)]
+        est.step(SensorFrame(0.01, 0, 0.01, True, imu, [MocapSample(0.01, np.zeros(3), np.array([1.0, 0, 0, 0]))]))
+        est.step(SensorFrame(0.02, 1, 0.01, True, [ImuSample(0.02, np.zeros(3), g)],
+                             [MocapSample(0.02, np.zeros(3), np.array([1.0, 0, 0, 0]))]))
+
+    # ------------------------------------------------------------------ the tick
+    def tick(self, frames: list, now: float) -> None:
+        self._now = now
+        est = self.estimator
+        for f in frames:
+            self.state = est.step(f)
+            self.frame = f
+        frame, st = self.frame, self.state
+        if frame is None:
+            return
+        if not frames:                 # real time, no new data this tick: health judged at the loop time
+            st = self.state = est.state(now)
+        ctl = self.controller
+        inp = self.inputs
+        servos = frame.servos
+        if servos is not None:
+            q, phi, theta = self.servo.split_angles(servos.angle)
+        else:
+            q, phi, theta = self.commander.q_cmd.copy(), np.zeros(self.desc.n_links), np.zeros(self.desc.n_links)
+        ctl.update_model(q, phi, theta, self.commander.body_rpy)
+        cog = self.cog = ctl.cog_state(st.position, st.velocity, st.rotation, st.angular_velocity)
+        inp.now = now
+        inp.cog_position, inp.cog_velocity, inp.cog_R = cog.position, cog.velocity, cog.R
+        inp.estimator_initialized = st.initialized
+        inp.imu_healthy, inp.mocap_healthy = st.imu_healthy, st.mocap_healthy
+        inp.last_mocap_t = est.last_mocap_time
+        inp.q_meas = q if servos is not None else None
+        inp.servo_t = servos.t if servos is not None else None
+        inp.servo_fault = bool(servos is not None and servos.error.any())
+        battery = frame.battery
+        inp.battery_v = battery.voltage if battery is not None else None
+        sp = self.commander.update(inp)
+        if sp.reset_integrators:
+            ctl.reset_integrators()
+        saturated = self.out.saturated if self.out is not None else False
+        out = self.out = ctl.step(cog, sp.targets, inp.dt, sp.integrate and not saturated)
+        try:
+            self.duty = self.esc.duty_from_thrust(out.thrust, inp.battery_v, sp.armed, sp.on_ground)
+            self.counts = self.servo.counts_from_angles(sp.q_cmd, out.phi, out.theta)
+        except ValueError:             # non-finite allocation: keep the previous command
+            self.output_errors += 1
+            if self.counts is None:    # nothing sent yet: joints held, gimbals level, fans off
+                n = self.desc.n_links
+                self.counts = self.servo.counts_from_angles(sp.q_cmd, np.zeros(n), np.zeros(n))
+                self.duty = np.zeros(self.esc.n_fans)
+        self.transport.send_command(frame.frame_seq, int(round(frame.t * 1e6)), self.duty, self.counts, sp.armed,
+                                    self.torque_mask)
+        if self.sync is not None:
+            self.sync.window.add_control(out.errors, out.saturated)
+            gt = frame.ground_truth
+            if gt is not None and frames:
+                self._truth_errors(gt, sp.targets)
+
+    def _truth_errors(self, gt, targets) -> None:
+        R_true = quat_to_rot(gt.root_quaternion) @ self.commander.body_R.T
+        e_pos = targets.position - gt.cog_position
+        e_att = attitude_error(R_true, targets.R)
+        tilt = math.acos(max(-1.0, min(1.0, float(R_true[2, 2]))))
+        self.sync.window.add_truth(e_pos, e_att, tilt)
+
+    # ------------------------------------------------------------------ between ticks
+    def fill_telemetry(self) -> None:
+        tel, st, cog, out = self.telemetry, self.state, self.cog, self.out
+        tel.time_boot_s = max(0.0, self._loop_now())
+        self.commander.fill_telemetry(tel)
+        if st is not None:
+            tel.imu_healthy = st.imu_healthy
+            tel.mocap_healthy = st.mocap_healthy
+            tel.estimator_healthy = st.initialized
+            tel.root_position_enu = st.position
+            tel.body_rates_flu = st.angular_velocity
+        if cog is not None:
+            tel.cog_position_enu = cog.position
+            tel.velocity_enu = cog.velocity
+            tel.attitude_q = _quat_of(cog.R)
+        if out is not None:
+            tel.pos_error_enu = out.errors[:3]
+            tel.att_error_flu = out.errors[3:]
+            tel.wrench_des = out.w_des
+            tel.alloc_iterations = out.iterations
+            tel.alloc_iterations_refined = out.iterations_refined
+            tel.alloc_residual = out.residual
+            tel.rotor_thrust = out.thrust
+            tel.gimbal_phi = out.phi
+            tel.gimbal_theta = out.theta
+        tel.esc_duty = self.duty
+        frame = self.frame
+        if frame is not None:
+            if frame.servos is not None:
+                tel.joint_q = frame.servos.angle[:self.desc.n_joints]
+                tel.joint_torque = frame.servos.torque[:self.desc.n_joints]
+                tel.servos_healthy = not frame.servos.error.any()
+            if frame.battery is not None:
+                b = frame.battery
+                tel.battery_voltage_v, tel.battery_current_a, tel.battery_remaining = b.voltage, b.current, b.remaining
+                vmin = self.registry.get("FS_BATT_MIN_V")
+                tel.battery_healthy = not (vmin > 0 and b.voltage < vmin)
+
+    def between(self, now: float) -> None:
+        self.fill_telemetry()
+        self.link.service(self._loop_now(), self.telemetry)
+        w = self.stats.roll(now)
+        if w is not None:
+            tel = self.telemetry
+            tel.loop_ticks, tel.loop_long_loops, tel.loop_overruns = w.ticks, w.long_loops, w.overruns
+            tel.tick_us_p50, tel.tick_us_p99, tel.tick_us_max = w.tick_us_p50, w.tick_us_p99, w.tick_us_max
+            tel.ticks_total, tel.overruns_total = self.stats.ticks_total, self.stats.overruns_total
+            tel.load = w.load
+            if w.overruns and now - self._perf_said >= PERF_TEXT_INTERVAL_S:
+                self._perf_said = now
+                self._statustext(SEVERITY_WARNING, f"PERF: {w.overruns}/{w.ticks} overruns, max {w.tick_us_max:.0f} us")
+        if self.cfg.duration is not None and self._loop_now() >= self.cfg.duration - 1e-9:
+            self._stop = True
+
+    def idle(self, now: float) -> None:
+        sync = self.sync
+        if sync is None or not sync.due(self._loop_now()):
+            return
+        d = sync.window.data
+        cmd = self.commander
+        d[W_MODE] = int(cmd.mode)
+        d[W_ARMED] = 1.0 if cmd.armed else 0.0
+        if self.cog is not None:
+            d[W_COG:W_COG + 3] = self.cog.position
+        d[W_TARGET:W_TARGET + 3] = cmd.targets.position
+        gt = self.frame.ground_truth if self.frame is not None else None
+        d[W_GT_COG:W_GT_COG + 3] = gt.cog_position if gt is not None else math.nan
+        q = cmd.inputs.q_meas
+        if q is not None:
+            n = min(len(q), N_Q_MAX)
+            d[W_Q:W_Q + n] = q[:n]
+            d[W_Q_ERR_MAX] = float(np.max(np.abs(q - cmd.q_cmd))) if len(q) else 0.0
+        sync.sync(self._loop_now(), self.link, self.telemetry)
+        if sync.transport.stop_requested:
+            self._stop = True
+            self.exit_reason = "driver done"
+
+    # ------------------------------------------------------------------ running
+    def running(self) -> bool:
+        return not self._stop
+
+    def run(self, first_frame: SensorFrame) -> None:
+        """Fly until stopped (duration, signal, bridge gone). The first frame says which pacer: a lockstep bridge
+        drives the loop with its frames; otherwise the loop keeps its own real-time deadlines."""
+        self.loop_clock0 = first_frame.t
+        timeout = self.cfg.frame_timeout
+        if first_frame.lockstep:
+            if abs(first_frame.period - self.period) > 1e-9:
+                self.log(f"the bridge's frame period {first_frame.period * 1e3:g} ms differs from LOOP_RATE_HZ "
+                         f"{self.rate_hz:g}; the loop follows the bridge")
+                self.period = first_frame.period
+                self.inputs.dt = first_frame.period
+            pacer = LockstepPacer(lambda: self.transport.next_frame(timeout=timeout), first_frame)
+        else:
+            reduce_timer_slack()
+            pending = [first_frame]
+
+            def poll() -> list:
+                frames, pending[:] = list(pending), []
+                while True:
+                    try:
+                        frames.append(self.transport.next_frame(timeout=POLL_TIMEOUT_S))
+                    except TimeoutError:
+                        return frames
+            pacer = RealtimePacer(self.period, poll, lambda frames: frames[-1].t if frames else self._now)
+        self._statustext(SEVERITY_INFO, f"DRAGON flight stack up, {self.rate_hz:g} Hz "
+                                        f"({'lockstep' if first_frame.lockstep else 'real time'})")
+        try:
+            run_loop(pacer, self.tick, self.between, self.stats, self.running, self.idle)
+        except TimeoutError:
+            self.log(f"no sensor frame from the bridge for {timeout:g} s; stopping")
+            self.exit_reason = "bridge silent"
+        except ConnectionError as e:
+            self.log(f"{e}; stopping")
+            self.exit_reason = "bridge disconnected"
+        else:
+            if not self.exit_reason:
+                self.exit_reason = "duration" if self.cfg.duration is not None and \
+                    self._loop_now() >= self.cfg.duration - 1e-9 else "stopped"
+
+    def close(self) -> None:
+        self.link.close()
+        self.transport.close()
+
+    def summary(self) -> dict:
+        est = self.estimator
+        return {"loop": self.stats.summary(), "sim_time_s": round(self._loop_now(), 6), "reason": self.exit_reason,
+                "mode": self.commander.mode.name, "output_errors": self.output_errors,
+                "sync_wait_s": round(self.sync.wait_s, 3) if self.sync is not None else None,
+                "estimator": {"imu": est.imu_counts.tolist(), "mocap": est.mocap_counts.tolist()},
+                "transport": {k: v for k, v in vars(self.transport.stats).items() if isinstance(v, int)},
+                "events": [[round(t, 3), m] for t, m in self.commander.events]}
+
+
+def _quat_of(R) -> tuple[float, float, float, float]:
+    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd), as plain floats."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        return (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
+    if R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        return ((R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s)
+    if R[1, 1] > R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        return ((R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s)
+    s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+    return ((R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s)

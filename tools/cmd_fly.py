@@ -1,0 +1,125 @@
+"""`dragon fly --hal sitl|hardware ...`: the onboard program alone (flightstack.runtime.Vehicle).
+
+With `dragon sim --scene empty` (free-running, real time) on the default port, `dragon fly --hal sitl --gcs
+udpout:127.0.0.1:14550` flies it from MAVProxy or QGroundControl with no further flags; with a lockstep bridge the
+loop follows the bridge's clock. `--sync URL` joins a scripted ground station to the lockstep (used by `dragon sitl`;
+see flightstack/runtime/sync.py).
+"""
+from __future__ import annotations
+
+import json
+import signal
+import sys
+
+
+def register(sub) -> None:
+    p = sub.add_parser("fly", help="run the onboard flight stack (HAL -> estimator -> control -> HAL, GCS link)",
+                       description="Run the onboard program. SITL: connects to the bridge (`dragon sim`) over TCP "
+                                   "(docs/sitl_protocol.md) and serves ground stations over MAVLink.")
+    p.add_argument("--hal", choices=("sitl", "hardware"), default="sitl", help="hardware abstraction (default sitl)")
+    p.add_argument("--sim-host", default="127.0.0.1", help="SITL bridge host (default 127.0.0.1)")
+    p.add_argument("--sim-port", type=int, default=4560, help="SITL bridge TCP port (default 4560)")
+    p.add_argument("--gcs", action="append", default=None, metavar="URL",
+                   help="ground-station link, repeatable: udpout:HOST:PORT, udpin:HOST:PORT, tcp:, tcpin: "
+                        "(default udpout:127.0.0.1:14550 unless --sync is given)")
+    p.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
+    p.add_argument("--params", default=None, metavar="FILE", help="flight parameter file (.parm or .params)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    p.add_argument("--log", default=None, metavar="FILE.tlog", help="record the GCS link traffic as a .tlog")
+    p.add_argument("--duration", type=float, default=None, help="stop after S seconds of loop time")
+    p.add_argument("--connect-timeout", type=float, default=60.0, help="wait S s for the bridge (default 60)")
+    p.add_argument("--frame-timeout", type=float, default=30.0,
+                   help="stop when the bridge sends no frame for S s (default 30)")
+    p.add_argument("--sync", default=None, metavar="URL",
+                   help="scenario-driver link that joins the lockstep: at every sync period the vehicle waits for "
+                        "the driver's acknowledgement (used by `dragon sitl`)")
+    p.add_argument("--sync-period", type=float, default=0.1, help="sync cadence in loop seconds (default 0.1)")
+    p.add_argument("--sync-timeout", type=float, default=60.0, help="give up after S s without an ack")
+    p.add_argument("--summary", default=None, metavar="FILE.json", help="write the run summary (loop statistics)")
+    p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
+    p.set_defaults(handler=run)
+
+
+def build_registry(params_file: str | None, sets: list[str]):
+    """Flight parameters: defaults, then the file, then each --set (all validated, each step atomic)."""
+    from flightstack.parameters import ParameterRegistry
+    from tools.cli import CommandError
+    registry = ParameterRegistry()
+    if params_file:
+        registry.load_file(params_file)
+    values = {}
+    for item in sets:
+        name, sep, value = item.partition("=")
+        if not sep or not name.strip():
+            raise CommandError(f"--set '{item}': expected NAME=VALUE, e.g. LOOP_RATE_HZ=400")
+        try:
+            values[name.strip().upper()] = float(value)
+        except ValueError:
+            raise CommandError(f"--set '{item}': value '{value}' is not a number") from None
+    if values:
+        registry.set_many(values)
+    return registry
+
+
+def run(args) -> int:
+    from tools.cli import CommandError
+    if args.hal == "hardware":
+        raise CommandError("--hal hardware: no hardware HAL drivers in this build yet (use --hal sitl)")
+    from flightstack.link.transport import parse_url
+    from flightstack.runtime.vehicle import Vehicle, VehicleConfig
+    from flightstack.runtime.sync import SyncLost
+    from hal.sitl import SitlTimeout, SitlTransport
+    from params.robot_description import load_description
+
+    def say(text: str) -> None:
+        if not args.quiet:
+            print(f"dragon fly: {text}", file=sys.stderr, flush=True)
+
+    # the default GCS output only when no link at all was given (`dragon sitl` passes only --sync)
+    gcs = args.gcs if args.gcs is not None else ([] if args.sync else ["udpout:127.0.0.1:14550"])
+    try:
+        for url in gcs + ([args.sync] if args.sync else []):
+            parse_url(url)
+    except ValueError as e:
+        raise CommandError(str(e)) from None
+    if args.duration is not None and not args.duration > 0:
+        raise CommandError("--duration must be positive")
+    desc = load_description(args.robot)
+    registry = build_registry(args.params, args.set)
+    transport = SitlTransport(args.sim_host, args.sim_port, desc)
+    cfg = VehicleConfig(gcs_urls=gcs, sync_url=args.sync, sync_period=args.sync_period,
+                        sync_timeout=args.sync_timeout, tlog_path=args.log, duration=args.duration,
+                        frame_timeout=args.frame_timeout)
+    try:
+        vehicle = Vehicle(desc, registry, transport, cfg, log=say)
+    except OSError as e:
+        raise CommandError(f"cannot open the GCS links {gcs}: {e.strerror or e}") from None
+    rc = 0
+    try:
+        vehicle.warm_up()
+        say(f"connecting to the SITL bridge at {args.sim_host}:{args.sim_port}")
+        try:
+            transport.connect(timeout=args.connect_timeout)
+            first = transport.next_frame(timeout=args.connect_timeout)
+        except SitlTimeout as e:
+            raise CommandError(str(e)) from None
+        say(f"connected ({'lockstep' if first.lockstep else 'free-running'} bridge, "
+            f"{1.0 / first.period:g} Hz frames); GCS: {', '.join(gcs)}")
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: vehicle.stop())
+        try:
+            vehicle.run(first)
+        except SyncLost as e:
+            say(str(e))
+            vehicle.exit_reason = "sync lost"
+            rc = 3
+    finally:
+        vehicle.close()
+    summary = vehicle.summary()
+    if args.summary:
+        with open(args.summary, "w") as f:
+            json.dump(summary, f)
+    loop = summary["loop"]
+    say(f"stopped ({summary['reason']}) at t={summary['sim_time_s']:.2f} s: {loop['ticks']} ticks, "
+        f"{loop['overruns']} overruns, tick p50 {loop['tick_us_p50']:.0f} us, p99 {loop['tick_us_p99']:.0f} us")
+    return rc

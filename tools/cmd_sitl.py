@@ -1,0 +1,35 @@
+"""`dragon sitl --scenario NAME ...`: fly a scenario end to end in SITL and write its report.
+
+Launches the bridge (`dragon sim --lockstep`) and the flight stack (`dragon fly --hal sitl --sync ...`) as separate
+processes on loopback, and drives the vehicle as a ground station over MAVLink from this process (tools/sitl).
+The report JSON (DESIGN.md) goes to --report and stdout; the exit status is 0 only when the scenario's criteria held.
+"""
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("sitl", help="fly a SITL scenario (bridge + flight stack + scripted GCS) and report",
+                       description="Run a SITL scenario in lockstep: the bridge and the flight stack as separate "
+                                   "processes, a scenario driver acting as ground station over MAVLink.")
+    p.add_argument("--scenario", required=True, help="hover | transform")
+    p.add_argument("--duration", type=float, default=None,
+                   help="hover time of the scenario's measured hover phase, s (scenario default otherwise)")
+    p.add_argument("--method", choices=("proposed", "conventional"), default="proposed",
+                   help="control method (CTRL_METHOD 0 / 1)")
+    p.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
+    p.add_argument("--params", default=None, metavar="FILE", help="flight parameter file")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
+    p.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
+    p.add_argument("--realtime", action="store_true", help="run the bridge free-running at real time")
+    p.add_argument("--gcs", action="append", default=[], metavar="URL",
+                   help="extra ground-station output of the vehicle, e.g. udpout:127.0.0.1:14550 (repeatable)")
+    p.add_argument("--report", default=None, metavar="FILE.json", help="write the report here too")
+    p.add_argument("--log", default=None, metavar="FILE.tlog", help="record the vehicle's GCS link traffic")
+    p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep the child processes' logs in DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.set_defaults(handler=run)
+
+
+def run(args) -> int:
+    from tools.sitl.runner import run_from_args
+    return run_from_args(args)

@@ -1,0 +1,297 @@
+"""`dragon sitl`: start the bridge and the flight stack as separate processes, drive the scenario, write the report.
+
+Processes (all on loopback, free ports):
+    dragon sim --scene empty --lockstep --port 0 ...          the bridge; its port is read from its log
+    dragon fly --hal sitl --sim-port P --sync udpout:...      the flight stack; joins the driver's lockstep
+    this process                                               the scenario driver (tools/sitl/driver.py)
+Children are always terminated (finally + atexit); every wait is bounded in wall time as well as in sim time.
+
+The report (DESIGN.md): scenario, method, completed, crashed, sim_time_s, wall_time_s, realtime_factor,
+rms_pos_err_m, rms_att_err_rad, max_att_err_rad, loop {ticks, overruns, tick_us_p50, tick_us_p99}, events, plus the
+scenario's own figures. wall_time_s / realtime_factor cover the flight (first sync marker to the end, both
+processes included); startup_s is the process start and kernel loading before it.
+"""
+from __future__ import annotations
+
+import atexit
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+STARTUP_TIMEOUT_S = 300.0     # cold numba compile of a fresh clone included
+MARKER_TIMEOUT_S = 60.0
+BRIDGE_TIMEOUT_S = 120.0      # the bridge gives up after this long without an actuator command
+SIM_LIMIT_S = 900.0           # the bridge stops by itself after this much simulated time
+LISTEN_RE = re.compile(r"listening on 127\.0\.0\.1:(\d+)")
+
+
+@dataclass
+class SitlOptions:
+    scenario: str
+    duration: float | None = None
+    method: str = "proposed"
+    robot: str | None = None
+    params: str | None = None
+    sets: list[str] = field(default_factory=list)
+    seed: int = 0
+    realtime: bool = False
+    gcs: list[str] = field(default_factory=list)
+    report: str | None = None
+    log: str | None = None
+    keep_logs: str | None = None
+    progress: bool = False
+
+
+class SitlError(RuntimeError):
+    """The SITL processes could not be started."""
+
+
+def physics_hz_for(rate_hz: float) -> float:
+    """The bridge's physics rate: the smallest multiple of the loop rate that is >= 1 kHz (and divisible by the
+    IMU's 200 Hz and the mocap's 100 Hz for the rates the loop supports)."""
+    k = max(1, math.ceil(1000.0 / rate_hz - 1e-9))
+    return rate_hz * k
+
+
+def _child_env() -> dict:
+    env = dict(os.environ)
+    env.setdefault("MAVLINK20", "1")
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+class Children:
+    """The child processes, with their logs; `close()` terminates whatever still runs."""
+
+    def __init__(self, log_dir: Path):
+        self.log_dir = log_dir
+        self.procs: dict[str, subprocess.Popen] = {}
+        atexit.register(self.close)
+
+    def start(self, name: str, argv: list[str]) -> subprocess.Popen:
+        log = open(self.log_dir / f"{name}.log", "wb")
+        p = subprocess.Popen([sys.executable, "-m", "tools.cli", *argv], stdout=log, stderr=subprocess.STDOUT,
+                             stdin=subprocess.DEVNULL, env=_child_env())
+        log.close()
+        self.procs[name] = p
+        return p
+
+    def log_text(self, name: str) -> str:
+        try:
+            return (self.log_dir / f"{name}.log").read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def wait_port(self, name: str, timeout: float) -> int:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            m = LISTEN_RE.search(self.log_text(name))
+            if m:
+                return int(m.group(1))
+            if self.procs[name].poll() is not None:
+                break
+            time.sleep(0.05)
+        raise SitlError(f"the bridge did not start listening: {self.log_text(name)[-2000:]}")
+
+    def wait(self, name: str, timeout: float) -> int | None:
+        try:
+            return self.procs[name].wait(timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def close(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.terminate()
+        for p in self.procs.values():
+            try:
+                p.wait(5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(5)
+
+
+class Progress:
+    """One self-overwriting line on a terminal: simulated time, real-time factor, mode, phase."""
+
+    def __init__(self, enabled: bool, label: str):
+        self.enabled, self.label = enabled, label
+        self._last = 0.0
+
+    def show(self, t: float, wall: float, mode: str, phase: str | None) -> None:
+        now = time.monotonic()
+        if not self.enabled or now - self._last < 0.25:
+            return
+        self._last = now
+        rtf = t / wall if wall > 0 else 0.0
+        sys.stderr.write(f"\rdragon sitl {self.label}: t={t:7.2f} s  x{rtf:5.1f} real time  {mode:<9} "
+                         f"{phase or '':<18}")
+        sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def run_scenario(opt: SitlOptions) -> dict:
+    """Fly the scenario; returns the report (and writes it and the tlog where asked)."""
+    from params.robot_description import load_description
+    from tools.cmd_fly import build_registry
+    from .driver import DriverError, SitlGcs
+    from .scenarios import SCENARIOS, ScenarioContext, ScenarioFailed, criteria
+
+    from tools.cli import CommandError
+    if opt.scenario not in SCENARIOS:
+        raise CommandError(f"unknown scenario '{opt.scenario}'; known scenarios: {', '.join(SCENARIOS)}")
+    scenario = SCENARIOS[opt.scenario]
+    if opt.duration is not None and not opt.duration > 0:
+        raise CommandError("--duration must be positive")
+    desc = load_description(opt.robot)
+    sets = list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
+    registry = build_registry(opt.params, sets)   # validates everything before any process starts
+    rate = float(registry.get("LOOP_RATE_HZ"))
+    duration = opt.duration if opt.duration is not None else scenario.default_duration
+
+    log_dir = Path(opt.keep_logs) if opt.keep_logs else Path(tempfile.mkdtemp(prefix="dragon-sitl-"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    summary_path = log_dir / "fly_summary.json"
+    children = Children(log_dir)
+    gcs = SitlGcs()
+    progress = Progress(opt.progress, opt.scenario)
+    wall_start = time.monotonic()
+    error = None
+    completed = False
+    ctx = ScenarioContext(gcs, list(desc.poses))
+    marker = None
+    wall0 = None
+    try:
+        bridge = ["sim", "--scene", "empty", "--port", "0", "--control-port", "0", "--seed", str(opt.seed),
+                  "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz_for(rate):g}",
+                  "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{SIM_LIMIT_S:g}"]
+        bridge += [] if opt.realtime else ["--lockstep"]
+        bridge += ["--robot", opt.robot] if opt.robot else []
+        children.start("bridge", bridge)
+        port = children.wait_port("bridge", 60.0)
+        fly = ["fly", "--hal", "sitl", "--sim-port", str(port), "--sync", f"udpout:127.0.0.1:{gcs.address[1]}",
+               "--summary", str(summary_path), "--connect-timeout", "60", "--sync-timeout", f"{MARKER_TIMEOUT_S:g}"]
+        for url in opt.gcs:
+            fly += ["--gcs", url]
+        fly += ["--robot", opt.robot] if opt.robot else []
+        fly += ["--params", opt.params] if opt.params else []
+        for s in sets:
+            fly += ["--set", s]
+        fly += ["--log", opt.log] if opt.log else []
+        proc = children.start("fly", fly)
+
+        def alive() -> bool:
+            return proc.poll() is None
+
+        try:
+            marker = gcs.next_marker(STARTUP_TIMEOUT_S, alive)
+            wall0 = time.monotonic()
+            gen = scenario.run(ctx, {"duration": duration, "altitude": float(registry.get("TKOFF_ALT")),
+                                     "desc": desc})
+            while True:
+                ctx.on_marker(marker)
+                try:
+                    next(gen)
+                except StopIteration:
+                    completed = True
+                    break
+                except ScenarioFailed as e:
+                    error = str(e)
+                    break
+                if ctx.crashed:
+                    error = f"crashed (true tilt {ctx.max_tilt:.2f} rad)"
+                    break
+                gcs.ack(marker)
+                progress.show(marker.t, time.monotonic() - wall0, ctx.mode, ctx.current_phase)
+                marker = gcs.next_marker(MARKER_TIMEOUT_S, alive)
+            gcs.ack(marker, stop=True)
+        except DriverError as e:
+            error = str(e)
+        wall = time.monotonic() - wall0 if wall0 is not None else 0.0
+        progress.done()
+        children.wait("fly", 30.0)
+        children.wait("bridge", 30.0)
+    finally:
+        children.close()
+        gcs.close()
+
+    fly_summary = {}
+    try:
+        fly_summary = json.loads(summary_path.read_text())
+    except (OSError, ValueError):
+        if error is None:
+            error = "the flight stack wrote no summary"
+    acc = ctx.measured(list(scenario.rms_phases))
+    fig = acc.figures()
+    crit = criteria(scenario, acc)
+    sim_time = marker.t if marker is not None else 0.0
+    events = sorted(ctx.events + [{"t": round(t, 3), "event": "text", "severity": sev, "text": text}
+                                  for t, sev, text in gcs.view.texts if not text.startswith("PERF:")],
+                    key=lambda e: e["t"])
+    loop = fly_summary.get("loop", {})
+    report = {
+        "scenario": opt.scenario,
+        "method": opt.method,
+        "seed": opt.seed,
+        "completed": completed,
+        "crashed": ctx.crashed,
+        "passed": completed and not ctx.crashed and all(c.ok for c in crit),
+        "error": error,
+        "sim_time_s": round(sim_time, 3),
+        "wall_time_s": round(wall, 3),
+        "realtime_factor": round(sim_time / wall, 2) if wall > 0 else None,
+        "startup_s": round((wall0 or time.monotonic()) - wall_start, 2),
+        "rms_pos_err_m": fig["rms_pos_err_m"],
+        "rms_att_err_rad": fig["rms_att_err_rad"],
+        "max_att_err_rad": fig["max_att_err_rad"],
+        "max_pos_err_m": fig["max_pos_err_m"],
+        "rms_phases": list(scenario.rms_phases),
+        "error_source": "controller e_r (eq 23, world) and e_R (eq 26, body) at every tick of the rms_phases; "
+                        "truth: the same errors against the bridge's DRAGON_GROUND_TRUTH",
+        "truth": fig.get("truth"),
+        "criteria": [c.as_dict() for c in crit],
+        "duration_s": duration,
+        "note": scenario.note,
+        **ctx.figures,
+        "max_true_tilt_rad": round(ctx.max_tilt, 4),
+        "phases": {name: a.figures() for name, a in ctx.phases.items()},
+        "loop": {"rate_hz": loop.get("rate_hz", rate), "ticks": loop.get("ticks", 0),
+                 "overruns": loop.get("overruns", 0), "long_loops": loop.get("long_loops", 0),
+                 "tick_us_p50": loop.get("tick_us_p50"), "tick_us_p99": loop.get("tick_us_p99"),
+                 "tick_us_max": loop.get("tick_us_max")},
+        "params": {k: v for k, v in registry.changed_from_default().items()},
+        "events": events,
+    }
+    if opt.keep_logs:
+        report["logs"] = str(log_dir)
+    elif error is not None:
+        report["logs"] = str(log_dir)      # kept for the post-mortem
+        report["log_tail"] = {n: children.log_text(n)[-1500:] for n in ("bridge", "fly")}
+    else:
+        shutil.rmtree(log_dir, ignore_errors=True)
+    if opt.report:
+        Path(opt.report).parent.mkdir(parents=True, exist_ok=True)
+        Path(opt.report).write_text(json.dumps(report, indent=2) + "\n")
+    return report
+
+
+def run_from_args(args) -> int:
+    opt = SitlOptions(scenario=args.scenario, duration=args.duration, method=args.method, robot=args.robot,
+                      params=args.params, sets=list(args.set), seed=args.seed, realtime=args.realtime,
+                      gcs=list(args.gcs), report=args.report, log=args.log, keep_logs=args.keep_logs,
+                      progress=sys.stderr.isatty() and not args.quiet)
+    report = run_scenario(opt)
+    print(json.dumps(report, indent=2))
+    return 0 if report["passed"] else 1
