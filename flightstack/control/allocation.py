@@ -181,13 +181,21 @@ def rough_allocation(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, 
 
 
 @njit(cache=True)
+def rotor_points_and_cog(link_R, link_o, s_fixed, total_mass, gimbal, phi, theta):
+    """Rotor positions (root coordinates) and the CoG for gimbal angles (phi, theta)."""
+    n = link_R.shape[0]
+    rotor_p = np.zeros((n, 3))
+    roll_c = np.zeros((n, 3))
+    pitch_c = np.zeros((n, 3))
+    kin.gimbal_points(link_R, link_o, gimbal, phi, theta, rotor_p, np.zeros((n, 3)), roll_c, pitch_c)
+    return rotor_p, kin.cog_root(s_fixed, total_mass, gimbal, roll_c, pitch_c)
+
+
+@njit(cache=True)
 def roll_fixed_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta):
     """Q~' of eq 69 at the stage-1 geometry (rolls phi, pitches theta)."""
     n = link_R.shape[0]
-    rotor_p = np.zeros((n, 3))
-    Q = np.zeros((6, n))
-    cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, rotor_p, np.zeros((n, 3)),
-                   np.zeros((n, 3)), np.zeros((n, 3)), Q)
+    rotor_p, cog = rotor_points_and_cog(link_R, link_o, s_fixed, total_mass, gimbal, phi, theta)
     Qt2 = np.zeros((6, 2 * n))
     kin.roll_fixed_force_matrix(R_des, link_R, rotor_p, cog, phi, Qt2)
     return Qt2
@@ -288,10 +296,7 @@ def vertical_rolls(R_des, link_R):
 def fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta):
     """(f'_min, tau'_min) of eqs 77-81 for the rolls phi frozen, at the geometry (phi, theta)."""
     n = link_R.shape[0]
-    rotor_p = np.zeros((n, 3))
-    Q = np.zeros((6, n))
-    cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, rotor_p, np.zeros((n, 3)),
-                   np.zeros((n, 3)), np.zeros((n, 3)), Q)
+    rotor_p, cog = rotor_points_and_cog(link_R, link_o, s_fixed, total_mass, gimbal, phi, theta)
     link_R_cog = np.zeros((n, 3, 3))
     p_cog = np.zeros((n, 3))
     for i in range(n):
