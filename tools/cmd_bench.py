@@ -11,6 +11,9 @@ def register(sub) -> None:
     bsub.required = True
     c = bsub.add_parser("control", help="control-loop kernels (tools.bench_control)")
     c.add_argument("--json", action="store_true", help="print one JSON object")
+    c.add_argument("--ticks", type=int, default=10000, help="control ticks to time (at least 10000)")
+    c.add_argument("--seed", type=int, default=0, help="seed of the random configurations and targets")
+    c.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
     c.set_defaults(handler=_runner("tools.bench_control", "bench_control"))
     s = bsub.add_parser("sitl", help="SITL bridge physics: physics_rtf, physics_contacts_rtf")
     s.add_argument("--json", action="store_true", help="print one JSON object")
