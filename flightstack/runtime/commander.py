@@ -7,16 +7,19 @@ Modes (flightstack.link.modes.FlightMode, the HEARTBEAT custom_mode):
         +----disarm-----+                  +--------land-----------+
 
 - IDLE: armed on the ground, fans at the ESC idle duty, integrators off.
-- TAKEOFF: the CoG altitude target ramps from the ground at TKOFF_SPEED (with that velocity as feed-forward) to
-  home + the requested altitude; the integrators stay off until the CoG has risen AIRBORNE_HEIGHT above home.
+- TAKEOFF: the CoG altitude target climbs from the ground to home + the requested altitude along a trapezoidal
+  profile (TKOFF_SPEED at most, CLIMB_RAMP_S to accelerate and to brake, its rate as velocity feed-forward); it
+  never runs more than LEASH ahead of the CoG (the profile waits, e.g. while the robot is still unsticking from the
+  floor). The integrators stay off during the climb (its tracking error would wind them up and overshoot the hover
+  height); they run from HOVER on (and while landing, down to LAND_NO_INT_HEIGHT above home).
 - HOVER: holds the CoG at the target position with the {CoG} frame level at the target yaw (MAV_CMD_DO_REPOSITION
   and SET_POSITION_TARGET_LOCAL_NED move the target).
 - TRANSFORM (paper section 5.2.1): the joints move to a named pose along a synchronised trapezoidal profile whose
   fastest joint never exceeds JOINT_SPEED_MAX, and the pose's desired body attitude R_des (its body_rpy, which
   defines {CoG} = {L_1} R_des^T, jsk_dragon.md 1.3) slews along the geodesic at no more than ATT_SLEW_RATE on the
   same profile; the controller keeps the {CoG} frame level meanwhile. Back to HOVER when both are done.
-- LAND: the altitude target descends at LAND_SPEED; touchdown (the target well below the CoG, which no longer
-  descends) disarms.
+- LAND: the altitude target descends at LAND_SPEED (reached over CLIMB_RAMP_S), never more than LEASH_LAND below
+  the CoG; touchdown (the target well below the CoG, which no longer descends) disarms.
 
 Arming checks ("PreArm: <reason>", stable texts so the link announces each once): estimator initialised, IMU and
 mocap healthy, servo states fresh and without faults, battery at or above ARM_BATT_MIN_V, measured joints within
@@ -50,7 +53,9 @@ RAMP_TIME_S = 0.5             # acceleration phase of the joint / attitude profi
 LAND_BELOW_S = 0.1            # touchdown: target this far below the CoG ...
 LAND_STILL_VZ = 0.1           # ... while |v_z| stays below this (m/s) ...
 LAND_STILL_S = 0.5            # ... for this long
-LAND_FLOOR = 0.5              # the descending target stops this far below home
+CLIMB_RAMP_S = 2.0            # acceleration (and braking) time of the takeoff and landing ramps (see _step_takeoff)
+LEASH = 0.05                  # m: the climbing target waits when it is this far ahead of the CoG
+LEASH_LAND = 0.2              # m: the descending target stays within this below the CoG (touchdown needs > 0.1)
 LAND_NO_INT_HEIGHT = 0.2      # no integration below this height above home while landing
 
 FLYING = (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.LAND)
@@ -122,8 +127,8 @@ class Profile:
         self.t0 = t0
         self.T = max(duration, 1e-6)
         self.tr = min(ramp, 0.5 * self.T)
-        self.rate = 1.0 / (self.T - self.tr)
-        self.acc = self.rate / self.tr if self.tr > 0 else 0.0
+        self.rate_max = 1.0 / (self.T - self.tr)
+        self.acc = self.rate_max / self.tr if self.tr > 0 else 0.0
 
     @staticmethod
     def duration_for(distance: float, speed: float, ramp: float = RAMP_TIME_S) -> float:
@@ -139,9 +144,20 @@ class Profile:
         if x < self.tr:
             return 0.5 * self.acc * x * x
         if x < self.T - self.tr:
-            return 0.5 * self.acc * self.tr * self.tr + self.rate * (x - self.tr)
+            return 0.5 * self.acc * self.tr * self.tr + self.rate_max * (x - self.tr)
         y = self.T - x
         return 1.0 - 0.5 * self.acc * y * y
+
+    def rate(self, t: float) -> float:
+        """ds/dt at t."""
+        x = t - self.t0
+        if x <= 0.0 or x >= self.T:
+            return 0.0
+        if x < self.tr:
+            return self.acc * x
+        if x < self.T - self.tr:
+            return self.rate_max
+        return self.acc * (self.T - x)
 
     def done(self, t: float) -> bool:
         return t - self.t0 >= self.T
@@ -171,6 +187,9 @@ class Commander:
         self._reasons: list[str] = ["estimator not initialised"]
         self._reset_pending = False
         self._alt_final = 0.0
+        self._climb = None                        # (z0, height, Profile) of the takeoff
+        self._climb_t = 0.0
+        self._land_t0 = 0.0
         self._land_still_since: float | None = None
         self._transform = None                    # (Profile, q0, q1, R0, log(R0^T R1), pose name)
         self.events: list[tuple[float, str]] = []  # (time, text) of mode changes, for logs and tests
@@ -283,8 +302,10 @@ class Commander:
         sp = self.setpoints
         sp.armed = self.armed
         sp.on_ground = self.mode in (FlightMode.DISARMED, FlightMode.IDLE)
-        sp.integrate = self.airborne and not sp.on_ground and not (
-            self.mode == FlightMode.LAND and inp.cog_position[2] - self.home[2] < LAND_NO_INT_HEIGHT)
+        # integrators: only in the air and not while the takeoff climb lags its profile (the climb's tracking
+        # error would wind them up and overshoot the hover height), nor near the ground when landing
+        sp.integrate = self.airborne and self.mode in (FlightMode.HOVER, FlightMode.TRANSFORM) or (
+            self.mode == FlightMode.LAND and self.airborne and inp.cog_position[2] - self.home[2] >= LAND_NO_INT_HEIGHT)
         sp.reset_integrators = self._reset_pending
         self._reset_pending = False
         return sp
@@ -293,16 +314,22 @@ class Commander:
         return self.inputs.dt
 
     def _step_takeoff(self) -> None:
+        """Climb along the profile. Targets carry no acceleration feed-forward, so the PD loop of eq 23 lags the
+        profile's acceleration a by about a / K_p,z (0.15 / 2.8 = 5 cm with the default gains): the ramps are long
+        (CLIMB_RAMP_S) to keep that lag, and the overshoot when braking, small."""
         tg = self.targets
-        v = self._p("TKOFF_SPEED")
-        z = tg.position[2] + v * self._dt()
-        if z >= self._alt_final:
-            tg.position[2] = self._alt_final
+        z0, height, prof = self._climb
+        tau = self._climb_t + self._dt()
+        z = z0 + height * prof.s(tau)
+        if z > self.inputs.cog_position[2] + LEASH:   # the CoG lags: the profile waits for it
+            tg.velocity[2] = 0.0
+            return
+        self._climb_t = tau
+        tg.position[2] = z
+        tg.velocity[2] = height * prof.rate(tau)
+        if prof.done(tau):
             tg.velocity[2] = 0.0
             self._set_mode(FlightMode.HOVER, f"Takeoff complete, hovering at {self._alt_final - self.home[2]:.2f} m")
-        else:
-            tg.position[2] = z
-            tg.velocity[2] = v
 
     def _step_transform(self) -> None:
         prof, q0, q1, R0, w, name = self._transform
@@ -327,14 +354,15 @@ class Commander:
         tg.position[2] = min(tg.position[2], self.inputs.cog_position[2])
         tg.velocity[:] = 0.0
         self._land_still_since = None
+        self._land_t0 = self.inputs.now
         self._set_mode(FlightMode.LAND, text, severity)
 
     def _step_land(self) -> None:
         inp, tg = self.inputs, self.targets
-        v = self._p("LAND_SPEED")
-        floor = self.home[2] - LAND_FLOOR
+        v = self._p("LAND_SPEED") * min(1.0, (inp.now - self._land_t0) / CLIMB_RAMP_S)
         z = tg.position[2] - v * self._dt()
-        if z <= floor:
+        floor = inp.cog_position[2] - LEASH_LAND
+        if z <= floor:                  # the CoG lags (or rests on the ground): the target waits LEASH_LAND below
             tg.position[2] = floor
             tg.velocity[2] = 0.0
         else:
@@ -414,7 +442,12 @@ class Commander:
             return CommandResult.denied("Takeoff: mocap unhealthy")
         self._hold_here()
         self.targets.position[:2] = self.home[:2]
+        z0 = float(self.targets.position[2])
         self._alt_final = self.home[2] + float(altitude_m)
+        height = max(self._alt_final - z0, 0.0)
+        self._climb = (z0, height, Profile(0.0, Profile.duration_for(height, self._p("TKOFF_SPEED"), CLIMB_RAMP_S),
+                                           CLIMB_RAMP_S))
+        self._climb_t = 0.0
         self.airborne = False
         self._set_mode(FlightMode.TAKEOFF, f"Takeoff to {altitude_m:.2f} m")
         return CommandResult.accepted()

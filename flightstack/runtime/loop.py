@@ -12,7 +12,9 @@ One code path, two pacers:
   Then the sensor source is polled without blocking for everything that arrived.
 
 Either way the loop calls `tick(frames, now)` and `between(now)` of the vehicle and records the tick's busy time;
-see `run_loop`.
+see `run_loop`. Busy time is wall time in real time. In lockstep it is the loop thread's CPU time: the bridge, our
+lockstep partner, runs exactly while we wait and, woken by our actuator command, may preempt the end of our tick
+on the same core; that time is the bridge's work, not the tick's (on the robot there is no bridge).
 """
 from __future__ import annotations
 
@@ -106,9 +108,14 @@ class RealtimePacer:
         return frames, self._now_of(frames), interval, skipped
 
 
+def busy_clock(pacer) -> Callable[[], int]:
+    """The clock (ns) that measures a tick's busy time with this pacer (see the module docstring)."""
+    return time.thread_time_ns if pacer.lockstep else time.perf_counter_ns
+
+
 def run_loop(pacer, tick: Callable[[list, float], None], between: Callable[[float], None], stats,
              running: Callable[[], bool], idle: Callable[[float], None] | None = None,
-             clock: Callable[[], int] = time.perf_counter_ns) -> None:
+             clock: Callable[[], int] | None = None) -> None:
     """The loop: wait for the tick, run it, service everything else, record the busy time in `stats`.
 
     `tick(frames, now)` is the control tick (no IO but the actuator command, no allocation to speak of, no
@@ -116,6 +123,7 @@ def run_loop(pacer, tick: Callable[[list, float], None], between: Callable[[floa
     given, runs after the tick's busy time is recorded (waits that are not loop work, like the SITL scenario
     driver's sync). The garbage collector is frozen for the long-lived objects built before the loop, so a
     collection only scans what the loop itself allocated."""
+    clock = clock or busy_clock(pacer)
     gc.collect()
     gc.freeze()
     while running():

@@ -22,7 +22,7 @@ from params.mavlink import dragon as mavlink
 
 from .driver import result_name
 
-SETTLE_S = 3.0
+SETTLE_S = 5.0      # after "takeoff complete": the PID of eq 23 settles the climb's overshoot (~5 cm)
 CRASH_TILT_RAD = 1.0     # the true {CoG} tilting more than this while airborne is a crash
 
 
