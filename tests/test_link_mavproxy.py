@@ -104,7 +104,10 @@ def test_mavproxy_fetches_all_parameters_sets_one_and_arms(tmp_path):
         # MAVProxy saves what it fetched: every name, with the vehicle's values (as REAL32)
         pattern = str(tmp_path / "dragon" / "logs" / "**" / "mav.parm")
         assert wait_until(lambda: glob.glob(pattern, recursive=True)), "MAVProxy saved no mav.parm"
-        saved = read_parm(glob.glob(pattern, recursive=True)[0])
+        path = glob.glob(pattern, recursive=True)[0]
+        # the file appears before MAVProxy has finished writing it: wait for the complete list
+        wait_until(lambda: len(read_parm(path)) >= n)
+        saved = read_parm(path)
         assert sorted(saved) == sorted(vehicle.registry.names())
         for name, value in saved.items():
             assert value == pytest.approx(float(np.float32(vehicle.registry.get(name))), rel=1e-6, abs=1e-6)
