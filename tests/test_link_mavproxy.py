@@ -84,6 +84,14 @@ def wait_until(predicate, timeout: float = STEP_TIMEOUT_S) -> bool:
     return predicate()
 
 
+def _parm_entries(path) -> int:
+    """Entries in a .parm that may still be being written (a half-written last line counts as not there yet)."""
+    try:
+        return len(read_parm(path))
+    except ValueError:
+        return 0
+
+
 def read_parm(path) -> dict[str, float]:
     values = {}
     for line in open(path):
@@ -106,7 +114,7 @@ def test_mavproxy_fetches_all_parameters_sets_one_and_arms(tmp_path):
         assert wait_until(lambda: glob.glob(pattern, recursive=True)), "MAVProxy saved no mav.parm"
         path = glob.glob(pattern, recursive=True)[0]
         # the file appears before MAVProxy has finished writing it: wait for the complete list
-        wait_until(lambda: len(read_parm(path)) >= n)
+        wait_until(lambda: _parm_entries(path) >= n)
         saved = read_parm(path)
         assert sorted(saved) == sorted(vehicle.registry.names())
         for name, value in saved.items():
