@@ -1,0 +1,281 @@
+"""Commander: arming checks, the mode machine, setpoint profiles (takeoff climb, joint trajectories at <=
+JOINT_SPEED_MAX, body-attitude slews at <= ATT_SLEW_RATE, landing), the mocap failsafe, and commands in the wrong
+state (DENIED, nothing changes). The plant is kinematic: the CoG is where the last target was."""
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from flightstack.link.api import MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED
+from flightstack.link.modes import FlightMode
+from flightstack.parameters import ParameterRegistry
+from flightstack.runtime.commander import LEASH, Commander, Profile, TickInputs, so3_exp, so3_log
+from params.frames import rot_from_rpy
+from params.robot_description import load_description
+
+DT = 0.01
+
+
+class Plant:
+    """Ticks a commander with perfect tracking (optionally stuck on the floor) and healthy sensors."""
+
+    def __init__(self, registry=None):
+        self.desc = load_description()
+        self.registry = registry or ParameterRegistry()
+        self.texts = []
+        self.c = Commander(self.desc, self.registry, statustext=lambda sev, text: self.texts.append((sev, text)))
+        self.t = 0.0
+        self.pos = np.array([0.3, -0.2, 0.04])
+        self.vel = np.zeros(3)
+        self.R = rot_from_rpy(0.0, 0.0, 0.3)
+        self.q = np.array(self.desc.pose("normal").q)
+        self.mocap = True
+        self.floor_z = 0.04
+        self.stuck = False
+        self.battery = 25.0
+        self.sp = None
+
+    def inputs(self) -> TickInputs:
+        return TickInputs(now=self.t, dt=DT, cog_position=self.pos.copy(), cog_velocity=self.vel.copy(),
+                          cog_R=self.R.copy(), estimator_initialized=True, imu_healthy=True,
+                          mocap_healthy=self.mocap, last_mocap_t=self.t if self.mocap else self._mocap_t,
+                          q_meas=self.q.copy(), servo_t=self.t, servo_fault=False, battery_v=self.battery)
+
+    def tick(self, n=1):
+        for _ in range(n):
+            if self.mocap:
+                self._mocap_t = self.t
+            self.sp = self.c.update(self.inputs())
+            if not self.stuck and self.c.armed:
+                new = np.maximum(self.sp.targets.position, [-1e9, -1e9, self.floor_z])
+                self.vel = (new - self.pos) / DT
+                self.pos = new
+            else:
+                self.vel = np.zeros(3)
+            self.q = self.sp.q_cmd.copy()
+            self.t += DT
+        return self.sp
+
+    def run_until(self, predicate, seconds):
+        for _ in range(int(round(seconds / DT))):
+            self.tick()
+            if predicate():
+                return True
+        return False
+
+    _mocap_t = 0.0
+
+
+def state_of(c: Commander):
+    return (c.mode, c.armed, c.home is None if c.home is None else tuple(c.home), tuple(c.targets.position),
+            tuple(c.q_cmd), c.pose_name, c.body_rpy, c._transform is None)
+
+
+def fly_to_hover(p: Plant):
+    p.tick(5)
+    assert p.c.arm(False).result == MAV_RESULT_ACCEPTED
+    p.tick()
+    assert p.c.takeoff(1.0).result == MAV_RESULT_ACCEPTED
+    assert p.run_until(lambda: p.c.mode == FlightMode.HOVER, 20.0)
+
+
+def test_prearm_reasons_refuse_arming_with_a_prearm_text_and_change_nothing():
+    p = Plant()
+    p.tick(3)
+    assert p.c.prearm_reasons() == [] and p.c.pose_name == "normal"
+    cases = {"mocap unhealthy": dict(mocap=False), "battery below ARM_BATT_MIN_V": dict(battery=20.0)}
+    for reason, change in cases.items():
+        q = Plant()
+        for k, v in change.items():
+            setattr(q, k, v)
+        q.tick(3)
+        before = state_of(q.c)
+        res = q.c.arm(False)
+        assert res.result == MAV_RESULT_DENIED and res.text == f"PreArm: {reason}"
+        assert state_of(q.c) == before and q.c.prearm_reasons() == [reason]
+    # joints away from the commanded pose, servo states stale
+    q = Plant()
+    q.tick(3)
+    q.q = q.q + np.r_[0.2, np.zeros(5)]
+    q.c.update(q.inputs())
+    assert q.c.prearm_reasons() == ["joints not at the commanded pose"]
+    stale = q.inputs()
+    stale.q_meas = q.c.q_cmd.copy()
+    stale.servo_t = q.t - 0.5
+    q.c.update(stale)
+    assert q.c.prearm_reasons() == ["servo states stale"]
+    assert q.c.arm(False).result == MAV_RESULT_DENIED
+    # forced arming skips the checks
+    assert q.c.arm(True).result == MAV_RESULT_ACCEPTED and q.c.mode == FlightMode.IDLE
+
+
+def test_takeoff_climbs_within_tkoff_speed_without_integrating_then_hovers():
+    p = Plant()
+    p.tick(5)
+    p.c.arm(False)
+    sp = p.tick()
+    assert sp.armed and sp.on_ground and not sp.integrate and sp.reset_integrators   # once, after arming
+    assert not p.tick().reset_integrators
+    home = p.c.home.copy()
+    p.c.takeoff(1.0)
+    z, zs, integrate = p.c.targets.position[2], [], []
+    while p.c.mode != FlightMode.HOVER:
+        sp = p.tick()
+        zs.append(sp.targets.position[2])
+        integrate.append(sp.integrate)
+        assert len(zs) < 3000
+    dz = np.diff([z] + zs)
+    assert np.all(dz >= -1e-12) and dz.max() <= p.registry.get("TKOFF_SPEED") * DT + 1e-9
+    assert zs[-1] == pytest.approx(home[2] + 1.0)
+    assert not any(integrate[:-1]) and integrate[-1]          # integrating from the tick HOVER begins
+    assert np.allclose(p.c.targets.position[:2], home[:2])
+    sp = p.tick()
+    assert sp.integrate and not sp.on_ground
+
+
+def test_takeoff_target_waits_on_a_vehicle_that_does_not_rise():
+    p = Plant()
+    p.tick(5)
+    p.c.arm(False)
+    p.tick()
+    p.c.takeoff(1.0)
+    p.stuck = True
+    p.tick(500)
+    assert p.c.mode == FlightMode.TAKEOFF
+    assert p.c.targets.position[2] <= p.pos[2] + LEASH + 1e-9
+
+
+def test_transform_moves_joints_within_joint_speed_and_returns_to_hover():
+    p = Plant()
+    fly_to_hover(p)
+    q0 = p.c.q_cmd.copy()
+    q1 = np.array(p.desc.pose("transformed").q)
+    assert p.c.transform("transformed", 0.0).result == MAV_RESULT_ACCEPTED
+    assert p.c.mode == FlightMode.TRANSFORM and p.c.pose_name == ""
+    target = p.c.targets.position.copy()
+    qs = [q0]
+    while p.c.mode == FlightMode.TRANSFORM:
+        qs.append(p.tick().q_cmd.copy())
+        assert len(qs) < 5000
+    qs = np.array(qs)
+    rate = np.abs(np.diff(qs, axis=0)).max(axis=0) / DT
+    assert rate.max() <= p.registry.get("JOINT_SPEED_MAX") + 1e-9
+    assert rate.max() >= 0.9 * p.registry.get("JOINT_SPEED_MAX")       # not needlessly slow either
+    assert np.allclose(qs[-1], q1) and p.c.pose_name == "transformed" and p.c.mode == FlightMode.HOVER
+    # all joints move together (one normalised profile): progress is the same fraction for every moving joint
+    moving = np.abs(q1 - q0) > 1e-6
+    frac = (qs[:, moving] - q0[moving]) / (q1 - q0)[moving]
+    assert np.allclose(frac, frac[:, :1], atol=1e-9)
+    assert np.allclose(p.c.targets.position, target)                   # the CoG target holds meanwhile
+
+
+def test_body_attitude_slews_at_most_att_slew_rate_and_the_cog_target_stays_level():
+    p = Plant()
+    fly_to_hover(p)
+    R_level = p.c.targets.R.copy()
+    assert p.c.transform("vertical", 0.0).result == MAV_RESULT_ACCEPTED
+    Rs = [p.c.body_R.copy()]
+    while p.c.mode == FlightMode.TRANSFORM:
+        p.tick()
+        Rs.append(rot_from_rpy(*p.c.body_rpy))
+        assert np.allclose(p.c.targets.R, R_level)
+        assert len(Rs) < 5000
+    steps = [np.linalg.norm(so3_log(a.T @ b)) for a, b in zip(Rs[:-1], Rs[1:])]
+    assert max(steps) / DT <= p.registry.get("ATT_SLEW_RATE") + 1e-6
+    assert np.allclose(rot_from_rpy(*p.c.body_rpy), rot_from_rpy(*p.desc.pose("vertical").body_rpy), atol=1e-9)
+    # the slew is a geodesic: one fixed axis
+    axes = [so3_log(Rs[0].T @ R) for R in Rs[1:]]
+    axes = [a / np.linalg.norm(a) for a in axes if np.linalg.norm(a) > 1e-6]
+    assert all(np.allclose(a, axes[0], atol=1e-6) for a in axes)
+
+
+def test_land_descends_within_land_speed_and_disarms_on_touchdown():
+    p = Plant()
+    fly_to_hover(p)
+    p.floor_z = p.c.home[2]
+    assert p.c.land().result == MAV_RESULT_ACCEPTED and p.c.mode == FlightMode.LAND
+    zs = [p.c.targets.position[2]]
+    ok = p.run_until(lambda: (zs.append(p.c.targets.position[2]) or True) and p.c.mode == FlightMode.DISARMED, 20)
+    assert ok and not p.c.armed and p.sp is not None
+    dz = np.diff(zs)
+    assert dz.min() >= -p.registry.get("LAND_SPEED") * DT - 1e-9
+    assert ("Landed, disarmed" in [t for _, t in p.texts])
+    assert p.tick().reset_integrators is False and p.c.airborne is False
+
+
+def test_mocap_loss_while_flying_lands_after_fs_mocap_tmo():
+    p = Plant()
+    fly_to_hover(p)
+    p.mocap = False
+    t_lost = p.t
+    assert p.run_until(lambda: p.c.mode == FlightMode.LAND, 2.0)
+    assert p.t - t_lost == pytest.approx(p.registry.get("FS_MOCAP_TMO"), abs=2 * DT)
+    assert p.c.failsafe == "mocap lost"
+    sev, text = p.texts[-1]
+    assert sev == 2 and text.startswith("Failsafe: mocap lost")
+
+
+def test_commands_in_the_wrong_state_are_denied_and_change_nothing():
+    p = Plant()
+    p.tick(5)
+    for call in (lambda: p.c.takeoff(1.0), p.c.land, lambda: p.c.transform("transformed", 0.0),
+                 lambda: p.c.hold(0, 0, 1, None), lambda: p.c.disarm(False)):
+        before = state_of(p.c)
+        assert call().result == MAV_RESULT_DENIED
+        assert state_of(p.c) == before
+    p.c.arm(False)
+    p.tick()
+    for call in (p.c.land, lambda: p.c.transform("transformed", 0.0), lambda: p.c.hold(0, 0, 1, None),
+                 lambda: p.c.arm(False)):
+        before = state_of(p.c)
+        assert call().result == MAV_RESULT_DENIED
+        assert state_of(p.c) == before
+    p.c.takeoff(1.0)
+    p.run_until(lambda: p.c.mode == FlightMode.HOVER, 20)
+    for call in (lambda: p.c.takeoff(1.0), lambda: p.c.arm(False), lambda: p.c.disarm(False),
+                 lambda: p.c.hold(0, 0, p.c.home[2] + 0.01, None)):
+        before = state_of(p.c)
+        assert call().result == MAV_RESULT_DENIED
+        assert state_of(p.c) == before
+    before = state_of(p.c)
+    assert p.c.grasp(5.0).result == MAV_RESULT_UNSUPPORTED and state_of(p.c) == before
+    assert p.c.set_mode(1, int(FlightMode.TRANSFORM)).result == MAV_RESULT_DENIED and state_of(p.c) == before
+
+
+def test_set_mode_maps_to_the_commands():
+    p = Plant()
+    p.tick(5)
+    assert p.c.set_mode(1, int(FlightMode.IDLE)).result == MAV_RESULT_ACCEPTED and p.c.mode == FlightMode.IDLE
+    p.tick()
+    assert p.c.set_mode(1, int(FlightMode.TAKEOFF)).result == MAV_RESULT_ACCEPTED
+    p.tick(50)
+    assert p.c.set_mode(1, int(FlightMode.HOVER)).result == MAV_RESULT_ACCEPTED and p.c.mode == FlightMode.HOVER
+    z = p.c.targets.position[2]
+    p.tick(20)
+    assert p.c.targets.position[2] == z                                 # stopped climbing
+    assert p.c.set_mode(1, int(FlightMode.LAND)).result == MAV_RESULT_ACCEPTED and p.c.mode == FlightMode.LAND
+
+
+def test_hold_moves_the_target_and_yaw():
+    p = Plant()
+    fly_to_hover(p)
+    assert p.c.hold(1.0, 2.0, 1.5, 0.5).result == MAV_RESULT_ACCEPTED
+    assert np.allclose(p.c.targets.position, [1.0, 2.0, 1.5])
+    assert np.allclose(p.c.targets.R, rot_from_rpy(0.0, 0.0, 0.5)) and p.c.yaw_target == 0.5
+
+
+def test_profile_and_so3_helpers():
+    prof = Profile(1.0, Profile.duration_for(math.pi, 0.31))
+    ts = np.arange(0.0, prof.t0 + prof.T + 0.5, 1e-3)
+    s = np.array([prof.s(t) for t in ts])
+    assert s[0] == 0.0 and s[-1] == 1.0 and np.all(np.diff(s) >= 0)
+    assert np.abs(np.diff(s)).max() / 1e-3 * math.pi <= 0.31 + 1e-6
+    rates = np.array([prof.rate(t) for t in ts[:-1]])
+    assert np.allclose(np.diff(s) / 1e-3, rates, atol=prof.acc * 1e-3 + 1e-9)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        v = rng.normal(size=3)
+        v *= rng.uniform(0.0, math.pi - 1e-3) / np.linalg.norm(v)
+        assert np.allclose(so3_log(so3_exp(v)), v, atol=1e-8)
+    assert np.allclose(so3_log(so3_exp([math.pi - 1e-7, 0, 0])), [math.pi - 1e-7, 0, 0], atol=1e-5)
