@@ -10,6 +10,8 @@ import sys
 COMMANDS = {
     "analyze": "tools.cmd_analyze",
     "bench": "tools.cmd_bench",
+    "gcs": "tools.cmd_gcs",
+    "log": "tools.cmd_log",
     "fly": "tools.cmd_fly",
     "param": "tools.cmd_param",
     "sim": "tools.cmd_sim",

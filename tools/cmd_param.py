@@ -69,8 +69,239 @@ def add_check(sub) -> None:
     p.set_defaults(handler=_check)
 
 
+# ------------------------------------------------------------------------------------------- over MAVLink
+# fetch/get/set/load/save/diff talk to the vehicle through --link (tools/gcs/params.py). Exit status: 0 done,
+# 1 the vehicle refused something (or `diff` found differences), 2 bad input or no vehicle, 3 no answer.
+EXIT_REFUSED, EXIT_NO_ANSWER = 1, 3
+
+
+def _mavlink(handler, check=None):
+    """Run `handler(args, client)` on a connected client, after `check(args)` validated the input offline (so bad
+    input fails before anything is sent); link/protocol failures become CommandError."""
+    def run(args: argparse.Namespace) -> int:
+        from tools.cli import CommandError
+        from tools.cmd_gcs import open_client
+        from tools.gcs.client import GcsError
+        from tools.gcs.params import ParamProtocolError
+        if check is not None:
+            check(args)
+        client = open_client(args)
+        try:
+            return handler(args, client)
+        except ParamProtocolError as e:
+            print(f"dragon: {e}", file=sys.stderr)
+            return EXIT_NO_ANSWER
+        except GcsError as e:
+            raise CommandError(str(e)) from None
+        finally:
+            client.close()
+    return run
+
+
+def _read_file(args: argparse.Namespace) -> None:
+    """args.file_values = {name: value} of args.file; ParameterError (printed by the CLI, exit 2) when malformed."""
+    from flightstack.parameters import read_param_file
+    args.file_values = read_param_file(args.file)
+
+
+def _check_name_value(args: argparse.Namespace) -> None:
+    import math
+    from flightstack.parameters import ParameterError, name_problem, wire_value
+    problem = name_problem(args.name)
+    if problem:
+        raise ParameterError(problem)
+    value = getattr(args, "value", None)
+    if value is not None and not (math.isfinite(value) and math.isfinite(wire_value(value))):
+        raise ParameterError(f"{args.name} = {value!r} is not a finite REAL32 number")
+
+
+def _fetch_table(client):
+    from tools.gcs.params import fetch_all
+    from tools.progress import Progress
+    with Progress("param fetch", unit="params") as prog:
+        return fetch_all(client, progress=lambda have, total: prog.update(done=have, total=total))
+
+
+def _print_json(obj) -> None:
+    import json
+    print(json.dumps(obj, indent=2))
+
+
+def _fetch(args, client) -> int:
+    from flightstack.parameters import format_number, write_param_file
+    table = _fetch_table(client)
+    if args.out:
+        from tools.cli import CommandError
+        try:
+            write_param_file(args.out, table.values, sysid=client.target[0], compid=client.target[1])
+        except OSError as e:
+            raise CommandError(f"cannot write {args.out}: {e.strerror or e}") from None
+        print(f"fetched {table.count} parameters in {table.elapsed_s:.1f} s, wrote {args.out}", file=sys.stderr)
+    elif args.json:
+        _print_json(table.values)
+    else:
+        for name, value in table.values.items():
+            print(f"{name:<16s} {format_number(value)}")
+        print(f"fetched {table.count} parameters in {table.elapsed_s:.1f} s", file=sys.stderr)
+    return 0
+
+
+def _get(args, client) -> int:
+    from flightstack.parameters import format_number
+    from tools.gcs.params import get
+    value = get(client, args.name)
+    if args.json:
+        _print_json({args.name: value})
+    else:
+        print(f"{args.name} {format_number(value)}")
+    return 0
+
+
+def _set(args, client) -> int:
+    from tools.gcs.params import expected_stored, set_value, _local_registry
+    result = set_value(client, args.name, args.value, expected=expected_stored(args.name, args.value,
+                                                                               _local_registry()))
+    if args.json:
+        _print_json({"name": result.name, "requested": result.requested, "value": result.value, "ok": result.ok,
+                     "error": result.error, "reason": result.reason})
+    else:
+        print(result.describe(), file=sys.stdout if result.ok else sys.stderr)
+    if result.ok:
+        return 0
+    return EXIT_NO_ANSWER if result.error == "NO_ANSWER" else EXIT_REFUSED
+
+
+def _load(args, client) -> int:
+    from flightstack.parameters import format_number
+    from tools.gcs.params import load_values, plan_load, _local_registry
+    values = args.file_values               # read before connecting: a malformed file sends nothing
+    table = _fetch_table(client)
+    local = _local_registry()
+    if args.dry_run:
+        to_send, unchanged, unknown = plan_load(table.values, values, local)
+        for name, (value, _) in to_send.items():
+            print(f"would set {name} {format_number(table.values[name])} -> {format_number(value)}")
+        for name in unknown:
+            print(f"unknown parameter {name} (the vehicle has no such name)", file=sys.stderr)
+        print(f"{args.file}: {len(to_send)} to change, {len(unchanged)} unchanged, {len(unknown)} unknown")
+        return 0 if not unknown else EXIT_REFUSED
+    report = load_values(client, values, table.values, local,
+                         on_result=None if args.json else lambda r: print(("set " if r.ok else "REJECTED ")
+                                                                           + r.describe(),
+                                                                           file=sys.stdout if r.ok else sys.stderr))
+    if args.json:
+        _print_json(report.as_dict())
+    else:
+        for name, value in report.unknown.items():
+            print(f"UNKNOWN {name} = {format_number(value)}: the vehicle has no such parameter (not sent)",
+                  file=sys.stderr)
+        print(f"{args.file}: {len(report.applied)} applied, {len(report.unchanged)} unchanged, "
+              f"{len(report.rejected)} rejected, {len(report.unknown)} unknown")
+    if report.ok:
+        return 0
+    if any(r.error == "NO_ANSWER" for r in report.rejected):
+        return EXIT_NO_ANSWER
+    return EXIT_REFUSED
+
+
+def _save(args, client) -> int:
+    from flightstack.parameters import write_param_file
+    from tools.cli import CommandError
+    table = _fetch_table(client)
+    try:
+        write_param_file(args.file, table.values, sysid=client.target[0], compid=client.target[1])
+    except OSError as e:
+        raise CommandError(f"cannot write {args.file}: {e.strerror or e}") from None
+    kind = "QGroundControl .params" if str(args.file).lower().endswith(".params") else ".parm"
+    print(f"saved {table.count} parameters to {args.file} ({kind})")
+    return 0
+
+
+def _diff(args, client) -> int:
+    from flightstack.parameters import format_number
+    from tools.gcs.params import diff_values, _local_registry
+    values = args.file_values
+    table = _fetch_table(client)
+    report = diff_values(table.values, values, _local_registry())
+    if args.json:
+        _print_json(report.as_dict())
+    else:
+        for name, (vehicle, file_value) in report.different.items():
+            print(f"{name:<16s} vehicle {format_number(vehicle)}  file {format_number(file_value)}")
+        for name, value in report.only_in_file.items():
+            print(f"{name:<16s} only in file ({format_number(value)}): unknown to the vehicle")
+        if args.all:
+            for name, value in report.only_on_vehicle.items():
+                print(f"{name:<16s} only on vehicle ({format_number(value)})")
+        print(f"{args.file}: {len(report.different)} different, {len(report.only_in_file)} only in file, "
+              f"{len(report.only_on_vehicle)} only on vehicle, {report.same} same")
+    return 0 if report.identical else EXIT_REFUSED
+
+
+def _mavlink_parser(sub, name: str, help_text: str, handler, check=None):
+    from tools.cmd_gcs import add_link_options
+    p = sub.add_parser(name, help=help_text)
+    p.set_defaults(handler=_mavlink(handler, check))
+    return p, lambda: add_link_options(p)
+
+
+def add_fetch(sub) -> None:
+    p, link = _mavlink_parser(sub, "fetch", "read every parameter from the vehicle (stdout, or --out FILE)", _fetch)
+    p.add_argument("--out", metavar="FILE", help="write a .parm (or QGroundControl .params by extension)")
+    p.add_argument("--json", action="store_true", help="print {NAME: value} as JSON")
+    link()
+
+
+def add_get(sub) -> None:
+    p, link = _mavlink_parser(sub, "get", "read one parameter from the vehicle", _get, _check_name_value)
+    p.add_argument("name", metavar="NAME")
+    p.add_argument("--json", action="store_true")
+    link()
+
+
+def add_set(sub) -> None:
+    p, link = _mavlink_parser(sub, "set", "write one parameter and verify the vehicle's echo", _set,
+                              _check_name_value)
+    p.add_argument("name", metavar="NAME")
+    p.add_argument("value", type=float, metavar="VALUE")
+    p.add_argument("--json", action="store_true")
+    link()
+
+
+def add_load(sub) -> None:
+    p, link = _mavlink_parser(sub, "load", "apply a .parm/.params file: only values that differ, each echo "
+                                           "verified; unknown and rejected names reported (exit 1)", _load,
+                              _read_file)
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("--dry-run", action="store_true", help="show what would change, send nothing")
+    p.add_argument("--json", action="store_true", help="print the load report as JSON")
+    link()
+
+
+def add_save(sub) -> None:
+    p, link = _mavlink_parser(sub, "save", "fetch every parameter and write FILE (.parm, or .params for "
+                                           "QGroundControl)", _save)
+    p.add_argument("file", metavar="FILE")
+    link()
+
+
+def add_diff(sub) -> None:
+    p, link = _mavlink_parser(sub, "diff", "compare the vehicle's parameters with FILE (exit 1 if they differ)",
+                              _diff, _read_file)
+    p.add_argument("file", metavar="FILE")
+    p.add_argument("--all", action="store_true", help="also list parameters the file does not mention")
+    p.add_argument("--json", action="store_true")
+    link()
+
+
 # action name -> function adding its subparser, in `dragon param --help` order
 ACTIONS = {
+    "fetch": add_fetch,
+    "get": add_get,
+    "set": add_set,
+    "load": add_load,
+    "save": add_save,
+    "diff": add_diff,
     "docs": add_docs,
     "defaults": add_defaults,
     "check": add_check,
