@@ -44,6 +44,7 @@ class Monitor:
         self.watch = list(watch_params or [])
         client.add_observer(self.state.feed)
         self._next_prearm = 0.0
+        self.renders = 0
 
     def start(self, request_all: bool = True) -> None:
         """Ask for the current pre-arm problems, the watched parameters and (for a quick first picture) one of each
@@ -245,6 +246,7 @@ def run_live(monitor: Monitor, console: Console, *, duration: float | None = Non
                 monitor.pump(max(0.0, min(0.05, next_draw - time.monotonic())))
                 if time.monotonic() >= next_draw:
                     live.update(render(monitor.snapshot()), refresh=True)
+                    monitor.renders += 1
                     next_draw = time.monotonic() + period
         except KeyboardInterrupt:
             pass
