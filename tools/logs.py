@@ -224,18 +224,41 @@ def status_texts(log: Tlog) -> list[dict]:
     return out
 
 
+def _sync_name(msg) -> str:
+    raw = msg.name
+    if isinstance(raw, (bytes, bytearray)):
+        raw = bytes(raw).split(b"\0", 1)[0].decode("ascii", "replace")
+    return str(raw).split("\0", 1)[0]
+
+
 def mode_timeline(log: Tlog) -> list[dict]:
-    """[{t, mode, armed}] at every change of the vehicle's HEARTBEAT mode or arming state."""
-    out, last = [], None
+    """[{t, mode, armed, system_status}] at every change of the vehicle's mode or arming state.
+
+    From the 1 Hz HEARTBEAT, and, in `dragon sitl` logs, also from the lockstep sync markers (DEBUG_FLOAT_ARRAY
+    "SYNC" every 0.1 s of simulation time, carrying custom_mode and armed; flightstack/runtime/sync.py), so short
+    modes and the final disarm show there at 0.1 s resolution."""
+    from flightstack.runtime.sync import MARKER_NAME, W_ARMED, W_MODE
+    obs = []
     for e in log.entries("HEARTBEAT"):
         m = e.msg
         if m.type == MAV_TYPE_GCS or m.autopilot == MAV_AUTOPILOT_INVALID:
             continue
-        state = (mode_name(m.custom_mode), bool(m.base_mode & dialect.MAV_MODE_FLAG_SAFETY_ARMED),
-                 int(m.system_status))
+        obs.append((e.t, int(m.custom_mode), bool(m.base_mode & dialect.MAV_MODE_FLAG_SAFETY_ARMED),
+                    int(m.system_status)))
+    for e in log.entries("DEBUG_FLOAT_ARRAY"):
+        m = e.msg
+        if _sync_name(m) == MARKER_NAME and len(m.data) > W_ARMED and math.isfinite(m.data[W_MODE]):
+            obs.append((e.t, int(round(m.data[W_MODE])), bool(m.data[W_ARMED] > 0.5), None))
+    obs.sort(key=lambda o: o[0])
+    out, last, status = [], None, None
+    for t, mode, armed, st in obs:
+        status = st if st is not None else status
+        state = (mode_name(mode), armed)
         if state != last:
-            out.append({"t": round(e.t, 3), "mode": state[0], "armed": state[1], "system_status": state[2]})
+            out.append({"t": round(t, 3), "mode": state[0], "armed": state[1], "system_status": status})
             last = state
+        elif out and st is not None and out[-1]["system_status"] != st:
+            out.append({"t": round(t, 3), "mode": state[0], "armed": state[1], "system_status": st})
     return out
 
 
@@ -270,21 +293,30 @@ def _commands(log: Tlog) -> list[dict]:
 
 
 def _param_events(log: Tlog) -> tuple[list[dict], list[dict]]:
-    """(parameter changes the vehicle announced, PARAM_ERRORs it sent)."""
-    changes, errors, known = [], [], {}
+    """(parameter changes, PARAM_ERRORs the vehicle sent). A change is a PARAM_VALUE that answers a ground
+    station's PARAM_SET ("requested" holds what was asked, "old" the value known before, None if the log did not
+    show it) or that differs from the value the log showed before (a change made elsewhere)."""
+    from tools.gcs.params import PARAM_ERROR_NAMES, param_id, param_value
+    changes, errors, known, pending = [], [], {}, {}
     for e in log.order:
         m = e.msg
         mtype = m.get_type()
-        if mtype == "PARAM_VALUE" and (m.get_srcSystem(), m.get_srcComponent()) == log.vehicle:
-            from tools.gcs.params import param_id, param_value
+        src = (m.get_srcSystem(), m.get_srcComponent())
+        if mtype == "PARAM_SET" and src != log.vehicle:
+            pending[param_id(m)] = (param_value(m), f"{src[0]}:{src[1]}")
+        elif mtype == "PARAM_VALUE" and src == log.vehicle:
             name, value = param_id(m), param_value(m)
-            if name in known and known[name] != value:
-                changes.append({"t": round(e.t, 3), "name": name, "old": known[name], "value": value})
+            asked = pending.pop(name, None)
+            if asked is not None or (name in known and known[name] != value):
+                changes.append({"t": round(e.t, 3), "name": name, "old": known.get(name), "value": value,
+                                "requested": None if asked is None else asked[0],
+                                "from": None if asked is None else asked[1]})
             known[name] = value
-        elif mtype == "PARAM_ERROR" and (m.get_srcSystem(), m.get_srcComponent()) == log.vehicle:
-            from tools.gcs.params import PARAM_ERROR_NAMES, param_id
-            errors.append({"t": round(e.t, 3), "name": param_id(m), "error": PARAM_ERROR_NAMES.get(m.error,
-                                                                                                  str(m.error))})
+        elif mtype == "PARAM_ERROR" and src == log.vehicle:
+            name = param_id(m)
+            asked = pending.pop(name, None)
+            errors.append({"t": round(e.t, 3), "name": name, "error": PARAM_ERROR_NAMES.get(m.error, str(m.error)),
+                           "requested": None if asked is None else asked[0]})
     return changes, errors
 
 
@@ -398,8 +430,10 @@ def format_summary(s: dict) -> str:
                  f"{s['wall_duration_s']} s wall clock; lost packets {s['lost_packets']}, bad records "
                  f"{s['bad_records']}, skipped bytes {s['skipped_bytes']}")
     lines.append("modes:")
+    from tools.gcs.state import MAV_STATE_NAMES
     for m in s["modes"]:
-        lines.append(f"  {m['t']:9.2f}  {m['mode']:<10} {'armed' if m['armed'] else 'disarmed'}")
+        status = MAV_STATE_NAMES.get(m["system_status"], "") if m["system_status"] is not None else ""
+        lines.append(f"  {m['t']:9.2f}  {m['mode']:<10} {'armed' if m['armed'] else 'disarmed':<9} {status}")
     lines.append("time in mode: " + ", ".join(f"{k} {v:.1f} s" for k, v in s["time_in_mode_s"].items()))
     lines.append("arming: " + (", ".join(f"{a['event']} at {a['t']:.2f}" for a in s["arming"]) or "never armed"))
     if s["commands"]:
@@ -409,7 +443,10 @@ def format_summary(s: dict) -> str:
     if s["param_changes"]:
         lines.append("parameter changes:")
         for c in s["param_changes"]:
-            lines.append(f"  {c['t']:9.2f}  {c['name']} {c['old']:g} -> {c['value']:g}")
+            old = "?" if c["old"] is None else f"{c['old']:g}"
+            asked = "" if c["requested"] is None or c["requested"] == c["value"] else \
+                f" (requested {c['requested']:g}: refused)"
+            lines.append(f"  {c['t']:9.2f}  {c['name']} {old} -> {c['value']:g}{asked}")
     lines.append("status texts:")
     for x in s["status_texts"]:
         lines.append(f"  {x['t']:9.2f}  {x['severity']:<9} {x['text']}")
@@ -485,7 +522,7 @@ def export_csv(log: Tlog, out_dir, types: list[str] | None = None) -> list[Path]
 # ============================================================================================ plots
 @dataclass
 class Figure:
-    """A figure and the series it shows: {label: number of points} (written into the PNG's metadata)."""
+    """A figure and the series it shows: {legend label: number of points} (written into the PNG's metadata)."""
     name: str
     fig: object
     series: dict[str, int] = field(default_factory=dict)
@@ -493,7 +530,7 @@ class Figure:
 
 def _plot(ax, fig: Figure, t, y, label, **kw):
     ax.plot(t, y, label=label, **kw)
-    fig.series[f"{ax.get_title() or ax.get_ylabel()}: {label}"] = int(len(t))
+    fig.series[label] = int(len(t))
 
 
 def _marks(ax, timeline: list[dict], label: bool = False) -> None:
