@@ -106,12 +106,11 @@ class Vehicle:
         self._stop = False
         self.exit_reason = ""
         self._perf_said = -math.inf
-        self._tlog_clock0 = None
+        self._next_status = 0.0
         if config.tlog_path:
             # stamped with the loop clock (simulation time in SITL) from the wall time at start, so a lockstep
             # log replays at simulation speed
             wall0 = time.time()
-            self._tlog_clock0 = wall0
             self.link.tlog = TlogWriter(config.tlog_path, clock=lambda: wall0 + self._loop_now())
         self._now = 0.0
 
@@ -262,8 +261,18 @@ class Vehicle:
                 vmin = self.registry.get("FS_BATT_MIN_V")
                 tel.battery_healthy = not (vmin > 0 and b.voltage < vmin)
 
+    def _controller_status(self, loop_now: float) -> None:
+        """Controllability figures of the current configuration (eqs 77-81) at TELEM_STAT_HZ."""
+        hz = self.registry.get("TELEM_STAT_HZ")
+        if hz <= 0 or loop_now < self._next_status or self.out is None:
+            return
+        self._next_status = loop_now + 1.0 / hz
+        tel = self.telemetry
+        tel.f_min, tel.tau_min, tel.f_min_fixed_roll, tel.tau_min_fixed_roll = self.controller.controllability()
+
     def between(self, now: float) -> None:
         self.fill_telemetry()
+        self._controller_status(self._loop_now())
         self.link.service(self._loop_now(), self.telemetry)
         w = self.stats.roll(now)
         if w is not None:
@@ -316,6 +325,8 @@ class Vehicle:
                          f"{self.rate_hz:g}; the loop follows the bridge")
                 self.period = first_frame.period
                 self.inputs.dt = first_frame.period
+                self.stats = LoopStats(1.0 / first_frame.period)
+                self.telemetry.loop_rate_hz = 1.0 / first_frame.period
             pacer = LockstepPacer(lambda: self.transport.next_frame(timeout=timeout), first_frame)
         else:
             reduce_timer_slack()

@@ -1,0 +1,77 @@
+"""The onboard program on the real bridge physics in one process (tools/sitl/inprocess.py: Simulator + codec behind
+loopback TCP to the flight stack's own SitlTransport): arming checks clear once the sensors are in, takeoff and
+hover against the simulator's ground truth, the CoG velocity while the joints move (the joint-rate term), and the
+mocap failsafe landing on a real mocap dropout."""
+import numpy as np
+import pytest
+
+from flightstack.link.modes import FlightMode
+from flightstack.parameters import ParameterRegistry
+from params.robot_description import load_description
+from tools.sitl.inprocess import InProcessSitl
+
+
+@pytest.fixture()
+def sitl():
+    s = InProcessSitl(load_description(), ParameterRegistry(), seed=5)
+    yield s
+    s.close()
+
+
+def take_off(s, altitude=1.0):
+    c = s.vehicle.commander
+    s.run_for(0.5)
+    assert c.prearm_reasons() == []
+    assert c.arm(False).ok
+    s.run_for(0.1)
+    assert c.takeoff(altitude).ok
+    assert s.run_for(20.0, until=lambda: c.mode == FlightMode.HOVER)
+    s.run_for(4.0)
+
+
+def test_arms_takes_off_and_hovers_at_the_target(sitl):
+    v, c = sitl.vehicle, sitl.vehicle.commander
+    assert c.prearm_reasons()[:3] == ["estimator not initialised", "IMU unhealthy", "mocap unhealthy"]
+    assert c.arm(False).text == "PreArm: estimator not initialised" and c.mode == FlightMode.DISARMED
+    take_off(sitl)                                      # the checks clear within half a second of sensor data
+    errs = []
+    for _ in range(200):
+        sitl.step()
+        gt = sitl.frame.ground_truth
+        errs.append(c.targets.position - gt.cog_position)
+    errs = np.array(errs)
+    assert np.all(np.abs(errs).max(axis=0) < [0.01, 0.01, 0.03])
+    assert c.targets.position[2] == pytest.approx(c.home[2] + 1.0)
+    assert v.transport.stats.commands_sent == v.transport.stats.frames   # every frame answered
+    assert v.output_errors == 0 and v.link.handler_errors == 0
+
+
+def test_cog_velocity_includes_the_joint_rates_while_transforming(sitl):
+    v, c = sitl.vehicle, sitl.vehicle.commander
+    take_off(sitl)
+    assert c.transform("transformed", 0.0).ok
+    sitl.run_for(2.0)                                    # into the constant-speed part of the profile
+    est, naive = [], []
+    for _ in range(150):
+        sitl.step()
+        st, gt = v.state, sitl.frame.ground_truth
+        est.append(v.cog.velocity - gt.cog_velocity)
+        naive.append(v.controller.cog_state(st.position, st.velocity, st.rotation, st.angular_velocity).velocity
+                     - gt.cog_velocity)
+    est_rms = np.sqrt(np.mean(np.square(est), axis=0))
+    naive_rms = np.sqrt(np.mean(np.square(naive), axis=0))
+    assert np.all(est_rms < 0.02), est_rms
+    assert naive_rms.max() > 3 * est_rms.max(), (naive_rms, est_rms)   # the term matters while transforming
+
+
+def test_mocap_dropout_in_flight_lands_and_disarms(sitl):
+    v, c = sitl.vehicle, sitl.vehicle.commander
+    take_off(sitl)
+    sitl.sim.queue_event("mocap_dropout", (3.0,))
+    t0 = sitl.now
+    assert sitl.run_for(2.0, until=lambda: c.mode == FlightMode.LAND)
+    assert c.failsafe == "mocap lost"
+    assert sitl.now - t0 == pytest.approx(ParameterRegistry().get("FS_MOCAP_TMO"), abs=0.05)
+    assert sitl.run_for(20.0, until=lambda: c.mode == FlightMode.DISARMED)
+    assert sitl.frame.ground_truth.cog_position[2] < c.home[2] + 0.05   # on the floor
+    assert c.events[-2:][0][1] == "LAND" and c.events[-1][1] == "DISARMED"
