@@ -62,6 +62,7 @@ class Progress:
         self._live = None
         self._console = None
         self.updates = 0
+        self.draws = 0
 
     # ------------------------------------------------------------------ context
     def __enter__(self) -> "Progress":
@@ -95,6 +96,7 @@ class Progress:
         self.fields.update(fields)
         if self._live is not None and now - self._last_draw >= self.min_interval:
             self._last_draw = now
+            self.draws += 1
             self._live.update(self.text(), refresh=True)
 
     def note(self, text: str) -> None:
@@ -108,7 +110,7 @@ class Progress:
         if self._sim0 is None or "sim_time" not in self.fields:
             return None
         wall = self.clock() - self._sim0[0]
-        return None if wall <= 0 else (self.fields["sim_time"] - self._sim0[1]) / wall
+        return None if wall < 0.5 else (self.fields["sim_time"] - self._sim0[1]) / wall   # too early to tell
 
     def text(self) -> str:
         """The status line as plain text."""
