@@ -34,6 +34,10 @@ SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE"
 MAV_TYPE_GCS = dialect.MAV_TYPE_GCS
 MAV_AUTOPILOT_INVALID = dialect.MAV_AUTOPILOT_INVALID
 FLYING_MODES = ("TAKEOFF", "HOVER", "TRANSFORM", "LAND", "GRASP", "MANIPULATE")
+# requests ground stations send while connecting or monitoring: not events of the flight
+ROUTINE_COMMANDS = {dialect.MAV_CMD_REQUEST_MESSAGE, dialect.MAV_CMD_RUN_PREARM_CHECKS,
+                    dialect.MAV_CMD_SET_MESSAGE_INTERVAL, dialect.MAV_CMD_GET_MESSAGE_INTERVAL,
+                    dialect.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES, dialect.MAV_CMD_GET_HOME_POSITION}
 _MAX_RECORD_GAP_US = 7 * 24 * 3600 * 10 ** 6   # a "timestamp" this far from the last one means we lost sync
 
 
@@ -272,7 +276,7 @@ def _commands(log: Tlog) -> list[dict]:
         mtype = m.get_type()
         src = (m.get_srcSystem(), m.get_srcComponent())
         if mtype in ("COMMAND_LONG", "COMMAND_INT") and src != veh:
-            if m.command == dialect.MAV_CMD_REQUEST_MESSAGE or (mtype == "COMMAND_LONG" and m.confirmation > 0):
+            if m.command in ROUTINE_COMMANDS or (mtype == "COMMAND_LONG" and m.confirmation > 0):
                 continue   # routine requests and re-sends
             item = {"t": round(e.t, 3), "command": command_name(m.command), "from": f"{src[0]}:{src[1]}",
                     "result": None}
@@ -533,13 +537,38 @@ def _plot(ax, fig: Figure, t, y, label, **kw):
     fig.series[label] = int(len(t))
 
 
-def _marks(ax, timeline: list[dict], label: bool = False) -> None:
-    """Mode changes as vertical lines (named on the top axis when `label`)."""
-    for c in timeline[1:]:
-        ax.axvline(c["t"], color="0.6", lw=0.7, ls=":")
+class Marks(list):
+    """The mode timeline (a list, as mode_timeline returns it) plus the parameter changes, for marking plots."""
+
+    def __init__(self, timeline: list[dict], params: list[dict] | None = None) -> None:
+        super().__init__(timeline)
+        self.params = list(params or [])
+
+
+def _marks(ax, timeline, label: bool = False) -> None:
+    """Mode changes as grey dotted lines and parameter changes as red dashed ones (named on the top axis when
+    `label`), so the effect of a retuned gain lines up with the moment it was set."""
+    prev = None
+    for c in timeline:
+        state = (c["mode"], c["armed"])
+        if prev is not None and state != prev:
+            ax.axvline(c["t"], color="0.6", lw=0.7, ls=":")
+            if label:
+                ax.text(c["t"], 1.0, f" {c['mode']}", transform=ax.get_xaxis_transform(), fontsize=7,
+                        rotation=90, va="top", ha="left", color="0.35")
+        prev = state
+    groups: list[list[dict]] = []          # changes within 0.5 s of each other share one line (a file load)
+    for p in getattr(timeline, "params", []):
+        if groups and p["t"] - groups[-1][0]["t"] <= 0.5:
+            groups[-1].append(p)
+        else:
+            groups.append([p])
+    for g in groups:
+        ax.axvline(g[0]["t"], color="tab:red", lw=0.8, ls="--", alpha=0.7)
         if label:
-            ax.text(c["t"], 1.0, f" {c['mode']}", transform=ax.get_xaxis_transform(), fontsize=7, rotation=90,
-                    va="top", ha="left", color="0.35")
+            text = ", ".join(f"{p['name']}={p['value']:g}" for p in g[:3]) + (f" +{len(g) - 3}" if len(g) > 3 else "")
+            ax.text(g[0]["t"], 0.0, f" {text}", transform=ax.get_xaxis_transform(), fontsize=7,
+                    rotation=90, va="bottom", ha="left", color="tab:red")
 
 
 def _new(name: str, rows: int, title: str, height: float = 2.3):
@@ -828,8 +857,8 @@ FIGURES = (fig_position, fig_attitude, fig_rotors, fig_gyro, fig_joints, fig_wre
 
 def build_figures(log: Tlog) -> list[Figure]:
     """Every figure the log has data for (matplotlib figures; close them with matplotlib.pyplot.close)."""
-    timeline = mode_timeline(log)
-    return [f for f in (build(log, timeline) for build in FIGURES) if f is not None]
+    marks = Marks(mode_timeline(log), _param_events(log)[0])
+    return [f for f in (build(log, marks) for build in FIGURES) if f is not None]
 
 
 def plot_log(tlog, out_dir, dpi: int = 110) -> list[Path]:

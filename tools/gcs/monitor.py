@@ -54,7 +54,9 @@ class Monitor:
         if request_all:
             for mid in REQUESTED_AT_START:
                 mav.command_long_send(ts, tc, dialect.MAV_CMD_REQUEST_MESSAGE, 0, mid, 0, 0, 0, 0, 0, 0)
-        self.refresh_prearm()
+        hb = self.client.vehicle_heartbeat
+        if hb is None or not hb.base_mode & dialect.MAV_MODE_FLAG_SAFETY_ARMED:
+            self.refresh_prearm()    # pre-arm checks matter (and are reported) only while disarmed
         for name in self.watch:
             mav.param_request_read_send(ts, tc, name.encode("ascii"), -1)
 

@@ -148,7 +148,7 @@ class SetResult:
     """Outcome of one PARAM_SET: `ok` when the vehicle echoed the value sent."""
     name: str
     requested: float
-    value: float | None           # the value the vehicle reports now (None: no answer)
+    value: float | None           # the value the vehicle reports now, as its shortest decimal (None: no answer)
     ok: bool
     error: str | None = None      # PARAM_ERROR name, 'NO_ANSWER' or 'MISMATCH'
     reason: str | None = None     # the vehicle's STATUSTEXT about it
@@ -156,8 +156,8 @@ class SetResult:
 
     def describe(self) -> str:
         if self.ok:
-            return f"{self.name} = {format_number(wire_value(self.value))}"
-        kept = "" if self.value is None else f"; vehicle keeps {format_number(wire_value(self.value))}"
+            return f"{self.name} = {format_number(self.value)}"
+        kept = "" if self.value is None else f"; vehicle keeps {format_number(self.value)}"
         why = self.reason or self.error or "rejected"
         return f"{self.name} = {format_number(self.requested)} rejected: {why}{kept}"
 
