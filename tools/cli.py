@@ -10,9 +10,9 @@ import sys
 COMMANDS = {
     "analyze": "tools.cmd_analyze",
     "bench": "tools.cmd_bench",
+    "fly": "tools.cmd_fly",
     "gcs": "tools.cmd_gcs",
     "log": "tools.cmd_log",
-    "fly": "tools.cmd_fly",
     "param": "tools.cmd_param",
     "sim": "tools.cmd_sim",
     "sitl": "tools.cmd_sitl",
