@@ -177,3 +177,29 @@ def test_wait_until_the_effect_shows_or_time_out(vehicle):
     rc, _, err = run_cli("gcs", "takeoff", "1", "--wait", "--wait-timeout", "1.5", "--link", link)
     assert rc == 3 and "timed out after 1.5 s waiting for HOVER (vehicle: TAKEOFF, armed)" in err
     assert time.monotonic() - t0 < 4.0
+
+
+@pytest.mark.parametrize("vehicle_side, ground_side", [
+    ("udpout:127.0.0.1:{port}", "udpin:127.0.0.1:{port}"),      # `dragon fly`'s default: the vehicle sends to us
+    ("tcpin:127.0.0.1:{port}", "tcp:127.0.0.1:{port}"),
+])
+def test_commands_and_snapshots_over_other_link_kinds(vehicle_side, ground_side):
+    port = free_tcp_port() if vehicle_side.startswith("tcp") else free_udp_port()
+    with serviced_vehicle(urls=(vehicle_side.format(port=port),)) as vehicle:
+        link = ground_side.format(port=port)
+        rc, out, err = run_cli("gcs", "arm", "--link", link)
+        assert rc == 0 and vehicle.handler.armed, err
+        rc, out, err = run_cli("gcs", "monitor", "--once", "--json", "--link", link)
+        snap = json.loads(out)
+        assert rc == 0 and snap["mode"] == "IDLE" and snap["armed"] is True
+        rc, out, _ = run_cli("param", "get", "POS_KP_X", "--link", link)
+        assert rc == 0 and out.strip() == "POS_KP_X 3.6"
+
+
+def free_tcp_port() -> int:
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
