@@ -75,6 +75,10 @@ def _monitor(args) -> int:
             raise CommandError(problem)
     if args.rate is not None and not 0 < args.rate <= 1000:
         raise CommandError("--rate must be in (0, 1000] Hz")
+    if args.json and not args.once and args.duration is None:
+        raise CommandError("--json needs --once or --duration (one snapshot at the end)")
+    if args.duration is not None and not args.duration > 0:
+        raise CommandError("--duration must be positive")
     client = open_client(args)
     try:
         monitor = Monitor(client, args.param)
@@ -83,8 +87,6 @@ def _monitor(args) -> int:
         if args.once:
             snap = collect_once(monitor, args.timeout)
         elif args.json:
-            if args.duration is None:
-                raise CommandError("--json needs --once or --duration (one snapshot at the end)")
             monitor.start()
             import time
             end = time.monotonic() + args.duration
