@@ -8,6 +8,9 @@ loop_timing(rate_hz, seconds, realtime): the flight stack's tick time at LOOP_RA
 hover flight: lockstep (thread CPU time per tick, i.e. what the tick would take on this machine without the bridge)
 or real time (free-running bridge at that frame rate, the loop on its own absolute deadlines: wall time, overruns
 and long loops as they happen).
+
+loop_alone(rate_hz, seconds): the loop on its real-time deadlines with no simulator running beside it (replayed
+sensor frames of a hover flight): the onboard computer's view.
 """
 from __future__ import annotations
 
@@ -41,12 +44,92 @@ def loop_timing(rate_hz: float, seconds: float = 10.0, realtime: bool = False, s
             f"{key}_flight_ok": r["passed"]}
 
 
+class _ReplayTransport:
+    """Sensor frames recorded from a SITL flight, handed out in order; commands are counted, not sent."""
+
+    def __init__(self, frames, servo):
+        self.frames, self.servo = frames, servo
+        self.i = 0
+        self.commands = 0
+
+    def next_frame(self, timeout: float = 1.0):
+        if self.i >= len(self.frames):
+            raise TimeoutError("replay exhausted")
+        self.i += 1
+        return self.frames[self.i - 1]
+
+    def send_command(self, *args) -> None:
+        self.commands += 1
+
+    def close(self) -> None:
+        pass
+
+
+def loop_alone(rate_hz: float = 400.0, seconds: float = 10.0, seed: int = 0) -> dict:
+    """The onboard loop on its own real-time deadlines with nothing else running: the sensor frames of a hover
+    flight at `rate_hz` are recorded first (in-process SITL), then replayed to a fresh vehicle whose loop runs on
+    the real-time pacer for `seconds` (wall-clock tick times, overruns, long loops; what the loop does on this
+    machine without a simulator competing for its two cores)."""
+    from flightstack.link.modes import FlightMode
+    from flightstack.parameters import ParameterRegistry
+    from flightstack.runtime.loop import RealtimePacer, reduce_timer_slack, run_loop
+    from flightstack.runtime.vehicle import Vehicle, VehicleConfig
+    from params.robot_description import load_description
+    from sim_bridge.model import ModelOptions
+    from sim_bridge.simulator import SimConfig
+    from tools.sitl.inprocess import InProcessSitl
+    from tools.sitl.runner import physics_hz_for
+
+    desc = load_description()
+    reg = ParameterRegistry()
+    reg.set("LOOP_RATE_HZ", rate_hz)
+    sim_cfg = SimConfig(rate_hz=rate_hz, model=ModelOptions(physics_hz=physics_hz_for(rate_hz)))
+    s = InProcessSitl(desc, reg, sim_config=sim_cfg, seed=seed)
+    c = s.vehicle.commander
+    try:
+        s.run_for(0.5)
+        c.arm(False)
+        s.run_for(0.1)
+        c.takeoff(1.0)
+        s.run_for(20.0, until=lambda: c.mode == FlightMode.HOVER)
+        frames = []
+        n = int(round(seconds * rate_hz)) + 1
+        for _ in range(n):
+            s.step()
+            frames.append(s.frame)
+    finally:
+        s.close()
+    transport = _ReplayTransport(frames, s.transport.servo)
+    v = Vehicle(desc, reg, transport, VehicleConfig(gcs_urls=["udpin:127.0.0.1:0"]))
+    v.warm_up()
+    v.loop_clock0 = frames[0].t
+    reduce_timer_slack()
+
+    def poll():
+        try:
+            return [transport.next_frame()]
+        except TimeoutError:
+            v.stop()
+            return []
+
+    pacer = RealtimePacer(1.0 / rate_hz, poll, lambda fr: fr[-1].t if fr else v._now)
+    run_loop(pacer, v.tick, v.between, v.stats, v.running)
+    v.close()
+    st = v.stats.summary()
+    key = f"loop{int(rate_hz)}_alone"
+    return {f"{key}_ticks": st["ticks"], f"{key}_overruns": st["overruns"], f"{key}_long_loops": st["long_loops"],
+            f"{key}_tick_us_p50": st["tick_us_p50"], f"{key}_tick_us_p99": st["tick_us_p99"],
+            f"{key}_tick_us_max": st["tick_us_max"], f"{key}_skipped": pacer.skipped_total}
+
+
 def bench_runtime(seconds: float = 10.0) -> dict:
-    """Everything above: hover_rtf, and the tick times at 100 and 400 Hz, lockstep and real time."""
+    """Everything above: hover_rtf, the tick times at 100 and 400 Hz in lockstep and in real time against the
+    bridge, and the loop alone in real time at 100 and 400 Hz."""
     out = hover_rtf(seconds)
     for rate in (100.0, 400.0):
         for rt in (False, True):
             out.update(loop_timing(rate, seconds, rt))
+        out.update(loop_alone(rate, seconds))
     return out
 
 

@@ -35,6 +35,9 @@ def register(sub) -> None:
                         "the driver's acknowledgement (used by `dragon sitl`)")
     p.add_argument("--sync-period", type=float, default=0.1, help="sync cadence in loop seconds (default 0.1)")
     p.add_argument("--sync-timeout", type=float, default=60.0, help="give up after S s without an ack")
+    p.add_argument("--rt-priority", type=int, default=0, metavar="N",
+                   help="real-time loop: SCHED_FIFO priority N and locked memory (needs root or CAP_SYS_NICE; "
+                        "ArduPilot uses 12; default 0 = normal scheduling)")
     p.add_argument("--summary", default=None, metavar="FILE.json", help="write the run summary (loop statistics)")
     p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
     p.set_defaults(handler=run)
@@ -84,12 +87,14 @@ def run(args) -> int:
         raise CommandError(str(e)) from None
     if args.duration is not None and not args.duration > 0:
         raise CommandError("--duration must be positive")
+    if not 0 <= args.rt_priority <= 99:
+        raise CommandError("--rt-priority must be 0..99")
     desc = load_description(args.robot)
     registry = build_registry(args.params, args.set)
     transport = SitlTransport(args.sim_host, args.sim_port, desc)
     cfg = VehicleConfig(gcs_urls=gcs, sync_url=args.sync, sync_period=args.sync_period,
                         sync_timeout=args.sync_timeout, tlog_path=args.log, duration=args.duration,
-                        frame_timeout=args.frame_timeout)
+                        frame_timeout=args.frame_timeout, rt_priority=args.rt_priority)
     try:
         vehicle = Vehicle(desc, registry, transport, cfg, log=say)
     except OSError as e:

@@ -277,7 +277,8 @@ class Commander:
         now = inp.now
         if not self.q_initialized and inp.q_meas is not None:
             self._init_joints(inp.q_meas)
-        self._reasons = self.prearm_reasons()
+        if self.mode == FlightMode.DISARMED:       # only a disarmed vehicle reports (and arms on) pre-arm checks
+            self._reasons = self.prearm_reasons()
         mode = self.mode
         if mode == FlightMode.DISARMED:
             self._hold_here()

@@ -21,11 +21,13 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import gc
+import os
 import time
 from typing import Callable, Protocol
 
 SPIN_NS = 300_000              # busy-wait tail before each real-time deadline
 PR_SET_TIMERSLACK = 29
+MCL_CURRENT, MCL_FUTURE = 1, 2
 
 
 class Pacer(Protocol):
@@ -43,6 +45,23 @@ def reduce_timer_slack() -> bool:
         return libc.prctl(PR_SET_TIMERSLACK, 1, 0, 0, 0) == 0
     except (OSError, AttributeError):
         return False
+
+
+def set_realtime_priority(priority: int) -> str:
+    """SCHED_FIFO at `priority` and mlockall (ArduPilot's Linux HAL runs its main loop at FIFO 12), best effort:
+    returns what was done or why not (needs root, CAP_SYS_NICE or RLIMIT_RTPRIO)."""
+    done = []
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(priority)))
+        done.append(f"SCHED_FIFO {priority}")
+    except (OSError, AttributeError) as e:
+        done.append(f"no SCHED_FIFO ({e})")
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        done.append("memory locked" if libc.mlockall(MCL_CURRENT | MCL_FUTURE) == 0 else "no mlockall")
+    except (OSError, AttributeError):
+        done.append("no mlockall")
+    return ", ".join(done)
 
 
 class LockstepPacer:

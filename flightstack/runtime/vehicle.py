@@ -37,13 +37,14 @@ from params.frames import quat_to_rot
 from params.robot_description import RobotDescription
 
 from .commander import Commander, TickInputs
-from .loop import LockstepPacer, RealtimePacer, reduce_timer_slack, run_loop
+from .loop import LockstepPacer, RealtimePacer, reduce_timer_slack, run_loop, set_realtime_priority
 from .stats import LoopStats
 from .sync import (W_ARMED, W_COG, W_GT_COG, W_MODE, W_Q, W_Q_ERR_MAX, W_TARGET, N_Q_MAX, SyncPoint,
                    SyncTransport)
 
 PERF_TEXT_INTERVAL_S = 10.0     # at most one "PERF:" warning per this much loop time
 POLL_TIMEOUT_S = 2e-4           # real-time pacer: how long one non-blocking frame poll may wait
+LINK_SERVICE_HZ = 100.0         # the GCS link is serviced every tick up to this rate, every k-th tick above it
 JOINT_RATE_EPS = 5e-3           # rad/s: joints slower than this count as still (no CoG-rate term)
 
 
@@ -56,6 +57,7 @@ class VehicleConfig:
     tlog_path: str | None = None
     duration: float | None = None     # stop after this much loop time (s)
     frame_timeout: float = 30.0       # lockstep: give up when the bridge sends nothing for this long (s)
+    rt_priority: int = 0              # real time: SCHED_FIFO priority of the loop (0 = normal scheduling)
 
 
 def attitude_error(R, R_des) -> np.ndarray:
@@ -107,6 +109,8 @@ class Vehicle:
         self.exit_reason = ""
         self._perf_said = -math.inf
         self._next_status = 0.0
+        self._link_every = max(1, int(round(self.rate_hz / LINK_SERVICE_HZ)))
+        self._link_countdown = 0
         if config.tlog_path:
             # stamped with the loop clock (simulation time in SITL) from the wall time at start, so a lockstep
             # log replays at simulation speed
@@ -271,9 +275,14 @@ class Vehicle:
         tel.f_min, tel.tau_min, tel.f_min_fixed_roll, tel.tau_min_fixed_roll = self.controller.controllability()
 
     def between(self, now: float) -> None:
-        self.fill_telemetry()
-        self._controller_status(self._loop_now())
-        self.link.service(self._loop_now(), self.telemetry)
+        """The GCS link (and its telemetry snapshot) at no more than LINK_SERVICE_HZ, the loop statistics window,
+        the controllability status; every tick."""
+        self._link_countdown -= 1
+        if self._link_countdown <= 0:
+            self._link_countdown = self._link_every
+            self.fill_telemetry()
+            self._controller_status(self._loop_now())
+            self.link.service(self._loop_now(), self.telemetry)
         w = self.stats.roll(now)
         if w is not None:
             tel = self.telemetry
@@ -291,6 +300,7 @@ class Vehicle:
         sync = self.sync
         if sync is None or not sync.due(self._loop_now()):
             return
+        self.fill_telemetry()            # the driver's commands see this tick's state
         d = sync.window.data
         cmd = self.commander
         d[W_MODE] = int(cmd.mode)
@@ -330,6 +340,8 @@ class Vehicle:
             pacer = LockstepPacer(lambda: self.transport.next_frame(timeout=timeout), first_frame)
         else:
             reduce_timer_slack()
+            if self.cfg.rt_priority > 0:
+                self.log(f"real-time scheduling: {set_realtime_priority(self.cfg.rt_priority)}")
             pending = [first_frame]
 
             def poll() -> list:

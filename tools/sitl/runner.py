@@ -222,7 +222,8 @@ def run_scenario(opt: SitlOptions) -> dict:
         wall = time.monotonic() - wall0 if wall0 is not None else 0.0
         progress.done()
         children.wait("fly", 30.0)
-        children.wait("bridge", 30.0)
+        # a lockstep bridge stops when its client leaves; a free-running one keeps going (close() ends it)
+        children.wait("bridge", 1.0 if opt.realtime else 30.0)
     finally:
         children.close()
         gcs.close()
