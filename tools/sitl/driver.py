@@ -24,6 +24,8 @@ from params.mavlink import dragon as mavlink  # noqa: E402
 GCS_SYSID, GCS_COMPID = 255, 190
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
 MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID = 6, 8
+DOZE = 0.6            # fraction of the last ack-to-marker interval slept before reading
+DOZE_MAX_S = 0.1
 PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 COMMAND_NAMES = {
     mavlink.MAV_CMD_COMPONENT_ARM_DISARM: "ARM_DISARM", mavlink.MAV_CMD_NAV_TAKEOFF: "TAKEOFF",
@@ -88,14 +90,24 @@ class SitlGcs:
         self.markers = 0
         self._next_heartbeat = 0.0
         self._chunks: dict[int, list[str]] = {}
+        self._last_ack: float | None = None
+        self._interval: float | None = None    # smoothed wall time from an ack to the next marker
 
     def close(self) -> None:
         self.sock.close()
 
     # ------------------------------------------------------------------ input
     def next_marker(self, timeout: float, alive=lambda: True) -> Marker:
-        """Read messages until the next SYNC marker (wall `timeout`; `alive()` False aborts early)."""
+        """Read messages until the next SYNC marker (wall `timeout`; `alive()` False aborts early).
+
+        The telemetry between two markers waits in the socket buffer while the driver dozes for DOZE of the last
+        marker interval: on this 2-core machine a driver woken by every datagram takes CPU from the lockstep pair
+        (bridge and flight stack), and the marker is read at most a fraction of an interval late."""
         deadline = time.monotonic() + timeout
+        if self._last_ack is not None and self._interval is not None:
+            doze = DOZE * self._interval - (time.monotonic() - self._last_ack)
+            if doze > 0:
+                time.sleep(min(doze, DOZE_MAX_S))
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -115,6 +127,10 @@ class SitlGcs:
                 if m is not None:
                     marker = m
             if marker is not None:
+                now = time.monotonic()
+                if self._last_ack is not None:
+                    iv = now - self._last_ack
+                    self._interval = iv if self._interval is None else 0.8 * self._interval + 0.2 * iv
                 return marker
 
     def _handle(self, msg) -> Marker | None:
@@ -178,6 +194,7 @@ class SitlGcs:
         data = [1.0 if stop else 0.0] + [0.0] * (S.DATA_LEN - 1)
         self._send(self.mav.debug_float_array_encode(marker.time_usec, S.ACK_NAME.encode(), marker.index & 0xFFFF,
                                                      data))
+        self._last_ack = time.monotonic()
 
 
 def result_name(result: int | None) -> str:

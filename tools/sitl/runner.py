@@ -29,7 +29,7 @@ from pathlib import Path
 STARTUP_TIMEOUT_S = 300.0     # cold numba compile of a fresh clone included
 MARKER_TIMEOUT_S = 60.0
 BRIDGE_TIMEOUT_S = 120.0      # the bridge gives up after this long without an actuator command
-SIM_LIMIT_S = 900.0           # the bridge stops by itself after this much simulated time
+SIM_MARGIN_S = 300.0          # the bridge stops by itself this long (simulated) after the scenario should have
 LISTEN_RE = re.compile(r"listening on 127\.0\.0\.1:(\d+)")
 
 
@@ -176,7 +176,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     try:
         bridge = ["sim", "--scene", "empty", "--port", "0", "--control-port", "0", "--seed", str(opt.seed),
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz_for(rate):g}",
-                  "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{SIM_LIMIT_S:g}"]
+                  "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
         bridge += ["--robot", opt.robot] if opt.robot else []
         children.start("bridge", bridge)
@@ -293,6 +293,10 @@ def run_from_args(args) -> int:
                       params=args.params, sets=list(args.set), seed=args.seed, realtime=args.realtime,
                       gcs=list(args.gcs), report=args.report, log=args.log, keep_logs=args.keep_logs,
                       progress=sys.stderr.isatty() and not args.quiet)
-    report = run_scenario(opt)
+    from tools.cli import CommandError
+    try:
+        report = run_scenario(opt)
+    except SitlError as e:
+        raise CommandError(str(e)) from None
     print(json.dumps(report, indent=2))
     return 0 if report["passed"] else 1
