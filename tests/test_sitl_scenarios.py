@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from tools.sitl.runner import SitlOptions, physics_hz_for, run_scenario
+from tools.sitl.runner import SitlError, SitlOptions, physics_hz_for, run_scenario
 from tools.sitl.scenarios import SCENARIOS, Accumulator, criteria
 
 pytestmark = pytest.mark.sitl
@@ -124,4 +124,6 @@ def test_criteria_and_physics_rate_helpers():
     res = {c.name: (c.value, c.ok) for c in criteria(SCENARIOS["hover"], acc)}
     assert res["rms_pos_err_m.x"] == (0.02, True) and res["rms_pos_err_m.y"] == (0.04, False)
     assert res["rms_att_err_rad.yaw"] == (0.01, True)
-    assert [physics_hz_for(r) for r in (100, 200, 400, 250)] == [1000, 1000, 1200, 1000]
+    assert [physics_hz_for(r) for r in (100, 200, 400, 250, 150, 50)] == [1000, 1000, 1200, 1000, 1200, 1000]
+    with pytest.raises(SitlError):
+        physics_hz_for(333)

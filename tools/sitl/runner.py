@@ -54,11 +54,21 @@ class SitlError(RuntimeError):
     """The SITL processes could not be started."""
 
 
+SENSOR_HZ = 200                # the bridge's IMU rate (its mocap runs at 100 Hz, a divisor)
+PHYSICS_MAX_HZ = 5000
+
+
 def physics_hz_for(rate_hz: float) -> float:
-    """The bridge's physics rate: the smallest multiple of the loop rate that is >= 1 kHz (and divisible by the
-    IMU's 200 Hz and the mocap's 100 Hz for the rates the loop supports)."""
-    k = max(1, math.ceil(1000.0 / rate_hz - 1e-9))
-    return rate_hz * k
+    """The bridge's physics rate: the smallest common multiple of the loop rate and the sensor rates that is at
+    least 1 kHz (the bridge needs whole physics steps per frame and per sensor sample)."""
+    if not float(rate_hz).is_integer():
+        raise SitlError(f"LOOP_RATE_HZ {rate_hz:g}: SITL needs a whole number of Hz")
+    base = math.lcm(int(rate_hz), SENSOR_HZ)
+    hz = base * max(1, math.ceil(1000 / base))
+    if hz > PHYSICS_MAX_HZ:
+        raise SitlError(f"LOOP_RATE_HZ {rate_hz:g} would need {hz} Hz physics (loop and {SENSOR_HZ} Hz sensor "
+                        f"steps); choose a rate sharing more factors with {SENSOR_HZ}, e.g. 100, 200, 250, 400")
+    return float(hz)
 
 
 def _child_env() -> dict:
@@ -159,6 +169,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     sets = list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
     registry = build_registry(opt.params, sets)   # validates everything before any process starts
     rate = float(registry.get("LOOP_RATE_HZ"))
+    physics_hz = physics_hz_for(rate)
     duration = opt.duration if opt.duration is not None else scenario.default_duration
 
     log_dir = Path(opt.keep_logs) if opt.keep_logs else Path(tempfile.mkdtemp(prefix="dragon-sitl-"))
@@ -175,7 +186,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     wall0 = None
     try:
         bridge = ["sim", "--scene", "empty", "--port", "0", "--control-port", "0", "--seed", str(opt.seed),
-                  "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz_for(rate):g}",
+                  "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
         bridge += ["--robot", opt.robot] if opt.robot else []
