@@ -237,11 +237,11 @@ class Vehicle:
             tel.mocap_healthy = st.mocap_healthy
             tel.estimator_healthy = st.initialized
             tel.root_position_enu = st.position
-            tel.body_rates_flu = st.angular_velocity
-        if cog is not None:
+        if cog is not None:                  # the controlled body frame is {CoG}: its attitude and rates
             tel.cog_position_enu = cog.position
             tel.velocity_enu = cog.velocity
             tel.attitude_q = _quat_of(cog.R)
+            tel.body_rates_flu = cog.omega
         if out is not None:
             tel.pos_error_enu = out.errors[:3]
             tel.att_error_flu = out.errors[3:]

@@ -249,7 +249,7 @@ def transform(ctx: ScenarioContext, opt: dict):
     desc = opt["desc"]
     yield from _ready_and_takeoff(ctx, opt["altitude"])
     yield from ctx.wait(SETTLE_S)
-    ctx.phase("hover_normal")
+    ctx.phase("hover_start")
     yield from ctx.wait(3.0)
     for name, pose, hover_s in (("transform", "transformed", opt["duration"]), ("transform_back", "normal", 3.0)):
         t0 = ctx.now
