@@ -45,7 +45,7 @@ def test_mavproxy_arms_takes_off_and_lands_dragon_fly(tmp_path):
                                f"udpout:127.0.0.1:{gcs_port}", "--duration", "100",
                                "--summary", str(tmp_path / "fly.json")])
         mavproxy = MavProxy(f"udpin:127.0.0.1:{gcs_port}", tmp_path)
-        mavproxy.expect("Detected vehicle 1:1", timeout=90)
+        mavproxy.expect("Detected vehicle 1:1", timeout=240)   # a cold numba cache compiles the tick first
         mavproxy.expect(f"Received {len(ParameterRegistry())} parameters")
         mavproxy.send("arm throttle")
         mavproxy.expect("ARMED")
