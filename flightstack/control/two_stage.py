@@ -40,7 +40,7 @@ INFO_SATURATED = 3     # 1 when a limit clipped the command
 INFO_RESIDUAL_TR = 4   # stage-1 ||w_tr - Q lambda_tr||
 INFO_CONVERGED = 5     # 1 when stage 1 reached the tolerance
 INFO_BRANCH = 6        # BRANCH_* bits
-INFO_F_FIXED = 7       # f'_min at the commanded rolls
+INFO_F_FIXED = 7       # f'_min at the commanded rolls (stage-1 geometry: eqs 77-81 are functions of phi_des)
 INFO_TAU_FIXED = 8     # tau'_min at the commanded rolls
 INFO_F_FIXED_TR = 9    # f'_min at the stage-1 rolls before singularity avoidance
 INFO_TAU_FIXED_TR = 10
@@ -212,7 +212,10 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
                 info[INFO_BRANCH] += BRANCH_SR_INVERSE
                 info[INFO_SR_EPS] = eps
                 info[INFO_SR_GAP] = gap2
-    f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta)
+    if int(info[INFO_BRANCH]) & BRANCH_SINGULARITY:
+        f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr)
+    else:   # the rolls are the stage-1 rolls: same minima
+        f1, t1 = f0, t0
     info[INFO_F_FIXED] = f1
     info[INFO_TAU_FIXED] = t1
     clipped = apply_limits(lam, phi, theta, cfg[CFG_THRUST_MIN], cfg[CFG_THRUST_MAX], roll_lo, roll_hi, pitch_lo,

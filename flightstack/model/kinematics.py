@@ -135,17 +135,28 @@ def fixed_mass_moment(link_R, link_o, joint_R, joint_o, link_mass, link_com, joi
 
 @njit(cache=True)
 def gimbal_points(link_R, link_o, gimbal, phi, theta, rotor_p, rotor_u, roll_c, pitch_c):
-    """Rotor positions p_{F_i}, thrust directions u_i (eq 1), and gimbal module CoMs, in root coordinates."""
+    """Rotor positions p_{F_i}, thrust directions u_i (eq 1), and gimbal module CoMs, in root coordinates.
+
+    Scalar code on purpose (it runs in every allocation iteration): R_G = R_L R_x(phi) and R_F = R_G R_y(theta)
+    are formed column by column without temporaries."""
     n = link_R.shape[0]
     for i in range(n):
-        RG = mm(link_R[i], rot_x(phi[i]))
-        g = link_o[i] + mv(link_R[i], gimbal[i, 0:3])
-        pf = g + RG[:, 2] * gimbal[i, G_PITCH_OFF]
-        RF = mm(RG, rot_y(theta[i]))
-        rotor_p[i] = pf
-        rotor_u[i] = RF[:, 2]
-        roll_c[i] = g + mv(RG, gimbal[i, 5:8])
-        pitch_c[i] = pf + mv(RF, gimbal[i, 9:12])
+        R = link_R[i]
+        cp, sp = np.cos(phi[i]), np.sin(phi[i])
+        ct, st = np.cos(theta[i]), np.sin(theta[i])
+        d = gimbal[i, G_PITCH_OFF]
+        for r in range(3):
+            g0 = R[r, 0]                               # R_G column x (unchanged by the roll)
+            g1 = cp * R[r, 1] + sp * R[r, 2]           # R_G column y
+            g2 = -sp * R[r, 1] + cp * R[r, 2]          # R_G column z
+            f0 = ct * g0 - st * g2                     # R_F column x
+            f2 = st * g0 + ct * g2                     # R_F column z (thrust)
+            gpt = link_o[i, r] + R[r, 0] * gimbal[i, 0] + R[r, 1] * gimbal[i, 1] + R[r, 2] * gimbal[i, 2]
+            pf = gpt + g2 * d
+            rotor_p[i, r] = pf
+            rotor_u[i, r] = f2
+            roll_c[i, r] = gpt + g0 * gimbal[i, 5] + g1 * gimbal[i, 6] + g2 * gimbal[i, 7]
+            pitch_c[i, r] = pf + f0 * gimbal[i, 9] + g1 * gimbal[i, 10] + f2 * gimbal[i, 11]
 
 
 @njit(cache=True)
@@ -239,48 +250,56 @@ def wrench_gimbal_derivatives(R_des, link_R, gimbal, phi, theta, lam, rotor_p, r
     """d(Q(theta, phi) lambda)/d phi_i and /d theta_i (6 x N each), including the CoG shift that rotating a gimbal
     causes (the p of every rotor is measured from the CoG): the partial derivatives of eqs 58-59.
 
-    Also returns dc_dphi, dc_dtheta (3 x N, CoG displacement in {CoG}) for external-wrench terms (eq 29)."""
+    Also returns dc_dphi, dc_dtheta (3 x N, CoG displacement in {CoG}) for external-wrench terms (eq 29).
+    Scalar code without temporaries (it runs in every allocation iteration); root coordinates first, then {CoG}."""
     n = rotor_p.shape[0]
     f = np.zeros(3)
     for i in range(n):
-        f += lam[i] * mv(R_des, rotor_u[i])
+        for r in range(3):
+            f[r] += lam[i] * (R_des[r, 0] * rotor_u[i, 0] + R_des[r, 1] * rotor_u[i, 1] + R_des[r, 2] * rotor_u[i, 2])
     dc_dphi = np.zeros((3, n))
     dc_dtheta = np.zeros((3, n))
+    a = np.empty((7, 3))     # per rotor, root coordinates: dp/dphi, du/dphi, du/dtheta, dc/dphi, dc/dtheta, p-c, u
+    b = np.empty((7, 3))     # the same in {CoG}
     for i in range(n):
         R = link_R[i]
-        Rx, dRx = rot_x(phi[i]), drot_x(phi[i])
-        Ry, dRy = rot_y(theta[i]), drot_y(theta[i])
+        cp, sp = np.cos(phi[i]), np.sin(phi[i])
+        ct, st = np.cos(theta[i]), np.sin(theta[i])
         d = gimbal[i, G_PITCH_OFF]
-        ez_d = vec3(0.0, 0.0, d)
-        pc = gimbal[i, 9:12]
-        # rotor point and thrust direction derivatives (root coordinates)
-        RdRx = mm(R, dRx)
-        RRx = mm(R, Rx)
-        dp_dphi = mv(RdRx, ez_d)
-        du_dphi = mv(RdRx, col(Ry, 2))
-        du_dtheta = mv(RRx, col(dRy, 2))
-        # CoG derivatives: roll module and pitch module move with phi; the pitch module with theta
-        dcp = (gimbal[i, G_ROLL_MASS] * mv(RdRx, gimbal[i, 5:8])
-               + gimbal[i, G_PITCH_MASS] * mv(RdRx, ez_d + mv(Ry, pc))) / total_mass
-        dct = gimbal[i, G_PITCH_MASS] * mv(RRx, mv(dRy, pc)) / total_mass
-        dcp_c = mv(R_des, dcp)
-        dct_c = mv(R_des, dct)
-        dc_dphi[:, i] = dcp_c
-        dc_dtheta[:, i] = dct_c
-        p_c = mv(R_des, rotor_p[i] - cog)
-        u_c = mv(R_des, rotor_u[i])
-        dup = mv(R_des, du_dphi)
-        dut = mv(R_des, du_dtheta)
-        dpp = mv(R_des, dp_dphi)
-        df_p = lam[i] * dup
-        df_t = lam[i] * dut
-        dtau_p = lam[i] * (cross3(dpp, u_c) + cross3(p_c, dup)) - cross3(dcp_c, f)
-        dtau_t = lam[i] * cross3(p_c, dut) - cross3(dct_c, f)
+        m_r, m_p = gimbal[i, G_ROLL_MASS] / total_mass, gimbal[i, G_PITCH_MASS] / total_mass
+        cr1, cr2 = gimbal[i, 6], gimbal[i, 7]                     # roll module CoM (y, z) in {G_i}
+        pcx, pcy, pcz = gimbal[i, 9], gimbal[i, 10], gimbal[i, 11]  # pitch module CoM in {F_i}
         for r in range(3):
-            dW_dphi[r, i] = df_p[r]
-            dW_dphi[3 + r, i] = dtau_p[r]
-            dW_dtheta[r, i] = df_t[r]
-            dW_dtheta[3 + r, i] = dtau_t[r]
+            g0 = R[r, 0]
+            g2 = -sp * R[r, 1] + cp * R[r, 2]
+            dg1 = -sp * R[r, 1] + cp * R[r, 2]        # d(R_G col y)/dphi
+            dg2 = -cp * R[r, 1] - sp * R[r, 2]        # d(R_G col z)/dphi
+            a[0, r] = dg2 * d                                           # dp_F/dphi
+            a[1, r] = ct * dg2                                          # du/dphi = dR_G (s_t, 0, c_t)
+            a[2, r] = ct * g0 - st * g2                                 # du/dtheta = R_G (c_t, 0, -s_t)
+            # pitch module CoM c_p in {F}: R_F c = (c_t g0 - s_t g2) c_x + g1 c_y + (s_t g0 + c_t g2) c_z
+            dpc_dphi = dg2 * d + (-st * dg2) * pcx + dg1 * pcy + (ct * dg2) * pcz
+            dpc_dth = (-st * g0 - ct * g2) * pcx + (ct * g0 - st * g2) * pcz
+            a[3, r] = m_r * (dg1 * cr1 + dg2 * cr2) + m_p * dpc_dphi  # dc/dphi
+            a[4, r] = m_p * dpc_dth                                     # dc/dtheta
+            a[5, r] = rotor_p[i, r] - cog[r]
+            a[6, r] = rotor_u[i, r]
+        for k in range(7):
+            for r in range(3):
+                b[k, r] = R_des[r, 0] * a[k, 0] + R_des[r, 1] * a[k, 1] + R_des[r, 2] * a[k, 2]
+        li = lam[i]
+        for r in range(3):
+            dc_dphi[r, i] = b[3, r]
+            dc_dtheta[r, i] = b[4, r]
+            dW_dphi[r, i] = li * b[1, r]
+            dW_dtheta[r, i] = li * b[2, r]
+        # torque rows: lam (dp x u + p x du) - dc x f
+        for r in range(3):
+            r1, r2 = (r + 1) % 3, (r + 2) % 3
+            dW_dphi[3 + r, i] = (li * (b[0, r1] * b[6, r2] - b[0, r2] * b[6, r1] + b[5, r1] * b[1, r2]
+                                       - b[5, r2] * b[1, r1]) - (b[3, r1] * f[r2] - b[3, r2] * f[r1]))
+            dW_dtheta[3 + r, i] = (li * (b[5, r1] * b[2, r2] - b[5, r2] * b[2, r1])
+                                   - (b[4, r1] * f[r2] - b[4, r2] * f[r1]))
     return dc_dphi, dc_dtheta
 
 

@@ -111,7 +111,7 @@ battery:
   cell_full_v: 4.35
   cell_empty_v: 3.3
   capacity_ah: 5.2
-  internal_resistance: 0.25  # ohm
+  internal_resistance: 0.06  # ohm (the packs of the four modules in parallel; ~1.3 V sag at hover)
   current_per_thrust: 0.097  # A per (N per fan)^1.5, summed over fans
 
 # Named poses: joint angles [q1_pitch, q1_yaw, q2_pitch, q2_yaw, q3_pitch, q3_yaw] plus the desired body
