@@ -111,4 +111,8 @@ def bench_sitl(args) -> dict:
     }
     if not getattr(args, "no_link", False):
         out["lockstep_link_rtf"] = round(max(_link_rtf(min(seconds, 5.0)) for _ in range(repeats)), 2)
+    if not getattr(args, "no_hover", False):
+        # the whole SITL: bridge and flight stack processes plus the scenario driver, lockstep (tools.bench_hover)
+        from tools.bench_hover import hover_rtf
+        out.update(hover_rtf(seconds=float(getattr(args, "hover_seconds", 10.0)), repeats=repeats))
     return out

@@ -20,6 +20,8 @@ def register(sub) -> None:
     s.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per case (default 5)")
     s.add_argument("--repeats", type=int, default=2, help="best of N (default 2)")
     s.add_argument("--no-link", action="store_true", help="skip the lockstep TCP loopback case")
+    s.add_argument("--no-hover", action="store_true", help="skip hover_rtf (the whole lockstep SITL hover flight)")
+    s.add_argument("--hover-seconds", type=float, default=10.0, help="hover time of the hover_rtf flight (s)")
     s.set_defaults(handler=_runner("tools.bench_sitl", "bench_sitl"))
 
 

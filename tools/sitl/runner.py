@@ -305,9 +305,22 @@ def run_from_args(args) -> int:
                       gcs=list(args.gcs), report=args.report, log=args.log, keep_logs=args.keep_logs,
                       progress=sys.stderr.isatty() and not args.quiet)
     from tools.cli import CommandError
+    plots_dir = getattr(args, "plots", None)
+    tmp_log = None
+    if plots_dir and not opt.log:   # the plots need the flight's tlog: record one next to them
+        Path(plots_dir).mkdir(parents=True, exist_ok=True)
+        opt.log = tmp_log = str(Path(plots_dir) / "flight.tlog")
     try:
         report = run_scenario(opt)
     except SitlError as e:
         raise CommandError(str(e)) from None
+    if plots_dir:
+        from tools.logs import LogError, plot_log
+        try:
+            report["plots"] = [str(p) for p in plot_log(opt.log, plots_dir)]
+        except LogError as e:
+            report["plots_error"] = str(e)
+        if tmp_log:
+            report["log"] = tmp_log
     print(json.dumps(report, indent=2))
     return 0 if report["passed"] else 1

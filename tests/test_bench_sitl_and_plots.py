@@ -1,0 +1,27 @@
+"""`dragon bench sitl --json` prints its figures (reported, never asserted as speeds), and `dragon sitl --plots`
+writes the log plots of its own flight."""
+import json
+from pathlib import Path
+
+from tools.cli import main
+
+
+def test_bench_sitl_json_contract(capsys):
+    assert main(["bench", "sitl", "--json", "--seconds", "1", "--repeats", "1", "--hover-seconds", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    for key in ("physics_rtf", "physics_contacts_rtf", "lockstep_link_rtf", "hover_rtf"):
+        assert out[key] > 0, key
+    assert out["hover_tick_us_p50"] > 0 and out["hover_sim_s"] > 2
+
+
+def test_sitl_plots_its_own_log(capsys, tmp_path):
+    plots = tmp_path / "plots"
+    assert main(["sitl", "--scenario", "hover", "--duration", "2", "--plots", str(plots), "--quiet"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["completed"] and report["passed"]
+    names = {Path(p).name for p in report["plots"]}
+    assert {"position.png", "attitude.png", "rotors.png", "gyro.png", "joints.png"} <= names
+    for p in report["plots"]:
+        data = Path(p).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert Path(report["log"]).stat().st_size > 0
