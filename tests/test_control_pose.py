@@ -93,3 +93,25 @@ def test_controller_hover_tick_end_to_end():
     reg.set("POS_KP_X", 1.0)
     out2 = ctl.step(st, Targets(st.position + [0.1, 0, 0], np.zeros(3), st.R.copy(), np.zeros(3)), 0.01, False)
     assert out2.w_tr[:3] @ (st.R.T @ [1, 0, 0]) == pytest.approx(7.6 * 1.0 * 0.1, rel=1e-6)
+
+
+def test_cog_velocity_includes_the_joint_motion():
+    """While transforming the CoG moves inside the root frame: v_CoG = v_root + R (omega x c + dc/dq q_dot)."""
+    desc = load_description()
+    ctl = Controller(desc, ParameterRegistry())
+    q = np.array(desc.pose("normal").q)
+    qd = np.array([0.0, -0.31, 0.0, 0.2, 0.1, 0.0])
+    R = rot_from_rpy(0.1, 0.0, 0.5)
+    ctl.update_model(q, np.zeros(4), np.zeros(4))
+    c0 = R @ ctl.model.cog_root
+    still = ctl.cog_state(np.zeros(3), np.zeros(3), R, np.zeros(3))
+    moving = ctl.cog_state(np.zeros(3), np.zeros(3), R, np.zeros(3), (qd, np.zeros(4), np.zeros(4)))
+    h = 1e-6
+    ctl2 = Controller(desc, ParameterRegistry())
+    ctl2.update_model(q + h * qd, np.zeros(4), np.zeros(4))
+    fd = (R @ ctl2.model.cog_root - c0) / h
+    assert np.allclose(still.velocity, 0.0)
+    assert np.linalg.norm(fd) > 0.02
+    assert np.allclose(moving.velocity, fd, atol=2e-3 * np.linalg.norm(fd) + 1e-6)
+    # the snapshot itself is untouched by the rate evaluation
+    assert np.allclose(R @ ctl.model.cog_root, c0)

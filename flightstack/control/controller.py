@@ -158,6 +158,7 @@ class Controller:
         self._theta_cmd = np.zeros(n)
         self._params_version = -1
         self._body_rpy, self._R_body = (0.0, 0.0, 0.0), np.eye(3)
+        self._rate_model = None
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -200,12 +201,27 @@ class Controller:
         self.model.update(q, phi, theta, self._R_body)
         return self.model
 
-    def cog_state(self, root_position, root_velocity, R_world_root, omega_root) -> CogState:
-        """CoG state from the root link state by forward kinematics (joints quasi-static)."""
+    def cog_state(self, root_position, root_velocity, R_world_root, omega_root, joint_rates=None) -> CogState:
+        """CoG state from the root link state by forward kinematics.
+
+        Without joint_rates the joints are taken as still (the quasi-static assumption of eqs 19-20). With
+        joint_rates = (q_dot, phi_dot, theta_dot) the CoG's own motion inside the root frame is added to its
+        velocity: while transforming the CoG moves at up to |dc/dq| 0.31 rad/s (~0.1 m/s), which the D term of
+        eq 23 would otherwise take for a velocity error. dc/dt is the directional derivative of the model's CoG
+        along the rates (one more snapshot, on a second model); rates below 5e-3 rad/s count as still."""
         m = self.model
-        return CogState(*cog_state_from_root(np.asarray(root_position, float), np.asarray(root_velocity, float),
-                                             np.asarray(R_world_root, float), np.asarray(omega_root, float),
-                                             m.cog_root, m.R_des))
+        v_root = np.asarray(root_velocity, float)
+        R = np.asarray(R_world_root, float)
+        if joint_rates is not None:
+            qd, phid, thetad = (np.asarray(x, float) for x in joint_rates)
+            if np.any(np.abs(qd) > 5e-3):
+                h = 0.01
+                if self._rate_model is None:
+                    self._rate_model = RobotModel(self.desc)
+                self._rate_model.update(m.q + h * qd, m.phi + h * phid, m.theta + h * thetad)
+                v_root = v_root + R @ ((self._rate_model.cog_root - m.cog_root) / h)
+        return CogState(*cog_state_from_root(np.asarray(root_position, float), v_root, R,
+                                             np.asarray(omega_root, float), m.cog_root, m.R_des))
 
     # ------------------------------------------------------------------ control
     def step(self, state: CogState, targets: Targets, dt: float, integrate: bool = True,

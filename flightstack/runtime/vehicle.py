@@ -29,7 +29,6 @@ from flightstack.link import GcsLink, VehicleTelemetry
 from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
 from flightstack.link.tlog import TlogWriter
 from flightstack.link.transport import open_transport
-from flightstack.model.robot_model import RobotModel
 from flightstack.parameters import ParameterRegistry
 from hal import EscDriver
 from hal.types import SensorFrame
@@ -45,7 +44,6 @@ from .sync import (W_ARMED, W_COG, W_GT_COG, W_MODE, W_Q, W_Q_ERR_MAX, W_TARGET,
 PERF_TEXT_INTERVAL_S = 10.0     # at most one "PERF:" warning per this much loop time
 POLL_TIMEOUT_S = 2e-4           # real-time pacer: how long one non-blocking frame poll may wait
 LINK_SERVICE_HZ = 100.0         # the GCS link is serviced every tick up to this rate, every k-th tick above it
-JOINT_RATE_EPS = 5e-3           # rad/s: joints slower than this count as still (no CoG-rate term)
 
 
 @dataclass
@@ -78,8 +76,6 @@ class Vehicle:
         self.period = 1.0 / self.rate_hz
         self.estimator = RootStateEstimator(desc, mocap_latency=float(registry.get("EST_MOCAP_DELAY")))
         self.controller = Controller(desc, registry)
-        self._rate_model = RobotModel(desc)
-        self._zero3 = np.zeros(3)
         self.esc = EscDriver(desc)
         self.servo = transport.servo
         self.torque_mask = self.servo.torque_enable_mask(True, True)
@@ -168,10 +164,8 @@ class Vehicle:
         else:
             q, phi, theta = self.commander.q_cmd.copy(), np.zeros(self.desc.n_links), np.zeros(self.desc.n_links)
         ctl.update_model(q, phi, theta, self.commander.body_rpy)
-        v_root = st.velocity
-        if servos is not None:
-            v_root = v_root + st.rotation @ self._cog_rate(q, phi, theta, servos.velocity)
-        cog = self.cog = ctl.cog_state(st.position, v_root, st.rotation, st.angular_velocity)
+        rates = self.servo.split_angles(servos.velocity) if servos is not None else None
+        cog = self.cog = ctl.cog_state(st.position, st.velocity, st.rotation, st.angular_velocity, rates)
         inp.now = now
         inp.cog_position, inp.cog_velocity, inp.cog_R = cog.position, cog.velocity, cog.R
         inp.estimator_initialized = st.initialized
@@ -203,22 +197,6 @@ class Vehicle:
             gt = frame.ground_truth
             if gt is not None and frames:
                 self._truth_errors(gt, sp.targets)
-
-    def _cog_rate(self, q, phi, theta, servo_velocity) -> np.ndarray:
-        """d/dt of the CoG position in the root frame from the measured joint and gimbal rates: the directional
-        derivative of the model's CoG along them (one more model snapshot, on a second model).
-
-        Controller.cog_state gives v_CoG = v_root + R (omega x c), which is exact only for fixed joints; while
-        transforming, c(q) moves at up to |dc/dq| 0.31 rad/s (~0.1 m/s) and the D term of eq 23 would see that as a
-        CoG velocity. Passing v_root + R c_dot as the root velocity makes cog_state exact (workaround until the
-        controller's cog_state takes the joint rates)."""
-        qd, phid, thetad = self.servo.split_angles(servo_velocity)
-        if not np.any(np.abs(qd) > JOINT_RATE_EPS):   # joints still (hovering): the gimbals' share is ~0.1 mm/s
-            return self._zero3
-        h = self.period
-        m = self._rate_model
-        m.update(q + h * qd, phi + h * phid, theta + h * thetad)
-        return (m.cog_root - self.controller.model.cog_root) / h
 
     def _truth_errors(self, gt, targets) -> None:
         R_true = quat_to_rot(gt.root_quaternion) @ self.commander.body_R.T
