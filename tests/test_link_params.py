@@ -159,8 +159,7 @@ def test_int_parameter_set_rounds_and_echoes_integer(vg):
     vehicle, gcs = vg
     ints = [n for n in vehicle.registry.names() if vehicle.registry.definition(n).type == "int"
             and vehicle.registry.definition(n).max > vehicle.registry.get(n)]
-    if not ints:
-        pytest.skip("registry has no int parameter with room")
+    assert ints, "the registry has int parameters (LOOP_RATE_HZ, ALLOC_ITER_MAX, ...) with room above the default"
     name = ints[0]
     target = vehicle.registry.get(name) + 1
     gcs.mav.param_set_send(1, 1, name.encode(), target, d.MAV_PARAM_TYPE_REAL32)

@@ -13,6 +13,8 @@ as `udpin:` (pymavlink's meaning), and `scheme://host:port` as well. Port 0 bind
 """
 from __future__ import annotations
 
+import abc
+
 import errno
 import socket
 import time
@@ -70,7 +72,7 @@ def _resolve(host: str, port: int, kind: int) -> tuple[str, int]:
     return infos[0][4][:2]
 
 
-class Transport:
+class Transport(abc.ABC):
     """Base: counters and the interface the link uses."""
 
     def __init__(self, endpoint: Endpoint) -> None:
@@ -84,25 +86,30 @@ class Transport:
     def url(self) -> str:
         return self.endpoint.url
 
+    @abc.abstractmethod
     def receive(self) -> list[tuple[object, object]]:
         """All messages waiting now, as (peer, message); never blocks."""
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def send(self, data: bytes, peer: object = None) -> None:
         """Send one packet to `peer`, or to every current peer when None."""
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def peers(self) -> list[object]:
-        raise NotImplementedError
+        ...
 
     def note_peer(self, peer: object) -> None:
         """`peer` sent something addressed to us: let it receive telemetry (only udpin needs to remember)."""
 
+    @abc.abstractmethod
     def local_address(self) -> tuple[str, int]:
-        raise NotImplementedError
+        ...
 
+    @abc.abstractmethod
     def close(self) -> None:
-        raise NotImplementedError
+        ...
 
 
 # --------------------------------------------------------------------------------------------------- UDP
