@@ -490,11 +490,13 @@ class GcsClient:
 
 def _reason(texts: list, prefixes) -> str | None:
     """The vehicle's explanation among the STATUSTEXTs: a WARNING or worse, preferring one whose text starts with
-    one of `prefixes` (e.g. 'Arm', 'PreArm' for MAV_CMD_COMPONENT_ARM_DISARM)."""
+    the earliest of `prefixes` (e.g. 'Arm' before 'PreArm' for MAV_CMD_COMPONENT_ARM_DISARM): the periodic
+    'PreArm: ...' announcements may arrive around any refusal and must not mask the command's own reason."""
     warnings = [statustext_text(t) for t in texts if t.severity <= 4]
-    for text in warnings:
-        if any(text.startswith(p) for p in prefixes):
-            return text
+    for p in prefixes:
+        for text in warnings:
+            if text.startswith(p):
+                return text
     return warnings[0] if warnings else None
 
 
