@@ -425,8 +425,9 @@ class GcsClient:
         result = None if ack is None else int(ack.result)
         if result is not None and result != ACCEPTED:
             # the vehicle explains a refusal in a STATUSTEXT sent right after the ACK
+            # (wait for the command's own text, the first prefix; any warning will do when it has none)
             end = time.monotonic() + REASON_WAIT_S
-            while time.monotonic() < end and not _reason(texts, reason_prefixes):
+            while time.monotonic() < end and not _has_own_reason(texts, reason_prefixes):
                 for msg in self.poll(0.05):
                     if msg.get_type() == "STATUSTEXT":
                         texts.append(msg)
@@ -486,6 +487,14 @@ class GcsClient:
             out.result = ACCEPTED
             out.text = "accepted by the first request (its ACK was lost; the vehicle is transforming)"
         return out
+
+
+def _has_own_reason(texts: list, prefixes) -> bool:
+    """A warning starting with the command's own prefix (the first) has arrived; without prefixes, any warning."""
+    warnings = [statustext_text(t) for t in texts if t.severity <= 4]
+    if not prefixes:
+        return bool(warnings)
+    return any(text.startswith(prefixes[0]) for text in warnings)
 
 
 def _reason(texts: list, prefixes) -> str | None:
