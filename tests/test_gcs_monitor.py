@@ -60,7 +60,8 @@ def test_dashboard_shows_the_vehicle_state():
             vehicle.link.statustext(4, "Transform to 'straight' (3.0 s)")
             vehicle.link.statustext(2, "a critical test message")
             from tools.gcs.monitor import collect_once
-            snap = collect_once(Monitor(client), 3.0)
+            # the mode was set after the vehicle's first heartbeat: settle past the next one (1 Hz)
+            snap = collect_once(Monitor(client), 4.0, settle_s=1.5)
         console = Console(file=io.StringIO(), width=170, force_terminal=False)
         console.print(render(snap))
         text = console.file.getvalue()
