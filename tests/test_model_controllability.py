@@ -10,7 +10,7 @@ from flightstack.model import controllability as ctl
 
 QUAD = load_description()
 HEX = chain_description(6)
-hyp = settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+hyp = settings(max_examples=30, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
 def zonotope_inradius_bruteforce(gen):

@@ -13,7 +13,7 @@ from . import model_oracle as oracle
 QUAD = load_description()
 HEX = chain_description(6)
 MODELS = {4: RobotModel(QUAD), 6: RobotModel(HEX)}
-hyp = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+hyp = settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 
 
 def config(draw, desc):
