@@ -7,17 +7,7 @@ import pytest
 from flightstack.link import FlightMode, MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_FAILED, \
     MAV_RESULT_TEMPORARILY_REJECTED, MAV_RESULT_UNSUPPORTED
 from flightstack.link.dialect import mavlink as d
-from .test_link_support import Gcs, Vehicle
-
-
-@pytest.fixture
-def vg():
-    vehicle = Vehicle()
-    gcs = Gcs(vehicle.port)
-    gcs.hello(vehicle)
-    yield vehicle, gcs
-    gcs.close()
-    vehicle.close()
+from .test_link_support import Gcs, Vehicle, vg  # noqa: F401  (vg: the vehicle + GCS fixture)
 
 
 def heartbeat_after(vehicle, gcs):

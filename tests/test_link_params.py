@@ -7,17 +7,7 @@ import pytest
 
 from flightstack.link.dialect import mavlink as d
 from flightstack.link.param_protocol import decimal_from_real32
-from .test_link_support import Gcs, Vehicle
-
-
-@pytest.fixture
-def vg():
-    vehicle = Vehicle()
-    gcs = Gcs(vehicle.port)
-    gcs.hello(vehicle)
-    yield vehicle, gcs
-    gcs.close()
-    vehicle.close()
+from .test_link_support import Gcs, Vehicle, vg  # noqa: F401  (vg: the vehicle + GCS fixture)
 
 
 def values_of(msgs, name=None):

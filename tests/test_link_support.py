@@ -14,6 +14,8 @@ import threading
 import time
 from contextlib import contextmanager
 
+import pytest
+
 os.environ.setdefault("MAVLINK20", "1")
 
 from pymavlink import mavutil  # noqa: E402
@@ -321,3 +323,14 @@ class MemoryTransport(Transport):
         """Decoded messages sent so far, optionally of one type."""
         msgs = [m for _, data in self.sent for m in parse_datagram(data)]
         return [m for m in msgs if mtype is None or m.get_type() == mtype]
+
+
+@pytest.fixture
+def vg():
+    """A serviced-by-the-test vehicle and a ground station that has said hello to it."""
+    vehicle = Vehicle()
+    gcs = Gcs(vehicle.port)
+    gcs.hello(vehicle)
+    yield vehicle, gcs
+    gcs.close()
+    vehicle.close()
