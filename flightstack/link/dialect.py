@@ -11,39 +11,31 @@ import os
 os.environ.setdefault("MAVLINK20", "1")
 
 from params.mavlink import dragon as mavlink  # noqa: E402  (after MAVLINK20)
+from params.mavlink.wire import Packer  # noqa: E402
 
 __all__ = ["mavlink", "PacketEncoder", "new_parser", "parse_datagram"]
 
 
-class _Capture:
-    """File-like sink that keeps the last packet pymavlink 'writes' (so we choose where the bytes go)."""
-
-    def __init__(self) -> None:
-        self.last = b""
-
-    def write(self, buf: bytes) -> None:
-        self.last = bytes(buf)
-
-
 class PacketEncoder:
-    """Packs messages as (sysid, compid) with one running sequence number for every link."""
+    """Packs messages as (sysid, compid) with one running sequence number for every link. `mav` builds the
+    message objects (`mav.<name>_encode`); the bytes come from the shared fast packer (params/mavlink/wire.py),
+    identical to pymavlink's."""
 
     def __init__(self, sysid: int, compid: int) -> None:
-        self._sink = _Capture()
-        self.mav = mavlink.MAVLink(self._sink, srcSystem=sysid, srcComponent=compid)
+        self.mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self._packer = Packer(sysid, compid)
 
     @property
     def sysid(self) -> int:
-        return self.mav.srcSystem
+        return self._packer.sysid
 
     @property
     def compid(self) -> int:
-        return self.mav.srcComponent
+        return self._packer.compid
 
     def pack(self, msg) -> bytes:
         """Raw MAVLink 2 packet for `msg` (advances the sequence number)."""
-        self.mav.send(msg)
-        return self._sink.last
+        return self._packer.pack_message(msg)
 
 
 def new_parser():

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import inspect
 import keyword
+import operator
 import os
 import struct
 from dataclasses import dataclass
@@ -127,7 +128,8 @@ class Layout:
     `payload(*args)` packs the XML-ordered arguments into the full-length wire payload; `build(t, h)` makes the
     WireMessage from the unpacked wire tuple."""
 
-    __slots__ = ("msg_id", "name", "struct", "crc_extra", "crc_byte", "payload", "build", "cls", "msgtype")
+    __slots__ = ("msg_id", "name", "struct", "crc_extra", "crc_byte", "payload", "build", "cls", "msgtype",
+                 "object_fields")
 
     def __init__(self, msgtype):
         self.msgtype = msgtype
@@ -147,6 +149,10 @@ class Layout:
                         {"__slots__": tuple(names), "_id": self.msg_id, "_type": self.name,
                          "_fieldnames": tuple(names)})
         self.payload = self._payload_function(names, wire_of, counts, chars, msgtype)
+        # a pymavlink object's values in encode order (char fields: the raw bytes it was built from)
+        attrs = [f"_{n}_raw" if n in chars else n for n in names]
+        getter = operator.attrgetter(*attrs)
+        self.object_fields = getter if len(attrs) > 1 else (lambda msg: (getter(msg),))
         self.build = self._build_function(names, wire_of, counts, offsets, chars)
 
     def _payload_function(self, names, wire_of, counts, chars, msgtype):
@@ -235,9 +241,9 @@ class Packer:
 
     def pack_message(self, msg) -> bytes:
         """A pymavlink message object packed like `pack` (its char fields as the raw bytes it holds)."""
-        cls = type(msg)   # not msg.id: HIGHRES_IMU and others have a field named id
-        args = [getattr(msg, f"_{n}_raw") if hasattr(msg, f"_{n}_raw") else getattr(msg, n) for n in cls.fieldnames]
-        return self.pack(cls.id, args)
+        msg_id = type(msg).id   # not msg.id: HIGHRES_IMU and others have a field named id
+        lay = _LAYOUTS.get(msg_id) or layout(msg_id)
+        return self.pack(msg_id, lay.object_fields(msg))
 
 
 # ------------------------------------------------------------------------------------------------ decoding
