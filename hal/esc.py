@@ -43,6 +43,17 @@ def duty_from_fan_thrust(fan_thrust: np.ndarray, poly: tuple[float, ...], max_th
     return np.clip(pwm * 0.01, duty_min, duty_max)
 
 
+def fan_duty(fan_thrust: float, poly_reversed: tuple[float, ...], max_thrust: float, duty_min: float,
+             duty_max: float) -> float:
+    """One fan's duty: `duty_from_fan_thrust` in plain floats (same operations in the same order, so the same
+    bits; a handful of numpy calls on 8-element arrays cost more than the arithmetic)."""
+    x = 0.1 * min(max(fan_thrust, 0.0), max_thrust)
+    pwm = 0.0
+    for c in poly_reversed:  # Horner, from the leading coefficient
+        pwm = pwm * x + c
+    return min(max(pwm * 0.01, duty_min), duty_max)
+
+
 class EscDriver:
     """Thrust per rotor module -> duty per fan, fans in link order (module i owns fans i*k .. i*k+k-1)."""
 
@@ -55,16 +66,25 @@ class EscDriver:
         self.fans_per_module = counts.pop()
         self.n_fans = self.n_modules * self.fans_per_module
         self._idle = np.full(self.n_fans, self.esc.duty_idle)
+        # per reference: the fan_duty arguments after the thrust
+        self._maps = [(tuple(reversed(r.poly)), r.max_thrust, self.esc.duty_min, self.esc.duty_max)
+                      for r in self.esc.references]
+        self._last_voltage: object = None  # the last valid voltage and its reference_for result
+        self._last_reference = (0, 1.0)
 
     def reference_for(self, voltage: float | None) -> tuple[int, float]:
         """(reference index, voltage factor) for a battery voltage; None = unknown: first reference, factor 1."""
         if voltage is None:
             return 0, 1.0
+        if voltage == self._last_voltage:  # the battery reading changes at its own (lower) rate
+            return self._last_reference
         if not (isinstance(voltage, (int, float)) and math.isfinite(voltage) and voltage > 0.0):
             raise ValueError(f"EscDriver: battery voltage {voltage!r} is invalid; allowed: a positive finite "
                              f"number of volts, or None when unknown")
         i = nearest_reference(self.esc, float(voltage))
-        return i, voltage_factor(self.esc.references[i].voltage, float(voltage))
+        result = i, voltage_factor(self.esc.references[i].voltage, float(voltage))
+        self._last_voltage, self._last_reference = voltage, result
+        return result
 
     def max_module_thrust(self, voltage: float | None) -> float:
         """Thrust a module reaches at the reference's full duty for this voltage: fans * max_thrust / v."""
@@ -75,17 +95,22 @@ class EscDriver:
                          on_ground: bool) -> np.ndarray:
         """Duty per fan (n_modules * fans_per_module). Disarmed: zeros. Armed on the ground: idle duty.
 
-        Raises ValueError (and computes nothing) for a wrong length or a non-finite thrust or voltage."""
+        Raises ValueError (and computes nothing) for a wrong length or a non-finite thrust or voltage.
+        Same values as `duty_from_fan_thrust` on the repeated, voltage-scaled module thrusts (the tests compare)."""
         lam = np.asarray(thrust_per_module, dtype=float)
         if lam.shape != (self.n_modules,):
             raise ValueError(f"EscDriver: thrust_per_module has shape {lam.shape}; allowed: ({self.n_modules},)")
-        if not np.all(np.isfinite(lam)):
-            raise ValueError(f"EscDriver: thrust_per_module {lam.tolist()} has non-finite values")
+        thrusts = lam.tolist()
+        if not all(map(math.isfinite, thrusts)):
+            raise ValueError(f"EscDriver: thrust_per_module {thrusts} has non-finite values")
         i, v = self.reference_for(voltage)
         if not armed:
             return np.zeros(self.n_fans)
         if on_ground:
             return self._idle.copy()
-        fan = np.repeat(lam * (v / self.fans_per_module), self.fans_per_module)
-        ref = self.esc.references[i]
-        return duty_from_fan_thrust(fan, ref.poly, ref.max_thrust, self.esc.duty_min, self.esc.duty_max)
+        scale = v / self.fans_per_module
+        poly, max_thrust, lo, hi = self._maps[i]
+        duty = []
+        for t in thrusts:  # every fan of a module gets the module's duty
+            duty += [fan_duty(t * scale, poly, max_thrust, lo, hi)] * self.fans_per_module
+        return np.array(duty)

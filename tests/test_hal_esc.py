@@ -102,3 +102,27 @@ def test_duty_in_range_and_monotone_in_thrust(lam, v):
     assert np.all((d >= 0.55) & (d <= 0.95))
     d2 = esc.duty_from_thrust(np.asarray(lam) + 0.5, v, True, False)
     assert np.all(d2 >= d - 1e-12)  # the map is monotone over the flight envelope
+
+
+@settings(deadline=None)
+@given(st.lists(st.tuples(st.lists(st.floats(-5.0, 60.0), min_size=4, max_size=4),
+                          st.one_of(st.none(), st.sampled_from([24.0, 22.4]), st.floats(18.0, 27.0)),
+                          st.booleans(), st.booleans()), min_size=1, max_size=6))
+def test_duty_is_bit_identical_to_the_numpy_reference(calls):
+    """The plain-float driver against the numpy formula (duty_from_fan_thrust on the repeated, voltage-scaled
+    module thrusts), one driver over a sequence of calls (its cached voltage reference must follow the voltage)."""
+    from hal.esc import duty_from_fan_thrust, voltage_factor
+    esc = EscDriver(DESC)
+    for lam, v, armed, on_ground in calls:
+        d = esc.duty_from_thrust(np.array(lam), v, armed, on_ground)
+        if not armed:
+            ref = np.zeros(8)
+        elif on_ground:
+            ref = np.full(8, DESC.esc.duty_idle)
+        else:
+            i = 0 if v is None else nearest_reference(DESC.esc, v)
+            r = DESC.esc.references[i]
+            f = 1.0 if v is None else voltage_factor(r.voltage, v)
+            fan = np.repeat(np.asarray(lam) * (f / 2), 2)
+            ref = duty_from_fan_thrust(fan, r.poly, r.max_thrust, DESC.esc.duty_min, DESC.esc.duty_max)
+        assert d.dtype == np.float64 and np.array_equal(d, ref)
