@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from params.robot_description import RobotDescription
 
@@ -39,14 +40,29 @@ class ServoDriver:
             raise ValueError("ServoDriver: the description's limits do not fit int16 servo counts")
         self.clamped = np.zeros(self.n_servo, dtype=bool)  # which targets the last command clamped
         self.all_enabled_mask = (1 << self.n_servo) - 1
+        # servo order -> (q, phi, theta) as index arrays: one fancy-indexing copy per part
+        self._split_index = (np.arange(nj), np.arange(nj, self.n_servo, 2), np.arange(nj + 1, self.n_servo, 2))
+        self._counts = np.zeros(self.n_servo, dtype=np.int64)  # kernel outputs, copied out on success
+        self._clamped = np.zeros(self.n_servo, dtype=bool)
+        zeros, ones = np.zeros(self.n_servo), np.ones(self.n_servo)
+        self._state_offset = np.array([self.count_zero, zeros, zeros])        # decode_state's rows
+        self._state_scale = np.array([self.count_scale, ones, self.torque_scale])
+        # compile (or load from the cache) the kernel now, not in the first control tick
+        _counts_kernel(np.zeros(nj), np.zeros(self.n_gimbals), np.zeros(self.n_gimbals), self.lower, self.upper,
+                       self.count_zero, self.count_scale, self._counts, self._clamped)
 
     # ------------------------------------------------------------------------------------------ commands
-    def pack_angles(self, q, phi, theta) -> np.ndarray:
-        """Servo-order vector [q..., phi1, theta1, phi2, theta2, ...]; ValueError on wrong length or NaN."""
-        q, phi, theta = (np.asarray(a, dtype=float) for a in (q, phi, theta))
+    def _checked(self, q, phi, theta) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q, phi, theta) as float arrays; ValueError unless their lengths are n_joints, n_gimbals, n_gimbals."""
+        q, phi, theta = np.asarray(q, dtype=float), np.asarray(phi, dtype=float), np.asarray(theta, dtype=float)
         if q.shape != (self.n_joints,) or phi.shape != (self.n_gimbals,) or theta.shape != (self.n_gimbals,):
             raise ValueError(f"ServoDriver: angle shapes q{q.shape} phi{phi.shape} theta{theta.shape}; allowed: "
                              f"q ({self.n_joints},), phi and theta ({self.n_gimbals},)")
+        return q, phi, theta
+
+    def pack_angles(self, q, phi, theta) -> np.ndarray:
+        """Servo-order vector [q..., phi1, theta1, phi2, theta2, ...]; ValueError on wrong length or NaN."""
+        q, phi, theta = self._checked(q, phi, theta)
         out = np.empty(self.n_servo)
         out[:self.n_joints] = q
         out[self.n_joints::2] = phi
@@ -56,9 +72,10 @@ class ServoDriver:
         return out
 
     def split_angles(self, angles) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Servo-order vector -> (q, phi, theta)."""
+        """Servo-order vector -> (q, phi, theta) (fresh arrays)."""
         a = np.asarray(angles, dtype=float)
-        return a[:self.n_joints].copy(), a[self.n_joints::2].copy(), a[self.n_joints + 1::2].copy()
+        iq, iphi, itheta = self._split_index
+        return a[iq], a[iphi], a[itheta]
 
     def clamp_angles(self, angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(angles clipped to the description's limits, mask of servos that were clipped)."""
@@ -66,10 +83,16 @@ class ServoDriver:
         return clipped, clipped != angles
 
     def counts_from_angles(self, q, phi, theta) -> np.ndarray:
-        """Servo targets in counts (int64 array, servo order), clamped to the limits; `self.clamped` says which."""
-        angles, mask = self.clamp_angles(self.pack_angles(q, phi, theta))
-        self.clamped = mask
-        return np.rint(self.count_zero + angles / self.count_scale).astype(np.int64)
+        """Servo targets in counts (int64 array, servo order), clamped to the limits; `self.clamped` says which.
+
+        One kernel call doing what rint(count_zero + clamp_angles(pack_angles(...)) / count_scale) does (the
+        tests compare): a dozen numpy calls on 14-element vectors cost several times the arithmetic."""
+        q, phi, theta = self._checked(q, phi, theta)
+        if not _counts_kernel(q, phi, theta, self.lower, self.upper, self.count_zero, self.count_scale,
+                              self._counts, self._clamped):
+            self.pack_angles(q, phi, theta)  # raises the non-finite error
+        self.clamped = self._clamped.copy()
+        return self._counts.copy()
 
     def angles_from_counts(self, counts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, phi, theta) in radians from servo-order counts."""
@@ -96,9 +119,28 @@ class ServoDriver:
         if msg.n_servo != self.n_servo:
             raise SensorError(f"DRAGON_SERVO_STATE: n_servo {msg.n_servo}; allowed: {self.n_servo}")
         n = self.n_servo
-        vel = np.array(msg.velocity[:n], dtype=float)
-        if not math.isfinite(vel.sum()):  # one reduction: NaN or inf anywhere poisons the sum
-            raise SensorError(f"DRAGON_SERVO_STATE: non-finite velocity {vel.tolist()}")
-        angle = (np.array(msg.position[:n], dtype=float) - self.count_zero) * self.count_scale
-        torque = np.array(msg.load[:n], dtype=float) * self.torque_scale
-        return ServoStates(msg.time_usec * 1e-6, angle, vel, torque, np.array(msg.error[:n], dtype=np.uint8))
+        vel = msg.velocity[:n]
+        if not all(map(math.isfinite, vel)):
+            raise SensorError(f"DRAGON_SERVO_STATE: non-finite velocity {[float(v) for v in vel]}")
+        # one conversion and two in-place operations for all three: rows (counts - zero) * scale, velocity
+        # (- 0, * 1: unchanged), load * torque_scale; the rows are the sample's own buffer
+        rows = np.array((msg.position[:n], vel, msg.load[:n]), dtype=float)
+        rows -= self._state_offset
+        rows *= self._state_scale
+        angle, velocity, torque = rows
+        return ServoStates(msg.time_usec * 1e-6, angle, velocity, torque, np.array(msg.error[:n], dtype=np.uint8))
+
+@njit(cache=True)
+def _counts_kernel(q, phi, theta, lower, upper, zero, scale, counts, clamped) -> bool:
+    """Servo order [q..., phi_i, theta_i ...], clip to [lower, upper], counts = rint(zero + angle / scale), and
+    which were clipped, into `counts` and `clamped`; False (outputs undefined) if any angle is not finite."""
+    nj, n = q.shape[0], counts.shape[0]
+    for i in range(n):
+        k = i - nj
+        a = q[i] if k < 0 else (phi[k // 2] if k % 2 == 0 else theta[k // 2])
+        if not math.isfinite(a):
+            return False
+        c = min(max(a, lower[i]), upper[i])
+        clamped[i] = c != a
+        counts[i] = np.rint(zero[i] + c / scale[i])
+    return True

@@ -116,3 +116,39 @@ def test_generic_in_the_number_of_links():
     c = s.counts_from_angles([0.1] * 10, [0.0] * 6, [0.2] * 6)
     q, _, theta = s.angles_from_counts(c)
     assert np.allclose(q, 0.1, atol=JS) and np.allclose(theta, 0.2, atol=GS)
+
+
+@settings(deadline=None)
+@given(st.lists(st.floats(-3.0, 3.0), min_size=6, max_size=6),
+       st.lists(st.floats(-4.0, 4.0), min_size=4, max_size=4),
+       st.lists(st.floats(-4.0, 4.0), min_size=4, max_size=4))
+def test_counts_kernel_matches_the_numpy_reference(q, phi, theta):
+    """counts_from_angles (one kernel) against rint(zero + clip(pack(q, phi, theta)) / scale) in numpy."""
+    s = ServoDriver(DESC)
+    angles, mask = s.clamp_angles(s.pack_angles(q, phi, theta))
+    ref = np.rint(s.count_zero + angles / s.count_scale).astype(np.int64)
+    c = s.counts_from_angles(q, phi, theta)
+    assert c.dtype == np.int64 and np.array_equal(c, ref)
+    assert s.clamped.dtype == bool and np.array_equal(s.clamped, mask)
+    qs, ps, ts = s.split_angles(angles)
+    assert np.array_equal(qs, angles[:6]) and np.array_equal(ps, angles[6::2]) and np.array_equal(ts, angles[7::2])
+    qs[0] = 99.0                       # fresh arrays, not views of the input
+    assert angles[0] != 99.0
+
+
+@settings(deadline=None)
+@given(st.lists(st.integers(-32768, 32767), min_size=24, max_size=24),
+       st.lists(st.floats(-1e6, 1e6, width=32), min_size=24, max_size=24),
+       st.lists(st.integers(-32768, 32767), min_size=24, max_size=24),
+       st.lists(st.integers(0, 255), min_size=24, max_size=24))
+def test_decode_state_is_bit_identical_to_the_numpy_reference(pos, vel, load, err):
+    s = ServoDriver(DESC)
+    msg = wire(mavlink.MAVLink_dragon_servo_state_message(5, 14, pos, vel, load, err))
+    st_ = s.decode_state(msg)
+    n = 14
+    ref_angle = (np.array(msg.position[:n], dtype=float) - s.count_zero) * s.count_scale
+    ref_torque = np.array(msg.load[:n], dtype=float) * s.torque_scale
+    assert st_.angle.tobytes() == ref_angle.tobytes()
+    assert st_.velocity.tobytes() == np.array(msg.velocity[:n], dtype=float).tobytes()
+    assert st_.torque.tobytes() == ref_torque.tobytes()
+    assert st_.error.dtype == np.uint8 and st_.error.tolist() == err[:n]
