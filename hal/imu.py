@@ -1,14 +1,14 @@
 """IMU driver: HIGHRES_IMU (body FRD) -> ImuSample (body FLU).
 
-FRD -> FLU is diag(1, -1, -1) (params/frames.py). The accelerometer gives specific force: at rest it reads
-+g along the body's up axis (FLU z), -g along FRD z. The IMU frame is the root link frame at the description's
-flight-controller site (no mounting rotation).
+FRD -> FLU is diag(1, -1, -1) (params/frames.py; written out here). The accelerometer gives specific force: at
+rest it reads +g along the body's up axis (FLU z), -g along FRD z. The IMU frame is the root link frame at the
+description's flight-controller site (no mounting rotation).
 """
 from __future__ import annotations
 
 import math
 
-from params import frames
+import numpy as np
 
 from .types import ImuSample, SensorError
 
@@ -35,16 +35,24 @@ class ImuDriver:
             raise SensorError(f"HIGHRES_IMU: instance id {msg.id}; this driver reads id {self.imu_id}")
         if msg.fields_updated & HIGHRES_IMU_ACCEL_GYRO != HIGHRES_IMU_ACCEL_GYRO:
             raise SensorError(f"HIGHRES_IMU: fields_updated 0x{msg.fields_updated:x} lacks accel and gyro (0x3f)")
-        g = (msg.xgyro, msg.ygyro, msg.zgyro)
-        a = (msg.xacc, msg.yacc, msg.zacc)
-        # plain-float checks: a few numpy calls here would cost more than the rest of the decode
-        if not all(map(math.isfinite, g + a)):
-            raise SensorError(f"HIGHRES_IMU: non-finite gyro {list(g)} or accel {list(a)} (FRD)")
-        if max(map(abs, g)) > self.gyro_range or max(map(abs, a)) > self.accel_range:
-            raise SensorError(f"HIGHRES_IMU: gyro {list(g)} or accel {list(a)} (FRD) out of range; allowed: "
-                              f"|gyro| <= {self.gyro_range} rad/s, |accel| <= {self.accel_range} m/s^2")
+        gx, gy, gz = float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)
+        ax, ay, az = float(msg.xacc), float(msg.yacc), float(msg.zacc)
+        gr, ar = self.gyro_range, self.accel_range
+        # plain floats: a few numpy calls would cost more than the whole decode. A NaN fails every
+        # comparison, so this one test accepts exactly the finite, in-range samples; `_refuse` says why not.
+        if not (-gr <= gx <= gr and -gr <= gy <= gr and -gr <= gz <= gr and -ar <= ax <= ar and -ar <= ay <= ar
+                and -ar <= az <= ar):
+            self._refuse((gx, gy, gz), (ax, ay, az))
         t = msg.time_usec * 1e-6
         if t <= self.last_t:
             raise SensorError(f"HIGHRES_IMU: stamp {t:.6f} s is not newer than the previous {self.last_t:.6f} s")
         self.last_t = t
-        return ImuSample(t, frames.vec_frd_to_flu(g), frames.vec_frd_to_flu(a))
+        # FRD -> FLU = diag(1, -1, -1) (params.frames.vec_frd_to_flu; the tests compare)
+        return ImuSample(t, np.array((gx, -gy, -gz)), np.array((ax, -ay, -az)))
+
+    def _refuse(self, g: tuple, a: tuple) -> None:
+        """Raise the SensorError for gyro / accel values (FRD) that are non-finite or out of range."""
+        if not all(map(math.isfinite, g + a)):
+            raise SensorError(f"HIGHRES_IMU: non-finite gyro {list(g)} or accel {list(a)} (FRD)")
+        raise SensorError(f"HIGHRES_IMU: gyro {list(g)} or accel {list(a)} (FRD) out of range; allowed: "
+                          f"|gyro| <= {self.gyro_range} rad/s, |accel| <= {self.accel_range} m/s^2")

@@ -14,8 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from params import frames
-
 from .types import MocapSample, ObjectPose, SensorError
 
 MAV_FRAME_LOCAL_NED, MAV_FRAME_BODY_FRD, MAV_FRAME_LOCAL_FRD = 1, 12, 20
@@ -27,8 +25,13 @@ def quat_ned_frd_to_enu_flu(w: float, x: float, y: float, z: float) -> np.ndarra
     authority), at a tenth of its cost: q_enu_flu = q_a (x) q (x) q_b with q_a = (0, s, s, 0) (pi about the
     NE diagonal) and q_b = (0, 1, 0, 0) (pi about x), s = sqrt(1/2), gives s (w + z, x + y, x - y, w - z);
     sign chosen so that w >= 0 like frames.rot_to_quat."""
+    return np.array(_quat_ned_frd_to_enu_flu(w, x, y, z))
+
+
+def _quat_ned_frd_to_enu_flu(w: float, x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """`quat_ned_frd_to_enu_flu` as plain floats."""
     s = _SQRT_HALF if w + z >= 0.0 else -_SQRT_HALF
-    return np.array([s * (w + z), s * (x + y), s * (x - y), s * (w - z)])
+    return s * (w + z), s * (x + y), s * (x - y), s * (w - z)
 
 
 _SQRT_HALF = math.sqrt(0.5)
@@ -36,25 +39,44 @@ _SQRT_HALF = math.sqrt(0.5)
 
 def pose_from_ned(position_ned, q_ned_frd, what: str) -> tuple[np.ndarray, np.ndarray]:
     """Validate and convert a NED position and FRD->NED quaternion to ENU and FLU->ENU (unit, w >= 0)."""
+    pose = pose_floats(position_ned, q_ned_frd, what)
+    return np.array(pose[:3]), np.array(pose[3:])
+
+
+def pose_floats(position_ned, q_ned_frd, what: str) -> tuple[float, ...]:
+    """`pose_from_ned` as 7 plain floats: ENU position, then the FLU->ENU quaternion (w, x, y, z)."""
     try:
-        px, py, pz = (float(v) for v in position_ned)
-        qw, qx, qy, qz = (float(v) for v in q_ned_frd)
+        px, py, pz = map(float, position_ned)
+        qw, qx, qy, qz = map(float, q_ned_frd)
     except (TypeError, ValueError):
         raise SensorError(f"{what}: malformed pose p={position_ned!r} q={q_ned_frd!r}") from None
-    if not all(map(math.isfinite, (px, py, pz, qw, qx, qy, qz))):
-        raise SensorError(f"{what}: non-finite pose p={[px, py, pz]} q={[qw, qx, qy, qz]}")
-    if max(abs(px), abs(py), abs(pz)) > MAX_POSITION_M:
-        raise SensorError(f"{what}: position {[px, py, pz]} m is out of range; allowed: |x|,|y|,|z| <= "
-                          f"{MAX_POSITION_M}")
     n = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    if not 0.9 <= n <= 1.1:  # far from unit: corrupted, not just float rounding
-        raise SensorError(f"{what}: quaternion {[qw, qx, qy, qz]} has norm {n:.3f}; allowed: 1 +- 0.1")
-    return frames.vec_ned_to_enu((px, py, pz)), quat_ned_frd_to_enu_flu(qw / n, qx / n, qy / n, qz / n)
+    # one test accepts exactly the good poses (a NaN or inf fails a comparison or makes n fail its own);
+    # `_refuse_pose` finds the reason in the original order of the checks
+    if not (-MAX_POSITION_M <= px <= MAX_POSITION_M and -MAX_POSITION_M <= py <= MAX_POSITION_M
+            and -MAX_POSITION_M <= pz <= MAX_POSITION_M and 0.9 <= n <= 1.1):  # n far from 1: corrupted
+        _refuse_pose((px, py, pz), (qw, qx, qy, qz), n, what)
+    # NED -> ENU is (y, x, -z) (params.frames.vec_ned_to_enu)
+    return (py, px, -pz) + _quat_ned_frd_to_enu_flu(qw / n, qx / n, qy / n, qz / n)
 
 
-def quat_angle(a: np.ndarray, b: np.ndarray) -> float:
-    """Angle (rad) of the rotation between two unit quaternions."""
-    return 2.0 * math.acos(min(1.0, abs(float(np.dot(a, b)))))
+def _refuse_pose(p: tuple, q: tuple, n: float, what: str) -> None:
+    """Raise the SensorError for a pose that failed the checks of `pose_floats`."""
+    if not all(map(math.isfinite, p + q)):
+        raise SensorError(f"{what}: non-finite pose p={list(p)} q={list(q)}")
+    if max(map(abs, p)) > MAX_POSITION_M:
+        raise SensorError(f"{what}: position {list(p)} m is out of range; allowed: |x|,|y|,|z| <= "
+                          f"{MAX_POSITION_M}")
+    raise SensorError(f"{what}: quaternion {list(q)} has norm {n:.3f}; allowed: 1 +- 0.1")
+
+
+def quat_angle(a, b) -> float:
+    """Angle (rad) of the rotation between two unit quaternions (4-sequences).
+
+    Plain floats: the dot product can differ from np.dot's (BLAS order) in the last bit; it is only compared
+    against the jump threshold."""
+    d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
+    return 2.0 * math.acos(min(1.0, abs(d)))
 
 
 @dataclass(frozen=True, slots=True)
@@ -88,7 +110,7 @@ class MocapDriver:
     def reset(self) -> None:
         """Forget the stream (a new run of the source): no samples, no jumps."""
         self._times: deque[float] = deque()
-        self._last: MocapSample | None = None
+        self._last: tuple | None = None  # (t_taken, ENU position, quaternion) of the newest sample, floats
         self._last_jump_t = -math.inf
         self.jumps = 0
 
@@ -110,25 +132,29 @@ class MocapDriver:
         else:
             raise SensorError(f"MocapDriver: cannot decode {kind}")
         t = msg.time_usec * 1e-6
-        if self._last is not None and t <= self._last.t_taken:
-            raise SensorError(f"{kind}: stamp {t:.6f} s is not newer than the previous {self._last.t_taken:.6f} s")
-        p, q = pose_from_ned(p_ned, msg.q, kind)
-        sample = MocapSample(t, p, q)
-        self._record(sample)
-        return sample
+        if self._last is not None and t <= self._last[0]:
+            raise SensorError(f"{kind}: stamp {t:.6f} s is not newer than the previous {self._last[0]:.6f} s")
+        pose = pose_floats((msg.x, msg.y, msg.z), msg.q, kind)
+        self._record(t, pose)
+        return MocapSample(t, np.array(pose[:3]), np.array(pose[3:]))
 
-    def _record(self, s: MocapSample) -> None:
+    def _record(self, t: float, pose: tuple) -> None:
+        """Jump detection and the rate window for a new sample (time, `pose_floats` result).
+
+        The step length is sqrt of the sum of squares in plain floats: it can differ from np.linalg.norm's
+        (BLAS order) in the last bit, and only meets the jump threshold."""
         prev = self._last
         if prev is not None:
-            dt = s.t_taken - prev.t_taken
-            step = float(np.linalg.norm(s.position - prev.position))
-            turn = quat_angle(s.quaternion, prev.quaternion)
+            dt = t - prev[0]
+            dx, dy, dz = pose[0] - prev[1], pose[1] - prev[2], pose[2] - prev[3]
+            step = math.sqrt(dx * dx + dy * dy + dz * dz)
+            turn = quat_angle(pose[3:], prev[4:])
             if step > self.jump_distance + self.max_speed * dt or turn > self.jump_angle + self.max_rate * dt:
-                self._last_jump_t = s.t_taken
+                self._last_jump_t = t
                 self.jumps += 1
-        self._last = s
-        self._times.append(s.t_taken)
-        while self._times[0] < s.t_taken - self.rate_window:
+        self._last = (t,) + pose
+        self._times.append(t)
+        while self._times[0] < t - self.rate_window:
             self._times.popleft()
 
     def health(self, now: float) -> MocapHealth:
@@ -137,7 +163,7 @@ class MocapDriver:
             return MocapHealth(0.0, math.inf, False, False)
         n = len(self._times)
         rate = (n - 1) / (self._times[-1] - self._times[0]) if n >= 2 else 0.0
-        age = now - self._last.t_taken
+        age = now - self._last[0]
         jump = now - self._last_jump_t <= self.jump_hold
         return MocapHealth(rate, age, jump, age <= self.max_age and rate >= self.min_rate and not jump)
 

@@ -183,3 +183,40 @@ def test_closed_form_quaternion_conversion_matches_frames(w, x, y, z):
     oracle = frames.quat_ned_frd_to_enu_flu(q)
     assert fast[0] >= 0.0 and np.linalg.norm(fast) == pytest.approx(1.0)
     assert np.allclose(frames.quat_to_rot(fast), frames.quat_to_rot(oracle), atol=1e-9)
+
+
+@settings(deadline=None)
+@given(st.lists(st.floats(-30.0, 30.0, width=32), min_size=3, max_size=3),
+       st.lists(st.floats(-150.0, 150.0, width=32), min_size=3, max_size=3))
+def test_imu_conversion_is_bit_identical_to_frames(gyro, acc):
+    m = imu_msg(1_000, acc, gyro)
+    s = ImuDriver().decode(m)
+    assert s.gyro.tobytes() == frames.vec_frd_to_flu([m.xgyro, m.ygyro, m.zgyro]).tobytes()
+    assert s.accel.tobytes() == frames.vec_frd_to_flu([m.xacc, m.yacc, m.zacc]).tobytes()
+
+
+@settings(deadline=None)
+@given(st.lists(st.floats(-100.0, 100.0, width=32), min_size=3, max_size=3),
+       st.lists(st.floats(-1.0, 1.0, width=32), min_size=4, max_size=4))
+def test_mocap_pose_matches_frames(p, q):
+    n = math.sqrt(sum(v * v for v in q))
+    assume(n > 0.5)
+    q = [v / n for v in q]
+    m = odom(10, p, q)
+    s = MocapDriver().decode(m)
+    assert s.position.tobytes() == frames.vec_ned_to_enu([m.x, m.y, m.z]).tobytes()
+    qn = np.array(m.q) / np.linalg.norm(m.q)
+    assert s.quaternion[0] >= 0.0 and np.linalg.norm(s.quaternion) == pytest.approx(1.0)
+    assert np.allclose(frames.quat_to_rot(s.quaternion), frames.quat_to_rot(frames.quat_ned_frd_to_enu_flu(qn)),
+                       atol=1e-9)
+
+
+def test_turn_angle_matches_numpy():
+    """The jump test's plain-float turn angle against numpy's dot: equal to rounding."""
+    from hal.mocap import quat_angle
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        a, b = rng.standard_normal(4), rng.standard_normal(4)
+        a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+        ref = 2.0 * math.acos(min(1.0, abs(float(np.dot(a, b)))))
+        assert quat_angle(tuple(a), tuple(b)) == pytest.approx(ref, abs=1e-12)
