@@ -16,21 +16,24 @@ import time
 from collections import deque
 from dataclasses import dataclass
 
+import numpy as np
+
 os.environ.setdefault("MAVLINK20", "1")
 
-from params import frames  # noqa: E402
 from params.mavlink import dragon as mavlink  # noqa: E402
+from params.mavlink.wire import Packer, StreamDecoder  # noqa: E402
 from params.robot_description import RobotDescription, load_description  # noqa: E402
 
 from .battery import BatteryDriver  # noqa: E402
 from .imu import ImuDriver  # noqa: E402
-from .mavlink_framing import FramingStats, split_packets  # noqa: E402
+from .mavlink_framing import FramingStats  # noqa: E402
 from .mocap import MocapDriver, decode_object_pose, pose_from_ned  # noqa: E402
 from .servo import ServoDriver  # noqa: E402
 from .types import GroundTruth, SensorError, SensorFrame  # noqa: E402
 
 SYSID, COMPID = 1, 1
 MAX_ESC, MAX_SERVO = 16, 24
+ACTUATOR_COMMAND_ID = mavlink.MAVLINK_MSG_ID_DRAGON_ACTUATOR_COMMAND
 
 
 class SitlTimeout(TimeoutError):
@@ -65,8 +68,8 @@ class SitlTransport:
         self.battery = BatteryDriver(desc)
         self.stats = LinkStats()
         self._sock: socket.socket | None = None
-        self._mav = mavlink.MAVLink(None, SYSID, COMPID)  # packs our commands (seq, ids)
-        self._rx = bytearray()
+        self._packer = Packer(SYSID, COMPID)  # our packets, one running sequence number (as pymavlink's)
+        self._decoder = StreamDecoder(self.stats)
         self._pending: deque = deque()
         self._last_seq: int | None = None
         self._servos = None
@@ -85,8 +88,8 @@ class SitlTransport:
             M.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH: self._on_ground_truth,
             M.MAVLINK_MSG_ID_STATUSTEXT: self._on_statustext,
         }
-        self._esc_buf = [0.0] * MAX_ESC
-        self._servo_buf = [0] * MAX_SERVO
+        self._esc_pad = [0.0] * MAX_ESC
+        self._servo_pad = [0] * MAX_SERVO
 
     # ------------------------------------------------------------------------------------------ link
     def connect(self, timeout: float = 10.0) -> None:
@@ -107,7 +110,7 @@ class SitlTransport:
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._sock = sock
         # a new connection is a new run of the bridge: its clock may start over
-        self._rx.clear()
+        self._decoder.reset()
         self._pending.clear()
         self._last_seq = None
         self.imu.reset()
@@ -145,8 +148,7 @@ class SitlTransport:
         if not data:
             self.close()
             raise SitlDisconnected("the SITL bridge closed the link")
-        self._rx += data
-        self._pending.extend(split_packets(self._rx, self.stats))
+        self._pending.extend(self._decoder.feed(data))
 
     def next_frame(self, timeout: float = 1.0) -> SensorFrame:
         """Read until DRAGON_SIM_FRAME; returns that frame's sensor data. Messages after it stay queued for the
@@ -175,8 +177,8 @@ class SitlTransport:
                      torque_enable_mask: int) -> None:
         """DRAGON_ACTUATOR_COMMAND answering frame `frame_seq`. ValueError (nothing sent) on duties outside
         [0, 1] or non-finite, counts outside int16, too many outputs, or fields out of their wire range."""
-        duty = [float(d) for d in esc_duty]
-        counts = [int(c) for c in servo_counts]
+        duty = _floats(esc_duty)
+        counts = _ints(servo_counts)
         if len(duty) > MAX_ESC or len(counts) > MAX_SERVO:
             raise ValueError(f"send_command: {len(duty)} ESC / {len(counts)} servo outputs; allowed: "
                              f"<= {MAX_ESC} / <= {MAX_SERVO}")
@@ -191,26 +193,21 @@ class SitlTransport:
                              f"{torque_enable_mask} out of its wire range")
         if self._sock is None:
             raise SitlDisconnected("not connected")
-        esc = self._esc_buf
-        esc[:len(duty)] = duty
-        esc[len(duty):] = [0.0] * (MAX_ESC - len(duty))
-        srv = self._servo_buf
-        srv[:len(counts)] = counts
-        srv[len(counts):] = [0] * (MAX_SERVO - len(counts))
-        msg = mavlink.MAVLink_dragon_actuator_command_message(
+        # the unused outputs are zeros (the wire arrays have a fixed length)
+        esc = duty + self._esc_pad[len(duty):]
+        srv = counts + self._servo_pad[len(counts):]
+        self._send_bytes(self._packer.pack(ACTUATOR_COMMAND_ID, (
             int(time_usec), int(frame_seq), len(duty), len(counts), 1 if armed else 0, int(torque_enable_mask),
-            esc, srv)
-        self._send_bytes(msg.pack(self._mav))
+            esc, srv)))
         self.stats.commands_sent += 1
 
     def send(self, msg) -> None:
         """Send any MAVLink message on the link (e.g. COMMAND_LONG MAV_CMD_DRAGON_SIM_EVENT)."""
         if self._sock is None:
             raise SitlDisconnected("not connected")
-        self._send_bytes(msg.pack(self._mav))
+        self._send_bytes(self._packer.pack_message(msg))
 
     def _send_bytes(self, data: bytes) -> None:
-        self._mav.seq = (self._mav.seq + 1) % 256
         try:
             self._sock.settimeout(1.0)
             self._sock.sendall(data)
@@ -270,5 +267,30 @@ def decode_ground_truth(msg) -> GroundTruth:
     cog, vel, rates = msg.cog_position, msg.cog_velocity, msg.root_rates
     if len(cog) != 3 or len(vel) != 3 or len(rates) != 3 or not all(map(math.isfinite, (*cog, *vel, *rates))):
         raise SensorError("DRAGON_GROUND_TRUTH: non-finite CoG position, velocity or rates")
-    return GroundTruth(msg.time_usec * 1e-6, p, q, frames.vec_ned_to_enu(cog), frames.vec_ned_to_enu(vel),
-                       frames.vec_frd_to_flu(rates))
+    return GroundTruth(msg.time_usec * 1e-6, p, q, _ned_to_enu(cog), _ned_to_enu(vel), _frd_to_flu(rates))
+
+
+# params.frames' vector conversions written out on plain floats (the tests compare): 3-element numpy
+# conversions cost more than the decode
+def _ned_to_enu(v) -> np.ndarray:
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return np.array((y, x, -z))
+
+
+def _frd_to_flu(v) -> np.ndarray:
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return np.array((x, -y, -z))
+
+
+def _floats(values) -> list[float]:
+    """A sequence as a list of Python floats (an ndarray's tolist(), one call, when it is float64)."""
+    if isinstance(values, np.ndarray) and values.dtype == np.float64 and values.ndim == 1:
+        return values.tolist()
+    return [float(v) for v in values]
+
+
+def _ints(values) -> list[int]:
+    """A sequence as a list of Python ints (int() truncates floats; an int64 ndarray's tolist(), one call)."""
+    if isinstance(values, np.ndarray) and values.dtype == np.int64 and values.ndim == 1:
+        return values.tolist()
+    return [int(v) for v in values]

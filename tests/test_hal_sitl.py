@@ -285,3 +285,58 @@ def test_reconnect_starts_a_new_run():
     finally:
         hal.close()
         bridge.close()
+
+
+def _recv_exactly(conn, n, timeout=2.0):
+    conn.settimeout(timeout)
+    data = b""
+    while len(data) < n:
+        chunk = conn.recv(n - len(data))
+        assert chunk, "link closed"
+        data += chunk
+    return data
+
+
+def test_command_bytes_identical_to_pymavlink(link):
+    """send_command and send pack through the shared wire packer: byte for byte what pymavlink sends (one running
+    sequence number, sysid/compid 1/1), including the wrap of the sequence number."""
+    bridge, hal = link
+    ref = mavlink.MAVLink(None, 1, 1)
+    rng = np.random.default_rng(5)
+    expect = b""
+    for k in range(300):
+        n_esc, n_servo = int(rng.integers(0, 17)), int(rng.integers(0, 25))
+        duty = rng.uniform(0.0, 1.0, n_esc)
+        if k % 7 == 0:
+            duty[:] = 0.0                           # with few servos: zeros at the payload's end (truncated)
+        counts = rng.integers(-32768, 32768, n_servo)
+        armed, mask = bool(k % 2), int(rng.integers(0, 2 ** 32))
+        seq, t_us = int(rng.integers(0, 2 ** 32)), int(rng.integers(0, 2 ** 63))
+        hal.send_command(seq, t_us, duty, counts, armed, mask)
+        esc = duty.tolist() + [0.0] * (16 - n_esc)
+        srv = counts.tolist() + [0] * (24 - n_servo)
+        expect += ref.dragon_actuator_command_encode(t_us, seq, n_esc, n_servo, int(armed), mask, esc, srv).pack(ref)
+        ref.seq = (ref.seq + 1) % 256
+        if k % 50 == 0:
+            cmd = mavlink.MAVLink_command_long_message(0, 0, 31000, 0, 1.0, 2.0, 0, 0, 0, 0, 0)
+            hal.send(cmd)
+            expect += cmd.pack(ref)
+            ref.seq = (ref.seq + 1) % 256
+    assert _recv_exactly(bridge.conn, len(expect)) == expect
+
+
+def test_ground_truth_conversion_is_bit_identical_to_frames(link):
+    bridge, hal = link
+    rng = np.random.default_rng(9)
+    cog, vel, rates = (rng.uniform(-5, 5, 3).tolist() for _ in range(3))
+    gt_msg = mavlink.MAVLink_dragon_ground_truth_message(10_000, [1.0, 2.0, -3.0], [0.5, 0.5, 0.5, 0.5], cog, vel,
+                                                         rates)
+    bridge.send(bridge.pack(gt_msg) + bridge.pack(mavlink.MAVLink_dragon_sim_frame_message(10_000, 1, 10_000, 1)))
+    gt = hal.next_frame(2.0).ground_truth
+    f32 = lambda v: np.float32(v).astype(float)  # the wire carries float32
+    assert gt.cog_position.tobytes() == frames.vec_ned_to_enu(f32(cog)).tobytes()
+    assert gt.cog_velocity.tobytes() == frames.vec_ned_to_enu(f32(vel)).tobytes()
+    assert gt.root_rates.tobytes() == frames.vec_frd_to_flu(f32(rates)).tobytes()
+    assert gt.root_position.tobytes() == frames.vec_ned_to_enu([1.0, 2.0, -3.0]).tobytes()
+    assert np.allclose(frames.quat_to_rot(gt.root_quaternion),
+                       frames.quat_to_rot(frames.quat_ned_frd_to_enu_flu([0.5, 0.5, 0.5, 0.5])), atol=1e-12)
