@@ -46,11 +46,76 @@ def _inverse_table(ref: EscReference):
     return _INVERSE_TABLES[key]
 
 
-def _horner(x: float, poly) -> float:
-    acc = 0.0
-    for c in reversed(poly):
-        acc = acc * x + c
-    return acc
+class EscThrustMap:
+    """`duty_to_thrust` for one ESC description with everything that is constant precomputed (the nearest-
+    reference voltages, inverse tables, polynomial coefficients in Horner order): the simulator inverts every
+    fan's duty in every frame, so the per-call work is plain float arithmetic on a few fans."""
+
+    def __init__(self, esc: Esc):
+        self.esc = esc
+        self.voltages = tuple(r.voltage for r in esc.references)
+        # per reference: (pwm table, x table, poly reversed, derivative reversed) for the Horner loops
+        self.tables = []
+        for ref in esc.references:
+            pwm, x, poly, dpoly = _inverse_table(ref)
+            self.tables.append((pwm, x, tuple(reversed(poly)), tuple(reversed(dpoly)), poly[0]))
+
+    def nearest(self, voltage: float) -> int:
+        """Index of the nearest reference voltage (ties -> first, as `nearest_reference`)."""
+        best, best_err = 0, abs(self.voltages[0] - voltage)
+        for k in range(1, len(self.voltages)):
+            err = abs(self.voltages[k] - voltage)
+            if err < best_err:
+                best, best_err = k, err
+        return best
+
+    def thrust(self, duties: list, voltage: float) -> list:
+        """Thrust per fan [N] for a list of duties at battery voltage `voltage` (see `duty_to_thrust`)."""
+        if not math.isfinite(voltage) or voltage <= 0:
+            raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
+        k_ref = self.nearest(voltage)
+        pwm_table, x_table, rpoly, rdpoly, c0 = self.tables[k_ref]
+        scale = 10.0 * (voltage / self.voltages[k_ref]) ** 1.5
+        idle, dmax = self.esc.duty_idle, self.esc.duty_max
+        last = len(pwm_table) - 2
+        out = []
+        prev_d = prev_f = None
+        for d in duties:
+            if d == prev_d:  # the fans of a module usually get the same duty: same input, same thrust
+                out.append(prev_f)
+                continue
+            prev_d = d
+            target = 100.0 * (dmax if dmax < d else d)  # min(d, duty_max)
+            if d <= idle or target <= c0:
+                prev_f = 0.0
+                out.append(0.0)
+                continue
+            k = bisect.bisect_right(pwm_table, target) - 1
+            k = 0 if k < 0 else (last if k > last else k)
+            p0, p1 = pwm_table[k], pwm_table[k + 1]
+            x = x_table[k] + (x_table[k + 1] - x_table[k]) * (target - p0) / (p1 - p0)
+            for _ in range(2):  # the interpolant is within ~1e-8 of the root; Newton squares the error
+                f = 0.0
+                for c in rpoly:
+                    f = f * x + c
+                g = 0.0
+                for c in rdpoly:
+                    g = g * x + c
+                x -= (f - target) / g
+            prev_f = scale * (0.0 if x < 0.0 else x)  # max(x, 0.0)
+            out.append(prev_f)
+        return out
+
+
+_THRUST_MAPS: dict = {}
+
+
+def thrust_map(esc: Esc) -> EscThrustMap:
+    """The (cached) EscThrustMap of an ESC description."""
+    m = _THRUST_MAPS.get(id(esc))
+    if m is None or m.esc is not esc:
+        m = _THRUST_MAPS[id(esc)] = EscThrustMap(esc)
+    return m
 
 
 def duty_to_thrust(duty, voltage: float, esc: Esc) -> np.ndarray:
@@ -62,26 +127,8 @@ def duty_to_thrust(duty, voltage: float, esc: Esc) -> np.ndarray:
     inverted: table look-up and linear interpolation, then Newton steps to round-off. A duty below the
     polynomial's zero-thrust value gives 0 N. (Plain floats: a few fans are cheaper than numpy calls.)
     """
-    if not math.isfinite(voltage) or voltage <= 0:
-        raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
-    ref = nearest_reference(esc, voltage)
-    pwm_table, x_table, poly, dpoly = _inverse_table(ref)
-    scale = 10.0 * (voltage / ref.voltage) ** 1.5
     arr = np.asarray(duty, dtype=float)
-    out = []
-    last = len(pwm_table) - 2
-    for d in arr.ravel().tolist():
-        target = 100.0 * min(d, esc.duty_max)
-        if d <= esc.duty_idle or target <= poly[0]:
-            out.append(0.0)
-            continue
-        k = min(max(bisect.bisect_right(pwm_table, target) - 1, 0), last)
-        p0, p1 = pwm_table[k], pwm_table[k + 1]
-        x = x_table[k] + (x_table[k + 1] - x_table[k]) * (target - p0) / (p1 - p0)
-        for _ in range(2):  # the interpolant is within ~1e-8 of the root; Newton squares the error
-            x -= (_horner(x, poly) - target) / _horner(x, dpoly)
-        out.append(scale * max(x, 0.0))
-    return np.array(out).reshape(arr.shape)
+    return np.array(thrust_map(esc).thrust(arr.ravel().tolist(), voltage)).reshape(arr.shape)
 
 
 def thrust_to_duty(thrust, voltage: float, esc: Esc) -> np.ndarray:
@@ -100,15 +147,22 @@ class ServoScales:
     zero: np.ndarray
     torque_scale: np.ndarray
 
+    # (np.minimum/np.maximum instead of np.clip: the same values, without np.clip's Python-level dispatch, which
+    # costs more than the arithmetic on a few servos in every frame)
     def to_angle(self, counts) -> np.ndarray:
         return (np.asarray(counts, dtype=float) - self.zero) * self.scale
 
     def to_counts(self, angle) -> np.ndarray:
         c = np.rint(np.asarray(angle, dtype=float) / self.scale) + self.zero
-        return np.clip(c, -32768, 32767).astype(np.int16)
+        return _int16(c)
 
     def to_load(self, torque) -> np.ndarray:
-        return np.clip(np.rint(np.asarray(torque, dtype=float) / self.torque_scale), -32768, 32767).astype(np.int16)
+        return _int16(np.rint(np.asarray(torque, dtype=float) / self.torque_scale))
+
+
+def _int16(c: np.ndarray) -> np.ndarray:
+    """Whole numbers saturated to the int16 range, as int16."""
+    return np.minimum(np.maximum(c, -32768.0), 32767.0).astype(np.int16)
 
 
 # ------------------------------------------------------------------------------------------------ battery
@@ -136,7 +190,7 @@ class BatteryModel:
 
     def current_for(self, fan_thrust) -> float:
         f = np.maximum(np.asarray(fan_thrust, dtype=float), 0.0)
-        return float(self.spec.current_per_thrust * np.sum(f * np.sqrt(f)))
+        return float(self.spec.current_per_thrust * np.add.reduce(f * np.sqrt(f), axis=None))  # np.sum, minus its wrapper
 
     def update(self, fan_thrust, dt: float) -> None:
         """Draw the current of the given fan thrusts for dt seconds."""

@@ -90,19 +90,23 @@ class ActuatorCommand:
     extras: dict = field(default_factory=dict, compare=False)
 
     def validate(self, n_fans: int, n_servos: int) -> None:
-        """Raise ValueError (the message says what) unless the command fits the robot and the wire ranges."""
+        """Raise ValueError (the message says what) unless the command fits the robot and the wire ranges.
+        (Range checks on Python lists: for a few values that is cheaper than numpy reductions, and it runs for
+        every received command.)"""
         duty = np.asarray(self.esc_duty, dtype=float)
         tgt = np.asarray(self.servo_target)
         if duty.shape != (n_fans,):
             raise ValueError(f"expected {n_fans} ESC duties, got {duty.shape[0] if duty.ndim else 'a scalar'}")
         if tgt.shape != (n_servos,):
             raise ValueError(f"expected {n_servos} servo targets, got {tgt.shape[0] if tgt.ndim else 'a scalar'}")
-        if n_fans and not (duty.min() >= 0.0 and duty.max() <= 1.0):  # also false for NaN
+        if not all(0.0 <= d <= 1.0 for d in duty.tolist()):  # also false for NaN
             raise ValueError("ESC duties must be finite and in [0, 1]")
         if tgt.dtype.kind not in "iu":
             if not np.all(np.isfinite(tgt)) or np.any(tgt != np.round(tgt)):
                 raise ValueError("servo targets must be integer counts")
-        if n_servos and not (tgt.min() >= -32768 and tgt.max() <= 32767):
-            raise ValueError("servo targets must be int16 counts")
+        if n_servos:
+            counts = tgt.tolist()
+            if not (min(counts) >= -32768 and max(counts) <= 32767):
+                raise ValueError("servo targets must be int16 counts")
         if self.frame_seq < 0 or self.time_usec < 0:
             raise ValueError("frame_seq and time_usec must be non-negative")

@@ -65,7 +65,7 @@ def frd_vector(v_flu) -> tuple:
 def ned_frd_quat(q_enu_flu) -> tuple:
     """Attitude FLU->ENU to FRD->NED: q_NED<-ENU (x) q (x) q_FLU<-FRD, normalised with w >= 0, where
     q_NED<-ENU = (0, 1/sqrt2, 1/sqrt2, 0) (180 deg about (1, 1, 0)) and q_FLU<-FRD = (0, 1, 0, 0)."""
-    w, x, y, z = (float(c) for c in q_enu_flu)
+    w, x, y, z = map(float, q_enu_flu)
     # closed form of the product above
     q = (_S * (w + z), _S * (x + y), _S * (x - y), _S * (w - z))  # (the product's overall sign flipped)
     q = (-q[0], -q[1], -q[2], -q[3]) if q[0] < 0 else q
@@ -109,11 +109,16 @@ class ImuModel:
         self.accel_bias = rng.normal(0.0, cfg.accel_bias, 3).tolist()
 
     def sample(self, t: float, gyro_flu, accel_flu, noise_scale: float) -> ImuSample:
-        n = self.rng.standard_normal(6).tolist()
-        gb, ab, sg, sa = self.gyro_bias, self.accel_bias, self.cfg.gyro_noise, self.cfg.accel_noise
-        g = [gyro_flu[i] + noise_scale * (gb[i] + sg * n[i]) for i in range(3)]
-        a = [accel_flu[i] + noise_scale * (ab[i] + sa * n[3 + i]) for i in range(3)]
-        return ImuSample(t, frd_vector(g), frd_vector(a))
+        n0, n1, n2, n3, n4, n5 = self.rng.standard_normal(6).tolist()
+        (gb0, gb1, gb2), (ab0, ab1, ab2) = self.gyro_bias, self.accel_bias
+        sg, sa = self.cfg.gyro_noise, self.cfg.accel_noise
+        g0, g1, g2 = gyro_flu
+        a0, a1, a2 = accel_flu
+        # written out per axis (runs twice per frame); FLU -> FRD negates y and z
+        return ImuSample(t, (g0 + noise_scale * (gb0 + sg * n0), -(g1 + noise_scale * (gb1 + sg * n1)),
+                             -(g2 + noise_scale * (gb2 + sg * n2))),
+                         (a0 + noise_scale * (ab0 + sa * n3), -(a1 + noise_scale * (ab1 + sa * n4)),
+                          -(a2 + noise_scale * (ab2 + sa * n5))))
 
 
 class MocapModel:
@@ -128,11 +133,13 @@ class MocapModel:
         self.dropped = 0
 
     def _noisy(self, t: float, pos_enu, q_enu, noise_scale: float) -> PoseSample:
-        n = (self.rng.standard_normal(6) * noise_scale).tolist()
+        n0, n1, n2, n3, n4, n5 = self.rng.standard_normal(6).tolist()
         sp, sa = self.cfg.mocap_position_noise, self.cfg.mocap_attitude_noise
-        p = [pos_enu[i] + sp * n[i] for i in range(3)]
-        q = quat_mul(q_enu, quat_exp((sa * n[3], sa * n[4], sa * n[5])))  # body-frame perturbation
-        return PoseSample(t, ned_position(p), ned_frd_quat(q))
+        x, y, z = pos_enu
+        q = quat_mul(q_enu, quat_exp((sa * (n3 * noise_scale), sa * (n4 * noise_scale), sa * (n5 * noise_scale))))
+        # ENU -> NED position written out: (y, x, -z)
+        return PoseSample(t, (float(y + sp * (n1 * noise_scale)), float(x + sp * (n0 * noise_scale)),
+                              -float(z + sp * (n2 * noise_scale))), ned_frd_quat(q))  # body-frame perturbation
 
     def sample(self, t: float, robot_pose, object_poses, noise_scale: float) -> None:
         lost = self.rng.random() < self.cfg.mocap_dropout_prob

@@ -15,12 +15,13 @@ import numpy as np
 from params.robot_description import RobotDescription, load_description
 from sim_bridge.backend import MujocoBackend
 from sim_bridge.events import EventError, SimEvent, check_event
-from sim_bridge.hardware import BatteryModel, ServoScales, duty_to_thrust
+from sim_bridge.hardware import BatteryModel, EscThrustMap, ServoScales
 from sim_bridge.link_types import (ActuatorCommand, BatteryState, GroundTruth, ObjectPoseSample, SensorFrame,
                                    ServoStates)
 from sim_bridge.model import ModelOptions, build_model
 from sim_bridge.scenes import SceneOptions
 from sim_bridge.sensors import ImuModel, MocapModel, SensorConfig, frd_vector, ned_frd_quat, ned_position
+from sim_bridge.servos import ServoTrajectory
 
 
 @dataclass(frozen=True)
@@ -78,15 +79,20 @@ class Simulator:
                                   np.r_[np.full(nj, js.count_zero), np.full(ng, gs.count_zero)].astype(float),
                                   np.r_[np.full(nj, js.torque_scale), np.full(ng, gs.torque_scale)])
         self.max_torque = np.r_[np.full(nj, js.max_torque), np.full(ng, gs.max_torque)]
+        self._overload_torque = 0.999 * self.max_torque  # a servo at this load reports overload
+        self._overload_code = np.full(self.n_servos, 2, dtype=np.uint8)
         self.speed_limit = np.r_[np.full(nj, js.servo_speed_limit), np.full(ng, gs.max_speed)]
         self.servo_delay = np.r_[np.zeros(nj), np.full(ng, gs.delay)]
         self._mask_cache: dict = {}
         self._marks_cache: dict = {}
-        self._delay_groups = [(k, self.servo_delay == k) for k in np.unique(self.servo_delay)]
         self.dt = b.physics_dt
         self.n_sub = int(round(self.cfg.model.physics_hz / self.cfg.rate_hz))
         self.period = self.n_sub * self.dt
-        self._slew_steps = self.dt * np.arange(1, self.n_sub + 1)[:, None] * self.speed_limit
+        self.servos = ServoTrajectory(self.servo_delay, self.speed_limit, self.dt, self.n_sub)
+        self.thrust_map = EscThrustMap(self.desc.esc)
+        self._rows = np.empty((self.n_sub, b.nu))  # actuator controls of one period, refilled every step
+        self._row_views = list(self._rows)  # its rows, made once (the physics loop takes one per step)
+        self._all_enabled = np.ones(self.n_servos, dtype=bool)
         self.imu_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.imu_hz))
         self.mocap_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.mocap_hz))
         self.battery_frames = max(1, int(round(self.cfg.rate_hz / self.cfg.sensors.battery_hz)))
@@ -122,12 +128,12 @@ class Simulator:
             self.battery.current = self.battery.current_for(thrust)
         self.step_count = 0
         self.frame_seq = 0
-        self.setpoint = self.backend.servo_angles()  # servo setpoints after the speed limit
-        self.initial_targets = self.setpoint.copy()
-        self.target_history = [(-math.inf, self.setpoint.copy())]  # (time received, targets) for servo delay
-        self.enabled = np.ones(self.n_servos, dtype=bool)
+        self.initial_targets = self.backend.servo_angles()
+        self.servos.reset(self.initial_targets)
+        self.enabled = self._all_enabled
         self.stuck = np.zeros(self.n_servos, dtype=bool)
         self.stuck_angle = np.zeros(self.n_servos)
+        self._any_stuck = False
         for s in cfg.stuck_servos:
             self._apply(check_event("servo_stuck", (s,), self.desc.n_rotors, self.n_servos, self.scene_name))
         self.noise_scale = cfg.noise_scale
@@ -179,6 +185,7 @@ class Simulator:
             stuck = len(ev.args) < 2 or ev.args[1] != 0
             self.stuck[s] = stuck
             self.stuck_angle[s] = b.servo_angles()[s]
+            self._any_stuck = bool(self.stuck.any())
         elif ev.name == "noise_scale":
             self.noise_scale = ev.args[0]
 
@@ -212,97 +219,71 @@ class Simulator:
         if t0 >= self.plate_push_until and math.isfinite(self.plate_push_until):
             b.set_plate_force((0.0, 0.0, 0.0))
             self.plate_push_until = -math.inf
-
-        # fans: duty -> thrust at the present battery voltage, rotor-loss fault; zero unless armed
-        if cmd is None or not cmd.armed:
-            thrust = np.zeros(self.n_fans)
-        else:
-            thrust = duty_to_thrust(cmd.esc_duty, self.battery.voltage, self.desc.esc) * self.fan_scale
-        # servos: counts -> angle within the joint range; torque-enable; stuck servos hold their angle
-        if cmd is None:
-            target, enabled = self.initial_targets, np.ones(self.n_servos, dtype=bool)
-        else:
-            target = np.clip(self.scales.to_angle(cmd.servo_target), b.servo_range[:, 0], b.servo_range[:, 1])
-            enabled = self._enable_mask(int(cmd.servo_torque_enable))
-        target = np.where(self.stuck, self.stuck_angle, target)
-        enabled = enabled | self.stuck
-        if not np.array_equal(enabled, self.enabled):
-            b.set_servo_enabled(enabled)
-            self.enabled = enabled
-        angles = b.servo_angles()
-        self.setpoint = np.where(enabled, self.setpoint, angles)  # a limp servo's setpoint follows it
-        if not np.array_equal(target, self.target_history[-1][1]):
-            self.target_history.append((t0, target))
-            # keep what any delay can still reach: entries newer than the horizon and the last one before it
-            horizon = t0 - float(self.servo_delay.max()) - self.period
-            old = [k for k, h in enumerate(self.target_history) if h[0] <= horizon]
-            if old:
-                del self.target_history[:old[-1]]
-
-        rows = np.empty((self.n_sub, b.nu))
-        rows[:, :self.n_fans] = thrust + self.cfg.thrust_noise * self.rng_thrust.standard_normal(
-            (self.n_sub, self.n_fans))
-        rows[:, self.n_fans:] = self._servo_setpoints(t0, enabled, angles)
-
-        # physics in chunks between sensor sample instants
-        s0 = self.step_count
-        start = s0
-        for s in self._marks(s0):
-            b.step((s - start) * self.dt, rows[start - s0:s - s0])
-            self.step_count = s
-            start = s
-            self._sample_sensors(imu=s % self.imu_steps == 0, mocap=s % self.mocap_steps == 0)
+        rows = self._rows
+        self._fan_rows(cmd, rows[:, :self.n_fans])
+        enabled = self._servo_inputs(cmd, t0)
+        self.servos.setpoints(t0, enabled, b.servo_angles(), rows[:, self.n_fans:])
+        self._run_physics(rows)
         self.battery.update(b.fan_thrust(), self.period)
         self.frame_seq += 1
         self.last_frame = self._frame(tuple(events))
         return self.last_frame
+
+    def _fan_rows(self, cmd: ActuatorCommand | None, out: np.ndarray) -> None:
+        """Fan thrust targets per physics step: duty -> thrust at the present battery voltage, the rotor-loss
+        fault, zero unless armed; plus the thrust noise of every step."""
+        np.multiply(self.rng_thrust.standard_normal(out.shape), self.cfg.thrust_noise, out=out)
+        if cmd is not None and cmd.armed:
+            thrust = self.thrust_map.thrust(np.asarray(cmd.esc_duty, dtype=float).tolist(), self.battery.voltage)
+            out += np.multiply(thrust, self.fan_scale)
+        else:
+            out += 0.0  # 0 N + noise, exactly (a -0.0 noise sample becomes +0.0)
+
+    def _servo_inputs(self, cmd: ActuatorCommand | None, t0: float) -> np.ndarray:
+        """Servo targets (counts -> angle within the joint range) into the servos' history, and the torque-enable
+        mask (applied to the physics when it changes); stuck servos hold their angle. Returns the mask."""
+        b = self.backend
+        if cmd is None:
+            target, enabled = self.initial_targets, self._all_enabled
+        else:
+            target = np.minimum(np.maximum(self.scales.to_angle(cmd.servo_target), b.servo_range[:, 0]),
+                                b.servo_range[:, 1])  # np.clip, without its dispatch overhead
+            enabled = self._enable_mask(int(cmd.servo_torque_enable))
+        if self._any_stuck:
+            target = np.where(self.stuck, self.stuck_angle, target)
+            enabled = enabled | self.stuck
+        if enabled is not self.enabled and not np.array_equal(enabled, self.enabled):
+            b.set_servo_enabled(enabled)
+        self.enabled = enabled
+        self.servos.receive(t0, target)
+        return enabled
+
+    def _run_physics(self, rows: np.ndarray) -> None:
+        """Step the period's rows in chunks between sensor sample instants, sampling at each."""
+        b, s0 = self.backend, self.step_count
+        views = self._row_views if rows is self._rows else list(rows)
+        for j0, j1, imu, mocap in self._chunks(s0):
+            b.step((j1 - j0) * self.dt, views[j0:j1])
+            self.step_count = s0 + j1
+            self._sample_sensors(imu, mocap)
 
     def _enable_mask(self, bits: int) -> np.ndarray:
         if bits not in self._mask_cache:
             self._mask_cache[bits] = ((bits >> np.arange(self.n_servos)) & 1).astype(bool)
         return self._mask_cache[bits]
 
-    def _marks(self, s0: int) -> list[int]:
-        """Physics-step counts in (s0, s0 + n_sub] at which to stop and sample sensors (period end included)."""
+    def _chunks(self, s0: int) -> list[tuple[int, int, bool, bool]]:
+        """The period starting at physics step s0 as (first row, end row, sample IMU, sample mocap) chunks: it
+        stops at every sensor sample instant and at the period end (the same pattern recurs, so it is cached)."""
         key = s0 % (self.imu_steps * self.mocap_steps * self.n_sub)
         if key not in self._marks_cache:
             s_end = s0 + self.n_sub
-            self._marks_cache[key] = [s - s0 for s in sorted(
-                {s for s in range(s0 + 1, s_end + 1) if s % self.imu_steps == 0 or s % self.mocap_steps == 0}
-                | {s_end})]
-        return [s0 + k for k in self._marks_cache[key]]
-
-    def _servo_setpoints(self, t0: float, enabled, angles) -> np.ndarray:
-        """Per-physics-step servo setpoints over the period: the target in effect after each servo's delay,
-        approached at no more than the servo's speed limit (the servo's own trajectory)."""
-        hist_t = np.array([h[0] for h in self.target_history])
-        hist_v = np.array([h[1] for h in self.target_history])
-        ends = np.array([t0, t0 + self.dt * (self.n_sub - 1)])
-        row, constant = np.empty(self.n_servos), True
-        for k, cols in self._delay_groups:
-            i0, i1 = np.searchsorted(hist_t, ends - k + 1e-9, side="right") - 1
-            constant &= bool(i0 == i1)
-            row[cols] = hist_v[max(i0, 0)][cols]
-        if constant:  # the usual case: one effective target per servo over the whole period
-            sp = self.setpoint
-            out = sp + np.clip(row - sp, -self._slew_steps, self._slew_steps)
-            self.setpoint = np.where(enabled, out[-1], angles)
-            return out
-        times = t0 + self.dt * np.arange(self.n_sub)
-        eff = np.empty((self.n_sub, self.n_servos))
-        for k, cols in self._delay_groups:
-            idx = np.searchsorted(hist_t, times - k + 1e-9, side="right") - 1
-            eff[:, cols] = hist_v[np.maximum(idx, 0)][:, cols]
-        out = np.empty_like(eff)
-        sp = self.setpoint
-        # segments of constant effective target (a new command, or a delayed one arriving mid-period)
-        bounds = [0, *(np.flatnonzero(np.any(eff[1:] != eff[:-1], axis=1)) + 1), self.n_sub]
-        for j, j1 in zip(bounds[:-1], bounds[1:]):
-            steps = self._slew_steps[:j1 - j]
-            out[j:j1] = sp + np.clip(eff[j] - sp, -steps, steps)
-            sp = out[j1 - 1]
-        self.setpoint = np.where(enabled, sp, angles)
-        return out
+            marks = sorted({s for s in range(s0 + 1, s_end + 1) if s % self.imu_steps == 0
+                            or s % self.mocap_steps == 0} | {s_end})
+            starts = [s0, *marks[:-1]]
+            self._marks_cache[key] = [(a - s0, s - s0, s % self.imu_steps == 0, s % self.mocap_steps == 0)
+                                      for a, s in zip(starts, marks)]
+        return self._marks_cache[key]
 
     # ------------------------------------------------------------------------------------------ sensors
     def _sample_sensors(self, imu: bool, mocap: bool) -> None:
@@ -319,22 +300,31 @@ class Simulator:
         delivered = self.mocap.deliver(t)
         mocap = tuple(r for _, r, _ in delivered)
         objects = tuple(ObjectPoseSample(k, name, p) for _, _, objs in delivered for k, name, p in objs)
-        angles, torques = b.servo_angles(), b.servo_torques()
-        error = np.where(self.stuck, 1, np.where(np.abs(torques) >= 0.999 * self.max_torque, 2, 0)).astype(np.uint8)
-        servo = ServoStates(t, self.scales.to_counts(angles), b.servo_velocities(), self.scales.to_load(torques),
-                            error)
         battery = None
         if self.frame_seq % self.battery_frames == 0:
             v = self.battery.voltage + self.cfg.sensors.battery_voltage_noise * self.noise_scale \
                 * self.rng_battery.standard_normal()
             battery = BatteryState(t, float(v), self.battery.current, self.battery.remaining_percent)
+        return SensorFrame(self.frame_seq, t, self.period, self.cfg.lockstep, imu, mocap, self._servo_states(t),
+                           battery, objects, self._truth(t), events)
+
+    def _servo_states(self, t: float) -> ServoStates:
+        """What the servos report: position and load in counts, velocity, error (1 stuck, 2 overloaded)."""
+        b = self.backend
+        torques = b.servo_torques()
+        error = self._overload_code * (np.abs(torques) >= self._overload_torque)  # uint8: 2 where overloaded
+        if self._any_stuck:
+            error[self.stuck] = 1
+        return ServoStates(t, self.scales.to_counts(b.servo_angles()), b.servo_velocities(),
+                           self.scales.to_load(torques), error)
+
+    def _truth(self, t: float) -> GroundTruth:
+        b = self.backend
         pos, q = b.root_pose()
         _, w = b.root_velocity()
         cog, cog_vel = b.cog()
-        truth = GroundTruth(t, ned_position(pos), ned_frd_quat(q), ned_position(cog), ned_position(cog_vel),
-                            frd_vector(w))
-        return SensorFrame(self.frame_seq, t, self.period, self.cfg.lockstep, imu, mocap, servo, battery, objects,
-                           truth, events)
+        return GroundTruth(t, ned_position(pos), ned_frd_quat(q), ned_position(cog), ned_position(cog_vel),
+                           frd_vector(w))
 
     # ------------------------------------------------------------------------------------------ helpers
     def command_from_physical(self, fan_duty, servo_angles, armed: bool = True,

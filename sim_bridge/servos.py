@@ -1,0 +1,90 @@
+"""The servos' own trajectory: each servo follows the target it received `delay` seconds ago, approached at no
+more than its speed limit. Per period the simulator asks for the setpoints of every physics step.
+
+The targets are kept as a short history (time received, target angles), trimmed to what the longest delay can
+still reach. The usual case (the effective target of every servo constant over the period) is a few numpy calls
+on the (physics steps x servos) block; a delayed target landing mid-period splits the period into segments.
+"""
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+
+class ServoTrajectory:
+    """Delay and speed limit of every servo (wire order), for periods of `n_sub` physics steps of `dt`."""
+
+    def __init__(self, delay: np.ndarray, speed_limit: np.ndarray, dt: float, n_sub: int):
+        self.delay = np.asarray(delay, dtype=float)
+        self.dt, self.n_sub = dt, n_sub
+        self.period = n_sub * dt
+        self.max_delay = float(self.delay.max())
+        # largest move after j + 1 physics steps, per servo, and its negative (constant per simulator)
+        self.slew = dt * np.arange(1, n_sub + 1)[:, None] * np.asarray(speed_limit, dtype=float)
+        self.neg_slew = -self.slew
+        # servos sharing a delay: (delay, their indices)
+        self.groups = [(float(k), np.flatnonzero(self.delay == k)) for k in np.unique(self.delay)]
+        self.reset(np.zeros(len(self.delay)))
+
+    def reset(self, angles: np.ndarray) -> None:
+        """Servos at rest at `angles`, with those as the target ever since."""
+        self.setpoint = np.array(angles, dtype=float)  # after the speed limit, at the end of the last period
+        self.times = [-math.inf]  # when each target was received, ascending
+        self.targets = [self.setpoint.copy()]
+
+    def receive(self, t0: float, target: np.ndarray) -> None:
+        """Record the targets received at t0 (a change only), forgetting what no delay can reach any more."""
+        if bool((target == self.targets[-1]).all()):
+            return
+        self.times.append(t0)
+        self.targets.append(target)
+        # keep the entries newer than the horizon and the last one before it
+        horizon = t0 - self.max_delay - self.period
+        k = bisect.bisect_right(self.times, horizon) - 1
+        if k > 0:
+            del self.times[:k]
+            del self.targets[:k]
+
+    def _effective_index(self, t: float, delay: float) -> int:
+        """History index of the target in effect at time t for a servo with this delay."""
+        return max(bisect.bisect_right(self.times, t - delay + 1e-9) - 1, 0)
+
+    def setpoints(self, t0: float, enabled: np.ndarray, angles: np.ndarray, out: np.ndarray) -> None:
+        """Fill `out` (n_sub x servos) with the per-physics-step setpoints of the period starting at t0. A limp
+        servo's (not `enabled`) setpoint follows its measured angle."""
+        sp = np.where(enabled, self.setpoint, angles)
+        t_last = t0 + self.dt * (self.n_sub - 1)
+        row = None
+        for k, cols in self.groups:
+            i0 = self._effective_index(t0, k)
+            if i0 != self._effective_index(t_last, k):
+                self._segmented(t0, sp, enabled, angles, out)
+                return
+            if len(self.groups) == 1:
+                row = self.targets[i0]
+            else:
+                if row is None:
+                    row = np.empty(len(sp))
+                row[cols] = self.targets[i0][cols]
+        # the usual case: one effective target per servo over the whole period
+        np.add(sp, np.minimum(np.maximum(row - sp, self.neg_slew), self.slew), out=out)
+        self.setpoint = np.where(enabled, out[-1], angles)
+
+    def _segmented(self, t0: float, sp: np.ndarray, enabled, angles, out: np.ndarray) -> None:
+        """A new target takes effect inside the period: constant-target segments, each slewed from where the
+        last one ended."""
+        hist_t = np.array(self.times)
+        hist_v = np.array(self.targets)
+        times = t0 + self.dt * np.arange(self.n_sub)
+        eff = np.empty((self.n_sub, len(sp)))
+        for k, cols in self.groups:
+            idx = np.searchsorted(hist_t, times - k + 1e-9, side="right") - 1
+            eff[:, cols] = hist_v[np.maximum(idx, 0)][:, cols]
+        bounds = [0, *(np.flatnonzero(np.any(eff[1:] != eff[:-1], axis=1)) + 1), self.n_sub]
+        for j, j1 in zip(bounds[:-1], bounds[1:]):
+            steps = self.slew[:j1 - j]
+            out[j:j1] = sp + np.clip(eff[j] - sp, -steps, steps)
+            sp = out[j1 - 1]
+        self.setpoint = np.where(enabled, sp, angles)

@@ -1,0 +1,94 @@
+"""The bridge's per-frame actuator models against independent references over random inputs: the ESC inversion
+(duty -> thrust) against a vectorised numpy version of the same table + Newton algorithm (bit for bit), and the
+servos' delayed, speed-limited trajectory against a plain step-by-step simulation of every servo."""
+import math
+
+import numpy as np
+import pytest
+
+from params.robot_description import load_description
+from sim_bridge.hardware import EscThrustMap, duty_to_thrust
+from sim_bridge.servos import ServoTrajectory
+
+ESC = load_description().esc
+
+
+def reference_thrust(duty, voltage):
+    """duty -> thrust in numpy, vectorised: nearest reference (ties -> first), duty clamped to duty_max, a
+    4097-point table of pwm%(x) on [0, 0.12 max_thrust], linear interpolation, two Newton steps; 0 N at or below
+    idle or below the polynomial's zero-thrust value; thrust = 10 (V/V_ref)^1.5 x."""
+    ref = min(ESC.references, key=lambda r: abs(r.voltage - voltage))
+    poly = np.asarray(ref.poly, dtype=float)
+
+    def pwm(x, c):  # Horner from the highest coefficient, starting from 0 (the same rounding order)
+        acc = np.zeros_like(x)
+        for cj in c[::-1]:
+            acc = acc * x + cj
+        return acc
+
+    x_tab = np.linspace(0.0, 0.12 * ref.max_thrust, 4097)
+    p_tab = pwm(x_tab, poly)
+    d = np.asarray(duty, dtype=float)
+    target = 100.0 * np.minimum(d, ESC.duty_max)
+    k = np.clip(np.searchsorted(p_tab, target, side="right") - 1, 0, len(p_tab) - 2)
+    x = x_tab[k] + (x_tab[k + 1] - x_tab[k]) * (target - p_tab[k]) / (p_tab[k + 1] - p_tab[k])
+    dpoly = poly[1:] * np.arange(1, len(poly))
+    for _ in range(2):
+        x = x - (pwm(x, poly) - target) / pwm(x, dpoly)
+    thrust = 10.0 * (voltage / ref.voltage) ** 1.5 * np.maximum(x, 0.0)
+    return np.where((d <= ESC.duty_idle) | (target <= poly[0]), 0.0, thrust)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_esc_inversion_matches_the_vectorised_reference_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    m = EscThrustMap(ESC)
+    for _ in range(50):
+        duty = rng.uniform(0.4, 1.0, 8)
+        duty[1::2] = np.where(rng.random(4) < 0.7, duty[::2], duty[1::2])  # pairs of equal duties, as flown
+        duty[rng.random(8) < 0.1] = ESC.duty_idle
+        voltage = float(rng.uniform(20.0, 26.5))
+        expected = reference_thrust(duty, voltage)
+        assert m.thrust(duty.tolist(), voltage) == expected.tolist()
+        assert np.array_equal(duty_to_thrust(duty, voltage, ESC), expected)
+
+
+def reference_servo_period(history, delay, speed, dt, n_sub, t0, setpoint, enabled, angles):
+    """One period stepped physics step by physics step: each servo moves toward the newest target received
+    at least its delay ago, by at most speed*dt per step; a limp servo's setpoint is its measured angle."""
+    sp = np.where(enabled, setpoint, angles)
+    rows = []
+    for j in range(n_sub):
+        t = t0 + j * dt
+        eff = np.array([[v for (tr, v) in history if tr <= t - delay[i] + 1e-9][-1][i] for i in range(len(sp))])
+        sp = sp + np.clip(eff - sp, -speed * dt, speed * dt)
+        rows.append(sp)
+    return np.array(rows), np.where(enabled, rows[-1], angles)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_servo_trajectory_matches_a_step_by_step_reference(seed):
+    rng = np.random.default_rng(100 + seed)
+    n, dt, n_sub = 9, 0.001, int(rng.choice([4, 5, 10]))
+    delay = rng.choice([0.0, 0.01, 0.0035, 0.007], n)  # mid-period deliveries included
+    speed = rng.uniform(0.3, 15.0, n)
+    start = rng.uniform(-1, 1, n)
+    servos = ServoTrajectory(delay, speed, dt, n_sub)
+    servos.reset(start)
+    history, sp_ref = [(-math.inf, start.copy())], start.copy()
+    out = np.empty((n_sub, n))
+    target = start.copy()
+    for k in range(120):
+        t0 = k * n_sub * dt
+        if rng.random() < 0.6:  # a new target for some servos (else the last one again)
+            target = np.where(rng.random(n) < 0.5, rng.uniform(-1, 1, n), target)
+        if not np.array_equal(target, history[-1][1]):
+            history.append((t0, target.copy()))
+        enabled = rng.random(n) < 0.9
+        angles = rng.uniform(-1, 1, n)
+        servos.receive(t0, target.copy())
+        servos.setpoints(t0, enabled, angles, out)
+        rows, sp_ref = reference_servo_period(history, delay, speed, dt, n_sub, t0, sp_ref, enabled, angles)
+        np.testing.assert_allclose(out, rows, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(servos.setpoint, sp_ref, rtol=0, atol=1e-12)
+        assert len(servos.times) <= 2 + math.ceil((delay.max() + n_sub * dt) / (n_sub * dt))  # history trimmed
