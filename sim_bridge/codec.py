@@ -8,6 +8,7 @@ import numpy as np
 
 os.environ.setdefault("MAVLINK20", "1")
 from params.mavlink import dragon as mavlink  # noqa: E402
+from params.mavlink.wire import Packer  # noqa: E402
 
 from sim_bridge.link_types import ActuatorCommand, SensorFrame  # noqa: E402
 
@@ -18,20 +19,6 @@ _NAN_COV = [NAN] + [0.0] * 20
 MAX_SERVOS, MAX_ESCS = 24, 16
 
 
-class _Sink:
-    """File-like collector for pymavlink's MAVLink.send."""
-
-    def __init__(self):
-        self.parts: list[bytes] = []
-
-    def write(self, b: bytes) -> None:
-        self.parts.append(b)
-
-    def take(self) -> bytes:
-        out, self.parts = b"".join(self.parts), []
-        return out
-
-
 def pose_covariance(position_sigma: float, attitude_sigma: float) -> list[float]:
     """Row-major upper triangle of the 6x6 pose covariance (x, y, z, roll, pitch, yaw), diagonal only."""
     cov = [0.0] * 21
@@ -40,57 +27,60 @@ def pose_covariance(position_sigma: float, attitude_sigma: float) -> list[float]
     return cov
 
 
+_IMU_ID, _ODOMETRY_ID = mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, mavlink.MAVLINK_MSG_ID_ODOMETRY
+_SERVO_ID, _BATTERY_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SERVO_STATE, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS
+_OBJECT_ID, _TRUTH_ID = mavlink.MAVLINK_MSG_ID_DRAGON_OBJECT_POSE, mavlink.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH
+_FRAME_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME
+
+
 class FrameEncoder:
-    """Encodes sensor frames as the bridge (sysid 1, compid 220) sends them."""
+    """Encodes sensor frames as the bridge (sysid 1, compid 220) sends them: the bytes pymavlink's
+    `<name>_encode` + `send` would write, packed by the shared fast packer (params/mavlink/wire.py)."""
 
     def __init__(self, position_sigma: float = 1e-3, attitude_sigma: float = 1e-3):
-        self.sink = _Sink()
-        self.mav = mavlink.MAVLink(self.sink, BRIDGE_SYSID, BRIDGE_COMPID)
-        self.mav.robust_parsing = True
+        self.packer = Packer(BRIDGE_SYSID, BRIDGE_COMPID)
         self.pose_cov = pose_covariance(position_sigma, attitude_sigma)
 
     def encode(self, f: SensorFrame, lockstep: bool | None = None) -> bytes:
         """All messages of one frame; `lockstep` overrides the frame's flag (the server knows its mode)."""
-        mav, send = self.mav, self.mav.send
+        pack = self.packer.pack
+        out = []
         for s in f.imu:
             a, g = s.accel, s.gyro
-            send(mav.highres_imu_encode(_us(s.time_s), a[0], a[1], a[2], g[0], g[1], g[2], 0.0, 0.0, 0.0,
-                                        0.0, 0.0, 0.0, 0.0, IMU_FIELDS))
+            out.append(pack(_IMU_ID, (_us(s.time_s), a[0], a[1], a[2], g[0], g[1], g[2], 0.0, 0.0, 0.0,
+                                      0.0, 0.0, 0.0, 0.0, IMU_FIELDS)))
         for p in f.mocap:
-            send(mav.odometry_encode(_us(p.time_s), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
-                                     p.position[0], p.position[1], p.position[2], list(p.q), NAN, NAN, NAN,
-                                     NAN, NAN, NAN, self.pose_cov, _NAN_COV, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP,
-                                     100))
+            pos = p.position
+            out.append(pack(_ODOMETRY_ID, (_us(p.time_s), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
+                                           pos[0], pos[1], pos[2], p.q, NAN, NAN, NAN, NAN, NAN, NAN,
+                                           self.pose_cov, _NAN_COV, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)))
         sv = f.servo
         n = len(sv.position)
-        send(mav.dragon_servo_state_encode(_us(sv.time_s), n, _pad(sv.position.tolist(), MAX_SERVOS, 0),
-                                           _pad(sv.velocity.tolist(), MAX_SERVOS, 0.0),
-                                           _pad(sv.load.tolist(), MAX_SERVOS, 0),
-                                           _pad(sv.error.tolist(), MAX_SERVOS, 0)))
+        out.append(pack(_SERVO_ID, (_us(sv.time_s), n, _pad(sv.position.tolist(), MAX_SERVOS, 0),
+                                    _pad(sv.velocity.tolist(), MAX_SERVOS, 0.0), _pad(sv.load.tolist(), MAX_SERVOS, 0),
+                                    _pad(sv.error.tolist(), MAX_SERVOS, 0))))
         if f.battery is not None:
             b = f.battery
             mv = min(int(round(b.voltage * 1000.0)), 65534)
-            send(mav.battery_status_encode(0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,
-                                           32767, [mv] + [65535] * 9, min(int(round(b.current * 100)), 32767),
-                                           -1, -1, b.remaining_percent))
+            out.append(pack(_BATTERY_ID, (0, mavlink.MAV_BATTERY_FUNCTION_ALL, mavlink.MAV_BATTERY_TYPE_LIPO,
+                                          32767, [mv] + [65535] * 9, min(int(round(b.current * 100)), 32767),
+                                          -1, -1, b.remaining_percent)))
         for o in f.objects:
             p = o.pose
-            send(mav.dragon_object_pose_encode(_us(p.time_s), o.object_id, o.name.encode()[:16],
-                                               list(p.position), list(p.q)))
+            out.append(pack(_OBJECT_ID, (_us(p.time_s), o.object_id, o.name.encode()[:16], p.position, p.q)))
         t = f.truth
-        send(mav.dragon_ground_truth_encode(f.time_usec, list(t.root_position), list(t.root_q),
-                                            list(t.cog_position), list(t.cog_velocity), list(t.root_rates)))
-        send(mav.dragon_sim_frame_encode(f.time_usec, f.seq, int(round(f.period_s * 1e6)),
-                                           int(f.lockstep if lockstep is None else lockstep)))
-        return self.sink.take()
+        out.append(pack(_TRUTH_ID, (f.time_usec, t.root_position, t.root_q, t.cog_position, t.cog_velocity,
+                                    t.root_rates)))
+        out.append(pack(_FRAME_ID, (f.time_usec, f.seq, int(round(f.period_s * 1e6)),
+                                    int(f.lockstep if lockstep is None else lockstep))))
+        return b"".join(out)
 
     def ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
-        self.mav.send(self.mav.command_ack_encode(command, result, 0, 0, target_system, target_component))
-        return self.sink.take()
+        return self.packer.pack(mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
+                                (command, result, 0, 0, target_system, target_component))
 
     def statustext(self, severity: int, text: str) -> bytes:
-        self.mav.send(self.mav.statustext_encode(severity, text.encode()[:50]))
-        return self.sink.take()
+        return self.packer.pack(mavlink.MAVLINK_MSG_ID_STATUSTEXT, (severity, text.encode()[:50]))
 
 
 def _us(t: float) -> int:

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 
 os.environ.setdefault("MAVLINK20", "1")
 from params.mavlink import dragon as mavlink  # noqa: E402
+from params.mavlink.wire import StreamDecoder  # noqa: E402
 
 from sim_bridge.codec import BRIDGE_COMPID, BRIDGE_SYSID, FrameEncoder, command_from_message  # noqa: E402
 from sim_bridge.events import EventError, event_from_command  # noqa: E402
@@ -45,10 +46,9 @@ class BridgeServer:
         self.log = log or (lambda msg: print(f"dragon sim: {msg}", file=sys.stderr, flush=True))
         self.frame_hooks = list(frame_hooks)
         self.encoder = FrameEncoder(sim.cfg.sensors.mocap_position_noise, sim.cfg.sensors.mocap_attitude_noise)
-        self.parser = mavlink.MAVLink(None, BRIDGE_SYSID, BRIDGE_COMPID)
-        self.parser.robust_parsing = True
-        self.udp_parser = mavlink.MAVLink(None, BRIDGE_SYSID, BRIDGE_COMPID)
-        self.udp_parser.robust_parsing = True
+        # byte streams -> messages (garbage skipped, resynchronised; the shared fast decoder)
+        self.decoder = StreamDecoder()
+        self.udp_decoder = StreamDecoder()
         self.stats = ServerStats()
         self.listener = self.udp = self.client = None
         self.sel = selectors.DefaultSelector()
@@ -92,6 +92,7 @@ class BridgeServer:
             return
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # lockstep latency: no Nagle
         self.client = conn
+        self.decoder.reset()  # a new stream: nothing of the last client's partial packet
         self.sel.register(conn, selectors.EVENT_READ, "client")
         self.stats.clients += 1
         self.log("flight stack connected")
@@ -124,13 +125,13 @@ class BridgeServer:
                 if not data:
                     self._drop_client()
                     return
-                self._handle(self.parser.parse_buffer(data) or [], None)
+                self._handle(self.decoder.feed(data), None)
             elif key.data == "udp":
                 try:
                     data, addr = self.udp.recvfrom(65536)
                 except OSError:
                     continue
-                self._handle(self.udp_parser.parse_buffer(data) or [], addr)
+                self._handle(self.udp_decoder.feed(data), addr)
 
     def _handle(self, msgs, udp_addr) -> None:
         sim = self.sim
