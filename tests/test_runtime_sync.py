@@ -66,3 +66,45 @@ def test_sync_transport_passes_everything_and_records_acks_and_stop():
     t.receive()
     assert t.acked_usec == 300_000 and t.stop_requested
     assert t.rx_dropped == 3
+
+
+class RecordingInner(FakeInner):
+    def __init__(self):
+        super().__init__([])
+        self.sent = []
+        self.closed = False
+
+    def send(self, data, peer=None):
+        self.sent.append((peer, bytes(data)))
+
+    def close(self):
+        self.closed = True
+
+
+def test_sync_transport_holds_packets_until_the_marker_and_sends_them_in_order():
+    inner = RecordingInner()
+    t = SyncTransport(inner)
+    packets = [bytes([k]) * (10 + k) for k in range(5)]
+    for p in packets[:3]:
+        t.send(p)
+    t.send(packets[3], peer=("127.0.0.1", 9))    # a reply to one peer breaks the run
+    t.send(packets[4])
+    assert inner.sent == []                      # nothing before the flush
+    t.flush()
+    assert inner.sent == [(None, b"".join(packets[:3])), (("127.0.0.1", 9), packets[3]), (None, packets[4])]
+    t.flush()
+    assert len(inner.sent) == 3                  # nothing twice
+    t.send(b"late")
+    t.close()                                    # closing sends what is held
+    assert inner.sent[-1] == (None, b"late") and inner.closed
+
+
+def test_sync_transport_batches_stay_below_the_datagram_limit():
+    inner = RecordingInner()
+    t = SyncTransport(inner)
+    packet = bytes(280)                          # the largest MAVLink 2 packet
+    for _ in range(1000):
+        t.send(packet)
+    t.flush()
+    sizes = [len(d) for _, d in inner.sent]
+    assert sum(sizes) == 280 * 1000 and max(sizes) <= S.BATCH_MAX_BYTES and all(s % 280 == 0 for s in sizes)

@@ -11,7 +11,10 @@ between two ticks, the vehicle
    (its data[0] = 1 asks the vehicle to stop after this marker: the scenario is over).
 
 The driver reads everything up to the marker (UDP between two loopback sockets keeps its order), decides, sends
-its commands and heartbeat, then the ack, and nothing else until the next marker. Every driver command is
+its commands and heartbeat, then the ack, and nothing else until the next marker. What the vehicle sends the
+driver between two markers is held and goes out with the marker, packed into as few datagrams as fit: the driver
+then wakes once per marker instead of once per telemetry packet (a woken driver takes CPU from the lockstep pair
+on a 2-core machine) and can simply block until the marker comes. Every driver command is
 therefore handled at the tick of a marker, whatever the scheduling, and its COMMAND_ACK reaches the driver before
 the next marker. Same seed -> same flight -> same report. The wait is not loop work (not in the tick time).
 
@@ -100,15 +103,21 @@ class WindowStats:
             d[W_GT_TILT_MAX] = tilt
 
 
+BATCH_MAX_BYTES = 48 * 1024   # one held datagram to the driver stays well below UDP's 65507-byte limit
+
+
 class SyncTransport(Transport):
     """A GCS transport (the driver's link) that notices the driver's sync acks as messages pass through it to
-    the GcsLink; everything else is the wrapped transport's."""
+    the GcsLink, and holds what is sent to the driver until `flush()` (at each marker), packets in order, in
+    datagrams of at most BATCH_MAX_BYTES; everything else is the wrapped transport's."""
 
     def __init__(self, inner: Transport) -> None:
         super().__init__(inner.endpoint)
         self.inner = inner
         self.acked_usec = -1
         self.stop_requested = False
+        self._held: list[tuple[object, bytes]] = []   # (peer, packets) in send order
+        self._held_bytes = 0
 
     def receive(self):
         msgs = self.inner.receive()
@@ -126,9 +135,24 @@ class SyncTransport(Transport):
             return
         select.select([sock], [], [], max(0.0, timeout))
 
-    # delegation
     def send(self, data: bytes, peer=None) -> None:
-        self.inner.send(data, peer)
+        """Held until the next flush (a batch that would grow past BATCH_MAX_BYTES goes out first)."""
+        if self._held_bytes + len(data) > BATCH_MAX_BYTES:
+            self.flush()
+        held = self._held
+        if held and held[-1][0] == peer:
+            held[-1] = (peer, held[-1][1] + data)
+        else:
+            held.append((peer, data))
+        self._held_bytes += len(data)
+
+    def flush(self) -> None:
+        """Send everything held, one datagram per run of packets to the same peer."""
+        held, self._held, self._held_bytes = self._held, [], 0
+        for peer, data in held:
+            self.inner.send(data, peer)
+
+    # delegation
 
     def peers(self):
         return self.inner.peers()
@@ -140,6 +164,7 @@ class SyncTransport(Transport):
         return self.inner.local_address()
 
     def close(self) -> None:
+        self.flush()
         self.inner.close()
 
     @property
@@ -182,6 +207,7 @@ class SyncPoint:
         data = [float(v) for v in self.window.data]
         msg = link.mav.debug_float_array_encode(t_us, MARKER_NAME.encode(), self.index & 0xFFFF, data)
         link.reply((self.transport, None), msg)
+        self.transport.flush()
         self.index += 1
         self._next = (now if self._next is None else self._next) + self.period
         if self._next <= now:

@@ -20,12 +20,11 @@ from flightstack.link.api import RESULT_NAMES  # noqa: E402
 from flightstack.link.modes import mode_name  # noqa: E402
 from flightstack.runtime import sync as S  # noqa: E402
 from params.mavlink import dragon as mavlink  # noqa: E402
+from params.mavlink.wire import FramingStats, split_packets  # noqa: E402
 
 GCS_SYSID, GCS_COMPID = 255, 190
 VEHICLE_SYSID, VEHICLE_COMPID = 1, 1
 MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID = 6, 8
-DOZE = 0.6            # fraction of the last ack-to-marker interval slept before reading
-DOZE_MAX_S = 0.1
 PREARM_BIT = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 COMMAND_NAMES = {
     mavlink.MAV_CMD_COMPONENT_ARM_DISARM: "ARM_DISARM", mavlink.MAV_CMD_NAV_TAKEOFF: "TAKEOFF",
@@ -81,8 +80,8 @@ class SitlGcs:
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.address = self.sock.getsockname()
         self.mav = mavlink.MAVLink(None, GCS_SYSID, GCS_COMPID)
-        self.parser = mavlink.MAVLink(None)
-        self.parser.robust_parsing = True
+        self.framing = FramingStats()
+        self._outbox: list[bytes] = []      # packets sent with the next ack
         self.peer: tuple | None = None
         self.view = VehicleView()
         self.commands: list[PendingCommand] = []
@@ -90,24 +89,17 @@ class SitlGcs:
         self.markers = 0
         self._next_heartbeat = 0.0
         self._chunks: dict[int, list[str]] = {}
-        self._last_ack: float | None = None
-        self._interval: float | None = None    # smoothed wall time from an ack to the next marker
 
     def close(self) -> None:
         self.sock.close()
 
     # ------------------------------------------------------------------ input
     def next_marker(self, timeout: float, alive=lambda: True) -> Marker:
-        """Read messages until the next SYNC marker (wall `timeout`; `alive()` False aborts early).
-
-        The telemetry between two markers waits in the socket buffer while the driver dozes for DOZE of the last
-        marker interval: on this 2-core machine a driver woken by every datagram takes CPU from the lockstep pair
-        (bridge and flight stack), and the marker is read at most a fraction of an interval late."""
+        """Read messages until the next SYNC marker (wall `timeout`; `alive()` False aborts early). The vehicle
+        holds what it sends us between markers and sends it with the marker (runtime/sync.py), so this blocks
+        and wakes about once per marker. Each datagram is decoded on its own (a truncated one loses only its
+        tail)."""
         deadline = time.monotonic() + timeout
-        if self._last_ack is not None and self._interval is not None:
-            doze = DOZE * self._interval - (time.monotonic() - self._last_ack)
-            if doze > 0:
-                time.sleep(min(doze, DOZE_MAX_S))
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -120,17 +112,11 @@ class SitlGcs:
             data, addr = self.sock.recvfrom(65535)
             self.peer = addr
             marker = None
-            for msg in self.parser.parse_buffer(data) or []:
-                if msg.get_msgId() < 0:
-                    continue
+            for msg in split_packets(bytearray(data), self.framing):
                 m = self._handle(msg)
                 if m is not None:
                     marker = m
             if marker is not None:
-                now = time.monotonic()
-                if self._last_ack is not None:
-                    iv = now - self._last_ack
-                    self._interval = iv if self._interval is None else 0.8 * self._interval + 0.2 * iv
                 return marker
 
     def _handle(self, msg) -> Marker | None:
@@ -175,9 +161,10 @@ class SitlGcs:
 
     # ------------------------------------------------------------------ output
     def _send(self, msg) -> None:
+        """Held until the marker's ack: the vehicle waits for the ack, and one datagram wakes it once."""
         if self.peer is None:
             raise DriverError("no vehicle heard yet")
-        self.sock.sendto(msg.pack(self.mav), self.peer)
+        self._outbox.append(msg.pack(self.mav))
 
     def command(self, command: int, *params: float) -> PendingCommand:
         p = list(params) + [0.0] * (7 - len(params))
@@ -194,7 +181,8 @@ class SitlGcs:
         data = [1.0 if stop else 0.0] + [0.0] * (S.DATA_LEN - 1)
         self._send(self.mav.debug_float_array_encode(marker.time_usec, S.ACK_NAME.encode(), marker.index & 0xFFFF,
                                                      data))
-        self._last_ack = time.monotonic()
+        out, self._outbox = b"".join(self._outbox), []
+        self.sock.sendto(out, self.peer)
 
 
 def result_name(result: int | None) -> str:
