@@ -244,3 +244,59 @@ def test_replay_equals_fusing_in_time_order():
     assert np.allclose(a.velocity, b.velocity, atol=1e-12, rtol=0)
     assert np.allclose(a.quaternion, b.quaternion, atol=1e-12, rtol=0)
     assert np.allclose(a.position_std, b.position_std, atol=1e-15, rtol=1e-12)
+
+
+def _root_state_reference(est, now):
+    """RootState fields as the sample-by-sample kernels give them: root_output, quat_to_rot, health in Python."""
+    from flightstack.estimation import replay as Rp
+    o = np.zeros(Rp.N_OUT)
+    Rp.root_output(est.hist, est.snap, est.meta, est.prm, o)
+    rot = np.empty((3, 3))
+    K.quat_to_rot(o[Rp.OUT_Q:Rp.OUT_Q + 4].copy(), rot)
+    t_imu = est.hist[est.meta[K.M_HEAD], 0]
+    imu_ok = now - t_imu <= est.imu_timeout
+    mocap_ok = now - est.fmeta[K.F_LAST_MOCAP] <= est.mocap_timeout
+    return (o[Rp.OUT_T], o[Rp.OUT_P:Rp.OUT_P + 3], o[Rp.OUT_V:Rp.OUT_V + 3], rot, o[Rp.OUT_Q:Rp.OUT_Q + 4],
+            o[Rp.OUT_W:Rp.OUT_W + 3], o[Rp.OUT_PSTD:Rp.OUT_PSTD + 3], o[Rp.OUT_VSTD:Rp.OUT_VSTD + 3],
+            o[Rp.OUT_BG:Rp.OUT_BG + 3], o[Rp.OUT_BA:Rp.OUT_BA + 3], imu_ok, mocap_ok)
+
+
+def test_step_is_bit_identical_to_sample_by_sample_kernels():
+    """step (one fused kernel: filter steps, status counts, state output) against predict/update per sample and
+    the state assembled from root_output: same bits, same counts, same health, through a dropout."""
+    fr = simulate(duration=2.0, seed=3, dropout=(1.0, 1.3))
+    fused, single = RootStateEstimator(DESC), RootStateEstimator(DESC)
+    for f in fr:
+        s = fused.step(f)
+        for imu in f.imu:
+            single.predict(imu)
+        for m in f.mocap:
+            single.update(m)
+        if not single.initialized:
+            assert not s.initialized and s.quaternion.tolist() == [1.0, 0.0, 0.0, 0.0]
+            continue
+        ref = _root_state_reference(single, f.t)
+        got = (s.t, s.position, s.velocity, s.rotation, s.quaternion, s.angular_velocity, s.position_std,
+               s.velocity_std, s.gyro_bias, s.accel_bias, s.imu_healthy, s.mocap_healthy)
+        for a, b in zip(got, ref):
+            assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+        assert s.healthy == (s.imu_healthy and s.mocap_healthy)
+    assert np.array_equal(fused.imu_counts, single.imu_counts)
+    assert np.array_equal(fused.mocap_counts, single.mocap_counts)
+    assert fused.mocap_counts[K.MOCAP_FUSED] > 100
+
+
+def test_replay_kernels_run_the_current_filter_steps():
+    """numba's on-disk cache checks only a kernel's own file: replay kernels cached before kernels.py changed
+    would keep running the old filter steps. add_imu compiled must equal add_imu's Python body calling the
+    current kernels (clear NUMBA_CACHE_DIR if this fails)."""
+    from flightstack.estimation import replay as Rp
+    fr = simulate(duration=0.5, seed=4)
+    est = RootStateEstimator(DESC)
+    for f in fr:
+        est.step(f)
+    twin = [a.copy() for a in (est.hist, est.snap, est.meta)]
+    s = ImuSample(fr[-1].t + 0.0025, np.array([0.3, -0.2, 0.1]), np.array([0.5, 0.2, 9.9]))
+    Rp.add_imu(est.hist, est.snap, est.meta, est.prm, s.t, s.gyro, s.accel)
+    Rp.add_imu.py_func(*twin, est.prm, s.t, s.gyro, s.accel)
+    assert est.snap.tobytes() == twin[1].tobytes()

@@ -111,7 +111,7 @@ class RootStateEstimator:
         self.snap = np.zeros((n, K.SNAP_W))
         self.meta = np.zeros(K.N_META, dtype=np.int64)
         self.fmeta = np.zeros(K.N_FMETA)
-        self._out = np.zeros(Rp.N_OUT)
+        self._out = np.zeros(Rp.N_OUT_STATE)
         self.imu_counts = np.zeros(len(STATUS_NAMES["imu"]), dtype=np.int64)
         self.mocap_counts = np.zeros(len(STATUS_NAMES["mocap"]), dtype=np.int64)
         self.reset()
@@ -144,28 +144,17 @@ class RootStateEstimator:
     # ------------------------------------------------------------------------------------------ tick
     def step(self, frame: SensorFrame) -> RootState:
         """Process one frame's IMU samples, then its mocap samples; the state at the newest sample."""
-        self.process(frame.imu, frame.mocap)
-        return self.state(frame.t)
+        self._step_kernel(frame.imu, frame.mocap)
+        return self._root_state(frame.t)
 
     def process(self, imu: list, mocap: list) -> None:
         """IMU samples (oldest first) then mocap samples, in one kernel call."""
-        ni, nm = len(imu), len(mocap)
-        rows_i = np.empty((ni, K.HIST_W))
-        for r, s in enumerate(imu):
-            rows_i[r, 0] = s.t
-            rows_i[r, 1:4] = s.gyro
-            rows_i[r, 4:7] = s.accel
-        rows_m = np.empty((nm, 8))
-        for r, s in enumerate(mocap):
-            rows_m[r, 0] = s.t_taken
-            rows_m[r, 1:4] = s.position
-            rows_m[r, 4:8] = s.quaternion
-        status = np.empty(ni + nm, dtype=np.int64)
-        Rp.process_batch(self.hist, self.snap, self.meta, self.fmeta, self.prm, rows_i, rows_m, status)
-        for st in status[:ni]:
-            self.imu_counts[st] += 1
-        for st in status[ni:]:
-            self.mocap_counts[st] += 1
+        self._step_kernel(imu, mocap)
+
+    def _step_kernel(self, imu: list, mocap: list) -> None:
+        """The tick's one kernel call: filter steps, status counts, and the state output into self._out."""
+        Rp.step_batch(self.hist, self.snap, self.meta, self.fmeta, self.prm, _imu_rows(imu), _mocap_rows(mocap),
+                      self.imu_counts, self.mocap_counts, self._out)
 
     @property
     def initialized(self) -> bool:
@@ -182,23 +171,58 @@ class RootStateEstimator:
 
     def state(self, now: float | None = None) -> RootState:
         """The current estimate; health judged at `now` (default: the estimate's own time)."""
+        Rp.state_output(self.hist, self.snap, self.meta, self.fmeta, self.prm, self._out)
+        return self._root_state(now)
+
+    def _root_state(self, now: float | None) -> RootState:
+        """RootState from the kernel's state output in self._out, health judged at `now`."""
         init = self.initialized
         o = self._out
-        if init:
-            Rp.root_output(self.hist, self.snap, self.meta, self.prm, o)
-            q = o[Rp.OUT_Q:Rp.OUT_Q + 4].copy()  # normalised by every kernel step
-            rot = np.empty((3, 3))
-            K.quat_to_rot(q, rot)
-        else:
-            o[:] = 0.0
-            o[Rp.OUT_T] = self.last_imu_time
+        if not init:  # no pose yet: at the newest IMU time, identity attitude, unknown position
+            o[:Rp.OUT_T_IMU] = 0.0
+            o[Rp.OUT_T] = o[Rp.OUT_T_IMU]
             o[Rp.OUT_PSTD:Rp.OUT_VSTD + 3] = math.inf
-            q, rot = np.array([1.0, 0.0, 0.0, 0.0]), np.eye(3)
-        now = o[Rp.OUT_T] if now is None else now
-        imu_ok = now - self.last_imu_time <= self.imu_timeout
-        mocap_ok = init and now - self.last_mocap_time <= self.mocap_timeout
+            o[Rp.OUT_Q] = 1.0
+            o[Rp.OUT_R:Rp.OUT_R + 9:4] = 1.0
         c = o.copy()  # one fresh buffer; the fields are views of it, never of the estimator's arrays
-        return RootState(float(c[Rp.OUT_T]), c[Rp.OUT_P:Rp.OUT_P + 3], c[Rp.OUT_V:Rp.OUT_V + 3], rot, q,
-                         c[Rp.OUT_W:Rp.OUT_W + 3], c[Rp.OUT_PSTD:Rp.OUT_PSTD + 3], c[Rp.OUT_VSTD:Rp.OUT_VSTD + 3],
+        now = c[Rp.OUT_T] if now is None else now
+        imu_ok = now - c[Rp.OUT_T_IMU] <= self.imu_timeout
+        mocap_ok = init and now - c[Rp.OUT_T_MOCAP] <= self.mocap_timeout
+        return RootState(float(c[Rp.OUT_T]), c[Rp.OUT_P:Rp.OUT_P + 3], c[Rp.OUT_V:Rp.OUT_V + 3],
+                         c[Rp.OUT_R:Rp.OUT_R + 9].reshape(3, 3), c[Rp.OUT_Q:Rp.OUT_Q + 4], c[Rp.OUT_W:Rp.OUT_W + 3],
+                         c[Rp.OUT_PSTD:Rp.OUT_PSTD + 3], c[Rp.OUT_VSTD:Rp.OUT_VSTD + 3],
                          c[Rp.OUT_BG:Rp.OUT_BG + 3], c[Rp.OUT_BA:Rp.OUT_BA + 3], init, bool(imu_ok),
                          bool(mocap_ok), bool(init and imu_ok and mocap_ok))
+
+
+def _imu_rows(imu: list) -> np.ndarray:
+    """Kernel rows [t, gyro, accel] per ImuSample."""
+    if not imu:
+        return _NO_IMU_ROWS
+    try:  # tolist(): one call instead of a numpy scalar per element
+        rows = [[s.t, *s.gyro.tolist(), *s.accel.tolist()] for s in imu]
+    except AttributeError:  # vectors given as sequences
+        rows = [[s.t, *s.gyro, *s.accel] for s in imu]
+    return _checked_rows(rows, K.HIST_W)
+
+
+def _mocap_rows(mocap: list) -> np.ndarray:
+    """Kernel rows [t_taken, position, quaternion] per MocapSample."""
+    if not mocap:
+        return _NO_MOCAP_ROWS
+    try:
+        rows = [[s.t_taken, *s.position.tolist(), *s.quaternion.tolist()] for s in mocap]
+    except AttributeError:
+        rows = [[s.t_taken, *s.position, *s.quaternion] for s in mocap]
+    return _checked_rows(rows, MOCAP_W)
+
+
+def _checked_rows(rows: list, width: int) -> np.ndarray:
+    a = np.array(rows, dtype=float)
+    if a.shape != (len(rows), width):  # the kernels read fixed columns
+        raise ValueError(f"RootStateEstimator: samples give rows of shape {a.shape}; allowed: (n, {width})")
+    return a
+
+
+MOCAP_W = 8  # mocap row: [t, position, quaternion]
+_NO_IMU_ROWS, _NO_MOCAP_ROWS = np.empty((0, K.HIST_W)), np.empty((0, MOCAP_W))

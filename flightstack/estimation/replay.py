@@ -232,3 +232,35 @@ def root_output(hist, snap, meta, prm, out):
         out[OUT_BA + i] = snap[h, 1 + X_BA + i]
     for i in range(4):
         out[OUT_Q + i] = snap[h, 1 + X_Q + i]
+
+
+OUT_R, OUT_T_IMU, OUT_T_MOCAP = 26, 35, 36
+N_OUT_STATE = 37  # root_output's fields, the rotation (row-major), newest IMU time, last fused mocap capture time
+
+
+@njit(cache=True)
+def state_output(hist, snap, meta, fmeta, prm, out):
+    """Everything a RootState needs, into out[:N_OUT_STATE]: once initialised root_output and the rotation matrix
+    of its quaternion (row-major, at OUT_R); always the newest IMU sample's time (-inf without one) and the
+    capture time of the last fused mocap sample."""
+    if meta[M_INIT] == 1:
+        root_output(hist, snap, meta, prm, out)
+        R = np.empty((3, 3))
+        quat_to_rot(out[OUT_Q:OUT_Q + 4], R)
+        for i in range(3):
+            for j in range(3):
+                out[OUT_R + 3 * i + j] = R[i, j]
+    out[OUT_T_IMU] = hist[meta[M_HEAD], 0] if meta[M_COUNT] > 0 else -math.inf
+    out[OUT_T_MOCAP] = fmeta[F_LAST_MOCAP]
+
+
+@njit(cache=True)
+def step_batch(hist, snap, meta, fmeta, prm, imu, mocap, imu_counts, mocap_counts, out):
+    """One tick in one call (each call from Python costs more than a filter step): the IMU rows, then the mocap
+    rows, as process_batch, with each status counted (imu_counts[status] += 1, mocap_counts likewise), then
+    state_output."""
+    for r in range(imu.shape[0]):
+        imu_counts[add_imu(hist, snap, meta, prm, imu[r, 0], imu[r, 1:4], imu[r, 4:7])] += 1
+    for r in range(mocap.shape[0]):
+        mocap_counts[fuse_mocap(hist, snap, meta, fmeta, prm, mocap[r, 0], mocap[r, 1:4], mocap[r, 4:8])] += 1
+    state_output(hist, snap, meta, fmeta, prm, out)
