@@ -113,3 +113,50 @@ def test_prearm_reasons_are_announced_when_they_appear_and_repeated_while_disarm
     n = len(texts())
     run(link, t, 70.0, 0.01, VehicleTelemetry(armed=True, prearm_reasons=["mocap unhealthy"]))
     assert len(texts()) == n  # armed: no pre-arm chatter
+
+
+def _counts(transport, names):
+    from flightstack.link.dialect import parse_datagram
+    out = dict.fromkeys(names, 0)
+    for _, data in transport.sent:
+        for m in parse_datagram(data):
+            if m.get_type() in out:
+                out[m.get_type()] += 1
+    return out
+
+
+def test_telem_rate_parameters_set_their_streams_at_start_and_when_changed():
+    registry = ParameterRegistry()
+    registry.set("TELEM_RATE_HZ", 20.0)
+    registry.set("TELEM_STAT_HZ", 4.0)
+    transport = MemoryTransport()
+    transport.note_peer(("gcs", 1))
+    link = GcsLink([transport], registry, SimpleCommander())
+    names = ("ATTITUDE", "LOCAL_POSITION_NED", "DRAGON_CONTROL_STATUS", "SYS_STATUS")
+    t = run(link, 0.0, 10.0, 0.0025, VehicleTelemetry())
+    c = _counts(transport, names)
+    assert abs(c["ATTITUDE"] - 200) <= 2 and abs(c["LOCAL_POSITION_NED"] - 200) <= 2
+    assert abs(c["DRAGON_CONTROL_STATUS"] - 40) <= 2
+    assert abs(c["SYS_STATUS"] - 20) <= 2                      # not one of theirs: its own default, 2 Hz
+    # a live change applies at once; 0 turns the streams off
+    transport.sent.clear()
+    registry.set("TELEM_RATE_HZ", 5.0)
+    registry.set("TELEM_STAT_HZ", 0.0)
+    run(link, t, t + 10.0, 0.0025, VehicleTelemetry())
+    c = _counts(transport, names)
+    assert abs(c["ATTITUDE"] - 50) <= 2 and c["DRAGON_CONTROL_STATUS"] == 0
+
+
+def test_set_message_interval_overrides_the_rate_parameter():
+    registry = ParameterRegistry()
+    transport = MemoryTransport()
+    transport.note_peer(("gcs", 1))
+    link = GcsLink([transport], registry, SimpleCommander())
+    from flightstack.link.dialect import mavlink as d
+    link.schedule.set_interval_us(d.MAVLINK_MSG_ID_ATTITUDE, 1e6)     # what SET_MESSAGE_INTERVAL does: 1 Hz
+    registry.set("TELEM_RATE_HZ", 50.0)
+    run(link, 0.0, 10.0, 0.0025, VehicleTelemetry())
+    c = _counts(transport, ("ATTITUDE", "ATTITUDE_QUATERNION"))
+    assert abs(c["ATTITUDE"] - 10) <= 1 and abs(c["ATTITUDE_QUATERNION"] - 500) <= 3
+    link.schedule.set_interval_us(d.MAVLINK_MSG_ID_ATTITUDE, 0)       # 0 = back to the default: the parameter's
+    assert link.schedule.interval_us(d.MAVLINK_MSG_ID_ATTITUDE) == 20_000

@@ -61,6 +61,16 @@ def ftp_nak_payload(request: bytes | list[int]) -> list[int] | None:
     return header + [FTP_ERR_UNKNOWN_COMMAND] + [0] * (251 - 13)
 
 
+# the streams whose default rate a parameter sets (the parameter descriptions name them)
+RATE_PARAM_STREAMS = {
+    "TELEM_RATE_HZ": (m.MAVLINK_MSG_ID_ATTITUDE, m.MAVLINK_MSG_ID_ATTITUDE_QUATERNION,
+                      m.MAVLINK_MSG_ID_LOCAL_POSITION_NED, m.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                      m.MAVLINK_MSG_ID_DRAGON_JOINT_STATUS),
+    "TELEM_STAT_HZ": (m.MAVLINK_MSG_ID_DRAGON_CONTROL_STATUS, m.MAVLINK_MSG_ID_DRAGON_WRENCH_ESTIMATE,
+                      m.MAVLINK_MSG_ID_DRAGON_GRASP_STATUS, m.MAVLINK_MSG_ID_DRAGON_MANIPULATION_STATUS),
+}
+
+
 class GcsLink:
     """MAVLink vehicle endpoint (sysid/compid, default 1/1) on one or more links; see the module docstring.
 
@@ -96,6 +106,11 @@ class GcsLink:
             raise
         self.telemetry = VehicleTelemetry()
         self.schedule = StreamSchedule({**DEFAULT_STREAM_HZ, **(stream_hz or {})})
+        self.registry = registry
+        self._rate_groups = {name: [mid for mid in ids if mid not in (stream_hz or {})]    # explicit rates win
+                             for name, ids in RATE_PARAM_STREAMS.items() if name in registry}
+        self._rates_version = None
+        self._apply_rate_params()
         self.texts = StatusTextQueue()
         self.params = ParamService(self.mav, registry, self, rate_hz=param_rate_hz)
         self.commands = CommandDispatcher(self.mav, handler, self, self.schedule, self._build_message,
@@ -137,6 +152,8 @@ class GcsLink:
             return
         if telemetry is not None:
             self.telemetry = telemetry
+        if self.registry.version != self._rates_version:
+            self._apply_rate_params()
         for transport in self.transports:
             for peer, msg in transport.receive():
                 self._record(msg.get_msgbuf())
@@ -240,6 +257,16 @@ class GcsLink:
                                                    msg.get_srcComponent()))
 
     # ------------------------------------------------------------------ output
+    def _apply_rate_params(self) -> None:
+        """TELEM_RATE_HZ and TELEM_STAT_HZ are the default rates of their streams (RATE_PARAM_STREAMS), applied
+        at start and whenever they change; SET_MESSAGE_INTERVAL still overrides per message. A registry without
+        them leaves the built-in rates (DEFAULT_STREAM_HZ)."""
+        self._rates_version = self.registry.version
+        for name, ids in self._rate_groups.items():
+            hz = float(self.registry.get(name))
+            for mid in ids:
+                self.schedule.set_default_hz(mid, hz)
+
     def _send_heartbeat_if_due(self, now_s: float) -> None:
         nxt = self._next_heartbeat_s
         clock_went_back = nxt is not None and now_s < nxt - HEARTBEAT_PERIOD_S  # earlier than the last send

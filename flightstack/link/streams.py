@@ -12,10 +12,23 @@ class StreamSchedule:
     """Which messages are due; intervals in seconds, 0 = not streamed (still available on request)."""
 
     def __init__(self, default_hz: dict[int, float]) -> None:
-        self._default = {mid: (1.0 / hz if hz > 0 else 0.0) for mid, hz in default_hz.items()}
+        self._default = {mid: _interval_of(hz) for mid, hz in default_hz.items()}
         self._interval = dict(self._default)
+        self._overridden: set[int] = set()     # rates set by SET_MESSAGE_INTERVAL: defaults no longer apply
         self._next: dict[int, float] = {}
         self._last_now: float | None = None
+
+    def set_default_hz(self, msg_id: int, hz: float) -> None:
+        """A new default rate (e.g. from TELEM_RATE_HZ); it takes effect at once unless SET_MESSAGE_INTERVAL
+        set this message's rate. ValueError for an unknown id or a negative / non-finite rate."""
+        if msg_id not in self._default:
+            raise ValueError(f"message {msg_id} cannot be streamed")
+        if not (math.isfinite(hz) and hz >= 0):
+            raise ValueError(f"rate {hz} Hz is not a non-negative number")
+        self._default[msg_id] = _interval_of(hz)
+        if msg_id not in self._overridden and self._interval[msg_id] != self._default[msg_id]:
+            self._interval[msg_id] = self._default[msg_id]
+            self._next.pop(msg_id, None)  # re-phase from now
 
     def known(self, msg_id: int) -> bool:
         return msg_id in self._default
@@ -36,10 +49,13 @@ class StreamSchedule:
             raise ValueError(f"interval {interval_us} us is not -1, 0 or a positive number")
         if interval_us == -1:
             self._interval[msg_id] = 0.0
+            self._overridden.add(msg_id)
         elif interval_us == 0:
             self._interval[msg_id] = self._default[msg_id]
+            self._overridden.discard(msg_id)
         else:
             self._interval[msg_id] = interval_us * 1e-6
+            self._overridden.add(msg_id)
         self._next.pop(msg_id, None)  # re-phase from now
 
     def due(self, now_s: float) -> list[int]:
@@ -60,3 +76,7 @@ class StreamSchedule:
                 nxt += interval
                 self._next[mid] = nxt if nxt > now_s else now_s + interval
         return out
+
+
+def _interval_of(hz: float) -> float:
+    return 1.0 / hz if hz > 0 else 0.0

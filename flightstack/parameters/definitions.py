@@ -157,7 +157,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "compensates none)."),
     # ---- telemetry
     P("TELEM_RATE_HZ", 10.0, 0.0, 100, "Hz", "Default rate of the attitude/position/servo streams to the ground "
-      "station (0 = off; SET_MESSAGE_INTERVAL overrides per message)."),
+      "station: ATTITUDE, ATTITUDE_QUATERNION, LOCAL_POSITION_NED, ACTUATOR_OUTPUT_STATUS, DRAGON_JOINT_STATUS "
+      "(0 = off; SET_MESSAGE_INTERVAL overrides per message)."),
     P("TELEM_STAT_HZ", 2.0, 0.0, 50, "Hz", "Rate of the controller/allocation/grasp status messages of the DRAGON "
-      "dialect (0 = off)."),
+      "dialect: DRAGON_CONTROL_STATUS, DRAGON_WRENCH_ESTIMATE, DRAGON_GRASP_STATUS, DRAGON_MANIPULATION_STATUS, "
+      "and of the controllability figures they carry (0 = off; SET_MESSAGE_INTERVAL overrides per message)."),
 )
