@@ -96,9 +96,11 @@ def command_from_message(msg, n_fans: int, n_servos: int) -> ActuatorCommand:
     if msg.n_esc != n_fans or msg.n_servo != n_servos:
         raise ValueError(f"actuator command has n_esc={msg.n_esc}, n_servo={msg.n_servo}; this robot needs "
                          f"{n_fans} ESCs and {n_servos} servos")
-    duty = np.asarray(msg.esc_duty[:n_fans], dtype=float)
-    cmd = ActuatorCommand(int(msg.frame_seq), int(msg.time_usec), bool(msg.armed), duty,
-                          np.asarray(msg.servo_target[:n_servos], dtype=np.int64), int(msg.servo_torque_enable))
+    duty = np.array(msg.esc_duty[:n_fans], dtype=float)
+    target = np.array(msg.servo_target[:n_servos], dtype=np.int64)
+    duty.flags.writeable = target.flags.writeable = False  # immutable: validated once (ActuatorCommand.validate)
+    cmd = ActuatorCommand(int(msg.frame_seq), int(msg.time_usec), bool(msg.armed), duty, target,
+                          int(msg.servo_torque_enable))
     cmd.validate(n_fans, n_servos)
     if msg.armed not in (0, 1):
         raise ValueError(f"armed must be 0 or 1, got {msg.armed}")

@@ -88,11 +88,16 @@ class ActuatorCommand:
     servo_target: np.ndarray  # int counts
     servo_torque_enable: int = 0xFFFFFFFF
     extras: dict = field(default_factory=dict, compare=False)
+    # (n_fans, n_servos) this command has passed `validate` for, when it cannot change any more (see there)
+    _valid_for: tuple = field(default=(), init=False, compare=False, repr=False)
 
     def validate(self, n_fans: int, n_servos: int) -> None:
         """Raise ValueError (the message says what) unless the command fits the robot and the wire ranges.
         (Range checks on Python lists: for a few values that is cheaper than numpy reductions, and it runs for
-        every received command.)"""
+        every received command.) A command whose arrays are read-only and own their data (as the codec makes
+        them) is checked once: the bridge's decoder and the simulator both validate every command."""
+        if self._valid_for == (n_fans, n_servos):
+            return
         duty = np.asarray(self.esc_duty, dtype=float)
         tgt = np.asarray(self.servo_target)
         if duty.shape != (n_fans,):
@@ -110,3 +115,10 @@ class ActuatorCommand:
                 raise ValueError("servo targets must be int16 counts")
         if self.frame_seq < 0 or self.time_usec < 0:
             raise ValueError("frame_seq and time_usec must be non-negative")
+        if duty is self.esc_duty and tgt is self.servo_target and _frozen(duty) and _frozen(tgt):
+            object.__setattr__(self, "_valid_for", (n_fans, n_servos))
+
+
+def _frozen(a: np.ndarray) -> bool:
+    """Read-only and owning its data (so no writable view of it exists elsewhere)."""
+    return not a.flags.writeable and a.base is None

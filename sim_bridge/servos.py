@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from sim_bridge.kernels import slew_period
+
 
 class ServoTrajectory:
     """Delay and speed limit of every servo (wire order), for periods of `n_sub` physics steps of `dt`."""
@@ -47,30 +49,25 @@ class ServoTrajectory:
             del self.times[:k]
             del self.targets[:k]
 
-    def _effective_index(self, t: float, delay: float) -> int:
-        """History index of the target in effect at time t for a servo with this delay."""
-        return max(bisect.bisect_right(self.times, t - delay + 1e-9) - 1, 0)
-
     def setpoints(self, t0: float, enabled: np.ndarray, angles: np.ndarray, out: np.ndarray) -> None:
         """Fill `out` (n_sub x servos) with the per-physics-step setpoints of the period starting at t0. A limp
         servo's (not `enabled`) setpoint follows its measured angle."""
-        sp = np.where(enabled, self.setpoint, angles)
         t_last = t0 + self.dt * (self.n_sub - 1)
-        row = None
-        for k, cols in self.groups:
-            i0 = self._effective_index(t0, k)
-            if i0 != self._effective_index(t_last, k):
-                self._segmented(t0, sp, enabled, angles, out)
+        times, bisect_right = self.times, bisect.bisect_right
+        index = []  # per delay group: the history entry in effect, when it is the same over the whole period
+        for k, _ in self.groups:
+            i0 = bisect_right(times, t0 - k + 1e-9) - 1
+            if i0 != bisect_right(times, t_last - k + 1e-9) - 1:
+                self._segmented(t0, np.where(enabled, self.setpoint, angles), enabled, angles, out)
                 return
-            if len(self.groups) == 1:
-                row = self.targets[i0]
-            else:
-                if row is None:
-                    row = np.empty(len(sp))
-                row[cols] = self.targets[i0][cols]
+            index.append(max(i0, 0))
         # the usual case: one effective target per servo over the whole period
-        np.add(sp, np.minimum(np.maximum(row - sp, self.neg_slew), self.slew), out=out)
-        self.setpoint = np.where(enabled, out[-1], angles)
+        row = self.targets[index[0]]
+        if index.count(index[0]) != len(index):
+            row = row.copy()
+            for (_, cols), i in zip(self.groups[1:], index[1:]):
+                row[cols] = self.targets[i][cols]
+        slew_period(self.setpoint, row, self.neg_slew, self.slew, enabled, angles, out)
 
     def _segmented(self, t0: float, sp: np.ndarray, enabled, angles, out: np.ndarray) -> None:
         """A new target takes effect inside the period: constant-target segments, each slewed from where the

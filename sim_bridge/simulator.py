@@ -16,11 +16,12 @@ from params.robot_description import RobotDescription, load_description
 from sim_bridge.backend import MujocoBackend
 from sim_bridge.events import EventError, SimEvent, check_event
 from sim_bridge.hardware import BatteryModel, EscThrustMap, ServoScales
+from sim_bridge.kernels import add_noise_rows, servo_report, servo_target_angles
 from sim_bridge.link_types import (ActuatorCommand, BatteryState, GroundTruth, ObjectPoseSample, SensorFrame,
                                    ServoStates)
 from sim_bridge.model import ModelOptions, build_model
 from sim_bridge.scenes import SceneOptions
-from sim_bridge.sensors import ImuModel, MocapModel, SensorConfig, frd_vector, ned_frd_quat, ned_position
+from sim_bridge.sensors import ImuModel, MocapModel, SensorConfig, ned_frd_quat
 from sim_bridge.servos import ServoTrajectory
 
 
@@ -80,7 +81,6 @@ class Simulator:
                                   np.r_[np.full(nj, js.torque_scale), np.full(ng, gs.torque_scale)])
         self.max_torque = np.r_[np.full(nj, js.max_torque), np.full(ng, gs.max_torque)]
         self._overload_torque = 0.999 * self.max_torque  # a servo at this load reports overload
-        self._overload_code = np.full(self.n_servos, 2, dtype=np.uint8)
         self.speed_limit = np.r_[np.full(nj, js.servo_speed_limit), np.full(ng, gs.max_speed)]
         self.servo_delay = np.r_[np.zeros(nj), np.full(ng, gs.delay)]
         self._mask_cache: dict = {}
@@ -93,6 +93,8 @@ class Simulator:
         self._rows = np.empty((self.n_sub, b.nu))  # actuator controls of one period, refilled every step
         self._row_views = list(self._rows)  # its rows, made once (the physics loop takes one per step)
         self._all_enabled = np.ones(self.n_servos, dtype=bool)
+        self._thrust = np.zeros(self.n_fans)  # this period's thrust target per fan, before noise
+        self._range_lo, self._range_hi = (np.ascontiguousarray(b.servo_range[:, k]) for k in (0, 1))
         self.imu_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.imu_hz))
         self.mocap_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.mocap_hz))
         self.battery_frames = max(1, int(round(self.cfg.rate_hz / self.cfg.sensors.battery_hz)))
@@ -232,12 +234,13 @@ class Simulator:
     def _fan_rows(self, cmd: ActuatorCommand | None, out: np.ndarray) -> None:
         """Fan thrust targets per physics step: duty -> thrust at the present battery voltage, the rotor-loss
         fault, zero unless armed; plus the thrust noise of every step."""
-        np.multiply(self.rng_thrust.standard_normal(out.shape), self.cfg.thrust_noise, out=out)
+        thrust = self._thrust
         if cmd is not None and cmd.armed:
-            thrust = self.thrust_map.thrust(np.asarray(cmd.esc_duty, dtype=float).tolist(), self.battery.voltage)
-            out += np.multiply(thrust, self.fan_scale)
+            self.thrust_map.thrust(np.asarray(cmd.esc_duty, dtype=float), self.battery.voltage, True,
+                                   self.fan_scale, thrust)
         else:
-            out += 0.0  # 0 N + noise, exactly (a -0.0 noise sample becomes +0.0)
+            thrust[:] = 0.0
+        add_noise_rows(thrust, self.rng_thrust.standard_normal(out.shape), self.cfg.thrust_noise, out)
 
     def _servo_inputs(self, cmd: ActuatorCommand | None, t0: float) -> np.ndarray:
         """Servo targets (counts -> angle within the joint range) into the servos' history, and the torque-enable
@@ -246,8 +249,8 @@ class Simulator:
         if cmd is None:
             target, enabled = self.initial_targets, self._all_enabled
         else:
-            target = np.minimum(np.maximum(self.scales.to_angle(cmd.servo_target), b.servo_range[:, 0]),
-                                b.servo_range[:, 1])  # np.clip, without its dispatch overhead
+            target = servo_target_angles(np.asarray(cmd.servo_target), self.scales.zero, self.scales.scale,
+                                         self._range_lo, self._range_hi)
             enabled = self._enable_mask(int(cmd.servo_torque_enable))
         if self._any_stuck:
             target = np.where(self.stuck, self.stuck_angle, target)
@@ -310,21 +313,20 @@ class Simulator:
 
     def _servo_states(self, t: float) -> ServoStates:
         """What the servos report: position and load in counts, velocity, error (1 stuck, 2 overloaded)."""
-        b = self.backend
-        torques = b.servo_torques()
-        error = self._overload_code * (np.abs(torques) >= self._overload_torque)  # uint8: 2 where overloaded
-        if self._any_stuck:
-            error[self.stuck] = 1
-        return ServoStates(t, self.scales.to_counts(b.servo_angles()), b.servo_velocities(),
-                           self.scales.to_load(torques), error)
+        b, sc = self.backend, self.scales
+        d = b.d
+        return ServoStates(t, *servo_report(d.qpos, d.qvel, d.actuator_force, b.servo_qadr, b.servo_vadr,
+                                            b.servo_act, sc.scale, sc.zero, sc.torque_scale, self._overload_torque,
+                                            self.stuck))
 
     def _truth(self, t: float) -> GroundTruth:
+        """Ground truth in NED/FRD: root pose, CoG position and velocity, root body rates."""
         b = self.backend
-        pos, q = b.root_pose()
-        _, w = b.root_velocity()
-        cog, cog_vel = b.cog()
-        return GroundTruth(t, ned_position(pos), ned_frd_quat(q), ned_position(cog), ned_position(cog_vel),
-                           frd_vector(w))
+        qa, va = b.root_qadr, b.root_vadr
+        x, y, z, *q = b.d.qpos[qa:qa + 7].tolist()
+        wx, wy, wz = b.d.qvel[va + 3:va + 6].tolist()
+        (cx, cy, cz), (vx, vy, vz) = b.cog()
+        return GroundTruth(t, (y, x, -z), ned_frd_quat(q), (cy, cx, -cz), (vy, vx, -vz), (wx, -wy, -wz))
 
     # ------------------------------------------------------------------------------------------ helpers
     def command_from_physical(self, fan_duty, servo_angles, armed: bool = True,

@@ -49,7 +49,10 @@ def test_esc_inversion_matches_the_vectorised_reference_bit_for_bit(seed):
         duty[rng.random(8) < 0.1] = ESC.duty_idle
         voltage = float(rng.uniform(20.0, 26.5))
         expected = reference_thrust(duty, voltage)
-        assert m.thrust(duty.tolist(), voltage) == expected.tolist()
+        assert np.array_equal(m.thrust(duty, voltage), expected)
+        scale = rng.uniform(0.0, 1.0, 8)  # rotor loss
+        assert np.array_equal(m.thrust(duty, voltage, fan_scale=scale), expected * scale)
+        assert np.array_equal(m.thrust(duty, voltage, armed=False), np.zeros(8))
         assert np.array_equal(duty_to_thrust(duty, voltage, ESC), expected)
 
 
@@ -92,3 +95,27 @@ def test_servo_trajectory_matches_a_step_by_step_reference(seed):
         np.testing.assert_allclose(out, rows, rtol=0, atol=1e-12)
         np.testing.assert_allclose(servos.setpoint, sp_ref, rtol=0, atol=1e-12)
         assert len(servos.times) <= 2 + math.ceil((delay.max() + n_sub * dt) / (n_sub * dt))  # history trimmed
+
+
+def test_compiled_servo_conversions_match_the_numpy_scales():
+    from sim_bridge.hardware import ServoScales
+    from sim_bridge.kernels import servo_report, servo_target_angles
+    rng = np.random.default_rng(7)
+    n = 14
+    sc = ServoScales(rng.uniform(1e-4, 2e-3, n) * rng.choice([-1, 1], n), rng.integers(0, 4096, n).astype(float),
+                     rng.uniform(1e-3, 1e-2, n))
+    lo, hi = -rng.uniform(0.5, 3, n), rng.uniform(0.5, 3, n)
+    for _ in range(200):
+        counts = rng.integers(-32768, 32768, n)
+        expected = np.clip(sc.to_angle(counts), lo, hi)
+        assert np.array_equal(servo_target_angles(counts, sc.zero, sc.scale, lo, hi), expected)
+        qpos, qvel, force = rng.normal(0, 40, 30), rng.normal(0, 3, 30), rng.normal(0, 400, 30)
+        qadr, vadr, act = (rng.permutation(30)[:n] for _ in range(3))
+        limit, stuck = rng.uniform(1, 500, n), rng.random(n) < 0.2
+        counts, vel, load, error = servo_report(qpos, qvel, force, qadr, vadr, act, sc.scale, sc.zero,
+                                                sc.torque_scale, 0.999 * limit, stuck)
+        assert np.array_equal(counts, sc.to_counts(qpos[qadr])) and counts.dtype == np.int16
+        assert np.array_equal(load, sc.to_load(force[act])) and load.dtype == np.int16
+        assert np.array_equal(vel, qvel[vadr])
+        overload = np.abs(force[act]) >= 0.999 * limit
+        assert np.array_equal(error, np.where(stuck, 1, np.where(overload, 2, 0))) and error.dtype == np.uint8

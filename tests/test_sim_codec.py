@@ -102,3 +102,23 @@ def test_actuator_commands_decoded_from_a_stream_with_garbage():
         np.testing.assert_allclose(a.esc_duty, b.esc_duty, rtol=1e-7)  # float32 on the wire
         assert list(a.servo_target) == list(b.servo_target) and a.armed == b.armed
         assert a.servo_torque_enable == b.servo_torque_enable and a.time_usec == b.time_usec
+
+
+def test_a_decoded_command_is_immutable_and_validated_once():
+    import dataclasses
+
+    import pytest
+    mav = mavlink.MAVLink(None, 1, 1)
+    cmd = ActuatorCommand(3, 30000, True, np.full(8, 0.6), np.arange(2000, 2014), 0x3FFF)
+    got = command_from_message(StreamDecoder().feed(encode_command(mav, cmd).pack(mav))[0], 8, 14)
+    with pytest.raises(ValueError):
+        got.esc_duty[0] = 2.0  # read-only: what was validated is what the simulator gets
+    with pytest.raises(ValueError, match="ESC duties"):  # a modified copy is validated again
+        dataclasses.replace(got, esc_duty=np.full(8, 2.0)).validate(8, 14)
+    with pytest.raises(ValueError, match="expected 4 ESC"):  # and against another robot's sizes
+        got.validate(4, 14)
+    mutable = ActuatorCommand(3, 30000, True, np.full(8, 0.6), np.arange(2000, 2014))
+    mutable.validate(8, 14)
+    mutable.esc_duty[0] = np.nan  # a command with writable arrays is checked every time
+    with pytest.raises(ValueError, match="ESC duties"):
+        mutable.validate(8, 14)
