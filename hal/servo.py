@@ -45,8 +45,8 @@ class ServoDriver:
         self._counts = np.zeros(self.n_servo, dtype=np.int64)  # kernel outputs, copied out on success
         self._clamped = np.zeros(self.n_servo, dtype=bool)
         zeros, ones = np.zeros(self.n_servo), np.ones(self.n_servo)
-        self._state_offset = np.array([self.count_zero, zeros, zeros])        # decode_state's rows
-        self._state_scale = np.array([self.count_scale, ones, self.torque_scale])
+        self._state_offset = np.concatenate([self.count_zero, zeros, zeros])  # decode_state's [angle, vel, torque]
+        self._state_scale = np.concatenate([self.count_scale, ones, self.torque_scale])
         # compile (or load from the cache) the kernel now, not in the first control tick
         _counts_kernel(np.zeros(nj), np.zeros(self.n_gimbals), np.zeros(self.n_gimbals), self.lower, self.upper,
                        self.count_zero, self.count_scale, self._counts, self._clamped)
@@ -122,13 +122,14 @@ class ServoDriver:
         vel = msg.velocity[:n]
         if not all(map(math.isfinite, vel)):
             raise SensorError(f"DRAGON_SERVO_STATE: non-finite velocity {[float(v) for v in vel]}")
-        # one conversion and two in-place operations for all three: rows (counts - zero) * scale, velocity
-        # (- 0, * 1: unchanged), load * torque_scale; the rows are the sample's own buffer
-        rows = np.array((msg.position[:n], vel, msg.load[:n]), dtype=float)
-        rows -= self._state_offset
-        rows *= self._state_scale
-        angle, velocity, torque = rows
+        # one conversion and two in-place operations for all three: (counts - zero) * scale, velocity (- 0, * 1:
+        # unchanged), load * torque_scale; the three are views of the sample's own buffer
+        values = np.array([*msg.position[:n], *vel, *msg.load[:n]], dtype=float)
+        values -= self._state_offset
+        values *= self._state_scale
+        angle, velocity, torque = values[:n], values[n:2 * n], values[2 * n:]
         return ServoStates(msg.time_usec * 1e-6, angle, velocity, torque, np.array(msg.error[:n], dtype=np.uint8))
+
 
 @njit(cache=True)
 def _counts_kernel(q, phi, theta, lower, upper, zero, scale, counts, clamped) -> bool:
