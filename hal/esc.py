@@ -43,17 +43,6 @@ def duty_from_fan_thrust(fan_thrust: np.ndarray, poly: tuple[float, ...], max_th
     return np.clip(pwm * 0.01, duty_min, duty_max)
 
 
-def fan_duty(fan_thrust: float, poly_reversed: tuple[float, ...], max_thrust: float, duty_min: float,
-             duty_max: float) -> float:
-    """One fan's duty: `duty_from_fan_thrust` in plain floats (same operations in the same order, so the same
-    bits; a handful of numpy calls on 8-element arrays cost more than the arithmetic)."""
-    x = 0.1 * min(max(fan_thrust, 0.0), max_thrust)
-    pwm = 0.0
-    for c in poly_reversed:  # Horner, from the leading coefficient
-        pwm = pwm * x + c
-    return min(max(pwm * 0.01, duty_min), duty_max)
-
-
 class EscDriver:
     """Thrust per rotor module -> duty per fan, fans in link order (module i owns fans i*k .. i*k+k-1)."""
 
@@ -66,9 +55,8 @@ class EscDriver:
         self.fans_per_module = counts.pop()
         self.n_fans = self.n_modules * self.fans_per_module
         self._idle = np.full(self.n_fans, self.esc.duty_idle)
-        # per reference: the fan_duty arguments after the thrust
-        self._maps = [(tuple(reversed(r.poly)), r.max_thrust, self.esc.duty_min, self.esc.duty_max)
-                      for r in self.esc.references]
+        # per reference: (leading coefficient, the others from high to low degree, max thrust per fan)
+        self._maps = [(r.poly[-1], tuple(reversed(r.poly[:-1])), r.max_thrust) for r in self.esc.references]
         self._last_voltage: object = None  # the last valid voltage and its reference_for result
         self._last_reference = (0, 1.0)
 
@@ -109,8 +97,20 @@ class EscDriver:
         if on_ground:
             return self._idle.copy()
         scale = v / self.fans_per_module
-        poly, max_thrust, lo, hi = self._maps[i]
+        lead, rest, max_thrust = self._maps[i]
+        lo, hi, k = self.esc.duty_min, self.esc.duty_max, self.fans_per_module
+        # duty_from_fan_thrust in plain floats, the same operations in the same order (a handful of numpy calls
+        # on 8 elements cost more than the arithmetic): clips as np.clip does them (max: a >= b ? a : b, min:
+        # a <= b ? a : b), Horner from the leading coefficient (numpy's first step 0 * x + c_n gives c_n)
         duty = []
-        for t in thrusts:  # every fan of a module gets the module's duty
-            duty += [fan_duty(t * scale, poly, max_thrust, lo, hi)] * self.fans_per_module
+        for t in thrusts:
+            f = t * scale
+            f = f if f >= 0.0 else 0.0
+            x = 0.1 * (f if f <= max_thrust else max_thrust)
+            pwm = lead
+            for c in rest:
+                pwm = pwm * x + c
+            d = pwm * 0.01
+            d = d if d >= lo else lo
+            duty += [d if d <= hi else hi] * k  # every fan of a module gets the module's duty
         return np.array(duty)
