@@ -115,6 +115,9 @@ class RootStateEstimator:
         self.imu_counts = np.zeros(len(STATUS_NAMES["imu"]), dtype=np.int64)
         self.mocap_counts = np.zeros(len(STATUS_NAMES["mocap"]), dtype=np.int64)
         self.reset()
+        # compile (or load from the cache) both kernel entry points now, not in a tick (changes nothing)
+        self.process([], [])
+        self.state()
 
     def reset(self) -> None:
         """Forget everything (uninitialised until the next mocap sample)."""
@@ -185,10 +188,11 @@ class RootStateEstimator:
             o[Rp.OUT_Q] = 1.0
             o[Rp.OUT_R:Rp.OUT_R + 9:4] = 1.0
         c = o.copy()  # one fresh buffer; the fields are views of it, never of the estimator's arrays
-        now = c[Rp.OUT_T] if now is None else now
-        imu_ok = now - c[Rp.OUT_T_IMU] <= self.imu_timeout
-        mocap_ok = init and now - c[Rp.OUT_T_MOCAP] <= self.mocap_timeout
-        return RootState(float(c[Rp.OUT_T]), c[Rp.OUT_P:Rp.OUT_P + 3], c[Rp.OUT_V:Rp.OUT_V + 3],
+        t = float(c[Rp.OUT_T])
+        now = t if now is None else now
+        imu_ok = now - float(c[Rp.OUT_T_IMU]) <= self.imu_timeout
+        mocap_ok = init and now - float(c[Rp.OUT_T_MOCAP]) <= self.mocap_timeout
+        return RootState(t, c[Rp.OUT_P:Rp.OUT_P + 3], c[Rp.OUT_V:Rp.OUT_V + 3],
                          c[Rp.OUT_R:Rp.OUT_R + 9].reshape(3, 3), c[Rp.OUT_Q:Rp.OUT_Q + 4], c[Rp.OUT_W:Rp.OUT_W + 3],
                          c[Rp.OUT_PSTD:Rp.OUT_PSTD + 3], c[Rp.OUT_VSTD:Rp.OUT_VSTD + 3],
                          c[Rp.OUT_BG:Rp.OUT_BG + 3], c[Rp.OUT_BA:Rp.OUT_BA + 3], init, bool(imu_ok),
