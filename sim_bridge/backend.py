@@ -13,8 +13,7 @@ import numpy as np
 
 from params.robot_description import RobotDescription
 from sim_bridge.model import BuiltModel
-from sim_bridge.kernels import imu_truth
-from sim_bridge.sensors import rotate
+from sim_bridge.sensors import cross3, rotate, rotate_inverse
 
 
 class PhysicsBackend(Protocol):
@@ -59,7 +58,6 @@ class MujocoBackend:
         self.servo_gains = np.column_stack([m.actuator_gainprm[self.servo_act, 0].copy(),
                                             m.actuator_biasprm[self.servo_act, 2].copy()])
         self.fc_pos_t = tuple(float(v) for v in self.desc.flight_controller.position)
-        self.fc_pos = np.array(self.fc_pos_t)
         self.mocap_pos_t = tuple(float(v) for v in self.desc.mocap.position)
         self.fan_site = np.array([m.site(n).id for n in names.fan_sites], dtype=int)
         scene = built.scene
@@ -71,6 +69,7 @@ class MujocoBackend:
         self.hand_eq = m.equality(scene.hand_weld).id if scene and scene.hand_weld else -1
         self.plate_body = m.body(scene.plate_body).id if scene and scene.plate_body else -1
         self.gravity = np.array(m.opt.gravity, dtype=float)
+        self.gravity_t = tuple(self.gravity.tolist())
         self.root_weld = m.equality(names.root_weld).id if names.root_weld else -1
         self._collision_geoms = [g for g in range(m.ngeom) if m.geom_contype[g] & 2 and m.geom_bodyid[g] != 0
                                  and self._in_robot(m.geom_bodyid[g])]
@@ -166,9 +165,16 @@ class MujocoBackend:
     def imu_truth(self):
         """True gyro [rad/s] and specific force [m/s^2] at the flight-controller site, root frame FLU.
         a_site = a_0 + alpha x r + w x (w x r); specific force = R^T (a_0 - g) + alpha x r + w x (w x r), with the
-        accelerations of the last physics step (qacc). (Compiled: it runs at the IMU rate.)"""
-        d = self.d
-        return imu_truth(d.qpos, d.qvel, d.qacc, self.root_qadr, self.root_vadr, self.gravity, self.fc_pos)
+        accelerations of the last physics step (qacc)."""
+        d, a, qa = self.d, self.root_vadr, self.root_qadr
+        w = tuple(d.qvel[a + 3:a + 6].tolist())
+        ax, ay, az, *alpha = d.qacc[a:a + 6].tolist()
+        gx, gy, gz = self.gravity_t
+        f0 = rotate_inverse(d.qpos[qa + 3:qa + 7].tolist(), (ax - gx, ay - gy, az - gz))
+        r = self.fc_pos_t
+        ar = cross3(alpha, r)
+        wwr = cross3(w, cross3(w, r))
+        return w, (f0[0] + ar[0] + wwr[0], f0[1] + ar[1] + wwr[1], f0[2] + ar[2] + wwr[2])
 
     def servo_angles(self):
         return self.d.qpos[self.servo_qadr].copy()

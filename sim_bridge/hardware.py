@@ -6,13 +6,13 @@ robot description. Pure functions over numpy arrays; no MuJoCo here.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from params.robot_description import Battery, Esc, EscReference
-from sim_bridge.kernels import esc_thrust
 
 
 # ------------------------------------------------------------------------------------------------ ESC map
@@ -49,16 +49,16 @@ def _inverse_table(ref: EscReference):
 class EscThrustMap:
     """`duty_to_thrust` for one ESC description with everything that is constant precomputed (the reference
     voltages, inverse tables, polynomial coefficients in Horner order): the simulator inverts every fan's duty
-    in every frame, so the per-call work is one compiled loop (sim_bridge/kernels.py)."""
+    in every frame, so the per-call work is plain float arithmetic on a few fans."""
 
     def __init__(self, esc: Esc):
         self.esc = esc
         self.voltages = tuple(r.voltage for r in esc.references)
-        # per reference: (pwm table, x table, poly reversed, derivative reversed) as float arrays
+        # per reference: (pwm table, x table, poly reversed, derivative reversed, constant term)
         self.tables = []
         for ref in esc.references:
             pwm, x, poly, dpoly = _inverse_table(ref)
-            self.tables.append(tuple(np.array(v, dtype=float) for v in (pwm, x, poly[::-1], dpoly[::-1])))
+            self.tables.append((pwm, x, poly[::-1], dpoly[::-1], poly[0]))
 
     def nearest(self, voltage: float) -> int:
         """Index of the nearest reference voltage (ties -> first, as `nearest_reference`)."""
@@ -69,21 +69,41 @@ class EscThrustMap:
                 best, best_err = k, err
         return best
 
-    def thrust(self, duty: np.ndarray, voltage: float, armed: bool = True, fan_scale: np.ndarray | None = None,
-               out: np.ndarray | None = None) -> np.ndarray:
-        """Thrust per fan [N] for a float array of duties at battery voltage `voltage` (see `duty_to_thrust`),
-        times `fan_scale` (rotor loss); zeros unless `armed`. Written into `out` when given."""
+    def thrust(self, duties: list, voltage: float) -> list:
+        """Thrust per fan [N] for a list of duties at battery voltage `voltage` (see `duty_to_thrust`)."""
         if not math.isfinite(voltage) or voltage <= 0:
             raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
         k_ref = self.nearest(voltage)
-        pwm_table, x_table, rpoly, rdpoly = self.tables[k_ref]
+        pwm_table, x_table, rpoly, rdpoly, c0 = self.tables[k_ref]
         scale = 10.0 * (voltage / self.voltages[k_ref]) ** 1.5
-        if out is None:
-            out = np.empty(len(duty))
-        if fan_scale is None:
-            fan_scale = np.ones(len(duty))
-        esc_thrust(duty, armed, pwm_table, x_table, rpoly, rdpoly, self.esc.duty_idle, self.esc.duty_max, scale,
-                   fan_scale, out)
+        idle, dmax = self.esc.duty_idle, self.esc.duty_max
+        last = len(pwm_table) - 2
+        out = []
+        prev_d = prev_f = None
+        for d in duties:
+            if d == prev_d:  # the fans of a module usually get the same duty: same input, same thrust
+                out.append(prev_f)
+                continue
+            prev_d = d
+            target = 100.0 * (dmax if dmax < d else d)  # min(d, duty_max)
+            if d <= idle or target <= c0:
+                prev_f = 0.0
+                out.append(0.0)
+                continue
+            k = bisect.bisect_right(pwm_table, target) - 1
+            k = 0 if k < 0 else (last if k > last else k)
+            p0, p1 = pwm_table[k], pwm_table[k + 1]
+            x = x_table[k] + (x_table[k + 1] - x_table[k]) * (target - p0) / (p1 - p0)
+            for _ in range(2):  # the interpolant is within ~1e-8 of the root; Newton squares the error
+                f = 0.0
+                for c in rpoly:
+                    f = f * x + c
+                g = 0.0
+                for c in rdpoly:
+                    g = g * x + c
+                x -= (f - target) / g
+            prev_f = scale * (0.0 if x < 0.0 else x)  # max(x, 0.0)
+            out.append(prev_f)
         return out
 
 
@@ -108,7 +128,7 @@ def duty_to_thrust(duty, voltage: float, esc: Esc) -> np.ndarray:
     polynomial's zero-thrust value gives 0 N. (Plain floats: a few fans are cheaper than numpy calls.)
     """
     arr = np.asarray(duty, dtype=float)
-    return thrust_map(esc).thrust(np.ascontiguousarray(arr.ravel()), voltage).reshape(arr.shape)
+    return np.array(thrust_map(esc).thrust(arr.ravel().tolist(), voltage)).reshape(arr.shape)
 
 
 def thrust_to_duty(thrust, voltage: float, esc: Esc) -> np.ndarray:

@@ -12,8 +12,6 @@ import math
 
 import numpy as np
 
-from sim_bridge.kernels import slew_period
-
 
 class ServoTrajectory:
     """Delay and speed limit of every servo (wire order), for periods of `n_sub` physics steps of `dt`."""
@@ -28,6 +26,7 @@ class ServoTrajectory:
         self.neg_slew = -self.slew
         # servos sharing a delay: (delay, their indices)
         self.groups = [(float(k), np.flatnonzero(self.delay == k)) for k in np.unique(self.delay)]
+        self._clipped = np.empty_like(self.slew)
         self.reset(np.zeros(len(self.delay)))
 
     def reset(self, angles: np.ndarray) -> None:
@@ -49,27 +48,31 @@ class ServoTrajectory:
             del self.times[:k]
             del self.targets[:k]
 
-    def setpoints(self, t0: float, enabled: np.ndarray, angles: np.ndarray, out: np.ndarray) -> None:
+    def setpoints(self, t0: float, enabled: np.ndarray | None, angles: np.ndarray | None, out: np.ndarray) -> None:
         """Fill `out` (n_sub x servos) with the per-physics-step setpoints of the period starting at t0. A limp
-        servo's (not `enabled`) setpoint follows its measured angle."""
+        servo's (not `enabled`) setpoint follows its measured angle (`angles`; both None: all enabled)."""
+        sp = self.setpoint if enabled is None else np.where(enabled, self.setpoint, angles)
         t_last = t0 + self.dt * (self.n_sub - 1)
         times, bisect_right = self.times, bisect.bisect_right
         index = []  # per delay group: the history entry in effect, when it is the same over the whole period
         for k, _ in self.groups:
             i0 = bisect_right(times, t0 - k + 1e-9) - 1
             if i0 != bisect_right(times, t_last - k + 1e-9) - 1:
-                self._segmented(t0, np.where(enabled, self.setpoint, angles), enabled, angles, out)
-                return
+                self._segmented(t0, sp, out)
+                break
             index.append(max(i0, 0))
-        # the usual case: one effective target per servo over the whole period
-        row = self.targets[index[0]]
-        if index.count(index[0]) != len(index):
-            row = row.copy()
-            for (_, cols), i in zip(self.groups[1:], index[1:]):
-                row[cols] = self.targets[i][cols]
-        slew_period(self.setpoint, row, self.neg_slew, self.slew, enabled, angles, out)
+        else:  # the usual case: one effective target per servo over the whole period
+            row = self.targets[index[0]]
+            if index.count(index[0]) != len(index):
+                row = row.copy()
+                for (_, cols), i in zip(self.groups[1:], index[1:]):
+                    row[cols] = self.targets[i][cols]
+            clipped = self._clipped  # clip(row - sp, -slew, slew), in place
+            np.minimum(np.maximum(row - sp, self.neg_slew, out=clipped), self.slew, out=clipped)
+            np.add(sp, clipped, out=out)
+        self.setpoint = out[-1].copy() if enabled is None else np.where(enabled, out[-1], angles)
 
-    def _segmented(self, t0: float, sp: np.ndarray, enabled, angles, out: np.ndarray) -> None:
+    def _segmented(self, t0: float, sp: np.ndarray, out: np.ndarray) -> None:
         """A new target takes effect inside the period: constant-target segments, each slewed from where the
         last one ended."""
         hist_t = np.array(self.times)
@@ -84,4 +87,3 @@ class ServoTrajectory:
             steps = self.slew[:j1 - j]
             out[j:j1] = sp + np.clip(eff[j] - sp, -steps, steps)
             sp = out[j1 - 1]
-        self.setpoint = np.where(enabled, sp, angles)

@@ -16,7 +16,6 @@ from params.robot_description import RobotDescription, load_description
 from sim_bridge.backend import MujocoBackend
 from sim_bridge.events import EventError, SimEvent, check_event
 from sim_bridge.hardware import BatteryModel, EscThrustMap, ServoScales
-from sim_bridge.kernels import add_noise_rows, servo_report, servo_target_angles
 from sim_bridge.link_types import (ActuatorCommand, BatteryState, GroundTruth, ObjectPoseSample, SensorFrame,
                                    ServoStates)
 from sim_bridge.model import ModelOptions, build_model
@@ -93,8 +92,11 @@ class Simulator:
         self._rows = np.empty((self.n_sub, b.nu))  # actuator controls of one period, refilled every step
         self._row_views = list(self._rows)  # its rows, made once (the physics loop takes one per step)
         self._all_enabled = np.ones(self.n_servos, dtype=bool)
-        self._thrust = np.zeros(self.n_fans)  # this period's thrust target per fan, before noise
+        self._no_thrust = np.zeros(self.n_fans)
         self._range_lo, self._range_hi = (np.ascontiguousarray(b.servo_range[:, k]) for k in (0, 1))
+        # servo reports: positions and torques as one vector, divided by the count / load scales, plus zeros
+        self._report_scale = np.r_[self.scales.scale, self.scales.torque_scale]
+        self._report_zero = np.r_[self.scales.zero, np.zeros(self.n_servos)]
         self.imu_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.imu_hz))
         self.mocap_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.mocap_hz))
         self.battery_frames = max(1, int(round(self.cfg.rate_hz / self.cfg.sensors.battery_hz)))
@@ -224,7 +226,10 @@ class Simulator:
         rows = self._rows
         self._fan_rows(cmd, rows[:, :self.n_fans])
         enabled = self._servo_inputs(cmd, t0)
-        self.servos.setpoints(t0, enabled, b.servo_angles(), rows[:, self.n_fans:])
+        if enabled is self._all_enabled:
+            self.servos.setpoints(t0, None, None, rows[:, self.n_fans:])
+        else:
+            self.servos.setpoints(t0, enabled, b.servo_angles(), rows[:, self.n_fans:])
         self._run_physics(rows)
         self.battery.update(b.fan_thrust(), self.period)
         self.frame_seq += 1
@@ -234,13 +239,13 @@ class Simulator:
     def _fan_rows(self, cmd: ActuatorCommand | None, out: np.ndarray) -> None:
         """Fan thrust targets per physics step: duty -> thrust at the present battery voltage, the rotor-loss
         fault, zero unless armed; plus the thrust noise of every step."""
-        thrust = self._thrust
         if cmd is not None and cmd.armed:
-            self.thrust_map.thrust(np.asarray(cmd.esc_duty, dtype=float), self.battery.voltage, True,
-                                   self.fan_scale, thrust)
+            duty = np.asarray(cmd.esc_duty, dtype=float).tolist()
+            thrust = np.multiply(self.thrust_map.thrust(duty, self.battery.voltage), self.fan_scale)
         else:
-            thrust[:] = 0.0
-        add_noise_rows(thrust, self.rng_thrust.standard_normal(out.shape), self.cfg.thrust_noise, out)
+            thrust = self._no_thrust
+        noise = self.rng_thrust.standard_normal(out.shape)
+        np.add(thrust, np.multiply(noise, self.cfg.thrust_noise, out=noise), out=out)
 
     def _servo_inputs(self, cmd: ActuatorCommand | None, t0: float) -> np.ndarray:
         """Servo targets (counts -> angle within the joint range) into the servos' history, and the torque-enable
@@ -249,8 +254,9 @@ class Simulator:
         if cmd is None:
             target, enabled = self.initial_targets, self._all_enabled
         else:
-            target = servo_target_angles(np.asarray(cmd.servo_target), self.scales.zero, self.scales.scale,
-                                         self._range_lo, self._range_hi)
+            target = np.subtract(cmd.servo_target, self.scales.zero)  # counts -> angle, clipped to the range
+            target *= self.scales.scale
+            np.minimum(np.maximum(target, self._range_lo, out=target), self._range_hi, out=target)
             enabled = self._enable_mask(int(cmd.servo_torque_enable))
         if self._any_stuck:
             target = np.where(self.stuck, self.stuck_angle, target)
@@ -271,8 +277,10 @@ class Simulator:
             self._sample_sensors(imu, mocap)
 
     def _enable_mask(self, bits: int) -> np.ndarray:
+        """Torque-enable bits -> mask (cached; all enabled is always the one `_all_enabled` array)."""
         if bits not in self._mask_cache:
-            self._mask_cache[bits] = ((bits >> np.arange(self.n_servos)) & 1).astype(bool)
+            mask = ((bits >> np.arange(self.n_servos)) & 1).astype(bool)
+            self._mask_cache[bits] = self._all_enabled if mask.all() else mask
         return self._mask_cache[bits]
 
     def _chunks(self, s0: int) -> list[tuple[int, int, bool, bool]]:
@@ -312,12 +320,19 @@ class Simulator:
                            battery, objects, self._truth(t), events)
 
     def _servo_states(self, t: float) -> ServoStates:
-        """What the servos report: position and load in counts, velocity, error (1 stuck, 2 overloaded)."""
-        b, sc = self.backend, self.scales
-        d = b.d
-        return ServoStates(t, *servo_report(d.qpos, d.qvel, d.actuator_force, b.servo_qadr, b.servo_vadr,
-                                            b.servo_act, sc.scale, sc.zero, sc.torque_scale, self._overload_torque,
-                                            self.stuck))
+        """What the servos report: position and load in counts, velocity, error (1 stuck, 2 overloaded).
+        (Positions and torques converted as one vector: ServoScales.to_counts / to_load in fewer numpy calls.)"""
+        b, d, n = self.backend, self.backend.d, self.n_servos
+        angles, torques = d.qpos[b.servo_qadr], d.actuator_force[b.servo_act]
+        error = (np.abs(torques) >= self._overload_torque).astype(np.uint8)
+        error += error  # 2 where the load is at the torque limit
+        if self._any_stuck:
+            error[self.stuck] = 1
+        v = np.concatenate((angles, torques))
+        np.rint(np.divide(v, self._report_scale, out=v), out=v)
+        v += self._report_zero  # zero for the loads (+0.0: only a -0 becomes +0, the same int)
+        counts = np.minimum(np.maximum(v, -32768.0, out=v), 32767.0, out=v).astype(np.int16)
+        return ServoStates(t, counts[:n], d.qvel[b.servo_vadr], counts[n:], error)
 
     def _truth(self, t: float) -> GroundTruth:
         """Ground truth in NED/FRD: root pose, CoG position and velocity, root body rates."""

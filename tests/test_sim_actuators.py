@@ -49,10 +49,7 @@ def test_esc_inversion_matches_the_vectorised_reference_bit_for_bit(seed):
         duty[rng.random(8) < 0.1] = ESC.duty_idle
         voltage = float(rng.uniform(20.0, 26.5))
         expected = reference_thrust(duty, voltage)
-        assert np.array_equal(m.thrust(duty, voltage), expected)
-        scale = rng.uniform(0.0, 1.0, 8)  # rotor loss
-        assert np.array_equal(m.thrust(duty, voltage, fan_scale=scale), expected * scale)
-        assert np.array_equal(m.thrust(duty, voltage, armed=False), np.zeros(8))
+        assert m.thrust(duty.tolist(), voltage) == expected.tolist()
         assert np.array_equal(duty_to_thrust(duty, voltage, ESC), expected)
 
 
@@ -90,32 +87,31 @@ def test_servo_trajectory_matches_a_step_by_step_reference(seed):
         enabled = rng.random(n) < 0.9
         angles = rng.uniform(-1, 1, n)
         servos.receive(t0, target.copy())
-        servos.setpoints(t0, enabled, angles, out)
+        servos.setpoints(t0, None if enabled.all() else enabled, None if enabled.all() else angles, out)
         rows, sp_ref = reference_servo_period(history, delay, speed, dt, n_sub, t0, sp_ref, enabled, angles)
         np.testing.assert_allclose(out, rows, rtol=0, atol=1e-12)
         np.testing.assert_allclose(servos.setpoint, sp_ref, rtol=0, atol=1e-12)
         assert len(servos.times) <= 2 + math.ceil((delay.max() + n_sub * dt) / (n_sub * dt))  # history trimmed
 
 
-def test_compiled_servo_conversions_match_the_numpy_scales():
-    from sim_bridge.hardware import ServoScales
-    from sim_bridge.kernels import servo_report, servo_target_angles
+def test_servo_reports_and_targets_match_the_scales():
+    """The simulator's servo conversions (vectorised for speed) against ServoScales' own: reported positions,
+    loads and error codes from the physics state, and received targets clipped to the joint range."""
+    from sim_bridge.events import SimEvent
+    from sim_bridge.simulator import SimConfig, Simulator
+    sim = Simulator(load_description(), "empty", SimConfig(), seed=1, events=(SimEvent(0.05, "servo_stuck", (3,)),))
     rng = np.random.default_rng(7)
-    n = 14
-    sc = ServoScales(rng.uniform(1e-4, 2e-3, n) * rng.choice([-1, 1], n), rng.integers(0, 4096, n).astype(float),
-                     rng.uniform(1e-3, 1e-2, n))
-    lo, hi = -rng.uniform(0.5, 3, n), rng.uniform(0.5, 3, n)
-    for _ in range(200):
-        counts = rng.integers(-32768, 32768, n)
-        expected = np.clip(sc.to_angle(counts), lo, hi)
-        assert np.array_equal(servo_target_angles(counts, sc.zero, sc.scale, lo, hi), expected)
-        qpos, qvel, force = rng.normal(0, 40, 30), rng.normal(0, 3, 30), rng.normal(0, 400, 30)
-        qadr, vadr, act = (rng.permutation(30)[:n] for _ in range(3))
-        limit, stuck = rng.uniform(1, 500, n), rng.random(n) < 0.2
-        counts, vel, load, error = servo_report(qpos, qvel, force, qadr, vadr, act, sc.scale, sc.zero,
-                                                sc.torque_scale, 0.999 * limit, stuck)
-        assert np.array_equal(counts, sc.to_counts(qpos[qadr])) and counts.dtype == np.int16
-        assert np.array_equal(load, sc.to_load(force[act])) and load.dtype == np.int16
-        assert np.array_equal(vel, qvel[vadr])
-        overload = np.abs(force[act]) >= 0.999 * limit
-        assert np.array_equal(error, np.where(stuck, 1, np.where(overload, 2, 0))) and error.dtype == np.uint8
+    b, sc = sim.backend, sim.scales
+    for _ in range(40):
+        q = b.servo_angles() + rng.normal(0, 0.3, sim.n_servos)  # some beyond the joint range
+        cmd = sim.command_from_physical(rng.uniform(0.0, 0.6, sim.n_fans), q, torque_enable=0x3FFF)
+        f = sim.step(cmd)
+        assert np.array_equal(f.servo.position, sc.to_counts(b.servo_angles()))
+        assert np.array_equal(f.servo.load, sc.to_load(b.servo_torques()))
+        assert f.servo.position.dtype == f.servo.load.dtype == np.int16
+        assert np.array_equal(f.servo.velocity, b.servo_velocities())
+        overload = np.abs(b.servo_torques()) >= 0.999 * sim.max_torque
+        assert np.array_equal(f.servo.error, np.where(sim.stuck, 1, np.where(overload, 2, 0)))
+        target = np.clip(sc.to_angle(cmd.servo_target), b.servo_range[:, 0], b.servo_range[:, 1])
+        assert np.array_equal(np.where(sim.stuck, sim.stuck_angle, target), sim.servos.targets[-1])
+    assert sim.stuck[3] and 1 in f.servo.error
