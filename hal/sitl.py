@@ -27,13 +27,14 @@ from params.robot_description import RobotDescription, load_description  # noqa:
 from .battery import BatteryDriver  # noqa: E402
 from .imu import ImuDriver  # noqa: E402
 from .mavlink_framing import FramingStats  # noqa: E402
-from .mocap import MocapDriver, decode_object_pose, pose_from_ned  # noqa: E402
+from .mocap import MocapDriver, decode_object_pose, pose_floats  # noqa: E402
 from .servo import ServoDriver  # noqa: E402
 from .types import GroundTruth, SensorError, SensorFrame  # noqa: E402
 
 SYSID, COMPID = 1, 1
 MAX_ESC, MAX_SERVO = 16, 24
 ACTUATOR_COMMAND_ID = mavlink.MAVLINK_MSG_ID_DRAGON_ACTUATOR_COMMAND
+SIM_FRAME_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME
 
 
 class SitlTimeout(TimeoutError):
@@ -154,14 +155,14 @@ class SitlTransport:
         """Read until DRAGON_SIM_FRAME; returns that frame's sensor data. Messages after it stay queued for the
         next call. Raises SitlTimeout (partial data kept) or SitlDisconnected."""
         deadline = time.monotonic() + timeout
-        pending = self._pending
+        pending, handlers = self._pending, self._handlers
         while True:
             while pending:
                 msg = pending.popleft()
                 msg_id = msg.get_msgId()  # not msg.id: HIGHRES_IMU has a field named id
-                if msg_id == mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME:
+                if msg_id == SIM_FRAME_ID:
                     return self._finish_frame(msg)
-                handler = self._handlers.get(msg_id)
+                handler = handlers.get(msg_id)
                 if handler is None:
                     self.stats.ignored += 1
                     continue
@@ -263,23 +264,15 @@ class SitlTransport:
 
 def decode_ground_truth(msg) -> GroundTruth:
     """DRAGON_GROUND_TRUTH (NED/FRD) -> GroundTruth (ENU/FLU)."""
-    p, q = pose_from_ned(msg.root_position, msg.root_q, "DRAGON_GROUND_TRUTH")
+    pose = pose_floats(msg.root_position, msg.root_q, "DRAGON_GROUND_TRUTH")
     cog, vel, rates = msg.cog_position, msg.cog_velocity, msg.root_rates
     if len(cog) != 3 or len(vel) != 3 or len(rates) != 3 or not all(map(math.isfinite, (*cog, *vel, *rates))):
         raise SensorError("DRAGON_GROUND_TRUTH: non-finite CoG position, velocity or rates")
-    return GroundTruth(msg.time_usec * 1e-6, p, q, _ned_to_enu(cog), _ned_to_enu(vel), _frd_to_flu(rates))
-
-
-# params.frames' vector conversions written out on plain floats (the tests compare): 3-element numpy
-# conversions cost more than the decode
-def _ned_to_enu(v) -> np.ndarray:
-    x, y, z = float(v[0]), float(v[1]), float(v[2])
-    return np.array((y, x, -z))
-
-
-def _frd_to_flu(v) -> np.ndarray:
-    x, y, z = float(v[0]), float(v[1]), float(v[2])
-    return np.array((x, -y, -z))
+    # params.frames' conversions written out on floats (the tests compare): NED -> ENU (y, x, -z) for the CoG
+    # position and velocity, FRD -> FLU (x, -y, -z) for the rates; one array, the five fields views of it
+    v = np.array(pose + (float(cog[1]), float(cog[0]), -float(cog[2]), float(vel[1]), float(vel[0]), -float(vel[2]),
+                         float(rates[0]), -float(rates[1]), -float(rates[2])))
+    return GroundTruth(msg.time_usec * 1e-6, v[0:3], v[3:7], v[7:10], v[10:13], v[13:16])
 
 
 def _floats(values) -> list[float]:
