@@ -1,7 +1,8 @@
 """Sensor data types delivered by the HAL, in SI units and internal frames (world ENU, bodies FLU).
 
 Times are seconds on the clock of the sensor source (in SITL: the bridge's simulation clock). Quaternions
-are (w, x, y, z), body -> world. Arrays are float64 numpy arrays owned by the sample (never shared buffers).
+are (w, x, y, z), body -> world. Arrays are float64 numpy arrays owned by the sample (never buffers shared with a
+driver or another sample; one sample's fields may be views of one buffer of its own).
 """
 from __future__ import annotations
 
