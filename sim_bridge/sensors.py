@@ -136,10 +136,10 @@ class MocapModel:
         n0, n1, n2, n3, n4, n5 = self.rng.standard_normal(6).tolist()
         sp, sa = self.cfg.mocap_position_noise, self.cfg.mocap_attitude_noise
         x, y, z = pos_enu
+        # attitude: a body-frame perturbation; position: ENU -> NED written out, (y, x, -z)
         q = quat_mul(q_enu, quat_exp((sa * (n3 * noise_scale), sa * (n4 * noise_scale), sa * (n5 * noise_scale))))
-        # ENU -> NED position written out: (y, x, -z)
         return PoseSample(t, (float(y + sp * (n1 * noise_scale)), float(x + sp * (n0 * noise_scale)),
-                              -float(z + sp * (n2 * noise_scale))), ned_frd_quat(q))  # body-frame perturbation
+                              -float(z + sp * (n2 * noise_scale))), ned_frd_quat(q))
 
     def sample(self, t: float, robot_pose, object_poses, noise_scale: float) -> None:
         lost = self.rng.random() < self.cfg.mocap_dropout_prob

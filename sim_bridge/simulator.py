@@ -83,7 +83,7 @@ class Simulator:
         self.speed_limit = np.r_[np.full(nj, js.servo_speed_limit), np.full(ng, gs.max_speed)]
         self.servo_delay = np.r_[np.zeros(nj), np.full(ng, gs.delay)]
         self._mask_cache: dict = {}
-        self._marks_cache: dict = {}
+        self._chunks_cache: dict = {}
         self.dt = b.physics_dt
         self.n_sub = int(round(self.cfg.model.physics_hz / self.cfg.rate_hz))
         self.period = self.n_sub * self.dt
@@ -230,7 +230,7 @@ class Simulator:
             self.servos.setpoints(t0, None, None, rows[:, self.n_fans:])
         else:
             self.servos.setpoints(t0, enabled, b.servo_angles(), rows[:, self.n_fans:])
-        self._run_physics(rows)
+        self._run_physics()
         self.battery.update(b.fan_thrust(), self.period)
         self.frame_seq += 1
         self.last_frame = self._frame(tuple(events))
@@ -267,10 +267,9 @@ class Simulator:
         self.servos.receive(t0, target)
         return enabled
 
-    def _run_physics(self, rows: np.ndarray) -> None:
-        """Step the period's rows in chunks between sensor sample instants, sampling at each."""
-        b, s0 = self.backend, self.step_count
-        views = self._row_views if rows is self._rows else list(rows)
+    def _run_physics(self) -> None:
+        """Step the period's control rows in chunks between sensor sample instants, sampling at each."""
+        b, s0, views = self.backend, self.step_count, self._row_views
         for j0, j1, imu, mocap in self._chunks(s0):
             b.step((j1 - j0) * self.dt, views[j0:j1])
             self.step_count = s0 + j1
@@ -287,14 +286,14 @@ class Simulator:
         """The period starting at physics step s0 as (first row, end row, sample IMU, sample mocap) chunks: it
         stops at every sensor sample instant and at the period end (the same pattern recurs, so it is cached)."""
         key = s0 % (self.imu_steps * self.mocap_steps * self.n_sub)
-        if key not in self._marks_cache:
+        if key not in self._chunks_cache:
             s_end = s0 + self.n_sub
             marks = sorted({s for s in range(s0 + 1, s_end + 1) if s % self.imu_steps == 0
                             or s % self.mocap_steps == 0} | {s_end})
             starts = [s0, *marks[:-1]]
-            self._marks_cache[key] = [(a - s0, s - s0, s % self.imu_steps == 0, s % self.mocap_steps == 0)
+            self._chunks_cache[key] = [(a - s0, s - s0, s % self.imu_steps == 0, s % self.mocap_steps == 0)
                                       for a, s in zip(starts, marks)]
-        return self._marks_cache[key]
+        return self._chunks_cache[key]
 
     # ------------------------------------------------------------------------------------------ sensors
     def _sample_sensors(self, imu: bool, mocap: bool) -> None:
@@ -306,7 +305,7 @@ class Simulator:
             self.mocap.sample(t, b.mocap_marker_pose(), b.object_poses(), self.noise_scale)
 
     def _frame(self, events) -> SensorFrame:
-        b, t = self.backend, self.time
+        t = self.time
         imu, self._pending_imu = tuple(self._pending_imu), []
         delivered = self.mocap.deliver(t)
         mocap = tuple(r for _, r, _ in delivered)
