@@ -212,14 +212,14 @@ class Controller:
         m = self.model
         v_root = np.asarray(root_velocity, float)
         R = np.asarray(R_world_root, float)
-        if joint_rates is not None:
+        # plain floats for the stillness test: numpy's any/abs on six values costs more than the kinematics
+        if joint_rates is not None and max(map(abs, np.asarray(joint_rates[0], float).tolist()), default=0.0) > 5e-3:
             qd, phid, thetad = (np.asarray(x, float) for x in joint_rates)
-            if np.any(np.abs(qd) > 5e-3):
-                h = 0.01
-                if self._rate_model is None:
-                    self._rate_model = RobotModel(self.desc)
-                self._rate_model.update(m.q + h * qd, m.phi + h * phid, m.theta + h * thetad)
-                v_root = v_root + R @ ((self._rate_model.cog_root - m.cog_root) / h)
+            h = 0.01
+            if self._rate_model is None:
+                self._rate_model = RobotModel(self.desc)
+            self._rate_model.update(m.q + h * qd, m.phi + h * phid, m.theta + h * thetad)
+            v_root = v_root + R @ ((self._rate_model.cog_root - m.cog_root) / h)
         return CogState(*cog_state_from_root(np.asarray(root_position, float), v_root, R,
                                              np.asarray(omega_root, float), m.cog_root, m.R_des))
 

@@ -14,7 +14,7 @@ from flightstack.runtime.vehicle import Vehicle, VehicleConfig
 from hal.sitl import SitlTransport
 from sim_bridge.codec import FrameEncoder, command_from_message
 from sim_bridge.simulator import SimConfig, Simulator
-from params.mavlink import dragon as mavlink
+from params.mavlink.wire import StreamDecoder
 
 
 class InProcessSitl:
@@ -27,8 +27,7 @@ class InProcessSitl:
         cfg = sim_config or SimConfig(rate_hz=rate)
         self.sim = Simulator(desc, scene, cfg, seed=seed)
         self.encoder = FrameEncoder(cfg.sensors.mocap_position_noise, cfg.sensors.mocap_attitude_noise)
-        self.parser = mavlink.MAVLink(None)
-        self.parser.robust_parsing = True
+        self.decoder = StreamDecoder()
         self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.listener.bind(("127.0.0.1", 0))
         self.listener.listen(1)
@@ -51,7 +50,7 @@ class InProcessSitl:
 
     def _read_command(self):
         while True:
-            for msg in self.parser.parse_buffer(self.conn.recv(65536)) or []:
+            for msg in self.decoder.feed(self.conn.recv(65536)):
                 if msg.get_type() == "DRAGON_ACTUATOR_COMMAND":
                     return command_from_message(msg, self.sim.n_fans, self.sim.n_servos)
 
