@@ -89,6 +89,10 @@ class SitlTransport:
             M.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH: self._on_ground_truth,
             M.MAVLINK_MSG_ID_STATUSTEXT: self._on_statustext,
         }
+        # lockstep: how long to poll for the bridge's next frame before blocking. A vCPU that halts while its
+        # process blocks comes back with cold caches (this machine: ~40 % more work per frame), and the bridge
+        # answers within ~0.5 ms; 0 = always block (the default; the runtime sets it for lockstep)
+        self.spin_s = 0.0
         self._esc_pad = [0.0] * MAX_ESC
         self._servo_pad = [0] * MAX_SERVO
 
@@ -138,9 +142,11 @@ class SitlTransport:
         left = deadline - time.monotonic()
         if left <= 0:
             raise SitlTimeout("no complete SITL frame within the timeout")
-        self._sock.settimeout(left)
         try:
-            data = self._sock.recv(65536)
+            data = self._recv_spinning(deadline) if self.spin_s > 0 else None
+            if data is None:
+                self._sock.settimeout(max(deadline - time.monotonic(), 1e-6))
+                data = self._sock.recv(65536)
         except (socket.timeout, BlockingIOError):
             raise SitlTimeout("no complete SITL frame within the timeout") from None
         except OSError as e:
@@ -150,6 +156,20 @@ class SitlTransport:
             self.close()
             raise SitlDisconnected("the SITL bridge closed the link")
         self._pending.extend(self._decoder.feed(data))
+
+    def _recv_spinning(self, deadline: float):
+        """Poll the socket without blocking for up to `spin_s` (bounded by `deadline`); the bytes, or None when
+        nothing came (the caller then blocks). See `spin_s`."""
+        sock = self._sock
+        sock.settimeout(0.0)
+        now = time.monotonic
+        end = min(now() + self.spin_s, deadline)
+        while True:
+            try:
+                return sock.recv(65536)
+            except BlockingIOError:
+                if now() >= end:
+                    return None
 
     def next_frame(self, timeout: float = 1.0) -> SensorFrame:
         """Read until DRAGON_SIM_FRAME; returns that frame's sensor data. Messages after it stay queued for the

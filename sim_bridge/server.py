@@ -23,6 +23,16 @@ from sim_bridge.events import EventError, event_from_command  # noqa: E402
 from sim_bridge.simulator import Simulator  # noqa: E402
 
 
+LOCKSTEP_SPIN_S = 0.003   # the flight stack answers a frame within ~0.5 ms; a scenario-driver sync takes longer
+
+
+def _cpus() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
 @dataclass
 class ServerStats:
     frames: int = 0
@@ -38,7 +48,7 @@ class ServerStats:
 class BridgeServer:
     def __init__(self, sim: Simulator, host: str = "127.0.0.1", port: int = 4560, lockstep: bool = True,
                  control_port: int | None = 4561, duration: float | None = None, timeout: float = 30.0,
-                 speed: float = 1.0, log=None, frame_hooks=()):
+                 speed: float = 1.0, log=None, frame_hooks=(), spin: float | None = None):
         if host not in ("127.0.0.1", "localhost"):
             raise ValueError("the bridge listens on loopback only")
         self.sim, self.host, self.port, self.lockstep = sim, host, port, lockstep
@@ -54,6 +64,10 @@ class BridgeServer:
         self.sel = selectors.DefaultSelector()
         self._answered = False
         self._warned = 0
+        # lockstep: poll for the flight stack's command this long before blocking; a vCPU that halts while the
+        # bridge waits comes back with cold caches (~40 % more work per frame on this kind of VM). Only with a
+        # second CPU for the flight stack: on one CPU the poll would hold the CPU the answer needs.
+        self.spin_s = (LOCKSTEP_SPIN_S if _cpus() >= 2 else 0.0) if spin is None else float(spin)
 
     # ------------------------------------------------------------------------------------------ sockets
     def bind(self) -> int:
@@ -227,15 +241,17 @@ class BridgeServer:
         self._emit(self.sim.last_frame)
         while not self._done():
             self._answered = False
-            deadline = time.monotonic() + self.timeout
+            now = time.monotonic()
+            deadline, spin_end = now + self.timeout, now + self.spin_s
             while not self._answered:
                 if self.client is None:
                     return "client disconnected"
-                left = deadline - time.monotonic()
+                now = time.monotonic()
+                left = deadline - now
                 if left <= 0:
                     self.log(f"no actuator command for frame {self.sim.frame_seq} within {self.timeout} s")
                     return "timeout"
-                self._poll(left)
+                self._poll(0.0 if now < spin_end else left)
             self._emit(self.sim.step(self._command))
             self._command = None
         return "duration"

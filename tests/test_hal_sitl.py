@@ -340,3 +340,38 @@ def test_ground_truth_conversion_is_bit_identical_to_frames(link):
     assert gt.root_position.tobytes() == frames.vec_ned_to_enu([1.0, 2.0, -3.0]).tobytes()
     assert np.allclose(frames.quat_to_rot(gt.root_quaternion),
                        frames.quat_to_rot(frames.quat_ned_frd_to_enu_flu([0.5, 0.5, 0.5, 0.5])), atol=1e-12)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.01, 0.08])
+def test_lockstep_spin_wait_gets_frames_sent_during_and_after_the_spin(link, delay):
+    """spin_s polls first (a frame within the spin), then blocks (a frame after it); a frame split across the
+    two phases is put together; nothing is lost either way."""
+    import threading
+    bridge, hal = link
+    hal.spin_s = 0.03
+    for k in range(1, 4):
+        data = bridge.frame_bytes(k)
+        timer = threading.Timer(delay, bridge.send, args=(data[:40],))
+        timer.start()
+        threading.Timer(delay + 0.005, bridge.send, args=(data[40:],)).start()
+        f = hal.next_frame(2.0)
+        assert f.frame_seq == k and len(f.imu) == 4
+        timer.join()
+
+
+def test_lockstep_spin_wait_still_times_out_and_reports_a_disconnect(link):
+    bridge, hal = link
+    hal.spin_s = 0.02
+    t0 = time.monotonic()
+    with pytest.raises(SitlTimeout):
+        hal.next_frame(0.1)               # spin 20 ms, then block for the rest of the 100 ms
+    assert 0.09 <= time.monotonic() - t0 < 1.0
+    hal.spin_s = 0.5                      # longer than the timeout: the timeout bounds the spin
+    t0 = time.monotonic()
+    with pytest.raises(SitlTimeout):
+        hal.next_frame(0.05)
+    assert time.monotonic() - t0 < 0.4
+    bridge.conn.close()
+    bridge.conn = None
+    with pytest.raises(SitlDisconnected):
+        hal.next_frame(2.0)

@@ -32,8 +32,12 @@ def _hold(sim, f, armed=False):
                            sim.scales.to_counts(sim.initial_targets))
 
 
-def test_lockstep_frames_wait_for_commands_and_end_at_the_duration():
-    sim, server, client, thread, result = _start(duration=0.5, control_port=None)
+@pytest.mark.parametrize("spin", [0.0, 0.004])
+def test_lockstep_frames_wait_for_commands_and_end_at_the_duration(spin):
+    """Blocking, and polling for `spin` s first: answers inside and after the polling window (every 7th frame
+    answered 10 ms late) are all taken, in order."""
+    import time
+    sim, server, client, thread, result = _start(duration=0.5, control_port=None, spin=spin)
     seqs, times = [], []
     while (msgs := client.read_frame()) is not None:
         f = msgs[-1]
@@ -41,6 +45,8 @@ def test_lockstep_frames_wait_for_commands_and_end_at_the_duration():
         seqs.append(f.frame_seq)
         times.append(f.time_usec)
         assert sim.frame_seq == f.frame_seq  # the bridge waits for us
+        if f.frame_seq % 7 == 3:
+            time.sleep(0.01)
         client.send_command(_hold(sim, f))
     thread.join(10)
     assert seqs == list(range(51)) and times == [10000 * k for k in range(51)]

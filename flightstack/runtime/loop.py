@@ -64,6 +64,20 @@ def set_realtime_priority(priority: int) -> str:
     return ", ".join(done)
 
 
+LOCKSTEP_SPIN_S = 0.003      # lockstep: poll this long for the bridge's frame before blocking
+
+
+def lockstep_spin_s() -> float:
+    """How long the lockstep loop polls for the next frame before it blocks: LOCKSTEP_SPIN_S with a CPU to spare
+    for the bridge, else 0. Blocking lets this vCPU halt, and on this kind of VM a halted vCPU comes back with
+    cold caches: ~40 % more work per frame, measured in-process with a 0.5 ms sleep against a 0.5 ms spin."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cpus = os.cpu_count() or 1
+    return LOCKSTEP_SPIN_S if cpus >= 2 else 0.0
+
+
 class LockstepPacer:
     """Ticks on the bridge's frames. `first` is the frame that was read while connecting (ticked first)."""
 

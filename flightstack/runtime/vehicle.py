@@ -36,7 +36,7 @@ from params.frames import quat_to_rot
 from params.robot_description import RobotDescription
 
 from .commander import Commander, TickInputs
-from .loop import LockstepPacer, RealtimePacer, reduce_timer_slack, run_loop, set_realtime_priority
+from .loop import LockstepPacer, RealtimePacer, lockstep_spin_s, reduce_timer_slack, run_loop, set_realtime_priority
 from .stats import LoopStats
 from .sync import (W_ARMED, W_COG, W_GT_COG, W_MODE, W_Q, W_Q_ERR_MAX, W_TARGET, N_Q_MAX, SyncPoint,
                    SyncTransport)
@@ -315,6 +315,8 @@ class Vehicle:
                 self.inputs.dt = first_frame.period
                 self.stats = LoopStats(1.0 / first_frame.period)
                 self.telemetry.loop_rate_hz = 1.0 / first_frame.period
+            if hasattr(self.transport, "spin_s"):
+                self.transport.spin_s = lockstep_spin_s()
             pacer = LockstepPacer(lambda: self.transport.next_frame(timeout=timeout), first_frame)
         else:
             reduce_timer_slack()
