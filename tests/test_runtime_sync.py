@@ -108,3 +108,37 @@ def test_sync_transport_batches_stay_below_the_datagram_limit():
     t.flush()
     sizes = [len(d) for _, d in inner.sent]
     assert sum(sizes) == 280 * 1000 and max(sizes) <= S.BATCH_MAX_BYTES and all(s % 280 == 0 for s in sizes)
+
+
+class MarkerLink:
+    """The two things SyncPoint.sync uses of a GcsLink: `mav` to build the marker, `reply` to send it."""
+
+    def __init__(self):
+        from flightstack.link.dialect import PacketEncoder
+        self.encoder = PacketEncoder(1, 1)
+        self.mav = self.encoder.mav
+        self.serviced = 0
+
+    def reply(self, route, msg):
+        route[0].send(self.encoder.pack(msg), route[1])
+
+    def service(self, now, telemetry):
+        self.serviced += 1
+
+
+def test_real_time_sync_sends_the_marker_without_waiting_for_the_driver():
+    from flightstack.link.dialect import parse_datagram
+    inner = RecordingInner()
+    point = S.SyncPoint(SyncTransport(inner), period=0.1, timeout=0.2)
+    point.blocking = False
+    link = MarkerLink()
+    point.window.add_control([0.1] * 6, False)
+    point.sync(0.5, link, None)                  # no driver answers: returns at once, nothing raised
+    (msg,) = parse_datagram(inner.sent[0][1])
+    assert msg.get_type() == "DEBUG_FLOAT_ARRAY" and msg.name == S.MARKER_NAME and msg.time_usec == 500_000
+    assert msg.data[S.W_TICKS] == 1.0 and point.window.data[S.W_TICKS] == 0.0 and link.serviced == 0
+    assert not point.due(0.55) and point.due(0.6)
+    point.blocking = True                        # lockstep: the same marker waits for its ack
+    with pytest.raises(S.SyncLost):
+        point.sync(0.6, link, None)
+    assert link.serviced >= 1

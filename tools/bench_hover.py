@@ -112,7 +112,8 @@ def loop_alone(rate_hz: float = 400.0, seconds: float = 10.0, seed: int = 0) -> 
             v.stop()
             return []
 
-    pacer = RealtimePacer(1.0 / rate_hz, poll, lambda fr: fr[-1].t if fr else v._now)
+    pacer = RealtimePacer(1.0 / rate_hz, poll, lambda fr: fr[-1].t if fr else v._now,
+                          spin_ns=int(reg.get("LOOP_SPIN_US")) * 1000)
     run_loop(pacer, v.tick, v.between, v.stats, v.running)
     v.close()
     st = v.stats.summary()

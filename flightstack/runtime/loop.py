@@ -6,8 +6,11 @@ One code path, two pacers:
   the frame's simulation time. The bridge waits for our actuator command before it steps, so the loop runs as fast
   as both processes can go and wall-clock jitter does not exist for the controller.
 - `RealtimePacer` (free-running bridge, hardware): ticks at absolute deadlines `t0 + k T` on the monotonic clock.
-  It sleeps until `SPIN_NS` before the deadline and busy-waits the rest (the sleep-only lateness of ~100 us on this
-  kind of VM is Linux timer slack plus wake-up latency; the spin tail removes it, reference mavlink.md 6.3). When a
+  It sleeps until `spin_ns` before the deadline and busy-waits the rest (the sleep-only lateness of ~100 us on
+  this kind of VM is Linux timer slack plus wake-up latency; the spin tail removes it, reference mavlink.md 6.3).
+  The vehicle passes LOOP_SPIN_US, by default longer than any period: the loop then never sleeps, because an
+  idling vCPU of this VM wakes with cold caches and its ticks take ~3x longer (400 Hz alone: tick p50 480 us and
+  5-10 overruns in 10 s sleeping, 160 us and 0-2 busy-waiting). When a
   tick overran so far that deadlines were missed, the missed slots are skipped (counted, never bursted through).
   Then the sensor source is polled without blocking for everything that arrived.
 

@@ -197,6 +197,10 @@ class SyncPoint:
         self.index = 0
         self._next = None
         self.wait_s = 0.0            # wall time spent waiting for the driver, in total
+        # False in real time: the marker goes out but the loop keeps its deadlines (no determinism to keep
+        # there, and a wait for the driver would make the loop miss them); the driver's commands and acks are
+        # then handled whenever they arrive
+        self.blocking = True
 
     def due(self, now: float) -> bool:
         return self._next is None or now >= self._next - 1e-9
@@ -213,6 +217,8 @@ class SyncPoint:
         if self._next <= now:
             self._next = now + self.period
         self.window.reset()
+        if not self.blocking:
+            return
         t0 = time.monotonic()
         deadline = t0 + self.timeout
         while self.transport.acked_usec < t_us:

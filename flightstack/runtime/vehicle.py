@@ -319,10 +319,15 @@ class Vehicle:
                 self.transport.spin_s = lockstep_spin_s()
             pacer = LockstepPacer(lambda: self.transport.next_frame(timeout=timeout), first_frame)
         else:
+            if self.sync is not None:
+                self.sync.blocking = False
             reduce_timer_slack()
             if self.cfg.rt_priority > 0:
                 self.log(f"real-time scheduling: {set_realtime_priority(self.cfg.rt_priority)}")
             pending = [first_frame]
+            spin_ns = int(self.registry.get("LOOP_SPIN_US")) * 1000
+            if spin_ns >= int(self.period * 1e9) and hasattr(self.transport, "spin_s"):
+                self.transport.spin_s = POLL_TIMEOUT_S   # the frame poll busy-waits as well: the CPU never idles
 
             def poll() -> list:
                 frames, pending[:] = list(pending), []
@@ -331,7 +336,8 @@ class Vehicle:
                         frames.append(self.transport.next_frame(timeout=POLL_TIMEOUT_S))
                     except TimeoutError:
                         return frames
-            pacer = RealtimePacer(self.period, poll, lambda frames: frames[-1].t if frames else self._now)
+            pacer = RealtimePacer(self.period, poll, lambda frames: frames[-1].t if frames else self._now,
+                                  spin_ns=spin_ns)
         self._statustext(SEVERITY_INFO, f"DRAGON flight stack up, {self.rate_hz:g} Hz "
                                         f"({'lockstep' if first_frame.lockstep else 'real time'})")
         try:
