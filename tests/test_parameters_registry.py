@@ -246,9 +246,13 @@ def test_property_in_range_values_are_accepted_and_stable_over_the_wire(data):
     reg = ParameterRegistry()
     chosen = data.draw(st.lists(st.sampled_from(DEFINITIONS), min_size=1, max_size=8, unique_by=lambda d: d.name))
     values = {d.name: data.draw(_in_range_value(d)) for d in chosen}
+    before = {name: reg[name] for name in values}
     reg.set_many(values)
     for name, value in values.items():
-        assert reg[name] == value
+        # a value equal as REAL32 to the current one is no change: the current value stays (registry.set),
+        # e.g. 1.4e-135 onto a default of 0.0
+        same_on_the_wire = np.float32(value) == np.float32(before[name])
+        assert reg[name] == (before[name] if same_on_the_wire else value)
         assert math.isfinite(reg[name])
     version = reg.version
     # echoing every value back through REAL32 changes nothing

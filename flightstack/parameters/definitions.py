@@ -38,11 +38,6 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     # ---- loop
     P("LOOP_RATE_HZ", 100, 20, 1000, "Hz", "Control loop rate; all controller, allocation and observer updates run "
       "on this tick (the lab's PC control loop runs 40 Hz, its wrench observer 100 Hz).", True, "int"),
-    P("LOOP_SPIN_US", 100000, 300, 100000, "us", "Real-time loop: how long before each deadline it stops sleeping "
-      "and busy-waits. The default waits busily through all the idle time: one core is fully used, but the CPU "
-      "never idles, so ticks start on time with warm caches (on this VM a sleeping loop's ticks take ~3x longer "
-      "and overrun now and then at 400 Hz). Smaller values sleep first and free the core; 300 is the shortest "
-      "tail that still removes the sleep's wake-up lateness. Not used in lockstep SITL.", True, "int"),
     # ---- controller selection
     P("CTRL_METHOD", 0, 0, 1, "", "Control method: 0 = proposed splitted two-stage control (sections 3.2-3.3), "
       "1 = conventional method of Zhao et al. 2021 (vectoring angles phi used in the D terms).", True, "int"),
@@ -167,4 +162,10 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     P("TELEM_STAT_HZ", 2.0, 0.0, 50, "Hz", "Rate of the controller/allocation/grasp status messages of the DRAGON "
       "dialect: DRAGON_CONTROL_STATUS, DRAGON_WRENCH_ESTIMATE, DRAGON_GRASP_STATUS, DRAGON_MANIPULATION_STATUS, "
       "and of the controllability figures they carry (0 = off; SET_MESSAGE_INTERVAL overrides per message)."),
+    # ---- loop timing (appended: the MAVLink indices of the parameters above stay as they were)
+    P("LOOP_SPIN_US", 100000, 300, 100000, "us", "Real-time loop: how long before each deadline it stops sleeping "
+      "and busy-waits. The default waits busily through all the idle time: one core is fully used, but the CPU "
+      "never idles, so ticks start on time with warm caches (on this VM a sleeping loop's ticks take ~3x longer "
+      "and overrun now and then at 400 Hz). Smaller values sleep first and free the core; 300 is the shortest "
+      "tail that still removes the sleep's wake-up lateness. Not used in lockstep SITL.", True, "int"),
 )
