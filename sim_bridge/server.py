@@ -23,7 +23,9 @@ from sim_bridge.events import EventError, event_from_command  # noqa: E402
 from sim_bridge.simulator import Simulator  # noqa: E402
 
 
-LOCKSTEP_SPIN_S = 0.003   # the flight stack answers a frame within ~0.5 ms; a scenario-driver sync takes longer
+# The flight stack answers a frame within ~0.5 ms, but every 0.1 s it first waits ~1 ms for the scenario
+# driver's sync; polling through that too measured best (hover_rtf median 12.2 at 10 ms, 8.5 at 3 ms, 8.1 at 1 ms)
+LOCKSTEP_SPIN_S = 0.010
 
 
 def _cpus() -> int:

@@ -67,7 +67,7 @@ def set_realtime_priority(priority: int) -> str:
     return ", ".join(done)
 
 
-LOCKSTEP_SPIN_S = 0.003      # lockstep: poll this long for the bridge's frame before blocking
+LOCKSTEP_SPIN_S = 0.003      # lockstep: poll this long for the bridge's frame (it comes within ~0.5 ms) before blocking
 
 
 def lockstep_spin_s() -> float:
