@@ -12,6 +12,7 @@ def test_bench_sitl_json_contract(capsys):
     for key in ("physics_rtf", "physics_contacts_rtf", "lockstep_link_rtf", "hover_rtf"):
         assert out[key] > 0, key
     assert out["hover_tick_us_p50"] > 0 and out["hover_sim_s"] > 2
+    assert out["hover_rtf_runs"] == [out["hover_rtf"]]          # one run: the best is that run
 
 
 def test_sitl_plots_its_own_log(capsys, tmp_path):

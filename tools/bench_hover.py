@@ -22,14 +22,15 @@ def _hover(seconds: float, seed: int, sets: list[str], realtime: bool = False) -
 
 def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1) -> dict:
     """Best of `repeats` hover flights (the machine is shared; the best run is the least disturbed one)."""
-    best = None
+    best, all_rtf = None, []
     for _ in range(max(1, repeats)):
         r = _hover(seconds, seed, [])
         if not r["completed"]:
             raise RuntimeError(f"hover scenario failed: {r['error']}")
+        all_rtf.append(r["realtime_factor"])
         if best is None or r["realtime_factor"] > best["realtime_factor"]:
             best = r
-    return {"hover_rtf": best["realtime_factor"], "hover_sim_s": best["sim_time_s"],
+    return {"hover_rtf": best["realtime_factor"], "hover_rtf_runs": all_rtf, "hover_sim_s": best["sim_time_s"],
             "hover_wall_s": best["wall_time_s"], "hover_startup_s": best["startup_s"],
             "hover_tick_us_p50": best["loop"]["tick_us_p50"], "hover_tick_us_p99": best["loop"]["tick_us_p99"]}
 
