@@ -37,6 +37,9 @@ ACTUATOR_COMMAND_ID = mavlink.MAVLINK_MSG_ID_DRAGON_ACTUATOR_COMMAND
 SIM_FRAME_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME
 
 
+SHORT_WAIT_S = 0.002   # waits shorter than this are polled, not left to the socket timeout (whole milliseconds)
+
+
 class SitlTimeout(TimeoutError):
     """No complete frame (or no bridge) within the timeout."""
 
@@ -139,13 +142,18 @@ class SitlTransport:
     def _read(self, deadline: float) -> None:
         if self._sock is None:
             raise SitlDisconnected("not connected")
-        left = deadline - time.monotonic()
-        if left <= 0:
+        now = time.monotonic()
+        if deadline - now <= 0:
             raise SitlTimeout("no complete SITL frame within the timeout")
         try:
-            data = self._recv_spinning(deadline) if self.spin_s > 0 else None
+            # poll first: for `spin_s`, and always for waits shorter than SHORT_WAIT_S (a socket timeout is
+            # rounded up to whole milliseconds: a 0.2 ms poll of the real-time loop took 1.3 ms)
+            data = self._recv_polling(min(deadline, now + max(self.spin_s, SHORT_WAIT_S)))
             if data is None:
-                self._sock.settimeout(max(deadline - time.monotonic(), 1e-6))
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise SitlTimeout("no complete SITL frame within the timeout")
+                self._sock.settimeout(left)
                 data = self._sock.recv(65536)
         except (socket.timeout, BlockingIOError):
             raise SitlTimeout("no complete SITL frame within the timeout") from None
@@ -157,13 +165,12 @@ class SitlTransport:
             raise SitlDisconnected("the SITL bridge closed the link")
         self._pending.extend(self._decoder.feed(data))
 
-    def _recv_spinning(self, deadline: float):
-        """Poll the socket without blocking for up to `spin_s` (bounded by `deadline`); the bytes, or None when
-        nothing came (the caller then blocks). See `spin_s`."""
+    def _recv_polling(self, end: float):
+        """Poll the socket without blocking until `end` (monotonic s); the bytes, or None when nothing came
+        (the caller then blocks for the rest of its timeout). See `spin_s`."""
         sock = self._sock
         sock.settimeout(0.0)
         now = time.monotonic
-        end = min(now() + self.spin_s, deadline)
         while True:
             try:
                 return sock.recv(65536)

@@ -63,7 +63,9 @@ class BridgeServer:
         self.udp_decoder = StreamDecoder()
         self.stats = ServerStats()
         self.listener = self.udp = self.client = None
-        self.sel = selectors.DefaultSelector()
+        # select(2), not epoll: its timeout has microsecond resolution, epoll's whole milliseconds (rounded up),
+        # which made a free-running 400 Hz bridge wake up to 1 ms late; the bridge watches three sockets at most
+        self.sel = selectors.SelectSelector()
         self._answered = False
         self._warned = 0
         # lockstep: poll for the flight stack's command this long before blocking; a vCPU that halts while the

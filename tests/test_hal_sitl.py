@@ -375,3 +375,33 @@ def test_lockstep_spin_wait_still_times_out_and_reports_a_disconnect(link):
     bridge.conn = None
     with pytest.raises(SitlDisconnected):
         hal.next_frame(2.0)
+
+
+def test_short_waits_are_polled_never_left_to_the_socket_timeout(link):
+    """A socket timeout is rounded up to whole milliseconds, so a 0.2 ms frame poll of the real-time loop took
+    ~1.3 ms: waits shorter than SHORT_WAIT_S must never reach settimeout(); longer ones still block."""
+    from hal import sitl
+    bridge, hal = link
+    real = hal._sock
+    timeouts = []
+
+    class Recorder:
+        def settimeout(self, t):
+            timeouts.append(t)
+            real.settimeout(t)
+
+        def __getattr__(self, name):
+            return getattr(real, name)
+
+    hal._sock = Recorder()
+    for timeout in (0.0002, 0.001, 0.0019):
+        with pytest.raises(SitlTimeout):
+            hal.next_frame(timeout)
+    assert all(t == 0.0 for t in timeouts)              # non-blocking polls only
+    with pytest.raises(SitlTimeout):
+        hal.next_frame(0.05)                            # a long wait polls SHORT_WAIT_S, then blocks for the rest
+    blocking = [t for t in timeouts if t > 0]
+    assert len(blocking) == 1 and 0.04 < blocking[0] <= 0.05 - sitl.SHORT_WAIT_S + 1e-3
+    bridge.send(bridge.frame_bytes(3))
+    hal._sock = real
+    assert hal.next_frame(1.0).frame_seq == 3
