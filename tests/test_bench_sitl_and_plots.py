@@ -26,3 +26,18 @@ def test_sitl_plots_its_own_log(capsys, tmp_path):
         data = Path(p).read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
     assert Path(report["log"]).stat().st_size > 0
+
+
+def test_machine_stall_floor_contract():
+    from tools.bench_hover import machine_stalls
+    out = machine_stalls(0.2, 0.0025)
+    assert out["machine_stall_threshold_us"] == 2500 and out["machine_stall_seconds"] == 0.2
+    assert out["machine_stalls"] >= 0 and out["machine_stall_max_us"] > 0
+
+
+def test_bench_loop_is_a_dragon_bench_command(capsys):
+    import pytest
+    with pytest.raises(SystemExit):
+        main(["bench", "loop", "--help"])
+    text = capsys.readouterr().out
+    assert "--rates" in text and "--seconds" in text

@@ -14,6 +14,8 @@ sensor frames of a hover flight): the onboard computer's view.
 """
 from __future__ import annotations
 
+import time
+
 
 def _hover(seconds: float, seed: int, sets: list[str], realtime: bool = False) -> dict:
     from tools.sitl.runner import SitlOptions, run_scenario
@@ -124,15 +126,48 @@ def loop_alone(rate_hz: float = 400.0, seconds: float = 10.0, seed: int = 0) -> 
             f"{key}_tick_us_max": st["tick_us_max"], f"{key}_skipped": pacer.skipped_total}
 
 
-def bench_runtime(seconds: float = 10.0) -> dict:
-    """Everything above: hover_rtf, the tick times at 100 and 400 Hz in lockstep and in real time against the
-    bridge, and the loop alone in real time at 100 and 400 Hz."""
-    out = hover_rtf(seconds)
-    for rate in (100.0, 400.0):
+def machine_stalls(seconds: float = 10.0, threshold_s: float = 0.0025) -> dict:
+    """The machine's own noise floor: a busy loop that only reads the clock for `seconds`, counting the gaps
+    longer than `threshold_s` (the 400 Hz period by default), i.e. times the thread was not running at all. A
+    loop at that period cannot have fewer overruns than this, whatever it does."""
+    clock = time.perf_counter
+    end = clock() + seconds
+    last = clock()
+    stalls, worst = 0, 0.0
+    while last < end:
+        now = clock()
+        gap = now - last
+        if gap > threshold_s:
+            stalls += 1
+        worst = max(worst, gap)
+        last = now
+    return {"machine_stalls": stalls, "machine_stall_threshold_us": round(threshold_s * 1e6),
+            "machine_stall_seconds": seconds, "machine_stall_max_us": round(worst * 1e6, 1)}
+
+
+def bench_loops(seconds: float = 10.0, rates=(100.0, 400.0)) -> dict:
+    """The tick times and overruns at each rate in lockstep and in real time against the bridge, the loop alone
+    in real time, and the machine's stall floor over the same time."""
+    out = {}
+    for rate in rates:
         for rt in (False, True):
             out.update(loop_timing(rate, seconds, rt))
         out.update(loop_alone(rate, seconds))
+    out.update(machine_stalls(seconds, 1.0 / max(rates)))
     return out
+
+
+def bench_runtime(seconds: float = 10.0) -> dict:
+    """Everything above: hover_rtf and bench_loops at 100 and 400 Hz."""
+    out = hover_rtf(seconds)
+    out.update(bench_loops(seconds))
+    return out
+
+
+def bench_loop_command(args) -> dict:
+    """`dragon bench loop`."""
+    rates = tuple(float(r) for r in args.rates.split(","))
+    return bench_loops(args.seconds, rates)
 
 
 if __name__ == "__main__":

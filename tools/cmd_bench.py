@@ -23,6 +23,12 @@ def register(sub) -> None:
     s.add_argument("--no-hover", action="store_true", help="skip hover_rtf (the whole lockstep SITL hover flight)")
     s.add_argument("--hover-seconds", type=float, default=10.0, help="hover time of the hover_rtf flight (s)")
     s.set_defaults(handler=_runner("tools.bench_sitl", "bench_sitl"))
+    lp = bsub.add_parser("loop", help="the onboard loop's tick times and overruns: lockstep, real time against "
+                                      "the bridge, and alone, per rate; plus the machine's stall floor")
+    lp.add_argument("--json", action="store_true", help="print one JSON object")
+    lp.add_argument("--seconds", type=float, default=10.0, help="hover seconds per case (default 10)")
+    lp.add_argument("--rates", default="100,400", help="loop rates in Hz, comma-separated (default 100,400)")
+    lp.set_defaults(handler=_runner("tools.bench_hover", "bench_loop_command"))
 
 
 def _runner(module: str, func: str):
