@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 export NUMBA_CACHE_DIR := $(CURDIR)/build/numba-cache
 export MPLBACKEND := Agg
 
-.PHONY: test sitl install clean
+.PHONY: test sitl install clean bytecode
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,10 +16,15 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-test: $(STAMP)
+# Bytecode written once up front: every SITL run starts three Python processes, and with PYTHONDONTWRITEBYTECODE
+# set (as on these machines) each would otherwise compile the 20k-line dialect module again (~0.5 s apiece).
+bytecode: $(STAMP)
+	$(PY) -m compileall -q params flightstack hal sim_bridge tools > /dev/null
+
+test: bytecode
 	$(PY) -m pytest -q
 
-sitl: $(STAMP)
+sitl: bytecode
 	$(VENV)/bin/dragon sitl --scenario transform --report build/sitl_report.json --log build/sitl.tlog
 
 clean:
