@@ -31,13 +31,17 @@ Transport (hal.sitl, imports the MAVLink dialect)
         send_command(frame_seq, time_usec, esc_duty, servo_counts, armed, torque_enable_mask), close(), stats.
         Raises SitlTimeout / SitlDisconnected; never raises on garbage input.
 """
-from .battery import BatteryDriver
-from .esc import EscDriver
-from .imu import ImuDriver
-from .mocap import MocapDriver, MocapHealth
-from .servo import ServoDriver
-from .types import (BatteryState, GroundTruth, ImuSample, MocapSample, ObjectPose, SensorError, SensorFrame,
-                    ServoStates)
+from params.kernel_cache import configure_numba_cache as _configure_numba_cache
+
+_configure_numba_cache()   # before .servo imports numba: compiled kernels keyed by their sources
+
+from .battery import BatteryDriver  # noqa: E402
+from .esc import EscDriver  # noqa: E402
+from .imu import ImuDriver  # noqa: E402
+from .mocap import MocapDriver, MocapHealth  # noqa: E402
+from .servo import ServoDriver  # noqa: E402
+from .types import (BatteryState, GroundTruth, ImuSample, MocapSample, ObjectPose, SensorError,  # noqa: E402
+                    SensorFrame, ServoStates)
 
 __all__ = ["BatteryDriver", "EscDriver", "ImuDriver", "MocapDriver", "MocapHealth", "ServoDriver", "BatteryState",
            "GroundTruth", "ImuSample", "MocapSample", "ObjectPose", "SensorError", "SensorFrame", "ServoStates"]
