@@ -68,6 +68,7 @@ class BridgeServer:
         self.sel = selectors.SelectSelector()
         self._answered = False
         self._warned = 0
+        self._wall_first: float | None = None
         # lockstep: poll for the flight stack's command this long before blocking; a vCPU that halts while the
         # bridge waits comes back with cold caches (~40 % more work per frame on this kind of VM). Only with a
         # second CPU for the flight stack: on one CPU the poll would hold the CPU the answer needs.
@@ -209,6 +210,8 @@ class BridgeServer:
 
     # ------------------------------------------------------------------------------------------ loops
     def _emit(self, frame) -> None:
+        if self._wall_first is None:
+            self._wall_first = time.perf_counter()
         self.stats.frames += 1
         self.stats.events += [e.as_dict() for e in frame.events]
         for hook in self.frame_hooks:
@@ -223,6 +226,7 @@ class BridgeServer:
         if self.listener is None:
             self.bind()
         self._command = None
+        self._wall_first = None   # the summary's wall time runs from the first frame (not the wait for a client)
         wall0 = time.perf_counter()
         try:
             self.stats.reason = self._serve_lockstep() if self.lockstep else self._serve_realtime()
@@ -230,7 +234,7 @@ class BridgeServer:
             self.stats.reason = "interrupted"
         finally:
             self.close()
-        wall = time.perf_counter() - wall0
+        wall = time.perf_counter() - (self._wall_first if self._wall_first is not None else wall0)
         s = self.stats
         return {"frames": s.frames, "sim_time_s": round(self.sim.time, 6), "wall_time_s": round(wall, 3),
                 "realtime_factor": round(self.sim.time / wall, 3) if wall > 0 else None, "commands": s.commands,

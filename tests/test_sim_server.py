@@ -161,3 +161,19 @@ def test_dragon_sim_rejects_bad_options(argv, message, capsys):
     from tools.cli import main
     assert main(["sim", *argv, "--port", "0", "--control-port", "0", "--duration", "0.1"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_lockstep_wall_time_runs_from_the_first_frame_not_the_wait_for_a_client():
+    import time
+    sim = Simulator(scene="empty", config=SimConfig(thrust_noise=0.0, noise_scale=0.0))
+    server = BridgeServer(sim, port=0, log=lambda m: None, duration=0.2, control_port=None)
+    port = server.bind()
+    result = {}
+    thread = threading.Thread(target=lambda: result.update(server.serve()), daemon=True)
+    thread.start()
+    time.sleep(0.6)                                  # the flight stack takes its time to start
+    client = ReferenceClient(port)
+    while (msgs := client.read_frame()) is not None:
+        client.send_command(_hold(sim, msgs[-1]))
+    thread.join(10)
+    assert result["frames"] == 21 and result["wall_time_s"] < 0.5   # 20 frames of work, not the 0.6 s wait
