@@ -116,7 +116,7 @@ class SyncTransport(Transport):
         self.inner = inner
         self.acked_usec = -1
         self.stop_requested = False
-        self._held: list[tuple[object, bytes]] = []   # (peer, packets) in send order
+        self._held: list[tuple[object, list[bytes]]] = []   # (peer, its run of packets) in send order
         self._held_bytes = 0
 
     def receive(self):
@@ -141,16 +141,16 @@ class SyncTransport(Transport):
             self.flush()
         held = self._held
         if held and held[-1][0] == peer:
-            held[-1] = (peer, held[-1][1] + data)
+            held[-1][1].append(data)
         else:
-            held.append((peer, data))
+            held.append((peer, [data]))
         self._held_bytes += len(data)
 
     def flush(self) -> None:
         """Send everything held, one datagram per run of packets to the same peer."""
         held, self._held, self._held_bytes = self._held, [], 0
-        for peer, data in held:
-            self.inner.send(data, peer)
+        for peer, packets in held:
+            self.inner.send(b"".join(packets), peer)
 
     # delegation
 

@@ -325,9 +325,8 @@ class Vehicle:
             if self.cfg.rt_priority > 0:
                 self.log(f"real-time scheduling: {set_realtime_priority(self.cfg.rt_priority)}")
             pending = [first_frame]
+            # the frame poll below (POLL_TIMEOUT_S) is itself a busy poll: the SITL transport polls short waits
             spin_ns = int(self.registry.get("LOOP_SPIN_US")) * 1000
-            if spin_ns >= int(self.period * 1e9) and hasattr(self.transport, "spin_s"):
-                self.transport.spin_s = POLL_TIMEOUT_S   # the frame poll busy-waits as well: the CPU never idles
 
             def poll() -> list:
                 frames, pending[:] = list(pending), []
