@@ -35,6 +35,20 @@ def register(sub) -> None:
     s.add_argument("--kd-tol", default=None, metavar="TOL", help="bisection tolerance on k_phi,d (default 1e-6)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(handler=run_stability)
+    g = asub.add_parser("grasp-force", help="maximum contact force of a two-point grasp with and without the vectored "
+                                            "thrust as internal wrench (eqs 98-102, sec. 5.4.1)")
+    g.add_argument("--width", required=True, metavar="W", help="object width (m) between the end-effector surfaces")
+    g.add_argument("--q", default=None, metavar="Q1,..",
+                   help="grasp joint angles (rad): all joints [q1_pitch, q1_yaw, ...] or the yaw joints only (pitch 0);"
+                        " default: the planar trapezoid form for --width")
+    g.add_argument("--f-bar", default=None, metavar="F",
+                   help="lateral force bound f-bar of eq 101 (N; default GRASP_F_MAX, Table 2: 30; the paper's "
+                        "sec. 5.4.1 case uses 10)")
+    g.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
+    g.add_argument("--params", default=None, metavar="FILE",
+                   help="flight parameter file for GRASP_* (default: Table 2 defaults)")
+    g.add_argument("--json", action="store_true", help="print one JSON object")
+    g.set_defaults(handler=run_grasp_force)
 
 
 def _parse_rolls(text: str, n: int) -> list[float]:
@@ -194,4 +208,67 @@ def run_stability(args) -> int:
         print(json.dumps(rep))
     else:
         _print_stability(rep)
+    return 0
+
+
+def _parse_grasp_q(text: str, desc) -> list[float]:
+    import math
+    nj, ny = desc.n_joints, len(desc.joints)
+    try:
+        vals = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise CommandError(f"--q {text!r}: expected {nj} (all joints) or {ny} (yaw joints) comma-separated "
+                           f"numbers (rad)") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise CommandError(f"--q {text!r}: every joint angle must be finite")
+    if len(vals) == ny:
+        vals = [x for y in vals for x in (0.0, y)]
+    elif len(vals) != nj:
+        raise CommandError(f"--q {text!r}: expected {nj} values (all joints) or {ny} (yaw joints), got {len(vals)}")
+    for j, joint in enumerate(desc.joints):
+        for k, (name, lim) in enumerate((("pitch", joint.pitch_limit), ("yaw", joint.yaw_limit))):
+            v = vals[2 * j + k]
+            if not lim[0] <= v <= lim[1]:
+                raise CommandError(f"--q: {joint.name} {name} {v:g} rad is outside its limits [{lim[0]:g}, {lim[1]:g}]")
+    return vals
+
+
+def run_grasp_force(args) -> int:
+    from flightstack.grasp.config import GraspConfig
+    from flightstack.parameters import ParameterRegistry
+    from params.robot_description import load_description
+    from tools.analyze_grasp import GraspInputError, grasp_force_report
+
+    desc = load_description(args.robot)
+    width = _positive("--width", args.width)
+    registry = ParameterRegistry()
+    if args.params:
+        registry.load_file(args.params)
+    cfg = GraspConfig.from_registry(registry)
+    f_bar = _positive("--f-bar", args.f_bar, allow_zero=True) if args.f_bar is not None else cfg.f_bar
+    if len(desc.end_effectors) < 2:
+        raise CommandError(f"robot {desc.name!r}: a grasp needs two end effectors, the description has "
+                           f"{len(desc.end_effectors)}")
+    q = _parse_grasp_q(args.q, desc) if args.q is not None else None
+    try:
+        rep = grasp_force_report(desc, width, q, f_bar=f_bar, tau_max=cfg.tau_max, f_c_ref=cfg.f_c_ref,
+                                 w1=cfg.w1, w2=cfg.w2)
+    except (GraspInputError, ValueError) as e:
+        raise CommandError(str(e)) from None
+    if args.json:
+        print(json.dumps(rep))
+        return 0
+    qs = ", ".join(f"{x:.4g}" for x in rep["q"])
+    print(f"grasp of a {width:g} m object, q = [{qs}] rad"
+          f"{' (trapezoid form for the width)' if rep['q_from_width'] else ''}; contact gap {rep['contact_gap_m']:.4g} m")
+    print(f"  f-bar {rep['f_bar_n']:g} N (eq 101), tau_max {rep['tau_max_nm']:g} Nm (eq 102)")
+    ratio = rep["assisted_over_joint_only"]
+    print(f"  max contact force, thrust assisted: {rep['f_c_max_thrust_assisted_n']:.4g} N; joint torques only: "
+          f"{rep['f_c_max_joint_only_n']:.4g} N" + (f" (x{ratio:.3g})" if ratio else ""))
+    if not rep["solver"]["success"]:
+        print(f"  warning: SLSQP did not converge: {rep['solver']['message']}")
+    jo = ", ".join(f"{x:.3f}" for x in rep["joint_torque_planned_joint_only_nm"]).replace("-0.000", "0.000")
+    pa = ", ".join(f"{x:.3f}" for x in rep["joint_torque_planned_assisted_nm"]).replace("-0.000", "0.000")
+    print(f"  at f_c^ref = {rep['f_c_ref_n']:g} N (eq 93, W1 = {rep['weights']['w1']:g}E, W2 = {rep['weights']['w2']:g}E):"
+          f" joint torques [{jo}] Nm joint-only, [{pa}] Nm with the internal wrench")
     return 0
