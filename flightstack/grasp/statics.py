@@ -111,7 +111,9 @@ def internal_forces_min_joint_torque(A1, A2, W1, W2, b) -> np.ndarray:
     F^T W_1 F + tau_q^T W_2 tau_q (eq 92) subject to eqs 70-71 and the statics of eq 90 (tau_q = -(b + A_1 F))."""
     Phi = weighted_hessian_inverse(W1, A1, W2)
     PA = Phi @ A2.T
-    P = np.eye(A1.shape[1]) - PA @ np.linalg.solve(A2 @ PA, A2)
+    # least squares rather than an inverse: with every rotor on one line through the CoG (a straight chain) a row of
+    # eq 71 is identically zero and A_2 Phi A_2^T singular; the remaining rows are the same constraint
+    P = np.eye(A1.shape[1]) - PA @ np.linalg.lstsq(A2 @ PA, A2, rcond=None)[0]
     return -P @ (Phi @ (A1.T @ (W2 @ b)))
 
 

@@ -46,6 +46,10 @@ class RobotModel:
         self.phi = np.zeros(n)
         self.theta = np.zeros(n)
         self.R_des = np.eye(3)
+        self._bind()
+        self.update(self.q, self.phi, self.theta)
+
+    def _bind(self) -> None:
         self.mass = self.arrays.total_mass
         a = self.arrays
         # every buffer is preallocated and filled in place: one kernel call per update, arguments bound once
@@ -55,7 +59,24 @@ class RobotModel:
                            self.R_des, self.link_R_root, self.link_o_root, self.joint_R_root, self.joint_o_root,
                            self.rotor_p_root, self.rotor_u_root, self.roll_c_root, self.pitch_c_root, self.link_R,
                            self.rotor_p, self.rotor_u, self.Q, self.Qt, self.inertia, self.cog_root, self.s_fixed)
-        self.update(self.q, self.phi, self.theta)
+
+    # ------------------------------------------------------------------ payloads (a grasped object, sec. 4.3)
+    def attach_payload(self, payload) -> "RobotModel":
+        """Add a payload module (a params.robot_description.Payload: mass, CoM and inertia fixed to a link) and
+        rebuild the snapshot at the current angles: m_Sigma (eq 19), I_Sigma (eq 20) and the rotor positions from the
+        new CoG in Q and Q~ (eqs 4, 49) all include it. Not for the tick's hot path (it rebuilds the arrays)."""
+        return self._set_description(self.desc.with_payload(payload))
+
+    def detach_payload(self, name: str) -> "RobotModel":
+        """Remove the payload `name`; the snapshot is exactly what it was before attach_payload."""
+        return self._set_description(self.desc.without_payload(name))
+
+    def _set_description(self, desc: RobotDescription) -> "RobotModel":
+        self.desc = desc
+        self.arrays = build_arrays(desc)
+        self._bind()
+        kin.model_snapshot(*self._snap_args)
+        return self
 
     # ------------------------------------------------------------------ update
     def update(self, q, phi, theta, R_des=None) -> "RobotModel":

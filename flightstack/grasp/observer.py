@@ -1,0 +1,105 @@
+"""Momentum-based external wrench observer (paper eqs 103-104, De Luca and Mattone 2005).
+
+Generalised velocity v = [{W} v_CoG; {CoG} omega], momentum P = M v with M = diag(m E, I) (eq 103), and
+P_dot = J w + w_ex - N with J = diag(R_{W,CoG}, E), N = [m g e_z; omega x I omega], w the rotors' wrench in {CoG}.
+The estimate w_ex^ = K_w [P(t) - P(t_0) - int (J w + w_ex^ - N) dt] (eq 104) is, in continuous time, the first-order
+filter dw^/dt = K_w (w_ex - w^): each axis follows a step of the external wrench with time constant 1/K_w
+(Table 2: 0.2 s for the force, 0.4 s for the torque). Sign: w_ex is the wrench the environment exerts ON the robot
+(force in {W}, torque in {CoG}), the convention of flightstack.control.external.
+
+Discretisation: the wrench commanded at tick k-1 acts over [t_{k-1}, t_k] (zero-order hold), so the integral is
+advanced with the mean of that wrench's drive J w - N at both ends of the interval (trapezoid: the attitude and the
+gyroscopic term change inside it) plus the previous estimate (explicit, as the lab's observer); the discrete pole is
+1 - K_w dt, stable for K_w dt < 2 (K_w = 5/s at 100 Hz: 0.95, a 0.195 s time constant for the nominal 0.2 s).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def generalized_momentum(mass: float, inertia, v_world, omega_cog) -> np.ndarray:
+    """P = M v = [m v; I omega] (eq 103)."""
+    out = np.empty(6)
+    out[:3] = float(mass) * np.asarray(v_world, dtype=float)
+    out[3:] = np.asarray(inertia, dtype=float) @ np.asarray(omega_cog, dtype=float)
+    return out
+
+
+def generalized_drive(mass: float, inertia, R_world_cog, wrench_cog, omega_cog, gravity: float) -> np.ndarray:
+    """J w - N of eq 103: the rotor wrench (force turned into {W}) less gravity and the gyroscopic term."""
+    w = np.asarray(wrench_cog, dtype=float)
+    om = np.asarray(omega_cog, dtype=float)
+    out = np.empty(6)
+    out[:3] = np.asarray(R_world_cog, dtype=float) @ w[:3]
+    out[2] -= float(mass) * gravity
+    out[3:] = w[3:] - np.cross(om, np.asarray(inertia, dtype=float) @ om)
+    return out
+
+
+def observer_update(integral, w_hat, drive_mean, P, P0, K, dt: float):
+    """One step of eq 104: integral += (mean of J w - N over the step + w^_{k-1}) dt, then
+    w^ = K_w (P - P0 - integral). Returns the new (integral, w_hat); pure (inputs are not modified)."""
+    integral = np.asarray(integral, dtype=float) + (np.asarray(drive_mean, dtype=float)
+                                                    + np.asarray(w_hat, dtype=float)) * float(dt)
+    w_new = np.asarray(K, dtype=float) * (np.asarray(P, dtype=float) - np.asarray(P0, dtype=float) - integral)
+    return integral, w_new
+
+
+class WrenchObserver:
+    """Eq 104 with its state: call update() every observer tick with the model snapshot's mass and inertia, the CoG
+    velocity (world) and rate ({CoG}), R_{W,CoG} and the wrench the allocation commanded this tick (Q lambda)."""
+
+    def __init__(self, gains, gravity: float = 9.80665):
+        K = np.asarray(gains, dtype=float).reshape(-1)
+        if K.shape != (6,) or not np.all(np.isfinite(K)) or np.any(K < 0):
+            raise ValueError("observer gains K_w must be six finite values >= 0")
+        self.K = K
+        self.gravity = float(gravity)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything: the next update takes its momentum as P(t_0) and estimates zero."""
+        self.w_hat = np.zeros(6)
+        self._integral = np.zeros(6)
+        self._drive = np.zeros(6)
+        self._wrench = np.zeros(6)
+        self._P0 = None
+        self._last = None            # (mass, inertia, v, omega) of the last update
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """w_ex^ = [force {W}; torque {CoG}]."""
+        return self.w_hat.copy()
+
+    def update(self, dt: float, mass: float, inertia, v_world, omega_cog, R_world_cog, wrench_cog) -> np.ndarray:
+        P = generalized_momentum(mass, inertia, v_world, omega_cog)
+        if self._P0 is None:
+            self._P0 = P.copy()
+        else:
+            # the wrench commanded last tick, at this tick's attitude and rate: the end of the interval it acted on
+            end = generalized_drive(mass, inertia, R_world_cog, self._wrench, omega_cog, self.gravity)
+            self._integral, self.w_hat = observer_update(self._integral, self.w_hat, 0.5 * (self._drive + end), P,
+                                                         self._P0, self.K, dt)
+        self._wrench = np.array(wrench_cog, dtype=float)
+        self._drive = generalized_drive(mass, inertia, R_world_cog, wrench_cog, omega_cog, self.gravity)
+        self._last = (float(mass), np.array(inertia, dtype=float), np.array(v_world, dtype=float),
+                      np.array(omega_cog, dtype=float))
+        return self.w_hat.copy()
+
+    def model_changed(self, new_mass: float, new_inertia) -> None:
+        """The model gained or lost a payload (Alg. 2, release): re-base the state so the estimate continues
+        smoothly. The momentum P = M v is redefined (P(t_0) absorbs the jump M' v - M v) and the weight now modelled
+        in N leaves the force estimate (w^_z += dm g); the torque estimate converges with its own time constant."""
+        if self._last is None or self._P0 is None:
+            return
+        m, inertia, v, om = self._last
+        dP = generalized_momentum(new_mass, new_inertia, v, om) - generalized_momentum(m, inertia, v, om)
+        self._P0 = self._P0 + dP
+        shift = np.zeros(6)
+        shift[2] = (float(new_mass) - m) * self.gravity
+        self.w_hat = self.w_hat + shift
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self._integral = self._integral - np.where(self.K > 0, shift / self.K, 0.0)
+        # drive of the last tick with the new model: the rotors' wrench is unchanged, N is the new one
+        self._drive[2] -= shift[2]
+        self._last = (float(new_mass), np.array(new_inertia, dtype=float), v, om)
