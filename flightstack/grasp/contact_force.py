@@ -64,7 +64,7 @@ class ContactForceResult:
 
 
 def max_contact_force(g, A1, A2, R_cog_root, f_bar: float, tau_max: float, maxiter: int = 500,
-                      ftol: float = 1e-12) -> ContactForceResult:
+                      ftol: float = 1e-10) -> ContactForceResult:
     """Eqs 100-102 by SLSQP. g = J_c^T n_c (eq 98), A1 and A2 of eqs 96-97, R_cog_root rotates root vectors into the
     level {CoG} frame in which the lateral bound f_in_x^2 + f_in_y^2 <= f_bar^2 (eq 101) is taken."""
     g = np.asarray(g, dtype=float)
