@@ -110,13 +110,17 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     P("SING_HYST_TICKS", 10, 0, 1000, "ticks", "Consecutive ticks (82)-(83) must be violated or satisfied before the "
       "offset of eq (86) switches (lab lock_status_change_threshold).", False, "int"),
     # ---- grasping, section 4
-    P("GRASP_W1", 4.0, 1e-3, 1e3, "", "Weight W_1 = w1 * E of the thrust force term of eq (92), Table 2."),
-    P("GRASP_W2", 1.0, 1e-3, 1e3, "", "Weight W_2 = w2 * E of the joint torque term of eq (92), Table 2."),
+    P("GRASP_W1", 4.0, 1e-3, 1e3, "", "Weight W_1 = w1 * E (3N_r x 3N_r) of the thrust force term of eq (92), Table 2; "
+      "read by the internal-wrench plan of eq (93)."),
+    P("GRASP_W2", 1.0, 1e-3, 1e3, "", "Weight W_2 = w2 * E (one per joint angle, E_6x6 for the quad) of the joint torque term "
+      "of eq (92), Table 2."),
     P("GRASP_F_MAX", 30.0, 0.0, 100, "N", "f-bar of eq (101): bound on the lateral internal thrust force "
-      "[f_in_x, f_in_y] of each rotor, Table 2."),
+      "[f_in_x, f_in_y] of each rotor in the level {CoG} frame, Table 2 (sec. 5.4.1 evaluates 10 N); used by the "
+      "maximum contact force of eqs (100)-(102), dragon analyze grasp-force."),
     P("GRASP_TAU_MAX", 7.0, 0.0, 20, "Nm", "tau_max of eq (102): joint torque bound for grasping, Table 2 (the "
       "joint servo limit of Table 1)."),
-    P("GRASP_FC_REF", 10.0, 0.0, 100, "N", "f_c^ref: norm of the desired contact force substituted into eq (90)."),
+    P("GRASP_FC_REF", 10.0, 0.0, 100, "N", "f_c^ref: norm of the desired contact force f_c1 = -f_c2 = f_c^ref n_c (eq 91) "
+      "substituted into eq (90) (sec. 5.4.2: 10 N)."),
     P("GRASP_T_MAX", 1.0, 0.05, 10, "s", "t_max of Alg. 2: duration of the grasped-object mass estimation, "
       "Table 2."),
     # ---- observer, eq (104)
