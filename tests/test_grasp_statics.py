@@ -12,10 +12,11 @@ from flightstack.grasp.statics import (contact_joint_load, contact_normal, grasp
                                        internal_forces_min_joint_torque, internal_wrench_constraint,
                                        joint_torques_from_statics, plan_internal_wrench, reference_contact_forces,
                                        rotor_jacobian_stack, weight_matrix)
+from flightstack.grasp.plan_kernel import GraspPlanner
+from flightstack.model.jacobians import point_jacobian
 from flightstack.model.robot_model import RobotModel
 from flightstack.parameters import ParameterRegistry
-from params.frames import rot_from_rpy
-from params.robot_description import load_description
+from params.robot_description import chain_description, load_description
 
 DESC = load_description(None)
 PAPER_Q = np.array([0.0, 1.53, 0.0, np.pi / 2, 0.0, 1.36])       # sec. 5.4.1
@@ -142,3 +143,52 @@ def test_bad_geometry_is_refused():
         contact_normal([0.1, 0.0, 0.0], [0.1, 0.0, 0.0])
     with pytest.raises(ValueError, match="weight must be"):
         weight_matrix(np.ones(3), 12)
+
+
+@settings(max_examples=40)
+@given(configs, st.floats(0.5, 30.0), st.floats(0.01, 100.0), st.floats(0.01, 100.0))
+def test_numba_plan_equals_the_per_equation_numpy_plan(cfg, f_c_ref, w1, w2):
+    q, gim, rpy = cfg
+    model = _model(q, gim, rpy)
+    planner = GraspPlanner(DESC)
+    assert planner.plan(model, f_c_ref, w1, w2)
+    ref = plan_internal_wrench(grasp_geometry(model), f_c_ref, w1, w2)
+    scale = max(1.0, np.abs(ref.f_in_link).max())
+    assert np.abs(planner.f_in_link - ref.f_in_link).max() < 1e-9 * scale
+    assert np.abs(planner.tau_planned - ref.tau_planned).max() < 1e-9 * scale
+    assert np.allclose(planner.tau_joint_only, ref.tau_joint_only, rtol=0, atol=1e-12)
+    assert np.allclose(planner.n_c, ref.n_c, rtol=0, atol=1e-15)
+
+
+def test_vectorised_jacobians_equal_the_model_point_jacobians():
+    model = _model([0.3, 1.2, -0.4, 1.0, 0.2, 0.7], (0.1, 0.2, -0.3, 0.4, 0.0, -0.2, 0.3, 0.1))
+    geo = grasp_geometry(model)
+    for i in range(model.n):
+        assert np.array_equal(geo.J_r[i], point_jacobian(model, i, model.rotor_p_root[i]))
+    for k, e in enumerate((DESC.end_effectors[0], DESC.end_effectors[-1])):
+        assert np.array_equal(geo.J_c[k], point_jacobian(model, e.link, model.point_root(e.link, e.position)))
+
+
+def test_any_number_of_links():
+    """A six-link chain (the loader's generic chain): the plan is internal and matches the kernel."""
+    hexa = chain_description(6)
+    q = np.zeros(hexa.n_joints)
+    q[1::2] = 2 * np.pi / 6
+    model = RobotModel(hexa).update(q, np.zeros(6), np.zeros(6))
+    plan = plan_internal_wrench(grasp_geometry(model), 10.0, 4.0, 1.0)
+    assert plan.f_in_link.shape == (6, 3) and plan.tau_planned.shape == (10,)
+    assert np.abs(model.Qt @ plan.f_in_link.reshape(-1)).max() < 1e-9
+    assert np.abs(plan.F_in).max() > 1e-3                         # the thrust does take part
+    planner = GraspPlanner(hexa)
+    assert planner.plan(model, 10.0, 4.0, 1.0)
+    assert np.allclose(planner.f_in_link, plan.f_in_link, rtol=0, atol=1e-9)
+
+
+def test_planner_refuses_coincident_contacts_with_zeros():
+    planner = GraspPlanner(DESC)
+    planner.f_in_link[:] = 1.0
+    model = _model(PAPER_Q)
+    planner.ee = (DESC.end_effectors[0], DESC.end_effectors[0])    # the same point twice
+    planner.contact_links[:] = DESC.end_effectors[0].link
+    assert not planner.plan(model, 10.0, 4.0, 1.0)
+    assert not planner.f_in_link.any() and not planner.tau_planned.any()

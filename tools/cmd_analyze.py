@@ -259,8 +259,8 @@ def run_grasp_force(args) -> int:
         print(json.dumps(rep))
         return 0
     qs = ", ".join(f"{x:.4g}" for x in rep["q"])
-    print(f"grasp of a {width:g} m object, q = [{qs}] rad"
-          f"{' (trapezoid form for the width)' if rep['q_from_width'] else ''}; contact gap {rep['contact_gap_m']:.4g} m")
+    form = " (trapezoid form for the width)" if rep["q_from_width"] else ""
+    print(f"grasp of a {width:g} m object, q = [{qs}] rad{form}; contact gap {rep['contact_gap_m']:.4g} m")
     print(f"  f-bar {rep['f_bar_n']:g} N (eq 101), tau_max {rep['tau_max_nm']:g} Nm (eq 102)")
     ratio = rep["assisted_over_joint_only"]
     print(f"  max contact force, thrust assisted: {rep['f_c_max_thrust_assisted_n']:.4g} N; joint torques only: "
@@ -269,6 +269,7 @@ def run_grasp_force(args) -> int:
         print(f"  warning: SLSQP did not converge: {rep['solver']['message']}")
     jo = ", ".join(f"{x:.3f}" for x in rep["joint_torque_planned_joint_only_nm"]).replace("-0.000", "0.000")
     pa = ", ".join(f"{x:.3f}" for x in rep["joint_torque_planned_assisted_nm"]).replace("-0.000", "0.000")
-    print(f"  at f_c^ref = {rep['f_c_ref_n']:g} N (eq 93, W1 = {rep['weights']['w1']:g}E, W2 = {rep['weights']['w2']:g}E):"
+    w = rep["weights"]
+    print(f"  at f_c^ref = {rep['f_c_ref_n']:g} N (eq 93, W1 = {w['w1']:g}E, W2 = {w['w2']:g}E):"
           f" joint torques [{jo}] Nm joint-only, [{pa}] Nm with the internal wrench")
     return 0

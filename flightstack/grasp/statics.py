@@ -14,11 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightstack.model.jacobians import point_jacobian
-
-
-def _skew(v):
-    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
 
 
 def weight_matrix(w, size: int) -> np.ndarray:
@@ -62,15 +57,42 @@ def grasp_geometry(model, contacts=(0, -1)) -> GraspGeometry:
     if e[0] is e[1]:
         raise ValueError("the two contacts must be different end effectors")
     pts = [model.point_root(x.link, x.position) for x in e]
-    J_c = np.array([point_jacobian(model, x.link, p) for x, p in zip(e, pts)])
-    J_r = np.array([point_jacobian(model, i, model.rotor_p_root[i]) for i in range(model.n)])
+    J = link_point_jacobians(model, np.vstack([np.array(pts), model.rotor_p_root]),
+                             np.array([x.link for x in e] + list(range(model.n))))
+    J_c, J_r = J[:2], J[2:]
     c = model.cog_root
     return GraspGeometry(J_c=J_c, J_r=J_r, p_contact=np.array(pts) - c, p_rotor=model.rotor_p_root - c,
                          link_R=model.link_R_root.copy(), R_cog_root=model.R_des.copy(),
                          radii=np.array([x.radius for x in e], dtype=float))
 
 
-# --------------------------------------------------------------------------------------------- one function per equation
+def link_point_jacobians(model, points_root, links) -> np.ndarray:
+    """d p_k / d q (K x 3 x Nj, root coordinates) of points p_k fixed to links[k]: column j is a_j x (p - o_j) for
+    the joints before the link, zero after it. The vectorised form of flightstack.model.jacobians.point_jacobian
+    (which the tests use as its oracle), because the grasp plan runs every tick."""
+    nj = 2 * (model.n - 1)
+    a = model.arrays
+    R = model.joint_R_root                                   # [N-1,3,3], after the pitch hinge
+    axes = np.empty((nj, 3))
+    origins = np.empty((nj, 3))
+    axes[0::2] = R[:, :, 1]                                  # pitch about y
+    axes[1::2] = R[:, :, 2]                                  # yaw about the rotated z
+    origins[0::2] = model.joint_o_root
+    origins[1::2] = model.joint_o_root + R[:, :, 0] * a.joint_offset[:, None]
+    p = np.asarray(points_root, dtype=float)
+    links = np.asarray(links) % model.n
+    d = p[:, None, :] - origins[None, :, :]                                     # [K, Nj, 3]
+    moves = (np.arange(nj)[None, :] // 2) < links[:, None]                      # joint j precedes the link
+    J = np.empty((p.shape[0], 3, nj))
+    # a x d by components (np.cross's axis handling costs more than the arithmetic here)
+    J[:, 0, :] = axes[:, 1] * d[:, :, 2] - axes[:, 2] * d[:, :, 1]
+    J[:, 1, :] = axes[:, 2] * d[:, :, 0] - axes[:, 0] * d[:, :, 2]
+    J[:, 2, :] = axes[:, 0] * d[:, :, 1] - axes[:, 1] * d[:, :, 0]
+    J *= moves[:, None, :]
+    return J
+
+
+# ------------------------------------------------------------------------------------------- one function per equation
 def contact_normal(p_c1, p_c2) -> np.ndarray:
     """n_c of eq 91: unit vector from contact 2 to contact 1 (the object pushes end effector 1 along +n_c)."""
     d = np.asarray(p_c1, dtype=float) - np.asarray(p_c2, dtype=float)
@@ -98,7 +120,15 @@ def rotor_jacobian_stack(J_r) -> np.ndarray:
 
 def internal_wrench_constraint(p_rotor) -> np.ndarray:
     """A_2 = [J^_1 ... J^_N], J^_i = [E_3; [p_{F_i} x]] (eq 97), 6 x 3N: A_2 F_in = 0 is eqs 70-71."""
-    return np.hstack([np.vstack([np.eye(3), _skew(p)]) for p in np.asarray(p_rotor, dtype=float)])
+    p = np.asarray(p_rotor, dtype=float)
+    n = p.shape[0]
+    A2 = np.zeros((6, 3 * n))
+    A2[:3] = np.tile(np.eye(3), n)
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    A2[3, 1::3], A2[3, 2::3] = -z, y          # [p x] rows, block by block
+    A2[4, 0::3], A2[4, 2::3] = z, -x
+    A2[5, 0::3], A2[5, 1::3] = -y, x
+    return A2
 
 
 def weighted_hessian_inverse(W1, A1, W2) -> np.ndarray:
@@ -112,8 +142,9 @@ def internal_forces_min_joint_torque(A1, A2, W1, W2, b) -> np.ndarray:
     Phi = weighted_hessian_inverse(W1, A1, W2)
     PA = Phi @ A2.T
     # least squares rather than an inverse: with every rotor on one line through the CoG (a straight chain) a row of
-    # eq 71 is identically zero and A_2 Phi A_2^T singular; the remaining rows are the same constraint
-    P = np.eye(A1.shape[1]) - PA @ np.linalg.lstsq(A2 @ PA, A2, rcond=None)[0]
+    # eq 71 is identically zero and A_2 Phi A_2^T singular; the remaining rows are the same constraint (the rcond is
+    # plan_kernel.LSTSQ_RCOND)
+    P = np.eye(A1.shape[1]) - PA @ np.linalg.lstsq(A2 @ PA, A2, rcond=1e-12)[0]
     return -P @ (Phi @ (A1.T @ (W2 @ b)))
 
 
