@@ -162,3 +162,19 @@ def test_cli_bad_input(capsys, argv, message):
     rc, out, err = _cli(capsys, *argv)
     assert rc == 2 and out == ""
     assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("n_links", [5, 6])
+def test_any_number_of_links(n_links):
+    from params.robot_description import chain_description
+    from tools.analyze_grasp import grasp_force_report
+
+    desc = chain_description(n_links)
+    rep = grasp_force_report(desc, 0.1, f_bar=10.0)
+    assert rep["contact_gap_m"] == pytest.approx(0.1, abs=1e-6) and len(rep["q"]) == desc.n_joints
+    assert rep["solver"]["success"]
+    assert rep["f_c_max_thrust_assisted_n"] > rep["f_c_max_joint_only_n"] > 0
+    tau = np.array(rep["joint_torque_at_max_nm"])
+    assert np.all(tau >= -1e-6) and np.all(tau <= desc.joint_servo.max_torque + 1e-6)
+    lat = np.array(rep["lateral_force_at_max_n"])
+    assert np.all(np.hypot(lat[:, 0], lat[:, 1]) <= 10.0 + 1e-6)

@@ -51,12 +51,21 @@ def grasp_joint_angles_for_width(desc, width: float) -> np.ndarray:
         d, dj = c1 - c2, j1 - j2
         return [np.linalg.norm(d) - gap, (d[0] * dj[1] - d[1] * dj[0]) / max(np.linalg.norm(dj), 1e-9)]
 
-    x0 = np.clip([q[1], q[-1]], np.array(lo) + 1e-6, np.array(hi) - 1e-6)
-    sol = least_squares(residual, x0, bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14)
-    if not np.all(np.abs(residual(sol.x)) < 1e-7):
+    # the two conditions have several local minima: start from the best points of a coarse grid, and of the exact
+    # solutions keep the one nearest the regular polygon (the quad's nearest the normal form)
+    nominal = np.array([q[1], q[-1]])
+    grid = [np.array([a, b]) for a in np.linspace(lo[0], hi[0], 13)[1:-1] for b in np.linspace(lo[1], hi[1], 13)[1:-1]]
+    starts = [np.clip(nominal, np.array(lo) + 1e-6, np.array(hi) - 1e-6)]
+    starts += sorted(grid, key=lambda x: float(np.sum(np.square(residual(x)))))[:6]
+    found = []
+    for x0 in starts:
+        sol = least_squares(residual, x0, bounds=(lo, hi), xtol=1e-14, ftol=1e-14, gtol=1e-14)
+        if np.all(np.abs(residual(sol.x)) < 1e-7):
+            found.append(sol.x)
+    if not found:
         raise GraspInputError(f"--width {width:g}: no planar grasp form of this robot holds an object of that width "
                               f"(pass the joint angles with --q)")
-    q[1], q[-1] = sol.x
+    q[1], q[-1] = min(found, key=lambda x: float(np.sum(np.square(x - nominal))))
     return q
 
 
