@@ -136,3 +136,34 @@ def test_bad_payloads_are_refused_and_change_nothing():
     with pytest.raises(ValueError, match="six finite values"):
         grasped_object_payload(model, 1.0, inertia=(1.0, 2.0))
     assert model.desc.payloads == () and model.mass == DESC.total_mass
+
+
+def test_controller_flies_the_payload_and_the_planned_internal_wrench():
+    """What the commander will do: the object enters the controller's model (Alg. 2), the plan enters the
+    allocation (eqs 73-74); the hover allocation then lifts robot and object, with the same net wrench."""
+    from flightstack.control.controller import CogState, Controller, Targets
+    from flightstack.grasp.plan_kernel import GraspPlanner
+
+    reg = ParameterRegistry()
+    ctl = Controller(DESC, reg)
+    model = ctl.update_model(BOX_Q, np.zeros(4), np.zeros(4))
+    set_object_mass(model, 0.32)
+    cfg = GraspConfig.from_registry(reg)
+    planner = GraspPlanner(DESC)
+    assert planner.plan(model, cfg.f_c_ref, cfg.w1, cfg.w2)
+    state = CogState(np.array([0.0, 0.0, 1.0]), np.zeros(3), np.eye(3), np.zeros(3))
+    outs, rolls = [], []
+    for f_in in (np.zeros((4, 3)), planner.f_in_link):
+        ctl.set_internal_forces(f_in)
+        phi, theta = np.zeros(4), np.zeros(4)
+        for _ in range(30):                                       # let the gimbals settle onto the command
+            ctl.update_model(BOX_Q, phi, theta)
+            out = ctl.step(state, Targets.hold([0.0, 0.0, 1.0]), 0.01, integrate=False)
+            phi, theta = out.phi, out.theta
+        outs.append(RobotModel(DESC.with_payload(model.desc.payloads[0])).update(BOX_Q, phi, theta).wrench(out.thrust))
+        rolls.append(phi)
+    for w in outs:
+        assert w[2] == pytest.approx((DESC.total_mass + 0.32) * G, rel=1e-3)
+        assert np.abs(w[[0, 1, 3, 4, 5]]).max() < 0.05
+    assert ctl.model.mass == pytest.approx(DESC.total_mass + 0.32)
+    assert np.abs(rolls[1] - rolls[0]).max() > 0.01               # the rotors tilted inward for the grasp
