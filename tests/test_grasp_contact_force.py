@@ -135,8 +135,10 @@ def test_cli_paper_case(capsys):
     assert rep["assisted_over_joint_only"] > 1.8
     assert all(a < j + 1e-9 for a, j in zip(rep["joint_torque_planned_assisted_nm"][1::2],
                                             rep["joint_torque_planned_joint_only_nm"][1::2]))
+    rc, out, _ = _cli(capsys, "--width", "0.1", "--q", "1.53,1.5707963,1.36", "--f-bar", "10")
+    assert rc == 0 and "note: at these joint angles" in out
     rc, out, _ = _cli(capsys, "--width", "0.1", "--f-bar", "10")
-    assert rc == 0 and "trapezoid" in out and "thrust assisted" in out
+    assert rc == 0 and "trapezoid" in out and "thrust assisted" in out and "note:" not in out
 
 
 def test_cli_width_gives_the_trapezoid_form(capsys):

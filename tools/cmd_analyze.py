@@ -261,6 +261,10 @@ def run_grasp_force(args) -> int:
     qs = ", ".join(f"{x:.4g}" for x in rep["q"])
     form = " (trapezoid form for the width)" if rep["q_from_width"] else ""
     print(f"grasp of a {width:g} m object, q = [{qs}] rad{form}; contact gap {rep['contact_gap_m']:.4g} m")
+    if abs(rep["contact_gap_m"] - width) > 5e-3:
+        print(f"  note: at these joint angles this robot's end-effector surfaces are {rep['contact_gap_m']:.4g} m "
+              f"apart, not {width:g} m (its end effectors sit elsewhere than the paper's); the figures are for the "
+              f"given angles")
     print(f"  f-bar {rep['f_bar_n']:g} N (eq 101), tau_max {rep['tau_max_nm']:g} Nm (eq 102)")
     ratio = rep["assisted_over_joint_only"]
     print(f"  max contact force, thrust assisted: {rep['f_c_max_thrust_assisted_n']:.4g} N; joint torques only: "
