@@ -180,3 +180,18 @@ def test_any_number_of_links(n_links):
     assert np.all(tau >= -1e-6) and np.all(tau <= desc.joint_servo.max_torque + 1e-6)
     lat = np.array(rep["lateral_force_at_max_n"])
     assert np.all(np.hypot(lat[:, 0], lat[:, 1]) <= 10.0 + 1e-6)
+
+
+def test_pure_functions_refuse_bad_input():
+    from tools.analyze_grasp import GraspInputError, grasp_force_report
+
+    model = _model(PAPER_Q)
+    geo, g, A1, A2 = _problem(model)
+    with pytest.raises(ValueError, match="f_bar must be"):
+        max_contact_force(g, A1, A2, model.R_des, -1.0, 7.0)
+    with pytest.raises(ValueError, match="tau_max must be"):
+        max_contact_force(g, A1, A2, model.R_des, 10.0, float("inf"))
+    with pytest.raises(GraspInputError, match="6 finite joint angles"):
+        grasp_force_report(DESC, 0.1, q=[0.0, 1.0])
+    with pytest.raises(GraspInputError, match="width must be"):
+        grasp_force_report(DESC, -0.1)

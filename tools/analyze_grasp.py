@@ -72,8 +72,15 @@ def grasp_joint_angles_for_width(desc, width: float) -> np.ndarray:
 def grasp_force_report(desc, width: float, q=None, f_bar: float = 10.0, tau_max: float | None = None,
                        f_c_ref: float = 10.0, w1: float = 4.0, w2: float = 1.0) -> dict:
     """The figures of `dragon analyze grasp-force` (sec. 5.4.1) for the description `desc`."""
+    if not (np.isfinite(width) and width > 0):
+        raise GraspInputError(f"width must be a finite number > 0 (m), got {width!r}")
     q_given = q is not None
-    q = np.asarray(q, dtype=float) if q_given else grasp_joint_angles_for_width(desc, width)
+    if q_given:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (desc.n_joints,) or not np.all(np.isfinite(q)):
+            raise GraspInputError(f"q must be {desc.n_joints} finite joint angles (rad)")
+    else:
+        q = grasp_joint_angles_for_width(desc, width)
     tau_max = desc.joint_servo.max_torque if tau_max is None else float(tau_max)
     model = RobotModel(desc).update(q, np.zeros(desc.n_links), np.zeros(desc.n_links))
     geo = grasp_geometry(model)

@@ -67,6 +67,10 @@ def max_contact_force(g, A1, A2, R_cog_root, f_bar: float, tau_max: float, maxit
                       ftol: float = 1e-10) -> ContactForceResult:
     """Eqs 100-102 by SLSQP. g = J_c^T n_c (eq 98), A1 and A2 of eqs 96-97, R_cog_root rotates root vectors into the
     level {CoG} frame in which the lateral bound f_in_x^2 + f_in_y^2 <= f_bar^2 (eq 101) is taken."""
+    if not (np.isfinite(f_bar) and f_bar >= 0):
+        raise ValueError(f"f_bar must be a finite number >= 0 (N), got {f_bar!r}")
+    if not (np.isfinite(tau_max) and tau_max > 0):
+        raise ValueError(f"tau_max must be a finite number > 0 (Nm), got {tau_max!r}")
     g = np.asarray(g, dtype=float)
     nj, m = A1.shape
     n = m // 3
