@@ -15,7 +15,6 @@ from dataclasses import dataclass
 import numpy as np
 
 
-
 def weight_matrix(w, size: int) -> np.ndarray:
     """A diagonal weight of eq 92 from a scalar (w E, Table 2: W_1 = 4E, W_2 = E) or a vector of diagonal values."""
     w = np.asarray(w, dtype=float)
