@@ -195,3 +195,5 @@ def test_pure_functions_refuse_bad_input():
         grasp_force_report(DESC, 0.1, q=[0.0, 1.0])
     with pytest.raises(GraspInputError, match="width must be"):
         grasp_force_report(DESC, -0.1)
+    with pytest.raises(GraspInputError, match="load no joint"):
+        grasp_force_report(DESC, 0.1, q=np.zeros(6))                # the straight chain: nothing to squeeze

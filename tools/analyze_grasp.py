@@ -85,6 +85,9 @@ def grasp_force_report(desc, width: float, q=None, f_bar: float = 10.0, tau_max:
     model = RobotModel(desc).update(q, np.zeros(desc.n_links), np.zeros(desc.n_links))
     geo = grasp_geometry(model)
     assisted, joint_only = max_contact_force_for(geo, f_bar, tau_max)
+    if not np.isfinite(joint_only):
+        raise GraspInputError("at these joint angles the contact forces load no joint (the contacts lie on one line "
+                              "with every joint axis): no grasp to evaluate")
     plan = plan_internal_wrench(geo, f_c_ref, w1, w2)
     c1, c2, _, _ = _grasp_points(model, desc)
     r = geo.radii

@@ -43,8 +43,7 @@ def max_contact_force_joint_only(g, tau_max: float) -> float:
     """Closed form of eqs 100-102 with F_in = 0: tau_q = -f_c g must lie in [0, tau_max] on every joint, so
     f_c = min over joints with g_i < 0 of tau_max / (-g_i); 0 when some joint would need a negative torque."""
     g = np.asarray(g, dtype=float)
-    scale = max(float(np.max(np.abs(g))), 1e-300)
-    tol = 1e-12 * scale
+    tol = 1e-12            # g is a lever arm (Nm per N, i.e. m): below a picometre it is rounding, not a load
     if np.any(g > tol):          # that joint would have to pull against the grasp: no f_c > 0 is allowed
         return 0.0
     loaded = g < -tol
