@@ -209,8 +209,10 @@ def test_mode_constants_match_the_dialect():
 
 
 def test_mode_names_and_numbers():
-    assert [m.name for m in FlightMode] == ["DISARMED", "IDLE", "TAKEOFF", "HOVER", "TRANSFORM", "LAND", "GRASP",
-                                            "MANIPULATE"]
+    # numbers never change; new modes are appended
+    assert [(m.name, int(m)) for m in FlightMode] == [
+        ("DISARMED", 0), ("IDLE", 1), ("TAKEOFF", 2), ("HOVER", 3), ("TRANSFORM", 4), ("LAND", 5), ("GRASP", 6),
+        ("MANIPULATE", 7), ("AUTO", 8), ("RTL", 9)]
     assert mode_number("hover") == FlightMode.HOVER and mode_name(FlightMode.LAND) == "LAND"
     assert mode_name(99) == "Mode(99)"
     with pytest.raises(ValueError, match="known: DISARMED"):

@@ -284,3 +284,5 @@ def register(subparsers) -> None:
     _add_command_options(p, wait=False)
     p = sub.add_parser("release", help="release the object (MAV_CMD_DRAGON_RELEASE)")
     _add_command_options(p, wait=False)
+    from tools.gcs.mission_cli import register as register_mission
+    register_mission(sub, add_link_options)

@@ -105,11 +105,19 @@ class CommandDispatcher:
             m.MAV_CMD_DRAGON_GRASP: self._grasp,
             m.MAV_CMD_DRAGON_RELEASE: lambda c: Outcome(self.handler.release()),
             m.MAV_CMD_DRAGON_MANIPULATE: self._manipulate,
+            # land anywhere: DO_LAND_START (what MAVProxy's `land` sends) has no landing sequence to jump to here
+            m.MAV_CMD_DO_LAND_START: lambda c: Outcome(self.handler.land()),
+            m.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c: self._optional("return_to_launch"),
+            m.MAV_CMD_MISSION_START: self._mission_start,
+            m.MAV_CMD_DO_PAUSE_CONTINUE: self._pause_continue,
+            m.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_mission_current,
         }
         # commands that change vehicle state: a retransmission must not run them twice
         self._stateful = {m.MAV_CMD_COMPONENT_ARM_DISARM, m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_LAND,
                           m.MAV_CMD_DO_SET_MODE, m.MAV_CMD_DO_REPOSITION, m.MAV_CMD_DRAGON_TRANSFORM,
-                          m.MAV_CMD_DRAGON_GRASP, m.MAV_CMD_DRAGON_RELEASE, m.MAV_CMD_DRAGON_MANIPULATE}
+                          m.MAV_CMD_DRAGON_GRASP, m.MAV_CMD_DRAGON_RELEASE, m.MAV_CMD_DRAGON_MANIPULATE,
+                          m.MAV_CMD_DO_LAND_START, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, m.MAV_CMD_MISSION_START,
+                          m.MAV_CMD_DO_PAUSE_CONTINUE, m.MAV_CMD_DO_SET_MISSION_CURRENT}
 
     # ------------------------------------------------------------------ entry points
     def handle_command(self, route, cmd: Command, now_s: float) -> None:
@@ -250,6 +258,32 @@ class CommandDispatcher:
         if cmd.p(1) not in (0.0, 1.0):
             return _denied(f"Manipulate: param1 {cmd.p(1):g} must be 1 (start) or 0 (stop)", 1)
         return Outcome(self.handler.manipulate(cmd.p(1) == 1.0))
+
+    def _optional(self, name: str, *args) -> Outcome:
+        """A handler method not every handler has (missions, RTL): UNSUPPORTED where it is missing."""
+        fn = getattr(self.handler, name, None)
+        if fn is None:
+            return Outcome(CommandResult(MAV_RESULT_UNSUPPORTED))
+        return Outcome(fn(*args))
+
+    def _mission_start(self, cmd: Command) -> Outcome:
+        first, last = cmd.p(1), cmd.p(2)
+        if not (_is_integer(first) and first >= 0):
+            return _denied(f"Mission: first item {first:g} must be an index >= 0", 1)
+        if not (_is_integer(last) and last >= 0):   # last is not used: the mission runs to its end
+            return _denied(f"Mission: last item {last:g} must be an index >= 0", 2)
+        return self._optional("mission_start", int(first))
+
+    def _pause_continue(self, cmd: Command) -> Outcome:
+        if cmd.p(1) not in (0.0, 1.0):
+            return _denied(f"Mission: param1 {cmd.p(1):g} must be 0 (pause) or 1 (continue)", 1)
+        return self._optional("mission_pause", cmd.p(1) == 0.0)
+
+    def _set_mission_current(self, cmd: Command) -> Outcome:
+        seq = cmd.p(1)
+        if not (_is_integer(seq) and seq >= -1):
+            return _denied(f"Mission: item {seq:g} must be an index >= 0", 1)
+        return self._optional("mission_set_current", max(0, int(seq)))
 
     # ------------------------------------------------------------------ link-answered commands
     def _send_message(self, msg_id: int) -> Outcome:

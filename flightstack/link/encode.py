@@ -12,7 +12,9 @@ import numpy as np
 
 from params import frames
 
+from . import geo
 from .dialect import mavlink as m
+from .mission_protocol import encode_mission_current
 from .modes import MAV_AUTOPILOT_GENERIC, heartbeat_base_mode
 from .telemetry import VehicleTelemetry
 
@@ -206,9 +208,13 @@ def encode_actuator_output_status(mav, t: VehicleTelemetry):
 
 
 def encode_home_position(mav, t: VehicleTelemetry):
-    """HOME_POSITION in the local frame only (no global origin: latitude/longitude/altitude 0)."""
+    """HOME_POSITION: local NED, and latitude/longitude/altitude of that point about the local frame's geodetic
+    origin (flightstack.link.geo), so map-based planners place home where missions in global frames expect it."""
     x, y, z = ned(t.home_position_enu if t.home_position_enu is not None else (0.0, 0.0, 0.0))
-    return mav.home_position_encode(0, 0, 0, x, y, z, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, time_usec(t))
+    lat, lon = geo.reproject(x, y)
+    alt_mm = int(round((geo.ORIGIN_ALT_M - z) * 1000.0))
+    return mav.home_position_encode(int(round(lat * 1e7)), int(round(lon * 1e7)), alt_mm, x, y, z,
+                                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, time_usec(t))
 
 
 # ------------------------------------------------------------------------------------------- dialect messages
@@ -272,6 +278,7 @@ TELEMETRY_ENCODERS = {
     m.MAVLINK_MSG_ID_DRAGON_WRENCH_ESTIMATE: encode_wrench_estimate,
     m.MAVLINK_MSG_ID_DRAGON_GRASP_STATUS: encode_grasp_status,
     m.MAVLINK_MSG_ID_DRAGON_MANIPULATION_STATUS: encode_manipulation_status,
+    m.MAVLINK_MSG_ID_MISSION_CURRENT: encode_mission_current,
 }
 
 # default stream rates in Hz (0 = only on request); SET_MESSAGE_INTERVAL changes them at run time
@@ -291,6 +298,7 @@ DEFAULT_STREAM_HZ = {
     m.MAVLINK_MSG_ID_DRAGON_WRENCH_ESTIMATE: 2.0,
     m.MAVLINK_MSG_ID_DRAGON_GRASP_STATUS: 1.0,
     m.MAVLINK_MSG_ID_DRAGON_MANIPULATION_STATUS: 1.0,
+    m.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
 }
 
 

@@ -19,6 +19,7 @@ from .commands import Command, CommandDispatcher
 from .dialect import PacketEncoder, mavlink as m
 from .encode import DEFAULT_STREAM_HZ, TELEMETRY_ENCODERS, encode_autopilot_version, encode_heartbeat, \
     encode_sys_status
+from .mission_protocol import MissionService
 from .modes import VEHICLE_MAV_TYPE
 from .param_protocol import ParamService
 from .statustext import SEVERITY_WARNING, StatusTextQueue
@@ -115,6 +116,7 @@ class GcsLink:
         self.params = ParamService(self.mav, registry, self, rate_hz=param_rate_hz)
         self.commands = CommandDispatcher(self.mav, handler, self, self.schedule, self._build_message,
                                           lambda: list(self.telemetry.prearm_reasons))
+        self.missions = MissionService(self.mav, handler, self)
         self.announce_prearm = announce_prearm
         self.sw_version = sw_version or _package_version()
         self.uid = uid
@@ -136,7 +138,15 @@ class GcsLink:
             "SET_MODE": lambda r, msg, now: self.commands.handle_set_mode_message(r, msg),
             "DRAGON_TRANSFORM_REQUEST": lambda r, msg, now: self.commands.handle_transform_request(r, msg),
             "SET_POSITION_TARGET_LOCAL_NED": lambda r, msg, now: self.commands.handle_position_target(r, msg, now),
-            "MISSION_REQUEST_LIST": self._on_mission_request_list,
+            "MISSION_REQUEST_LIST": self.missions.handle_request_list,
+            "MISSION_COUNT": self.missions.handle_count,
+            "MISSION_ITEM_INT": lambda r, msg, now: self.missions.handle_item(r, msg, now, True),
+            "MISSION_ITEM": lambda r, msg, now: self.missions.handle_item(r, msg, now, False),
+            "MISSION_REQUEST_INT": lambda r, msg, now: self.missions.handle_request(r, msg, now, True),
+            "MISSION_REQUEST": lambda r, msg, now: self.missions.handle_request(r, msg, now, False),
+            "MISSION_ACK": self.missions.handle_ack,
+            "MISSION_CLEAR_ALL": self.missions.handle_clear_all,
+            "MISSION_SET_CURRENT": self.missions.handle_set_current,
             "FILE_TRANSFER_PROTOCOL": self._on_ftp,
             "TIMESYNC": self._on_timesync,
             "PING": self._on_ping,
@@ -164,6 +174,7 @@ class GcsLink:
             if msg is not None:
                 self.broadcast(msg)
         self.params.service(now_s)
+        self.missions.service(now_s, self.telemetry)
         if self.announce_prearm:
             self._announce_prearm(now_s)
         for chunk in self.texts.due(now_s):
@@ -234,11 +245,6 @@ class GcsLink:
     def _on_heartbeat(self, route, msg, now_s: float) -> None:
         if msg.type == MAV_TYPE_GCS:
             self.last_gcs_heartbeat_s = now_s
-
-    def _on_mission_request_list(self, route, msg, now_s: float) -> None:
-        # no missions on this vehicle: an empty list, so QGC's connect sequence completes
-        self.reply(route, self.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                        msg.mission_type))
 
     def _on_ftp(self, route, msg, now_s: float) -> None:
         payload = ftp_nak_payload(msg.payload)

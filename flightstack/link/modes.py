@@ -34,6 +34,8 @@ class FlightMode(IntEnum):
     LAND = 5        # descending until touchdown, then disarm
     GRASP = 6       # grasping an object with vectored thrust
     MANIPULATE = 7  # moving the scene object with the end effectors
+    AUTO = 8        # flying the uploaded mission (MAVLink mission protocol)
+    RTL = 9         # returning to the takeoff point, then LAND
 
 
 def mode_name(custom_mode: int) -> str:

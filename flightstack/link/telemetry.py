@@ -120,3 +120,11 @@ class VehicleTelemetry:
 
     # --- home (HOME_POSITION); None = not set yet (requests are answered FAILED)
     home_position_enu: Vec | None = (0.0, 0.0, 0.0)
+
+    # --- mission (MISSION_CURRENT, MISSION_ITEM_REACHED); MISSION_STATE numbers of common.xml
+    mission_seq: int = 0                       # current item
+    mission_total: int = 0                     # items on the vehicle (0 = none)
+    mission_state: int = 1                     # MISSION_STATE_NO_MISSION
+    mission_mode: int = 0                      # 0 unknown, 1 AUTO flies the mission, 2 suspended
+    mission_reached_seq: int = 0               # the last item reached ...
+    mission_reached_count: int = 0             # ... and how many reached so far (the link announces each change)

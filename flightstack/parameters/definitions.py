@@ -168,4 +168,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "never idles, so ticks start on time with warm caches (on this VM a sleeping loop's ticks take ~3x longer "
       "and overrun now and then at 400 Hz). Smaller values sleep first and free the core; 300 is the shortest "
       "tail that still removes the sleep's wake-up lateness. Not used in lockstep SITL.", True, "int"),
+    # ---- missions (appended)
+    P("MIS_ACC_RAD", 0.15, 0.02, 5.0, "m", "Default waypoint acceptance radius of the CoG (a mission item's own radius, "
+      "NAV_WAYPOINT param2 > 0, wins)."),
+    P("MIS_SPEED", 0.3, 0.05, 2.0, "m/s", "Default horizontal cruise speed of the mission setpoint between "
+      "waypoints (MAV_CMD_DO_CHANGE_SPEED changes it for the rest of the mission)."),
 )

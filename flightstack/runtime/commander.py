@@ -21,6 +21,10 @@ Modes (flightstack.link.modes.FlightMode, the HEARTBEAT custom_mode):
 - LAND: the altitude target descends at LAND_SPEED (reached over CLIMB_RAMP_S), never more than LEASH_LAND below
   the CoG; touchdown (the target well below the CoG, which no longer descends) disarms.
 
+- AUTO / RTL: the mission executor (runtime/mission.py) flies the uploaded mission, or the way back to the takeoff
+  point, through these same modes (TAKEOFF, TRANSFORM and LAND items use them; AUTO and RTL move the CoG target
+  between them); the failsafe acts in AUTO and RTL as in HOVER.
+
 Arming checks ("PreArm: <reason>", stable texts so the link announces each once): estimator initialised, IMU and
 mocap healthy, servo states fresh and without faults, battery at or above ARM_BATT_MIN_V, measured joints within
 ARM_JOINT_TOL of the commanded pose. Failsafe (minimal; the full set is a later issue): while flying, mocap silent
@@ -46,6 +50,8 @@ from flightstack.link.telemetry import (LANDED_IN_AIR, LANDED_LANDING, LANDED_ON
 from params.frames import rot_from_rpy, rpy_from_rot
 from params.robot_description import RobotDescription
 
+from .mission import MissionExecutor
+
 SEVERITY_CRITICAL = 2
 AIRBORNE_HEIGHT = 0.05        # m above home before the integrators run
 SERVO_STALE_S = 0.1           # servo states older than this are stale
@@ -58,9 +64,12 @@ LEASH = 0.05                  # m: the climbing target waits when it is this far
 LEASH_LAND = 0.2              # m: the descending target stays within this below the CoG (touchdown needs > 0.1)
 LAND_NO_INT_HEIGHT = 0.2      # no integration below this height above home while landing
 
-FLYING = (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.LAND)
+FLYING = (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.LAND, FlightMode.AUTO,
+          FlightMode.RTL)
+NAV_MODES = (FlightMode.AUTO, FlightMode.RTL)     # the mission executor moves the targets (runtime/mission.py)
 _LANDED_STATE = {FlightMode.TAKEOFF: LANDED_TAKEOFF, FlightMode.HOVER: LANDED_IN_AIR,
-                 FlightMode.TRANSFORM: LANDED_IN_AIR, FlightMode.LAND: LANDED_LANDING}
+                 FlightMode.TRANSFORM: LANDED_IN_AIR, FlightMode.LAND: LANDED_LANDING,
+                 FlightMode.AUTO: LANDED_IN_AIR, FlightMode.RTL: LANDED_IN_AIR}
 
 
 @dataclass
@@ -193,6 +202,7 @@ class Commander:
         self._land_still_since: float | None = None
         self._transform = None                    # (Profile, q0, q1, R0, log(R0^T R1), pose name)
         self.events: list[tuple[float, str]] = []  # (time, text) of mode changes, for logs and tests
+        self.mission = MissionExecutor(self)
 
     # ------------------------------------------------------------------ helpers
     def _p(self, name: str) -> float:
@@ -285,7 +295,7 @@ class Commander:
         elif mode == FlightMode.IDLE:
             self._hold_here()
         else:
-            if mode in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM) \
+            if mode in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM) + NAV_MODES \
                     and now - inp.last_mocap_t > self._p("FS_MOCAP_TMO"):
                 self.failsafe = "mocap lost"
                 self._start_land(f"Failsafe: mocap lost for > {self._p('FS_MOCAP_TMO'):g} s, landing",
@@ -300,12 +310,13 @@ class Commander:
                 self._step_transform()
             elif mode == FlightMode.LAND:
                 self._step_land()
+        self.mission.step()
         sp = self.setpoints
         sp.armed = self.armed
         sp.on_ground = self.mode in (FlightMode.DISARMED, FlightMode.IDLE)
         # integrators: only in the air and not while the takeoff climb lags its profile (the climb's tracking
         # error would wind them up and overshoot the hover height), nor near the ground when landing
-        sp.integrate = self.airborne and self.mode in (FlightMode.HOVER, FlightMode.TRANSFORM) or (
+        sp.integrate = self.airborne and self.mode in (FlightMode.HOVER, FlightMode.TRANSFORM) + NAV_MODES or (
             self.mode == FlightMode.LAND and self.airborne and inp.cog_position[2] - self.home[2] >= LAND_NO_INT_HEIGHT)
         sp.reset_integrators = self._reset_pending
         self._reset_pending = False
@@ -402,6 +413,7 @@ class Commander:
         tel.joint_q_target = self.q_cmd
         if self.home is not None:
             tel.home_position_enu = self.home
+        self.mission.fill_telemetry(tel)
 
     # ------------------------------------------------------------------ CommandHandler
     def pose_names(self) -> list[str]:
@@ -454,7 +466,7 @@ class Commander:
         return CommandResult.accepted()
 
     def land(self) -> CommandResult:
-        if self.mode not in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM):
+        if self.mode not in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM) + NAV_MODES:
             return CommandResult.denied("Land: not flying" if self.mode != FlightMode.LAND else
                                         "Land: already landing")
         self._start_land("Landing")
@@ -475,7 +487,7 @@ class Commander:
     def transform(self, pose: str, duration_s: float) -> CommandResult:
         if self.mode == FlightMode.TRANSFORM:
             return CommandResult.rejected("Transform: already transforming")
-        if self.mode != FlightMode.HOVER:
+        if self.mode not in (FlightMode.HOVER, FlightMode.AUTO):
             return CommandResult.denied(f"Transform: only while hovering (mode {self.mode.name})")
         target = self.desc.pose(pose)
         q0, q1 = self.q_cmd.copy(), np.asarray(target.q, dtype=float)
@@ -512,10 +524,37 @@ class Commander:
                 self.targets.position[:2] = self.home[:2]
                 self._set_mode(FlightMode.HOVER, "Takeoff stopped, hovering")
                 return CommandResult.accepted()
-            return CommandResult.denied(f"Mode: HOVER only from TAKEOFF (mode {self.mode.name})")
+            if self.mode in NAV_MODES:          # the mission (or RTL) stops where it is; MISSION_START resumes
+                self._hold_here()
+                self._set_mode(FlightMode.HOVER, f"{self.mode.name} stopped, hovering")
+                return CommandResult.accepted()
+            return CommandResult.denied(f"Mode: HOVER only from TAKEOFF, AUTO or RTL (mode {self.mode.name})")
         if target == FlightMode.TRANSFORM:
             return CommandResult.denied("Mode: use MAV_CMD_DRAGON_TRANSFORM to transform")
+        if target == FlightMode.AUTO:
+            return self.mission.start()
+        if target == FlightMode.RTL:
+            return self.mission.return_to_launch()
         return CommandResult(MAV_RESULT_UNSUPPORTED, f"Mode: {target.name} is not available yet")
+
+    # missions and RTL (runtime/mission.py)
+    def mission_replace(self, items) -> CommandResult:
+        return self.mission.replace(items)
+
+    def mission_clear(self) -> CommandResult:
+        return self.mission.clear()
+
+    def mission_set_current(self, seq: int) -> CommandResult:
+        return self.mission.set_current(seq)
+
+    def mission_start(self, first: int) -> CommandResult:
+        return self.mission.start(first)
+
+    def mission_pause(self, pause: bool) -> CommandResult:
+        return self.mission.pause(pause)
+
+    def return_to_launch(self) -> CommandResult:
+        return self.mission.return_to_launch()
 
     def grasp(self, contact_force: float) -> CommandResult:
         return CommandResult(MAV_RESULT_UNSUPPORTED, "Grasp: not available in this build")
