@@ -210,10 +210,13 @@ class MissionService:
             if self._sent_current is not None:
                 self.outbox.broadcast(encode_mission_current(self.mav, telemetry))
             self._sent_current = state
-        if telemetry.mission_reached_count != self._sent_reached:
-            if telemetry.mission_reached_count > self._sent_reached:
-                self.outbox.broadcast(self.mav.mission_item_reached_encode(telemetry.mission_reached_seq))
-            self._sent_reached = telemetry.mission_reached_count
+        count = telemetry.mission_reached_count
+        if count != self._sent_reached:
+            if count > self._sent_reached:
+                recent = list(telemetry.mission_reached_recent) or [telemetry.mission_reached_seq]
+                for seq in recent[-min(count - self._sent_reached, len(recent)):]:
+                    self.outbox.broadcast(self.mav.mission_item_reached_encode(int(seq)))
+            self._sent_reached = count
 
 
 def encode_mission_current(mav, t):

@@ -128,3 +128,4 @@ class VehicleTelemetry:
     mission_mode: int = 0                      # 0 unknown, 1 AUTO flies the mission, 2 suspended
     mission_reached_seq: int = 0               # the last item reached ...
     mission_reached_count: int = 0             # ... and how many reached so far (the link announces each change)
+    mission_reached_recent: tuple = ()         # the seqs of the last reached items, oldest first

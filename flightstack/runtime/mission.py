@@ -36,6 +36,7 @@ from params.frames import rot_from_rpy
 MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE = 1, 2, 3
 MISSION_STATE_PAUSED, MISSION_STATE_COMPLETE = 4, 5
 MISSION_MODE_UNKNOWN, MISSION_MODE_AUTO, MISSION_MODE_SUSPENDED = 0, 1, 2
+REACHED_RECENT = 16          # reached items the telemetry keeps for the link (several may be reached between services)
 RTL_MIN_HEIGHT = 0.5         # m above home: RTL climbs to at least this before flying home
 
 
@@ -250,12 +251,12 @@ class MissionExecutor:
                 cmd.land()
                 return
             item = self.items[self.current]
-            self._reached(self.current)
-            if item.command == m.MAV_CMD_NAV_LAND:
+            if item.command == m.MAV_CMD_NAV_LAND:     # reached at touchdown
                 self._landing = True
                 self.expect = FlightMode.LAND
                 cmd.land()
                 return
+            self._reached(self.current)
             hold = item.param1 if item.command in (m.MAV_CMD_NAV_WAYPOINT, m.MAV_CMD_NAV_LOITER_TIME) else 0.0
             self.hold_until = now + max(0.0, hold)
         if self.hold_until is not None and now >= self.hold_until:
@@ -344,3 +345,4 @@ class MissionExecutor:
                             MISSION_MODE_SUSPENDED if self.items else MISSION_MODE_UNKNOWN)
         tel.mission_reached_seq = self.reached_seq
         tel.mission_reached_count = self.reached_count
+        tel.mission_reached_recent = tuple(s for _, s in self.reach_log[-REACHED_RECENT:])

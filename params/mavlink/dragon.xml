@@ -29,9 +29,14 @@
       <entry value="7" name="DRAGON_SIM_EVENT_NOISE_SCALE"><description>param2: sensor noise scale factor.</description></entry>
       <entry value="8" name="DRAGON_SIM_EVENT_GRAB_OBJECT"><description>The scripted hand holds the object again.</description></entry>
     </enum>
+    <enum name="MAV_MODE_PROPERTY" bitmask="true">
+      <description>Mode properties (as development.xml defines them; the pinned pymavlink's common.xml lacks them).</description>
+      <entry value="1" name="MAV_MODE_PROPERTY_ADVANCED"><description>If set, this mode is an advanced mode.</description></entry>
+      <entry value="2" name="MAV_MODE_PROPERTY_NOT_USER_SELECTABLE"><description>If set, this mode should not be added to the list of selectable modes.</description></entry>
+    </enum>
     <enum name="MAV_CMD">
       <entry value="50100" name="MAV_CMD_DRAGON_TRANSFORM" hasLocation="false" isDestination="false">
-        <description>Transform to a named pose; the name comes in DRAGON_TRANSFORM_REQUEST, which is ACKed with this command id. As COMMAND_LONG: param1 = pose index in the vehicle's sorted pose list.</description>
+        <description>Transform to a named pose; the name comes in DRAGON_TRANSFORM_REQUEST, which is ACKed with this command id. As COMMAND_LONG: param1 = pose index in the vehicle's sorted pose list. Also a mission item (MAV_FRAME_MISSION, no position): executed in order, the mission continues when the pose is reached. The DRAGON commands 50100-50109 are mission items as well as commands; 50110+ are SITL only.</description>
         <param index="1" label="Pose index">Index in the sorted list of named poses.</param>
         <param index="2" label="Duration" units="s">Minimum duration, 0 = as fast as the joint speed limit allows.</param>
       </entry>
@@ -56,6 +61,25 @@
   </enums>
   <messages>
     <!-- ============================== SITL link: flight stack <-> bridge (lockstep) ============================== -->
+    <message id="435" name="AVAILABLE_MODES">
+      <description>Standard modes (RFC 0016; defined as in development.xml, which the pinned pymavlink's common.xml lacks). Information about one flight mode; request all with MAV_CMD_REQUEST_MESSAGE (param1 435, param2 0) or one by its index (param2).</description>
+      <field type="uint8_t" name="number_modes">The total number of available modes for the current vehicle type.</field>
+      <field type="uint8_t" name="mode_index">The current mode index within number_modes, indexed from 1.</field>
+      <field type="uint8_t" name="standard_mode" enum="MAV_STANDARD_MODE">Standard mode.</field>
+      <field type="uint32_t" name="custom_mode">A bitfield for use for autopilot-specific flags</field>
+      <field type="uint32_t" name="properties" enum="MAV_MODE_PROPERTY">Mode properties.</field>
+      <field type="char[35]" name="mode_name">Name of custom mode, with null termination character. Should be omitted for standard modes.</field>
+    </message>
+    <message id="436" name="CURRENT_MODE">
+      <description>Standard modes (RFC 0016; as in development.xml). The current mode, emitted on any mode change and at a low rate (nominally 0.5 Hz).</description>
+      <field type="uint8_t" name="standard_mode" enum="MAV_STANDARD_MODE">Standard mode.</field>
+      <field type="uint32_t" name="custom_mode">A bitfield for use for autopilot-specific flags</field>
+      <field type="uint32_t" name="intended_custom_mode" invalid="0">The custom_mode of the mode that was last commanded by the user. 0 indicates the intended custom mode is unknown/not supplied</field>
+    </message>
+    <message id="437" name="AVAILABLE_MODES_MONITOR">
+      <description>Standard modes (RFC 0016; as in development.xml). A change to the sequence number indicates that the set of AVAILABLE_MODES has changed.</description>
+      <field type="uint8_t" name="seq">Sequence number. The value iterates sequentially whenever AVAILABLE_MODES changes.</field>
+    </message>
     <message id="50000" name="DRAGON_ACTUATOR_COMMAND">
       <description>Actuator outputs for one control period, in hardware units: ESC duty per fan and servo targets in counts. In lockstep the bridge steps physics only after receiving the command for frame_seq.</description>
       <field type="uint64_t" name="time_usec" units="us">Simulation time of the sensor frame this command answers.</field>

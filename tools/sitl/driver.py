@@ -89,6 +89,7 @@ class SitlGcs:
         self.markers = 0
         self._next_heartbeat = 0.0
         self._chunks: dict[int, list[str]] = {}
+        self.observers: list = []           # fn(msg) for every vehicle message (scenarios with protocols of their own)
 
     def close(self) -> None:
         self.sock.close()
@@ -122,6 +123,8 @@ class SitlGcs:
     def _handle(self, msg) -> Marker | None:
         if msg.get_srcSystem() != VEHICLE_SYSID or msg.get_srcComponent() != VEHICLE_COMPID:
             return None
+        for fn in self.observers:
+            fn(msg)
         kind = msg.get_type()
         v = self.view
         if kind == "DEBUG_FLOAT_ARRAY" and S._name(msg.name) == S.MARKER_NAME:
@@ -165,6 +168,10 @@ class SitlGcs:
         if self.peer is None:
             raise DriverError("no vehicle heard yet")
         self._outbox.append(msg.pack(self.mav))
+
+    def send(self, msg) -> None:
+        """Send any message to the vehicle (with the next marker's ack)."""
+        self._send(msg)
 
     def command(self, command: int, *params: float) -> PendingCommand:
         p = list(params) + [0.0] * (7 - len(params))

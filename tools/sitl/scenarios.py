@@ -296,3 +296,10 @@ def criteria(scenario: Scenario, acc: Accumulator) -> list[Criterion]:
             v = values[k] if values else None
             out.append(Criterion(f"{key}.{axis}", v, limits[k], v is not None and v <= limits[k]))
     return out
+
+
+# scenarios in modules of their own register here (they import the helpers above)
+from .scenario_mission import SCENARIO as _MISSION, SCENARIO_FROM_GCS as _MISSION_GCS  # noqa: E402
+
+SCENARIOS[_MISSION.name] = _MISSION
+SCENARIOS[_MISSION_GCS.name] = _MISSION_GCS
