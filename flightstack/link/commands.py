@@ -16,8 +16,8 @@ from typing import Callable
 from .api import (MAV_RESULT_ACCEPTED, MAV_RESULT_COMMAND_INT_ONLY, MAV_RESULT_DENIED, MAV_RESULT_FAILED, MAV_RESULT_UNSUPPORTED, RESULT_NAMES,
                   CommandHandler, CommandResult)
 from .dialect import mavlink as m
-from .encode import heading_enu
-from .modes import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, is_known_mode
+from .encode import encode_available_modes, heading_enu
+from .modes import MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom_mode_of_standard, is_known_mode
 from .param_protocol import Outbox
 from .statustext import SEVERITY_INFO, SEVERITY_WARNING
 
@@ -111,13 +111,15 @@ class CommandDispatcher:
             m.MAV_CMD_MISSION_START: self._mission_start,
             m.MAV_CMD_DO_PAUSE_CONTINUE: self._pause_continue,
             m.MAV_CMD_DO_SET_MISSION_CURRENT: self._set_mission_current,
+            m.MAV_CMD_DO_SET_STANDARD_MODE: self._set_standard_mode,
         }
         # commands that change vehicle state: a retransmission must not run them twice
         self._stateful = {m.MAV_CMD_COMPONENT_ARM_DISARM, m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_LAND,
                           m.MAV_CMD_DO_SET_MODE, m.MAV_CMD_DO_REPOSITION, m.MAV_CMD_DRAGON_TRANSFORM,
                           m.MAV_CMD_DRAGON_GRASP, m.MAV_CMD_DRAGON_RELEASE, m.MAV_CMD_DRAGON_MANIPULATE,
                           m.MAV_CMD_DO_LAND_START, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, m.MAV_CMD_MISSION_START,
-                          m.MAV_CMD_DO_PAUSE_CONTINUE, m.MAV_CMD_DO_SET_MISSION_CURRENT}
+                          m.MAV_CMD_DO_PAUSE_CONTINUE, m.MAV_CMD_DO_SET_MISSION_CURRENT,
+                          m.MAV_CMD_DO_SET_STANDARD_MODE}
 
     # ------------------------------------------------------------------ entry points
     def handle_command(self, route, cmd: Command, now_s: float) -> None:
@@ -216,6 +218,13 @@ class CommandDispatcher:
             return _denied(f"Mode: unknown mode {custom:g}", 2)
         return Outcome(self.handler.set_mode(int(base), int(custom)))
 
+    def _set_standard_mode(self, cmd: Command) -> Outcome:
+        std = cmd.p(1)
+        custom = custom_mode_of_standard(int(std)) if _is_integer(std) else None
+        if custom is None:
+            return _denied(f"Mode: standard mode {std:g} not available", 1)
+        return Outcome(self.handler.set_mode(MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, custom))
+
     def _reposition(self, cmd: Command) -> Outcome:
         if cmd.frame is None:
             return Outcome(CommandResult(MAV_RESULT_COMMAND_INT_ONLY, "Reposition: send as COMMAND_INT"))
@@ -301,6 +310,12 @@ class CommandDispatcher:
         msg_id = cmd.p(1)
         if not _is_integer(msg_id) or msg_id < 0:
             return _denied(None, 1)
+        if int(msg_id) == m.MAVLINK_MSG_ID_AVAILABLE_MODES:   # p2: 0 = every mode, else the mode's index (from 1)
+            modes = encode_available_modes(self.mav)
+            index = cmd.p(2)
+            if not (_is_integer(index) and 0 <= index <= len(modes)):
+                return _denied(f"Modes: index {index:g} not in 0..{len(modes)}", 2)
+            return Outcome(CommandResult(MAV_RESULT_ACCEPTED), modes if index == 0 else [modes[int(index) - 1]])
         if int(msg_id) == m.MAVLINK_MSG_ID_MESSAGE_INTERVAL:  # asks for the interval of message p2
             return self._get_message_interval(Command(cmd.command, (cmd.p(2),) + cmd.params[1:], cmd.sysid,
                                                       cmd.compid))

@@ -15,7 +15,7 @@ from params import frames
 from . import geo
 from .dialect import mavlink as m
 from .mission_protocol import encode_mission_current
-from .modes import MAV_AUTOPILOT_GENERIC, heartbeat_base_mode
+from .modes import MAV_AUTOPILOT_GENERIC, FlightMode, heartbeat_base_mode, mode_properties, standard_mode
 from .telemetry import VehicleTelemetry
 
 UINT16_UNKNOWN = 65535
@@ -89,6 +89,19 @@ def name_bytes(text: str, size: int) -> bytes:
 def encode_heartbeat(mav, t: VehicleTelemetry, mav_type: int):
     return mav.heartbeat_encode(mav_type, MAV_AUTOPILOT_GENERIC, heartbeat_base_mode(bool(t.armed)),
                                 clamp_int(t.custom_mode, 0, 2 ** 32 - 1), clamp_int(t.system_status, 0, 8))
+
+
+def encode_current_mode(mav, t: VehicleTelemetry):
+    """CURRENT_MODE (standard modes): the standard mode of our custom mode, the custom mode, intended mode unknown."""
+    custom = clamp_int(t.custom_mode, 0, 2 ** 32 - 1)
+    return mav.current_mode_encode(standard_mode(custom), custom, 0)
+
+
+def encode_available_modes(mav) -> list:
+    """AVAILABLE_MODES for every mode, in custom_mode order (mode_index from 1)."""
+    modes = list(FlightMode)
+    return [mav.available_modes_encode(len(modes), k + 1, standard_mode(int(mode)), int(mode), mode_properties(mode),
+                                       mode.name.encode()) for k, mode in enumerate(modes)]
 
 
 def sensor_bits(t: VehicleTelemetry) -> tuple[int, int, int]:
@@ -279,6 +292,7 @@ TELEMETRY_ENCODERS = {
     m.MAVLINK_MSG_ID_DRAGON_GRASP_STATUS: encode_grasp_status,
     m.MAVLINK_MSG_ID_DRAGON_MANIPULATION_STATUS: encode_manipulation_status,
     m.MAVLINK_MSG_ID_MISSION_CURRENT: encode_mission_current,
+    m.MAVLINK_MSG_ID_CURRENT_MODE: encode_current_mode,
 }
 
 # default stream rates in Hz (0 = only on request); SET_MESSAGE_INTERVAL changes them at run time
@@ -299,6 +313,7 @@ DEFAULT_STREAM_HZ = {
     m.MAVLINK_MSG_ID_DRAGON_GRASP_STATUS: 1.0,
     m.MAVLINK_MSG_ID_DRAGON_MANIPULATION_STATUS: 1.0,
     m.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    m.MAVLINK_MSG_ID_CURRENT_MODE: 0.5,          # the standard's nominal rate; also sent at every mode change
 }
 
 

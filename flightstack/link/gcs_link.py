@@ -125,6 +125,7 @@ class GcsLink:
         self.rx_ignored = 0          # valid packets not for us (other target, our own echo)
         self.handler_errors = 0
         self._next_heartbeat_s: float | None = None
+        self._sent_mode: int | None = None
         self._prearm_said: tuple[frozenset, float] | None = None
         self._encode_failed: set[int] = set()
         self._closed = False
@@ -169,6 +170,12 @@ class GcsLink:
                 self._record(msg.get_msgbuf())
                 self._handle((transport, peer), msg, now_s)
         self._send_heartbeat_if_due(now_s)
+        if self.telemetry.custom_mode != self._sent_mode:     # CURRENT_MODE at every mode change (standard modes)
+            if self._sent_mode is not None:
+                msg = self._encode(m.MAVLINK_MSG_ID_CURRENT_MODE)
+                if msg is not None:
+                    self.broadcast(msg)
+            self._sent_mode = self.telemetry.custom_mode
         for msg_id in self.schedule.due(now_s):
             msg = self._encode(msg_id)
             if msg is not None:

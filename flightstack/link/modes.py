@@ -3,8 +3,10 @@
 The commander imports `FlightMode` for its state machine; the link reports it and validates MAV_CMD_DO_SET_MODE
 against it. The vehicle announces itself as MAV_TYPE_GENERIC_MULTIROTOR with MAV_AUTOPILOT_GENERIC: an articulated
 robot with four vectored dual-rotor units is no ArduCopter quadrotor, and a QUADROTOR type would make
-pymavlink/MAVProxy show Copter names (STABILIZE, LOITER, ...) for our numbers. Ground stations built on pymavlink
-(MAVProxy, our tools) learn our names from `~/.pymavlink/custom_mode_map.json`; `write_pymavlink_mode_map` writes it.
+pymavlink/MAVProxy show Copter names (STABILIZE, LOITER, ...) for our numbers. Ground stations learn our names from
+the vehicle itself by the MAVLink standard-modes messages (AVAILABLE_MODES on request, CURRENT_MODE streamed; for
+MAVProxy: tools/gcs/mavproxy_modes.py); pymavlink-based tools can also read `~/.pymavlink/custom_mode_map.json`,
+which `write_pymavlink_mode_map` writes.
 
 This module imports nothing but the standard library (the numbers below are checked against the dialect in tests).
 """
@@ -36,6 +38,40 @@ class FlightMode(IntEnum):
     MANIPULATE = 7  # moving the scene object with the end effectors
     AUTO = 8        # flying the uploaded mission (MAVLink mission protocol)
     RTL = 9         # returning to the takeoff point, then LAND
+
+
+# MAV_STANDARD_MODE (common.xml) of our modes, for AVAILABLE_MODES / CURRENT_MODE (MAVLink standard modes): a
+# ground station that knows nothing of DRAGON learns the names from AVAILABLE_MODES and what each one is from these
+MAV_STANDARD_MODE_NON_STANDARD, MAV_STANDARD_MODE_POSITION_HOLD = 0, 1
+MAV_STANDARD_MODE_SAFE_RECOVERY, MAV_STANDARD_MODE_MISSION = 5, 6
+MAV_STANDARD_MODE_LAND, MAV_STANDARD_MODE_TAKEOFF = 7, 8
+MAV_MODE_PROPERTY_NOT_USER_SELECTABLE = 2
+STANDARD_MODE = {FlightMode.HOVER: MAV_STANDARD_MODE_POSITION_HOLD, FlightMode.AUTO: MAV_STANDARD_MODE_MISSION,
+                 FlightMode.RTL: MAV_STANDARD_MODE_SAFE_RECOVERY, FlightMode.LAND: MAV_STANDARD_MODE_LAND,
+                 FlightMode.TAKEOFF: MAV_STANDARD_MODE_TAKEOFF}
+# modes a ground station cannot switch to by DO_SET_MODE alone (TRANSFORM needs a pose; GRASP and MANIPULATE are
+# entered by their commands)
+NOT_SELECTABLE = {FlightMode.TRANSFORM, FlightMode.GRASP, FlightMode.MANIPULATE}
+
+
+def standard_mode(custom_mode: int) -> int:
+    """MAV_STANDARD_MODE of a custom_mode number (NON_STANDARD for modes with no standard equivalent)."""
+    try:
+        return STANDARD_MODE.get(FlightMode(int(custom_mode)), MAV_STANDARD_MODE_NON_STANDARD)
+    except ValueError:
+        return MAV_STANDARD_MODE_NON_STANDARD
+
+
+def custom_mode_of_standard(standard: int) -> int | None:
+    """Our custom_mode for a MAV_STANDARD_MODE (None if we have no such mode)."""
+    for mode, std in STANDARD_MODE.items():
+        if std == standard:
+            return int(mode)
+    return None
+
+
+def mode_properties(mode: FlightMode) -> int:
+    return MAV_MODE_PROPERTY_NOT_USER_SELECTABLE if mode in NOT_SELECTABLE else 0
 
 
 def mode_name(custom_mode: int) -> str:
