@@ -101,3 +101,22 @@ def test_mavlogdump_reads_the_sitl_tlog(flight):
     for mtype in ("HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "STATUSTEXT", "COMMAND_ACK"):
         assert seen[mtype] == s["message_counts"][mtype] > 0, mtype
     assert "Landed, disarmed" in dump.stdout
+
+
+def test_stock_mavlogdump_decodes_every_dragon_message_of_the_sitl_tlog(flight):
+    """After the README's set-up (make install puts the `dragon` dialect where pymavlink finds it), the venv's
+    mavlogdump.py decodes every DRAGON_* message the flight logged: none is UNKNOWN, and the counts are ours."""
+    from tools import gen_dialect
+    tlog, _, _ = flight
+    assert gen_dialect.installed_is_current(), "run `make install` (python -m tools.gen_dialect --install)"
+    mavlogdump = os.path.join(os.path.dirname(sys.executable), "mavlogdump.py")
+    dump = subprocess.run([sys.executable, mavlogdump, "--dialect", "dragon", str(tlog)], capture_output=True,
+                          text=True, timeout=120, env={k: v for k, v in os.environ.items() if k != "MAVLINK20"})
+    assert dump.returncode == 0, dump.stderr[-2000:]
+    seen = Counter(line.split()[2] for line in dump.stdout.splitlines() if len(line.split()) > 2)
+    assert not [k for k in seen if k.startswith("UNKNOWN")], seen
+    rc, s, _ = run_json("log", "summary", tlog, "--json")
+    dragon = {k: v for k, v in s["message_counts"].items() if k.startswith("DRAGON_")}
+    assert {"DRAGON_CONTROL_STATUS", "DRAGON_JOINT_STATUS", "DRAGON_LOOP_STATUS"} <= set(dragon)
+    for mtype, n in dragon.items():
+        assert seen[mtype] == n, mtype

@@ -102,8 +102,8 @@ def test_export_writes_one_csv_per_message_type(flight_tlog, tmp_path):
         assert len(rows) == n + 1, mtype
     with open(tmp_path / "DRAGON_CONTROL_STATUS.csv") as f:
         rows = list(csv.DictReader(f))
-    assert [float(rows[-1][f"thrust_{i}"]) for i in range(4)] == [18.0, 19.0, 20.0, 21.0]
-    assert float(rows[-1]["t"]) == pytest.approx(float(rows[-1]["time_usec"]) * 1e-6)
+    assert [float(rows[-1][f"thrust_{i} [N]"]) for i in range(4)] == [18.0, 19.0, 20.0, 21.0]
+    assert float(rows[-1]["t [s]"]) == pytest.approx(float(rows[-1]["time_usec [us]"]) * 1e-6)
     with open(tmp_path / "HEARTBEAT.csv") as f:
         hb = list(csv.DictReader(f))
     assert {r["src_system"] for r in hb} == {"1", "255"}                  # both directions of the link

@@ -2,7 +2,10 @@
 
     dragon log summary FILE.tlog [--json]          duration, modes and transitions, arming, commands, status texts,
                                                    errors, loop statistics, allocation branches, tracking RMS
-    dragon log export FILE.tlog --csv DIR [--type T ...]   one CSV per message type
+    dragon log export FILE.tlog --csv DIR [--type T ...]   one CSV per message type, vectors ENU/FLU, units in
+                                                   the header (tools/log_export.py)
+    dragon log dump FILE.tlog [--types T,...] [--format standard|json|csv]   pymavlink's mavlogdump output,
+                                                   DRAGON_* messages decoded (tools/log_dump.py)
     dragon log plot FILE.tlog --out DIR            PNGs: position, attitude, rotors (Fig. 13), gyro + spectrum
                                                    (Fig. 14), joints, external wrench, allocation, loop timing
 Time is the vehicle's clock (simulation time in SITL); frames ENU/FLU (tools/logs.py).
@@ -37,17 +40,28 @@ def _summary(args) -> int:
 
 def _export(args) -> int:
     from tools.cli import CommandError
-    from tools.logs import LogError, export_csv
+    from tools.log_export import export_enu_csv
+    from tools.logs import LogError
     log = _read(args.file)
     types = [t for item in args.type for t in item.split(",") if t]
     try:
-        paths = export_csv(log, args.csv, types or None)
+        paths = export_enu_csv(log, args.csv, types or None)
     except LogError as e:
         raise CommandError(str(e)) from None
     for p in paths:
         print(p)
     print(f"wrote {len(paths)} CSV files to {args.csv}", file=sys.stderr)
     return 0
+
+
+def _dump(args) -> int:
+    from tools.cli import CommandError
+    from tools.log_dump import dump
+    try:
+        return dump(args.file, types=args.types, nottypes=args.nottypes, fmt=args.format, csv_sep=args.csv_sep,
+                    condition=args.condition, show_source=args.show_source)
+    except ValueError as e:
+        raise CommandError(str(e)) from None
 
 
 def _plot(args) -> int:
@@ -67,7 +81,7 @@ def _plot(args) -> int:
 
 
 def register(subparsers) -> None:
-    parser = subparsers.add_parser("log", help="flight logs: summary, CSV export, plots",
+    parser = subparsers.add_parser("log", help="flight logs: summary, dump, CSV export, plots",
                                    description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="log_action", metavar="ACTION")
     sub.required = True
@@ -81,6 +95,15 @@ def register(subparsers) -> None:
     p.add_argument("--type", action="append", default=[], metavar="TYPE",
                    help="only these message types (repeatable or comma-separated)")
     p.set_defaults(handler=_export)
+    p = sub.add_parser("dump", help="every message as pymavlink's mavlogdump prints it (DRAGON dialect)")
+    p.add_argument("file", metavar="FILE.tlog")
+    p.add_argument("--types", default=None, metavar="T,...", help="only these types (comma separated, wildcards)")
+    p.add_argument("--nottypes", default=None, metavar="T,...", help="not these types")
+    p.add_argument("--format", default="standard", help="standard (default), json or csv (csv needs --types)")
+    p.add_argument("--csv-sep", default=None, metavar="SEP", help="CSV column separator ('tab' for tabs)")
+    p.add_argument("--condition", default=None, help="mavlogdump condition, e.g. 'HEARTBEAT.custom_mode==3'")
+    p.add_argument("--show-source", action="store_true", help="show source system and component")
+    p.set_defaults(handler=_dump)
     p = sub.add_parser("plot", help="PNG plots an engineer wants after a flight")
     p.add_argument("file", metavar="FILE.tlog")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory")
