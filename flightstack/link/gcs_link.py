@@ -6,8 +6,8 @@ their intervals, a few values of any parameter list stream, and queued STATUSTEX
 a request came from; telemetry, PARAM_SET echoes and STATUSTEXT go to every link. Every packet in or out is
 recorded in the .tlog by a writer thread. No other thread touches the handler or controller state.
 
-All links share one packet sequence, so telemetry is packed once; a link sees gaps in `seq` only where a reply
-went to another link.
+Every link has its own packet sequence (MAVLink numbers packets per channel), so a ground station sees a gap in
+`seq` only for a packet lost on its own link; telemetry payloads are packed once and framed per link.
 """
 from __future__ import annotations
 
@@ -16,6 +16,8 @@ from importlib import metadata
 
 from .api import CommandHandler
 from .commands import Command, CommandDispatcher
+from params.mavlink.wire import Packer, message_payload
+
 from .dialect import PacketEncoder, mavlink as m
 from .encode import DEFAULT_STREAM_HZ, TELEMETRY_ENCODERS, encode_autopilot_version, encode_heartbeat, \
     encode_sys_status
@@ -97,6 +99,7 @@ class GcsLink:
         self.sysid, self.compid, self.mav_type = sysid, compid, mav_type
         self._encoder = PacketEncoder(sysid, compid)
         self.mav = self._encoder.mav
+        self._packers: dict[int, Packer] = {}      # MAVLink sequence numbers are per link (channel)
         self.transports: list[Transport] = []
         try:
             for url in urls:
@@ -211,18 +214,27 @@ class GcsLink:
         self.close()
 
     # ------------------------------------------------------------------ Outbox (used by the protocol handlers)
+    def _packer(self, transport) -> Packer:
+        packer = self._packers.get(id(transport))
+        if packer is None:
+            packer = self._packers[id(transport)] = Packer(self.sysid, self.compid)
+        return packer
+
     def reply(self, route, msg) -> None:
         """Send `msg` to the transport and peer a request came from."""
         transport, peer = route
-        data = self._encoder.pack(msg)
+        data = self._packer(transport).pack_message(msg)
         self._record(data)
         transport.send(data, peer)
 
     def broadcast(self, msg) -> None:
-        """Send `msg` to every peer of every transport."""
-        data = self._encoder.pack(msg)
-        self._record(data)
-        for transport in self.transports:
+        """Send `msg` to every peer of every transport: the payload packed once, framed with each link's own
+        sequence number (so a ground station's loss figure counts only what was sent on its link)."""
+        msg_id, payload = message_payload(msg)
+        for k, transport in enumerate(self.transports):
+            data = self._packer(transport).frame(msg_id, payload)
+            if k == 0:
+                self._record(data)
             transport.send(data)
 
     # ------------------------------------------------------------------ input

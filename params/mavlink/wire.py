@@ -221,6 +221,20 @@ def layout(msg_id: int) -> Layout:
 
 
 # ------------------------------------------------------------------------------------------------ packing
+def payload_of(msg_id: int, args) -> bytes:
+    """The MAVLink 2 payload of message `msg_id` with fields `args`, truncated as pymavlink does (>= 1 byte)."""
+    lay = _LAYOUTS.get(msg_id) or layout(msg_id)
+    payload = lay.payload(*args)
+    return payload.rstrip(b"\x00") or payload[:1]
+
+
+def message_payload(msg) -> tuple[int, bytes]:
+    """(id, payload) of a pymavlink message object (its char fields as the raw bytes it holds)."""
+    msg_id = type(msg).id   # not msg.id: HIGHRES_IMU and others have a field named id
+    lay = _LAYOUTS.get(msg_id) or layout(msg_id)
+    return msg_id, payload_of(msg_id, lay.object_fields(msg))
+
+
 class Packer:
     """MAVLink 2 packets as (sysid, compid) with one running sequence number (`seq`, as pymavlink's)."""
 
@@ -230,9 +244,12 @@ class Packer:
     def pack(self, msg_id: int, args) -> bytes:
         """One packet of message `msg_id` with fields `args` (the `<name>_encode` order); advances seq.
         struct.error / IndexError / TypeError on values that do not fit the fields."""
+        return self.frame(msg_id, payload_of(msg_id, args))
+
+    def frame(self, msg_id: int, payload: bytes) -> bytes:
+        """The packet around a `payload_of` payload, with this packer's next sequence number (advances seq): one
+        payload framed for several links, each with a sequence of its own."""
         lay = _LAYOUTS.get(msg_id) or layout(msg_id)
-        payload = lay.payload(*args)
-        payload = payload.rstrip(b"\x00") or payload[:1]   # MAVLink 2 truncation, as pymavlink (>= 1 byte)
         packet = _H2.pack(STX_V2, len(payload), 0, 0, self.seq, self.sysid, self.compid, msg_id & 0xFFFF,
                           msg_id >> 16) + payload
         crc = crc_x25(packet[1:] + lay.crc_byte, 0xFFFF)
@@ -241,9 +258,7 @@ class Packer:
 
     def pack_message(self, msg) -> bytes:
         """A pymavlink message object packed like `pack` (its char fields as the raw bytes it holds)."""
-        msg_id = type(msg).id   # not msg.id: HIGHRES_IMU and others have a field named id
-        lay = _LAYOUTS.get(msg_id) or layout(msg_id)
-        return self.pack(msg_id, lay.object_fields(msg))
+        return self.frame(*message_payload(msg))
 
 
 # ------------------------------------------------------------------------------------------------ decoding
