@@ -104,7 +104,8 @@ def _monitor(args) -> int:
     if args.json:
         print(json.dumps(snap, indent=None if args.compact else 2, default=_json_default))
     else:
-        Console().print(render(snap))
+        out = Console()
+        out.print(render(snap, *out.size))
     if args.once and not snap.get("complete"):
         print(f"dragon gcs monitor: incomplete snapshot, missing {', '.join(snap['missing'])}", file=sys.stderr)
         return EXIT_NO_ANSWER

@@ -127,8 +127,9 @@ class LinkStats:
     """Link health from what the vehicle sends: packets received and lost (gaps in its MAVLink sequence numbers),
     per-message rates and heartbeat age, over the whole session and over the last RATE_WINDOW_S seconds.
 
-    The vehicle numbers all its links with one sequence, so a reply it sends to another ground station shows here
-    as a gap too: 'lost' is an upper bound of what this link dropped."""
+    The vehicle numbers each link's packets with a sequence of its own (MAVLink's per-channel sequence), so 'lost'
+    counts what the vehicle sent on this link and this link dropped; replies to other ground stations are not
+    gaps here. Sequences are tracked per source (system, component)."""
 
     def __init__(self, clock=time.monotonic) -> None:
         self.clock = clock

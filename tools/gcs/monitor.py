@@ -42,6 +42,8 @@ class Monitor:
         self.client = client
         self.state = VehicleState()
         self.watch = list(watch_params or [])
+        if client.vehicle_heartbeat is not None:   # the heartbeat connect() waited for: the header knows the state
+            self.state.feed(client.vehicle_heartbeat)
         client.add_observer(self.state.feed)
         self._next_prearm = 0.0
         self.renders = 0
@@ -120,8 +122,13 @@ def _table(title: str, columns: list[str], *, box=None) -> Table:
     return t
 
 
-def render(snap: dict) -> Group:
-    """The dashboard for one snapshot (a rich renderable)."""
+COMPACT_WIDTH, COMPACT_HEIGHT = 120, 40     # below either, the compact layout (every panel fits 80x24)
+
+
+def render(snap: dict, width: int | None = None, height: int | None = None) -> Group:
+    """The dashboard for one snapshot (a rich renderable); the compact layout on a terminal smaller than
+    COMPACT_WIDTH x COMPACT_HEIGHT (None: the full layout)."""
+    compact = (width is not None and width < COMPACT_WIDTH) or (height is not None and height < COMPACT_HEIGHT)
     link = snap.get("link") or {}
     age = link.get("heartbeat_age_s")
     stale = age is None or age > 3.0
@@ -140,6 +147,16 @@ def render(snap: dict) -> Group:
     head.append("  ARMED " if snap.get("armed") else "  disarmed ", style="bold red" if snap.get("armed") else "dim")
     head.append(f" {snap.get('system_status') or '?'}  {snap.get('landed_state') or ''}  ")
     head.append(f"t={_num(snap.get('vehicle_time_s'), '{:.2f}')} s")
+    if compact:   # one header line: no URL, no message rate
+        head = Text(no_wrap=True, overflow="ellipsis")
+        head.append(f"DRAGON {v['sysid']}:{v['compid']} " if v else "no vehicle ", style="bold" if v else "bold red")
+        head.append(f"HB {_num(age, '{:.1f}')} s ", style="bold red" if stale else "green")
+        head.append(f"loss {loss:.1f}% ({link.get('lost', 0)}) ", style="red" if loss > 1.0 else "green")
+        head.append(f" {mode} ", style="reverse " + MODE_STYLES.get(mode, ""))
+        head.append(" ARMED " if snap.get("armed") else " disarmed ", style="bold red" if snap.get("armed") else "dim")
+        head.append(f"{snap.get('system_status') or '?'} {snap.get('landed_state') or ''} "
+                    f"t={_num(snap.get('vehicle_time_s'), '{:.1f}')} s")
+        return _render_compact(snap, head)
 
     # pose with targets and errors
     pose = _table("pose", ["ENU", "value", "target", "error"])
@@ -235,6 +252,74 @@ def render(snap: dict) -> Group:
     return Group(head, grid, Panel(texts, title="status texts"))
 
 
+def _render_compact(snap: dict, head: Text) -> Group:
+    """80x24: two header lines, then pose | health, rotors | joints, allocation + loop | status texts, all framed,
+    with short labels so no name is cut (pose rates, static torques and the wrench estimate are left out)."""
+    from rich import box
+    frame = dict(box=box.ROUNDED, padding=(0, 0))
+    pose = _table("pose", ["ENU", "value", "target", "err"])
+    cog, att = snap.get("cog") or {}, snap.get("attitude") or {}
+    p, tgt, err = cog.get("position") or [None] * 3, cog.get("target") or [None] * 3, cog.get("error") or [None] * 3
+    for i, axis in enumerate("xyz"):
+        pose.add_row(f"{axis} m", _num(p[i], "{:+.2f}"), _num(tgt[i], "{:+.2f}"), _num(err[i], "{:+.3f}"))
+    rpy, aerr = att.get("rpy") or [None] * 3, att.get("error") or [None] * 3
+    targets = [0.0, 0.0, att.get("yaw_target")] if att else [None] * 3
+    for i, axis in enumerate(("roll", "pitch", "yaw")):
+        pose.add_row(f"{axis} deg", _deg(rpy[i]), _deg(targets[i]), _deg(aerr[i]))
+
+    health = snap.get("health") or {}
+    hl = Text()
+    for name, status in (health.get("sensors") or {}).items():
+        hl.append(f"{name} ", style="bold")
+        hl.append(f"{status} ", style="green" if status == "ok" else "red")
+    hl.append(f"\nload {_num(health.get('load_pct'), '{:.0f}')}% batt {_num(health.get('battery_v'), '{:.1f}')} V")
+    pre = snap.get("prearm") or {}
+    hl.append("\npre-arm: ")
+    if pre.get("ok"):
+        hl.append("ready", style="green")
+    elif pre.get("ok") is None:
+        hl.append("unknown", style="dim")
+    else:
+        hl.append("NOT READY", style="bold red")
+        for prob in (pre.get("problems") or ["(no reason yet)"])[:2]:
+            hl.append(f"\n {prob}", style="red")
+
+    rot = snap.get("rotors") or {}
+    rotors = _table("rotors", ["#", "thrust N", "phi deg", "theta deg"])
+    for i, (f, ph, th) in enumerate(zip(rot.get("thrust") or [], rot.get("phi") or [], rot.get("theta") or [])):
+        rotors.add_row(str(i + 1), _num(f, "{:.2f}"), _deg(ph), _deg(th))
+    js = snap.get("joints") or {}
+    joints = _table("joints", ["joint", "q deg", "target", "tau Nm"])
+    for name, q, qt, tq in zip(js.get("names") or [], js.get("q") or [], js.get("q_target") or [],
+                               js.get("torque") or []):
+        joints.add_row(name, _deg(q), _deg(qt), _num(tq, "{:+.2f}"))
+
+    alloc, loop = snap.get("allocation") or {}, snap.get("loop") or {}
+    al = Text()
+    if alloc:
+        branch = alloc.get("branch", "?")
+        al.append(f"{alloc.get('method')} ")
+        al.append(branch, style="green" if branch == "normal" else "bold yellow")
+        al.append(f" f_min {_num(alloc.get('f_min'), '{:.1f}')} N")
+    if loop:
+        over = loop.get("overruns", 0)
+        al.append(f"\n{_num(loop.get('rate_hz'), '{:.0f}')} Hz p99 {_num(loop.get('tick_us_p99'), '{:.0f}')} us "
+                  f"over {over}", style="red" if over else "")
+    texts = Text(no_wrap=True, overflow="ellipsis")
+    for t in list(snap.get("status_texts") or [])[-2:]:
+        texts.append(t["text"] + "\n", style=SEVERITY_STYLES.get(t["severity"], ""))
+    texts.rstrip()
+
+    grid = Table.grid(expand=True, padding=(0, 0))
+    grid.add_column(ratio=1)
+    grid.add_column(ratio=1)
+    grid.add_row(Panel(pose, title="CoG pose (ENU)", **frame), Panel(hl, title="health", **frame))
+    grid.add_row(Panel(rotors, title="rotors", **frame),
+                 Panel(joints, title=f"joints ({js.get('pose') or '-'})", **frame))
+    grid.add_row(Panel(al, title="allocation / loop", **frame), Panel(texts, title="status texts", **frame))
+    return Group(head, grid)
+
+
 def run_live(monitor: Monitor, console: Console, *, duration: float | None = None, refresh_hz: float = 5.0) -> dict:
     """The interactive dashboard until Ctrl-C or `duration` seconds; returns the last snapshot."""
     from rich.live import Live
@@ -242,12 +327,16 @@ def run_live(monitor: Monitor, console: Console, *, duration: float | None = Non
     period = 1.0 / max(0.5, refresh_hz)
     start = time.monotonic()
     next_draw = start
-    with Live(render(monitor.snapshot()), console=console, auto_refresh=False, transient=False) as live:
+    def draw():
+        w, h = console.size
+        return render(monitor.snapshot(), w, h)
+
+    with Live(draw(), console=console, auto_refresh=False, transient=False) as live:
         try:
             while duration is None or time.monotonic() - start < duration:
                 monitor.pump(max(0.0, min(0.05, next_draw - time.monotonic())))
                 if time.monotonic() >= next_draw:
-                    live.update(render(monitor.snapshot()), refresh=True)
+                    live.update(draw(), refresh=True)
                     monitor.renders += 1
                     next_draw = time.monotonic() + period
         except KeyboardInterrupt:
