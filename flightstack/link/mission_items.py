@@ -64,6 +64,13 @@ class MissionItem:
     z: float = 0.0
     autocontinue: int = 1
 
+    def __post_init__(self) -> None:
+        # the wire's types: params and z float32, the rest integers (so an item equals what comes back)
+        for name in ("param1", "param2", "param3", "param4", "z"):
+            object.__setattr__(self, name, _f32(getattr(self, name)))
+        for name in ("seq", "frame", "command", "x", "y", "autocontinue"):
+            object.__setattr__(self, name, int(getattr(self, name)))
+
     def _key(self) -> tuple:
         return tuple("nan" if isinstance(v, float) and math.isnan(v) else v for v in
                      (self.seq, self.frame, self.command, self.param1, self.param2, self.param3, self.param4, self.x,

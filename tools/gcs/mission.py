@@ -44,7 +44,7 @@ def _mission_text(msg) -> str | None:
     return None
 
 
-def _collect_text(client, texts: list, wait_s: float = 0.3) -> str | None:
+def _collect_text(client, texts: list, wait_s: float = 1.0) -> str | None:
     """The vehicle's mission STATUSTEXT (it follows the ACK)."""
     deadline = time.monotonic() + wait_s
     while not texts and time.monotonic() < deadline:
@@ -62,13 +62,14 @@ def upload(client, items: list[MissionItem]) -> MissionOutcome:
         client.mav.mission_count_send(ts, tc, len(items), d.MAV_MISSION_TYPE_MISSION)
         last = time.monotonic()
         started = False
-        while time.monotonic() - last < STEP_TIMEOUT_S:
+        ack = None
+        while time.monotonic() - last < STEP_TIMEOUT_S and ack is None:
             for msg in client.poll(0.05):
                 t = _mission_text(msg)
                 if t:
                     texts.append(t)
                 kind = msg.get_type()
-                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and msg.mission_type == 0:
+                if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and msg.mission_type == 0 and ack is None:
                     seq = int(msg.seq)
                     if not 0 <= seq < len(items):
                         continue
@@ -84,8 +85,11 @@ def upload(client, items: list[MissionItem]) -> MissionOutcome:
                         client.mav.mission_item_send(ts, tc, seq, it.frame, it.command, int(seq == 0),
                                                      it.autocontinue, it.param1, it.param2, it.param3, it.param4,
                                                      it.x / scale, it.y / scale, it.z, d.MAV_MISSION_TYPE_MISSION)
-                elif kind == "MISSION_ACK" and msg.mission_type == 0:
-                    return MissionOutcome(int(msg.type), _collect_text(client, texts))
+                elif kind == "MISSION_ACK" and msg.mission_type == 0 and ack is None:
+                    ack = int(msg.type)      # the rest of this batch may hold the reason: keep reading it
+        if ack is not None:
+            # the reason follows a refusal; an acceptance says "N items accepted"
+            return MissionOutcome(ack, _collect_text(client, texts, 1.0 if ack else 0.3))
         if started:
             break    # the vehicle started asking and then went silent: it drops the upload itself
     return MissionOutcome(None, texts[-1] if texts else None)
@@ -127,7 +131,7 @@ def clear(client) -> MissionOutcome:
         client.mav.mission_clear_all_send(ts, tc, d.MAV_MISSION_TYPE_MISSION)
         msg = client.wait_for(lambda m: m.get_type() == "MISSION_ACK" and m.mission_type == 0, STEP_TIMEOUT_S)
         if msg is not None:
-            return MissionOutcome(int(msg.type), _collect_text(client, texts, 0.3 if msg.type else 0.0))
+            return MissionOutcome(int(msg.type), _collect_text(client, texts, 1.0 if msg.type else 0.0))
     return MissionOutcome(None)
 
 
