@@ -24,7 +24,7 @@ from flightstack.runtime import sync as S
 from flightstack.runtime.mission import cross_track
 from params.mavlink import dragon as mavlink
 
-from .scenarios import SETTLE_S, Scenario, ScenarioContext, ScenarioFailed
+from .scenarios import SCENARIOS, Scenario, ScenarioContext, ScenarioFailed
 
 PLAN = Path(__file__).resolve().parent / "missions" / "square.plan"
 UPLOAD_TIMEOUT_S = 10.0
@@ -177,10 +177,12 @@ def mission(ctx: ScenarioContext, opt: dict, from_gcs: bool = False):
                              "once")
 
 
-SCENARIO = Scenario("mission", mission, 180.0, ("mission",), (0.15, 0.15, 0.08), (0.06, 0.06, 0.06),
+# limits: the paper's real-robot RMS of the transformation flight (section 5.2.1), as the transform scenario uses
+_TRANSFORM = SCENARIOS["transform"]
+SCENARIO = Scenario("mission", mission, 180.0, ("mission",), _TRANSFORM.pos_limit, _TRANSFORM.att_limit,
                     "a waypoint square at 1.5 m from tools/sitl/missions/square.plan, flown in AUTO with a "
                     "transformation between two legs; duration = the time limit of the mission; limits: the "
-                    "controller's position error along moving legs and transformations")
+                    "paper's real-robot RMS of the transformation flight (5.2.1), over the whole mission")
 
 
 def mission_from_gcs(ctx: ScenarioContext, opt: dict):
