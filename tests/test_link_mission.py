@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from flightstack.link import GcsLink, VehicleTelemetry, geo
+from flightstack.link import CommandResult, FlightMode, GcsLink, VehicleTelemetry, geo
 from flightstack.link.dialect import mavlink as d
 from flightstack.link.mission_items import MissionItem, position_enu
 from flightstack.link.mission_protocol import UPLOAD_RETRIES, UPLOAD_RETRY_S
@@ -31,19 +31,16 @@ class MissionCommander(SimpleCommander):
         self.refuse = None
 
     def mission_replace(self, items):
-        from flightstack.link import CommandResult
         if self.refuse:
             return CommandResult.denied(self.refuse)
         self.mission = items
         return CommandResult.accepted()
 
     def mission_clear(self):
-        from flightstack.link import CommandResult
         self.mission = ()
         return CommandResult.accepted()
 
     def mission_set_current(self, seq):
-        from flightstack.link import CommandResult
         self.current = seq
         return CommandResult.accepted()
 
@@ -277,3 +274,59 @@ def test_geodetic_projection_against_closed_forms():
     rng = np.random.default_rng(3)
     for n, e in rng.uniform(-800, 800, size=(50, 2)):
         assert geo.project(*geo.reproject(n, e)) == pytest.approx((n, e), abs=1e-6)
+
+
+def command(h, cmd, *params):
+    p = list(params) + [0.0] * (7 - len(params))
+    h.clear_sent()
+    h.feed(d.MAVLink_command_long_message(1, 1, cmd, 0, *p))
+    acks = [a for a in h.sent("COMMAND_ACK") if a.command == cmd]
+    assert len(acks) == 1
+    return acks[0]
+
+
+def test_mission_commands_are_validated_and_reach_the_handler():
+    h = Harness()
+    calls = []
+    h.handler.mission_start = lambda first: calls.append(("start", first)) or CommandResult.accepted()
+    h.handler.mission_pause = lambda pause: calls.append(("pause", pause)) or CommandResult.accepted()
+    assert command(h, d.MAV_CMD_MISSION_START, 2, 0).result == d.MAV_RESULT_ACCEPTED
+    assert command(h, d.MAV_CMD_MISSION_START, -1, 0).result == d.MAV_RESULT_DENIED
+    assert command(h, d.MAV_CMD_DO_PAUSE_CONTINUE, 0).result == d.MAV_RESULT_ACCEPTED
+    assert command(h, d.MAV_CMD_DO_PAUSE_CONTINUE, 0.5).result == d.MAV_RESULT_DENIED
+    assert command(h, d.MAV_CMD_DO_SET_MISSION_CURRENT, 3).result == d.MAV_RESULT_ACCEPTED and h.handler.current == 3
+    assert calls == [("start", 2), ("pause", True)]
+    # a handler without RTL: UNSUPPORTED, as before; DO_LAND_START lands like NAV_LAND
+    assert command(h, d.MAV_CMD_NAV_RETURN_TO_LAUNCH).result == d.MAV_RESULT_UNSUPPORTED
+    h.handler.armed, h.handler.mode = True, FlightMode.HOVER
+    assert command(h, d.MAV_CMD_DO_LAND_START).result == d.MAV_RESULT_ACCEPTED and ("land",) in h.handler.calls
+
+
+def test_standard_modes_available_current_and_set():
+    h = Harness()
+    ack = command(h, d.MAV_CMD_REQUEST_MESSAGE, d.MAVLINK_MSG_ID_AVAILABLE_MODES, 0)
+    modes = h.sent("AVAILABLE_MODES")
+    assert ack.result == d.MAV_RESULT_ACCEPTED and len(modes) == len(FlightMode)
+    assert [(m.mode_index, m.custom_mode, m.mode_name) for m in modes] == [
+        (k + 1, int(f), f.name) for k, f in enumerate(FlightMode)]
+    std = {m.mode_name: m.standard_mode for m in modes}
+    assert (std["HOVER"], std["AUTO"], std["LAND"], std["RTL"], std["TAKEOFF"], std["IDLE"]) == (
+        d.MAV_STANDARD_MODE_POSITION_HOLD, d.MAV_STANDARD_MODE_MISSION, d.MAV_STANDARD_MODE_LAND,
+        d.MAV_STANDARD_MODE_SAFE_RECOVERY, d.MAV_STANDARD_MODE_TAKEOFF, d.MAV_STANDARD_MODE_NON_STANDARD)
+    props = {m.mode_name: m.properties for m in modes}
+    assert props["TRANSFORM"] == d.MAV_MODE_PROPERTY_NOT_USER_SELECTABLE and props["HOVER"] == 0
+    command(h, d.MAV_CMD_REQUEST_MESSAGE, d.MAVLINK_MSG_ID_AVAILABLE_MODES, 4)
+    (one,) = h.sent("AVAILABLE_MODES")
+    assert one.mode_name == "HOVER"
+    assert command(h, d.MAV_CMD_REQUEST_MESSAGE, d.MAVLINK_MSG_ID_AVAILABLE_MODES, 99).result == d.MAV_RESULT_DENIED
+    # CURRENT_MODE at once when the mode changes
+    h.clear_sent()
+    h.tel.custom_mode = int(FlightMode.HOVER)
+    h.step()
+    (cur,) = h.sent("CURRENT_MODE")
+    assert (cur.standard_mode, cur.custom_mode) == (d.MAV_STANDARD_MODE_POSITION_HOLD, int(FlightMode.HOVER))
+    # DO_SET_STANDARD_MODE maps to our mode; a standard mode we lack is DENIED
+    h.handler.armed = True
+    assert command(h, d.MAV_CMD_DO_SET_STANDARD_MODE, d.MAV_STANDARD_MODE_LAND).result == d.MAV_RESULT_ACCEPTED
+    assert h.handler.mode == FlightMode.LAND
+    assert command(h, d.MAV_CMD_DO_SET_STANDARD_MODE, d.MAV_STANDARD_MODE_ORBIT).result == d.MAV_RESULT_DENIED

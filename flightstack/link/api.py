@@ -100,3 +100,25 @@ class CommandHandler(Protocol):
 
     def pose_names(self) -> list[str]:
         """Names of the robot description's poses (the link sorts them for MAV_CMD_DRAGON_TRANSFORM's index)."""
+
+
+class MissionHandler(Protocol):
+    """Optional methods of the handler for missions and RTL (the commander has them; runtime/mission.py). A
+    handler without them still stores valid missions (mission protocol) and answers their commands UNSUPPORTED.
+
+    `mission_replace(items)`: a complete, validated upload (MissionItem tuple, flightstack/link/mission_items.py);
+    a refusal keeps the old mission. `mission_clear()`, `mission_set_current(seq)`, `mission_start(first)`
+    (MAV_CMD_MISSION_START), `mission_pause(pause)` (MAV_CMD_DO_PAUSE_CONTINUE: True pauses),
+    `return_to_launch()` (MAV_CMD_NAV_RETURN_TO_LAUNCH). Each returns a CommandResult."""
+
+    def mission_replace(self, items) -> CommandResult: ...
+
+    def mission_clear(self) -> CommandResult: ...
+
+    def mission_set_current(self, seq: int) -> CommandResult: ...
+
+    def mission_start(self, first: int) -> CommandResult: ...
+
+    def mission_pause(self, pause: bool) -> CommandResult: ...
+
+    def return_to_launch(self) -> CommandResult: ...
