@@ -22,7 +22,7 @@ from .state import VehicleState
 SEVERITY_STYLES = {"EMERGENCY": "bold white on red", "ALERT": "bold white on red", "CRITICAL": "bold red",
                    "ERROR": "red", "WARNING": "yellow", "NOTICE": "cyan", "INFO": "white", "DEBUG": "dim"}
 MODE_STYLES = {"DISARMED": "dim", "IDLE": "yellow", "TAKEOFF": "cyan", "HOVER": "green", "TRANSFORM": "magenta",
-               "LAND": "cyan", "GRASP": "magenta", "MANIPULATE": "magenta"}
+               "LAND": "cyan", "GRASP": "magenta", "MANIPULATE": "magenta", "AUTO": "blue", "RTL": "cyan"}
 PREARM_REFRESH_S = 5.0
 # what a complete snapshot needs, and what --once asks the vehicle to send at once instead of waiting for a stream
 SNAPSHOT_MESSAGES = ("HEARTBEAT", "SYS_STATUS", "LOCAL_POSITION_NED", "ATTITUDE_QUATERNION", "DRAGON_CONTROL_STATUS",
