@@ -168,3 +168,17 @@ def test_cross_track_closed_form():
     assert cross_track([1.0, 0.3, 1.4], a, b) == pytest.approx(0.5)
     assert cross_track([-1.0, 0.0, 1.0], a, b) == pytest.approx(1.0)      # before the start: distance to a
     assert cross_track([3.0, 4.0, 1.0], a, a) == pytest.approx(5.0)
+
+
+def test_a_refused_takeoff_refuses_the_start_and_changes_nothing():
+    p = Plant()
+    p.tick(5)
+    c = p.c
+    c.mission_replace(mission(p))
+    c.arm(False)
+    p.tick()
+    p.mocap = False
+    p.tick()
+    res = c.mission_start(0)
+    assert res.result == MAV_RESULT_DENIED and "mocap" in res.text
+    assert c.mode == FlightMode.IDLE and not c.mission.active and c.mission.current == 0

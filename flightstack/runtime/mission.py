@@ -138,8 +138,10 @@ class MissionExecutor:
     def set_current(self, seq: int) -> CommandResult:
         if not 0 <= seq < len(self.items):
             return CommandResult.denied(f"Mission: no item {seq} (the mission has {len(self.items)})")
+        if self.active and not self.rtl and self.cmd.mode != FlightMode.AUTO:
+            return CommandResult.rejected(f"Mission: wait for {self.cmd.mode.name} to finish")
         self.current = seq
-        if self.active and not self.rtl and self.cmd.mode == FlightMode.AUTO:
+        if self.active and not self.rtl:
             self._begin_item()
         elif self.state == MISSION_STATE_COMPLETE:
             self.state = MISSION_STATE_NOT_STARTED
@@ -165,10 +167,20 @@ class MissionExecutor:
         self.state = MISSION_STATE_ACTIVE
         if mode != FlightMode.IDLE:
             self._enter(FlightMode.AUTO, f"Mission: started at item {seq}")
-        else:
-            self._say(f"Mission: started at item {seq}")
-        self._begin_item()
+            self._begin_item()
+            return CommandResult.accepted()
+        res = cmd.takeoff(self._takeoff_height(self.items[seq]))     # the first item: NAV_TAKEOFF
+        if not res.ok:
+            self.active = False
+            self.state = MISSION_STATE_PAUSED if self.state == MISSION_STATE_PAUSED else MISSION_STATE_NOT_STARTED
+            return CommandResult(res.result, f"Mission: {res.text}")
+        self.expect = FlightMode.TAKEOFF
+        self._say(f"Mission: started at item {seq}")
         return CommandResult.accepted()
+
+    def _takeoff_height(self, item: MissionItem) -> float:
+        home = self.cmd.home
+        return float(position_enu(item, home)[2] - home[2])
 
     def pause(self, pause: bool) -> CommandResult:
         if not pause:
@@ -310,16 +322,7 @@ class MissionExecutor:
                 self._enter(FlightMode.AUTO, f"Mission: item {self.current} failed: {res.text}; paused")
                 self.pause(True)
             return
-        home = cmd.home
-        target = position_enu(item, home)
-        if c == m.MAV_CMD_NAV_TAKEOFF and cmd.mode == FlightMode.IDLE:
-            self.expect = FlightMode.TAKEOFF
-            res = cmd.takeoff(float(target[2] - home[2]))
-            if not res.ok:
-                self._say(f"Mission: takeoff refused: {res.text}")
-                self.active = False
-                self.state = MISSION_STATE_PAUSED
-            return
+        target = position_enu(item, cmd.home)
         if cmd.mode != FlightMode.AUTO:
             self._enter(FlightMode.AUTO)
         here = cmd.targets.position
