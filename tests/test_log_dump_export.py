@@ -12,7 +12,6 @@ from pathlib import Path
 
 import pytest
 
-from flightstack.link.dialect import mavlink as d
 from tools import gen_dialect
 
 from .test_gcs_support import run_cli
