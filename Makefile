@@ -3,6 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+DIALECT := $(VENV)/.dialect-installed
 export NUMBA_CACHE_DIR := $(CURDIR)/build/numba-cache
 export MPLBACKEND := Agg
 
@@ -12,14 +13,19 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
-	$(PY) -m tools.gen_dialect --install
 	touch $(STAMP)
 
-install: $(STAMP)
+# our dialect as pymavlink's `dragon` dialect, so the stock tools (mavlogdump.py --dialect dragon, MAVProxy,
+# MAVLINK_DIALECT=dragon) decode DRAGON_* messages; again whenever the committed module changes
+$(DIALECT): $(STAMP) params/mavlink/dragon.py
+	$(PY) -m tools.gen_dialect --install
+	touch $(DIALECT)
+
+install: $(STAMP) $(DIALECT)
 
 # Bytecode written once up front: every SITL run starts three Python processes, and with PYTHONDONTWRITEBYTECODE
 # set (as on these machines) each would otherwise compile the 20k-line dialect module again (~0.5 s apiece).
-bytecode: $(STAMP)
+bytecode: $(STAMP) $(DIALECT)
 	$(PY) -m compileall -q params flightstack hal sim_bridge tools > /dev/null
 
 test: bytecode
