@@ -6,8 +6,8 @@ their intervals, a few values of any parameter list stream, and queued STATUSTEX
 a request came from; telemetry, PARAM_SET echoes and STATUSTEXT go to every link. Every packet in or out is
 recorded in the .tlog by a writer thread. No other thread touches the handler or controller state.
 
-All links share one packet sequence, so telemetry is packed once; a link sees gaps in `seq` only where a reply
-went to another link.
+Every link has its own packet sequence (MAVLink numbers packets per channel), so a ground station sees a gap in
+`seq` only for a packet lost on its own link; telemetry payloads are packed once and framed per link.
 """
 from __future__ import annotations
 
@@ -16,9 +16,12 @@ from importlib import metadata
 
 from .api import CommandHandler
 from .commands import Command, CommandDispatcher
+from params.mavlink.wire import Packer, message_payload
+
 from .dialect import PacketEncoder, mavlink as m
 from .encode import DEFAULT_STREAM_HZ, TELEMETRY_ENCODERS, encode_autopilot_version, encode_heartbeat, \
     encode_sys_status
+from .mission_protocol import MissionService
 from .modes import VEHICLE_MAV_TYPE
 from .param_protocol import ParamService
 from .statustext import SEVERITY_WARNING, StatusTextQueue
@@ -96,6 +99,7 @@ class GcsLink:
         self.sysid, self.compid, self.mav_type = sysid, compid, mav_type
         self._encoder = PacketEncoder(sysid, compid)
         self.mav = self._encoder.mav
+        self._packers: dict[int, Packer] = {}      # MAVLink sequence numbers are per link (channel)
         self.transports: list[Transport] = []
         try:
             for url in urls:
@@ -115,6 +119,7 @@ class GcsLink:
         self.params = ParamService(self.mav, registry, self, rate_hz=param_rate_hz)
         self.commands = CommandDispatcher(self.mav, handler, self, self.schedule, self._build_message,
                                           lambda: list(self.telemetry.prearm_reasons))
+        self.missions = MissionService(self.mav, handler, self)
         self.announce_prearm = announce_prearm
         self.sw_version = sw_version or _package_version()
         self.uid = uid
@@ -123,6 +128,7 @@ class GcsLink:
         self.rx_ignored = 0          # valid packets not for us (other target, our own echo)
         self.handler_errors = 0
         self._next_heartbeat_s: float | None = None
+        self._sent_mode: int | None = None
         self._prearm_said: tuple[frozenset, float] | None = None
         self._encode_failed: set[int] = set()
         self._closed = False
@@ -136,7 +142,15 @@ class GcsLink:
             "SET_MODE": lambda r, msg, now: self.commands.handle_set_mode_message(r, msg),
             "DRAGON_TRANSFORM_REQUEST": lambda r, msg, now: self.commands.handle_transform_request(r, msg),
             "SET_POSITION_TARGET_LOCAL_NED": lambda r, msg, now: self.commands.handle_position_target(r, msg, now),
-            "MISSION_REQUEST_LIST": self._on_mission_request_list,
+            "MISSION_REQUEST_LIST": self.missions.handle_request_list,
+            "MISSION_COUNT": self.missions.handle_count,
+            "MISSION_ITEM_INT": lambda r, msg, now: self.missions.handle_item(r, msg, now, True),
+            "MISSION_ITEM": lambda r, msg, now: self.missions.handle_item(r, msg, now, False),
+            "MISSION_REQUEST_INT": lambda r, msg, now: self.missions.handle_request(r, msg, now, True),
+            "MISSION_REQUEST": lambda r, msg, now: self.missions.handle_request(r, msg, now, False),
+            "MISSION_ACK": self.missions.handle_ack,
+            "MISSION_CLEAR_ALL": self.missions.handle_clear_all,
+            "MISSION_SET_CURRENT": self.missions.handle_set_current,
             "FILE_TRANSFER_PROTOCOL": self._on_ftp,
             "TIMESYNC": self._on_timesync,
             "PING": self._on_ping,
@@ -159,11 +173,18 @@ class GcsLink:
                 self._record(msg.get_msgbuf())
                 self._handle((transport, peer), msg, now_s)
         self._send_heartbeat_if_due(now_s)
+        if self.telemetry.custom_mode != self._sent_mode:     # CURRENT_MODE at every mode change (standard modes)
+            if self._sent_mode is not None:
+                msg = self._encode(m.MAVLINK_MSG_ID_CURRENT_MODE)
+                if msg is not None:
+                    self.broadcast(msg)
+            self._sent_mode = self.telemetry.custom_mode
         for msg_id in self.schedule.due(now_s):
             msg = self._encode(msg_id)
             if msg is not None:
                 self.broadcast(msg)
         self.params.service(now_s)
+        self.missions.service(now_s, self.telemetry)
         if self.announce_prearm:
             self._announce_prearm(now_s)
         for chunk in self.texts.due(now_s):
@@ -193,18 +214,27 @@ class GcsLink:
         self.close()
 
     # ------------------------------------------------------------------ Outbox (used by the protocol handlers)
+    def _packer(self, transport) -> Packer:
+        packer = self._packers.get(id(transport))
+        if packer is None:
+            packer = self._packers[id(transport)] = Packer(self.sysid, self.compid)
+        return packer
+
     def reply(self, route, msg) -> None:
         """Send `msg` to the transport and peer a request came from."""
         transport, peer = route
-        data = self._encoder.pack(msg)
+        data = self._packer(transport).pack_message(msg)
         self._record(data)
         transport.send(data, peer)
 
     def broadcast(self, msg) -> None:
-        """Send `msg` to every peer of every transport."""
-        data = self._encoder.pack(msg)
-        self._record(data)
-        for transport in self.transports:
+        """Send `msg` to every peer of every transport: the payload packed once, framed with each link's own
+        sequence number (so a ground station's loss figure counts only what was sent on its link)."""
+        msg_id, payload = message_payload(msg)
+        for k, transport in enumerate(self.transports):
+            data = self._packer(transport).frame(msg_id, payload)
+            if k == 0:
+                self._record(data)
             transport.send(data)
 
     # ------------------------------------------------------------------ input
@@ -234,11 +264,6 @@ class GcsLink:
     def _on_heartbeat(self, route, msg, now_s: float) -> None:
         if msg.type == MAV_TYPE_GCS:
             self.last_gcs_heartbeat_s = now_s
-
-    def _on_mission_request_list(self, route, msg, now_s: float) -> None:
-        # no missions on this vehicle: an empty list, so QGC's connect sequence completes
-        self.reply(route, self.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0,
-                                                        msg.mission_type))
 
     def _on_ftp(self, route, msg, now_s: float) -> None:
         payload = ftp_nak_payload(msg.payload)
