@@ -230,6 +230,24 @@ class MujocoBackend:
         self.d.mocap_quat[self.hand_mocap] = obj_quat
         self.d.eq_active[self.hand_eq] = 1
 
+    def link_bodies(self) -> np.ndarray:
+        """Body ids of the robot's links {L_i}, in link order."""
+        if not hasattr(self, "_link_bodies"):
+            self._link_bodies = np.array([self.m.body(n).id for n in self.built.names.link_bodies], dtype=int)
+        return self._link_bodies
+
+    def body_com_velocity(self, bodies: np.ndarray) -> np.ndarray:
+        """World linear velocity (n x 3) of the bodies' centres of mass, from MuJoCo's com-based velocities
+        (cvel: [angular; linear] at the subtree CoM of each body's root): v = v_c + w x (x_i - c)."""
+        d = self.d
+        cvel = d.cvel[bodies]
+        r = d.xipos[bodies] - d.subtree_com[self.m.body_rootid[bodies]]
+        return cvel[:, 3:] + np.cross(cvel[:, :3], r)
+
+    def set_body_forces(self, bodies: np.ndarray, forces: np.ndarray) -> None:
+        """External forces (world frame, at each body's CoM), held until set again (e.g. wind drag)."""
+        self.d.xfrc_applied[bodies, :3] = forces
+
     def set_plate_force(self, force_enu) -> None:
         """External force on the plate's centre of mass (world frame); wakes it if asleep."""
         self.d.xfrc_applied[self.plate_body, :3] = force_enu

@@ -40,6 +40,11 @@ class ModelOptions:
     fix_root: bool = False  # weld the root link to the world (test stand)
     gravity: bool = True
     visuals: bool = True
+    # realistic profile (sim_bridge/profiles.py); None = the description exactly
+    body_errors: tuple | None = None  # ((body name, mass factor, (dx, dy, dz) CoG offset, inertia factor), ...)
+    rotor_time_constant: float | None = None  # s, every fan's first-order lag instead of the description's
+    fan_yaw_gear: tuple | None = None  # per fan: yaw drag torque per newton (signed), instead of +-drag ratio
+    servo_gains: tuple | None = None  # per servo, wire order: (kp Nm/rad, kv Nm s/rad, max torque Nm), absolute
 
     def __post_init__(self):
         checks = [("physics_hz", 50.0 <= self.physics_hz <= 20000.0, "in [50, 20000]"),
@@ -58,8 +63,17 @@ INTEGRATORS = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "implicitfast": mujoco
                "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT, "rk4": mujoco.mjtIntegrator.mjINT_RK4}
 
 
-def _scaled(b: MassBody, opts: ModelOptions) -> MassBody:
-    return MassBody(b.mass * opts.mass_scale, b.com, tuple(v * opts.inertia_scale for v in b.inertia))
+def _scaled(b: MassBody, opts: ModelOptions, name: str | None = None) -> MassBody:
+    """The simulated body: the fault scales, then the profile's per-body draw (mass factor, CoG offset in the
+    body frame, inertia factor), if any for this body."""
+    out = MassBody(b.mass * opts.mass_scale, b.com, tuple(v * opts.inertia_scale for v in b.inertia))
+    if opts.body_errors and name is not None:
+        for nm, mf, dcom, inf in opts.body_errors:
+            if nm == name:
+                out = MassBody(out.mass * mf, tuple(c + d for c, d in zip(out.com, dcom)),
+                               tuple(v * inf for v in out.inertia))
+                break
+    return out
 
 
 def _set_inertial(body, b: MassBody) -> None:
@@ -150,7 +164,7 @@ def add_robot(spec: mujoco.MjSpec, desc: RobotDescription, opts: ModelOptions,
             inter = link_body.add_body()
             inter.name = f"inter_{joint.name}"
             inter.pos = [prev.length, 0.0, 0.0]
-            _set_inertial(inter, _scaled(joint.inter_joint, opts))
+            _set_inertial(inter, _scaled(joint.inter_joint, opts, inter.name))
             _hinge(inter, f"{joint.name}_pitch", (0, 1, 0), joint.pitch_limit, js.armature, js.damping)
             _visual_geom(inter, mujoco.mjtGeom.mjGEOM_CAPSULE, [0.015],
                          fromto=[0, 0, 0, joint.offset, 0, 0], rgba=(0.3, 0.3, 0.3, 1))
@@ -160,7 +174,7 @@ def add_robot(spec: mujoco.MjSpec, desc: RobotDescription, opts: ModelOptions,
             _hinge(link_body, f"{joint.name}_yaw", (0, 0, 1), joint.yaw_limit, js.armature, js.damping)
             joint_names += [f"{joint.name}_pitch", f"{joint.name}_yaw"]
         link_bodies.append(link.name)
-        _set_inertial(link_body, _scaled(link.body, opts))
+        _set_inertial(link_body, _scaled(link.body, opts, link.name))
         _collision_geom(link_body, mujoco.mjtGeom.mjGEOM_CAPSULE, [link_r],
                         fromto=[0, 0, 0, link.length, 0, 0], name=f"{link.name}_rod")
 
@@ -168,13 +182,13 @@ def add_robot(spec: mujoco.MjSpec, desc: RobotDescription, opts: ModelOptions,
         roll = link_body.add_body()
         roll.name = f"gimbal{i + 1}_roll"
         roll.pos = list(g.position)
-        _set_inertial(roll, _scaled(g.roll_module, opts))
+        _set_inertial(roll, _scaled(g.roll_module, opts, roll.name))
         _hinge(roll, f"gimbal{i + 1}_roll", (1, 0, 0), g.roll_limit, gs.armature, 0.0)
         _visual_geom(roll, mujoco.mjtGeom.mjGEOM_BOX, [0.03, 0.02, 0.02], pos=(0, 0, 0.01))
         pitch = roll.add_body()
         pitch.name = f"gimbal{i + 1}_pitch"
         pitch.pos = [0.0, 0.0, g.pitch_offset]
-        _set_inertial(pitch, _scaled(g.pitch_module, opts))
+        _set_inertial(pitch, _scaled(g.pitch_module, opts, pitch.name))
         _hinge(pitch, f"gimbal{i + 1}_pitch", (0, 1, 0), g.pitch_limit, gs.armature, 0.0)
         gimbal_names += [f"gimbal{i + 1}_roll", f"gimbal{i + 1}_pitch"]
         site = pitch.add_site()
@@ -217,7 +231,7 @@ def add_robot(spec: mujoco.MjSpec, desc: RobotDescription, opts: ModelOptions,
     spec.compiler.fusestatic = True
 
     # ---- actuators: fans first, then servos in wire order
-    tau = desc.rotor.time_constant
+    tau = desc.rotor.time_constant if opts.rotor_time_constant is None else opts.rotor_time_constant
     k_drag = desc.rotor.drag_torque_ratio
     fmax = 2.0 * max(r.max_thrust for r in desc.esc.references)
     for i, link in enumerate(desc.links):
@@ -228,7 +242,8 @@ def add_robot(spec: mujoco.MjSpec, desc: RobotDescription, opts: ModelOptions,
             a.name = f"esc{i + 1}_{j}"
             a.trntype = mujoco.mjtTrn.mjTRN_SITE
             a.target = f"fan{i + 1}_{j}"
-            a.gear = [0, 0, 1, 0, 0, sign * k_drag + 0.5 * opts.drag_imbalance]
+            yaw = sign * k_drag if opts.fan_yaw_gear is None else opts.fan_yaw_gear[len(fan_acts)]
+            a.gear = [0, 0, 1, 0, 0, yaw + 0.5 * opts.drag_imbalance]
             if tau > 0:
                 a.dyntype = mujoco.mjtDyn.mjDYN_FILTEREXACT
                 a.dynprm = [tau] + [0.0] * 9
@@ -238,13 +253,19 @@ def add_robot(spec: mujoco.MjSpec, desc: RobotDescription, opts: ModelOptions,
             a.ctrlrange, a.ctrllimited = [0.0, fmax], mujoco.mjtLimited.mjLIMITED_TRUE
             fan_acts.append(a.name)
     servo_acts = []
-    for name in joint_names:
-        servo_acts.append(_position_servo(spec, name, js.kp, js.kd, js.max_torque, desc, name))
-    for k, name in enumerate(gimbal_names):
-        li, is_pitch = divmod(k, 2)
-        kp, kd = (gs.kp_pitch, gs.kd_pitch) if is_pitch else (gs.kp_roll, gs.kd_roll)
-        inertia = 1.0 if gimbal_axis_inertia is None else float(gimbal_axis_inertia[li, is_pitch])
-        servo_acts.append(_position_servo(spec, name, kp * inertia, kd * inertia, gs.max_torque, desc, name))
+    if opts.servo_gains is not None:  # the profile's servo model: absolute joint-side gains
+        if len(opts.servo_gains) != len(joint_names) + len(gimbal_names):
+            raise ValueError("servo_gains needs one (kp, kv, max_torque) per servo")
+        for name, (kp, kv, tmax) in zip(joint_names + gimbal_names, opts.servo_gains):
+            servo_acts.append(_position_servo(spec, name, kp, kv, tmax, desc, name))
+    else:
+        for name in joint_names:
+            servo_acts.append(_position_servo(spec, name, js.kp, js.kd, js.max_torque, desc, name))
+        for k, name in enumerate(gimbal_names):
+            li, is_pitch = divmod(k, 2)
+            kp, kd = (gs.kp_pitch, gs.kd_pitch) if is_pitch else (gs.kp_roll, gs.kd_roll)
+            inertia = 1.0 if gimbal_axis_inertia is None else float(gimbal_axis_inertia[li, is_pitch])
+            servo_acts.append(_position_servo(spec, name, kp * inertia, kd * inertia, gs.max_torque, desc, name))
 
     root_weld = None
     if opts.fix_root:
@@ -283,7 +304,8 @@ def gimbal_axis_inertia(desc: RobotDescription, opts: ModelOptions) -> np.ndarra
     the joint-space inertia diagonal M_ii of that hinge (the subtree's composite inertia about the axis plus the
     servo armature), from a nominal compile of the robot alone. eq 13-14: torque = I (kp e - kd edot)."""
     spec = mujoco.MjSpec()
-    nominal = replace(opts, mass_scale=1.0, inertia_scale=1.0, fix_root=False, visuals=False)
+    nominal = replace(opts, mass_scale=1.0, inertia_scale=1.0, fix_root=False, visuals=False, body_errors=None,
+                      servo_gains=None)
     set_options(spec, desc, nominal)
     names = add_robot(spec, desc, nominal)
     m = spec.compile()

@@ -125,12 +125,18 @@ class MocapModel:
     """Motion capture of the root marker and scene objects: noisy samples at mocap_hz, delivered after the
     latency (plus any extra latency fault), lost during a dropout window or with the dropout probability."""
 
-    def __init__(self, cfg: SensorConfig, rng: np.random.Generator):
+    def __init__(self, cfg: SensorConfig, rng: np.random.Generator, jitter_mean: float = 0.0,
+                 stamp_on_arrival: bool = False):
+        """jitter_mean > 0: each sample's latency is the configured one plus an exponential delay of that mean
+        (network and relay), deliveries kept in order; stamp_on_arrival: the sample is stamped when it reaches
+        the flight computer (a relay without time sync, as the lab's: jsk_dragon.md 3.3), not when taken."""
         self.cfg, self.rng = cfg, rng
         self.pending: deque = deque()  # (deliver_time, robot PoseSample, [(object_id, name, PoseSample)])
         self.extra_latency = 0.0
         self.dropout_until = -math.inf
         self.dropped = 0
+        self.jitter_mean, self.stamp_on_arrival = float(jitter_mean), bool(stamp_on_arrival)
+        self.latencies: list[float] = []  # realised latency of every delivered sample (jitter models only)
 
     def _noisy(self, t: float, pos_enu, q_enu, noise_scale: float) -> PoseSample:
         n0, n1, n2, n3, n4, n5 = self.rng.standard_normal(6).tolist()
@@ -146,9 +152,16 @@ class MocapModel:
         if t < self.dropout_until or lost:
             self.dropped += 1
             return
-        robot = self._noisy(t, robot_pose[0], robot_pose[1], noise_scale)
-        objs = [(k, name, self._noisy(t, p, q, noise_scale)) for k, (name, p, q) in enumerate(object_poses)]
-        self.pending.append((t + self.cfg.mocap_latency + self.extra_latency, robot, objs))
+        deliver = t + self.cfg.mocap_latency + self.extra_latency
+        if self.jitter_mean > 0.0:
+            deliver += self.rng.exponential(self.jitter_mean)
+            if self.pending and deliver < self.pending[-1][0]:
+                deliver = self.pending[-1][0]  # one stream: a sample never overtakes the one before it
+            self.latencies.append(deliver - t)
+        stamp = deliver if self.stamp_on_arrival else t
+        robot = self._noisy(stamp, robot_pose[0], robot_pose[1], noise_scale)
+        objs = [(k, name, self._noisy(stamp, p, q, noise_scale)) for k, (name, p, q) in enumerate(object_poses)]
+        self.pending.append((deliver, robot, objs))
 
     def deliver(self, now: float):
         """Samples that have become available by `now`, oldest first."""
@@ -156,3 +169,68 @@ class MocapModel:
         while self.pending and self.pending[0][0] <= now + 1e-9:
             out.append(self.pending.popleft())
         return out
+
+
+class BoardImu:
+    """The flight-controller board's IMU as the flight stack receives it (realistic profile): the chip's digital
+    low-pass (first order at its 3 dB bandwidth, run at the output rate), white noise of the datasheet density
+    over the filter's noise bandwidth (pi/2 f_3dB), a turn-on bias plus a random walk, and the fans' imbalance
+    vibration at each rotor's own frequency, attenuated by the low-pass at that frequency and then sampled at
+    the output rate (so it aliases as on the board). Reported FRD; s = the noise-scale fault factor.
+
+    Vibration (ISO 1940-1): a rotor of mass m_r balanced to grade G has e w = G, so it shakes the robot (mass M)
+    with m_r G w / M at w = 2 pi f_max sqrt(F / F_max) (rotor speed ~ sqrt(thrust)).
+    """
+
+    def __init__(self, spec: dict, rng: np.random.Generator, gyro_bias, accel_bias, n_fans: int,
+                 robot_mass: float, fan_max_thrust: float, max_speed_hz: float):
+        self.rng = rng
+        self.dt = 1.0 / spec["rate_hz"]
+        self.alpha_g = 1.0 - math.exp(-2.0 * math.pi * spec["gyro_lpf_hz"] * self.dt)
+        self.alpha_a = 1.0 - math.exp(-2.0 * math.pi * spec["accel_lpf_hz"] * self.dt)
+        self.gyro_lpf_hz, self.accel_lpf_hz = spec["gyro_lpf_hz"], spec["accel_lpf_hz"]
+        self.sigma_g = spec["gyro_noise_density"] * math.sqrt(0.5 * math.pi * spec["gyro_lpf_hz"])
+        self.sigma_a = spec["accel_noise_density"] * math.sqrt(0.5 * math.pi * spec["accel_lpf_hz"])
+        self.rw_g = spec["gyro_random_walk"] * math.sqrt(self.dt)
+        self.rw_a = spec["accel_random_walk"] * math.sqrt(self.dt)
+        self.bias = np.concatenate([np.asarray(gyro_bias, float), np.asarray(accel_bias, float)])
+        self.vib_gain = spec["rotor_mass_kg"] * spec["balance_grade_mm_s"] * 1e-3 / robot_mass  # x w -> m/s^2
+        self.gyro_vib_ratio = spec["gyro_vibration_ratio"]
+        self.f_max, self.fan_fmax = max_speed_hz, fan_max_thrust
+        self.phase = rng.uniform(0.0, 2.0 * math.pi, n_fans)
+        d = rng.standard_normal((n_fans, 3))
+        self.vib_dir = d / np.linalg.norm(d, axis=1, keepdims=True)  # each fan's shaking direction (board frame)
+        self.filtered = None
+        self.sign = np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])  # FLU -> FRD
+
+    def rotor_hz(self, fan_thrust) -> np.ndarray:
+        return self.f_max * np.sqrt(np.clip(np.asarray(fan_thrust, float), 0.0, None) / self.fan_fmax)
+
+    def vibration(self, fan_thrust) -> np.ndarray:
+        """Advance the rotor phases by one sample; board acceleration (3,) and rate (3,) vibration, FLU."""
+        f = self.rotor_hz(fan_thrust)
+        self.phase = np.mod(self.phase + 2.0 * math.pi * f * self.dt, 2.0 * math.pi)
+        amp = self.vib_gain * 2.0 * math.pi * f
+        acc = (amp * np.sin(self.phase)) @ self.vib_dir
+        ha = 1.0 / np.sqrt(1.0 + (f / self.accel_lpf_hz) ** 2)  # the low-pass at each rotor frequency
+        hg = 1.0 / np.sqrt(1.0 + (f / self.gyro_lpf_hz) ** 2)
+        gyr = (self.gyro_vib_ratio * hg * amp * np.cos(self.phase)) @ self.vib_dir
+        return (ha * amp * np.sin(self.phase)) @ self.vib_dir, gyr
+
+    def sample(self, t: float, gyro_flu, accel_flu, fan_thrust, noise_scale: float) -> ImuSample:
+        truth = np.concatenate([np.asarray(gyro_flu, float), np.asarray(accel_flu, float)])
+        if self.filtered is None:
+            self.filtered = truth.copy()
+        else:
+            self.filtered[:3] += self.alpha_g * (truth[:3] - self.filtered[:3])
+            self.filtered[3:] += self.alpha_a * (truth[3:] - self.filtered[3:])
+        n = self.rng.standard_normal(12)
+        self.bias[:3] += self.rw_g * n[6:9]
+        self.bias[3:] += self.rw_a * n[9:12]
+        vib_a, vib_g = self.vibration(fan_thrust)
+        err = self.bias + n[:6] * np.array([self.sigma_g] * 3 + [self.sigma_a] * 3)
+        err[:3] += vib_g
+        err[3:] += vib_a
+        out = (self.filtered + noise_scale * err) * self.sign
+        g0, g1, g2, a0, a1, a2 = out.tolist()
+        return ImuSample(t, (g0, g1, g2), (a0, a1, a2))

@@ -19,9 +19,16 @@ from sim_bridge.hardware import BatteryModel, EscThrustMap, ServoScales
 from sim_bridge.link_types import (ActuatorCommand, BatteryState, GroundTruth, ObjectPoseSample, SensorFrame,
                                    ServoStates)
 from sim_bridge.model import ModelOptions, build_model
+from sim_bridge.profiles import Profile, draw_robot
+from sim_bridge.realism import EscCurve, ServoReadout, realistic_model_options, servo_models
 from sim_bridge.scenes import SceneOptions
-from sim_bridge.sensors import ImuModel, MocapModel, SensorConfig, ned_frd_quat
+from sim_bridge.sensors import BoardImu, ImuModel, MocapModel, SensorConfig, ned_frd_quat
 from sim_bridge.servos import ServoTrajectory
+from sim_bridge.wind import WindConfig, WindModel, link_drag_areas
+
+# children of the seed's SeedSequence: 0-4 the ideal world's streams (thrust, IMU, mocap, battery, spare),
+# then the realistic profile's manufacturing draws and the wind
+_STREAMS, _DRAW_STREAM, _WIND_STREAM = 5, 5, 6
 
 
 @dataclass(frozen=True)
@@ -40,6 +47,8 @@ class SimConfig:
     rotor_loss: tuple[tuple[int, float], ...] = ()  # (module, remaining fraction) from t = 0
     stuck_servos: tuple[int, ...] = ()
     noise_scale: float = 1.0
+    profile: Profile | None = None  # None: the ideal world (the description exactly); see sim_bridge/profiles.py
+    wind: WindConfig | None = None  # None: still air
 
     def __post_init__(self):
         if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= self.model.physics_hz):
@@ -67,7 +76,14 @@ class Simulator:
         self.seed = int(seed)
         if self.desc.n_links > 8 or 4 * self.desc.n_links - 2 > 24:
             raise ValueError("the SITL link carries at most 16 ESCs and 24 servos (6 links)")
-        self.built = build_model(self.desc, scene, self.cfg.model, self.cfg.scene)
+        self.profile = self.cfg.profile
+        model_opts = self.cfg.model
+        if self.profile is not None:
+            rng_draw = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(_DRAW_STREAM + 1)[_DRAW_STREAM])
+            self.draws = draw_robot(self.profile, self.desc, rng_draw)
+            self.servo_models = servo_models(self.profile, self.desc)
+            model_opts = realistic_model_options(model_opts, self.profile, self.draws, self.servo_models)
+        self.built = build_model(self.desc, scene, model_opts, self.cfg.scene)
         self.backend = MujocoBackend(self.built, self.desc)
         b = self.backend
         self.n_fans, self.n_servos, self.n_joints = b.n_fans, len(b.servo_act), self.desc.n_joints
@@ -89,6 +105,19 @@ class Simulator:
         self.period = self.n_sub * self.dt
         self.servos = ServoTrajectory(self.servo_delay, self.speed_limit, self.dt, self.n_sub)
         self.thrust_map = EscThrustMap(self.desc.esc)
+        if self.profile is not None:  # the servos' datasheet limits and bus latency, the ESC's real curve
+            sm = self.servo_models
+            self.max_torque = np.array([m.max_torque for m in sm])
+            self._overload_torque = 0.999 * self.max_torque
+            self.speed_limit = np.array([m.max_speed for m in sm])
+            self.servo_delay = np.array([m.write_latency for m in sm])
+            self.servos = ServoTrajectory(self.servo_delay, self.speed_limit, self.dt, self.n_sub)
+            self.esc_curve = EscCurve(self.thrust_map, self.draws.thrust_factor)
+            self.readout = ServoReadout(sm, self.scales.scale)
+            self.robot_mass = float(self.built.model.body_subtreemass[b.root_body])
+        self._wind_on = self.cfg.wind is not None and (self.cfg.wind.speed > 0 or self.cfg.wind.turbulence)
+        self._drag_area = link_drag_areas(self.desc, 2.0 * min((e.radius for e in self.desc.end_effectors),
+                                                               default=0.03))
         self._rows = np.empty((self.n_sub, b.nu))  # actuator controls of one period, refilled every step
         self._row_views = list(self._rows)  # its rows, made once (the physics loop takes one per step)
         self._all_enabled = np.ones(self.n_servos, dtype=bool)
@@ -114,10 +143,22 @@ class Simulator:
     def reset(self) -> SensorFrame:
         """Back to t = 0 with fresh noise streams from the seed; returns frame 0."""
         cfg = self.cfg
-        streams = np.random.SeedSequence(self.seed).spawn(5)
-        self.rng_thrust, rng_imu, rng_mocap, self.rng_battery, _ = (np.random.default_rng(s) for s in streams)
-        self.imu = ImuModel(cfg.sensors, rng_imu)
-        self.mocap = MocapModel(cfg.sensors, rng_mocap)
+        streams = np.random.SeedSequence(self.seed).spawn(_WIND_STREAM + 1)
+        self.rng_thrust, rng_imu, rng_mocap, self.rng_battery, _ = (np.random.default_rng(s)
+                                                                     for s in streams[:_STREAMS])
+        if self.profile is None:
+            self.imu = ImuModel(cfg.sensors, rng_imu)
+            self.mocap = MocapModel(cfg.sensors, rng_mocap)
+        else:
+            p = self.profile
+            self.imu = BoardImu(dict(p["imu"], rate_hz=cfg.sensors.imu_hz), rng_imu, self.draws.imu_gyro_bias, self.draws.imu_accel_bias,
+                                self.n_fans, self.robot_mass, max(r.max_thrust for r in self.desc.esc.references),
+                                p["rotor"]["max_speed_hz"])
+            self.mocap = MocapModel(cfg.sensors, rng_mocap, jitter_mean=p["mocap"]["jitter_mean_s"],
+                                    stamp_on_arrival=True)
+            self.readout.reset()
+        self.wind = WindModel(cfg.wind, self._drag_area, self.period, np.random.default_rng(streams[_WIND_STREAM])) \
+            if self._wind_on else None
         yaw = cfg.initial_yaw
         self.backend.reset(self.initial_q, cfg.initial_position, (math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)))
         self.battery = BatteryModel(self.desc.battery, cfg.initial_soc)
@@ -230,6 +271,10 @@ class Simulator:
             self.servos.setpoints(t0, None, None, rows[:, self.n_fans:])
         else:
             self.servos.setpoints(t0, enabled, b.servo_angles(), rows[:, self.n_fans:])
+        if self.wind is not None:  # drag of this period's wind, held over its physics steps
+            self.wind.advance()
+            links = b.link_bodies()
+            b.set_body_forces(links, self.wind.drag(b.body_com_velocity(links)))
         self._run_physics()
         self.battery.update(b.fan_thrust(), self.period)
         self.frame_seq += 1
@@ -241,7 +286,10 @@ class Simulator:
         fault, zero unless armed; plus the thrust noise of every step."""
         if cmd is not None and cmd.armed:
             duty = np.asarray(cmd.esc_duty, dtype=float).tolist()
-            thrust = np.multiply(self.thrust_map.thrust(duty, self.battery.voltage), self.fan_scale)
+            if self.profile is None:
+                thrust = np.multiply(self.thrust_map.thrust(duty, self.battery.voltage), self.fan_scale)
+            else:
+                thrust = np.multiply(self.esc_curve.thrust(duty, self.battery.voltage), self.fan_scale)
         else:
             thrust = self._no_thrust
         noise = self.rng_thrust.standard_normal(out.shape)
@@ -300,7 +348,11 @@ class Simulator:
         b, t = self.backend, self.time
         if imu:
             gyro, acc = b.imu_truth()
-            self._pending_imu.append(self.imu.sample(t, gyro, acc, self.noise_scale))
+            if self.profile is None:
+                self._pending_imu.append(self.imu.sample(t, gyro, acc, self.noise_scale))
+            else:
+                self._pending_imu.append(self.imu.sample(t, gyro, acc, b.fan_thrust(), self.noise_scale))
+                self.readout.capture(t, b.servo_angles(), b.servo_torques())
         if mocap:
             self.mocap.sample(t, b.mocap_marker_pose(), b.object_poses(), self.noise_scale)
 
@@ -322,7 +374,10 @@ class Simulator:
         """What the servos report: position and load in counts, velocity, error (1 stuck, 2 overloaded).
         (Positions and torques converted as one vector: ServoScales.to_counts / to_load in fewer numpy calls.)"""
         b, d, n = self.backend, self.backend.d, self.n_servos
-        angles, torques = d.qpos[b.servo_qadr], d.actuator_force[b.servo_act]
+        if self.profile is None:
+            angles, torques, velocity = d.qpos[b.servo_qadr], d.actuator_force[b.servo_act], d.qvel[b.servo_vadr]
+        else:  # the bus read: latency, encoder counts, the servo's own velocity estimate
+            angles, torques, velocity = self.readout.read(t)
         error = (np.abs(torques) >= self._overload_torque).astype(np.uint8)
         error += error  # 2 where the load is at the torque limit
         if self._any_stuck:
@@ -331,7 +386,7 @@ class Simulator:
         np.rint(np.divide(v, self._report_scale, out=v), out=v)
         v += self._report_zero  # zero for the loads (+0.0: only a -0 becomes +0, the same int)
         counts = np.minimum(np.maximum(v, -32768.0, out=v), 32767.0, out=v).astype(np.int16)
-        return ServoStates(t, counts[:n], d.qvel[b.servo_vadr], counts[n:], error)
+        return ServoStates(t, counts[:n], velocity, counts[n:], error)
 
     def _truth(self, t: float) -> GroundTruth:
         """Ground truth in NED/FRD: root pose, CoG position and velocity, root body rates."""
@@ -341,6 +396,19 @@ class Simulator:
         wx, wy, wz = b.d.qvel[va + 3:va + 6].tolist()
         (cx, cy, cz), (vx, vy, vz) = b.cog()
         return GroundTruth(t, (y, x, -z), ned_frd_quat(q), (cy, cx, -cz), (vy, vx, -vz), (wx, -wy, -wz))
+
+    # ------------------------------------------------------------------------------------------ helpers
+    def world_summary(self) -> dict:
+        """The simulated world for the run summary: the profile (name, origin) and this seed's draws."""
+        out = {"profile": "ideal" if self.profile is None else self.profile.name, "seed": self.seed}
+        if self.profile is not None:
+            out["profile_origin"] = self.profile.origin
+            out["draws"] = self.draws.summary()
+            out["sim_mass_kg"] = round(self.robot_mass, 6)
+        w = self.cfg.wind
+        out["wind"] = None if not self._wind_on else {"speed_m_s": w.speed, "direction_deg": w.direction_deg,
+                                                      "turbulence": w.turbulence}
+        return out
 
     # ------------------------------------------------------------------------------------------ helpers
     def command_from_physical(self, fan_duty, servo_angles, armed: bool = True,

@@ -431,7 +431,8 @@ def test_cli_params_file_changes_the_gains(tmp_path, capsys):
     assert dragon(["analyze", "stability", "--json", "--params", str(f)]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["gains"]["K_tau_d"][0] == 2.0
-    assert rep["conventional"]["axes"]["roll"]["coefficients"][3] == pytest.approx(225.0 * 2.0)
+    # coefficient of s^1 of eq 38's roll polynomial: k_phi,p K_tau,d (the description's identified servo gain)
+    assert rep["conventional"]["axes"]["roll"]["coefficients"][3] == pytest.approx(QUAD.gimbal_servo.kp_roll * 2.0)
 
 
 def test_cli_text(capsys):

@@ -21,7 +21,14 @@ def register(sub) -> None:
     p.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
     p.add_argument("--rate-hz", type=float, default=100.0, help="sensor frame / control rate (default 100)")
     p.add_argument("--physics-hz", type=float, default=1000.0, help="physics rate (default 1000)")
-    p.add_argument("--imu-hz", type=float, default=200.0)
+    p.add_argument("--imu-hz", type=float, default=None, help="IMU rate (default 200; realistic: the profile's)")
+    p.add_argument("--profile", default="realistic", metavar="ideal|realistic|FILE.yaml",
+                   help="simulated world: realistic (default; sim_bridge/profiles/realistic.yaml), ideal (the robot "
+                        "is its description exactly), or a profile file of the same schema")
+    p.add_argument("--wind", default=None, metavar="SPEED[:DIR_DEG]",
+                   help="steady wind, m/s, blowing towards DIR_DEG clockwise from north (default 0: still air)")
+    p.add_argument("--turbulence", default=None, choices=("light", "moderate", "severe"),
+                   help="Dryden turbulence on top of --wind (MIL-F-8785C intensities)")
     p.add_argument("--event", action="append", default=[], metavar="T:NAME[:ARG..]",
                    help="scheduled scene event or fault, e.g. 3.0:release_object, 5:rotor_loss:2:0.5 (repeatable)")
     p.add_argument("--duration", type=float, default=None, help="stop after S simulated seconds")
@@ -32,7 +39,8 @@ def register(sub) -> None:
     f.add_argument("--mocap-latency", type=float, default=0.0, help="motion-capture latency, s")
     f.add_argument("--mocap-dropout", type=float, default=0.0, help="probability that a mocap sample is lost")
     f.add_argument("--noise-scale", type=float, default=1.0, help="sensor noise scale factor")
-    f.add_argument("--thrust-noise", type=float, default=0.1, help="thrust noise per fan, N (std dev)")
+    f.add_argument("--thrust-noise", type=float, default=None,
+                   help="thrust noise per fan, N (std dev; default 0.1, realistic: the profile's)")
     f.add_argument("--rotor-loss", action="append", default=[], metavar="I:FRACTION",
                    help="rotor module I keeps FRACTION of its thrust from t=0 (repeatable)")
     f.add_argument("--servo-stuck", action="append", type=int, default=[], metavar="I",
@@ -64,7 +72,9 @@ def build_simulator(args):
     from params.robot_description import DescriptionError, load_description
     from sim_bridge.events import EventError, parse_event
     from sim_bridge.model import ModelOptions
+    from sim_bridge.profiles import ProfileError, load_profile
     from sim_bridge.scenes import SCENES, SceneOptions
+    from sim_bridge.wind import WindConfig, parse_wind
     from sim_bridge.sensors import SensorConfig
     from sim_bridge.simulator import SimConfig, Simulator
     from tools.cli import CommandError
@@ -77,19 +87,40 @@ def build_simulator(args):
         obj = None
         if args.object_pos:
             obj = tuple(float(v) for v in args.object_pos.split(","))
+        profile = load_profile(args.profile)
+        wind = None
+        if args.wind is not None or args.turbulence is not None:
+            speed, direction = parse_wind(args.wind) if args.wind is not None else (0.0, 0.0)
+            wind = WindConfig(speed, direction, args.turbulence)
         model = ModelOptions(physics_hz=args.physics_hz, mass_scale=1.0 + args.mass_error,
                              inertia_scale=1.0 + args.inertia_error, drag_imbalance=args.drag_imbalance)
-        sensors = SensorConfig(imu_hz=args.imu_hz, mocap_latency=args.mocap_latency,
-                               mocap_dropout_prob=args.mocap_dropout)
+        sensors, thrust_noise = _sensor_config(args, profile, SensorConfig)
         cfg = SimConfig(rate_hz=args.rate_hz, model=model, sensors=sensors, scene=SceneOptions(object_position=obj),
-                        thrust_noise=args.thrust_noise, initial_pose=args.initial_pose, lockstep=args.lockstep,
+                        thrust_noise=thrust_noise, initial_pose=args.initial_pose, lockstep=args.lockstep,
                         rotor_loss=_parse_rotor_loss(args.rotor_loss), stuck_servos=tuple(args.servo_stuck),
-                        noise_scale=args.noise_scale)
+                        noise_scale=args.noise_scale, profile=profile, wind=wind)
         n_servos = desc.n_joints + 2 * desc.n_links
         events = tuple(parse_event(e, desc.n_rotors, n_servos, args.scene) for e in args.event)
         return Simulator(desc, args.scene, cfg, seed=args.seed, events=events)
-    except (DescriptionError, EventError, ValueError) as e:
+    except (DescriptionError, EventError, ProfileError, ValueError) as e:
         raise CommandError(str(e)) from None
+
+
+def _sensor_config(args, profile, sensor_config):
+    """Sensor options: the ideal world's defaults, or the profile's figures (IMU and mocap rates, mocap noise,
+    latency and dropout); the fault options add to them. Returns (SensorConfig, thrust noise)."""
+    if profile is None:
+        return (sensor_config(imu_hz=200.0 if args.imu_hz is None else args.imu_hz,
+                              mocap_latency=args.mocap_latency, mocap_dropout_prob=args.mocap_dropout),
+                0.1 if args.thrust_noise is None else args.thrust_noise)
+    imu, mocap = profile["imu"], profile["mocap"]
+    lost = 1.0 - (1.0 - mocap["dropout_prob"]) * (1.0 - args.mocap_dropout)
+    sensors = sensor_config(imu_hz=imu["rate_hz"] if args.imu_hz is None else args.imu_hz,
+                            gyro_noise=0.0, gyro_bias=0.0, accel_noise=0.0, accel_bias=0.0,  # BoardImu's own
+                            mocap_hz=mocap["rate_hz"], mocap_position_noise=mocap["position_noise_m"],
+                            mocap_attitude_noise=mocap["attitude_noise_rad"],
+                            mocap_latency=mocap["latency_s"] + args.mocap_latency, mocap_dropout_prob=lost)
+    return sensors, profile["rotor"]["force_noise_n"] if args.thrust_noise is None else args.thrust_noise
 
 
 def run(args) -> int:
@@ -127,6 +158,7 @@ def run(args) -> int:
     if recorder is not None:
         summary["render"] = recorder.close()
     summary["scene"] = args.scene
+    summary["world"] = sim.world_summary()
     if args.json:
         print(json.dumps(summary))
     else:
