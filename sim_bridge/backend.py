@@ -242,7 +242,12 @@ class MujocoBackend:
         d = self.d
         cvel = d.cvel[bodies]
         r = d.xipos[bodies] - d.subtree_com[self.m.body_rootid[bodies]]
-        return cvel[:, 3:] + np.cross(cvel[:, :3], r)
+        w = cvel[:, :3]
+        v = cvel[:, 3:]  # + w x r, written out (np.cross costs more than the arithmetic on a few bodies)
+        v[:, 0] += w[:, 1] * r[:, 2] - w[:, 2] * r[:, 1]
+        v[:, 1] += w[:, 2] * r[:, 0] - w[:, 0] * r[:, 2]
+        v[:, 2] += w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]
+        return v
 
     def set_body_forces(self, bodies: np.ndarray, forces: np.ndarray) -> None:
         """External forces (world frame, at each body's CoM), held until set again (e.g. wind drag)."""

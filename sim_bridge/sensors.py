@@ -202,35 +202,41 @@ class BoardImu:
         self.vib_dir = d / np.linalg.norm(d, axis=1, keepdims=True)  # each fan's shaking direction (board frame)
         self.filtered = None
         self.sign = np.array([1.0, -1.0, -1.0, 1.0, -1.0, -1.0])  # FLU -> FRD
+        # per-sample constants (gyro x3, accel x3)
+        self._alpha = np.array([self.alpha_g] * 3 + [self.alpha_a] * 3)
+        self._sigma = np.array([self.sigma_g] * 3 + [self.sigma_a] * 3)
+        self._rw = np.array([self.rw_g] * 3 + [self.rw_a] * 3)
+        self._two_pi_dt = 2.0 * math.pi * self.dt
+        self._amp_per_hz = 2.0 * math.pi * self.vib_gain
+        self._inv_fa2, self._inv_fg2 = self.accel_lpf_hz ** -2, self.gyro_lpf_hz ** -2
 
     def rotor_hz(self, fan_thrust) -> np.ndarray:
-        return self.f_max * np.sqrt(np.clip(np.asarray(fan_thrust, float), 0.0, None) / self.fan_fmax)
+        return self.f_max * np.sqrt(np.maximum(np.asarray(fan_thrust, float), 0.0) * (1.0 / self.fan_fmax))
 
-    def vibration(self, fan_thrust) -> np.ndarray:
+    def vibration(self, fan_thrust) -> tuple[np.ndarray, np.ndarray]:
         """Advance the rotor phases by one sample; board acceleration (3,) and rate (3,) vibration, FLU."""
         f = self.rotor_hz(fan_thrust)
-        self.phase = np.mod(self.phase + 2.0 * math.pi * f * self.dt, 2.0 * math.pi)
-        amp = self.vib_gain * 2.0 * math.pi * f
-        acc = (amp * np.sin(self.phase)) @ self.vib_dir
-        ha = 1.0 / np.sqrt(1.0 + (f / self.accel_lpf_hz) ** 2)  # the low-pass at each rotor frequency
-        hg = 1.0 / np.sqrt(1.0 + (f / self.gyro_lpf_hz) ** 2)
-        gyr = (self.gyro_vib_ratio * hg * amp * np.cos(self.phase)) @ self.vib_dir
-        return (ha * amp * np.sin(self.phase)) @ self.vib_dir, gyr
+        ph = self.phase
+        ph += self._two_pi_dt * f
+        np.mod(ph, 2.0 * math.pi, out=ph)
+        amp = self._amp_per_hz * f  # m/s^2 before the low-pass
+        ff = f * f
+        acc = np.sin(ph) * amp / np.sqrt(1.0 + ff * self._inv_fa2)  # the low-pass at each rotor frequency
+        gyr = np.cos(ph) * amp * self.gyro_vib_ratio / np.sqrt(1.0 + ff * self._inv_fg2)
+        return acc @ self.vib_dir, gyr @ self.vib_dir
 
     def sample(self, t: float, gyro_flu, accel_flu, fan_thrust, noise_scale: float) -> ImuSample:
-        truth = np.concatenate([np.asarray(gyro_flu, float), np.asarray(accel_flu, float)])
-        if self.filtered is None:
-            self.filtered = truth.copy()
+        truth = np.array((*gyro_flu, *accel_flu), dtype=float)
+        fil = self.filtered
+        if fil is None:
+            fil = self.filtered = truth
         else:
-            self.filtered[:3] += self.alpha_g * (truth[:3] - self.filtered[:3])
-            self.filtered[3:] += self.alpha_a * (truth[3:] - self.filtered[3:])
+            fil += self._alpha * (truth - fil)
         n = self.rng.standard_normal(12)
-        self.bias[:3] += self.rw_g * n[6:9]
-        self.bias[3:] += self.rw_a * n[9:12]
+        self.bias += self._rw * n[6:]
         vib_a, vib_g = self.vibration(fan_thrust)
-        err = self.bias + n[:6] * np.array([self.sigma_g] * 3 + [self.sigma_a] * 3)
+        err = self.bias + self._sigma * n[:6]
         err[:3] += vib_g
         err[3:] += vib_a
-        out = (self.filtered + noise_scale * err) * self.sign
-        g0, g1, g2, a0, a1, a2 = out.tolist()
+        g0, g1, g2, a0, a1, a2 = ((fil + noise_scale * err) * self.sign).tolist()
         return ImuSample(t, (g0, g1, g2), (a0, a1, a2))

@@ -75,6 +75,8 @@ class ServoTrajectory:
     def _segmented(self, t0: float, sp: np.ndarray, out: np.ndarray) -> None:
         """A new target takes effect inside the period: constant-target segments, each slewed from where the
         last one ended."""
+        if len(self.groups) == 1 and self._one_change(t0, sp, out):
+            return
         hist_t = np.array(self.times)
         hist_v = np.array(self.targets)
         times = t0 + self.dt * np.arange(self.n_sub)
@@ -87,3 +89,27 @@ class ServoTrajectory:
             steps = self.slew[:j1 - j]
             out[j:j1] = sp + np.clip(eff[j] - sp, -steps, steps)
             sp = out[j1 - 1]
+
+    def _one_change(self, t0: float, sp: np.ndarray, out: np.ndarray) -> bool:
+        """The common segmented case (every servo shares one delay, one new target lands inside the period) as two
+        slews, the same rows `_segmented`'s general path gives; False when the case does not apply."""
+        k = self.groups[0][0]
+        times = self.times
+        i0 = max(bisect.bisect_right(times, t0 - k + 1e-9) - 1, 0)
+        t_last = t0 + self.dt * (self.n_sub - 1)
+        i1 = bisect.bisect_right(times, t_last - k + 1e-9) - 1
+        if i1 != i0 + 1:
+            return False
+        # first step s with t0 + s dt >= times[i1] + k - 1e-9 (np.searchsorted's side="right" test)
+        j = math.ceil((times[i1] + k - 1e-9 - t0) / self.dt)
+        while j > 0 and t0 + self.dt * (j - 1) - k + 1e-9 >= times[i1]:
+            j -= 1
+        while j < self.n_sub and t0 + self.dt * j - k + 1e-9 < times[i1]:
+            j += 1
+        if j > 0:
+            np.add(sp, np.clip(self.targets[i0] - sp, self.neg_slew[:j], self.slew[:j]), out=out[:j])
+            sp = out[j - 1]
+        if j < self.n_sub:
+            n = self.n_sub - j
+            np.add(sp, np.clip(self.targets[i1] - sp, self.neg_slew[:n], self.slew[:n]), out=out[j:])
+        return True

@@ -100,7 +100,7 @@ class DrydenTurbulence:
     def __init__(self, intensity: str, altitude_m: float, speed: float, period: float, rng: np.random.Generator):
         self.sigma, self.length = dryden_scales(altitude_m, intensity)
         self.speed, self.period, self.rng = speed, period, rng
-        self.parts = []  # per component: (A_d, L_d (noise factor), C scaled to the component's sigma)
+        parts = []  # per component: (A_d, L_d (noise factor), C scaled to the component's sigma, x0)
         for k in range(3):
             a, b, c = _filter(self.length[k], speed, k == 0)
             p = solve_continuous_lyapunov(a, -b @ b.T)  # stationary state covariance for unit white noise
@@ -110,17 +110,20 @@ class DrydenTurbulence:
             w, v = np.linalg.eigh(0.5 * (qd + qd.T))
             ld = v * np.sqrt(np.clip(w, 0.0, None))
             x0 = np.linalg.cholesky(p + 1e-15 * np.eye(len(p))) @ rng.standard_normal(len(p))  # stationary start
-            self.parts.append([ad, ld, c[0] * scale, x0])
+            parts.append((ad, ld, c[0] * scale, x0))
+        n = sum(len(p[3]) for p in parts)
+        self.ad, self.ld, self.c = np.zeros((n, n)), np.zeros((n, n)), np.zeros((3, n))
+        self.x = np.zeros(n)
+        i = 0
+        for k, (ad, ld, c, x0) in enumerate(parts):  # the three components as one block-diagonal system
+            j = i + len(x0)
+            self.ad[i:j, i:j], self.ld[i:j, i:j], self.c[k, i:j], self.x[i:j] = ad, ld, c, x0
+            i = j
 
     def step(self) -> np.ndarray:
         """The next sample (u, v, w) [m/s]."""
-        out = np.empty(3)
-        for k, part in enumerate(self.parts):
-            ad, ld, c, x = part
-            x = ad @ x + ld @ self.rng.standard_normal(len(x))
-            part[3] = x
-            out[k] = c @ x
-        return out
+        self.x = self.ad @ self.x + self.ld @ self.rng.standard_normal(len(self.x))
+        return self.c @ self.x
 
 
 class WindModel:

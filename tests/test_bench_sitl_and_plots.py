@@ -17,7 +17,7 @@ def test_bench_sitl_json_contract(capsys):
 
 def test_sitl_plots_its_own_log(capsys, tmp_path):
     plots = tmp_path / "plots"
-    assert main(["sitl", "--scenario", "hover", "--duration", "2", "--plots", str(plots), "--quiet"]) == 0
+    assert main(["sitl", "--scenario", "hover", "--duration", "2", "--plots", str(plots), "--quiet", "--profile", "ideal"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["completed"] and report["passed"]
     names = {Path(p).name for p in report["plots"]}

@@ -197,7 +197,7 @@ class SitlVehicle:
 
     def _start(self, extra_fly: list[str], timeout: float) -> None:
         sim = self._spawn(["sim", "--scene", "empty", "--lockstep", "--port", "0", "--control-port", "0",
-                           "--timeout", "30", "--duration", "3600"], self.sim_log)
+                           "--timeout", "30", "--duration", "3600", "--profile", "ideal"], self.sim_log)
         text = self._wait_text(self.sim_log, "listening on 127.0.0.1:", sim, 60.0)
         port = int(text.split("listening on 127.0.0.1:", 1)[1].split()[0])
         fly = self._spawn(["fly", "--hal", "sitl", "--sim-port", str(port), "--gcs",

@@ -24,7 +24,7 @@ def flight(tmp_path_factory):
     env = dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1")
     env.setdefault("NUMBA_CACHE_DIR", str(REPO / "build" / "numba-cache"))
     proc = subprocess.run([sys.executable, "-m", "tools.cli", "sitl", "--scenario", "hover", "--duration", "1",
-                           "--log", str(tlog), "--report", str(report), "--quiet"], cwd=str(REPO), env=env,
+                           "--log", str(tlog), "--report", str(report), "--quiet", "--profile", "ideal"], cwd=str(REPO), env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return tlog, json.loads(report.read_text()), work

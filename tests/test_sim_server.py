@@ -130,7 +130,7 @@ def test_free_running_mode_paces_and_uses_the_latest_command():
 def test_dragon_sim_cli_lockstep_end_to_end(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "tools.cli", "sim", "--scene", "plate", "--lockstep", "--port", "0",
                              "--control-port", "0", "--duration", "0.2", "--json", "--event", "0.1:push_plate",
-                             "--seed", "4"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                             "--seed", "4", "--profile", "ideal"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             cwd=os.path.dirname(os.path.dirname(__file__)))
     line = proc.stderr.readline()
     assert "listening on 127.0.0.1:" in line, line

@@ -39,7 +39,7 @@ def test_mavproxy_arms_takes_off_and_lands_dragon_fly(tmp_path):
     mavproxy = None
     try:
         children.start("bridge", ["sim", "--scene", "empty", "--port", "0", "--control-port", "0",
-                                  "--duration", "120"])
+                                  "--duration", "120", "--profile", "ideal"])
         sim_port = children.wait_port("bridge", 60.0)
         children.start("fly", ["fly", "--hal", "sitl", "--sim-port", str(sim_port), "--gcs",
                                f"udpout:127.0.0.1:{gcs_port}", "--duration", "100",

@@ -26,7 +26,7 @@ def hover_cli(tmp_path_factory):
     d = tmp_path_factory.mktemp("hover")
     report, tlog = d / "report.json", d / "flight.tlog"
     cmd = [sys.executable, "-m", "tools.cli", "sitl", "--scenario", "hover", "--duration", str(HOVER_S),
-           "--seed", "3", "--report", str(report), "--log", str(tlog)]
+           "--seed", "3", "--report", str(report), "--log", str(tlog), "--profile", "ideal"]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=240, env=dict(os.environ, MAVLINK20="1"))
     return p, report, tlog
 
@@ -45,6 +45,7 @@ def test_hover_scenario_passes_and_prints_the_report(hover_cli):
     for key in REQUIRED:
         assert key in report, key
     assert report["completed"] and not report["crashed"] and report["passed"] and report["error"] is None
+    assert report["profile"] == "ideal" and report["seed"] == 3
     for k in ("ticks", "overruns", "tick_us_p50", "tick_us_p99"):
         assert k in report["loop"]
     assert report["loop"]["ticks"] >= report["sim_time_s"] * 100 - 1
@@ -91,15 +92,15 @@ def test_the_tlog_records_the_flight(hover_cli):
 
 def test_same_seed_gives_the_same_report(hover_cli):
     first = json.loads(hover_cli[0].stdout)
-    again = run_scenario(SitlOptions("hover", duration=HOVER_S, seed=3))
+    again = run_scenario(SitlOptions("hover", duration=HOVER_S, seed=3, profile="ideal"))
     assert deterministic_part(again) == deterministic_part(first)
-    other = run_scenario(SitlOptions("hover", duration=HOVER_S, seed=4))
+    other = run_scenario(SitlOptions("hover", duration=HOVER_S, seed=4, profile="ideal"))
     assert other["passed"]
     assert other["rms_pos_err_m"] != first["rms_pos_err_m"]          # the seed matters (noise streams)
 
 
 def test_transform_scenario_beats_the_paper_figures():
-    report = run_scenario(SitlOptions("transform", duration=4.0, seed=1))
+    report = run_scenario(SitlOptions("transform", duration=4.0, seed=1, profile="ideal"))
     assert report["completed"] and not report["crashed"], report.get("error")
     assert report["passed"], report["criteria"]
     assert report["rms_phases"] == ["transform", "hover_transformed", "transform_back"]

@@ -20,6 +20,8 @@ def register(sub) -> None:
     p.add_argument("--params", default=None, metavar="FILE", help="flight parameter file")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
     p.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
+    p.add_argument("--profile", default="realistic", metavar="ideal|realistic|FILE.yaml",
+                   help="the bridge's simulated world (dragon sim --profile; default realistic)")
     p.add_argument("--realtime", action="store_true", help="run the bridge free-running at real time")
     p.add_argument("--gcs", action="append", default=[], metavar="URL",
                    help="extra ground-station output of the vehicle, e.g. udpout:127.0.0.1:14550 (repeatable)")

@@ -48,6 +48,7 @@ class SitlOptions:
     log: str | None = None
     keep_logs: str | None = None
     progress: bool = False
+    profile: str = "realistic"  # the bridge's simulated world (dragon sim --profile)
 
 
 class SitlError(RuntimeError):
@@ -168,6 +169,11 @@ def run_scenario(opt: SitlOptions) -> dict:
     desc = load_description(opt.robot)
     sets = list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
     registry = build_registry(opt.params, sets)   # validates everything before any process starts
+    from sim_bridge.profiles import ProfileError, load_profile
+    try:
+        load_profile(opt.profile)
+    except ProfileError as e:
+        raise SitlError(str(e)) from None
     rate = float(registry.get("LOOP_RATE_HZ"))
     physics_hz = physics_hz_for(rate)
     duration = opt.duration if opt.duration is not None else scenario.default_duration
@@ -189,6 +195,7 @@ def run_scenario(opt: SitlOptions) -> dict:
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
+        bridge += ["--profile", opt.profile]
         bridge += ["--robot", opt.robot] if opt.robot else []
         children.start("bridge", bridge)
         port = children.wait_port("bridge", 60.0)
@@ -257,6 +264,7 @@ def run_scenario(opt: SitlOptions) -> dict:
         "scenario": opt.scenario,
         "method": opt.method,
         "seed": opt.seed,
+        "profile": opt.profile,
         "completed": completed,
         "crashed": ctx.crashed,
         "passed": completed and not ctx.crashed and all(c.ok for c in crit),
@@ -303,7 +311,8 @@ def run_from_args(args) -> int:
     opt = SitlOptions(scenario=args.scenario, duration=args.duration, method=args.method, robot=args.robot,
                       params=args.params, sets=list(args.set), seed=args.seed, realtime=args.realtime,
                       gcs=list(args.gcs), report=args.report, log=args.log, keep_logs=args.keep_logs,
-                      progress=sys.stderr.isatty() and not args.quiet)
+                      progress=sys.stderr.isatty() and not args.quiet,
+                      profile=getattr(args, "profile", "realistic"))
     from tools.cli import CommandError
     plots_dir = getattr(args, "plots", None)
     tmp_log = None
