@@ -68,7 +68,7 @@ class ServoReadout:
 
     def reset(self) -> None:
         self.samples: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, angles, torques), ascending t
-        self.prev: tuple[float, np.ndarray] | None = None  # previous read: (t, counts)
+        self.prev: tuple | None = None  # previous read: (t, counts, reported velocity)
 
     def capture(self, t: float, angles: np.ndarray, torques: np.ndarray) -> None:
         self.samples.append((t, angles, torques))

@@ -402,3 +402,16 @@ def test_servo_single_delay_fast_path_gives_the_general_rows():
                 st.setpoints(t0, None, None, out)
                 rows.append(out)
             assert np.array_equal(rows[0], rows[1]), (trial, k)
+
+
+def test_dragon_sim_json_summary_reports_the_world(capsys):
+    argv = ["sim", "--realtime", "--speed", "20", "--duration", "0.05", "--json", "--port", "0", "--control-port",
+            "0", "--seed", "3", "--wind", "2:90", "--turbulence", "light"]
+    assert dragon(argv) == 0
+    w = json.loads(capsys.readouterr().out)["world"]
+    assert w["profile"] == "realistic" and w["profile_origin"] == "realistic" and w["seed"] == 3
+    assert w["wind"] == {"speed_m_s": 2.0, "direction_deg": 90.0, "turbulence": "light"}
+    expect = Simulator(DESC, "empty", SimConfig(profile=REAL), seed=3).draws.summary()
+    assert w["draws"] == json.loads(json.dumps(expect))
+    assert dragon(argv[:-4] + ["--profile", "ideal"]) == 0
+    assert json.loads(capsys.readouterr().out)["world"] == {"profile": "ideal", "seed": 3, "wind": None}
