@@ -151,9 +151,9 @@ class Simulator:
             self.mocap = MocapModel(cfg.sensors, rng_mocap)
         else:
             p = self.profile
-            self.imu = BoardImu(dict(p["imu"], rate_hz=cfg.sensors.imu_hz), rng_imu, self.draws.imu_gyro_bias, self.draws.imu_accel_bias,
-                                self.n_fans, self.robot_mass, max(r.max_thrust for r in self.desc.esc.references),
-                                p["rotor"]["max_speed_hz"])
+            self.imu = BoardImu(dict(p["imu"], rate_hz=cfg.sensors.imu_hz), rng_imu, self.draws.imu_gyro_bias,
+                                self.draws.imu_accel_bias, self.n_fans, self.robot_mass,
+                                max(r.max_thrust for r in self.desc.esc.references), p["rotor"]["max_speed_hz"])
             self.mocap = MocapModel(cfg.sensors, rng_mocap, jitter_mean=p["mocap"]["jitter_mean_s"],
                                     stamp_on_arrival=True)
             self.readout.reset()

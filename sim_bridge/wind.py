@@ -16,7 +16,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
 
 FT = 0.3048
 KNOT = 0.514444
@@ -98,6 +97,7 @@ class DrydenTurbulence:
     """Turbulence velocity (u along the mean wind, v lateral, w vertical) sampled every `period` seconds."""
 
     def __init__(self, intensity: str, altitude_m: float, speed: float, period: float, rng: np.random.Generator):
+        from scipy.linalg import expm, solve_continuous_lyapunov  # only with turbulence (bridge start-up time)
         self.sigma, self.length = dryden_scales(altitude_m, intensity)
         self.speed, self.period, self.rng = speed, period, rng
         parts = []  # per component: (A_d, L_d (noise factor), C scaled to the component's sigma, x0)

@@ -16,7 +16,6 @@ from scipy import signal, stats
 from params.robot_description import load_description
 from sim_bridge.codec import FrameEncoder
 from sim_bridge.hardware import EscThrustMap, duty_to_thrust, thrust_to_duty
-from sim_bridge.model import ModelOptions, build_model
 from sim_bridge.profiles import (PROFILE_DIR, SCHEMA, ProfileError, body_names, draw_robot, load_profile,
                                  parse_profile, servo_physics)
 from sim_bridge.realism import EscCurve, ServoReadout
@@ -63,7 +62,7 @@ def test_ideal_profile_is_bit_identical_to_the_bridge_before_profiles(case):
 def test_cli_profile_ideal_builds_the_same_world(tmp_path):
     from tools.cli import build_parser
     from tools.cmd_sim import build_simulator
-    raw = yaml.safe_load(Path("params/robots/dragon_quad.yaml").read_text())
+    raw = yaml.safe_load((Path(__file__).parents[1] / "params" / "robots" / "dragon_quad.yaml").read_text())
     raw["gimbal_servo"].update(OLD_GIMBAL)
     robot = tmp_path / "old.yaml"
     robot.write_text(yaml.safe_dump(raw))
@@ -243,7 +242,8 @@ def test_imu_vibration_at_the_rotor_frequency():
     assert f == pytest.approx([638.0, 319.0])  # speed ~ sqrt(thrust)
     acc = np.array([imu.vibration([16.4, 0.0])[0] for _ in range(2000)])
     w = 2 * math.pi * 638.0
-    amp = spec["rotor_mass_kg"] * spec["balance_grade_mm_s"] * 1e-3 * w / 7.6 / math.sqrt(1 + (638.0 / spec["accel_lpf_hz"]) ** 2)
+    amp = spec["rotor_mass_kg"] * spec["balance_grade_mm_s"] * 1e-3 * w / 7.6 \
+        / math.sqrt(1 + (638.0 / spec["accel_lpf_hz"]) ** 2)
     # a sinusoid along one direction: its peak magnitude is the amplitude (aliased samples still reach it)
     assert np.max(np.linalg.norm(acc, axis=1)) == pytest.approx(amp, rel=0.02)
 
