@@ -18,16 +18,19 @@ class EscCurve:
     """The thrust a fan really gives for a duty: the description's bench tables (one per reference voltage,
     jsk_dragon.md 2.4) interpolated linearly in battery voltage, beyond the end tables scaled by (V/V_ref)^1.5,
     times the fan's own thrust coefficient. The flight stack instead picks the nearest table and scales it by
-    (V_ref/V)^1.5: the two agree only at the reference voltages and for a nominal fan."""
+    (V_ref/V)^1.5: the two agree only at the reference voltages and for a nominal fan. `interpolate` False keeps
+    the flight stack's own map (then only the per-fan coefficient differs)."""
 
-    def __init__(self, esc_map: EscThrustMap, thrust_factor: np.ndarray):
-        self.map = esc_map
+    def __init__(self, esc_map: EscThrustMap, thrust_factor: np.ndarray, interpolate: bool = True):
+        self.map, self.interpolate = esc_map, bool(interpolate)
         order = np.argsort(esc_map.voltages)
         self.volts = [float(esc_map.voltages[k]) for k in order]
         self.factor = np.asarray(thrust_factor, float)
 
     def thrust(self, duties: list, voltage: float) -> np.ndarray:
         v = self.volts
+        if not self.interpolate:
+            return np.array(self.map.thrust(duties, voltage)) * self.factor
         if voltage <= v[0] or voltage >= v[-1]:
             ref = v[0] if voltage <= v[0] else v[-1]
             base = np.array(self.map.thrust(duties, ref)) * (voltage / ref) ** 1.5

@@ -112,7 +112,8 @@ class Simulator:
             self.speed_limit = np.array([m.max_speed for m in sm])
             self.servo_delay = np.array([m.write_latency for m in sm])
             self.servos = ServoTrajectory(self.servo_delay, self.speed_limit, self.dt, self.n_sub)
-            self.esc_curve = EscCurve(self.thrust_map, self.draws.thrust_factor)
+            self.esc_curve = EscCurve(self.thrust_map, self.draws.thrust_factor,
+                                      interpolate=self.profile["rotor"]["esc_curve"] >= 0.5)
             self.readout = ServoReadout(sm, self.scales.scale)
             self.robot_mass = float(self.built.model.body_subtreemass[b.root_body])
         self._wind_on = self.cfg.wind is not None and (self.cfg.wind.speed > 0 or self.cfg.wind.turbulence)

@@ -194,6 +194,8 @@ def test_esc_curve_matches_the_bench_tables_at_their_voltages_and_interpolates_b
     assert np.all(np.abs(real - target) > 0.01)
     spread = EscCurve(EscThrustMap(esc), np.array([0.97, 1.0, 1.03]))
     assert np.allclose(spread.thrust(duties, v), expect * [0.97, 1.0, 1.03])
+    nominal = EscCurve(EscThrustMap(esc), np.array([0.97, 1.0, 1.03]), interpolate=False)  # esc_curve: 0
+    assert np.allclose(nominal.thrust(duties, v), duty_to_thrust(duties, v, esc) * [0.97, 1.0, 1.03])
 
 
 # ------------------------------------------------------------------------------------------------ IMU
