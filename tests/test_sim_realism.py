@@ -417,3 +417,8 @@ def test_dragon_sim_json_summary_reports_the_world(capsys):
     assert w["draws"] == json.loads(json.dumps(expect))
     assert dragon(argv[:-4] + ["--profile", "ideal"]) == 0
     assert json.loads(capsys.readouterr().out)["world"] == {"profile": "ideal", "seed": 3, "wind": None}
+
+
+def test_dragon_sitl_rejects_a_bad_profile_before_starting_anything(capsys):
+    assert dragon(["sitl", "--scenario", "hover", "--profile", "nope"]) == 2
+    assert "unknown profile 'nope'" in capsys.readouterr().err
