@@ -22,7 +22,7 @@ GROUPS: dict[str, str] = {
     "SING": "Singularity avoidance of the first-stage allocation (section 3.6.2, eqs 82-86)",
     "GRASP": "Whole-body grasping (section 4, eqs 92-102, Alg. 2)",
     "OBS": "External wrench observer, eq (104)",
-    "MANIP": "Grasp-less manipulation planning (Appendix E, eqs 170-173)",
+    "MANIP": "Grasp-less manipulation planning (Appendix E, eqs 169-177)",
     "FS": "Failsafes",
     "TKOFF": "Takeoff",
     "LAND": "Landing",
@@ -129,14 +129,17 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     P("OBS_RATE_HZ", 100, 1, 1000, "Hz", "Update rate of the external wrench observer (lab "
       "wrench_estimate_update_rate); at most LOOP_RATE_HZ.", True, "int"),
     # ---- manipulation, Appendix E
-    P("MANIP_ER_MAX", 0.32, 0.0, 2.0, "m", "e-bar_r of eq (170): saturation of the object position error, "
+    P("MANIP_ER_MAX", 0.32, 0.0, 2.0, "m", "e-bar_r of eq (170): saturation of the object position error e_r along "
+      "the travel direction n_1 (eq 171); the largest end-effector displacement per planning step along n_1, "
       "Table 2."),
-    P("MANIP_EPSI_MAX", 0.5, 0.0, 3.2, "rad", "e-bar_psi of eq (170): saturation of the object yaw error, Table 2."),
-    P("MANIP_K_PSI", 1.0, 0.0, 10, "m/rad", "k_psi of eq (170): gain from saturated yaw error to end-effector "
-      "displacement, Table 2."),
-    P("MANIP_W1", 0.001, 1e-6, 1e3, "", "Weight W_1 = w1 * E of the configuration change term of eq (173), "
-      "Table 2."),
-    P("MANIP_W2", 1.0, 1e-6, 1e3, "", "Weight W_2 = w2 * E of the end-effector error term of eq (173), Table 2."),
+    P("MANIP_EPSI_MAX", 0.5, 0.0, 3.2, "rad", "e-bar_psi of eq (170): saturation of the object yaw error e_psi "
+      "(eq 172), Table 2."),
+    P("MANIP_K_PSI", 1.0, 0.0, 10, "m/rad", "k_psi of eq (170): gain from the saturated object yaw error to the "
+      "end-effector displacement along n_2 per planning step, Table 2."),
+    P("MANIP_W1", 0.001, 1e-6, 1e3, "", "Weight W_1 = w1 * E (12 x 12 for the quad: root translation, root "
+      "rotation, joints) of the configuration change term of eq (173), Table 2."),
+    P("MANIP_W2", 1.0, 1e-6, 1e3, "", "Weight W_2 = w2 * E (3 x 3) of the end-effector position error term of "
+      "eq (173), Table 2."),
     # ---- failsafes
     P("FS_MOCAP_TMO", 0.5, 0.05, 5.0, "s", "Motion-capture silence after which the failsafe lands (lab mocap "
       "health_timeout)."),
@@ -172,4 +175,16 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "never idles, so ticks start on time with warm caches (on this VM a sleeping loop's ticks take ~3x longer "
       "and overrun now and then at 400 Hz). Smaller values sleep first and free the core; 300 is the shortest "
       "tail that still removes the sleep's wake-up lateness. Not used in lockstep SITL.", True, "int"),
+    # ---- manipulation, appended (Appendix E, eq 177 and the planning step)
+    P("MANIP_F_FRIC", 3.5, 0.0, 50, "N", "f_fric of eq (177): sliding friction force of the manipulated object "
+      "(sec. 5.3: 3.5 N for the 1 kg hatch plate)."),
+    P("MANIP_F_ETA", 0.0, 0.0, 50, "N", "|f_eta| of eq (177): contact normal force that keeps the end effector on "
+      "the object (sec. 5.3: 0 for the side contact, 5 N = half the plate weight for the bottom contact)."),
+    P("MANIP_RATE_HZ", 10.0, 1.0, 50, "Hz", "Whole-body planning rate: one QP of eqs (173)-(174) per step of "
+      "1/rate; the joint and root speed bounds act per step. The lab's differential-kinematics replans every "
+      "0.4 s (reference jsk_dragon.md 6.2)."),
+    P("MANIP_ROOT_VMAX", 0.1, 0.0, 2.0, "m/s", "Bound on each component of the planned root translation per second "
+      "(quasi-static assumption of Appendix E; the lab's flap manipulation moves 0.08 m/s); 0 = unbounded."),
+    P("MANIP_ROOT_WMAX", 0.31, 0.0, 3.2, "rad/s", "Bound on each component of the planned root rotation per second "
+      "(the joint speed of Table 1, quasi-static assumption); 0 = unbounded."),
 )
