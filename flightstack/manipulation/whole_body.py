@@ -1,0 +1,290 @@
+"""Whole-body planning for end-effector manipulation by differential kinematics (paper Appendix E, eqs 173-176).
+
+Configuration xi = (R_{W,L1}, r_{W,L1}, q) (root attitude, root position, joints). A planning step is
+delta xi = [delta r (world, 3), delta omega (world rotation vector, 3), delta q (N_j)], applied by eq 176 as
+r <- r + delta r, R <- exp([delta omega]x) R, q <- q + delta q.
+
+One QP per step (eqs 173-175): minimise delta xi^T W_1 delta xi + |J_ee delta xi - Delta r|^2_{W_2} subject to
+(eq 174, linearised at xi):
+  joint range      q_min <= q + delta q <= q_max
+  joint speed      |delta q| <= v_max dt                       (Table 1: 0.31 rad/s)
+  root speed       |delta r_k| <= v_root dt, |delta omega_k| <= w_root dt   (MANIP_ROOT_VMAX/WMAX; 0 = none)
+  static thrust    lambda_min <= lambda(xi) + J_lambda delta xi <= lambda_max, every rotor
+  static torque    |tau(xi) + J_tau delta xi| <= tau_max, every joint                       (Table 1: 7 Nm)
+The static thrust is the quasi-static allocation of the first stage (eqs 48-50, vectored forces, minimum norm):
+the rotor forces f_i that hold the robot still against gravity and the end-effector contact force f_ee (eq 177),
+sum f_i = m g e_z - f_ee, sum (p_i - c) x f_i = -(p_ee - c) x f_ee (eqs 19-20 at rest, with eqs 25 and 29), and
+lambda_i = |f_i|; the static joint torque is eq 21 with those forces. Their Jacobians are central finite differences
+analytic in the root rotation and central finite differences of the exact static functions in the joints (none
+depend on the root position); tests check both against finite differences through the retraction of eq 176.
+
+A nonlinear bound already violated at xi is relaxed to "no worse to first order" (delta xi = 0 stays feasible), so
+one bad sample never empties the QP. Everything is in root coordinates internally; gimbal angles are held at the
+values given to the planner (their effect on rotor positions is a few centimetres; the allocation moves them).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightstack.grasp.statics import internal_wrench_constraint, link_point_jacobians
+from flightstack.model.jacobians import segment_masses
+from flightstack.model.robot_model import RobotModel
+
+from .qp import DEFAULT_SOLVER, QPProblem, solve_qp
+
+FD_STEP = 1e-6       # rad: central-difference step of the static thrust/torque Jacobians
+_LSTSQ_RCOND = 1e-12  # as flightstack.grasp.statics: a straight chain makes one moment row identically zero
+
+
+def skew(v) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def rotation_exp(w) -> np.ndarray:
+    """exp([w]x) by Rodrigues' formula."""
+    w = np.asarray(w, dtype=float)
+    a = float(np.linalg.norm(w))
+    K = skew(w)
+    if a < 1e-12:
+        return np.eye(3) + K
+    return np.eye(3) + np.sin(a) / a * K + (1.0 - np.cos(a)) / a ** 2 * (K @ K)
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """xi of Appendix E: root attitude R_{W,L1}, root position r_{W,L1} (world ENU), joint angles q."""
+    R_root: np.ndarray
+    r_root: np.ndarray
+    q: np.ndarray
+
+    @classmethod
+    def make(cls, R_root, r_root, q) -> "Configuration":
+        R = np.asarray(R_root, dtype=float)
+        r = np.asarray(r_root, dtype=float)
+        qa = np.asarray(q, dtype=float)
+        if R.shape != (3, 3) or not np.all(np.isfinite(R)) or not np.allclose(R.T @ R, np.eye(3), atol=1e-6) \
+                or np.linalg.det(R) < 0:
+            raise ValueError("root attitude must be a finite 3x3 rotation matrix")
+        if r.shape != (3,) or not np.all(np.isfinite(r)):
+            raise ValueError(f"root position must be 3 finite numbers, got {r_root!r}")
+        if qa.ndim != 1 or not np.all(np.isfinite(qa)):
+            raise ValueError(f"joint angles must be a finite vector, got {q!r}")
+        return cls(R.copy(), r.copy(), qa.copy())
+
+    @property
+    def size(self) -> int:
+        return 6 + self.q.shape[0]
+
+    def retract(self, dxi) -> "Configuration":
+        """xi(t+1) = xi(t) + delta xi (eq 176), the rotation through the exponential map (world frame)."""
+        d = np.asarray(dxi, dtype=float)
+        R = rotation_exp(d[3:6]) @ self.R_root
+        u, _, vt = np.linalg.svd(R)                 # re-orthonormalise against round-off over many steps
+        return Configuration(u @ vt, self.r_root + d[:3], self.q + d[6:])
+
+
+@dataclass(frozen=True)
+class _StaticGeometry:
+    mass: float
+    lever_ee: np.ndarray       # [3] p_ee - c
+    A2_pinv: np.ndarray        # [3N, 6] pseudo-inverse of A_2 (eq 97) about the CoG
+    J_rotor: np.ndarray        # [N, 3, Nj]
+    J_ee: np.ndarray           # [3, Nj]
+    J_gravity: np.ndarray      # [3, Nj] sum_s m_s J_s
+
+
+@dataclass(frozen=True)
+class Statics:
+    forces_root: np.ndarray    # [N, 3] quasi-static rotor forces f_i, root coordinates
+    thrust: np.ndarray         # [N] lambda_i = |f_i|
+    torque: np.ndarray         # [Nj] tau_q of eq 21 (what the joint servos apply)
+
+
+class WholeBodyModel:
+    """Kinematics and statics of xi for one robot description and one end effector; owns a scratch RobotModel (the
+    caller's per-tick snapshot is never touched). Not thread-safe: one per planner."""
+
+    def __init__(self, desc, end_effector: int = -1, phi=None, theta=None):
+        ees = desc.end_effectors
+        if not ees:
+            raise ValueError("the robot description has no end effector to manipulate with")
+        try:
+            self.ee = ees[end_effector]
+        except (IndexError, TypeError):
+            raise ValueError(f"end effector {end_effector!r}: the description has {len(ees)}") from None
+        self.desc = desc
+        self.model = RobotModel(desc)
+        self.n, self.nj = desc.n_links, desc.n_joints
+        self.ee_link = self.ee.link % self.n
+        self.phi = np.zeros(self.n) if phi is None else np.asarray(phi, dtype=float).copy()
+        self.theta = np.zeros(self.n) if theta is None else np.asarray(theta, dtype=float).copy()
+        if self.phi.shape != (self.n,) or self.theta.shape != (self.n,):
+            raise ValueError(f"gimbal angles must have {self.n} entries each")
+        self._q_cached = None
+
+    def _at(self, q) -> RobotModel:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.nj,):
+            raise ValueError(f"joint vector must have {self.nj} entries, got {q.shape}")
+        if self._q_cached is None or not np.array_equal(q, self._q_cached):
+            self.model.update(q, self.phi, self.theta)
+            self._q_cached = q.copy()
+        return self.model
+
+    # ------------------------------------------------------------------ kinematics (eq 175)
+    def ee_point_root(self, q) -> np.ndarray:
+        return self._at(q).point_root(self.ee_link, self.ee.position)
+
+    def ee_position(self, xi: Configuration) -> np.ndarray:
+        """World position of the end-effector centre at xi."""
+        return xi.r_root + xi.R_root @ self.ee_point_root(xi.q)
+
+    def ee_jacobian(self, xi: Configuration) -> np.ndarray:
+        """J_ee of eq 175 (3 x (6 + N_j)) for delta xi = [delta r, delta omega, delta q] (world):
+        [E, -[R p]x, R dp/dq]."""
+        m = self._at(xi.q)
+        p = self.ee_point_root(xi.q)
+        Jq = link_point_jacobians(m, p[None, :], np.array([self.ee_link]))[0]
+        return np.hstack([np.eye(3), -skew(xi.R_root @ p), xi.R_root @ Jq])
+
+    # ------------------------------------------------------------------ statics (eqs 19-21 at rest)
+    def _geometry(self, q) -> _StaticGeometry:
+        """What the statics need from the joint angles alone (root coordinates)."""
+        m = self._at(q)
+        segs = segment_masses(m)
+        c = m.cog_root
+        p_ee = self.ee_point_root(q)
+        n = self.n
+        pts = np.vstack([m.rotor_p_root, p_ee[None, :], np.array([s[1] for s in segs])])
+        links = np.concatenate([np.arange(n), [self.ee_link], [s[2] for s in segs]]).astype(int)
+        J = link_point_jacobians(m, pts, links)
+        for k, s in enumerate(segs):
+            if s[3] is not None:                    # an inter-joint segment moves with its pitch, not its yaw
+                J[n + 1 + k, :, 2 * s[3] + 1] = 0.0
+        Jg = np.einsum("k,kij->ij", np.array([s[0] for s in segs]), J[n + 1:])
+        A2 = internal_wrench_constraint(m.rotor_p_root - c)
+        return _StaticGeometry(mass=m.mass, lever_ee=p_ee - c, A2_pinv=np.linalg.pinv(A2, rcond=_LSTSQ_RCOND),
+                               J_rotor=J[:n], J_ee=J[n], J_gravity=Jg)
+
+    def _statics_at(self, geo: _StaticGeometry, R, f_ee_world) -> Statics:
+        g = self.desc.gravity
+        f_ee = R.T @ f_ee_world
+        ez = R[2, :]                                                   # R^T e_z
+        b = np.concatenate([geo.mass * g * ez - f_ee, -np.cross(geo.lever_ee, f_ee)])
+        F = (geo.A2_pinv @ b).reshape(self.n, 3)
+        tau = -(np.einsum("nij,ni->j", geo.J_rotor, F) - g * (geo.J_gravity.T @ ez) + geo.J_ee.T @ f_ee)
+        return Statics(F, np.sqrt(np.einsum("ni,ni->n", F, F)), tau)
+
+    def statics(self, R_root, q, f_ee_world) -> Statics:
+        """Quasi-static rotor forces, thrusts and joint torques at (R_root, q) with the contact force f_ee (world,
+        on the robot) at the end effector: minimum-norm f with A_2 f = [m g R^T e_z - f_ee; -(p_ee - c) x f_ee]
+        (A_2 of eq 97), lambda_i = |f_i|, tau = -(sum J_r^T f_i + sum J_s^T m_s g + J_ee^T f_ee) (eq 21)."""
+        return self._statics_at(self._geometry(q), np.asarray(R_root, dtype=float),
+                                np.asarray(f_ee_world, dtype=float))
+
+    def linearised_statics(self, xi: Configuration, f_ee_world, h: float = FD_STEP):
+        """(Statics at xi, J_lambda [N, 6+N_j], J_tau [N_j, 6+N_j]) for delta xi = [delta r, delta omega, delta q].
+
+        Root translation: no effect (zero columns). Root rotation, analytic: R <- exp([w]x) R changes R^T v by
+        R^T [v]x w, which enters b linearly (F = A_2^+ b), lambda_i through f_i^T df_i / lambda_i and tau linearly.
+        Joints: central differences of the exact statics with step h."""
+        f_w = np.asarray(f_ee_world, dtype=float)
+        R = xi.R_root
+        geo = self._geometry(xi.q)
+        s0 = self._statics_at(geo, R, f_w)
+        g = self.desc.gravity
+        n, size = self.n, xi.size
+        Jl = np.zeros((n, size))
+        Jt = np.zeros((self.nj, size))
+        Ge = R.T @ skew(np.array([0.0, 0.0, 1.0]))                     # d(R^T e_z)/dw
+        Gf = R.T @ skew(f_w)                                           # d(R^T f_ee)/dw
+        db = np.vstack([geo.mass * g * Ge - Gf, -skew(geo.lever_ee) @ Gf])
+        dF = (geo.A2_pinv @ db).reshape(n, 3, 3)
+        lam = np.maximum(s0.thrust, 1e-12)
+        Jl[:, 3:6] = np.einsum("ni,nij->nj", s0.forces_root / lam[:, None], dF)
+        Jt[:, 3:6] = -(np.einsum("nik,nij->kj", geo.J_rotor, dF) - g * (geo.J_gravity.T @ Ge) + geo.J_ee.T @ Gf)
+        for j in range(self.nj):
+            dq = np.zeros(self.nj)
+            dq[j] = h
+            sp = self._statics_at(self._geometry(xi.q + dq), R, f_w)
+            sm = self._statics_at(self._geometry(xi.q - dq), R, f_w)
+            Jl[:, 6 + j] = (sp.thrust - sm.thrust) / (2 * h)
+            Jt[:, 6 + j] = (sp.torque - sm.torque) / (2 * h)
+        self._at(xi.q)
+        return s0, Jl, Jt
+
+
+# ---------------------------------------------------------------------------------------------- one planning step
+@dataclass(frozen=True)
+class PlanStep:
+    xi: Configuration          # xi(t+1) (eq 176); xi(t) itself when the QP failed
+    dxi: np.ndarray            # the applied delta xi (zeros when the QP failed)
+    ok: bool
+    status: str
+    iterations: int
+    ee_error: np.ndarray       # delta x_ee of eq 175 at the solution (the soft constraint's residual)
+    statics: Statics           # quasi-static thrust and torque at xi(t)
+    problem: QPProblem
+
+
+def joint_step_bounds(q, lower, upper, v_max: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Box on delta q: the joint range and the speed bound intersected; a joint outside its range by more than one
+    step is driven back at full speed (the box would otherwise be empty)."""
+    q = np.asarray(q, dtype=float)
+    step = v_max * dt
+    lo = np.maximum(np.asarray(lower) - q, -step)
+    hi = np.minimum(np.asarray(upper) - q, step)
+    above = (lo > hi) & (q > np.asarray(upper))
+    below = (lo > hi) & ~above
+    lo[below] = hi[below] = step
+    lo[above] = hi[above] = -step
+    return lo, hi
+
+
+def build_step_qp(wb: WholeBodyModel, xi: Configuration, delta_r, f_ee_world, cfg):
+    """The QP of eqs 173-175 with the constraints of eq 174 at xi (see the module docstring); returns
+    (QPProblem, J_ee, Statics)."""
+    d = np.asarray(delta_r, dtype=float)
+    if d.shape != (3,) or not np.all(np.isfinite(d)):
+        raise ValueError(f"Delta r must be 3 finite numbers, got {delta_r!r}")
+    if xi.q.shape != (wb.nj,):
+        raise ValueError(f"configuration has {xi.q.shape[0]} joints, the robot {wb.nj}")
+    if cfg.joint_lower.shape != (wb.nj,):
+        raise ValueError(f"the manipulation config's joint range has {cfg.joint_lower.shape[0]} joints, the robot "
+                         f"{wb.nj}")
+    n = xi.size
+    dt = cfg.dt
+    J = wb.ee_jacobian(xi)
+    W1 = cfg.w1 * np.eye(n)
+    W2 = cfg.w2 * np.eye(3)
+    H = 2.0 * (W1 + J.T @ W2 @ J)
+    g = -2.0 * J.T @ (W2 @ d)
+    lb = np.full(n, -np.inf)
+    ub = np.full(n, np.inf)
+    if cfg.root_v_max > 0:
+        lb[:3], ub[:3] = -cfg.root_v_max * dt, cfg.root_v_max * dt
+    if cfg.root_w_max > 0:
+        lb[3:6], ub[3:6] = -cfg.root_w_max * dt, cfg.root_w_max * dt
+    lb[6:], ub[6:] = joint_step_bounds(xi.q, cfg.joint_lower, cfg.joint_upper, cfg.joint_v_max, dt)
+    st, Jl, Jt = wb.linearised_statics(xi, f_ee_world)
+    A = np.vstack([Jl, Jt])
+    lo = np.concatenate([cfg.thrust_min - st.thrust, -cfg.tau_max - st.torque])
+    hi = np.concatenate([cfg.thrust_max - st.thrust, cfg.tau_max - st.torque])
+    lo = np.minimum(lo, 0.0)          # already violated: no worse to first order
+    hi = np.maximum(hi, 0.0)
+    return QPProblem(H=H, g=g, A=A, l=lo, u=hi, lb=lb, ub=ub), J, st
+
+
+def plan_step(wb: WholeBodyModel, xi: Configuration, delta_r, f_ee_world, cfg, solver: str = DEFAULT_SOLVER,
+              tol: float = 1e-9) -> PlanStep:
+    """One planning iteration of Appendix E: solve eqs 173-175 under eq 174 at xi, then apply eq 176.
+    delta_r is Delta r of eq 170 (world); f_ee_world the contact force of eq 177 (on the robot). A step whose QP
+    does not converge is not applied (xi is returned unchanged, ok=False)."""
+    prob, J, st = build_step_qp(wb, xi, delta_r, f_ee_world, cfg)
+    r = solve_qp(prob, solver, tol)
+    if not r.ok:
+        return PlanStep(xi, np.zeros(xi.size), False, r.status, r.iterations, -np.asarray(delta_r, float), st, prob)
+    dxi = np.clip(r.x, prob.lb, prob.ub)      # removes the solver's tolerance residue: limits hold exactly
+    return PlanStep(xi.retract(dxi), dxi, True, r.status, r.iterations, J @ dxi - np.asarray(delta_r, float), st, prob)
