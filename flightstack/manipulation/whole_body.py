@@ -35,7 +35,7 @@ from flightstack.model.robot_model import RobotModel
 from .qp import DEFAULT_SOLVER, QPProblem, solve_qp
 
 FD_STEP = 1e-6       # rad: central-difference step of the static thrust/torque Jacobians
-_LSTSQ_RCOND = 1e-12  # as flightstack.grasp.statics: a straight chain makes one moment row identically zero
+STATICS_DAMPING = 1e-4  # mu of the damped minimum-norm statics (N, N m): see WholeBodyModel.statics
 
 
 def skew(v) -> np.ndarray:
@@ -165,7 +165,8 @@ class WholeBodyModel:
                 J[n + 1 + k, :, 2 * s[3] + 1] = 0.0
         Jg = np.einsum("k,kij->ij", np.array([s[0] for s in segs]), J[n + 1:])
         A2 = internal_wrench_constraint(m.rotor_p_root - c)
-        return _StaticGeometry(mass=m.mass, lever_ee=p_ee - c, A2_pinv=np.linalg.pinv(A2, rcond=_LSTSQ_RCOND),
+        A2_pinv = A2.T @ np.linalg.inv(A2 @ A2.T + STATICS_DAMPING ** 2 * np.eye(6))
+        return _StaticGeometry(mass=m.mass, lever_ee=p_ee - c, A2_pinv=A2_pinv,
                                J_rotor=J[:n], J_ee=J[n], J_gravity=Jg)
 
     def _statics_at(self, geo: _StaticGeometry, R, f_ee_world) -> Statics:
@@ -180,7 +181,13 @@ class WholeBodyModel:
     def statics(self, R_root, q, f_ee_world) -> Statics:
         """Quasi-static rotor forces, thrusts and joint torques at (R_root, q) with the contact force f_ee (world,
         on the robot) at the end effector: minimum-norm f with A_2 f = [m g R^T e_z - f_ee; -(p_ee - c) x f_ee]
-        (A_2 of eq 97), lambda_i = |f_i|, tau = -(sum J_r^T f_i + sum J_s^T m_s g + J_ee^T f_ee) (eq 21)."""
+        (A_2 of eq 97), lambda_i = |f_i|, tau = -(sum J_r^T f_i + sum J_s^T m_s g + J_ee^T f_ee) (eq 21).
+
+        The minimum-norm solve is damped, f = A_2^T (A_2 A_2^T + mu^2 E)^-1 b with mu = STATICS_DAMPING: with
+        the rotors (nearly) on one line, the moment about that line and the lateral force rows become (nearly)
+        dependent; a rolled root then asks for unbounded forces (the pose cannot be held with the gimbals where
+        they are). Damping keeps f finite and smooth in xi there, so the linearised thrust bounds steer the
+        planner away, and it changes f by ~(mu / sigma)^2 relative (below 1e-6) on ordinary poses."""
         return self._statics_at(self._geometry(q), np.asarray(R_root, dtype=float),
                                 np.asarray(f_ee_world, dtype=float))
 
@@ -274,6 +281,8 @@ def build_step_qp(wb: WholeBodyModel, xi: Configuration, delta_r, f_ee_world, cf
     hi = np.concatenate([cfg.thrust_max - st.thrust, cfg.tau_max - st.torque])
     lo = np.minimum(lo, 0.0)          # already violated: no worse to first order
     hi = np.maximum(hi, 0.0)
+    scale = 1.0 / np.maximum(np.linalg.norm(A, axis=1), 1e-9)   # unit rows: same set, better conditioned solves
+    A, lo, hi = A * scale[:, None], lo * scale, hi * scale
     return QPProblem(H=H, g=g, A=A, l=lo, u=hi, lb=lb, ub=ub), J, st
 
 
