@@ -1,4 +1,4 @@
-"""`dragon bench control|sitl [--json]`: speed is measured here, never asserted by timed tests."""
+"""`dragon bench control|sitl|loop|manip [--json]`: speed is measured here, never asserted by timed tests."""
 from __future__ import annotations
 
 import importlib
@@ -29,6 +29,13 @@ def register(sub) -> None:
     lp.add_argument("--seconds", type=float, default=10.0, help="hover seconds per case (default 10)")
     lp.add_argument("--rates", default="100,400", help="loop rates in Hz, comma-separated (default 100,400)")
     lp.set_defaults(handler=_runner("tools.bench_hover", "bench_loop_command"))
+    mp = bsub.add_parser("manip", help="QP solvers of the whole-body manipulation planning step (Appendix E) and "
+                                       "the planning step's cost (tools.bench_manip)")
+    mp.add_argument("--json", action="store_true", help="print one JSON object")
+    mp.add_argument("--cases", type=int, default=50, help="planning QPs per case family (default 50)")
+    mp.add_argument("--seed", type=int, default=0, help="seed of the random poses and goals")
+    mp.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
+    mp.set_defaults(handler=_runner("tools.bench_manip", "bench_manip"))
 
 
 def _runner(module: str, func: str):

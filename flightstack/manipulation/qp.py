@@ -2,8 +2,9 @@
 
     minimise 1/2 x^T H x + g^T x   subject to   lb <= x <= ub (box),   l <= A x <= u (general rows)
 
-`solve_qp` dispatches to proxsuite (dense ProxQP, the planner's default: see tools/bench_manip.py for the comparison),
-daqp, OSQP or quadprog. Each returns a QPResult; a solver that does not report success yields ok=False and the caller
+`solve_qp` dispatches to daqp (dual active-set, the planner's default: fastest here and exact to round-off on every
+case family of tools/bench_manip.py, including violated starts and near-singular poses), proxsuite (dense ProxQP),
+OSQP or quadprog. Each returns a QPResult; a solver that does not report success yields ok=False and the caller
 keeps its configuration (the planner never applies an unconverged step).
 """
 from __future__ import annotations
@@ -12,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-SOLVERS = ("proxsuite", "daqp", "osqp", "quadprog")
-DEFAULT_SOLVER = "proxsuite"
+SOLVERS = ("daqp", "proxsuite", "osqp", "quadprog")
+DEFAULT_SOLVER = "daqp"
 _INF = 1e20          # what the solvers take for "no bound"
 
 
@@ -93,7 +94,7 @@ def _solve_osqp(p: QPProblem, tol: float) -> QPResult:
     A = sparse.csc_matrix(np.vstack([np.eye(n), p.A]))
     solver = osqp.OSQP()
     solver.setup(P=sparse.csc_matrix(np.triu(p.H)), q=p.g, A=A, l=np.concatenate([p.lb, p.l]).clip(-_INF, _INF),
-                 u=np.concatenate([p.ub, p.u]).clip(-_INF, _INF), eps_abs=tol, eps_rel=0.0, polishing=True,
+                 u=np.concatenate([p.ub, p.u]).clip(-_INF, _INF), eps_abs=tol, eps_rel=0.0, polishing=False,
                  verbose=False, max_iter=20000)
     r = solver.solve()
     st = r.info.status

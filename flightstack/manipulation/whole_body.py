@@ -123,6 +123,12 @@ class WholeBodyModel:
         if self.phi.shape != (self.n,) or self.theta.shape != (self.n,):
             raise ValueError(f"gimbal angles must have {self.n} entries each")
         self._q_cached = None
+        segs = segment_masses(self.model)      # masses, links and inter-joint flags are fixed for the description
+        self._seg_mass = np.array([s[0] for s in segs])
+        self._point_links = np.concatenate([np.arange(self.n), [self.ee_link], [s[2] for s in segs]]).astype(int)
+        ij = [(k, s[3]) for k, s in enumerate(segs) if s[3] is not None]
+        self._ij_rows = np.array([k for k, _ in ij], dtype=int)
+        self._ij_cols = np.array([2 * j + 1 for _, j in ij], dtype=int)
 
     def _at(self, q) -> RobotModel:
         q = np.asarray(q, dtype=float)
@@ -150,20 +156,29 @@ class WholeBodyModel:
         return np.hstack([np.eye(3), -skew(xi.R_root @ p), xi.R_root @ Jq])
 
     # ------------------------------------------------------------------ statics (eqs 19-21 at rest)
+    def _segment_points(self, m) -> np.ndarray:
+        """Root positions of the mass segments of self._segs (the order of jacobians.segment_masses), vectorised."""
+        a = m.arrays
+        parts = [m.link_o_root + np.einsum("nij,nj->ni", m.link_R_root, a.link_com), m.roll_c_root, m.pitch_c_root]
+        pts = np.empty((len(self._seg_mass), 3))
+        n = self.n
+        pts[0:3 * n:3], pts[1:3 * n:3], pts[2:3 * n:3] = parts
+        nj1 = n - 1
+        pts[3 * n:3 * n + nj1] = m.joint_o_root + np.einsum("nij,nj->ni", m.joint_R_root, a.joint_com)
+        li = a.extra_link.astype(int)
+        pts[3 * n + nj1:] = m.link_o_root[li] + np.einsum("nij,nj->ni", m.link_R_root[li], a.extra_com)
+        return pts
+
     def _geometry(self, q) -> _StaticGeometry:
         """What the statics need from the joint angles alone (root coordinates)."""
         m = self._at(q)
-        segs = segment_masses(m)
         c = m.cog_root
         p_ee = self.ee_point_root(q)
         n = self.n
-        pts = np.vstack([m.rotor_p_root, p_ee[None, :], np.array([s[1] for s in segs])])
-        links = np.concatenate([np.arange(n), [self.ee_link], [s[2] for s in segs]]).astype(int)
-        J = link_point_jacobians(m, pts, links)
-        for k, s in enumerate(segs):
-            if s[3] is not None:                    # an inter-joint segment moves with its pitch, not its yaw
-                J[n + 1 + k, :, 2 * s[3] + 1] = 0.0
-        Jg = np.einsum("k,kij->ij", np.array([s[0] for s in segs]), J[n + 1:])
+        pts = np.vstack([m.rotor_p_root, p_ee[None, :], self._segment_points(m)])
+        J = link_point_jacobians(m, pts, self._point_links)
+        J[n + 1 + self._ij_rows, :, self._ij_cols] = 0.0   # an inter-joint segment moves with its pitch, not its yaw
+        Jg = np.einsum("k,kij->ij", self._seg_mass, J[n + 1:])
         A2 = internal_wrench_constraint(m.rotor_p_root - c)
         A2_pinv = A2.T @ np.linalg.inv(A2 @ A2.T + STATICS_DAMPING ** 2 * np.eye(6))
         return _StaticGeometry(mass=m.mass, lever_ee=p_ee - c, A2_pinv=A2_pinv,
