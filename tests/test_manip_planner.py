@@ -340,3 +340,23 @@ def test_yaw_feedback_moves_the_push_point_the_way_that_turns_the_object_back(ps
     d = (WB.ee_position(step.xi) - ee) @ n2
     psi_next = psi + d / 0.4
     assert abs(psi_next) < abs(psi) and d * e_psi > 0
+
+
+def test_joint_outside_its_range_that_conflicts_with_a_violated_torque_still_plans():
+    """Out-of-range joint driven back and a torque bound already violated: when the two contradict, the step
+    lets the joint wait instead of failing, and nothing moves past its bounds."""
+    rng = np.random.default_rng(11)
+    solved = 0
+    for _ in range(40):
+        q = rng.uniform(CFG.joint_lower + 0.05, CFG.joint_upper - 0.05)
+        k = rng.integers(QUAD.n_joints)
+        q[k] = CFG.joint_upper[k] + rng.uniform(0.0, 0.1)
+        xi = xi_of(q, rng.uniform(-0.3, 0.3, 3))
+        f_ee = rng.uniform(-5, 5, 3)
+        st = WB.statics(xi.R_root, q, f_ee)
+        cfg = dataclasses.replace(CFG, tau_max=max(0.5 * float(np.abs(st.torque).max()), 1e-3))
+        step = plan_step(WB, xi, rng.normal(size=3) * 0.1, f_ee, cfg)
+        solved += step.ok
+        assert step.dxi[6 + k] <= 1e-12                          # never further out
+        assert np.all(np.abs(step.dxi[6:]) <= CFG.joint_v_max * CFG.dt + 1e-12)
+    assert solved == 40

@@ -19,11 +19,13 @@ analytic in the root rotation and central finite differences of the exact static
 depend on the root position); tests check both against finite differences through the retraction of eq 176.
 
 A nonlinear bound already violated at xi is relaxed to "no worse to first order" (delta xi = 0 stays feasible), so
-one bad sample never empties the QP. Everything is in root coordinates internally; gimbal angles are held at the
+one bad sample never empties the QP; a joint outside its range is driven back at full speed, and if that contradicts
+those rows the step is solved again with the joint allowed to wait. Everything is in root coordinates internally; gimbal angles are held at the
 values given to the planner (their effect on rotor positions is a few centimetres; the allocation moves them).
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -308,6 +310,11 @@ def plan_step(wb: WholeBodyModel, xi: Configuration, delta_r, f_ee_world, cfg, s
     does not converge is not applied (xi is returned unchanged, ok=False)."""
     prob, J, st = build_step_qp(wb, xi, delta_r, f_ee_world, cfg)
     r = solve_qp(prob, solver, tol)
+    if not r.ok and (np.any(prob.lb > 0) or np.any(prob.ub < 0)):
+        # a joint outside its range is driven back at full speed; if that contradicts the relaxed thrust/torque
+        # rows, let it stay where it is for this step (delta xi = 0 is then feasible again)
+        prob = dataclasses.replace(prob, lb=np.minimum(prob.lb, 0.0), ub=np.maximum(prob.ub, 0.0))
+        r = solve_qp(prob, solver, tol)
     if not r.ok:
         return PlanStep(xi, np.zeros(xi.size), False, r.status, r.iterations, -np.asarray(delta_r, float), st, prob)
     dxi = np.clip(r.x, prob.lb, prob.ub)      # removes the solver's tolerance residue: limits hold exactly
