@@ -1,0 +1,82 @@
+"""One manipulation planning step as the commander calls it at MANIP_RATE_HZ: eqs 170-172 from the object pose,
+eqs 173-176 for the whole body, eq 177 for the contact wrench, and the targets handed to the flight controller
+(Appendix E: "the desired CoG pose ... from the desired root pose and the desired joint angles based on forward
+kinematics"). Pure: every input is an argument, the outputs a frozen dataclass; only the WholeBodyModel's scratch
+snapshot is reused."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightstack.control.external import ExternalWrench
+
+from . import feedback as fb
+from .approach import ApproachPlan
+from .qp import DEFAULT_SOLVER
+from .whole_body import Configuration, PlanStep, WholeBodyModel, plan_step
+
+
+@dataclass(frozen=True)
+class ManipulationTask:
+    """What stays fixed while one object is moved: its goal pose, the travel frame (n_1, n_2, eq 170), the contact
+    reaction f_eta (eq 177) and, for planning without object feedback, the object's offset ahead of the end
+    effector at contact."""
+    r_obj_des: np.ndarray      # [2]
+    psi_obj_des: float
+    n1: np.ndarray             # [3]
+    n2: np.ndarray             # [3]
+    reaction: np.ndarray       # [3] f_eta, world, on the robot
+    contact_offset: np.ndarray  # [2] r_obj - r_ee (horizontal) at contact
+
+    @classmethod
+    def from_approach(cls, plan: ApproachPlan, r_obj, r_obj_des, psi_obj_des: float) -> "ManipulationTask":
+        r = fb._vec(r_obj, 2, "object position")
+        return cls(r_obj_des=fb._vec(r_obj_des, 2, "object goal position").copy(),
+                   psi_obj_des=fb._scalar(psi_obj_des, "object goal yaw"), n1=plan.n1.copy(), n2=plan.n2.copy(),
+                   reaction=plan.reaction.copy(), contact_offset=r - plan.contact[:2])
+
+
+@dataclass(frozen=True)
+class ManipulationOutput:
+    xi: Configuration            # xi^des = xi(t+1) (eq 176)
+    q_des: np.ndarray            # joint targets for the servos
+    cog_position_des: np.ndarray  # world CoG position at xi^des (forward kinematics)
+    R_world_root_des: np.ndarray  # root attitude at xi^des; the {CoG} target is R_world_root_des R_des^T
+    external: ExternalWrench     # eq 177 at the end effector, for Controller.set_external_wrenches (eqs 25, 29)
+    delta_r: np.ndarray          # eq 170
+    e_r: float                   # eq 171
+    e_psi: float                 # eq 172
+    step: PlanStep
+
+
+def open_loop_object_position(task: ManipulationTask, r_ee) -> np.ndarray:
+    """Planning without object feedback (Table 3, "Zhao et al. 2020"): the object is taken to sit rigidly ahead of
+    the end effector as it did at contact, at its goal yaw."""
+    return fb._vec(r_ee, 3, "end-effector position")[:2] + task.contact_offset
+
+
+def manipulation_step(wb: WholeBodyModel, cfg, task: ManipulationTask, xi: Configuration, r_obj=None,
+                      psi_obj=None, r_ee=None, solver: str = DEFAULT_SOLVER) -> ManipulationOutput:
+    """One planning step from the configuration xi (the previous step's xi^des, or the measured one).
+
+    r_obj, psi_obj: the object pose from the motion capture (feedback.object_pose_from_mocap); None for both plans
+    without object feedback (open_loop_object_position, e_psi = 0). r_ee: r_ee(t) of eq 169, default the end
+    effector at xi; pass the measured one to close the loop through the flight controller's tracking."""
+    ee_xi = wb.ee_position(xi)
+    r_ee_t = ee_xi if r_ee is None else fb._vec(r_ee, 3, "end-effector position")
+    if (r_obj is None) != (psi_obj is None):
+        raise ValueError("give both the object position and yaw, or neither (planning without object feedback)")
+    if r_obj is None:
+        r_obj, psi_obj = open_loop_object_position(task, r_ee_t), task.psi_obj_des
+    delta_r, e_r, e_psi = fb.object_feedback(r_obj, psi_obj, task.r_obj_des, task.psi_obj_des, task.n1, task.n2, cfg)
+    f_ee = fb.contact_force(delta_r, cfg.f_fric, task.reaction)
+    # eq 175 compares J delta xi with the displacement from xi's own end effector to the target of eq 169
+    step = plan_step(wb, xi, fb.end_effector_target(r_ee_t, delta_r) - ee_xi, f_ee, cfg, solver=solver)
+    new = step.xi
+    m = wb._at(new.q)
+    return ManipulationOutput(xi=new, q_des=new.q.copy(), cog_position_des=new.r_root + new.R_root @ m.cog_root,
+                              R_world_root_des=new.R_root.copy(),
+                              external=fb.contact_wrench(wb.ee_link, wb.ee.position, delta_r, cfg.f_fric,
+                                                         task.reaction),
+                              delta_r=delta_r, e_r=e_r, e_psi=e_psi, step=step)
