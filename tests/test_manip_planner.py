@@ -360,3 +360,18 @@ def test_joint_outside_its_range_that_conflicts_with_a_violated_torque_still_pla
         assert step.dxi[6 + k] <= 1e-12                          # never further out
         assert np.all(np.abs(step.dxi[6:]) <= CFG.joint_v_max * CFG.dt + 1e-12)
     assert solved == 40
+
+
+def test_gimbal_angles_place_the_rotors_of_the_statics():
+    wb = WholeBodyModel(QUAD)
+    q = np.array([0.3, 1.2, -0.2, 1.4, 0.1, 1.0])
+    level = wb.statics(np.eye(3), q, np.zeros(3))
+    wb.set_gimbal_angles(np.full(4, 0.8), np.zeros(4))
+    rolled = wb.statics(np.eye(3), q, np.zeros(3))
+    assert not np.allclose(level.torque, rolled.torque)
+    m = wb.model
+    assert np.allclose(m.phi, 0.8)
+    moment = np.cross(m.rotor_p_root - m.cog_root, rolled.forces_root).sum(axis=0)
+    assert np.allclose(moment, 0.0, atol=1e-4)
+    with pytest.raises(ValueError, match="gimbal angles"):
+        wb.set_gimbal_angles(np.zeros(3), np.zeros(4))

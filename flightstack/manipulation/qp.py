@@ -96,7 +96,7 @@ def _solve_osqp(p: QPProblem, tol: float) -> QPResult:
     solver.setup(P=sparse.csc_matrix(np.triu(p.H)), q=p.g, A=A, l=np.concatenate([p.lb, p.l]).clip(-_INF, _INF),
                  u=np.concatenate([p.ub, p.u]).clip(-_INF, _INF), eps_abs=tol, eps_rel=0.0, polishing=False,
                  verbose=False, max_iter=20000)
-    r = solver.solve()
+    r = solver.solve(raise_error=False)          # a failed solve is reported through the status
     st = r.info.status
     return QPResult(np.array(r.x), st == "solved", st, int(r.info.iter))
 

@@ -132,6 +132,16 @@ class WholeBodyModel:
         self._ij_rows = np.array([k for k, _ in ij], dtype=int)
         self._ij_cols = np.array([2 * j + 1 for _, j in ij], dtype=int)
 
+    def set_gimbal_angles(self, phi, theta) -> None:
+        """Hold the gimbals at these angles (e.g. the measured ones, once per planning step): they place the rotors
+        and the gimbal masses of the statics."""
+        phi, theta = np.asarray(phi, dtype=float), np.asarray(theta, dtype=float)
+        if phi.shape != (self.n,) or theta.shape != (self.n,) or not np.all(np.isfinite(phi)) \
+                or not np.all(np.isfinite(theta)):
+            raise ValueError(f"gimbal angles must be {self.n} finite numbers each")
+        self.phi[:], self.theta[:] = phi, theta
+        self._q_cached = None
+
     def _at(self, q) -> RobotModel:
         q = np.asarray(q, dtype=float)
         if q.shape != (self.nj,):
