@@ -287,6 +287,7 @@ def test_bad_input_is_refused_with_one_clear_error():
 def test_planner_never_commands_a_joint_past_its_limits_or_speed(q, rpy, goal, f_ee):
     xi = xi_of(np.array(q), rpy)
     step = plan_step(WB, xi, np.array(goal), np.array(f_ee), CFG)
+    assert step.ok, step.status                 # delta xi = 0 is always feasible inside the joint range
     dq = step.xi.q - xi.q
     assert np.all(step.xi.q >= CFG.joint_lower) and np.all(step.xi.q <= CFG.joint_upper)
     assert np.all(np.abs(dq) <= CFG.joint_v_max * CFG.dt + 1e-12)
@@ -375,3 +376,19 @@ def test_gimbal_angles_place_the_rotors_of_the_statics():
     assert np.allclose(moment, 0.0, atol=1e-4)
     with pytest.raises(ValueError, match="gimbal angles"):
         wb.set_gimbal_angles(np.zeros(3), np.zeros(4))
+
+
+@settings(max_examples=10, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000))
+def test_six_link_chain_plans_within_its_limits(seed):
+    """Any chain the loader accepts: a six-link robot (16 variables) under random poses and goals."""
+    rng = np.random.default_rng(seed)
+    cfg = ManipulationConfig.from_registry(ParameterRegistry(), HEX)
+    wb = WholeBodyModel(HEX)
+    xi = Configuration.make(rotation_exp(rng.uniform(-0.3, 0.3, 3)), [0, 0, 1],
+                            rng.uniform(cfg.joint_lower, cfg.joint_upper))
+    step = plan_step(wb, xi, rng.normal(size=3) * 0.2, rng.uniform(-5, 5, 3), cfg)
+    assert step.ok, step.status                 # delta xi = 0 is always feasible inside the joint range
+    assert step.dxi.shape == (6 + HEX.n_joints,)
+    assert np.all(step.xi.q >= cfg.joint_lower) and np.all(step.xi.q <= cfg.joint_upper)
+    assert np.all(np.abs(step.xi.q - xi.q) <= cfg.joint_v_max * cfg.dt + 1e-12)
