@@ -268,6 +268,13 @@ def test_bad_input_is_refused_with_one_clear_error():
         plan_step(WB, xi, [0.0, float("nan"), 0.0], np.zeros(3), CFG)
     with pytest.raises(ValueError, match="joints"):
         plan_step(WB, xi_of(np.zeros(4)), [0.0, 0.0, 0.0], np.zeros(3), CFG)
+    with pytest.raises(ValueError, match="contact force"):
+        plan_step(WB, xi, [0.0, 0.0, 0.0], [0.0, float("inf"), 0.0], CFG)
+    with pytest.raises(ValueError, match="Configuration"):
+        plan_step(WB, (np.eye(3), np.zeros(3), NORMAL), [0.0, 0.0, 0.0], np.zeros(3), CFG)
+    with pytest.raises(ValueError, match="joint range has"):
+        plan_step(WholeBodyModel(HEX), Configuration.make(np.eye(3), [0, 0, 1], np.zeros(10)), [0.0, 0.0, 0.0],
+                  np.zeros(3), CFG)
     with pytest.raises(ValueError, match="rotation matrix"):
         Configuration.make(2 * np.eye(3), [0, 0, 1], NORMAL)
     with pytest.raises(ValueError, match="unknown QP solver"):

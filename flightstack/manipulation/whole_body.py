@@ -283,6 +283,11 @@ def build_step_qp(wb: WholeBodyModel, xi: Configuration, delta_r, f_ee_world, cf
     d = np.asarray(delta_r, dtype=float)
     if d.shape != (3,) or not np.all(np.isfinite(d)):
         raise ValueError(f"Delta r must be 3 finite numbers, got {delta_r!r}")
+    f = np.asarray(f_ee_world, dtype=float)
+    if f.shape != (3,) or not np.all(np.isfinite(f)):
+        raise ValueError(f"contact force f_ee must be 3 finite numbers, got {f_ee_world!r}")
+    if not isinstance(xi, Configuration):
+        raise ValueError("the configuration must be a whole_body.Configuration (Configuration.make)")
     if xi.q.shape != (wb.nj,):
         raise ValueError(f"configuration has {xi.q.shape[0]} joints, the robot {wb.nj}")
     if cfg.joint_lower.shape != (wb.nj,):
