@@ -53,8 +53,7 @@ def test_ee_jacobian_against_finite_differences(desc):
 
 @pytest.mark.parametrize("desc", [QUAD, HEX], ids=["quad", "hex"])
 def test_static_thrust_and_torque_jacobians_against_finite_differences(desc):
-    """Rotation columns are analytic, joint columns central differences with step 1e-6: both checked against
-    differences through the retraction with another step."""
+    """Closed-form rotation and joint columns against central differences through the retraction (eq 176)."""
     wb = WholeBodyModel(desc)
     rng = np.random.default_rng(4)
     f_ee = np.array([-3.5, 1.0, -5.0])
@@ -67,6 +66,19 @@ def test_static_thrust_and_torque_jacobians_against_finite_differences(desc):
             assert np.allclose(Jl[:, k], fd_column(lam, xi, k, 1e-5), atol=2e-6), k
             assert np.allclose(Jt[:, k], fd_column(tau, xi, k, 1e-5), atol=2e-6), k
         assert np.allclose(s0.thrust, lam(xi)) and np.allclose(s0.torque, tau(xi))
+
+
+@pytest.mark.parametrize("desc", [QUAD, HEX], ids=["quad", "hex"])
+def test_closed_form_joint_columns_match_central_differences_of_the_statics(desc):
+    wb = WholeBodyModel(desc)
+    rng = np.random.default_rng(8)
+    for f_ee in (np.zeros(3), np.array([-3.5, 1.0, -5.0])):
+        xi = xi_of(rng.uniform(-1.4, 1.4, desc.n_joints), rng.uniform(-0.5, 0.5, 3))
+        _, Jl, Jt = wb.linearised_statics(xi, f_ee)
+        _, Jl_fd, Jt_fd = wb.linearised_statics(xi, f_ee, joint_columns="fd")
+        assert np.allclose(Jl, Jl_fd, atol=1e-6) and np.allclose(Jt, Jt_fd, atol=1e-6)
+    with pytest.raises(ValueError, match="joint_columns"):
+        wb.linearised_statics(xi, f_ee, joint_columns="complex-step")
 
 
 @pytest.mark.parametrize("desc", [QUAD, HEX], ids=["quad", "hex"])

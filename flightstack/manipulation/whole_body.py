@@ -15,8 +15,8 @@ The static thrust is the quasi-static allocation of the first stage (eqs 48-50, 
 the rotor forces f_i that hold the robot still against gravity and the end-effector contact force f_ee (eq 177),
 sum f_i = m g e_z - f_ee, sum (p_i - c) x f_i = -(p_ee - c) x f_ee (eqs 19-20 at rest, with eqs 25 and 29), and
 lambda_i = |f_i|; the static joint torque is eq 21 with those forces. Their Jacobians are central finite differences
-analytic in the root rotation and central finite differences of the exact static functions in the joints (none
-depend on the root position); tests check both against finite differences through the retraction of eq 176.
+in closed form (root rotation and joints; none depend on the root position); tests check them against finite
+differences through the retraction of eq 176.
 
 A nonlinear bound already violated at xi is relaxed to "no worse to first order" (delta xi = 0 stays feasible), so
 one bad sample never empties the QP; a joint outside its range is driven back at full speed, and if that contradicts
@@ -95,6 +95,10 @@ class _StaticGeometry:
     J_rotor: np.ndarray        # [N, 3, Nj]
     J_ee: np.ndarray           # [3, Nj]
     J_gravity: np.ndarray      # [3, Nj] sum_s m_s J_s
+    A2: np.ndarray             # [6, 3N]
+    M_inv: np.ndarray          # [6, 6] (A_2 A_2^T + mu^2 E)^-1
+    J_points: np.ndarray       # [N + 1 + S, 3, Nj] rotors, end effector, mass segments
+    axes: np.ndarray           # [Nj, 3] joint axes (root coordinates)
 
 
 @dataclass(frozen=True)
@@ -192,9 +196,12 @@ class WholeBodyModel:
         J[n + 1 + self._ij_rows, :, self._ij_cols] = 0.0   # an inter-joint segment moves with its pitch, not its yaw
         Jg = np.einsum("k,kij->ij", self._seg_mass, J[n + 1:])
         A2 = internal_wrench_constraint(m.rotor_p_root - c)
-        A2_pinv = A2.T @ np.linalg.inv(A2 @ A2.T + STATICS_DAMPING ** 2 * np.eye(6))
-        return _StaticGeometry(mass=m.mass, lever_ee=p_ee - c, A2_pinv=A2_pinv,
-                               J_rotor=J[:n], J_ee=J[n], J_gravity=Jg)
+        M_inv = np.linalg.inv(A2 @ A2.T + STATICS_DAMPING ** 2 * np.eye(6))
+        axes = np.empty((self.nj, 3))
+        axes[0::2] = m.joint_R_root[:, :, 1]                 # pitch about y, yaw about the rotated z
+        axes[1::2] = m.joint_R_root[:, :, 2]
+        return _StaticGeometry(mass=m.mass, lever_ee=p_ee - c, A2_pinv=A2.T @ M_inv, J_rotor=J[:n], J_ee=J[n],
+                               J_gravity=Jg, A2=A2, M_inv=M_inv, J_points=J, axes=axes)
 
     def _statics_at(self, geo: _StaticGeometry, R, f_ee_world) -> Statics:
         g = self.desc.gravity
@@ -218,12 +225,53 @@ class WholeBodyModel:
         return self._statics_at(self._geometry(q), np.asarray(R_root, dtype=float),
                                 np.asarray(f_ee_world, dtype=float))
 
-    def linearised_statics(self, xi: Configuration, f_ee_world, h: float = FD_STEP):
+    def _joint_columns(self, geo: _StaticGeometry, R, f_w, s0: Statics):
+        """d lambda / d q [N, Nj] and d tau / d q [Nj, Nj] in closed form.
+
+        Point Jacobian columns a_k x (p - o_k) change with q_j as a_j x col_k (j < k: joint j turns joint k's axis,
+        origin and the point together) or a_k x col_j (j >= k: only the point moves). Rotor offsets from the CoG
+        d_i = p_i - c change by J_ri - J_c (J_c = sum m_s J_s / m), so dA_2 = [0; [dd_i]x]; with
+        P = A_2^T M^-1, M = A_2 A_2^T + mu^2 E: dP = dA_2^T M^-1 - P (dA_2 A_2^T + A_2 dA_2^T) M^-1, and
+        dF = dP b + P db (b's moment row -(p_ee - c) x f_ee moves with the end effector)."""
+        n, nj = self.n, self.nj
+        g = self.desc.gravity
+        J = geo.J_points
+        Jt_cols = np.transpose(J, (0, 2, 1))                                     # [K, k, 3] col_k
+        C = np.cross(geo.axes[None, :, None, :], Jt_cols[:, None, :, :])         # [K, j, k, 3] a_j x col_k
+        before = (np.arange(nj)[:, None] < np.arange(nj)[None, :])[None, :, :, None]
+        H = np.where(before, C, np.transpose(C, (0, 2, 1, 3)))                   # [K, j, k, 3] d col_k / d q_j
+        H_rotor, H_ee = H[:n], H[n]
+        H_grav = np.einsum("s,sjkc->jkc", self._seg_mass, H[n + 1:])            # [j, k, 3]
+        f_ee = R.T @ f_w
+        g_root = -g * R[2, :]
+        ez = R[2, :]
+        b = np.concatenate([geo.mass * g * ez - f_ee, -np.cross(geo.lever_ee, f_ee)])
+        J_c = geo.J_gravity / geo.mass
+        F = s0.forces_root
+        lam = np.maximum(s0.thrust, 1e-12)
+        dl = np.zeros((n, nj))
+        dt = np.zeros((nj, nj))
+        P, Minv, A2 = geo.A2_pinv, geo.M_inv, geo.A2
+        for j in range(nj):
+            dd = geo.J_rotor[:, :, j] - J_c[:, j]                               # [N, 3]
+            dA = internal_wrench_constraint(dd)
+            dA[:3] = 0.0
+            dP = dA.T @ Minv - P @ (dA @ A2.T + A2 @ dA.T) @ Minv
+            db = np.zeros(6)
+            db[3:] = -np.cross(geo.J_ee[:, j] - J_c[:, j], f_ee)
+            dF = (dP @ b + P @ db).reshape(n, 3)
+            dl[:, j] = np.einsum("ni,ni->n", F, dF) / lam
+            dt[:, j] = -(np.einsum("nkc,nc->k", H_rotor[:, j], F) + np.einsum("nck,nc->k", geo.J_rotor, dF)
+                         + H_grav[j] @ g_root + H_ee[j] @ f_ee)
+        return dl, dt
+
+    def linearised_statics(self, xi: Configuration, f_ee_world, h: float = FD_STEP, joint_columns: str = "analytic"):
         """(Statics at xi, J_lambda [N, 6+N_j], J_tau [N_j, 6+N_j]) for delta xi = [delta r, delta omega, delta q].
 
         Root translation: no effect (zero columns). Root rotation, analytic: R <- exp([w]x) R changes R^T v by
         R^T [v]x w, which enters b linearly (F = A_2^+ b), lambda_i through f_i^T df_i / lambda_i and tau linearly.
-        Joints: central differences of the exact statics with step h."""
+        Joints: closed form (_joint_columns), or with joint_columns="fd" central differences of the exact statics
+        with step h (the tests' cross-check)."""
         f_w = np.asarray(f_ee_world, dtype=float)
         R = xi.R_root
         geo = self._geometry(xi.q)
@@ -239,13 +287,18 @@ class WholeBodyModel:
         lam = np.maximum(s0.thrust, 1e-12)
         Jl[:, 3:6] = np.einsum("ni,nij->nj", s0.forces_root / lam[:, None], dF)
         Jt[:, 3:6] = -(np.einsum("nik,nij->kj", geo.J_rotor, dF) - g * (geo.J_gravity.T @ Ge) + geo.J_ee.T @ Gf)
-        for j in range(self.nj):
-            dq = np.zeros(self.nj)
-            dq[j] = h
-            sp = self._statics_at(self._geometry(xi.q + dq), R, f_w)
-            sm = self._statics_at(self._geometry(xi.q - dq), R, f_w)
-            Jl[:, 6 + j] = (sp.thrust - sm.thrust) / (2 * h)
-            Jt[:, 6 + j] = (sp.torque - sm.torque) / (2 * h)
+        if joint_columns == "fd":
+            for j in range(self.nj):
+                dq = np.zeros(self.nj)
+                dq[j] = h
+                sp = self._statics_at(self._geometry(xi.q + dq), R, f_w)
+                sm = self._statics_at(self._geometry(xi.q - dq), R, f_w)
+                Jl[:, 6 + j] = (sp.thrust - sm.thrust) / (2 * h)
+                Jt[:, 6 + j] = (sp.torque - sm.torque) / (2 * h)
+        elif joint_columns == "analytic":
+            Jl[:, 6:], Jt[:, 6:] = self._joint_columns(geo, R, f_w, s0)
+        else:
+            raise ValueError(f"joint_columns must be 'analytic' or 'fd', got {joint_columns!r}")
         self._at(xi.q)
         return s0, Jl, Jt
 
