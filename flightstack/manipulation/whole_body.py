@@ -14,14 +14,15 @@ One QP per step (eqs 173-175): minimise delta xi^T W_1 delta xi + |J_ee delta xi
 The static thrust is the quasi-static allocation of the first stage (eqs 48-50, vectored forces, minimum norm):
 the rotor forces f_i that hold the robot still against gravity and the end-effector contact force f_ee (eq 177),
 sum f_i = m g e_z - f_ee, sum (p_i - c) x f_i = -(p_ee - c) x f_ee (eqs 19-20 at rest, with eqs 25 and 29), and
-lambda_i = |f_i|; the static joint torque is eq 21 with those forces. Their Jacobians are central finite differences
-in closed form (root rotation and joints; none depend on the root position); tests check them against finite
-differences through the retraction of eq 176.
+lambda_i = |f_i|; the static joint torque is eq 21 with those forces. Their Jacobians are in closed form (root
+rotation and joints; none depend on the root position); tests check them against finite differences through the
+retraction of eq 176.
 
 A nonlinear bound already violated at xi is relaxed to "no worse to first order" (delta xi = 0 stays feasible), so
 one bad sample never empties the QP; a joint outside its range is driven back at full speed, and if that contradicts
-those rows the step is solved again with the joint allowed to wait. Everything is in root coordinates internally; gimbal angles are held at the
-values given to the planner (their effect on rotor positions is a few centimetres; the allocation moves them).
+those rows the step is solved again with the joint allowed to wait. Everything is in root coordinates internally;
+gimbal angles are held at the values given to the planner (set_gimbal_angles: they move the rotors by a few
+centimetres; the allocation moves them).
 """
 from __future__ import annotations
 
@@ -36,7 +37,7 @@ from flightstack.model.robot_model import RobotModel
 
 from .qp import DEFAULT_SOLVER, QPProblem, solve_qp
 
-FD_STEP = 1e-6       # rad: central-difference step of the static thrust/torque Jacobians
+FD_STEP = 1e-6       # rad: central-difference step of joint_columns="fd" (the cross-check)
 STATICS_DAMPING = 1e-4  # mu of the damped minimum-norm statics (N, N m): see WholeBodyModel.statics
 
 
