@@ -6,7 +6,7 @@ root speed bounds active), `violated_start` (joint torque bound tightened below 
 joint past its range: the relaxed rows and the driven-back joint), `near_singular` (straight chain, rolled root: the
 damped statics give large, badly scaled rows). Each solver solves every case; reported per solver: solve time
 p50/p99/max (us, the solver call alone, same cases, same run), success per family, the largest distance from the
-quadprog active-set solution and the largest bound violation. The numpy baseline is the dense solve of the same
+quadprog active-set solution (the reference; daqp if quadprog is not installed) and the largest bound violation. The numpy baseline is the dense solve of the same
 problem without its inequalities (H x = -g by Cholesky), timed on the same cases. Then the whole planning step
 (Jacobians + QP + eq 176) with the default solver, against the 10 and 20 Hz planning budgets.
 """
@@ -71,12 +71,17 @@ def bench_manip(args) -> dict:
     wb = WholeBodyModel(desc)
     rng = np.random.default_rng(seed)
     cases = _cases(wb, cfg, rng, per_family)
+    available = []
     for s in SOLVERS:                                   # warm-up: imports, first-call setup
-        solve_qp(cases[0][5], s)
-
-    reference = [solve_qp(c[5], "quadprog") for c in cases]
-    solvers = {}
-    for s in SOLVERS:
+        try:
+            solve_qp(cases[0][5], s)
+            available.append(s)
+        except ImportError:
+            pass                                        # reported as not installed (the test extras pin them)
+    ref_solver = "quadprog" if "quadprog" in available else DEFAULT_SOLVER
+    reference = [solve_qp(c[5], ref_solver) for c in cases]
+    solvers = {s: {"installed": False} for s in SOLVERS if s not in available}
+    for s in available:
         times, ok_by, dev, viol = [], {f: 0 for f in FAMILIES}, 0.0, 0.0
         for (fam, *_, prob), ref in zip(cases, reference):
             t0 = time.perf_counter_ns()
@@ -87,8 +92,9 @@ def bench_manip(args) -> dict:
                 viol = max(viol, prob.violation(r.x))
                 if ref.ok:
                     dev = max(dev, float(np.abs(r.x - ref.x).max()))
-        solvers[s] = {"solve_us": _stats(times), "solved": {f: f"{ok_by[f]}/{per_family}" for f in FAMILIES},
-                      "max_dev_from_quadprog": float(f"{dev:.3g}"), "max_violation": float(f"{viol:.3g}")}
+        solvers[s] = {"installed": True, "solve_us": _stats(times),
+                      "solved": {f: f"{ok_by[f]}/{per_family}" for f in FAMILIES},
+                      "max_dev_from_reference": float(f"{dev:.3g}"), "max_violation": float(f"{viol:.3g}")}
 
     base = []
     for *_, prob in cases:
@@ -112,6 +118,7 @@ def bench_manip(args) -> dict:
         "variables": int(cases[0][5].g.shape[0]),
         "general_rows": int(cases[0][5].A.shape[0]),
         "cases": len(cases),
+        "reference_solver": ref_solver,
         "solvers": solvers,
         "numpy_unconstrained_solve_us": _stats(base),
         "default_solver": DEFAULT_SOLVER,
