@@ -307,7 +307,7 @@ class MemoryTransport(Transport):
     def send(self, data: bytes, peer=None) -> None:
         self.sent.append((peer, data))
 
-    def note_peer(self, peer) -> None:
+    def note_peer(self, peer, trusted: bool = False) -> None:
         self.noted.add(peer)
 
     def peers(self):

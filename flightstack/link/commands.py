@@ -280,13 +280,13 @@ class CommandDispatcher:
             return _denied(None, 1)
         try:
             self.schedule.set_interval_us(int(msg_id), interval)
-        except ValueError:
-            return _denied(None, 2)
+        except ValueError as e:
+            return _denied(f"Interval: {e}", 2)
         return Outcome(CommandResult(MAV_RESULT_ACCEPTED))
 
     def _get_message_interval(self, cmd: Command) -> Outcome:
         msg_id = cmd.p(1)
-        if not _is_integer(msg_id) or not 0 <= msg_id < 2 ** 24:
+        if not _is_integer(msg_id) or not 0 <= msg_id <= 0xFFFF:   # MESSAGE_INTERVAL.message_id is uint16
             return _denied(None, 1)
         mid = int(msg_id)
         interval = 1_000_000 if mid == m.MAVLINK_MSG_ID_HEARTBEAT else self.schedule.interval_us(mid)

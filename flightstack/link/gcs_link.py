@@ -8,6 +8,16 @@ recorded in the .tlog by a writer thread. No other thread touches the handler or
 
 All links share one packet sequence, so telemetry is packed once; a link sees gaps in `seq` only where a reply
 went to another link.
+
+Who may do what (checked here, before anything reaches a handler or the commander):
+- signing (signing.py): with a key, every packet sent is signed; a received packet with a wrong or replayed
+  signature is dropped, and with LINK_SIGN_REQ = 1 so is every unsigned one, except HEARTBEAT, RADIO and
+  RADIO_STATUS (a radio modem injects those unsigned); SETUP_SIGNING sets, changes or clears the key;
+- SYSID_ENFORCE = 1: commands, setpoints, PARAM_SET and SETUP_SIGNING only from system id SYSID_MYGCS; others get
+  a DENIED COMMAND_ACK or a PARAM_ERROR (PERMISSION_DENIED) and change nothing;
+- the telemetry peer table of a udpin link keeps the configured GCS (SYSID_MYGCS, and signed when signing is on)
+  however many other senders appear.
+Each refusal is counted and announced by a STATUSTEXT at most every REFUSAL_TEXT_INTERVAL_S per kind.
 """
 from __future__ import annotations
 
@@ -21,6 +31,7 @@ from .encode import DEFAULT_STREAM_HZ, TELEMETRY_ENCODERS, encode_autopilot_vers
     encode_sys_status
 from .modes import VEHICLE_MAV_TYPE
 from .param_protocol import ParamService
+from .signing import LinkSigning
 from .statustext import SEVERITY_WARNING, StatusTextQueue
 from .streams import StreamSchedule
 from .telemetry import VehicleTelemetry
@@ -34,6 +45,12 @@ PREARM_REPEAT_S = 30.0               # re-announce failing pre-arm checks while 
 MAV_TYPE_GCS = 6
 FTP_OP_ACK, FTP_OP_NAK = 128, 129
 FTP_ERR_UNKNOWN_COMMAND = 7
+REFUSAL_TEXT_INTERVAL_S = 5.0
+# read even unsigned while signing is required (MAVProxy's allow-list plus HEARTBEAT, which changes nothing)
+UNSIGNED_ALLOWED = frozenset((m.MAVLINK_MSG_ID_HEARTBEAT, m.MAVLINK_MSG_ID_RADIO_STATUS, 166))  # 166 = RADIO
+# messages that command the vehicle or change its state: only from the configured GCS (SYSID_ENFORCE)
+GCS_ONLY = frozenset(("COMMAND_LONG", "COMMAND_INT", "SET_MODE", "PARAM_SET", "DRAGON_TRANSFORM_REQUEST",
+                      "SET_POSITION_TARGET_LOCAL_NED", "SETUP_SIGNING"))
 
 
 def _package_version() -> tuple[int, int, int]:
@@ -82,7 +99,8 @@ class GcsLink:
     def __init__(self, urls, registry, handler: CommandHandler, *, sysid: int = 1, compid: int = 1,
                  tlog_path=None, mav_type: int = VEHICLE_MAV_TYPE, stream_hz: dict[int, float] | None = None,
                  param_rate_hz: float = 200.0, announce_prearm: bool = True,
-                 sw_version: tuple[int, int, int] | None = None, uid: int = 0) -> None:
+                 sw_version: tuple[int, int, int] | None = None, uid: int = 0,
+                 signing_key: bytes | None = None) -> None:
         if isinstance(urls, str):
             urls = [urls]
         if not urls:
@@ -94,6 +112,7 @@ class GcsLink:
         if unknown:
             raise ValueError(f"GcsLink stream_hz: message ids {sorted(unknown)} cannot be streamed")
         self.sysid, self.compid, self.mav_type = sysid, compid, mav_type
+        self.signing = LinkSigning(signing_key)     # ValueError for a key that is not 32 bytes
         self._encoder = PacketEncoder(sysid, compid)
         self.mav = self._encoder.mav
         self.transports: list[Transport] = []
@@ -122,6 +141,11 @@ class GcsLink:
         self.rx_messages = 0
         self.rx_ignored = 0          # valid packets not for us (other target, our own echo)
         self.handler_errors = 0
+        self.rx_bad_signature = 0    # wrong key, mangled or replayed signature: dropped
+        self.rx_unsigned_refused = 0  # unsigned while LINK_SIGN_REQ = 1: dropped
+        self.rx_not_gcs = 0          # commands / writes from another system id than SYSID_MYGCS: refused
+        self._refusal_said: dict[str, float] = {}
+        self._verdict = "unsigned"
         self._next_heartbeat_s: float | None = None
         self._prearm_said: tuple[frozenset, float] | None = None
         self._encode_failed: set[int] = set()
@@ -140,6 +164,7 @@ class GcsLink:
             "FILE_TRANSFER_PROTOCOL": self._on_ftp,
             "TIMESYNC": self._on_timesync,
             "PING": self._on_ping,
+            "SETUP_SIGNING": self._on_setup_signing,
             # REQUEST_DATA_STREAM (MAVProxy sends ALL at 4 Hz every ~15 s) is deliberately ignored: our rates are
             # set per message with SET_MESSAGE_INTERVAL, and the legacy request would throttle everything to 4 Hz
         }
@@ -196,13 +221,13 @@ class GcsLink:
     def reply(self, route, msg) -> None:
         """Send `msg` to the transport and peer a request came from."""
         transport, peer = route
-        data = self._encoder.pack(msg)
+        data = self.signing.sign(self._encoder.pack(msg))
         self._record(data)
         transport.send(data, peer)
 
     def broadcast(self, msg) -> None:
         """Send `msg` to every peer of every transport."""
-        data = self._encoder.pack(msg)
+        data = self.signing.sign(self._encoder.pack(msg))
         self._record(data)
         for transport in self.transports:
             transport.send(data)
@@ -212,16 +237,83 @@ class GcsLink:
         if not self._for_us(msg):
             self.rx_ignored += 1
             return
+        verdict = self._authenticate(msg, now_s)
+        if verdict is None:
+            return
         self.rx_messages += 1
-        route[0].note_peer(route[1])
-        fn = self._dispatch.get(msg.get_type())
+        mtype = msg.get_type()
+        from_gcs = msg.get_srcSystem() == self._param("SYSID_MYGCS", 255)
+        route[0].note_peer(route[1], from_gcs and (verdict == "good" or not self.signing.active))
+        fn = self._dispatch.get(mtype)
         if fn is None:
             return
         try:
+            if mtype in GCS_ONLY and not from_gcs and self._param("SYSID_ENFORCE", 0):
+                self._refuse_not_gcs(route, msg, now_s)
+                return
+            self._verdict = verdict     # of the message being handled (SETUP_SIGNING reads it)
             fn(route, msg, now_s)
         except Exception:  # noqa: BLE001 - hostile or odd input must never reach the control loop as an exception
             self.handler_errors += 1
             log.exception("GCS link: error handling %s", msg.get_type())
+
+    def _param(self, name: str, default: float) -> int:
+        return int(self.registry.get(name)) if name in self.registry else int(default)
+
+    def _authenticate(self, msg, now_s: float) -> str | None:
+        """The signing verdict of an accepted packet ('good', or 'unsigned'), None (counted) if it is refused."""
+        if not self.signing.active:
+            return "unsigned"
+        verdict = self.signing.verify(bytes(msg.get_msgbuf()))
+        if verdict == "good" or msg.get_msgId() in UNSIGNED_ALLOWED:
+            return verdict
+        if verdict == "unsigned" and not self._param("LINK_SIGN_REQ", 1):
+            return verdict
+        if verdict == "unsigned":
+            self.rx_unsigned_refused += 1
+            self._say_refusal("unsigned", now_s, f"Link: unsigned {msg.get_type()} refused")
+        else:
+            self.rx_bad_signature += 1
+            self._say_refusal("badsig", now_s, f"Link: {'replayed' if verdict == 'replay' else 'bad'} signature"
+                              f" on {msg.get_type()}")
+        return None
+
+    def _refuse_not_gcs(self, route, msg, now_s: float) -> None:
+        """A command or write from another system id than SYSID_MYGCS: DENIED / PERMISSION_DENIED, no change."""
+        self.rx_not_gcs += 1
+        src, comp, mtype = msg.get_srcSystem(), msg.get_srcComponent(), msg.get_type()
+        if mtype in ("COMMAND_LONG", "COMMAND_INT"):
+            self.reply(route, self.mav.command_ack_encode(int(msg.command) & 0xFFFF, m.MAV_RESULT_DENIED, 0, 0,
+                                                          src, comp))
+        elif mtype == "SET_MODE":
+            self.reply(route, self.mav.command_ack_encode(m.MAVLINK_MSG_ID_SET_MODE, m.MAV_RESULT_DENIED, 0, 0,
+                                                          src, comp))
+        elif mtype == "DRAGON_TRANSFORM_REQUEST":
+            self.reply(route, self.mav.command_ack_encode(m.MAV_CMD_DRAGON_TRANSFORM, m.MAV_RESULT_DENIED, 0, 0,
+                                                          src, comp))
+        elif mtype == "PARAM_SET":
+            self.params.refuse_set(route, msg)
+        self._say_refusal("not_gcs", now_s, f"Link: {mtype} from sys {src} refused")
+
+    def _say_refusal(self, kind: str, now_s: float, text: str) -> None:
+        last = self._refusal_said.get(kind)
+        if last is None or not 0 <= now_s - last < REFUSAL_TEXT_INTERVAL_S:
+            self._refusal_said[kind] = now_s
+            self.texts.push(SEVERITY_WARNING, text)
+
+    def _on_setup_signing(self, route, msg, now_s: float) -> None:
+        """SETUP_SIGNING (from SYSID_MYGCS, checked before): a first key only while disarmed; a change of key, or
+        all zeros to switch signing off, only when signed with the current key."""
+        if self.signing.active and self._verdict != "good":
+            self._say_refusal("setup", now_s, "Link: SETUP_SIGNING refused: not signed")
+            return
+        if not self.signing.active and self.telemetry.armed:
+            self._say_refusal("setup", now_s, "Link: SETUP_SIGNING refused while armed")
+            return
+        key = bytes(bytearray(msg.secret_key))
+        self.signing.set_key(key, int(msg.initial_timestamp))
+        self.texts.push(SEVERITY_WARNING, "Link: signing key set" if self.signing.active
+                        else "Link: signing disabled")
 
     def _for_us(self, msg) -> bool:
         """Not our own echo, and addressed to us or broadcast (0) where the message has target fields."""

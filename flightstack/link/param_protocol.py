@@ -120,6 +120,16 @@ class ParamService:
             self.outbox.statustext(SEVERITY_NOTICE, f"Param {name}: reboot required to take effect")
         self._announce(name)
 
+    def refuse_set(self, route, msg) -> None:
+        """A PARAM_SET this sender may not make: PARAM_ERROR(PERMISSION_DENIED) to it, and the unchanged value as
+        the protocol's acknowledgement (to it only: nothing changed for anyone else)."""
+        name = param_id_text(msg.param_id)
+        known = name in self.registry
+        self._error(route, msg, name, self.registry.index_of(name) if known else -1,
+                    m.MAV_PARAM_ERROR_PERMISSION_DENIED)
+        if known:
+            self.outbox.reply(route, self.value_message(name))
+
     def _announce(self, name: str) -> None:
         """Broadcast the stored value of `name` (the PARAM_SET acknowledgement, or a change made elsewhere)."""
         self._announced[name] = f32(self.registry.get(name))

@@ -7,6 +7,10 @@ from __future__ import annotations
 
 import math
 
+MIN_INTERVAL_US = 10_000          # 100 Hz: the fastest stream a ground station may ask for (loop-rate telemetry
+                                  # would cost the loop its time; ArduPilot's fastest stream rate is 50 Hz)
+MAX_INTERVAL_US = 60_000_000      # one a minute: slower than this is "off" (-1), and MESSAGE_INTERVAL is int32
+
 
 class StreamSchedule:
     """Which messages are due; intervals in seconds, 0 = not streamed (still available on request)."""
@@ -42,11 +46,14 @@ class StreamSchedule:
 
     def set_interval_us(self, msg_id: int, interval_us: float) -> None:
         """Apply SET_MESSAGE_INTERVAL semantics: -1 disables, 0 restores the default, > 0 sets the interval.
-        ValueError for an unknown id or a value that is none of these."""
+        ValueError for an unknown id or a value that is none of these, or outside MIN/MAX_INTERVAL_US."""
         if msg_id not in self._default:
             raise ValueError(f"message {msg_id} cannot be streamed")
         if not math.isfinite(interval_us) or (interval_us < 0 and interval_us != -1):
             raise ValueError(f"interval {interval_us} us is not -1, 0 or a positive number")
+        if interval_us > 0 and not MIN_INTERVAL_US <= interval_us <= MAX_INTERVAL_US:
+            raise ValueError(f"interval {interval_us:g} us is outside {MIN_INTERVAL_US}..{MAX_INTERVAL_US} us "
+                             f"(at most {1e6 / MIN_INTERVAL_US:g} Hz)")
         if interval_us == -1:
             self._interval[msg_id] = 0.0
             self._overridden.add(msg_id)

@@ -100,8 +100,9 @@ class Transport(abc.ABC):
     def peers(self) -> list[object]:
         ...
 
-    def note_peer(self, peer: object) -> None:
-        """`peer` sent something addressed to us: let it receive telemetry (only udpin needs to remember)."""
+    def note_peer(self, peer: object, trusted: bool = False) -> None:
+        """`peer` sent something addressed to us: let it receive telemetry (only udpin needs to remember).
+        `trusted`: it is the configured ground station, which no number of other peers may push out."""
 
     @abc.abstractmethod
     def local_address(self) -> tuple[str, int]:
@@ -154,6 +155,7 @@ class UdpInTransport(_UdpBase):
     def __init__(self, endpoint: Endpoint) -> None:
         super().__init__(endpoint, _resolve(endpoint.host, endpoint.port, socket.SOCK_DGRAM))
         self._peers: OrderedDict[tuple, float] = OrderedDict()  # addr -> last valid packet (monotonic)
+        self._trusted: set[tuple] = set()                         # peers the configured GCS spoke from
 
     def receive(self):
         out = []
@@ -166,16 +168,25 @@ class UdpInTransport(_UdpBase):
             out.extend((addr, msg) for msg in msgs)
         return out
 
-    def note_peer(self, addr) -> None:
+    def note_peer(self, addr, trusted: bool = False) -> None:
+        """Remember `addr` (most recent last). Over MAX_UDP_PEERS the least recently heard untrusted peer goes;
+        trusted peers (the configured GCS) go only when every peer is trusted, so strangers cannot evict it."""
         self._peers[addr] = time.monotonic()
         self._peers.move_to_end(addr)
+        if trusted:
+            self._trusted.add(addr)
         while len(self._peers) > MAX_UDP_PEERS:
-            self._peers.popitem(last=False)
+            victim = next((a for a in self._peers if a not in self._trusted), None)
+            if victim is None:
+                victim = next(iter(self._peers))
+            del self._peers[victim]
+            self._trusted.discard(victim)
 
     def peers(self):
         horizon = time.monotonic() - UDP_PEER_TIMEOUT_S
         for addr in [a for a, t in self._peers.items() if t < horizon]:
             del self._peers[addr]
+            self._trusted.discard(addr)
         return list(self._peers)
 
     def send(self, data: bytes, peer=None) -> None:

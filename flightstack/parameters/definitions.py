@@ -30,6 +30,8 @@ GROUPS: dict[str, str] = {
     "ARM": "Arming checks",
     "EST": "State estimation",
     "TELEM": "Telemetry streams to the ground station",
+    "SYSID": "Ground station identity: who may command the vehicle (ArduPilot's SYSID_MYGCS / SYSID_ENFORCE)",
+    "LINK": "GCS link security: MAVLink 2 signing",
 }
 
 _PID_NOTE = "(lab range P [0, 50], I [0, 20], D [0, 50])"
@@ -168,4 +170,15 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "never idles, so ticks start on time with warm caches (on this VM a sleeping loop's ticks take ~3x longer "
       "and overrun now and then at 400 Hz). Smaller values sleep first and free the core; 300 is the shortest "
       "tail that still removes the sleep's wake-up lateness. Not used in lockstep SITL.", True, "int"),
+    # ---- ground station identity and link security (appended)
+    P("SYSID_MYGCS", 255, 1, 255, "", "System id of the ground station that may command the vehicle (ArduPilot's "
+      "SYSID_MYGCS; MAVProxy, QGroundControl and our tools use 255). It keeps its telemetry slot however many "
+      "other peers talk to the vehicle.", False, "int"),
+    P("SYSID_ENFORCE", 1, 0, 1, "", "1: commands (COMMAND_LONG/INT, SET_MODE, setpoints, transform requests), "
+      "PARAM_SET and SETUP_SIGNING are accepted only from system id SYSID_MYGCS; others get a DENIED ACK or "
+      "PARAM_ERROR and change nothing. 0: from any system id.", False, "int"),
+    P("LINK_SIGN_REQ", 1, 0, 1, "", "With a signing key set (--key FILE or SETUP_SIGNING): 1 refuses every "
+      "unsigned or wrongly signed packet except HEARTBEAT, RADIO and RADIO_STATUS; 0 also accepts unsigned "
+      "packets (a transition mode; wrongly signed ones are still refused). Without a key nothing is signed and "
+      "this does nothing.", False, "int"),
 )
