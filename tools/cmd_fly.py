@@ -26,6 +26,10 @@ def register(sub) -> None:
     p.add_argument("--params", default=None, metavar="FILE", help="flight parameter file (.parm or .params)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
     p.add_argument("--log", default=None, metavar="FILE.tlog", help="record the GCS link traffic as a .tlog")
+    p.add_argument("--key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (a passphrase as MAVProxy's `signing setup`, or 64 hex digits): "
+                        "sign every packet, and with LINK_SIGN_REQ=1 accept only signed ones (HEARTBEAT and "
+                        "RADIO_STATUS excepted)")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds of loop time")
     p.add_argument("--connect-timeout", type=float, default=60.0, help="wait S s for the bridge (default 60)")
     p.add_argument("--frame-timeout", type=float, default=30.0,
@@ -64,6 +68,18 @@ def build_registry(params_file: str | None, sets: list[str]):
     return registry
 
 
+def load_key(path: str | None) -> bytes | None:
+    """The signing key of `--key FILE` (None without it); CommandError naming the file if it is unusable."""
+    from flightstack.link.signing import KeyFileError, load_key_file
+    from tools.cli import CommandError
+    if path is None:
+        return None
+    try:
+        return load_key_file(path)
+    except KeyFileError as e:
+        raise CommandError(f"--key: {e}") from None
+
+
 def run(args) -> int:
     from tools.cli import CommandError
     if args.hal == "hardware":
@@ -89,12 +105,13 @@ def run(args) -> int:
         raise CommandError("--duration must be positive")
     if not 0 <= args.rt_priority <= 99:
         raise CommandError("--rt-priority must be 0..99")
+    key = load_key(args.key)
     desc = load_description(args.robot)
     registry = build_registry(args.params, args.set)
     transport = SitlTransport(args.sim_host, args.sim_port, desc)
     cfg = VehicleConfig(gcs_urls=gcs, sync_url=args.sync, sync_period=args.sync_period,
                         sync_timeout=args.sync_timeout, tlog_path=args.log, duration=args.duration,
-                        frame_timeout=args.frame_timeout, rt_priority=args.rt_priority)
+                        frame_timeout=args.frame_timeout, rt_priority=args.rt_priority, signing_key=key)
     try:
         vehicle = Vehicle(desc, registry, transport, cfg, log=say)
     except OSError as e:

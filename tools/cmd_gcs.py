@@ -37,17 +37,26 @@ def add_link_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--target-component", type=int, default=None, metavar="ID", help="vehicle compid")
     g.add_argument("--source-system", type=int, default=255, metavar="ID", help="our sysid (default 255)")
     g.add_argument("--source-component", type=int, default=190, metavar="ID", help="our compid (default 190)")
+    g.add_argument("--key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (a passphrase, MAVProxy's convention, or 64 hex digits): sign "
+                        "what we send and accept only signed answers")
 
 
 def open_client(args):
     """A connected GcsClient from the link options; CommandError when there is no vehicle."""
     from tools.cli import CommandError
     from tools.gcs.client import GcsClient, GcsError
+    from flightstack.link.signing import KeyFileError, load_key_file
     if not args.connect_timeout > 0:
         raise CommandError("--connect-timeout must be positive")
     try:
+        key = load_key_file(args.key) if getattr(args, "key", None) else None
+    except KeyFileError as e:
+        raise CommandError(f"--key: {e}") from None
+    try:
         client = GcsClient(args.link or default_link(), sysid=args.source_system, compid=args.source_component,
-                           target_system=args.target_system, target_component=args.target_component)
+                           target_system=args.target_system, target_component=args.target_component,
+                           signing_key=key)
     except GcsError as e:
         raise CommandError(str(e)) from None
     try:

@@ -25,6 +25,9 @@ def register(sub) -> None:
                    help="extra ground-station output of the vehicle, e.g. udpout:127.0.0.1:14550 (repeatable)")
     p.add_argument("--report", default=None, metavar="FILE.json", help="write the report here too")
     p.add_argument("--log", default=None, metavar="FILE.tlog", help="record the vehicle's GCS link traffic")
+    p.add_argument("--key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file for the vehicle's GCS links (see dragon fly --key); the "
+                        "scenario driver signs with it too")
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="after the flight, write the log plots (dragon log plot) of its tlog into DIR")
     p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep the child processes' logs in DIR")

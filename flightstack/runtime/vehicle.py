@@ -56,6 +56,7 @@ class VehicleConfig:
     duration: float | None = None     # stop after this much loop time (s)
     frame_timeout: float = 30.0       # lockstep: give up when the bridge sends nothing for this long (s)
     rt_priority: int = 0              # real time: SCHED_FIFO priority of the loop (0 = normal scheduling)
+    signing_key: bytes | None = None  # MAVLink 2 signing key of the GCS links (flightstack/link/signing.py)
 
 
 def attitude_error(R, R_des) -> np.ndarray:
@@ -91,7 +92,7 @@ class Vehicle:
             urls.insert(0, sync_transport)
             self.sync = SyncPoint(sync_transport, config.sync_period, config.sync_timeout)
         self.commander = Commander(desc, registry, statustext=self._statustext)
-        self.link = GcsLink(urls, registry, self.commander)
+        self.link = GcsLink(urls, registry, self.commander, signing_key=config.signing_key)
         self.inputs = TickInputs(dt=self.period)
         self.frame: SensorFrame | None = None
         self.state = None

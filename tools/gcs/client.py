@@ -33,6 +33,8 @@ from flightstack.link.api import RESULT_NAMES  # noqa: E402
 from flightstack.link.dialect import mavlink as dialect  # noqa: E402
 
 GCS_SYSID = 255
+# what a signing client still reads unsigned (MAVProxy's allow-list, plus the HEARTBEAT that names the vehicle)
+UNSIGNED_OK = frozenset((dialect.MAVLINK_MSG_ID_HEARTBEAT, dialect.MAVLINK_MSG_ID_RADIO_STATUS, 166))  # 166 RADIO
 GCS_COMPID = 190                  # MAV_COMP_ID_MISSIONPLANNER, as QGC and MAVSDK identify
 HEARTBEAT_PERIOD_S = 1.0
 ACK_TIMEOUT_S = 1.0               # per attempt (MAVProxy and pymavlink re-send after about a second)
@@ -228,7 +230,7 @@ class GcsClient:
 
     def __init__(self, url: str, *, sysid: int = GCS_SYSID, compid: int = GCS_COMPID,
                  target_system: int | None = None, target_component: int | None = None,
-                 send_heartbeats: bool = True) -> None:
+                 send_heartbeats: bool = True, signing_key: bytes | None = None) -> None:
         self.url = check_url(url)
         for label, v in (("sysid", sysid), ("compid", compid)):
             if not 1 <= int(v) <= 255:
@@ -240,6 +242,12 @@ class GcsClient:
         except (OSError, ValueError) as e:
             raise GcsError(f"cannot open {self.url}: {getattr(e, 'strerror', None) or e}") from None
         self.mav = self.conn.mav
+        self.signing = signing_key is not None
+        if self.signing:
+            # pymavlink's signing (mavutil.setup_signing): sign everything; of the vehicle's packets accept
+            # unsigned only HEARTBEAT (so a vehicle without the key is recognised and named) and radio status
+            self.conn.setup_signing(bytes(signing_key), sign_outgoing=True,
+                                    allow_unsigned_callback=lambda mav, msg_id: msg_id in UNSIGNED_OK)
         self.sysid, self.compid = int(sysid), int(compid)
         self.target_system = target_system
         self.target_component = target_component
@@ -385,6 +393,9 @@ class GcsClient:
                 next_request = now + 0.5
             for msg in self.poll(max(0.0, min(deadline - now, 0.05))):
                 if msg.get_type() == "HEARTBEAT" and self._is_vehicle_heartbeat(msg):
+                    if self.signing and not getattr(msg, "_signed", False):
+                        raise GcsError(f"the vehicle's HEARTBEAT on {self.url} is not signed with this --key "
+                                       "(another key, or the vehicle has none: start it with --key FILE)")
                     self.target_system = msg.get_srcSystem()
                     self.target_component = msg.get_srcComponent()
                     self.vehicle_heartbeat = msg

@@ -18,6 +18,7 @@ os.environ.setdefault("MAVLINK20", "1")
 
 from flightstack.link.api import RESULT_NAMES  # noqa: E402
 from flightstack.link.modes import mode_name  # noqa: E402
+from flightstack.link.signing import LinkSigning  # noqa: E402
 from flightstack.runtime import sync as S  # noqa: E402
 from params.mavlink import dragon as mavlink  # noqa: E402
 from params.mavlink.wire import FramingStats, split_packets  # noqa: E402
@@ -74,12 +75,13 @@ class VehicleView:
 class SitlGcs:
     """Ground station on 127.0.0.1 (`port` 0 = any free port; `address` says which)."""
 
-    def __init__(self, port: int = 0):
+    def __init__(self, port: int = 0, signing_key: bytes | None = None):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", port))
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
         self.address = self.sock.getsockname()
         self.mav = mavlink.MAVLink(None, GCS_SYSID, GCS_COMPID)
+        self.signing = LinkSigning(signing_key)   # signs what we send when the vehicle requires it
         self.framing = FramingStats()
         self._outbox: list[bytes] = []      # packets sent with the next ack
         self.peer: tuple | None = None
@@ -164,7 +166,7 @@ class SitlGcs:
         """Held until the marker's ack: the vehicle waits for the ack, and one datagram wakes it once."""
         if self.peer is None:
             raise DriverError("no vehicle heard yet")
-        self._outbox.append(msg.pack(self.mav))
+        self._outbox.append(self.signing.sign(msg.pack(self.mav)))
 
     def command(self, command: int, *params: float) -> PendingCommand:
         p = list(params) + [0.0] * (7 - len(params))

@@ -48,6 +48,7 @@ class SitlOptions:
     log: str | None = None
     keep_logs: str | None = None
     progress: bool = False
+    key: str | None = None
 
 
 class SitlError(RuntimeError):
@@ -155,7 +156,7 @@ class Progress:
 def run_scenario(opt: SitlOptions) -> dict:
     """Fly the scenario; returns the report (and writes it and the tlog where asked)."""
     from params.robot_description import load_description
-    from tools.cmd_fly import build_registry
+    from tools.cmd_fly import build_registry, load_key
     from .driver import DriverError, SitlGcs
     from .scenarios import SCENARIOS, ScenarioContext, ScenarioFailed, criteria
 
@@ -168,6 +169,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     desc = load_description(opt.robot)
     sets = list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
     registry = build_registry(opt.params, sets)   # validates everything before any process starts
+    key = load_key(opt.key)
     rate = float(registry.get("LOOP_RATE_HZ"))
     physics_hz = physics_hz_for(rate)
     duration = opt.duration if opt.duration is not None else scenario.default_duration
@@ -176,7 +178,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     log_dir.mkdir(parents=True, exist_ok=True)
     summary_path = log_dir / "fly_summary.json"
     children = Children(log_dir)
-    gcs = SitlGcs()
+    gcs = SitlGcs(signing_key=key)
     progress = Progress(opt.progress, opt.scenario)
     wall_start = time.monotonic()
     error = None
@@ -201,6 +203,7 @@ def run_scenario(opt: SitlOptions) -> dict:
         for s in sets:
             fly += ["--set", s]
         fly += ["--log", opt.log] if opt.log else []
+        fly += ["--key", opt.key] if opt.key else []
         proc = children.start("fly", fly)
 
         def alive() -> bool:
@@ -303,7 +306,7 @@ def run_from_args(args) -> int:
     opt = SitlOptions(scenario=args.scenario, duration=args.duration, method=args.method, robot=args.robot,
                       params=args.params, sets=list(args.set), seed=args.seed, realtime=args.realtime,
                       gcs=list(args.gcs), report=args.report, log=args.log, keep_logs=args.keep_logs,
-                      progress=sys.stderr.isatty() and not args.quiet)
+                      progress=sys.stderr.isatty() and not args.quiet, key=getattr(args, "key", None))
     from tools.cli import CommandError
     plots_dir = getattr(args, "plots", None)
     tmp_log = None

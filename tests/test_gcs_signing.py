@@ -1,0 +1,32 @@
+"""`dragon gcs` and `dragon param` with `--key FILE` against a vehicle that requires signed packets; without the key
+(or with another one) they are refused and change nothing; a bad key file is refused before anything is sent."""
+from flightstack.link.signing import load_key_file, write_key_file
+from .test_gcs_support import link_of, run_cli, serviced_vehicle
+
+
+def test_gcs_and_param_with_the_key_work_and_without_it_change_nothing(tmp_path):
+    key, other = tmp_path / "gcs.key", tmp_path / "other.key"
+    write_key_file(key, "dragon-cli-key")
+    write_key_file(other, "someone-else")
+    with serviced_vehicle(signing_key=load_key_file(key)) as vehicle:
+        link = link_of(vehicle)
+        rc, out, err = run_cli("param", "set", "TKOFF_ALT", "1.7", "--link", link, "--connect-timeout", "3")
+        assert rc != 0 and vehicle.registry.get("TKOFF_ALT") == 1.0
+        rc, out, err = run_cli("gcs", "arm", "--link", link, "--key", other, "--connect-timeout", "3")
+        assert rc == 2 and "not signed with this --key" in err and not vehicle.handler.armed
+        rc, out, err = run_cli("param", "set", "TKOFF_ALT", "1.7", "--link", link, "--key", key)
+        assert rc == 0, err
+        assert vehicle.registry.get("TKOFF_ALT") == 1.7
+        rc, out, err = run_cli("gcs", "arm", "--link", link, "--key", key)
+        assert rc == 0, err
+        assert vehicle.handler.armed
+        assert vehicle.handler.calls == [("arm", False)]
+
+
+def test_a_bad_key_file_is_refused_with_its_name(tmp_path):
+    (tmp_path / "bin.key").write_bytes(bytes(range(200)))
+    for argv in (("gcs", "arm"), ("param", "get", "TKOFF_ALT"), ("fly",), ("sitl", "--scenario", "hover")):
+        rc, out, err = run_cli(*argv, "--key", tmp_path / "bin.key")
+        assert rc == 2 and "--key: key file" in err and "bin.key: not ASCII" in err, (argv, err)
+        rc, out, err = run_cli(*argv, "--key", tmp_path / "missing.key")
+        assert rc == 2 and "missing.key" in err and "No such file" in err, (argv, err)
