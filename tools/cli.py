@@ -40,6 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from tools.lifecycle import adopt_parent_tmpdir, exit_status
+    adopt_parent_tmpdir()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
@@ -47,8 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     except (CommandError, *_user_errors()) as e:
         print(f"dragon: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        return 130
+    except KeyboardInterrupt as e:          # Ctrl-C: 130; SIGTERM / SIGHUP where a command raised on them: 143 / 129
+        return exit_status(e)
     return int(rc or 0)
 
 

@@ -117,6 +117,7 @@ def run(args) -> int:
     except OSError as e:
         raise CommandError(f"cannot open the GCS links {gcs}: {e.strerror or e}") from None
     rc = 0
+    stopped_by: list[int] = []
     try:
         vehicle.warm_up()
         say(f"connecting to the SITL bridge at {args.sim_host}:{args.sim_port}")
@@ -127,8 +128,12 @@ def run(args) -> int:
             raise CommandError(str(e)) from None
         say(f"connected ({'lockstep' if first.lockstep else 'free-running'} bridge, "
             f"{1.0 / first.period:g} Hz frames); GCS: {', '.join(gcs)}")
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: vehicle.stop())
+        def on_signal(signum, _frame) -> None:     # stop at the next tick; the summary is still written
+            stopped_by.append(signum)
+            vehicle.exit_reason = signal.Signals(signum).name
+            vehicle.stop()
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, on_signal)
         try:
             vehicle.run(first)
         except SyncLost as e:
@@ -144,4 +149,4 @@ def run(args) -> int:
     loop = summary["loop"]
     say(f"stopped ({summary['reason']}) at t={summary['sim_time_s']:.2f} s: {loop['ticks']} ticks, "
         f"{loop['overruns']} overruns, tick p50 {loop['tick_us_p50']:.0f} us, p99 {loop['tick_us_p99']:.0f} us")
-    return rc
+    return 128 + stopped_by[0] if stopped_by and rc == 0 else rc

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import sys
 
 
@@ -93,7 +94,10 @@ def build_simulator(args):
 
 
 def run(args) -> int:
+    from tools import lifecycle
     from tools.cli import CommandError
+
+    lifecycle.raise_on_termination()     # SIGTERM / SIGHUP end the run like Ctrl-C: the summary is still printed
 
     if args.duration is not None and not args.duration > 0:
         raise CommandError("--duration must be positive")
@@ -127,9 +131,15 @@ def run(args) -> int:
     if recorder is not None:
         summary["render"] = recorder.close()
     summary["scene"] = args.scene
+    signum = None
+    if summary["reason"] == "interrupted":
+        signum = lifecycle.received or signal.SIGINT
+        summary["reason"] = f"interrupted by {signal.Signals(signum).name}"
     if args.json:
         print(json.dumps(summary))
     else:
         print(f"dragon sim: {summary['frames']} frames, {summary['sim_time_s']} s simulated in "
               f"{summary['wall_time_s']} s ({summary['reason']})", file=sys.stderr)
-    return 0 if summary["reason"] in ("duration", "client disconnected", "interrupted") else 1
+    if signum is not None:
+        return 128 + int(signum)             # the shell's convention for "ended by this signal"
+    return 0 if summary["reason"] in ("duration", "client disconnected") else 1

@@ -157,8 +157,8 @@ class SyncTransport(Transport):
     def peers(self):
         return self.inner.peers()
 
-    def note_peer(self, peer) -> None:
-        self.inner.note_peer(peer)
+    def note_peer(self, peer, trusted: bool = False) -> None:
+        self.inner.note_peer(peer, trusted)
 
     def local_address(self):
         return self.inner.local_address()

@@ -4,7 +4,10 @@ Processes (all on loopback, free ports):
     dragon sim --scene empty --lockstep --port 0 ...          the bridge; its port is read from its log
     dragon fly --hal sitl --sim-port P --sync udpout:...      the flight stack; joins the driver's lockstep
     this process                                               the scenario driver (tools/sitl/driver.py)
-Children are always terminated (finally + atexit); every wait is bounded in wall time as well as in sim time.
+Children are always terminated (finally + atexit), run in process groups of their own with a parent-death
+signal, and remove the temporary folder if this process is killed (tools/lifecycle.py); SIGTERM, SIGINT and SIGHUP
+end the flight with a partial report (error "interrupted by SIG...") and exit status 128 + the signal number.
+Every wait is bounded in wall time as well as in sim time.
 
 The report (DESIGN.md): scenario, method, completed, crashed, sim_time_s, wall_time_s, realtime_factor,
 rms_pos_err_m, rms_att_err_rad, max_att_err_rad, loop {ticks, overruns, tick_us_p50, tick_us_p99}, events, plus the
@@ -19,6 +22,7 @@ import math
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -26,10 +30,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tools import lifecycle
+
 STARTUP_TIMEOUT_S = 300.0     # cold numba compile of a fresh clone included
 MARKER_TIMEOUT_S = 60.0
 BRIDGE_TIMEOUT_S = 120.0      # the bridge gives up after this long without an actuator command
 SIM_MARGIN_S = 300.0          # the bridge stops by itself this long (simulated) after the scenario should have
+CHILD_STOP_S = 1.2            # a child still there this long after SIGTERM is killed
 LISTEN_RE = re.compile(r"listening on 127\.0\.0\.1:(\d+)")
 
 
@@ -80,17 +87,20 @@ def _child_env() -> dict:
 
 
 class Children:
-    """The child processes, with their logs; `close()` terminates whatever still runs."""
+    """The child processes, with their logs; `close()` terminates whatever still runs. `tmpdir`: the temporary
+    folder the children remove if this process dies without doing so (None when the logs are to be kept)."""
 
-    def __init__(self, log_dir: Path):
+    def __init__(self, log_dir: Path, tmpdir: Path | None = None):
         self.log_dir = log_dir
+        self.tmpdir = tmpdir
         self.procs: dict[str, subprocess.Popen] = {}
         atexit.register(self.close)
 
     def start(self, name: str, argv: list[str]) -> subprocess.Popen:
         log = open(self.log_dir / f"{name}.log", "wb")
         p = subprocess.Popen([sys.executable, "-m", "tools.cli", *argv], stdout=log, stderr=subprocess.STDOUT,
-                             stdin=subprocess.DEVNULL, env=_child_env())
+                             stdin=subprocess.DEVNULL, env=lifecycle.child_env(_child_env(), self.tmpdir),
+                             process_group=0, preexec_fn=lifecycle.child_preexec(os.getpid()))
         log.close()
         self.procs[name] = p
         return p
@@ -118,16 +128,14 @@ class Children:
         except subprocess.TimeoutExpired:
             return None
 
-    def close(self) -> None:
+    def close(self, timeout_s: float = CHILD_STOP_S) -> None:
+        """SIGTERM to every child's group, SIGKILL to those still there after `timeout_s`."""
         for p in self.procs.values():
             if p.poll() is None:
-                p.terminate()
+                lifecycle._signal_group(p, signal.SIGTERM)
+        deadline = time.monotonic() + timeout_s
         for p in self.procs.values():
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
+            lifecycle.terminate_group(p, max(0.0, deadline - time.monotonic()))
 
 
 class Progress:
@@ -177,7 +185,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     log_dir = Path(opt.keep_logs) if opt.keep_logs else Path(tempfile.mkdtemp(prefix="dragon-sitl-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     summary_path = log_dir / "fly_summary.json"
-    children = Children(log_dir)
+    children = Children(log_dir, None if opt.keep_logs else log_dir)
     gcs = SitlGcs(signing_key=key)
     progress = Progress(opt.progress, opt.scenario)
     wall_start = time.monotonic()
@@ -186,6 +194,8 @@ def run_scenario(opt: SitlOptions) -> dict:
     ctx = ScenarioContext(gcs, list(desc.poses))
     marker = None
     wall0 = None
+    wall = 0.0
+    interrupted = None
     try:
         bridge = ["sim", "--scene", "empty", "--port", "0", "--control-port", "0", "--seed", str(opt.seed),
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
@@ -238,6 +248,12 @@ def run_scenario(opt: SitlOptions) -> dict:
         children.wait("fly", 30.0)
         # a lockstep bridge stops when its client leaves; a free-running one keeps going (close() ends it)
         children.wait("bridge", 1.0 if opt.realtime else 30.0)
+    except KeyboardInterrupt as e:         # SIGINT, or SIGTERM / SIGHUP (lifecycle.Terminated)
+        lifecycle.ignore_termination()     # a second signal must not cut the cleanup short
+        interrupted = e
+        error = f"interrupted by {lifecycle.signal_name(e)}"
+        wall = time.monotonic() - wall0 if wall0 is not None else 0.0
+        progress.done()
     finally:
         children.close()
         gcs.close()
@@ -289,8 +305,13 @@ def run_scenario(opt: SitlOptions) -> dict:
         "params": {k: v for k, v in registry.changed_from_default().items()},
         "events": events,
     }
+    if interrupted is not None:
+        report["interrupted"] = lifecycle.signal_name(interrupted)
+        report["exit_status"] = lifecycle.exit_status(interrupted)
     if opt.keep_logs:
         report["logs"] = str(log_dir)
+    elif interrupted is not None:
+        shutil.rmtree(log_dir, ignore_errors=True)       # asked to stop: leave nothing behind
     elif error is not None:
         report["logs"] = str(log_dir)      # kept for the post-mortem
         report["log_tail"] = {n: children.log_text(n)[-1500:] for n in ("bridge", "fly")}
@@ -313,10 +334,14 @@ def run_from_args(args) -> int:
     if plots_dir and not opt.log:   # the plots need the flight's tlog: record one next to them
         Path(plots_dir).mkdir(parents=True, exist_ok=True)
         opt.log = tmp_log = str(Path(plots_dir) / "flight.tlog")
+    lifecycle.raise_on_termination()
     try:
         report = run_scenario(opt)
     except SitlError as e:
         raise CommandError(str(e)) from None
+    if report.get("interrupted"):
+        print(json.dumps(report, indent=2))
+        return report["exit_status"]
     if plots_dir:
         from tools.logs import LogError, plot_log
         try:
