@@ -12,6 +12,9 @@ import signal
 import sys
 
 
+STOP_GRACE_S = 0.5      # after SIGTERM / SIGINT / SIGHUP the loop gets this long to stop by itself
+
+
 def register(sub) -> None:
     p = sub.add_parser("fly", help="run the onboard flight stack (HAL -> estimator -> control -> HAL, GCS link)",
                        description="Run the onboard program. SITL: connects to the bridge (`dragon sim`) over TCP "
@@ -88,6 +91,7 @@ def run(args) -> int:
     from flightstack.runtime.vehicle import Vehicle, VehicleConfig
     from flightstack.runtime.sync import SyncLost
     from hal.sitl import SitlTimeout, SitlTransport
+    from tools.lifecycle import Terminated
     from params.robot_description import load_description
 
     def say(text: str) -> None:
@@ -128,19 +132,30 @@ def run(args) -> int:
             raise CommandError(str(e)) from None
         say(f"connected ({'lockstep' if first.lockstep else 'free-running'} bridge, "
             f"{1.0 / first.period:g} Hz frames); GCS: {', '.join(gcs)}")
-        def on_signal(signum, _frame) -> None:     # stop at the next tick; the summary is still written
+
+        def on_signal(signum, _frame) -> None:
+            # stop at the next tick; a loop blocked in a wait (a lockstep peer that died with our parent) is
+            # broken out of STOP_GRACE_S later; the summary is written either way
             stopped_by.append(signum)
             vehicle.exit_reason = signal.Signals(signum).name
             vehicle.stop()
+            signal.setitimer(signal.ITIMER_REAL, STOP_GRACE_S)
+
+        def on_grace_over(_signum, _frame) -> None:
+            raise Terminated(stopped_by[0])
         for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
             signal.signal(sig, on_signal)
+        signal.signal(signal.SIGALRM, on_grace_over)
         try:
             vehicle.run(first)
         except SyncLost as e:
             say(str(e))
             vehicle.exit_reason = "sync lost"
             rc = 3
+        except Terminated:
+            say("stopped in a wait")
     finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
         vehicle.close()
     summary = vehicle.summary()
     if args.summary:
