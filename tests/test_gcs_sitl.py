@@ -1,8 +1,8 @@
 """The ground tools against a lockstep SITL vehicle: `dragon sim --lockstep` + `dragon fly` as separate processes
 on free loopback ports, the tools on the GCS link exactly as an operator runs them. The monitor reflects the real
 mode and a parameter change; every gcs command flies the vehicle (and a refused one exits 1); `param save` then
-`param load` round-trips all values; a partial load reports the unknown and out-of-range entries, applies the
-rest, and the vehicle keeps its old values for those two."""
+`param load` round-trips all values; a load with an unknown and an out-of-range entry reports both and is refused
+whole: the vehicle keeps every old value."""
 import pytest
 
 from .test_gcs_support import SitlVehicle, run_cli, run_json
@@ -97,12 +97,11 @@ def test_param_save_load_round_trip_and_a_partial_load(sitl, tmp_path):
     mixed = tmp_path / "mixed.parm"
     mixed.write_text("ATT_KP_P 14.5\nATT_KP_PP 1\nPOS_KP_Y 99\nPOS_KD_X 4.4\n")
     rc, rep, _ = run_json("param", "load", mixed, "--json", "--link", link)
-    assert rc == 1
-    assert rep["applied"] == {"ATT_KP_P": 14.5, "POS_KD_X": 4.4}
+    assert rc == 1 and rep["sent"] is False                 # all or nothing: refused whole
+    assert rep["applied"] == {}
     assert rep["unknown"] == {"ATT_KP_PP": 1.0}
     assert rep["rejected"]["POS_KP_Y"]["error"] == "VALUE_OUT_OF_RANGE"
     assert "out of range" in rep["rejected"]["POS_KP_Y"]["reason"]
     rc, now, _ = run_json("param", "fetch", "--json", "--link", link)
-    assert now["POS_KP_Y"] == before["POS_KP_Y"] and "ATT_KP_PP" not in now
-    assert (now["ATT_KP_P"], now["POS_KD_X"]) == (14.5, 4.4)
+    assert now == before and "ATT_KP_PP" not in now
     assert run_cli("param", "load", path, "--link", link)[0] == 0          # back to the saved values

@@ -96,27 +96,53 @@ def test_save_then_load_round_trips_every_value(vehicle, tmp_path, suffix):
     assert rc == 0 and "0 applied" in out and len(counter.names) == 4
 
 
-def test_load_applies_the_rest_and_reports_unknown_and_out_of_range(vehicle, tmp_path):
+def test_load_is_all_or_nothing_and_reports_unknown_and_out_of_range(vehicle, tmp_path):
+    """One unknown name or one refused value and nothing of the file is applied (README: a bad file changes
+    nothing); every problem is still reported. (This test used to check that the rest was applied.)"""
     link = link_of(vehicle)
     reg = vehicle.registry
     path = tmp_path / "mixed.parm"
     path.write_text("POS_KP_X 4.5\nPOS_KP_Q 1.0  # typo\nATT_KP_R,400\nATT_KD_Y 0.7\n")
-    old_r = reg.get("ATT_KP_R")
+    before = reg.values()
+    counter = SetCounter(vehicle)
     rc, rep, _ = run_json("param", "load", path, "--json", "--link", link)
-    assert rc == 1 and not rep["ok"]
-    assert rep["applied"] == {"POS_KP_X": 4.5, "ATT_KD_Y": 0.7}
+    assert rc == 1 and not rep["ok"] and rep["sent"] is False
+    assert rep["applied"] == {} and rep["rolled_back"] == {}
     assert rep["unknown"] == {"POS_KP_Q": 1.0}
     assert list(rep["rejected"]) == ["ATT_KP_R"]
     assert rep["rejected"]["ATT_KP_R"]["error"] == "VALUE_OUT_OF_RANGE"
-    assert rep["rejected"]["ATT_KP_R"]["vehicle_value"] == old_r
-    assert (reg.get("POS_KP_X"), reg.get("ATT_KD_Y"), reg.get("ATT_KP_R")) == (4.5, 0.7, old_r)
+    assert rep["rejected"]["ATT_KP_R"]["vehicle_value"] == before["ATT_KP_R"]
+    assert "out of range" in rep["rejected"]["ATT_KP_R"]["reason"]
+    assert reg.values() == before and counter.names == []            # not one PARAM_SET went out
     assert "POS_KP_Q" not in reg
-    # the text report names both problems
-    reg.reset()
+    # the text report names both problems and says nothing changed
     rc, out, err = run_cli("param", "load", path, "--link", link)
-    assert rc == 1 and "2 applied, 0 unchanged, 1 rejected, 1 unknown" in out
-    assert "REJECTED ATT_KP_R = 400 rejected: Param rejected: ATT_KP_R = 400 is out of range" in err
+    assert rc == 1 and "0 applied, 0 unchanged, 1 rejected, 1 unknown; refused whole, nothing sent" in out
+    assert "REJECTED ATT_KP_R = 400 rejected: ATT_KP_R = 400 is out of range" in err
     assert "UNKNOWN POS_KP_Q = 1: the vehicle has no such parameter (not sent)" in err
+    # only the unknown name: still nothing applied
+    path.write_text("POS_KP_X 4.5\nPOS_KP_Q 1.0\n")
+    rc, rep, _ = run_json("param", "load", path, "--json", "--link", link)
+    assert rc == 1 and rep["applied"] == {} and reg.values() == before and counter.names == []
+
+
+def test_load_rolls_back_when_the_vehicle_refuses_a_value_our_registry_allows(vehicle, tmp_path):
+    link = link_of(vehicle)
+    reg = vehicle.registry
+    before = reg.values()
+    path = tmp_path / "f.parm"
+    path.write_text("POS_KP_X 4.5\nATT_KD_Y 0.7\nPOS_KD_Z 3.3\n")
+    real_check = reg.check
+    reg.check = lambda name, value: "POS_KD_Z refused by this vehicle" if name == "POS_KD_Z" else \
+        real_check(name, value)                                      # the vehicle's range is narrower than ours
+    try:
+        rc, rep, _ = run_json("param", "load", path, "--json", "--link", link)
+    finally:
+        reg.check = real_check
+    assert rc == 1 and rep["sent"] is True and rep["applied"] == {}
+    assert set(rep["rolled_back"]) == {"POS_KP_X", "ATT_KD_Y"} and rep["restore_failed"] == []
+    assert list(rep["rejected"]) == ["POS_KD_Z"]
+    assert reg.values() == before
 
 
 def test_diff_and_dry_run(vehicle, tmp_path):

@@ -173,18 +173,22 @@ def _set(args, client) -> int:
 
 def _load(args, client) -> int:
     from flightstack.parameters import format_number
-    from tools.gcs.params import load_values, plan_load, _local_registry
+    from tools.gcs.params import load_values, plan_load, precheck_load, _local_registry
     values = args.file_values               # read before connecting: a malformed file sends nothing
     table = _fetch_table(client)
     local = _local_registry()
     if args.dry_run:
         to_send, unchanged, unknown = plan_load(table.values, values, local)
+        refused = precheck_load(to_send, table.values, local)
         for name, (value, _) in to_send.items():
             print(f"would set {name} {format_number(table.values[name])} -> {format_number(value)}")
         for name in unknown:
             print(f"unknown parameter {name} (the vehicle has no such name)", file=sys.stderr)
-        print(f"{args.file}: {len(to_send)} to change, {len(unchanged)} unchanged, {len(unknown)} unknown")
-        return 0 if not unknown else EXIT_REFUSED
+        for r in refused:
+            print(f"REJECTED {r.describe()}", file=sys.stderr)
+        print(f"{args.file}: {len(to_send)} to change, {len(unchanged)} unchanged, {len(unknown)} unknown, "
+              f"{len(refused)} out of range" + ("; the load would be refused whole" if unknown or refused else ""))
+        return 0 if not unknown and not refused else EXIT_REFUSED
     report = load_values(client, values, table.values, local,
                          on_result=None if args.json else lambda r: print(("set " if r.ok else "REJECTED ")
                                                                            + r.describe(),
@@ -195,8 +199,18 @@ def _load(args, client) -> int:
         for name, value in report.unknown.items():
             print(f"UNKNOWN {name} = {format_number(value)}: the vehicle has no such parameter (not sent)",
                   file=sys.stderr)
+        if not report.sent:
+            for r in report.rejected:
+                print("REJECTED " + r.describe(), file=sys.stderr)
+        for name, value in report.rolled_back.items():
+            print(f"ROLLED BACK {name} = {format_number(value)}"
+                  + (" (not confirmed by the vehicle)" if name in report.restore_failed else ""), file=sys.stderr)
+        outcome = ""
+        if not report.ok:
+            outcome = ("; refused whole, nothing sent: the vehicle is unchanged" if not report.sent
+                       else "; the writes before the refusal were rolled back")
         print(f"{args.file}: {len(report.applied)} applied, {len(report.unchanged)} unchanged, "
-              f"{len(report.rejected)} rejected, {len(report.unknown)} unknown")
+              f"{len(report.rejected)} rejected, {len(report.unknown)} unknown{outcome}")
     if report.ok:
         return 0
     if any(r.error == "NO_ANSWER" for r in report.rejected):

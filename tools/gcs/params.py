@@ -212,18 +212,23 @@ def set_value(client: GcsClient, name: str, value: float, *, expected: float | N
 # --------------------------------------------------------------------------------------------- files
 @dataclass
 class LoadReport:
-    """What `load_values` did: every name of the file is in exactly one list."""
+    """What `load_values` did. A load is all or nothing: with any unknown name or refused value nothing stays
+    changed (`applied` is empty; values written before a refusal are restored and listed in `rolled_back`)."""
     applied: list[SetResult] = field(default_factory=list)
     unchanged: list[str] = field(default_factory=list)
     unknown: dict[str, float] = field(default_factory=dict)
     rejected: list[SetResult] = field(default_factory=list)
+    rolled_back: dict[str, float] = field(default_factory=dict)   # name -> the value restored
+    sent: bool = False          # whether anything was written at all (False: refused before sending)
+    restore_failed: list[str] = field(default_factory=list)      # rollbacks the vehicle did not confirm
 
     @property
     def ok(self) -> bool:
         return not self.unknown and not self.rejected
 
     def as_dict(self) -> dict:
-        return {"ok": self.ok,
+        return {"ok": self.ok, "sent": self.sent, "rolled_back": dict(self.rolled_back),
+                "restore_failed": list(self.restore_failed),
                 "applied": {r.name: r.value for r in self.applied},
                 "unchanged": list(self.unchanged),
                 "unknown": dict(self.unknown),
@@ -256,12 +261,39 @@ def load_values(client: GcsClient, values: dict[str, float], current: dict[str, 
         local = _local_registry()
     to_send, unchanged, unknown = plan_load(current, values, local)
     report = LoadReport(unchanged=unchanged, unknown=unknown)
+    report.rejected = precheck_load(to_send, current, local)
+    if unknown or report.rejected:
+        return report                      # refused as a whole before anything was sent
+    report.sent = bool(to_send)
     for name, (value, expected) in to_send.items():
         result = set_value(client, name, value, expected=expected)
-        (report.applied if result.ok else report.rejected).append(result)
         if on_result is not None:
             on_result(result)
+        if result.ok:
+            report.applied.append(result)
+            continue
+        report.rejected.append(result)
+        # the vehicle refused what our registry allows (another version): undo the writes before it
+        for done in reversed(report.applied):
+            undo = set_value(client, done.name, current[done.name])
+            report.rolled_back[done.name] = current[done.name]
+            if not undo.ok:
+                report.restore_failed.append(done.name)
+        report.applied = []
+        break
     return report
+
+
+def precheck_load(to_send: dict, current: dict[str, float], local: ParameterRegistry | None) -> list[SetResult]:
+    """The values of a planned load that our own registry already refuses (range, integer), as SetResults with
+    error VALUE_OUT_OF_RANGE and the vehicle's current value: found before anything is sent."""
+    out = []
+    for name, (value, _) in to_send.items():
+        if local is not None and name in local:
+            reason = local.check(name, value)
+            if reason is not None:
+                out.append(SetResult(name, value, current[name], False, "VALUE_OUT_OF_RANGE", reason, 0))
+    return out
 
 
 @dataclass
