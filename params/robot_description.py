@@ -496,13 +496,25 @@ def description_from_dict(data: Any, source: str = "<dict>") -> RobotDescription
                             rotor, joint_servo, gimbal_servo, esc, battery, poses)
 
 
+MAX_FILE_BYTES = 1 << 20       # the quad's description is ~10 kB
+
+
 def load_description(path: str | Path | None = None) -> RobotDescription:
     """Load a robot description file (default: the quad of the paper)."""
     p = Path(path) if path is not None else DEFAULT_ROBOT
     try:
-        text = p.read_text()
+        with open(p, "rb") as f:
+            raw = f.read(MAX_FILE_BYTES + 1)
     except OSError as e:
         raise DescriptionError(f"{p}: cannot read: {e.strerror}") from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise DescriptionError(f"{p}: larger than {MAX_FILE_BYTES // 1024} KiB; not a robot description")
+    try:
+        if b"\0" in raw:
+            raise UnicodeDecodeError("utf-8", raw, raw.index(0), raw.index(0) + 1, "NUL byte")
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise DescriptionError(f"{p}: not a text (YAML) robot description ({e.reason} at byte {e.start})") from None
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as e:

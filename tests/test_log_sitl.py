@@ -101,3 +101,21 @@ def test_mavlogdump_reads_the_sitl_tlog(flight):
     for mtype in ("HEARTBEAT", "ATTITUDE", "LOCAL_POSITION_NED", "STATUSTEXT", "COMMAND_ACK"):
         assert seen[mtype] == s["message_counts"][mtype] > 0, mtype
     assert "Landed, disarmed" in dump.stdout
+
+
+def test_control_status_reports_the_allocation_branch(flight):
+    """DRAGON_CONTROL_STATUS.branch is the allocation's own bitmask: the proposed method's TWO_STAGE bit on
+    every sample after the first tick (it used to be always 0, so saturation could never be reported)."""
+    from pymavlink import mavutil
+    from params.mavlink import dragon as d
+    tlog, _, _ = flight
+    conn = mavutil.mavlink_connection(str(tlog), dialect="common")
+    conn.mav = d.MAVLink(None)
+    conn.mav.robust_parsing = True
+    branches = []
+    while (msg := conn.recv_match(type="DRAGON_CONTROL_STATUS")) is not None:
+        branches.append(int(msg.branch))
+    assert len(branches) > 10
+    with_bits = [b for b in branches if b]
+    assert len(with_bits) >= len(branches) - 2
+    assert all(b & d.DRAGON_ALLOC_BRANCH_TWO_STAGE and not b & d.DRAGON_ALLOC_BRANCH_CONVENTIONAL for b in with_bits)

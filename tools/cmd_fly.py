@@ -107,10 +107,20 @@ def run(args) -> int:
         raise CommandError(str(e)) from None
     if args.duration is not None and not args.duration > 0:
         raise CommandError("--duration must be positive")
+    from tools.cmd_sim import check_port
+    check_port("--sim-port", args.sim_port, allow_zero=False)
+    for option, value in (("--connect-timeout", args.connect_timeout), ("--frame-timeout", args.frame_timeout),
+                          ("--sync-period", args.sync_period), ("--sync-timeout", args.sync_timeout)):
+        if not value > 0:       # also refuses NaN
+            raise CommandError(f"{option} {value:g}: must be a positive number of seconds")
     if not 0 <= args.rt_priority <= 99:
         raise CommandError("--rt-priority must be 0..99")
     key = load_key(args.key)
     desc = load_description(args.robot)
+    from tools.sitl.runner import sitl_capacity_problem
+    problem = sitl_capacity_problem(desc, args.robot or "the default robot description")
+    if problem:
+        raise CommandError(problem)
     registry = build_registry(args.params, args.set)
     transport = SitlTransport(args.sim_host, args.sim_port, desc)
     cfg = VehicleConfig(gcs_urls=gcs, sync_url=args.sync, sync_period=args.sync_period,

@@ -48,6 +48,15 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
+def check_port(option: str, port: int, allow_zero: bool = True) -> None:
+    """CommandError unless `port` is a TCP/UDP port number (0 = any free port, where allowed)."""
+    from tools.cli import CommandError
+    low = 0 if allow_zero else 1
+    if not low <= port <= 65535:
+        raise CommandError(f"{option} {port}: must be a port number in {low}..65535"
+                           + (" (0 = any free port)" if allow_zero else ""))
+
+
 def _parse_rotor_loss(items):
     from tools.cli import CommandError
     out = []
@@ -70,14 +79,23 @@ def build_simulator(args):
     from sim_bridge.simulator import SimConfig, Simulator
     from tools.cli import CommandError
 
+    from tools.sitl.runner import check_seed, sitl_capacity_problem
+    check_seed(args.seed)
     if args.scene not in SCENES:
         raise CommandError(f"unknown scene '{args.scene}'; known scenes: {', '.join(SCENES)}")
     try:
         desc = load_description(args.robot)
+        problem = sitl_capacity_problem(desc, args.robot or "the default robot description")
+        if problem:
+            raise CommandError(problem)
         desc.pose(args.initial_pose)
         obj = None
         if args.object_pos:
-            obj = tuple(float(v) for v in args.object_pos.split(","))
+            try:
+                obj = tuple(float(v) for v in args.object_pos.split(","))
+            except ValueError:
+                raise CommandError(f"--object-pos '{args.object_pos}': expected X,Y,Z in metres, e.g. "
+                                   "0.5,0,0.2") from None
         model = ModelOptions(physics_hz=args.physics_hz, mass_scale=1.0 + args.mass_error,
                              inertia_scale=1.0 + args.inertia_error, drag_imbalance=args.drag_imbalance)
         sensors = SensorConfig(imu_hz=args.imu_hz, mocap_latency=args.mocap_latency,
@@ -103,6 +121,12 @@ def run(args) -> int:
         raise CommandError("--duration must be positive")
     if not args.speed > 0:
         raise CommandError("--speed must be positive")
+    check_port("--port", args.port)
+    check_port("--control-port", args.control_port)
+    if not args.timeout > 0:
+        raise CommandError(f"--timeout {args.timeout:g}: must be a positive number of seconds")
+    if args.render and not 0 < args.render_fps <= 240:
+        raise CommandError(f"--render-fps {args.render_fps:g}: must be in (0, 240]")
     if args.render:
         import os
         os.environ.setdefault("MUJOCO_GL", "egl")  # read when mujoco is first imported (below)

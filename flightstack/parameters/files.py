@@ -97,9 +97,20 @@ def parse_param_text(text: str, source: str = "<text>") -> list[ParamEntry]:
     return entries
 
 
+MAX_FILE_BYTES = 1 << 20     # a full table is ~3 kB: anything past 1 MiB is not a parameter file
+
+
 def _read_text(path: str | Path) -> str:
+    """The file's text; ParameterError naming it if it cannot be read, is binary or larger than MAX_FILE_BYTES."""
     try:
-        return Path(path).read_text(encoding="utf-8")
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+        if len(data) > MAX_FILE_BYTES:
+            raise ParameterError(f"{path}: larger than {MAX_FILE_BYTES // 1024} KiB; not a parameter file "
+                                 "(a full table is a few kB)")
+        if b"\0" in data:
+            raise ParameterError(f"{path}: not a text parameter file (NUL byte at byte {data.index(0)})")
+        return data.decode("utf-8")
     except UnicodeDecodeError as e:
         raise ParameterError(f"{path}: not a text parameter file ({e.reason} at byte {e.start})") from None
     except OSError as e:
@@ -107,8 +118,14 @@ def _read_text(path: str | Path) -> str:
 
 
 def parse_param_file(path: str | Path) -> list[ParamEntry]:
-    """`parse_param_text` of the file at `path` (errors name the file and line)."""
-    return parse_param_text(_read_text(path), str(path))
+    """`parse_param_text` of the file at `path` (errors name the file and line). A file without a single entry
+    (empty, or only comments) is refused: loading it would silently do nothing, and it is most likely the wrong
+    file."""
+    entries = parse_param_text(_read_text(path), str(path))
+    if not entries:
+        raise ParameterError(f"{path}: no parameters in the file (it is empty or only comments); expected lines "
+                             "NAME VALUE")
+    return entries
 
 
 def read_param_file(path: str | Path) -> dict[str, float]:

@@ -228,6 +228,7 @@ class Vehicle:
             tel.alloc_iterations = out.iterations
             tel.alloc_iterations_refined = out.iterations_refined
             tel.alloc_residual = out.residual
+            tel.alloc_branch = out.branch        # DRAGON_ALLOC_BRANCH bits, incl. SATURATED / NOT_CONVERGED
             tel.rotor_thrust = out.thrust
             tel.gimbal_phi = out.phi
             tel.gimbal_theta = out.theta

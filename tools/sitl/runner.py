@@ -79,6 +79,27 @@ def physics_hz_for(rate_hz: float) -> float:
     return float(hz)
 
 
+SEED_MAX = 2 ** 32 - 1
+
+
+def check_seed(seed) -> None:
+    """CommandError unless `seed` is a whole number in 0..SEED_MAX (what the bridge's SeedSequence is given)."""
+    from tools.cli import CommandError
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+        raise CommandError(f"--seed {seed}: must be a whole number in 0..{SEED_MAX}")
+
+
+def sitl_capacity_problem(desc, source: str = "the robot description") -> str | None:
+    """Why the SITL link cannot carry this robot's outputs (None if it can): the actuator message has
+    hal.sitl.MAX_ESC duty and MAX_SERVO servo slots (two fans per link; joints + two gimbal servos per link)."""
+    from hal.sitl import MAX_ESC, MAX_SERVO
+    n_esc, n_servo = 2 * desc.n_links, desc.n_joints + 2 * desc.n_links
+    if n_esc <= MAX_ESC and n_servo <= MAX_SERVO:
+        return None
+    return (f"{source}: {desc.n_links} links need {n_esc} ESC and {n_servo} servo outputs; the SITL link carries "
+            f"at most {MAX_ESC} ESCs and {MAX_SERVO} servos (at most 6 links), so this robot cannot fly in SITL")
+
+
 def _child_env() -> dict:
     env = dict(os.environ)
     env.setdefault("MAVLINK20", "1")
@@ -166,7 +187,8 @@ def run_scenario(opt: SitlOptions) -> dict:
     from params.robot_description import load_description
     from tools.cmd_fly import build_registry, load_key
     from .driver import DriverError, SitlGcs
-    from .scenarios import SCENARIOS, ScenarioContext, ScenarioFailed, criteria
+    from flightstack.link.transport import parse_url
+    from .scenarios import SCENARIO_POSES, SCENARIOS, ScenarioContext, ScenarioFailed, criteria
 
     from tools.cli import CommandError
     if opt.scenario not in SCENARIOS:
@@ -174,7 +196,21 @@ def run_scenario(opt: SitlOptions) -> dict:
     scenario = SCENARIOS[opt.scenario]
     if opt.duration is not None and not opt.duration > 0:
         raise CommandError("--duration must be positive")
+    check_seed(opt.seed)
+    for url in opt.gcs:
+        try:
+            parse_url(url)
+        except ValueError as e:
+            raise CommandError(f"--gcs: {e}") from None
     desc = load_description(opt.robot)
+    robot = opt.robot or "the default robot description"
+    problem = sitl_capacity_problem(desc, robot)
+    if problem:
+        raise CommandError(problem)
+    for pose in SCENARIO_POSES.get(opt.scenario, ("normal",)):
+        if pose not in desc.poses:
+            raise CommandError(f"scenario '{opt.scenario}' needs the pose '{pose}', which {robot} does not define "
+                               f"(it defines: {', '.join(sorted(desc.poses)) or 'none'})")
     sets = list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
     registry = build_registry(opt.params, sets)   # validates everything before any process starts
     key = load_key(opt.key)

@@ -296,3 +296,11 @@ def criteria(scenario: Scenario, acc: Accumulator) -> list[Criterion]:
             v = values[k] if values else None
             out.append(Criterion(f"{key}.{axis}", v, limits[k], v is not None and v <= limits[k]))
     return out
+
+
+# the named poses a scenario flies or commands (the bridge starts every flight in `normal`); a robot description
+# without one of them is refused before any process starts. Scenarios not listed need only `normal`.
+SCENARIO_POSES: dict[str, tuple[str, ...]] = {
+    "hover": ("normal", "transformed"),          # a transform to `transformed` is commanded (and DENIED) on the ground
+    "transform": ("normal", "transformed"),
+}
