@@ -11,6 +11,7 @@ COMMANDS = {
     "analyze": "tools.cmd_analyze",
     "bench": "tools.cmd_bench",
     "fly": "tools.cmd_fly",
+    "fuzz": "tools.cmd_fuzz",
     "gcs": "tools.cmd_gcs",
     "log": "tools.cmd_log",
     "param": "tools.cmd_param",
