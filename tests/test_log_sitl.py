@@ -108,13 +108,14 @@ def test_control_status_reports_the_allocation_branch(flight):
     every sample after the first tick (it used to be always 0, so saturation could never be reported)."""
     from pymavlink import mavutil
     from params.mavlink import dragon as d
+    from .test_link_support import dragon_dialect
     tlog, _, _ = flight
-    conn = mavutil.mavlink_connection(str(tlog), dialect="common")
-    conn.mav = d.MAVLink(None)
-    conn.mav.robust_parsing = True
+    with dragon_dialect():
+        conn = mavutil.mavlink_connection(str(tlog))
     branches = []
     while (msg := conn.recv_match(type="DRAGON_CONTROL_STATUS")) is not None:
         branches.append(int(msg.branch))
+    conn.close()
     assert len(branches) > 10
     with_bits = [b for b in branches if b]
     assert len(with_bits) >= len(branches) - 2
