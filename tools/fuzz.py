@@ -259,9 +259,11 @@ def run_fuzz(client, frames: int, *, seed: int = 0, rate_hz: float = 2000.0, pid
             client.conn.write(data)
             sent += 1
             sent_bytes += len(data)
-        now = time.monotonic()
-        for msg in client.poll(max(0.0, slot_end - now)):
-            watch.see(msg, time.monotonic())
+        while True:                               # read what arrived, and pace to --rate
+            for msg in client.poll(max(0.0, slot_end - time.monotonic())):
+                watch.see(msg, time.monotonic())
+            if time.monotonic() >= slot_end:
+                break
         if pid and sent >= warm_at and rss["warm"] is None:
             rss["warm"] = rss_kb(pid)
         if pid and sent % (batch * 100) < batch and not process_alive(pid):
