@@ -88,3 +88,24 @@ def test_a_signal_to_dragon_sitl_leaves_no_process_and_no_temporary_folder(tmp_p
         for p in kids:
             if alive(p):
                 os.kill(p, signal.SIGKILL)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGINT], ids=lambda s: s.name)
+def test_dragon_sim_prints_its_summary_when_signalled(sig):
+    argv = [sys.executable, "-m", "tools.cli", "sim", "--port", "0", "--control-port", "0", "--duration", "600",
+            "--json"]
+    sim = subprocess.Popen(argv, cwd=REPO, env=dict(os.environ, MAVLINK20="1", PYTHONUNBUFFERED="1"),
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    try:
+        line = sim.stderr.readline().decode()               # "dragon sim: listening on ..." once it serves
+        assert "listening on" in line, line
+        time.sleep(0.5)
+        sim.send_signal(sig)
+        out, err = sim.communicate(timeout=GONE_S + 3)
+        summary = json.loads(out)
+        assert summary["reason"] == f"interrupted by {sig.name}" and summary["frames"] > 0
+        assert sim.returncode == 128 + sig
+    finally:
+        if sim.poll() is None:
+            sim.kill()
+            sim.wait(10)

@@ -7,6 +7,7 @@ the plate asleep on its frame). Also: the raw MuJoCo step cost, the frame encode
 a lockstep TCP loopback run against the minimal reference client in a second process."""
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -88,7 +89,9 @@ def _link_rtf(seconds: float) -> float:
     server = BridgeServer(sim, port=0, lockstep=True, control_port=None, duration=seconds, log=lambda m: None)
     port = server.bind()
     tgt = ",".join(str(int(c)) for c in sim.scales.to_counts(sim.backend.servo_angles()))
-    proc = subprocess.Popen([sys.executable, "-c", _CLIENT, str(port), tgt])
+    from tools.lifecycle import child_preexec
+    # the client dies with us (parent-death signal) should the bench be killed
+    proc = subprocess.Popen([sys.executable, "-c", _CLIENT, str(port), tgt], preexec_fn=child_preexec(os.getpid()))
     try:
         summary = server.serve()
     finally:

@@ -35,7 +35,8 @@ def add_link_options(p: argparse.ArgumentParser) -> None:
                    help="wait S s for the vehicle's heartbeat (default 5)")
     g.add_argument("--target-system", type=int, default=None, metavar="ID", help="vehicle sysid (default: first seen)")
     g.add_argument("--target-component", type=int, default=None, metavar="ID", help="vehicle compid")
-    g.add_argument("--source-system", type=int, default=255, metavar="ID", help="our sysid (default 255)")
+    g.add_argument("--source-system", type=int, default=255, metavar="ID", help="our sysid (default 255; the vehicle takes commands only from SYSID_MYGCS, 255 by "
+                        "default)")
     g.add_argument("--source-component", type=int, default=190, metavar="ID", help="our compid (default 190)")
     g.add_argument("--key", default=None, metavar="FILE",
                    help="MAVLink 2 signing key file (a passphrase, MAVProxy's convention, or 64 hex digits): sign "

@@ -116,15 +116,15 @@ def terminate_group(proc, timeout_s: float) -> None:
     """SIGTERM to the child's process group, SIGKILL after `timeout_s`; waits for the child either way."""
     import subprocess
     if proc.poll() is None:
-        _signal_group(proc, signal.SIGTERM)
+        signal_group(proc, signal.SIGTERM)
     try:
         proc.wait(timeout_s)
     except subprocess.TimeoutExpired:
-        _signal_group(proc, signal.SIGKILL)
+        signal_group(proc, signal.SIGKILL)
         proc.wait(5)
 
 
-def _signal_group(proc, sig) -> None:
+def signal_group(proc, sig) -> None:
     try:
         os.killpg(proc.pid, sig)
     except (ProcessLookupError, PermissionError):

@@ -153,7 +153,7 @@ class Children:
         """SIGTERM to every child's group, SIGKILL to those still there after `timeout_s`."""
         for p in self.procs.values():
             if p.poll() is None:
-                lifecycle._signal_group(p, signal.SIGTERM)
+                lifecycle.signal_group(p, signal.SIGTERM)
         deadline = time.monotonic() + timeout_s
         for p in self.procs.values():
             lifecycle.terminate_group(p, max(0.0, deadline - time.monotonic()))
