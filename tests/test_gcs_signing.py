@@ -30,3 +30,23 @@ def test_a_bad_key_file_is_refused_with_its_name(tmp_path):
         assert rc == 2 and "--key: key file" in err and "bin.key: not ASCII" in err, (argv, err)
         rc, out, err = run_cli(*argv, "--key", tmp_path / "missing.key")
         assert rc == 2 and "missing.key" in err and "No such file" in err, (argv, err)
+
+
+def test_a_lockstep_sitl_flight_with_a_key_is_flown_by_signed_commands(tmp_path):
+    """`dragon sitl --key`: the vehicle requires signed packets (LINK_SIGN_REQ 1) and the scenario driver signs,
+    so the hover scenario (arm, takeoff, hover, land) only passes if signing works end to end."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from .test_gcs_support import REPO
+    key = tmp_path / "sitl.key"
+    write_key_file(key, "dragon-sitl-key")
+    env = dict(os.environ, MAVLINK20="1")
+    proc = subprocess.run([sys.executable, "-m", "tools.cli", "sitl", "--scenario", "hover", "--duration", "1",
+                           "--key", str(key), "--quiet"], cwd=str(REPO), env=env, capture_output=True, text=True,
+                          timeout=400)
+    report = json.loads(proc.stdout)
+    assert proc.returncode == 0 and report["passed"], proc.stderr[-2000:]
+    texts = [e["text"] for e in report["events"] if e.get("event") == "text"]
+    assert not any("refused" in t and t.startswith("Link:") for t in texts)
