@@ -120,3 +120,20 @@ def test_stock_mavlogdump_decodes_every_dragon_message_of_the_sitl_tlog(flight):
     assert {"DRAGON_CONTROL_STATUS", "DRAGON_JOINT_STATUS", "DRAGON_LOOP_STATUS"} <= set(dragon)
     for mtype, n in dragon.items():
         assert seen[mtype] == n, mtype
+def test_control_status_reports_the_allocation_branch(flight):
+    """DRAGON_CONTROL_STATUS.branch is the allocation's own bitmask: the proposed method's TWO_STAGE bit on
+    every sample after the first tick (it used to be always 0, so saturation could never be reported)."""
+    from pymavlink import mavutil
+    from params.mavlink import dragon as d
+    from .test_link_support import dragon_dialect
+    tlog, _, _ = flight
+    with dragon_dialect():
+        conn = mavutil.mavlink_connection(str(tlog))
+    branches = []
+    while (msg := conn.recv_match(type="DRAGON_CONTROL_STATUS")) is not None:
+        branches.append(int(msg.branch))
+    conn.close()
+    assert len(branches) > 10
+    with_bits = [b for b in branches if b]
+    assert len(with_bits) >= len(branches) - 2
+    assert all(b & d.DRAGON_ALLOC_BRANCH_TWO_STAGE and not b & d.DRAGON_ALLOC_BRANCH_CONVENTIONAL for b in with_bits)

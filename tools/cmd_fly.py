@@ -12,6 +12,9 @@ import signal
 import sys
 
 
+STOP_GRACE_S = 0.5      # after SIGTERM / SIGINT / SIGHUP the loop gets this long to stop by itself
+
+
 def register(sub) -> None:
     p = sub.add_parser("fly", help="run the onboard flight stack (HAL -> estimator -> control -> HAL, GCS link)",
                        description="Run the onboard program. SITL: connects to the bridge (`dragon sim`) over TCP "
@@ -26,6 +29,10 @@ def register(sub) -> None:
     p.add_argument("--params", default=None, metavar="FILE", help="flight parameter file (.parm or .params)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
     p.add_argument("--log", default=None, metavar="FILE.tlog", help="record the GCS link traffic as a .tlog")
+    p.add_argument("--key", default=None, metavar="FILE",
+                   help="MAVLink 2 signing key file (a passphrase as MAVProxy's `signing setup`, or 64 hex digits): "
+                        "sign every packet, and with LINK_SIGN_REQ=1 accept only signed ones (HEARTBEAT and "
+                        "RADIO_STATUS excepted)")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds of loop time")
     p.add_argument("--connect-timeout", type=float, default=60.0, help="wait S s for the bridge (default 60)")
     p.add_argument("--frame-timeout", type=float, default=30.0,
@@ -64,6 +71,18 @@ def build_registry(params_file: str | None, sets: list[str]):
     return registry
 
 
+def load_key(path: str | None) -> bytes | None:
+    """The signing key of `--key FILE` (None without it); CommandError naming the file if it is unusable."""
+    from flightstack.link.signing import KeyFileError, load_key_file
+    from tools.cli import CommandError
+    if path is None:
+        return None
+    try:
+        return load_key_file(path)
+    except KeyFileError as e:
+        raise CommandError(f"--key: {e}") from None
+
+
 def run(args) -> int:
     from tools.cli import CommandError
     if args.hal == "hardware":
@@ -72,6 +91,7 @@ def run(args) -> int:
     from flightstack.runtime.vehicle import Vehicle, VehicleConfig
     from flightstack.runtime.sync import SyncLost
     from hal.sitl import SitlTimeout, SitlTransport
+    from tools.lifecycle import Terminated
     from params.robot_description import load_description
 
     def say(text: str) -> None:
@@ -87,19 +107,31 @@ def run(args) -> int:
         raise CommandError(str(e)) from None
     if args.duration is not None and not args.duration > 0:
         raise CommandError("--duration must be positive")
+    from tools.cmd_sim import check_port
+    check_port("--sim-port", args.sim_port, allow_zero=False)
+    for option, value in (("--connect-timeout", args.connect_timeout), ("--frame-timeout", args.frame_timeout),
+                          ("--sync-period", args.sync_period), ("--sync-timeout", args.sync_timeout)):
+        if not value > 0:       # also refuses NaN
+            raise CommandError(f"{option} {value:g}: must be a positive number of seconds")
     if not 0 <= args.rt_priority <= 99:
         raise CommandError("--rt-priority must be 0..99")
+    key = load_key(args.key)
     desc = load_description(args.robot)
+    from tools.sitl.runner import sitl_capacity_problem
+    problem = sitl_capacity_problem(desc, args.robot or "the default robot description")
+    if problem:
+        raise CommandError(problem)
     registry = build_registry(args.params, args.set)
     transport = SitlTransport(args.sim_host, args.sim_port, desc)
     cfg = VehicleConfig(gcs_urls=gcs, sync_url=args.sync, sync_period=args.sync_period,
                         sync_timeout=args.sync_timeout, tlog_path=args.log, duration=args.duration,
-                        frame_timeout=args.frame_timeout, rt_priority=args.rt_priority)
+                        frame_timeout=args.frame_timeout, rt_priority=args.rt_priority, signing_key=key)
     try:
         vehicle = Vehicle(desc, registry, transport, cfg, log=say)
     except OSError as e:
         raise CommandError(f"cannot open the GCS links {gcs}: {e.strerror or e}") from None
     rc = 0
+    stopped_by: list[int] = []
     try:
         vehicle.warm_up()
         say(f"connecting to the SITL bridge at {args.sim_host}:{args.sim_port}")
@@ -110,15 +142,30 @@ def run(args) -> int:
             raise CommandError(str(e)) from None
         say(f"connected ({'lockstep' if first.lockstep else 'free-running'} bridge, "
             f"{1.0 / first.period:g} Hz frames); GCS: {', '.join(gcs)}")
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            signal.signal(sig, lambda *_: vehicle.stop())
+
+        def on_signal(signum, _frame) -> None:
+            # stop at the next tick; a loop blocked in a wait (a lockstep peer that died with our parent) is
+            # broken out of STOP_GRACE_S later; the summary is written either way
+            stopped_by.append(signum)
+            vehicle.exit_reason = signal.Signals(signum).name
+            vehicle.stop()
+            signal.setitimer(signal.ITIMER_REAL, STOP_GRACE_S)
+
+        def on_grace_over(_signum, _frame) -> None:
+            raise Terminated(stopped_by[0])
+        for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+            signal.signal(sig, on_signal)
+        signal.signal(signal.SIGALRM, on_grace_over)
         try:
             vehicle.run(first)
         except SyncLost as e:
             say(str(e))
             vehicle.exit_reason = "sync lost"
             rc = 3
+        except Terminated:
+            say("stopped in a wait")
     finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
         vehicle.close()
     summary = vehicle.summary()
     if args.summary:
@@ -127,4 +174,4 @@ def run(args) -> int:
     loop = summary["loop"]
     say(f"stopped ({summary['reason']}) at t={summary['sim_time_s']:.2f} s: {loop['ticks']} ticks, "
         f"{loop['overruns']} overruns, tick p50 {loop['tick_us_p50']:.0f} us, p99 {loop['tick_us_p99']:.0f} us")
-    return rc
+    return 128 + stopped_by[0] if stopped_by and rc == 0 else rc

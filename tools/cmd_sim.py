@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import signal
 import sys
 
 
@@ -55,6 +56,15 @@ def register(sub) -> None:
     p.set_defaults(handler=run)
 
 
+def check_port(option: str, port: int, allow_zero: bool = True) -> None:
+    """CommandError unless `port` is a TCP/UDP port number (0 = any free port, where allowed)."""
+    from tools.cli import CommandError
+    low = 0 if allow_zero else 1
+    if not low <= port <= 65535:
+        raise CommandError(f"{option} {port}: must be a port number in {low}..65535"
+                           + (" (0 = any free port)" if allow_zero else ""))
+
+
 def _parse_rotor_loss(items):
     from tools.cli import CommandError
     out = []
@@ -79,14 +89,23 @@ def build_simulator(args):
     from sim_bridge.simulator import SimConfig, Simulator
     from tools.cli import CommandError
 
+    from tools.sitl.runner import check_seed, sitl_capacity_problem
+    check_seed(args.seed)
     if args.scene not in SCENES:
         raise CommandError(f"unknown scene '{args.scene}'; known scenes: {', '.join(SCENES)}")
     try:
         desc = load_description(args.robot)
+        problem = sitl_capacity_problem(desc, args.robot or "the default robot description")
+        if problem:
+            raise CommandError(problem)
         desc.pose(args.initial_pose)
         obj = None
         if args.object_pos:
-            obj = tuple(float(v) for v in args.object_pos.split(","))
+            try:
+                obj = tuple(float(v) for v in args.object_pos.split(","))
+            except ValueError:
+                raise CommandError(f"--object-pos '{args.object_pos}': expected X,Y,Z in metres, e.g. "
+                                   "0.5,0,0.2") from None
         profile = load_profile(args.profile)
         wind = None
         if args.wind is not None or args.turbulence is not None:
@@ -124,12 +143,21 @@ def _sensor_config(args, profile, sensor_config):
 
 
 def run(args) -> int:
+    from tools import lifecycle
     from tools.cli import CommandError
+
+    lifecycle.raise_on_termination()     # SIGTERM / SIGHUP end the run like Ctrl-C: the summary is still printed
 
     if args.duration is not None and not args.duration > 0:
         raise CommandError("--duration must be positive")
     if not args.speed > 0:
         raise CommandError("--speed must be positive")
+    check_port("--port", args.port)
+    check_port("--control-port", args.control_port)
+    if not args.timeout > 0:
+        raise CommandError(f"--timeout {args.timeout:g}: must be a positive number of seconds")
+    if args.render and not 0 < args.render_fps <= 240:
+        raise CommandError(f"--render-fps {args.render_fps:g}: must be in (0, 240]")
     if args.render:
         import os
         os.environ.setdefault("MUJOCO_GL", "egl")  # read when mujoco is first imported (below)
@@ -159,9 +187,15 @@ def run(args) -> int:
         summary["render"] = recorder.close()
     summary["scene"] = args.scene
     summary["world"] = sim.world_summary()
+    signum = None
+    if summary["reason"] == "interrupted":
+        signum = lifecycle.received or signal.SIGINT
+        summary["reason"] = f"interrupted by {signal.Signals(signum).name}"
     if args.json:
         print(json.dumps(summary))
     else:
         print(f"dragon sim: {summary['frames']} frames, {summary['sim_time_s']} s simulated in "
               f"{summary['wall_time_s']} s ({summary['reason']})", file=sys.stderr)
-    return 0 if summary["reason"] in ("duration", "client disconnected", "interrupted") else 1
+    if signum is not None:
+        return 128 + int(signum)             # the shell's convention for "ended by this signal"
+    return 0 if summary["reason"] in ("duration", "client disconnected") else 1

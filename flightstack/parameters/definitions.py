@@ -30,6 +30,8 @@ GROUPS: dict[str, str] = {
     "ARM": "Arming checks",
     "EST": "State estimation",
     "TELEM": "Telemetry streams to the ground station",
+    "SYSID": "Ground station identity: who may command the vehicle (ArduPilot's SYSID_MYGCS / SYSID_ENFORCE)",
+    "LINK": "GCS link security: MAVLink 2 signing",
 }
 
 _PID_NOTE = "(lab range P [0, 50], I [0, 20], D [0, 50])"
@@ -194,4 +196,15 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "(quasi-static assumption of Appendix E; the lab's flap manipulation moves 0.08 m/s); 0 = unbounded."),
     P("MANIP_ROOT_WMAX", 0.31, 0.0, 3.2, "rad/s", "Bound on each component of the planned root rotation per second "
       "(the joint speed of Table 1, quasi-static assumption); 0 = unbounded."),
+    # ---- ground station identity and link security (appended)
+    P("SYSID_MYGCS", 255, 1, 255, "", "System id of the ground station that may command the vehicle (ArduPilot's "
+      "SYSID_MYGCS; MAVProxy, QGroundControl and our tools use 255). It keeps its telemetry slot however many "
+      "other peers talk to the vehicle.", False, "int"),
+    P("SYSID_ENFORCE", 1, 0, 1, "", "1: commands (COMMAND_LONG/INT, SET_MODE, setpoints, transform requests), "
+      "PARAM_SET and SETUP_SIGNING are accepted only from system id SYSID_MYGCS; others get a DENIED ACK or "
+      "PARAM_ERROR and change nothing. 0: from any system id.", False, "int"),
+    P("LINK_SIGN_REQ", 1, 0, 1, "", "With a signing key set (--key FILE or SETUP_SIGNING): 1 refuses every "
+      "unsigned or wrongly signed packet except HEARTBEAT, RADIO and RADIO_STATUS; 0 also accepts unsigned "
+      "packets (a transition mode; wrongly signed ones are still refused). Without a key nothing is signed and "
+      "this does nothing.", False, "int"),
 )

@@ -4,7 +4,10 @@ Processes (all on loopback, free ports):
     dragon sim --scene empty --lockstep --port 0 ...          the bridge; its port is read from its log
     dragon fly --hal sitl --sim-port P --sync udpout:...      the flight stack; joins the driver's lockstep
     this process                                               the scenario driver (tools/sitl/driver.py)
-Children are always terminated (finally + atexit); every wait is bounded in wall time as well as in sim time.
+Children are always terminated (finally + atexit), run in process groups of their own with a parent-death
+signal, and remove the temporary folder if this process is killed (tools/lifecycle.py); SIGTERM, SIGINT and SIGHUP
+end the flight with a partial report (error "interrupted by SIG...") and exit status 128 + the signal number.
+Every wait is bounded in wall time as well as in sim time.
 
 The report (DESIGN.md): scenario, method, completed, crashed, sim_time_s, wall_time_s, realtime_factor,
 rms_pos_err_m, rms_att_err_rad, max_att_err_rad, loop {ticks, overruns, tick_us_p50, tick_us_p99}, events, plus the
@@ -19,6 +22,7 @@ import math
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -26,10 +30,13 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from tools import lifecycle
+
 STARTUP_TIMEOUT_S = 300.0     # cold numba compile of a fresh clone included
 MARKER_TIMEOUT_S = 60.0
 BRIDGE_TIMEOUT_S = 120.0      # the bridge gives up after this long without an actuator command
 SIM_MARGIN_S = 300.0          # the bridge stops by itself this long (simulated) after the scenario should have
+CHILD_STOP_S = 1.2            # a child still there this long after SIGTERM is killed
 LISTEN_RE = re.compile(r"listening on 127\.0\.0\.1:(\d+)")
 
 
@@ -49,6 +56,7 @@ class SitlOptions:
     keep_logs: str | None = None
     progress: bool = False
     profile: str = "realistic"  # the bridge's simulated world (dragon sim --profile)
+    key: str | None = None
 
 
 class SitlError(RuntimeError):
@@ -72,6 +80,27 @@ def physics_hz_for(rate_hz: float) -> float:
     return float(hz)
 
 
+SEED_MAX = 2 ** 32 - 1
+
+
+def check_seed(seed) -> None:
+    """CommandError unless `seed` is a whole number in 0..SEED_MAX (what the bridge's SeedSequence is given)."""
+    from tools.cli import CommandError
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= SEED_MAX:
+        raise CommandError(f"--seed {seed}: must be a whole number in 0..{SEED_MAX}")
+
+
+def sitl_capacity_problem(desc, source: str = "the robot description") -> str | None:
+    """Why the SITL link cannot carry this robot's outputs (None if it can): the actuator message has
+    hal.sitl.MAX_ESC duty and MAX_SERVO servo slots (two fans per link; joints + two gimbal servos per link)."""
+    from hal.sitl import MAX_ESC, MAX_SERVO
+    n_esc, n_servo = 2 * desc.n_links, desc.n_joints + 2 * desc.n_links
+    if n_esc <= MAX_ESC and n_servo <= MAX_SERVO:
+        return None
+    return (f"{source}: {desc.n_links} links need {n_esc} ESC and {n_servo} servo outputs; the SITL link carries "
+            f"at most {MAX_ESC} ESCs and {MAX_SERVO} servos (at most 6 links), so this robot cannot fly in SITL")
+
+
 def _child_env() -> dict:
     env = dict(os.environ)
     env.setdefault("MAVLINK20", "1")
@@ -80,17 +109,20 @@ def _child_env() -> dict:
 
 
 class Children:
-    """The child processes, with their logs; `close()` terminates whatever still runs."""
+    """The child processes, with their logs; `close()` terminates whatever still runs. `tmpdir`: the temporary
+    folder the children remove if this process dies without doing so (None when the logs are to be kept)."""
 
-    def __init__(self, log_dir: Path):
+    def __init__(self, log_dir: Path, tmpdir: Path | None = None):
         self.log_dir = log_dir
+        self.tmpdir = tmpdir
         self.procs: dict[str, subprocess.Popen] = {}
         atexit.register(self.close)
 
     def start(self, name: str, argv: list[str]) -> subprocess.Popen:
         log = open(self.log_dir / f"{name}.log", "wb")
         p = subprocess.Popen([sys.executable, "-m", "tools.cli", *argv], stdout=log, stderr=subprocess.STDOUT,
-                             stdin=subprocess.DEVNULL, env=_child_env())
+                             stdin=subprocess.DEVNULL, env=lifecycle.child_env(_child_env(), self.tmpdir),
+                             process_group=0, preexec_fn=lifecycle.child_preexec(os.getpid()))
         log.close()
         self.procs[name] = p
         return p
@@ -118,16 +150,14 @@ class Children:
         except subprocess.TimeoutExpired:
             return None
 
-    def close(self) -> None:
+    def close(self, timeout_s: float = CHILD_STOP_S) -> None:
+        """SIGTERM to every child's group, SIGKILL to those still there after `timeout_s`."""
         for p in self.procs.values():
             if p.poll() is None:
-                p.terminate()
+                lifecycle.signal_group(p, signal.SIGTERM)
+        deadline = time.monotonic() + timeout_s
         for p in self.procs.values():
-            try:
-                p.wait(5)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(5)
+            lifecycle.terminate_group(p, max(0.0, deadline - time.monotonic()))
 
 
 class Progress:
@@ -156,9 +186,10 @@ class Progress:
 def run_scenario(opt: SitlOptions) -> dict:
     """Fly the scenario; returns the report (and writes it and the tlog where asked)."""
     from params.robot_description import load_description
-    from tools.cmd_fly import build_registry
+    from tools.cmd_fly import build_registry, load_key
     from .driver import DriverError, SitlGcs
-    from .scenarios import SCENARIOS, ScenarioContext, ScenarioFailed, criteria
+    from flightstack.link.transport import parse_url
+    from .scenarios import SCENARIO_POSES, SCENARIOS, ScenarioContext, ScenarioFailed, criteria
 
     from tools.cli import CommandError
     if opt.scenario not in SCENARIOS:
@@ -166,7 +197,21 @@ def run_scenario(opt: SitlOptions) -> dict:
     scenario = SCENARIOS[opt.scenario]
     if opt.duration is not None and not opt.duration > 0:
         raise CommandError("--duration must be positive")
+    check_seed(opt.seed)
+    for url in opt.gcs:
+        try:
+            parse_url(url)
+        except ValueError as e:
+            raise CommandError(f"--gcs: {e}") from None
     desc = load_description(opt.robot)
+    robot = opt.robot or "the default robot description"
+    problem = sitl_capacity_problem(desc, robot)
+    if problem:
+        raise CommandError(problem)
+    for pose in SCENARIO_POSES.get(opt.scenario, ("normal",)):
+        if pose not in desc.poses:
+            raise CommandError(f"scenario '{opt.scenario}' needs the pose '{pose}', which {robot} does not define "
+                               f"(it defines: {', '.join(sorted(desc.poses)) or 'none'})")
     sets = list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
     registry = build_registry(opt.params, sets)   # validates everything before any process starts
     from sim_bridge.profiles import ProfileError, load_profile
@@ -174,6 +219,7 @@ def run_scenario(opt: SitlOptions) -> dict:
         load_profile(opt.profile)
     except ProfileError as e:
         raise SitlError(str(e)) from None
+    key = load_key(opt.key)
     rate = float(registry.get("LOOP_RATE_HZ"))
     physics_hz = physics_hz_for(rate)
     duration = opt.duration if opt.duration is not None else scenario.default_duration
@@ -181,8 +227,8 @@ def run_scenario(opt: SitlOptions) -> dict:
     log_dir = Path(opt.keep_logs) if opt.keep_logs else Path(tempfile.mkdtemp(prefix="dragon-sitl-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     summary_path = log_dir / "fly_summary.json"
-    children = Children(log_dir)
-    gcs = SitlGcs()
+    children = Children(log_dir, None if opt.keep_logs else log_dir)
+    gcs = SitlGcs(signing_key=key)
     progress = Progress(opt.progress, opt.scenario)
     wall_start = time.monotonic()
     error = None
@@ -190,6 +236,8 @@ def run_scenario(opt: SitlOptions) -> dict:
     ctx = ScenarioContext(gcs, list(desc.poses))
     marker = None
     wall0 = None
+    wall = 0.0
+    interrupted = None
     try:
         bridge = ["sim", "--scene", "empty", "--port", "0", "--control-port", "0", "--seed", str(opt.seed),
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
@@ -208,6 +256,7 @@ def run_scenario(opt: SitlOptions) -> dict:
         for s in sets:
             fly += ["--set", s]
         fly += ["--log", opt.log] if opt.log else []
+        fly += ["--key", opt.key] if opt.key else []
         proc = children.start("fly", fly)
 
         def alive() -> bool:
@@ -242,6 +291,12 @@ def run_scenario(opt: SitlOptions) -> dict:
         children.wait("fly", 30.0)
         # a lockstep bridge stops when its client leaves; a free-running one keeps going (close() ends it)
         children.wait("bridge", 1.0 if opt.realtime else 30.0)
+    except KeyboardInterrupt as e:         # SIGINT, or SIGTERM / SIGHUP (lifecycle.Terminated)
+        lifecycle.ignore_termination()     # a second signal must not cut the cleanup short
+        interrupted = e
+        error = f"interrupted by {lifecycle.signal_name(e)}"
+        wall = time.monotonic() - wall0 if wall0 is not None else 0.0
+        progress.done()
     finally:
         children.close()
         gcs.close()
@@ -294,8 +349,13 @@ def run_scenario(opt: SitlOptions) -> dict:
         "params": {k: v for k, v in registry.changed_from_default().items()},
         "events": events,
     }
+    if interrupted is not None:
+        report["interrupted"] = lifecycle.signal_name(interrupted)
+        report["exit_status"] = lifecycle.exit_status(interrupted)
     if opt.keep_logs:
         report["logs"] = str(log_dir)
+    elif interrupted is not None:
+        shutil.rmtree(log_dir, ignore_errors=True)       # asked to stop: leave nothing behind
     elif error is not None:
         report["logs"] = str(log_dir)      # kept for the post-mortem
         report["log_tail"] = {n: children.log_text(n)[-1500:] for n in ("bridge", "fly")}
@@ -312,17 +372,21 @@ def run_from_args(args) -> int:
                       params=args.params, sets=list(args.set), seed=args.seed, realtime=args.realtime,
                       gcs=list(args.gcs), report=args.report, log=args.log, keep_logs=args.keep_logs,
                       progress=sys.stderr.isatty() and not args.quiet,
-                      profile=getattr(args, "profile", "realistic"))
+                      profile=getattr(args, "profile", "realistic"), key=getattr(args, "key", None))
     from tools.cli import CommandError
     plots_dir = getattr(args, "plots", None)
     tmp_log = None
     if plots_dir and not opt.log:   # the plots need the flight's tlog: record one next to them
         Path(plots_dir).mkdir(parents=True, exist_ok=True)
         opt.log = tmp_log = str(Path(plots_dir) / "flight.tlog")
+    lifecycle.raise_on_termination()
     try:
         report = run_scenario(opt)
     except SitlError as e:
         raise CommandError(str(e)) from None
+    if report.get("interrupted"):
+        print(json.dumps(report, indent=2))
+        return report["exit_status"]
     if plots_dir:
         from tools.logs import LogError, plot_log
         try:

@@ -303,3 +303,9 @@ from .scenario_mission import SCENARIO as _MISSION, SCENARIO_FROM_GCS as _MISSIO
 
 SCENARIOS[_MISSION.name] = _MISSION
 SCENARIOS[_MISSION_GCS.name] = _MISSION_GCS
+# the named poses a scenario flies or commands (the bridge starts every flight in `normal`); a robot description
+# without one of them is refused before any process starts. Scenarios not listed need only `normal`.
+SCENARIO_POSES: dict[str, tuple[str, ...]] = {
+    "hover": ("normal", "transformed"),          # a transform to `transformed` is commanded (and DENIED) on the ground
+    "transform": ("normal", "transformed"),
+}
