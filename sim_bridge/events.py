@@ -14,7 +14,7 @@ from params.mavlink import dragon as mavlink
 
 @dataclass(frozen=True)
 class EventSpec:
-    mav_id: int
+    mav_id: int | None      # None: a scheduled (`--event`) fault only, not in the dialect
     args: tuple[str, ...]  # argument names
     n_required: int
     help: str
@@ -34,8 +34,11 @@ EVENT_SPECS = {
     "servo_stuck": EventSpec(mavlink.DRAGON_SIM_EVENT_SERVO_STUCK, ("servo", "stuck"), 1,
                              "servo SERVO (wire order) freezes where it is; STUCK=0 frees it"),
     "noise_scale": EventSpec(mavlink.DRAGON_SIM_EVENT_NOISE_SCALE, ("scale",), 1, "sensor noise scale factor"),
+    "battery_soc": EventSpec(None, ("soc",), 1, "the pack's state of charge drops to SOC (0..1): a sagging or "
+                             "failing pack"),
+    "imu_dropout": EventSpec(None, ("duration",), 1, "no IMU samples for DURATION s"),
 }
-EVENT_BY_ID = {s.mav_id: name for name, s in EVENT_SPECS.items()}
+EVENT_BY_ID = {s.mav_id: name for name, s in EVENT_SPECS.items() if s.mav_id is not None}
 
 
 class EventError(ValueError):
@@ -72,6 +75,10 @@ def check_event(name: str, args, n_rotors: int, n_servos: int, scene: str, time:
             raise EventError("event 'push_plate' takes no arguments (marker) or FX:FY:DURATION")
         if args and not (abs(args[0]) <= 200 and abs(args[1]) <= 200 and 0 < args[2] <= 600):
             raise EventError("event 'push_plate': |FX|, |FY| <= 200 N and 0 < DURATION <= 600 s")
+    if name == "battery_soc" and not 0 <= args[0] <= 1:
+        raise EventError(f"event 'battery_soc': soc must be in [0, 1], got {args[0]}")
+    if name == "imu_dropout" and not 0 < args[0] <= 3600:
+        raise EventError(f"event 'imu_dropout': duration must be in (0, 3600] s, got {args[0]}")
     if name == "mocap_dropout" and not 0 < args[0] <= 3600:
         raise EventError(f"event 'mocap_dropout': duration must be in (0, 3600] s, got {args[0]}")
     if name == "mocap_latency" and not 0 <= args[0] <= 1.0:

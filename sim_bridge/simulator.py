@@ -147,6 +147,7 @@ class Simulator:
         self._live: list[SimEvent] = []
         self.applied_events: list[SimEvent] = []
         self._pending_imu = []
+        self.imu_dropout_until = -math.inf
         self._sample_sensors(imu=True, mocap=True)
         self.last_frame = self._frame(())
         return self.last_frame
@@ -192,6 +193,10 @@ class Simulator:
             self._any_stuck = bool(self.stuck.any())
         elif ev.name == "noise_scale":
             self.noise_scale = ev.args[0]
+        elif ev.name == "battery_soc":
+            self.battery.soc = ev.args[0]
+        elif ev.name == "imu_dropout":
+            self.imu_dropout_until = self.time + ev.args[0]
 
     def _apply_due_events(self) -> list[SimEvent]:
         now = self.time + 1e-9
@@ -298,7 +303,7 @@ class Simulator:
     # ------------------------------------------------------------------------------------------ sensors
     def _sample_sensors(self, imu: bool, mocap: bool) -> None:
         b, t = self.backend, self.time
-        if imu:
+        if imu and t >= self.imu_dropout_until:
             gyro, acc = b.imu_truth()
             self._pending_imu.append(self.imu.sample(t, gyro, acc, self.noise_scale))
         if mocap:

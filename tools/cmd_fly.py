@@ -118,6 +118,8 @@ def run(args) -> int:
             say(str(e))
             vehicle.exit_reason = "sync lost"
             rc = 3
+        if vehicle.sensor_link_lost_armed:
+            rc = 4                       # the bridge went away in flight: the loop could not go on
     finally:
         vehicle.close()
     summary = vehicle.summary()

@@ -19,6 +19,8 @@ from params.robot_description import RobotDescription
 
 from . import pose_control as pc
 from . import two_stage as ts
+from .allocation import apply_limits, wrench_residual
+from .degraded import capped_allocation
 from .external import ExternalWrench, external_feedforward
 from .two_stage import (INFO_BRANCH, INFO_CONVERGED, INFO_ITER, INFO_ITER_REFINED, INFO_RESIDUAL, INFO_SATURATED,
                         METHOD_CONVENTIONAL, N_INFO, N_SING, allocate)
@@ -159,6 +161,11 @@ class Controller:
         self._params_version = -1
         self._body_rpy, self._R_body = (0.0, 0.0, 0.0), np.eye(3)
         self._rate_model = None
+        # per-module thrust upper bound (N): below the rotor's thrust_max while the failsafe treats a module as
+        # degraded (or 0: lost); the allocation then re-solves with the bounds (control/degraded.py)
+        self.module_cap = np.full(n, float(desc.rotor.thrust_max))
+        self.effectiveness = np.ones(n)
+        self._Qt = np.zeros((6, 3 * n))
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -250,9 +257,43 @@ class Controller:
                  self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in, self.cfg,
                  self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, self.sing_state, lam, phi, theta, lam_tr,
                  theta_tr, info)
+        if np.any(self.module_cap < self.cfg[ts.CFG_THRUST_MAX]):
+            self._degraded(w_des, lam, phi, theta, info)
         self._phi_cmd = phi
         self._theta_cmd = theta
         return ControlOutput(lam, phi, theta, lam_tr, theta_tr, w_des, w_tr, err, info)
+
+    def set_module_effectiveness(self, fraction) -> None:
+        """Estimated thrust fraction per module (1 healthy, 0 lost; the thrust-loss failsafe's estimate): the
+        allocation bounds a module's real thrust by fraction * thrust_max and commands real thrust / fraction."""
+        r = np.asarray(fraction, dtype=float)
+        if r.shape != (self.n,) or not np.all(np.isfinite(r)):
+            raise ValueError(f"module effectiveness must be {self.n} finite values")
+        self.effectiveness = np.clip(r, 0.0, 1.0)
+        self.module_cap[:] = self.effectiveness * self.desc.rotor.thrust_max
+
+    def _degraded(self, w_des, lam, phi, theta, info) -> None:
+        """Re-solve the tick's allocation with the degraded modules' bounds (stage-1 vectored forces, eqs 48-53,
+        on the snapshot's Q~), then turn real thrust into command (/ fraction; a lost module gets none); the
+        limits and the reported residual are those of the re-solved command."""
+        from flightstack.model import kinematics as kin
+        m = self.model
+        kin.vectored_force_matrix(m.R_des, m.link_R_root, m.rotor_p_root, m.cog_root, self._Qt)
+        capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta)
+        real = lam.copy()
+        r = self.effectiveness
+        for i in range(self.n):
+            lam[i] = lam[i] / r[i] if r[i] > 1e-3 else 0.0
+        clipped = apply_limits(lam, phi, theta, self.cfg[ts.CFG_THRUST_MIN], self.cfg[ts.CFG_THRUST_MAX],
+                               self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi)
+        for i in range(self.n):
+            if r[i] <= 1e-3:
+                lam[i] = 0.0          # a lost module: its fans off (thrust_min does not apply)
+            real[i] = lam[i] * r[i]
+        info[ts.INFO_SATURATED] = 1.0 if clipped else info[ts.INFO_SATURATED]
+        a = m.arrays
+        info[ts.INFO_RESIDUAL] = wrench_residual(w_des, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root,
+                                                 m.s_fixed, a.total_mass, a.gimbal, m.R_des, real, phi, theta)
 
     # ------------------------------------------------------------------ status
     def controllability(self, phi=None, theta=None) -> tuple[float, float, float, float]:

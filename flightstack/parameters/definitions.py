@@ -23,7 +23,8 @@ GROUPS: dict[str, str] = {
     "GRASP": "Whole-body grasping (section 4, eqs 92-102, Alg. 2)",
     "OBS": "External wrench observer, eq (104)",
     "MANIP": "Grasp-less manipulation planning (Appendix E, eqs 170-173)",
-    "FS": "Failsafes",
+    "FS": "Failsafes (actions: 0 report only, 1 hold, 2 land, 3 force-land, 4 disarm; docs/failsafes.md)",
+    "FENCE": "Geofence box around home",
     "TKOFF": "Takeoff",
     "LAND": "Landing",
     "JOINT": "Joint motion",
@@ -168,4 +169,49 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "never idles, so ticks start on time with warm caches (on this VM a sleeping loop's ticks take ~3x longer "
       "and overrun now and then at 400 Hz). Smaller values sleep first and free the core; 300 is the shortest "
       "tail that still removes the sleep's wake-up lateness. Not used in lockstep SITL.", True, "int"),
+    # ---- failsafes (appended; issue 15). Actions: 0 report only, 1 hold, 2 land, 3 force-land, 4 disarm
+    P("FS_RATE_MAX", 6.0, 0.5, 30, "rad/s", "Loss of control: body rate beyond which (or tilt beyond FS_TILT_MAX) "
+      "for FS_LOC_T the loss-of-control failsafe acts (PX4 failure detector's attitude trigger)."),
+    P("FS_LOC_T", 0.1, 0.0, 2.0, "s", "Loss of control: how long the tilt or rate bound must be exceeded."),
+    P("FS_LOC_ACT", 3, 0, 4, "", "Loss-of-control action (lab spinal: force-landing at MAX_TILT_ANGLE 1.0 rad).",
+      False, "int"),
+    P("FS_CRASH_T", 1.0, 0.1, 5.0, "s", "Fly-away guard: landing or force-landing with the tilt beyond FS_TILT_MAX "
+      "or the speed beyond FS_VEL_MAX for this long disarms (ArduPilot crash check: 1 s)."),
+    P("FS_VEL_MAX", 3.0, 0.5, 20, "m/s", "Fly-away guard: estimated CoG speed treated as runaway (see FS_CRASH_T)."),
+    P("FS_THR_LOSS_N", 4.0, 0.5, 30, "N", "Rotor thrust loss: unexplained thrust deficit of one module (fit of the "
+      "unexplained wrench to that module's column of Q) that counts as a loss."),
+    P("FS_THR_LOSS_T", 0.15, 0.0, 2.0, "s", "Rotor thrust loss: how long the deficit must persist."),
+    P("FS_THR_LOSS_ACT", 2, 0, 4, "", "Rotor thrust loss action (after the allocation degrades the module).",
+      False, "int"),
+    P("FS_GCS_ENABLE", 1, 0, 1, "", "1 = GCS-loss failsafe on (acts only after a GCS heartbeat was heard; "
+      "ArduPilot FS_GCS_ENABLE).", False, "int"),
+    P("FS_GCS_TIMEOUT", 5.0, 0.5, 120, "s", "GCS heartbeat silence that triggers the GCS-loss failsafe (ArduPilot "
+      "default 5 s)."),
+    P("FS_GCS_ACT", 2, 0, 4, "", "GCS-loss action.", False, "int"),
+    P("FS_BATT_CRT_V", 19.8, 0.0, 60, "V", "Battery voltage below which the critical battery failsafe acts (6S at "
+      "3.3 V/cell, the pack's empty voltage); 0 disables."),
+    P("FS_BATT_T", 1.0, 0.0, 30, "s", "Battery: how long the voltage must stay below a threshold (ArduPilot "
+      "BATT_LOW_TIMER); the failsafe latches until disarm."),
+    P("FS_BATT_LOW_ACT", 2, 0, 4, "", "Low battery (FS_BATT_MIN_V) action.", False, "int"),
+    P("FS_BATT_CRT_ACT", 3, 0, 4, "", "Critical battery (FS_BATT_CRT_V) action.", False, "int"),
+    P("FS_IMU_TMO", 0.1, 0.01, 2.0, "s", "IMU silence that triggers the sensor-loss failsafe."),
+    P("FS_SERVO_TMO", 0.3, 0.02, 5.0, "s", "Servo-bus silence (no servo state newer than this) that triggers the "
+      "sensor-loss failsafe."),
+    P("FS_SENS_ACT", 3, 0, 4, "", "Sensor-loss (IMU, servo bus) action.", False, "int"),
+    P("FS_SERVO_ERR", 0.2, 0.02, 3.0, "rad", "Stuck servo: joint tracking error |q_meas - q_cmd| beyond which (or a "
+      "servo error flag, or torque beyond FS_SERVO_TQ of max_torque) the servo failsafe acts after FS_SERVO_T."),
+    P("FS_SERVO_TQ", 0.95, 0.1, 1.0, "", "Overloaded servo: fraction of the joint servo's max_torque."),
+    P("FS_SERVO_T", 0.5, 0.0, 5.0, "s", "Stuck or overloaded servo: how long the condition must persist."),
+    P("FS_SERVO_ACT", 2, 0, 4, "", "Stuck or overloaded servo action.", False, "int"),
+    P("FS_TKOFF_TMO", 5.0, 0.5, 60, "s", "Takeoff without progress: TAKEOFF for this long without the CoG rising "
+      "FS_TKOFF_DZ above its best height so far aborts the takeoff."),
+    P("FS_TKOFF_DZ", 0.05, 0.005, 1.0, "m", "Takeoff progress step (see FS_TKOFF_TMO)."),
+    P("FS_TKOFF_ACT", 2, 0, 4, "", "Takeoff-abort action (land: a robot still on the ground disarms at once).",
+      False, "int"),
+    P("FS_FLAND_SPEED", 0.5, 0.05, 2.0, "m/s", "Force-landing descent rate: velocity-only descent, no position "
+      "feedback (lab z force_landing_descending_rate 0.5)."),
+    P("FENCE_ENABLE", 0, 0, 1, "", "1 = geofence box around home on (ArduPilot FENCE_ENABLE).", False, "int"),
+    P("FENCE_XY_MAX", 3.0, 0.1, 100, "m", "Geofence: largest |x| and |y| of the CoG from home."),
+    P("FENCE_ALT_MAX", 2.5, 0.1, 100, "m", "Geofence: largest CoG height above home (ArduPilot FENCE_ALT_MAX)."),
+    P("FENCE_ACTION", 2, 0, 4, "", "Geofence breach action.", False, "int"),
 )

@@ -44,6 +44,7 @@ from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
 from flightstack.link.telemetry import (LANDED_IN_AIR, LANDED_LANDING, LANDED_ON_GROUND, LANDED_TAKEOFF,
                                         MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STATE_STANDBY)
 from params.frames import rot_from_rpy, rpy_from_rot
+from .failsafe import ACT_DISARM, ACT_FORCE_LAND, ACT_HOLD, ACT_LAND, ACT_REPORT, Failsafes
 from params.robot_description import RobotDescription
 
 SEVERITY_CRITICAL = 2
@@ -79,6 +80,10 @@ class TickInputs:
     servo_t: float | None = None
     servo_fault: bool = False
     battery_v: float | None = None
+    cog_omega: np.ndarray = field(default_factory=lambda: np.zeros(3))   # {CoG} body rate
+    imu_t: float | None = None               # time of the newest IMU sample
+    servo_torque: np.ndarray | None = None   # measured joint torques
+    gcs_heartbeat_t: float | None = None     # loop time of the last GCS HEARTBEAT (None: none heard yet)
 
 
 @dataclass
@@ -166,8 +171,10 @@ class Profile:
 class Commander:
     """Mode machine and setpoints (see the module docstring). `statustext(severity, text)` reports to the GCS."""
 
-    def __init__(self, desc: RobotDescription, registry, statustext=None):
+    def __init__(self, desc: RobotDescription, registry, statustext=None, failsafes: Failsafes | None = None):
         self.desc = desc
+        self.failsafes = failsafes            # runtime/failsafe.py (None: only the mocap timeout below)
+        self.force_landing = False
         self.registry = registry
         self._say = statustext or (lambda severity, text: None)
         self.mode = FlightMode.DISARMED
@@ -268,6 +275,8 @@ class Commander:
         if inp.q_meas is not None and self.q_initialized:
             if self.n_joints and float(np.max(np.abs(inp.q_meas - self.q_cmd))) > self._p("ARM_JOINT_TOL"):
                 reasons.append("joints not at the commanded pose")
+        if self.failsafes is not None:
+            reasons += self.failsafes.prearm_reasons(inp)
         return reasons
 
     # ------------------------------------------------------------------ per tick
@@ -291,6 +300,10 @@ class Commander:
                 self._start_land(f"Failsafe: mocap lost for > {self._p('FS_MOCAP_TMO'):g} s, landing",
                                  SEVERITY_CRITICAL)
             height = inp.cog_position[2] - self.home[2]
+            if self.failsafes is not None:
+                self._run_failsafes()
+                if self.mode == FlightMode.DISARMED:
+                    return self._outputs()
             if not self.airborne and height > AIRBORNE_HEIGHT:
                 self.airborne = True
             mode = self.mode
@@ -300,13 +313,20 @@ class Commander:
                 self._step_transform()
             elif mode == FlightMode.LAND:
                 self._step_land()
+        if self.mode == FlightMode.IDLE and self.failsafes is not None:
+            self._run_failsafes()
+        return self._outputs()
+
+    def _outputs(self) -> Setpoints:
+        inp = self.inputs
         sp = self.setpoints
         sp.armed = self.armed
         sp.on_ground = self.mode in (FlightMode.DISARMED, FlightMode.IDLE)
         # integrators: only in the air and not while the takeoff climb lags its profile (the climb's tracking
         # error would wind them up and overshoot the hover height), nor near the ground when landing
         sp.integrate = self.airborne and self.mode in (FlightMode.HOVER, FlightMode.TRANSFORM) or (
-            self.mode == FlightMode.LAND and self.airborne and inp.cog_position[2] - self.home[2] >= LAND_NO_INT_HEIGHT)
+            self.mode == FlightMode.LAND and self.airborne and inp.cog_position[2] - self.home[2] >= LAND_NO_INT_HEIGHT
+            and not self.force_landing)
         sp.reset_integrators = self._reset_pending
         self._reset_pending = False
         return sp
@@ -360,7 +380,11 @@ class Commander:
 
     def _step_land(self) -> None:
         inp, tg = self.inputs, self.targets
-        v = self._p("LAND_SPEED") * min(1.0, (inp.now - self._land_t0) / CLIMB_RAMP_S)
+        speed = self._p("FS_FLAND_SPEED") if self.force_landing else self._p("LAND_SPEED")
+        if self.force_landing:   # no horizontal position feedback: only the velocity is damped
+            tg.position[:2] = inp.cog_position[:2]
+            tg.velocity[:2] = 0.0
+        v = speed * min(1.0, (inp.now - self._land_t0) / CLIMB_RAMP_S)
         z = tg.position[2] - v * self._dt()
         floor = inp.cog_position[2] - LEASH_LAND
         if z <= floor:                  # the CoG lags (or rests on the ground): the target waits LEASH_LAND below
@@ -378,7 +402,43 @@ class Commander:
         elif inp.now - self._land_still_since >= LAND_STILL_S:
             self._touchdown()
 
+    # ------------------------------------------------------------------ failsafe actions
+    def _run_failsafes(self) -> None:
+        """Act on the failsafes that fired this tick (runtime/failsafe.py); the most severe action wins."""
+        for trig in self.failsafes.check(self.inputs, self.mode.name, self.home, self.airborne, self.q_cmd):
+            self.failsafe = trig.name
+            self.events.append((self.inputs.now, f"FAILSAFE {trig.name}"))
+            self._failsafe_action(trig.action, trig.text, trig.severity)
+
+    def _failsafe_action(self, action: int, text: str, severity: int) -> None:
+        mode = self.mode
+        if action == ACT_REPORT:
+            self._say(severity, text)
+        elif action == ACT_DISARM or mode == FlightMode.IDLE:
+            self.airborne = False
+            self._transform = None
+            self._reset_pending = True
+            self.force_landing = False
+            self._set_mode(FlightMode.DISARMED, text, severity)
+        elif action == ACT_HOLD and mode in (FlightMode.TAKEOFF, FlightMode.TRANSFORM, FlightMode.HOVER):
+            if self._transform is not None:
+                self._transform = None
+                self.pose_name = ""
+            self._hold_here()
+            self._set_mode(FlightMode.HOVER, text, severity)
+        elif action == ACT_FORCE_LAND and not (mode == FlightMode.LAND and self.force_landing):
+            self.force_landing = True
+            if mode == FlightMode.LAND:
+                self._say(severity, text)
+            else:
+                self._start_land(text, severity)
+        elif action in (ACT_LAND, ACT_HOLD) and mode != FlightMode.LAND:
+            self._start_land(text, severity)
+        else:                       # already landing as asked (or more forcefully)
+            self._say(severity, text)
+
     def _touchdown(self) -> None:
+        self.force_landing = False
         self.airborne = False
         self._reset_pending = True
         self.failsafe = None
@@ -392,7 +452,7 @@ class Commander:
         tel.custom_mode = int(mode)
         tel.armed = self.armed
         tel.landed_state = _LANDED_STATE.get(mode, LANDED_ON_GROUND)
-        tel.system_status = MAV_STATE_CRITICAL if self.failsafe else (
+        tel.system_status = MAV_STATE_CRITICAL if self.failsafe and self.armed else (
             MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY)
         tel.prearm_reasons = self._reasons
         tel.prearm_ok = not self._reasons
@@ -419,6 +479,9 @@ class Commander:
         self.airborne = False
         self._reset_pending = True
         self.failsafe = None
+        self.force_landing = False
+        if self.failsafes is not None:
+            self.failsafes.reset()
         self._set_mode(FlightMode.IDLE, "Armed" + (" (forced)" if force else ""))
         return CommandResult.accepted()
 
@@ -430,6 +493,7 @@ class Commander:
         self.airborne = False
         self._transform = None
         self._reset_pending = True
+        self.force_landing = False
         self._set_mode(FlightMode.DISARMED, "Disarmed" + (" (forced)" if force else ""),
                        SEVERITY_WARNING if force and self.mode != FlightMode.IDLE else SEVERITY_INFO)
         return CommandResult.accepted()

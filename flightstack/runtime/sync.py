@@ -55,6 +55,8 @@ W_TARGET = 28          # 28..30: CoG target, ENU
 W_GT_COG = 31          # 31..33: true CoG position, ENU (NaN without truth)
 W_Q_ERR_MAX = 34       # max |q_meas - q_cmd| at the marker
 W_SATURATED = 35       # ticks of the window whose allocation saturated
+W_GT_VZ_MIN = 36       # most negative true CoG vertical velocity of the window (m/s; 0 when never descending)
+W_GT_Z_MIN = 37        # lowest true CoG height of the window (m; NaN without truth)
 W_Q = 40               # 40..: measured joint angles at the marker (up to 18)
 N_Q_MAX = DATA_LEN - W_Q
 
@@ -101,6 +103,14 @@ class WindowStats:
                 d[W_GT_EATT_MAX] = a
         if tilt > d[W_GT_TILT_MAX]:
             d[W_GT_TILT_MAX] = tilt
+
+    def add_truth_height(self, z: float, vz: float) -> None:
+        """True CoG height and vertical velocity of one tick (impact speed and touchdown of the fault reports)."""
+        d = self.data
+        if vz < d[W_GT_VZ_MIN]:
+            d[W_GT_VZ_MIN] = vz
+        if d[W_GT_TICKS] <= 1.0 or z < d[W_GT_Z_MIN]:
+            d[W_GT_Z_MIN] = z
 
 
 BATCH_MAX_BYTES = 48 * 1024   # one held datagram to the driver stays well below UDP's 65507-byte limit

@@ -35,7 +35,8 @@ from hal.types import SensorFrame
 from params.frames import quat_to_rot
 from params.robot_description import RobotDescription
 
-from .commander import Commander, TickInputs
+from .commander import FLYING, Commander, TickInputs
+from .failsafe import Failsafes
 from .loop import LockstepPacer, RealtimePacer, lockstep_spin_s, reduce_timer_slack, run_loop, set_realtime_priority
 from .stats import LoopStats
 from .sync import (W_ARMED, W_COG, W_GT_COG, W_MODE, W_Q, W_Q_ERR_MAX, W_TARGET, N_Q_MAX, SyncPoint,
@@ -90,7 +91,10 @@ class Vehicle:
             sync_transport = SyncTransport(open_transport(config.sync_url))
             urls.insert(0, sync_transport)
             self.sync = SyncPoint(sync_transport, config.sync_period, config.sync_timeout)
-        self.commander = Commander(desc, registry, statustext=self._statustext)
+        m = self.controller.model
+        self.failsafes = Failsafes(desc, registry, m.mass, m.inertia)
+        self.commander = Commander(desc, registry, statustext=self._statustext, failsafes=self.failsafes)
+        self._effectiveness = np.ones(desc.n_links)
         self.link = GcsLink(urls, registry, self.commander)
         self.inputs = TickInputs(dt=self.period)
         self.frame: SensorFrame | None = None
@@ -103,6 +107,7 @@ class Vehicle:
         self.loop_clock0: float | None = None
         self._stop = False
         self.exit_reason = ""
+        self.sensor_link_lost_armed = False
         self._perf_said = -math.inf
         self._next_status = 0.0
         self._link_every = max(1, int(round(self.rate_hz / LINK_SERVICE_HZ)))
@@ -126,7 +131,7 @@ class Vehicle:
         self._stop = True
 
     def warm_up(self) -> None:
-        """Compile (or load from the cache) every numba kernel of the tick before the bridge is waiting for us:
+        """Compile (or load from the cache) every compiled kernel of the tick before the bridge is waiting for us:
         a throwaway controller and estimator run one tick on the description's first pose."""
         from hal.types import ImuSample, MocapSample
         from flightstack.control.controller import Targets
@@ -176,6 +181,12 @@ class Vehicle:
         inp.servo_fault = bool(servos is not None and servos.error.any())
         battery = frame.battery
         inp.battery_v = battery.voltage if battery is not None else None
+        inp.cog_omega = cog.omega
+        inp.imu_t = est.last_imu_time if math.isfinite(est.last_imu_time) else None
+        inp.servo_torque = servos.torque[:self.desc.n_joints] if servos is not None else None
+        hb = self.link.last_gcs_heartbeat_s
+        inp.gcs_heartbeat_t = hb + (self.loop_clock0 or 0.0) if hb is not None else None
+        self._observe_thrust(cog)
         sp = self.commander.update(inp)
         if sp.reset_integrators:
             ctl.reset_integrators()
@@ -198,12 +209,24 @@ class Vehicle:
             if gt is not None and frames:
                 self._truth_errors(gt, sp.targets)
 
+    def _observe_thrust(self, cog) -> None:
+        """The failsafe's thrust-loss monitor gets the last command and the measured motion; a module it found
+        degraded goes to the allocation as its estimated thrust fraction."""
+        cmd, fs = self.commander, self.failsafes
+        if self.out is not None and cmd.home is not None:
+            fs.observe_thrust(self.controller.model.Q, self.out.thrust, cog.R, cog.velocity, cog.omega,
+                              self.inputs.dt, float(cog.position[2] - cmd.home[2]), cmd.mode in FLYING)
+        if not np.array_equal(fs.effectiveness, self._effectiveness):
+            self._effectiveness[:] = fs.effectiveness
+            self.controller.set_module_effectiveness(fs.effectiveness)
+
     def _truth_errors(self, gt, targets) -> None:
         R_true = quat_to_rot(gt.root_quaternion) @ self.commander.body_R.T
         e_pos = targets.position - gt.cog_position
         e_att = attitude_error(R_true, targets.R)
         tilt = math.acos(max(-1.0, min(1.0, float(R_true[2, 2]))))
         self.sync.window.add_truth(e_pos, e_att, tilt)
+        self.sync.window.add_truth_height(float(gt.cog_position[2]), float(gt.cog_velocity[2]))
 
     # ------------------------------------------------------------------ between ticks
     def fill_telemetry(self) -> None:
@@ -242,6 +265,10 @@ class Vehicle:
                 tel.battery_voltage_v, tel.battery_current_a, tel.battery_remaining = b.voltage, b.current, b.remaining
                 vmin = self.registry.get("FS_BATT_MIN_V")
                 tel.battery_healthy = not (vmin > 0 and b.voltage < vmin)
+        tel.escs_healthy = True
+        tel.geofence_ok = None
+        if self.commander.armed:
+            self.failsafes.fill_telemetry(tel)
 
     def _controller_status(self, loop_now: float) -> None:
         """Controllability figures of the current configuration (eqs 77-81) at TELEM_STAT_HZ."""
@@ -342,15 +369,31 @@ class Vehicle:
         try:
             run_loop(pacer, self.tick, self.between, self.stats, self.running, self.idle)
         except TimeoutError:
-            self.log(f"no sensor frame from the bridge for {timeout:g} s; stopping")
+            self._sensor_link_lost(f"no sensor frame for {timeout:g} s")
             self.exit_reason = "bridge silent"
         except ConnectionError as e:
-            self.log(f"{e}; stopping")
+            self._sensor_link_lost(str(e))
             self.exit_reason = "bridge disconnected"
         else:
             if not self.exit_reason:
                 self.exit_reason = "duration" if self.cfg.duration is not None and \
                     self._loop_now() >= self.cfg.duration - 1e-9 else "stopped"
+
+    def _sensor_link_lost(self, why: str) -> None:
+        """The robot's sensors and actuators (the bridge) are gone: the loop cannot go on. Say so on the GCS link
+        (flushed now: the process is about to end) and stop; `dragon fly` exits non-zero when this happened while
+        armed (sensor_link_lost_armed)."""
+        armed = self.commander.armed
+        self.sensor_link_lost_armed = armed
+        sev = 0 if armed else SEVERITY_WARNING
+        self._statustext(sev, f"Failsafe: sensor link lost ({why}), {'stopping armed' if armed else 'stopping'}")
+        try:
+            self.fill_telemetry()
+            self.link.service(self._loop_now(), self.telemetry)
+            if self.sync is not None:
+                self.sync.transport.flush()
+        except (OSError, AttributeError):
+            pass
 
     def close(self) -> None:
         self.link.close()

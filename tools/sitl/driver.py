@@ -88,6 +88,7 @@ class SitlGcs:
         self.now = 0.0
         self.markers = 0
         self._next_heartbeat = 0.0
+        self.heartbeats = True              # False: this GCS falls silent (the GCS-loss fault scenario)
         self._chunks: dict[int, list[str]] = {}
 
     def close(self) -> None:
@@ -173,9 +174,17 @@ class SitlGcs:
         self.commands.append(pc)
         return pc
 
+    def command_int(self, command: int, frame: int, p1: float, p2: float, p3: float, p4: float, x: int, y: int,
+                    z: float) -> PendingCommand:
+        self._send(self.mav.command_int_encode(VEHICLE_SYSID, VEHICLE_COMPID, frame, command, 0, 0, p1, p2, p3, p4,
+                                               x, y, z))
+        pc = PendingCommand(command, COMMAND_NAMES.get(command, str(command)), self.now)
+        self.commands.append(pc)
+        return pc
+
     def ack(self, marker: Marker, stop: bool = False) -> None:
         """Heartbeat if due, then the marker's acknowledgement (nothing may follow it before the next marker)."""
-        if self.now >= self._next_heartbeat:
+        if self.heartbeats and self.now >= self._next_heartbeat:
             self._next_heartbeat = self.now + 1.0
             self._send(self.mav.heartbeat_encode(MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0, 0, 0))
         data = [1.0 if stop else 0.0] + [0.0] * (S.DATA_LEN - 1)

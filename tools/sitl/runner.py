@@ -166,7 +166,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     if opt.duration is not None and not opt.duration > 0:
         raise CommandError("--duration must be positive")
     desc = load_description(opt.robot)
-    sets = list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
+    sets = list(scenario.sets) + list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
     registry = build_registry(opt.params, sets)   # validates everything before any process starts
     rate = float(registry.get("LOOP_RATE_HZ"))
     physics_hz = physics_hz_for(rate)
@@ -190,6 +190,7 @@ def run_scenario(opt: SitlOptions) -> dict:
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
         bridge += ["--robot", opt.robot] if opt.robot else []
+        bridge += list(scenario.bridge_args)
         children.start("bridge", bridge)
         port = children.wait_port("bridge", 60.0)
         fly = ["fly", "--hal", "sitl", "--sim-port", str(port), "--sync", f"udpout:127.0.0.1:{gcs.address[1]}",
@@ -229,10 +230,17 @@ def run_scenario(opt: SitlOptions) -> dict:
                 marker = gcs.next_marker(MARKER_TIMEOUT_S, alive)
             gcs.ack(marker, stop=True)
         except DriverError as e:
-            error = str(e)
+            if scenario.ends_with_exit and not alive() and marker is not None:
+                completed = True
+            else:
+                error = str(e)
         wall = time.monotonic() - wall0 if wall0 is not None else 0.0
         progress.done()
-        children.wait("fly", 30.0)
+        ctx.figures["fly_exit_code"] = children.wait("fly", 30.0)
+        if scenario.ends_with_exit and "fault" in ctx.figures:
+            fault = ctx.figures["fault"]
+            seen = [t for t, _s, text in gcs.view.texts if fault["expect"] in text]
+            fault["reaction_s"] = round(max(seen[0] - fault["t"], 0.0), 3) if seen else None
         # a lockstep bridge stops when its client leaves; a free-running one keeps going (close() ends it)
         children.wait("bridge", 1.0 if opt.realtime else 30.0)
     finally:
@@ -247,7 +255,7 @@ def run_scenario(opt: SitlOptions) -> dict:
             error = "the flight stack wrote no summary"
     acc = ctx.measured(list(scenario.rms_phases))
     fig = acc.figures()
-    crit = criteria(scenario, acc)
+    crit = scenario.fault_criteria(ctx) if scenario.fault_criteria else criteria(scenario, acc)
     sim_time = marker.t if marker is not None else 0.0
     events = sorted(ctx.events + [{"t": round(t, 3), "event": "text", "severity": sev, "text": text}
                                   for t, sev, text in gcs.view.texts if not text.startswith("PERF:")],

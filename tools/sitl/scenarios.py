@@ -274,6 +274,10 @@ class Scenario:
     pos_limit: tuple[float, float, float]
     att_limit: tuple[float, float, float]
     note: str
+    bridge_args: tuple[str, ...] = ()      # extra `dragon sim` arguments (fault events; later ones win)
+    sets: tuple[str, ...] = ()             # parameter sets of the scenario (the user's --set win)
+    fault_criteria: object = None          # ctx -> [Criterion] instead of the RMS criteria (fault scenarios)
+    ends_with_exit: bool = False           # the flight stack exiting is the scenario's end (bridge kill)
 
 
 SCENARIOS = {
@@ -296,3 +300,6 @@ def criteria(scenario: Scenario, acc: Accumulator) -> list[Criterion]:
             v = values[k] if values else None
             out.append(Criterion(f"{key}.{axis}", v, limits[k], v is not None and v <= limits[k]))
     return out
+
+
+from . import fault_scenarios  # noqa: E402,F401  (registers the fs-* fault scenarios into SCENARIOS)

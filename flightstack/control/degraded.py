@@ -1,0 +1,152 @@
+"""Degraded rotor modules: identifying a thrust loss, re-solving the allocation with per-module thrust bounds, and
+which poses can still hover with a module lost.
+
+- `identify_thrust_loss`: the wrench the robot should feel (Q lambda of the command, eq 3) minus the wrench it does
+  feel (m a, I alpha from the estimate) is fitted, in acceleration space, by each module's column of Q alone; the
+  module whose column explains it best, with a thrust *deficit*, is the suspect.
+- `capped_allocation`: the stage-1 vectored-force solution (eqs 48-53, F = Q~^# w) with the rotors whose thrust
+  exceeds their bound fixed at the bound (same direction) and the rest re-solved for what remains of w; repeated
+  until no free rotor exceeds its bound. Used only while a module is degraded: it is additive to the two-stage
+  allocation (which is not changed) and runs on the model snapshot's Q~.
+- `module_loss_hover`: the largest total vertical thrust the remaining modules can give with zero roll/pitch
+  torque about the CoG and zero horizontal force (a linear programme over the vertical thrusts,
+  0 <= f_i <= thrust_max), against the weight; and the guaranteed minimum torque of eqs 9-10 without the module.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from flightstack.model.controllability import free_torque_generators, guaranteed_min_torque
+
+
+def acceleration_weights(mass: float, inertia) -> np.ndarray:
+    """6x6 weights that turn a CoG-frame wrench into accelerations (diag(1/m) and I^-1)."""
+    W = np.zeros((6, 6))
+    W[:3, :3] = np.eye(3) / mass
+    W[3:, 3:] = np.linalg.inv(np.asarray(inertia, dtype=float))
+    return W
+
+
+def measured_wrench(mass: float, inertia, gravity: float, R, acc_world, omega, alpha) -> np.ndarray:
+    """The wrench the thrust must have produced for the measured motion: f = m R^T (a + g e_z) (CoG frame) and
+    tau = I alpha + omega x I omega (Euler's equation), the quasi-static model of eqs 1-2."""
+    I = np.asarray(inertia, dtype=float)
+    f = mass * (np.asarray(R).T @ (np.asarray(acc_world, float) + np.array([0.0, 0.0, gravity])))
+    w = np.asarray(omega, dtype=float)
+    tau = I @ np.asarray(alpha, dtype=float) + np.cross(w, I @ w)
+    return np.concatenate([f, tau])
+
+
+def identify_thrust_loss(Q, dw, W) -> tuple[int, float, float]:
+    """Which single module explains the unexplained wrench dw = Q lambda_cmd - w_measured best.
+
+    For each module k, dw ~ Q_k d_k in the W-weighted least-squares sense: d_k = <Q_k, dw>_W / <Q_k, Q_k>_W (a
+    thrust deficit in N when positive). Returns (k, d_k, explained) with explained = 1 - |dw - Q_k d_k|_W^2 / |dw|_W^2
+    in [0, 1], for the best-explaining module with a positive deficit whose vertical force deficit is there too
+    (dw_z >= d_k Q_zk / 2: in acceleration space the torque dominates, and an excess at one module has nearly the
+    torque of a deficit at the opposite one; the vertical acceleration deficit tells them apart); (-1, 0, 0) when
+    none qualifies."""
+    Q = np.asarray(Q, dtype=float)
+    dw = np.asarray(dw, dtype=float)
+    M = W.T @ W
+    total = float(dw @ M @ dw)
+    best = (-1, 0.0, 0.0)
+    if total <= 1e-18:
+        return best
+    for k in range(Q.shape[1]):
+        c = Q[:, k]
+        cc = float(c @ M @ c)
+        if cc <= 1e-18:
+            continue
+        d = float(c @ M @ dw) / cc
+        if d <= 0.0 or dw[2] < 0.5 * d * c[2]:
+            continue
+        explained = d * d * cc / total        # 1 - |dw - c d|^2 / |dw|^2 for the optimal d
+        if explained > best[2]:
+            best = (k, d, explained)
+    return best
+
+
+def angles_from_force(f) -> tuple[float, float, float]:
+    """Eqs 51-53 (as allocation.angles_from_vectored_force, in plain numpy)."""
+    lam = float(np.linalg.norm(f))
+    phi = float(np.arctan2(-f[1], f[2]))
+    theta = float(np.arctan2(f[0], -f[1] * np.sin(phi) + f[2] * np.cos(phi)))
+    return lam, phi, theta
+
+
+def capped_allocation(Qt, w, cap, lam, phi, theta) -> bool:
+    """Minimum-norm vectored forces for w (eq 50) with |f_i| <= cap[i]; writes lam, phi, theta (per rotor).
+
+    Rotors that would exceed their bound are fixed at it, in the direction the unconstrained solution gives them,
+    and the others re-solve w minus the fixed rotors' wrench; this repeats (at most N times) until no free rotor
+    exceeds its bound. A rotor with cap 0 is removed from the solve. Returns True when w is met by the free rotors
+    (False: too few rotors left, w is only approximated)."""
+    Qt = np.asarray(Qt, dtype=float)
+    n = Qt.shape[1] // 3
+    cap = np.asarray(cap, dtype=float)
+    F = np.zeros(3 * n)
+    fixed = cap <= 1e-9
+    w_rest = np.asarray(w, dtype=float).copy()
+    exact = True
+    for _ in range(n + 1):
+        free = np.flatnonzero(~fixed)
+        if free.size == 0:
+            exact = False
+            break
+        cols = np.concatenate([np.arange(3 * i, 3 * i + 3) for i in free])
+        A = Qt[:, cols]
+        x = np.linalg.pinv(A) @ w_rest
+        exact = bool(np.linalg.norm(A @ x - w_rest) <= 1e-6 * max(1.0, float(np.linalg.norm(w_rest))))
+        F[cols] = x
+        over = [i for i in free if np.linalg.norm(F[3 * i:3 * i + 3]) > cap[i] + 1e-9]
+        if not over:
+            break
+        for i in over:
+            f = F[3 * i:3 * i + 3]
+            F[3 * i:3 * i + 3] = f * (cap[i] / np.linalg.norm(f))
+            fixed[i] = True
+            w_rest = w_rest - Qt[:, 3 * i:3 * i + 3] @ F[3 * i:3 * i + 3]
+    for i in range(n):
+        f = F[3 * i:3 * i + 3]
+        if cap[i] <= 1e-9 or np.linalg.norm(f) < 1e-12:
+            lam[i] = 0.0           # keep the gimbal where it was commanded (phi, theta unchanged)
+        else:
+            lam[i], phi[i], theta[i] = angles_from_force(f)
+    return exact
+
+
+def module_loss_hover(rotor_p_cog, lost: int, weight: float, thrust_max: float) -> dict:
+    """Can the modules other than `lost` hold a hover? Rotor positions relative to the CoG, level frame (N x 3).
+
+    LP: maximise sum f_i subject to sum f_i (y_i, -x_i) = 0 (no roll/pitch torque about the CoG) and
+    0 <= f_i <= thrust_max over the remaining rotors' vertical thrusts (the gimbals' horizontal components, with a
+    lever of the rotors' few cm height over the CoG, are left out). Hover is possible when the maximum reaches the
+    weight; `thrust_margin` = max / weight. Also the guaranteed minimum torque (eqs 9-10) of the remaining rotors
+    per N of thrust, and the largest module thrust of the weight-balancing distribution that loads them least."""
+    from scipy.optimize import linprog
+    p = np.asarray(rotor_p_cog, dtype=float)
+    keep = [i for i in range(p.shape[0]) if i != lost]
+    x, y = p[keep, 0], p[keep, 1]
+    A_eq = np.vstack([y, -x])
+    res = linprog(-np.ones(len(keep)), A_eq=A_eq, b_eq=np.zeros(2), bounds=[(0.0, thrust_max)] * len(keep),
+                  method="highs")
+    t_max = float(-res.fun) if res.success else 0.0
+    # the least-loaded distribution carrying the weight: minimise the largest module thrust
+    nk = len(keep)
+    c = np.zeros(nk + 1)
+    c[-1] = 1.0
+    A_ub = np.hstack([np.eye(nk), -np.ones((nk, 1))])
+    A_eq2 = np.vstack([np.hstack([A_eq, np.zeros((2, 1))]), np.hstack([np.ones(nk), [0.0]])])
+    res2 = linprog(c, A_ub=A_ub, b_ub=np.zeros(nk), A_eq=A_eq2, b_eq=np.array([0.0, 0.0, weight]),
+                   bounds=[(0.0, None)] * nk + [(0.0, None)], method="highs")
+    worst = float(res2.x[-1]) if res2.success else float("inf")
+    tau = float(guaranteed_min_torque(free_torque_generators(np.ascontiguousarray(p[keep]))))
+    return {"lost": lost, "max_vertical_thrust_n": round(t_max, 2), "weight_n": round(weight, 2),
+            "thrust_margin": round(t_max / weight, 3) if weight > 0 else None,
+            "hover_max_module_thrust_n": round(worst, 2) if np.isfinite(worst) else None,
+            "tau_min_per_n": round(tau, 4), "can_hover": t_max >= weight}
+
+
+__all__ = ["acceleration_weights", "measured_wrench", "identify_thrust_loss", "capped_allocation",
+           "module_loss_hover"]

@@ -1,0 +1,372 @@
+"""Failsafes as PX4 and ArduPilot users know them (docs/failsafes.md): detectors with debouncing and hysteresis,
+each with its parameters, STATUSTEXT, HEARTBEAT system_status, SYS_STATUS health bit and an action chosen by
+parameter.
+
+Actions (the *_ACT parameters): 0 report only, 1 hold (stop climbing/transforming, hold the position), 2 land,
+3 force-land (land at FS_FLAND_SPEED with no position feedback and no integrators: nothing pulls the robot after a
+runaway estimate), 4 disarm. A failsafe only ever makes the action more severe; armed on the ground every action
+but "report" disarms (as ArduPilot does when landed).
+
+Detectors (pure, time in the loop clock, per tick):
+- loss of control: tilt of {CoG} beyond FS_TILT_MAX (the lab's spinal MAX_TILT_ANGLE 1.0 rad) or body rate beyond
+  FS_RATE_MAX for FS_LOC_T;
+- fly-away guard: while landing, tilt beyond FS_TILT_MAX or speed beyond FS_VEL_MAX for FS_CRASH_T -> disarm
+  (ArduPilot's crash check): the vehicle never keeps thrust on while flipped or while its estimate runs away;
+- rotor thrust loss (ThrustLossMonitor): the commanded wrench Q lambda minus the measured one (m a, I alpha),
+  both low-passed alike, fitted by one module's column of Q (control/degraded.py); a deficit above FS_THR_LOSS_N
+  explained by one module for FS_THR_LOSS_T marks the module degraded (remaining fraction estimated) and the
+  allocation re-solves with it ("Potential Thrust Loss (N)", as ArduPilot says);
+- GCS loss: no GCS HEARTBEAT for FS_GCS_TIMEOUT once one was heard (FS_GCS_ENABLE);
+- battery low / critical: voltage below FS_BATT_MIN_V / FS_BATT_CRT_V for FS_BATT_T, latched until disarm;
+- sensor loss: IMU silent for FS_IMU_TMO, servo bus silent for FS_SERVO_TMO (bridge silence ends the process:
+  runtime/vehicle.py);
+- stuck or overloaded servo: |q_meas - q_cmd| beyond FS_SERVO_ERR, a servo error flag, or torque beyond
+  FS_SERVO_TQ of max_torque, for FS_SERVO_T;
+- takeoff without progress: in TAKEOFF, the CoG not FS_TKOFF_DZ above its best height for FS_TKOFF_TMO;
+- geofence box: CoG beyond FENCE_XY_MAX horizontally or FENCE_ALT_MAX above home (FENCE_ENABLE).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from flightstack.control.degraded import acceleration_weights, identify_thrust_loss, measured_wrench
+from flightstack.link.telemetry import MAV_STATE_CRITICAL
+
+ACT_REPORT, ACT_HOLD, ACT_LAND, ACT_FORCE_LAND, ACT_DISARM = 0, 1, 2, 3, 4
+ACTION_NAMES = {ACT_REPORT: "reporting only", ACT_HOLD: "holding", ACT_LAND: "landing",
+                ACT_FORCE_LAND: "force-landing", ACT_DISARM: "disarming"}
+SEVERITY_EMERGENCY, SEVERITY_CRITICAL = 0, 2
+MAV_STATE_EMERGENCY = 6
+LOST_FRACTION = 0.15          # a module with less than this fraction of its thrust left counts as lost
+THR_FILTER_S = 0.04           # low-pass of the commanded and measured wrenches of the thrust-loss monitor
+THR_EXPLAINED_MIN = 0.6       # the suspect module must explain this much of the unexplained wrench
+THR_MIN_HEIGHT = 0.15         # m above home before the thrust-loss monitor runs (ground contact is unexplained)
+
+
+class Debounce:
+    """A condition that must hold for `on_s` to become active and be false for `off_s` to clear."""
+
+    def __init__(self, on_s: float, off_s: float = 0.0):
+        self.on_s, self.off_s = float(on_s), float(off_s)
+        self.active = False
+        self._since: float | None = None
+
+    def update(self, condition: bool, now: float) -> bool:
+        if condition == self.active:
+            self._since = None
+            return self.active
+        if self._since is None:
+            self._since = now
+        if now - self._since >= (self.on_s if condition else self.off_s) - 1e-9:
+            self.active = condition
+            self._since = None
+        return self.active
+
+    def reset(self) -> None:
+        self.active = False
+        self._since = None
+
+
+class Threshold:
+    """value < low (or > high) for `hold_s` trips; clearing needs the value back past the bound by `hysteresis`
+    for `hold_s` (or never, `latch`)."""
+
+    def __init__(self, bound: float, hold_s: float, hysteresis: float = 0.0, below: bool = True,
+                 latch: bool = False):
+        self.bound, self.hysteresis, self.below, self.latch = float(bound), float(hysteresis), below, latch
+        self._deb = Debounce(hold_s, hold_s)
+
+    @property
+    def active(self) -> bool:
+        return self._deb.active
+
+    def update(self, value: float, now: float) -> bool:
+        if not math.isfinite(value):
+            return self._deb.update(self._deb.active, now)
+        if self._deb.active:
+            back = value > self.bound + self.hysteresis if self.below else value < self.bound - self.hysteresis
+            return self._deb.update(self.latch or not back, now)
+        beyond = value < self.bound if self.below else value > self.bound
+        return self._deb.update(beyond, now)
+
+    def reset(self) -> None:
+        self._deb.reset()
+
+
+class LowPass:
+    """First-order low-pass y += (x - y) dt / (tau + dt) of a vector; the first sample initialises it."""
+
+    def __init__(self, tau: float):
+        self.tau = float(tau)
+        self.y: np.ndarray | None = None
+
+    def update(self, x, dt: float) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if self.y is None:
+            self.y = x.copy()
+        else:
+            self.y += (x - self.y) * (dt / (self.tau + dt))
+        return self.y
+
+    def reset(self) -> None:
+        self.y = None
+
+
+class ThrustLossMonitor:
+    """Unexplained thrust deficit of one module (see the module docstring); `sample` per tick, `suspect` after."""
+
+    def __init__(self, mass: float, inertia, gravity: float):
+        self.mass, self.gravity = float(mass), float(gravity)
+        self.W = acceleration_weights(mass, inertia)
+        self.inertia = np.asarray(inertia, dtype=float)
+        self.w_cmd = LowPass(THR_FILTER_S)
+        self.w_meas = LowPass(THR_FILTER_S)
+        self._v_prev: np.ndarray | None = None
+        self._w_prev: np.ndarray | None = None
+        self.suspect = (-1, 0.0, 0.0)       # (module, deficit N, explained fraction)
+        self.lam_f = LowPass(THR_FILTER_S)
+
+    def reset(self) -> None:
+        self.w_cmd.reset(), self.w_meas.reset(), self.lam_f.reset()
+        self._v_prev = self._w_prev = None
+        self.suspect = (-1, 0.0, 0.0)
+
+    def sample(self, Q, lam_effective, R, velocity, omega, dt: float) -> tuple[int, float, float]:
+        """One tick: Q (6 x N at the measured angles), the thrust the model expects from the last command, the
+        estimated {CoG} attitude, CoG velocity (world) and body rate."""
+        v = np.asarray(velocity, dtype=float)
+        w = np.asarray(omega, dtype=float)
+        if self._v_prev is None or dt <= 0:
+            self._v_prev, self._w_prev = v.copy(), w.copy()
+            return self.suspect
+        acc = (v - self._v_prev) / dt
+        alpha = (w - self._w_prev) / dt
+        self._v_prev, self._w_prev = v.copy(), w.copy()
+        lam = self.lam_f.update(lam_effective, dt)
+        wc = self.w_cmd.update(np.asarray(Q) @ np.asarray(lam_effective, float), dt)
+        wm = self.w_meas.update(measured_wrench(self.mass, self.inertia, self.gravity, R, acc, w, alpha), dt)
+        self.suspect = identify_thrust_loss(Q, wc - wm, self.W)
+        k = self.suspect[0]
+        self.expected = float(lam[k]) if k >= 0 else 0.0
+        return self.suspect
+
+
+@dataclass
+class Trigger:
+    """One failsafe that fired: what the link and the logs say about it."""
+    name: str
+    action: int
+    text: str
+    severity: int
+    mav_state: int
+    t: float
+
+
+class Failsafes:
+    """All detectors of one vehicle; the commander calls `check` each tick while armed and acts on the result."""
+
+    def __init__(self, desc, registry, mass: float, inertia):
+        self.desc, self.registry = desc, registry
+        self.n = desc.n_links
+        self.thrust = ThrustLossMonitor(mass, inertia, desc.gravity)
+        self.effectiveness = np.ones(self.n)   # estimated thrust fraction per module (the allocation uses it)
+        self.joint_max_torque = float(desc.joint_servo.max_torque)
+        self._build()
+        self.active: dict[str, Trigger] = {}
+        self.log: list[Trigger] = []
+
+    def _p(self, name: str) -> float:
+        return float(self.registry.get(name))
+
+    def _build(self) -> None:
+        p = self._p
+        self.loc = Debounce(p("FS_LOC_T"), 0.5)
+        self.crash = Debounce(p("FS_CRASH_T"))
+        self.thr = Debounce(p("FS_THR_LOSS_T"))
+        self.batt_low = Threshold(p("FS_BATT_MIN_V"), p("FS_BATT_T"), latch=True)
+        self.batt_crit = Threshold(p("FS_BATT_CRT_V"), p("FS_BATT_T"), latch=True)
+        self.servo = Debounce(p("FS_SERVO_T"), 0.5)
+        self.fence = Debounce(0.0, 1.0)
+        self._params_version = self.registry.version
+        self._tk_best = -math.inf
+        self._tk_since = None
+
+    def reset(self) -> None:
+        """At arming: every detector and the degraded-module estimate start afresh."""
+        self._build()
+        self.thrust.reset()
+        self.effectiveness[:] = 1.0
+        self.active = {}
+
+    # ------------------------------------------------------------------ state for telemetry / the commander
+    @property
+    def action(self) -> int:
+        return max((t.action for t in self.active.values()), default=ACT_REPORT)
+
+    @property
+    def mav_state(self) -> int | None:
+        return max((t.mav_state for t in self.active.values()), default=None)
+
+    def fill_telemetry(self, tel) -> None:
+        """SYS_STATUS health bits of the failsafes that are active (and HEARTBEAT system_status)."""
+        a = self.active
+        if "battery low" in a or "battery critical" in a:
+            tel.battery_healthy = False
+        if "thrust loss" in a:
+            tel.escs_healthy = False
+        if "servo" in a or "servo bus lost" in a:
+            tel.servos_healthy = False
+        if "IMU lost" in a:
+            tel.imu_healthy = False
+        if "loss of control" in a or "crash" in a:
+            tel.estimator_healthy = tel.estimator_healthy and "crash" not in a
+        if self.registry.get("FENCE_ENABLE") > 0:
+            tel.geofence_ok = "fence" not in a
+        if self.mav_state is not None:
+            tel.system_status = max(tel.system_status, self.mav_state)
+
+    def prearm_reasons(self, inp) -> list[str]:
+        """Each failsafe's precondition (stable texts, reported as "PreArm: ...")."""
+        p = self._p
+        out = []
+        if p("FS_BATT_CRT_V") > 0 and p("FS_BATT_MIN_V") > 0 and p("FS_BATT_CRT_V") >= p("FS_BATT_MIN_V"):
+            out.append("FS_BATT_CRT_V must be below FS_BATT_MIN_V")
+        if p("FS_BATT_MIN_V") > 0 and inp.battery_v is not None and math.isfinite(inp.battery_v) \
+                and inp.battery_v < p("FS_BATT_MIN_V"):
+            out.append("battery below FS_BATT_MIN_V")
+        if inp.imu_t is not None and inp.now - inp.imu_t > p("FS_IMU_TMO"):
+            out.append("IMU data stale")
+        if inp.servo_torque is not None and self.joint_max_torque > 0 and inp.servo_torque.size and \
+                float(np.max(np.abs(inp.servo_torque))) > p("FS_SERVO_TQ") * self.joint_max_torque:
+            out.append("servo overloaded")
+        if p("FS_GCS_ENABLE") > 0 and inp.gcs_heartbeat_t is not None and \
+                inp.now - inp.gcs_heartbeat_t > p("FS_GCS_TIMEOUT"):
+            out.append("GCS heartbeat lost")
+        if p("FENCE_ENABLE") > 0 and p("FENCE_ALT_MAX") < p("TKOFF_ALT"):
+            out.append("fence: FENCE_ALT_MAX below TKOFF_ALT")
+        return out
+
+    # ------------------------------------------------------------------ the thrust-loss monitor
+    def observe_thrust(self, Q, lam_cmd, R, velocity, omega, dt: float, height: float, flying: bool) -> None:
+        """Feed the monitor (the vehicle calls this per tick before the commander); a new detection updates the
+        module's estimated effectiveness, which the vehicle passes to the allocation."""
+        if not flying or height < THR_MIN_HEIGHT:
+            self.thrust.reset()
+            return
+        self.thrust.sample(Q, np.asarray(lam_cmd) * self.effectiveness, R, velocity, omega, dt)
+
+    # ------------------------------------------------------------------ per tick
+    def check(self, inp, mode_name: str, home, airborne: bool, q_cmd=None) -> list[Trigger]:
+        """Run every detector; returns the failsafes that fired this tick (each fires once until it clears)."""
+        if self.registry.version != self._params_version:
+            self._rebuild_keep_state()
+        p = self._p
+        now = inp.now
+        landing = mode_name == "LAND"
+        flying = mode_name not in ("IDLE", "DISARMED")      # any airborne mode, also ones added later
+        fired: list[Trigger] = []
+        height = float(inp.cog_position[2] - home[2]) if home is not None else 0.0
+        R = inp.cog_R
+        tilt = math.acos(max(-1.0, min(1.0, float(R[2, 2]))))
+        rate = float(np.linalg.norm(inp.cog_omega))
+        speed = float(np.linalg.norm(inp.cog_velocity))
+
+        def fire(name, cond, action_param, text, severity=SEVERITY_CRITICAL, state=MAV_STATE_CRITICAL,
+                 action=None):
+            if cond and name not in self.active:
+                act = int(p(action_param)) if action is None else action
+                trig = Trigger(name, act, f"Failsafe: {text}, {ACTION_NAMES[act]}", severity, state, now)
+                self.active[name] = trig
+                self.log.append(trig)
+                fired.append(trig)
+            elif not cond and name in self.active and name not in ("battery low", "battery critical",
+                                                                     "thrust loss", "crash"):
+                del self.active[name]
+
+        # loss of control and the fly-away guard
+        loc = self.loc.update(airborne and (tilt > p("FS_TILT_MAX") or rate > p("FS_RATE_MAX")), now)
+        fire("loss of control", loc, "FS_LOC_ACT", f"loss of control (tilt {tilt:.2f} rad, rate {rate:.1f} rad/s)",
+             SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
+        runaway = flying and (landing or self.action >= ACT_FORCE_LAND) and \
+            (tilt > p("FS_TILT_MAX") or speed > p("FS_VEL_MAX"))
+        fire("crash", self.crash.update(runaway, now), "FS_LOC_ACT",
+             f"crash check (tilt {tilt:.2f} rad, speed {speed:.1f} m/s)", SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY,
+             action=ACT_DISARM)
+        # rotor thrust loss
+        k, deficit, explained = self.thrust.suspect
+        thr = self.thr.update(flying and k >= 0 and deficit > p("FS_THR_LOSS_N") and explained >= THR_EXPLAINED_MIN,
+                              now)
+        if thr and "thrust loss" not in self.active:
+            expected = max(self.thrust.expected, 1e-6)
+            left = max(0.0, min(1.0, 1.0 - deficit / expected)) * self.effectiveness[k]
+            self.effectiveness[k] = 0.0 if left < LOST_FRACTION else left
+            fire("thrust loss", True, "FS_THR_LOSS_ACT", f"thrust loss on module {k + 1} ({100 * left:.0f} % left)",
+                 SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
+        # GCS loss (only once a GCS was heard, as ArduPilot)
+        gcs_lost = p("FS_GCS_ENABLE") > 0 and inp.gcs_heartbeat_t is not None and \
+            now - inp.gcs_heartbeat_t > p("FS_GCS_TIMEOUT")
+        fire("GCS lost", gcs_lost, "FS_GCS_ACT", f"GCS lost for > {p('FS_GCS_TIMEOUT'):g} s")
+        # battery (latched)
+        v = inp.battery_v if inp.battery_v is not None else math.nan
+        if p("FS_BATT_MIN_V") > 0:
+            fire("battery low", self.batt_low.update(v, now), "FS_BATT_LOW_ACT", f"battery low ({v:.1f} V)")
+        if p("FS_BATT_CRT_V") > 0:
+            fire("battery critical", self.batt_crit.update(v, now), "FS_BATT_CRT_ACT",
+                 f"battery critical ({v:.1f} V)", SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
+        # sensor loss
+        imu_lost = inp.imu_t is not None and now - inp.imu_t > p("FS_IMU_TMO")
+        fire("IMU lost", imu_lost, "FS_SENS_ACT", f"IMU silent for > {p('FS_IMU_TMO'):g} s", SEVERITY_EMERGENCY,
+             MAV_STATE_EMERGENCY)
+        bus_lost = inp.servo_t is None or now - inp.servo_t > p("FS_SERVO_TMO")
+        fire("servo bus lost", bus_lost, "FS_SENS_ACT", f"servo bus silent for > {p('FS_SERVO_TMO'):g} s")
+        # stuck or overloaded servo
+        bad, what = self._servo_problem(inp, q_cmd)
+        servo = self.servo.update(flying and bad, now)
+        fire("servo", servo, "FS_SERVO_ACT", what or "servo stuck or overloaded")
+        # takeoff without progress
+        fire("takeoff", self._takeoff_stalled(mode_name, height, now), "FS_TKOFF_ACT",
+             f"takeoff without progress ({height:.2f} m after {p('FS_TKOFF_TMO'):g} s)")
+        # geofence box around home
+        if p("FENCE_ENABLE") > 0 and home is not None:
+            d = inp.cog_position - home
+            out = max(abs(float(d[0])), abs(float(d[1]))) > p("FENCE_XY_MAX") or float(d[2]) > p("FENCE_ALT_MAX")
+            fire("fence", self.fence.update(flying and out, now), "FENCE_ACTION",
+                 f"fence breached ({float(d[0]):.2f}, {float(d[1]):.2f}, {float(d[2]):.2f}) m from home")
+        return fired
+
+    def _rebuild_keep_state(self) -> None:
+        active, eff = self.active, self.effectiveness.copy()
+        self._build()
+        self.active, self.effectiveness[:] = active, eff
+
+    def _servo_problem(self, inp, qc) -> tuple[bool, str]:
+        p = self._p
+        if inp.servo_fault:
+            return True, "servo error flag"
+        q = inp.q_meas
+        if q is not None and qc is not None and len(q):
+            err = np.abs(np.asarray(q) - np.asarray(qc))
+            j = int(np.argmax(err))
+            if err[j] > p("FS_SERVO_ERR"):
+                return True, f"joint {j + 1} stuck ({err[j]:.2f} rad off)"
+        tq = inp.servo_torque
+        if tq is not None and len(tq) and self.joint_max_torque > 0:
+            j = int(np.argmax(np.abs(tq)))
+            if abs(tq[j]) > p("FS_SERVO_TQ") * self.joint_max_torque:
+                return True, f"joint {j + 1} overloaded ({abs(tq[j]):.1f} Nm)"
+        return False, ""
+
+    def _takeoff_stalled(self, mode_name: str, height: float, now: float) -> bool:
+        if mode_name != "TAKEOFF":
+            self._tk_best, self._tk_since = -math.inf, None
+            return False
+        if self._tk_since is None or height > self._tk_best + self._p("FS_TKOFF_DZ"):
+            self._tk_best, self._tk_since = height, now
+        return now - self._tk_since > self._p("FS_TKOFF_TMO")
+
+
+__all__ = ["Failsafes", "Trigger", "Debounce", "Threshold", "LowPass", "ThrustLossMonitor", "ACT_REPORT",
+           "ACT_HOLD", "ACT_LAND", "ACT_FORCE_LAND", "ACT_DISARM", "MAV_STATE_EMERGENCY"]

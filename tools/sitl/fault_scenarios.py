@@ -1,0 +1,224 @@
+"""Fault scenarios (`dragon sitl --scenario fs-...`): one failsafe each, with the fault injected in flight.
+
+Each takes off to TKOFF_ALT, hovers, and at FAULT_T (simulation time, a scheduled bridge event: same seed, same
+flight) the fault happens. The scenario then watches, at every sync marker (0.1 s), the simulator's truth until
+the vehicle is disarmed and still on the ground (or, for the bridge kill, until the flight stack exits). Report
+figures (`fault`):
+- reaction_s: from the fault to the failsafe's STATUSTEXT (its text must contain `expect`);
+- impact_mps: the largest true downward CoG speed in the window in which the true CoG first came within
+  TOUCH_DZ of its height at the start (the robot resting on its feet) and the window before;
+- max_excursion_m: the largest distance of the true CoG from the hover point (its position at the fault);
+- disarmed_on_ground: disarmed at the end with the true CoG within TOUCH_DZ of its starting height.
+Criteria: completed, disarmed on the ground, excursion < 3 m, impact < 1.5 m/s, the STATUSTEXT seen.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from flightstack.runtime import sync as S
+from params.mavlink import dragon as mavlink
+
+from .scenarios import SCENARIOS, Criterion, Scenario, ScenarioFailed, _ready_and_takeoff
+
+FAULT_T = 8.0            # s: the takeoff completes at ~5.8 s (hover scenario's report), 2 s of hover before
+TOUCH_DZ = 0.03          # m: the true CoG this close to its starting height = on the ground
+EXCURSION_MAX_M = 3.0
+IMPACT_MAX_MPS = 1.5
+END_TIMEOUT_S = 40.0     # from the fault to disarmed on the ground
+
+
+@dataclass(frozen=True)
+class Fault:
+    name: str
+    events: tuple[str, ...]           # bridge events "DT:NAME[:ARGS]", DT relative to FAULT_T
+    expect: str | None                # substring of the failsafe's STATUSTEXT (None: no failsafe expected)
+    note: str
+    sets: tuple[str, ...] = ()
+    action: str | None = None         # what the scenario does at the fault: "transform", "fence", "gcs_silent"
+    before_takeoff: bool = False      # the fault is there from the start (weak takeoff)
+    land_after_s: float | None = None  # no failsafe expected: the scenario lands this long after the fault
+    bridge_killed: bool = False
+
+
+class FaultWatch:
+    """Per-marker truth bookkeeping of one fault scenario."""
+
+    def __init__(self, ctx):
+        self.ctx = ctx
+        self.z0: float | None = None
+        self.hover: list[float] | None = None
+        self.excursion = 0.0
+        self.impact: float | None = None
+        self._prev_vz = 0.0
+        self.touched = False
+
+    def start(self) -> None:
+        d = self.ctx.marker.data
+        self.z0 = d[S.W_GT_COG + 2]
+
+    def observe(self) -> None:
+        d = self.ctx.marker.data
+        gt = d[S.W_GT_COG:S.W_GT_COG + 3]
+        if self.hover is not None and all(math.isfinite(v) for v in gt):
+            self.excursion = max(self.excursion, math.dist(gt, self.hover))
+            z_min, vz = d[S.W_GT_Z_MIN], d[S.W_GT_VZ_MIN]
+            if not self.touched and math.isfinite(z_min) and z_min <= self.z0 + TOUCH_DZ:
+                self.touched = True
+                self.impact = max(-vz, -self._prev_vz, 0.0)
+            self._prev_vz = vz
+
+    def on_ground(self) -> bool:
+        z = self.ctx.marker.data[S.W_GT_COG + 2]
+        return math.isfinite(z) and z <= self.z0 + TOUCH_DZ
+
+
+def _watch(ctx, watch: FaultWatch, seconds: float):
+    t_end = ctx.now + seconds
+    while ctx.now < t_end - 1e-9:
+        yield
+        watch.observe()
+
+
+def _fault_run(fault: Fault):
+    def run(ctx, opt: dict):
+        watch = FaultWatch(ctx)
+        ctx.figures["fault"] = fig = {"name": fault.name, "t": FAULT_T, "expect": fault.expect}
+        yield from ctx.wait(0.2)
+        watch.start()
+        if fault.before_takeoff:
+            yield from ctx.wait_until(lambda: ctx.gcs.view.prearm_ok, 15.0, "the pre-arm checks to pass")
+            yield from ctx.arm()
+            watch.hover = list(ctx.marker.data[S.W_GT_COG:S.W_GT_COG + 3])
+            yield from ctx.takeoff(opt["altitude"])
+        else:
+            yield from _ready_and_takeoff(ctx, opt["altitude"])
+            yield from ctx.wait_until(lambda: ctx.now >= FAULT_T - 0.1 - 1e-9, FAULT_T + 1.0, "the fault time")
+            if ctx.mode != "HOVER":
+                raise ScenarioFailed(f"not hovering at the fault time (mode {ctx.mode})")
+            watch.hover = list(ctx.marker.data[S.W_GT_COG:S.W_GT_COG + 3])
+            yield from ctx.wait_until(lambda: ctx.now >= FAULT_T - 1e-9, 1.0, "the fault time")
+            ctx.phase("fault")
+            if fault.action == "gcs_silent":
+                ctx.gcs.heartbeats = False
+            elif fault.action == "transform":
+                yield from ctx.transform("transformed", expect=None)
+            elif fault.action == "fence":
+                hx, hy, hz = watch.hover          # ENU; the command is local NED (x north = ENU y)
+                pending = ctx.gcs.command_int(mavlink.MAV_CMD_DO_REPOSITION, mavlink.MAV_FRAME_LOCAL_NED,
+                                              -1, 0, 0, math.nan, int(round(hy * 1e4)), int(round((hx + 1.5) * 1e4)),
+                                              -hz)
+                yield from ctx.wait_until(lambda: pending.result is not None, 2.0, "the reposition's ACK")
+        t_fault = FAULT_T if not fault.before_takeoff else ctx.now
+
+        def text_seen():
+            if fault.expect is None:
+                return None
+            for t, _sev, text in ctx.gcs.view.texts:
+                if t >= t_fault - 1e-9 and fault.expect in text:
+                    return t, text
+            return None
+
+        t_end = ctx.now + END_TIMEOUT_S
+        landed_by_us = False
+        while True:
+            yield
+            watch.observe()
+            if fault.land_after_s is not None and not landed_by_us and ctx.now >= t_fault + fault.land_after_s \
+                    and ctx.mode == "HOVER":
+                landed_by_us = True
+                yield from ctx.land()
+            if not ctx.armed and watch.on_ground():
+                break
+            if ctx.now >= t_end:
+                raise ScenarioFailed(f"not disarmed on the ground {END_TIMEOUT_S:g} s after the fault "
+                                     f"(mode {ctx.mode})")
+        yield from _watch(ctx, watch, 1.0)
+        seen = text_seen()
+        fig.update({"reaction_s": round(seen[0] - t_fault, 2) if seen else None, "text": seen[1] if seen else None,
+                    "impact_mps": round(watch.impact, 3) if watch.impact is not None else None,
+                    "max_excursion_m": round(watch.excursion, 3),
+                    "disarmed_on_ground": (not ctx.armed) and watch.on_ground(),
+                    "landed_by_scenario": landed_by_us,
+                    "failsafe_texts": [[round(t, 2), s] for t, _v, s in ctx.gcs.view.texts
+                                       if t >= t_fault - 1e-9 and s.startswith(("Failsafe", "Potential"))]})
+        ctx.phase(None)
+    return run
+
+
+def _bridge_kill_run(fault: Fault):
+    """The bridge stops at FAULT_T (its --duration): the flight stack must say so and exit non-zero; the runner
+    ends the scenario when the flight stack has exited (ends_with_exit)."""
+    def run(ctx, opt: dict):
+        ctx.figures["fault"] = {"name": fault.name, "t": FAULT_T, "expect": fault.expect}
+        yield from _ready_and_takeoff(ctx, opt["altitude"])
+        while True:              # the flight stack exits at FAULT_T; the runner records the rest
+            yield
+    return run
+
+
+def fault_criteria(ctx) -> list[Criterion]:
+    f = ctx.figures.get("fault", {})
+    if f.get("name") == "fs-bridge-kill":
+        rc = ctx.figures.get("fly_exit_code")
+        seen = f.get("reaction_s")
+        return [Criterion("fly_exit_code_nonzero", rc, 0, rc is not None and rc != 0),
+                Criterion("reaction_s", seen, 0.5, seen is not None and seen <= 0.5)]
+    out = [Criterion("disarmed_on_ground", 1.0 if f.get("disarmed_on_ground") else 0.0, 1.0,
+                     bool(f.get("disarmed_on_ground"))),
+           Criterion("max_excursion_m", f.get("max_excursion_m"), EXCURSION_MAX_M,
+                     f.get("max_excursion_m") is not None and f["max_excursion_m"] < EXCURSION_MAX_M),
+           Criterion("impact_mps", f.get("impact_mps"), IMPACT_MAX_MPS,
+                     f.get("impact_mps") is not None and f["impact_mps"] < IMPACT_MAX_MPS)]
+    if f.get("expect") is not None:
+        out.append(Criterion("failsafe_text_seen", f.get("reaction_s"), END_TIMEOUT_S, f.get("reaction_s") is not None))
+    return out
+
+
+def _at(dt: float, rest: str) -> str:
+    return f"{FAULT_T + dt:g}:{rest}"
+
+
+FAULTS = (
+    Fault("fs-rotor-50", (_at(0, "rotor_loss:1:0.5"),), "thrust loss",
+          "module 2 keeps 50 % of its thrust in hover: thrust-loss failsafe, degraded allocation, land"),
+    Fault("fs-rotor-100", (_at(0, "rotor_loss:1:0.0"),), "thrust loss",
+          "module 2 loses all thrust in hover (the normal pose cannot hover on three modules: "
+          "docs/failsafes.md): thrust-loss failsafe, lowest-impact descent"),
+    Fault("fs-mocap-0.5", (_at(0, "mocap_dropout:0.5"),), None,
+          "0.5 s mocap dropout (at FS_MOCAP_TMO): the estimate bridges it; the scenario lands 3 s later",
+          land_after_s=3.0),
+    Fault("fs-mocap-5", (_at(0, "mocap_dropout:5"),), "mocap lost", "5 s mocap outage: mocap failsafe, land"),
+    Fault("fs-gcs-loss", (), "GCS lost", "the ground station's heartbeats stop: GCS failsafe after "
+          "FS_GCS_TIMEOUT, land", action="gcs_silent"),
+    Fault("fs-battery", (_at(0, "battery_soc:0.25"),), "battery low",
+          "the pack sags to ~20.1 V under load (below FS_BATT_MIN_V): battery failsafe, land"),
+    Fault("fs-battery-crit", (_at(0, "battery_soc:0.08"),), "battery critical",
+          "the pack sags below FS_BATT_CRT_V: critical battery failsafe, force-land"),
+    Fault("fs-imu-loss", (_at(0, "imu_dropout:60"),), "IMU silent", "the IMU stops: sensor-loss failsafe, "
+          "force-land on mocap alone"),
+    Fault("fs-servo-stuck", (_at(0, "servo_stuck:0"),), "servo", "joint servo 1 sticks, then a transform is "
+          "commanded: servo failsafe, land", action="transform"),
+    Fault("fs-weak-takeoff", ("0:rotor_loss:0:0.6", "0:rotor_loss:1:0.6", "0:rotor_loss:2:0.6",
+                              "0:rotor_loss:3:0.6"), "takeoff without progress",
+          "every module at 60 % (72 N of thrust for 74.5 N of weight): takeoff abort after FS_TKOFF_TMO, disarm "
+          "on the ground", before_takeoff=True),
+    Fault("fs-fence", (), "fence", "FENCE_XY_MAX 0.5 m and a reposition 1.5 m away: fence failsafe, land",
+          sets=("FENCE_ENABLE=1", "FENCE_XY_MAX=0.5"), action="fence"),
+)
+
+
+def _register() -> None:
+    for f in FAULTS:
+        run = _fault_run(f)
+        args: tuple[str, ...] = tuple(a for e in f.events for a in ("--event", e))
+        SCENARIOS[f.name] = Scenario(f.name, run, 0.0, (), (0, 0, 0), (0, 0, 0), f.note, bridge_args=args,
+                                     sets=f.sets, fault_criteria=fault_criteria)
+    kill = Fault("fs-bridge-kill", (), "sensor link lost", "the bridge (the robot's sensors and actuators) "
+                 "stops at the fault time: the flight stack says so and exits non-zero", bridge_killed=True)
+    SCENARIOS[kill.name] = Scenario(kill.name, _bridge_kill_run(kill), 0.0, (), (0, 0, 0), (0, 0, 0), kill.note,
+                                    bridge_args=("--duration", f"{FAULT_T:g}"), fault_criteria=fault_criteria,
+                                    ends_with_exit=True)
+
+
+_register()
