@@ -35,6 +35,29 @@ def register(sub) -> None:
     s.add_argument("--kd-tol", default=None, metavar="TOL", help="bisection tolerance on k_phi,d (default 1e-6)")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.set_defaults(handler=run_stability)
+    ml = asub.add_parser("module-loss", help="which poses can hover with one rotor module lost (level lift LP, "
+                                             "vectored inner/outer bounds, tau_min of eqs 9-10 without it)")
+    ml.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
+    ml.add_argument("--json", action="store_true", help="print one JSON object")
+    ml.set_defaults(handler=run_module_loss)
+
+
+def run_module_loss(args) -> int:
+    from flightstack.control.degraded import module_loss_table
+    from params.robot_description import load_description
+    rows = module_loss_table(load_description(args.robot))
+    if args.json:
+        print(json.dumps({"module_loss": rows}))
+        return 0
+    print(f"{'pose':12s} {'lost':>4s} {'level lift N':>12s} {'max module N':>12s} {'vectored N (suff..nec)':>22s} "
+          f"{'weight N':>8s} {'tau_min/N':>9s}  verdict")
+    for r in rows:
+        worst = r["hover_max_module_thrust_n"]
+        print(f"{r['pose']:12s} {r['lost'] + 1:4d} {r['max_vertical_thrust_n']:12.1f} "
+              f"{worst if worst is not None else float('nan'):12.1f} "
+              f"{r['vectored_lift_inner_n']:10.1f} .. {r['vectored_lift_outer_n']:8.1f} {r['weight_n']:8.1f} "
+              f"{r['tau_min_per_n']:9.3f}  {r['verdict']}")
+    return 0
 
 
 def _parse_rolls(text: str, n: int) -> list[float]:

@@ -11,7 +11,10 @@ def register(sub) -> None:
     p = sub.add_parser("sitl", help="fly a SITL scenario (bridge + flight stack + scripted GCS) and report",
                        description="Run a SITL scenario in lockstep: the bridge and the flight stack as separate "
                                    "processes, a scenario driver acting as ground station over MAVLink.")
-    p.add_argument("--scenario", required=True, help="hover | transform")
+    p.add_argument("--scenario", required=True,
+                   help="hover | transform | a fault scenario fs-rotor-50, fs-rotor-100, fs-mocap-0.5, fs-mocap-5, "
+                        "fs-gcs-loss, fs-battery, fs-battery-crit, fs-imu-loss, fs-servo-stuck, fs-weak-takeoff, "
+                        "fs-fence, fs-bridge-kill (docs/failsafes.md)")
     p.add_argument("--duration", type=float, default=None,
                    help="hover time of the scenario's measured hover phase, s (scenario default otherwise)")
     p.add_argument("--method", choices=("proposed", "conventional"), default="proposed",

@@ -165,6 +165,7 @@ class Controller:
         # degraded (or 0: lost); the allocation then re-solves with the bounds (control/degraded.py)
         self.module_cap = np.full(n, float(desc.rotor.thrust_max))
         self.effectiveness = np.ones(n)
+        self.collective_fraction = 1.0     # < 1: the degraded allocation gave up this much of the lift
         self._Qt = np.zeros((6, 3 * n))
         self._refresh_params()
 
@@ -279,7 +280,8 @@ class Controller:
         from flightstack.model import kinematics as kin
         m = self.model
         kin.vectored_force_matrix(m.R_des, m.link_R_root, m.rotor_p_root, m.cog_root, self._Qt)
-        capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta)
+        if not capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta):
+            self._attitude_first(w_des, lam, phi, theta)
         real = lam.copy()
         r = self.effectiveness
         for i in range(self.n):
@@ -294,6 +296,25 @@ class Controller:
         a = m.arrays
         info[ts.INFO_RESIDUAL] = wrench_residual(w_des, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root,
                                                  m.s_fixed, a.total_mass, a.gimbal, m.R_des, real, phi, theta)
+
+    def _attitude_first(self, w_des, lam, phi, theta, steps: int = 12) -> None:
+        """The remaining modules cannot give w_des within their bounds: keep the torque and the horizontal force
+        and give up collective thrust, the largest fraction s of the {CoG} z force that still fits (bisection).
+        The robot then descends level at the most lift it has instead of flipping."""
+        lo, hi = 0.0, 1.0
+        w = np.array(w_des, dtype=float)
+        trial = (lam.copy(), phi.copy(), theta.copy())
+        best = None
+        for _ in range(steps):
+            s = 0.5 * (lo + hi)
+            w[2] = s * w_des[2]
+            t = (lam.copy(), phi.copy(), theta.copy())
+            if capped_allocation(self._Qt, w, self.module_cap, *t):
+                lo, best = s, t
+            else:
+                hi = s
+        lam[:], phi[:], theta[:] = best if best is not None else trial
+        self.collective_fraction = lo
 
     # ------------------------------------------------------------------ status
     def controllability(self, phi=None, theta=None) -> tuple[float, float, float, float]:

@@ -120,33 +120,94 @@ def module_loss_hover(rotor_p_cog, lost: int, weight: float, thrust_max: float) 
     """Can the modules other than `lost` hold a hover? Rotor positions relative to the CoG, level frame (N x 3).
 
     LP: maximise sum f_i subject to sum f_i (y_i, -x_i) = 0 (no roll/pitch torque about the CoG) and
-    0 <= f_i <= thrust_max over the remaining rotors' vertical thrusts (the gimbals' horizontal components, with a
-    lever of the rotors' few cm height over the CoG, are left out). Hover is possible when the maximum reaches the
-    weight; `thrust_margin` = max / weight. Also the guaranteed minimum torque (eqs 9-10) of the remaining rotors
-    per N of thrust, and the largest module thrust of the weight-balancing distribution that loads them least."""
+    |f_i| <= thrust_max over the remaining rotors' vertical thrusts (negative: a rotor gimballed upside down) (the gimbals' horizontal components, with a
+    lever of the rotors' height over the CoG, are left out). Hover is possible when the maximum reaches the
+    weight; `thrust_margin` = max / weight. With vectored thrust (vectored_lift): a sufficient (inner) and a
+    necessary (outer) lift, and the verdict "hover" / "no hover" / "undecided" from all three. Also the guaranteed
+    minimum torque (eqs 9-10) of the remaining rotors per N of thrust, and the largest module thrust of the
+    weight-balancing vertical distribution that loads them least."""
     from scipy.optimize import linprog
     p = np.asarray(rotor_p_cog, dtype=float)
     keep = [i for i in range(p.shape[0]) if i != lost]
     x, y = p[keep, 0], p[keep, 1]
     A_eq = np.vstack([y, -x])
-    res = linprog(-np.ones(len(keep)), A_eq=A_eq, b_eq=np.zeros(2), bounds=[(0.0, thrust_max)] * len(keep),
+    # a gimbal with the full roll range (the quad's +-3.14 rad) can point a rotor's thrust downwards too
+    res = linprog(-np.ones(len(keep)), A_eq=A_eq, b_eq=np.zeros(2), bounds=[(-thrust_max, thrust_max)] * len(keep),
                   method="highs")
     t_max = float(-res.fun) if res.success else 0.0
     # the least-loaded distribution carrying the weight: minimise the largest module thrust
     nk = len(keep)
     c = np.zeros(nk + 1)
     c[-1] = 1.0
-    A_ub = np.hstack([np.eye(nk), -np.ones((nk, 1))])
+    A_ub = np.vstack([np.hstack([np.eye(nk), -np.ones((nk, 1))]), np.hstack([-np.eye(nk), -np.ones((nk, 1))])])
     A_eq2 = np.vstack([np.hstack([A_eq, np.zeros((2, 1))]), np.hstack([np.ones(nk), [0.0]])])
-    res2 = linprog(c, A_ub=A_ub, b_ub=np.zeros(nk), A_eq=A_eq2, b_eq=np.array([0.0, 0.0, weight]),
-                   bounds=[(0.0, None)] * nk + [(0.0, None)], method="highs")
+    res2 = linprog(c, A_ub=A_ub, b_ub=np.zeros(2 * nk), A_eq=A_eq2, b_eq=np.array([0.0, 0.0, weight]),
+                   bounds=[(None, None)] * nk + [(0.0, None)], method="highs")
     worst = float(res2.x[-1]) if res2.success else float("inf")
     tau = float(guaranteed_min_torque(free_torque_generators(np.ascontiguousarray(p[keep]))))
+    inner = inner_lift(p[keep], thrust_max)
+    outer = vectored_lift(p[keep], thrust_max)
+    verdict = "hover" if inner >= weight or t_max >= weight else "no hover" if outer < weight else "undecided"
     return {"lost": lost, "max_vertical_thrust_n": round(t_max, 2), "weight_n": round(weight, 2),
             "thrust_margin": round(t_max / weight, 3) if weight > 0 else None,
             "hover_max_module_thrust_n": round(worst, 2) if np.isfinite(worst) else None,
-            "tau_min_per_n": round(tau, 4), "can_hover": t_max >= weight}
+            "vectored_lift_inner_n": round(inner, 2), "vectored_lift_outer_n": round(outer, 2),
+            "tau_min_per_n": round(tau, 4), "can_hover": t_max >= weight, "verdict": verdict}
+
+
+def vectored_lift(rotor_p_cog, thrust_max: float, beta: float | None = None) -> float:
+    """Largest vertical force the rotors at rotor_p_cog (CoG frame, N x 3) give with vectored thrust, zero
+    horizontal force and zero torque about the CoG (an LP over the rotors' force vectors).
+
+    beta None: each force in the box |f_c| <= thrust_max, which contains the thrust ball (a lift not reached is
+    unreachable: a necessary condition). beta in (0, pi/2): each force in f_z <= F cos(beta), |f_x| + |f_y| <=
+    F sin(beta), which lies inside the ball (a lift reached is reachable: sufficient). Gimbal angle limits are not
+    modelled."""
+    from scipy.optimize import linprog
+    p = np.asarray(rotor_p_cog, dtype=float)
+    n = p.shape[0]
+    A = np.zeros((5, 3 * n))
+    for i in range(n):
+        A[0, 3 * i], A[1, 3 * i + 1] = 1.0, 1.0          # sum f_x = 0, sum f_y = 0
+        x, y, z = p[i]
+        A[2:, 3 * i:3 * i + 3] = [[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]]   # sum p x f = 0
+    c = np.zeros(3 * n)
+    c[2::3] = -1.0
+    F = float(thrust_max)
+    if beta is None:
+        res = linprog(c, A_eq=A, b_eq=np.zeros(5), bounds=[(-F, F)] * (3 * n), method="highs")
+    else:
+        s_h = F * np.sin(beta)
+        A_ub = np.zeros((4 * n, 3 * n))
+        for i in range(n):
+            for r, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+                A_ub[4 * i + r, 3 * i], A_ub[4 * i + r, 3 * i + 1] = sx, sy
+        res = linprog(c, A_ub=A_ub, b_ub=np.full(4 * n, s_h), A_eq=A, b_eq=np.zeros(5),
+                      bounds=[(-s_h, s_h), (-s_h, s_h), (-F * np.cos(beta), F * np.cos(beta))] * n, method="highs")
+    return float(-res.fun) if res.success else 0.0
+
+
+def inner_lift(rotor_p_cog, thrust_max: float) -> float:
+    """The best sufficient (inner) lift of vectored_lift over a few tilt budgets beta."""
+    return max(vectored_lift(rotor_p_cog, thrust_max, b) for b in (0.05, 0.15, 0.3, 0.5, 0.8))
+
+
+def module_loss_table(desc) -> list[dict]:
+    """module_loss_hover for every named pose of the description and every module (the CoG frame of each pose)."""
+    from flightstack.model.robot_model import RobotModel
+    from params.frames import rot_from_rpy
+    m = RobotModel(desc)
+    weight = m.mass * desc.gravity
+    out = []
+    for name, pose in desc.poses.items():
+        m.update(np.asarray(pose.q, float), np.zeros(desc.n_links), np.zeros(desc.n_links), rot_from_rpy(*pose.body_rpy))
+        p = (m.rotor_p_root - m.cog_root) @ m.R_des.T
+        full = inner_lift(p, desc.rotor.thrust_max)
+        for k in range(desc.n_links):
+            out.append({"pose": name, "all_modules_lift_inner_n": round(full, 2),
+                        **module_loss_hover(p, k, weight, desc.rotor.thrust_max)})
+    return out
 
 
 __all__ = ["acceleration_weights", "measured_wrench", "identify_thrust_loss", "capped_allocation",
-           "module_loss_hover"]
+           "module_loss_hover", "vectored_lift", "module_loss_table"]

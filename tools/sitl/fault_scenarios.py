@@ -182,9 +182,10 @@ def _at(dt: float, rest: str) -> str:
 FAULTS = (
     Fault("fs-rotor-50", (_at(0, "rotor_loss:1:0.5"),), "thrust loss",
           "module 2 keeps 50 % of its thrust in hover: thrust-loss failsafe, degraded allocation, land"),
-    Fault("fs-rotor-100", (_at(0, "rotor_loss:1:0.0"),), "thrust loss",
-          "module 2 loses all thrust in hover (the normal pose cannot hover on three modules: "
-          "docs/failsafes.md): thrust-loss failsafe, lowest-impact descent"),
+    Fault("fs-rotor-100", (_at(0, "rotor_loss:0:0.0"),), "thrust loss",
+          "module 1 loses all thrust in hover (the normal pose cannot hover on three modules; without module 1 "
+          "they lift at most 59 N level of the 74.5 N weight: docs/failsafes.md): thrust-loss failsafe, "
+          "attitude-first descent at the most lift left"),
     Fault("fs-mocap-0.5", (_at(0, "mocap_dropout:0.5"),), None,
           "0.5 s mocap dropout (at FS_MOCAP_TMO): the estimate bridges it; the scenario lands 3 s later",
           land_after_s=3.0),

@@ -1,0 +1,48 @@
+"""Fault scenarios in lockstep SITL (tools/sitl/fault_scenarios.py): the fault is injected by the bridge at a fixed
+simulation time and the vehicle's failsafe must announce it, act, and end disarmed on the ground without a
+fly-away. Three short flights (the others run with `dragon sitl --scenario fs-...`; docs/failsafes.md has their
+measured figures): 50 % thrust loss of one module in hover, a takeoff with rotors too weak to climb, and the bridge
+killed in flight (the flight stack must say so and exit non-zero)."""
+import pytest
+
+from tools.sitl.fault_scenarios import FAULT_T, IMPACT_MAX_MPS
+from tools.sitl.runner import SitlOptions, run_scenario
+
+pytestmark = pytest.mark.sitl
+
+
+def _fly(name: str, tmp_path) -> dict:
+    return run_scenario(SitlOptions(scenario=name, seed=1, report=str(tmp_path / f"{name}.json")))
+
+
+def test_half_thrust_loss_of_one_module_in_hover_is_detected_degraded_and_landed(tmp_path):
+    r = _fly("fs-rotor-50", tmp_path)
+    assert r["completed"] and r["passed"] and not r["crashed"], r.get("error")
+    f = r["fault"]
+    # detected within 0.2 s of the fault, the right module and about the right fraction (the bridge keeps 50 %)
+    assert f["reaction_s"] is not None and f["reaction_s"] <= 0.2
+    assert "thrust loss on module 2" in f["text"]
+    left = float(f["text"].split("(")[1].split(" %")[0])
+    assert 30 <= left <= 70
+    assert f["disarmed_on_ground"] and f["impact_mps"] < IMPACT_MAX_MPS and f["max_excursion_m"] < 3.0
+    assert r["max_true_tilt_rad"] < 0.6
+    texts = [e for e in r["events"] if e["event"] == "text"]
+    assert any(e["severity"] == 0 and "thrust loss" in e["text"] for e in texts)   # EMERGENCY severity
+    assert [c["ok"] for c in r["criteria"]] == [True] * len(r["criteria"])
+
+
+def test_takeoff_that_cannot_climb_is_aborted_and_disarms_on_the_ground(tmp_path):
+    r = _fly("fs-weak-takeoff", tmp_path)
+    assert r["completed"] and r["passed"], r.get("error")
+    f = r["fault"]
+    assert "takeoff without progress" in f["text"] and f["disarmed_on_ground"]
+    assert f["max_excursion_m"] < 0.5
+
+
+def test_bridge_killed_in_flight_is_announced_and_the_flight_stack_exits_nonzero(tmp_path):
+    r = _fly("fs-bridge-kill", tmp_path)
+    assert r["completed"] and r["passed"], r.get("error")
+    assert r["fly_exit_code"] == 4
+    texts = [e["text"] for e in r["events"] if e["event"] == "text"]
+    assert any(t.startswith("Failsafe: sensor link lost") for t in texts)
+    assert r["sim_time_s"] <= FAULT_T + 0.2
