@@ -411,7 +411,11 @@ class Commander:
             self._failsafe_action(trig.action, trig.text, trig.severity)
 
     def _failsafe_action(self, action: int, text: str, severity: int) -> None:
+        """A failsafe lands (or holds) where the robot is: a target it was flying to (a fence breach) is dropped."""
         mode = self.mode
+        if action in (ACT_HOLD, ACT_LAND, ACT_FORCE_LAND) and mode != FlightMode.LAND:
+            self.targets.position[:2] = self.inputs.cog_position[:2]
+            self.targets.velocity[:2] = 0.0
         if action == ACT_REPORT:
             self._say(severity, text)
         elif action == ACT_DISARM or mode == FlightMode.IDLE:

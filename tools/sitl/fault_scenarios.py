@@ -7,7 +7,8 @@ figures (`fault`):
 - reaction_s: from the fault to the failsafe's STATUSTEXT (its text must contain `expect`);
 - impact_mps: the largest true downward CoG speed in the window in which the true CoG first came within
   TOUCH_DZ of its height at the start (the robot resting on its feet) and the window before;
-- max_excursion_m: the largest distance of the true CoG from the hover point (its position at the fault);
+- max_excursion_m: the largest distance of the true CoG from the hover point (its position at the fault; the
+  descent to the floor, ~1 m, is part of it), max_horizontal_excursion_m the same in the horizontal plane;
 - disarmed_on_ground: disarmed at the end with the true CoG within TOUCH_DZ of its starting height.
 Criteria: completed, disarmed on the ground, excursion < 3 m, impact < 1.5 m/s, the STATUSTEXT seen.
 """
@@ -49,6 +50,7 @@ class FaultWatch:
         self.z0: float | None = None
         self.hover: list[float] | None = None
         self.excursion = 0.0
+        self.excursion_xy = 0.0
         self.impact: float | None = None
         self._prev_vz = 0.0
         self.touched = False
@@ -62,10 +64,11 @@ class FaultWatch:
         gt = d[S.W_GT_COG:S.W_GT_COG + 3]
         if self.hover is not None and all(math.isfinite(v) for v in gt):
             self.excursion = max(self.excursion, math.dist(gt, self.hover))
+            self.excursion_xy = max(self.excursion_xy, math.dist(gt[:2], self.hover[:2]))
             z_min, vz = d[S.W_GT_Z_MIN], d[S.W_GT_VZ_MIN]
             if not self.touched and math.isfinite(z_min) and z_min <= self.z0 + TOUCH_DZ:
                 self.touched = True
-                self.impact = max(-vz, -self._prev_vz, 0.0)
+                self.impact = max(-vz, -self._prev_vz, 0.0) + 0.0      # (+ 0.0: no "-0.0")
             self._prev_vz = vz
 
     def on_ground(self) -> bool:
@@ -110,6 +113,7 @@ def _fault_run(fault: Fault):
                                               -hz)
                 yield from ctx.wait_until(lambda: pending.result is not None, 2.0, "the reposition's ACK")
         t_fault = FAULT_T if not fault.before_takeoff else ctx.now
+        fig["t"] = round(t_fault, 3)
 
         def text_seen():
             if fault.expect is None:
@@ -134,10 +138,13 @@ def _fault_run(fault: Fault):
                 raise ScenarioFailed(f"not disarmed on the ground {END_TIMEOUT_S:g} s after the fault "
                                      f"(mode {ctx.mode})")
         yield from _watch(ctx, watch, 1.0)
+        if watch.impact is None and watch.excursion < TOUCH_DZ:
+            watch.impact = 0.0                  # never left the ground
         seen = text_seen()
         fig.update({"reaction_s": round(seen[0] - t_fault, 2) if seen else None, "text": seen[1] if seen else None,
                     "impact_mps": round(watch.impact, 3) if watch.impact is not None else None,
                     "max_excursion_m": round(watch.excursion, 3),
+                    "max_horizontal_excursion_m": round(watch.excursion_xy, 3),
                     "disarmed_on_ground": (not ctx.armed) and watch.on_ground(),
                     "landed_by_scenario": landed_by_us,
                     "failsafe_texts": [[round(t, 2), s] for t, _v, s in ctx.gcs.view.texts
