@@ -375,3 +375,29 @@ def test_each_failsafe_fires_once_until_it_clears():
     p.R = rot_from_rpy(0.7, 0.0, 0.0)
     p.tick(100)
     assert sum("loss of control" in t for t in p.failsafe_texts()) == 1
+
+
+def test_degraded_allocation_gives_up_lift_not_attitude_when_a_lost_module_leaves_too_little():
+    """Module 1 lost in the normal pose: the degraded allocation's lift (bisection on the collective) reaches the
+    LP's largest torque-free level lift (an independent oracle), within the 30 N bound, the lost module at 0 N."""
+    from flightstack.control.controller import Controller, Targets
+    desc = load_description()
+    c = Controller(desc, ParameterRegistry())
+    c.update_model(np.array(desc.pose("normal").q), np.zeros(4), np.zeros(4))
+    cs = c.cog_state(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+    healthy = c.step(cs, Targets.hold(cs.position), DT, integrate=False)
+    assert healthy.residual < 1e-6 and c.collective_fraction == 1.0
+    c.set_module_effectiveness([0.0, 1.0, 1.0, 1.0])
+    out = c.step(cs, Targets.hold(cs.position), DT, integrate=False)
+    m = c.model
+    p = (m.rotor_p_root - m.cog_root) @ m.R_des.T
+    lp = module_loss_hover(p, 0, m.mass * desc.gravity, desc.rotor.thrust_max)
+    assert c.collective_fraction == pytest.approx(lp["max_vertical_thrust_n"] / lp["weight_n"], abs=0.01)
+    assert out.thrust[0] == 0.0 and np.all(out.thrust <= desc.rotor.thrust_max + 1e-9)
+    # what is missing is lift only: the residual is the lift given up (up to an idle rotor's clip to thrust_min)
+    given_up = (1.0 - c.collective_fraction) * m.mass * desc.gravity
+    assert abs(out.residual - given_up) <= desc.rotor.thrust_min
+    # 50 % on module 2: feasible, the wrench is met exactly with module 2 commanded at most thrust_max
+    c.set_module_effectiveness([1.0, 0.5, 1.0, 1.0])
+    out = c.step(cs, Targets.hold(cs.position), DT, integrate=False)
+    assert out.residual < 1e-6 and out.thrust[1] <= desc.rotor.thrust_max + 1e-9

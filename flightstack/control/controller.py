@@ -280,8 +280,9 @@ class Controller:
         from flightstack.model import kinematics as kin
         m = self.model
         kin.vectored_force_matrix(m.R_des, m.link_R_root, m.rotor_p_root, m.cog_root, self._Qt)
-        if not capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta):
-            self._attitude_first(w_des, lam, phi, theta)
+        hold = self.cfg[ts.CFG_THRUST_MIN]
+        if not capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta, hold):
+            self._attitude_first(w_des, lam, phi, theta, hold)
         real = lam.copy()
         r = self.effectiveness
         for i in range(self.n):
@@ -297,7 +298,7 @@ class Controller:
         info[ts.INFO_RESIDUAL] = wrench_residual(w_des, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root,
                                                  m.s_fixed, a.total_mass, a.gimbal, m.R_des, real, phi, theta)
 
-    def _attitude_first(self, w_des, lam, phi, theta, steps: int = 12) -> None:
+    def _attitude_first(self, w_des, lam, phi, theta, hold: float, steps: int = 12) -> None:
         """The remaining modules cannot give w_des within their bounds: keep the torque and the horizontal force
         and give up collective thrust, the largest fraction s of the {CoG} z force that still fits (bisection).
         The robot then descends level at the most lift it has instead of flipping."""
@@ -309,7 +310,7 @@ class Controller:
             s = 0.5 * (lo + hi)
             w[2] = s * w_des[2]
             t = (lam.copy(), phi.copy(), theta.copy())
-            if capped_allocation(self._Qt, w, self.module_cap, *t):
+            if capped_allocation(self._Qt, w, self.module_cap, *t, hold):
                 lo, best = s, t
             else:
                 hi = s

@@ -75,13 +75,14 @@ def angles_from_force(f) -> tuple[float, float, float]:
     return lam, phi, theta
 
 
-def capped_allocation(Qt, w, cap, lam, phi, theta) -> bool:
+def capped_allocation(Qt, w, cap, lam, phi, theta, hold_below: float = 0.0) -> bool:
     """Minimum-norm vectored forces for w (eq 50) with |f_i| <= cap[i]; writes lam, phi, theta (per rotor).
 
     Rotors that would exceed their bound are fixed at it, in the direction the unconstrained solution gives them,
     and the others re-solve w minus the fixed rotors' wrench; this repeats (at most N times) until no free rotor
-    exceeds its bound. A rotor with cap 0 is removed from the solve. Returns True when w is met by the free rotors
-    (False: too few rotors left, w is only approximated)."""
+    exceeds its bound. A rotor with cap 0 is removed from the solve; one whose force is below `hold_below` keeps
+    its angles (see below). Returns True when w is met by the free rotors (False: too few rotors left, w is only
+    approximated)."""
     Qt = np.asarray(Qt, dtype=float)
     n = Qt.shape[1] // 3
     cap = np.asarray(cap, dtype=float)
@@ -109,11 +110,26 @@ def capped_allocation(Qt, w, cap, lam, phi, theta) -> bool:
             w_rest = w_rest - Qt[:, 3 * i:3 * i + 3] @ F[3 * i:3 * i + 3]
     for i in range(n):
         f = F[3 * i:3 * i + 3]
-        if cap[i] <= 1e-9 or np.linalg.norm(f) < 1e-12:
+        norm = float(np.linalg.norm(f))
+        if cap[i] <= 1e-9 or norm < 1e-12:
             lam[i] = 0.0           # keep the gimbal where it was commanded (phi, theta unchanged)
+        elif norm < hold_below:
+            # a nearly idle rotor: its direction is ill-conditioned (a small tilt swings its roll by ~pi/2), and a
+            # gimbal slewing that far lags and upsets the wrench; it keeps its angles and gives the thrust along
+            # them that best matches f
+            u = (kin_rot(phi[i], theta[i]))[:, 2]
+            lam[i] = max(float(u @ f), 0.0)
         else:
             lam[i], phi[i], theta[i] = angles_from_force(f)
     return exact
+
+
+def kin_rot(phi: float, theta: float) -> np.ndarray:
+    """R_x(phi) R_y(theta): the thrust direction of a gimbal is its third column (link frame)."""
+    cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, cp, -sp], [0.0, sp, cp]])
+    Ry = np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]])
+    return Rx @ Ry
 
 
 def module_loss_hover(rotor_p_cog, lost: int, weight: float, thrust_max: float) -> dict:

@@ -221,7 +221,7 @@ def _register() -> None:
         run = _fault_run(f)
         args: tuple[str, ...] = tuple(a for e in f.events for a in ("--event", e))
         SCENARIOS[f.name] = Scenario(f.name, run, 0.0, (), (0, 0, 0), (0, 0, 0), f.note, bridge_args=args,
-                                     sets=f.sets, fault_criteria=fault_criteria)
+                                     sets=f.sets, fault_criteria=fault_criteria, abort_on_crash=False)
     kill = Fault("fs-bridge-kill", (), "sensor link lost", "the bridge (the robot's sensors and actuators) "
                  "stops at the fault time: the flight stack says so and exits non-zero", bridge_killed=True)
     SCENARIOS[kill.name] = Scenario(kill.name, _bridge_kill_run(kill), 0.0, (), (0, 0, 0), (0, 0, 0), kill.note,

@@ -222,7 +222,7 @@ def run_scenario(opt: SitlOptions) -> dict:
                 except ScenarioFailed as e:
                     error = str(e)
                     break
-                if ctx.crashed:
+                if ctx.crashed and scenario.abort_on_crash:
                     error = f"crashed (true tilt {ctx.max_tilt:.2f} rad)"
                     break
                 gcs.ack(marker)

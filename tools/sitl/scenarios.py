@@ -278,6 +278,7 @@ class Scenario:
     sets: tuple[str, ...] = ()             # parameter sets of the scenario (the user's --set win)
     fault_criteria: object = None          # ctx -> [Criterion] instead of the RMS criteria (fault scenarios)
     ends_with_exit: bool = False           # the flight stack exiting is the scenario's end (bridge kill)
+    abort_on_crash: bool = True            # False: a crash is reported but the scenario goes on (fault figures)
 
 
 SCENARIOS = {
