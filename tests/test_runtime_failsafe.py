@@ -397,7 +397,8 @@ def test_degraded_allocation_gives_up_lift_not_attitude_when_a_lost_module_leave
     # what is missing is lift only: the residual is the lift given up (up to an idle rotor's clip to thrust_min)
     given_up = (1.0 - c.collective_fraction) * m.mass * desc.gravity
     assert abs(out.residual - given_up) <= desc.rotor.thrust_min
-    # 50 % on module 2: feasible, the wrench is met exactly with module 2 commanded at most thrust_max
+    # 50 % on module 2: feasible, the wrench is met with module 2 commanded at most thrust_max (the re-solve is on
+    # the snapshot's Q~; the residual on the full model, with the CoG shift of the new gimbal angles, is mN)
     c.set_module_effectiveness([1.0, 0.5, 1.0, 1.0])
     out = c.step(cs, Targets.hold(cs.position), DT, integrate=False)
-    assert out.residual < 1e-6 and out.thrust[1] <= desc.rotor.thrust_max + 1e-9
+    assert out.residual < 0.01 and out.thrust[1] <= desc.rotor.thrust_max + 1e-9

@@ -20,7 +20,7 @@ from params.robot_description import RobotDescription
 from . import pose_control as pc
 from . import two_stage as ts
 from .allocation import apply_limits, wrench_residual
-from .degraded import capped_allocation
+from .degraded import capped_allocation, kin_rot
 from .external import ExternalWrench, external_feedforward
 from .two_stage import (INFO_BRANCH, INFO_CONVERGED, INFO_ITER, INFO_ITER_REFINED, INFO_RESIDUAL, INFO_SATURATED,
                         METHOD_CONVENTIONAL, N_INFO, N_SING, allocate)
@@ -166,6 +166,7 @@ class Controller:
         self.module_cap = np.full(n, float(desc.rotor.thrust_max))
         self.effectiveness = np.ones(n)
         self.collective_fraction = 1.0     # < 1: the degraded allocation gave up this much of the lift
+        self._F_prev = None                # last degraded command's link-frame forces (None: not degraded)
         self._Qt = np.zeros((6, 3 * n))
         self._refresh_params()
 
@@ -272,6 +273,7 @@ class Controller:
             raise ValueError(f"module effectiveness must be {self.n} finite values")
         self.effectiveness = np.clip(r, 0.0, 1.0)
         self.module_cap[:] = self.effectiveness * self.desc.rotor.thrust_max
+        self._F_prev = None
 
     def _degraded(self, w_des, lam, phi, theta, info) -> None:
         """Re-solve the tick's allocation with the degraded modules' bounds (stage-1 vectored forces, eqs 48-53,
@@ -281,8 +283,12 @@ class Controller:
         m = self.model
         kin.vectored_force_matrix(m.R_des, m.link_R_root, m.rotor_p_root, m.cog_root, self._Qt)
         hold = self.cfg[ts.CFG_THRUST_MIN]
-        if not capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta, hold):
-            self._attitude_first(w_des, lam, phi, theta, hold)
+        # from the last degraded command, or on the first degraded tick from the nominal allocation without what
+        # the degraded modules cannot give
+        F0 = self._F_prev if self._F_prev is not None else self._forces(
+            np.minimum(lam * self.effectiveness, self.module_cap), phi, theta)
+        if not capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta, hold, F0):
+            self._attitude_first(w_des, lam, phi, theta, hold, F0)
         real = lam.copy()
         r = self.effectiveness
         for i in range(self.n):
@@ -294,11 +300,17 @@ class Controller:
                 lam[i] = 0.0          # a lost module: its fans off (thrust_min does not apply)
             real[i] = lam[i] * r[i]
         info[ts.INFO_SATURATED] = 1.0 if clipped else info[ts.INFO_SATURATED]
+        # the real link-frame forces of this command: the next tick's solve changes them as little as it can
+        self._F_prev = self._forces(real, phi, theta)
         a = m.arrays
         info[ts.INFO_RESIDUAL] = wrench_residual(w_des, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root,
                                                  m.s_fixed, a.total_mass, a.gimbal, m.R_des, real, phi, theta)
 
-    def _attitude_first(self, w_des, lam, phi, theta, hold: float, steps: int = 12) -> None:
+    def _forces(self, lam, phi, theta) -> np.ndarray:
+        """Link-frame vectored forces lambda R_x(phi) R_y(theta) e_z of every rotor (eq 51), stacked (3N)."""
+        return np.concatenate([lam[i] * kin_rot(phi[i], theta[i])[:, 2] for i in range(self.n)])
+
+    def _attitude_first(self, w_des, lam, phi, theta, hold: float, F0, steps: int = 12) -> None:
         """The remaining modules cannot give w_des within their bounds: keep the torque and the horizontal force
         and give up collective thrust, the largest fraction s of the {CoG} z force that still fits (bisection).
         The robot then descends level at the most lift it has instead of flipping."""
@@ -310,7 +322,7 @@ class Controller:
             s = 0.5 * (lo + hi)
             w[2] = s * w_des[2]
             t = (lam.copy(), phi.copy(), theta.copy())
-            if capped_allocation(self._Qt, w, self.module_cap, *t, hold):
+            if capped_allocation(self._Qt, w, self.module_cap, *t, hold, F0):
                 lo, best = s, t
             else:
                 hi = s

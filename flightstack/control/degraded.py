@@ -75,14 +75,16 @@ def angles_from_force(f) -> tuple[float, float, float]:
     return lam, phi, theta
 
 
-def capped_allocation(Qt, w, cap, lam, phi, theta, hold_below: float = 0.0) -> bool:
+def capped_allocation(Qt, w, cap, lam, phi, theta, hold_below: float = 0.0, F0=None) -> bool:
     """Minimum-norm vectored forces for w (eq 50) with |f_i| <= cap[i]; writes lam, phi, theta (per rotor).
 
     Rotors that would exceed their bound are fixed at it, in the direction the unconstrained solution gives them,
     and the others re-solve w minus the fixed rotors' wrench; this repeats (at most N times) until no free rotor
     exceeds its bound. A rotor with cap 0 is removed from the solve; one whose force is below `hold_below` keeps
-    its angles (see below). Returns True when w is met by the free rotors (False: too few rotors left, w is only
-    approximated)."""
+    its angles (see below). With F0 (link-frame forces, 3N, e.g. the last tick's) the solve is the smallest change
+    from F0 (F = F0 + Q~^# (w - Q~ F0)) instead of the smallest force: the gimbals then move only as much as the
+    wrench asks from tick to tick. Returns True when w is met by the free rotors (False: too few rotors left, w is
+    only approximated)."""
     Qt = np.asarray(Qt, dtype=float)
     n = Qt.shape[1] // 3
     cap = np.asarray(cap, dtype=float)
@@ -97,7 +99,11 @@ def capped_allocation(Qt, w, cap, lam, phi, theta, hold_below: float = 0.0) -> b
             break
         cols = np.concatenate([np.arange(3 * i, 3 * i + 3) for i in free])
         A = Qt[:, cols]
-        x = np.linalg.pinv(A) @ w_rest
+        if F0 is None:
+            x = np.linalg.pinv(A) @ w_rest
+        else:
+            x0 = np.asarray(F0, dtype=float)[cols]
+            x = x0 + np.linalg.pinv(A) @ (w_rest - A @ x0)
         exact = bool(np.linalg.norm(A @ x - w_rest) <= 1e-6 * max(1.0, float(np.linalg.norm(w_rest))))
         F[cols] = x
         over = [i for i in free if np.linalg.norm(F[3 * i:3 * i + 3]) > cap[i] + 1e-9]
