@@ -23,8 +23,10 @@ Modes (flightstack.link.modes.FlightMode, the HEARTBEAT custom_mode):
 
 Arming checks ("PreArm: <reason>", stable texts so the link announces each once): estimator initialised, IMU and
 mocap healthy, servo states fresh and without faults, battery at or above ARM_BATT_MIN_V, measured joints within
-ARM_JOINT_TOL of the commanded pose. Failsafe (minimal; the full set is a later issue): while flying, mocap silent
-for longer than FS_MOCAP_TMO -> LAND.
+ARM_JOINT_TOL of the commanded pose, and the failsafes' preconditions. Failsafes: while flying, mocap silent for
+longer than FS_MOCAP_TMO -> LAND; the others (runtime/failsafe.py, docs/failsafes.md) fire in `_run_failsafes` and
+act by parameter: report, hold, land, force-land (LAND at FS_FLAND_SPEED without horizontal position feedback or
+integrators), disarm.
 
 The commander implements the GCS link's CommandHandler: commands arrive between ticks and act from the next tick;
 a refused command changes nothing. Per tick, `update(inputs)` advances the mode machine and returns the setpoints
