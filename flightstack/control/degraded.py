@@ -107,6 +107,17 @@ def capped_allocation(Qt, w, cap, lam, phi, theta, hold_below: float = 0.0, F0=N
         exact = bool(np.linalg.norm(A @ x - w_rest) <= 1e-6 * max(1.0, float(np.linalg.norm(w_rest))))
         F[cols] = x
         over = [i for i in free if np.linalg.norm(F[3 * i:3 * i + 3]) > cap[i] + 1e-9]
+        if hold_below > 0.0:
+            # a rotor asked to push against its present thrust direction would have to swing its gimbal by more
+            # than pi/2 (seconds of servo travel, pushing the wrong way meanwhile): it idles along its present
+            # direction instead and the others re-solve
+            back = [i for i in free if i not in over and float(F[3 * i:3 * i + 3] @ kin_rot(phi[i], theta[i])[:, 2]) < 0.0]
+            for i in back:
+                F[3 * i:3 * i + 3] = hold_below * kin_rot(phi[i], theta[i])[:, 2]
+                fixed[i] = True
+                w_rest = w_rest - Qt[:, 3 * i:3 * i + 3] @ F[3 * i:3 * i + 3]
+            if back and not over:
+                continue
         if not over:
             break
         for i in over:
