@@ -402,3 +402,21 @@ def test_degraded_allocation_gives_up_lift_not_attitude_when_a_lost_module_leave
     c.set_module_effectiveness([1.0, 0.5, 1.0, 1.0])
     out = c.step(cs, Targets.hold(cs.position), DT, integrate=False)
     assert out.residual < 0.01 and out.thrust[1] <= desc.rotor.thrust_max + 1e-9
+
+
+def test_degraded_allocation_never_flips_a_gimbal_to_push_backwards():
+    """Rolling after a total loss, the unconstrained re-solve would swing module 3's gimbal by ~2.9 rad to push
+    down; with the rule, every rotor's thrust stays within 90 degrees of its present direction."""
+    from flightstack.control.controller import Controller, Targets
+    from flightstack.control.degraded import kin_rot
+    desc = load_description()
+    c = Controller(desc, ParameterRegistry())
+    c.update_model(np.array(desc.pose("normal").q), np.zeros(4), np.zeros(4))
+    c.set_module_effectiveness([0.0, 1.0, 1.0, 1.0])
+    for roll, rate in ((0.1, 1.7), (0.34, 3.1)):
+        cs = c.cog_state(np.zeros(3), np.zeros(3), rot_from_rpy(roll, 0.0, 0.0), np.array([rate, 0.0, 0.0]))
+        out = c.step(cs, Targets.hold(cs.position), DT, integrate=False)
+        for i in range(1, 4):
+            u_now, u_new = kin_rot(0.0, 0.0)[:, 2], kin_rot(out.phi[i], out.theta[i])[:, 2]
+            assert float(u_now @ u_new) > 0.0, (roll, i, out.phi, out.theta)
+        assert out.thrust[0] == 0.0 and np.all(out.thrust <= desc.rotor.thrust_max + 1e-9)
