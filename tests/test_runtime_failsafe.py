@@ -238,7 +238,7 @@ def test_force_landing_has_no_horizontal_position_feedback_and_no_integrators():
 
 
 def test_gcs_loss_only_after_a_heartbeat_and_after_the_timeout():
-    p = Plant()
+    p = Plant(FS_GCS_ENABLE=1)
     p.hover()
     p.tick(int(6.0 / DT))                 # no GCS heard ever: nothing
     assert p.c.mode == FlightMode.HOVER
@@ -341,7 +341,7 @@ def test_report_only_action_changes_no_mode_and_on_the_ground_actions_disarm():
     p.battery = 20.0
     p.tick(150)
     assert p.c.mode == FlightMode.HOVER and "reporting only" in p.failsafe_texts()[0]
-    p2 = Plant()
+    p2 = Plant(FS_GCS_ENABLE=1)
     p2.tick(5)
     assert p2.c.arm(False).result == MAV_RESULT_ACCEPTED
     p2.gcs_t = p2.t

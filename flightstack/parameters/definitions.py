@@ -183,8 +183,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     P("FS_THR_LOSS_T", 0.15, 0.0, 2.0, "s", "Rotor thrust loss: how long the deficit must persist."),
     P("FS_THR_LOSS_ACT", 2, 0, 4, "", "Rotor thrust loss action (after the allocation degrades the module).",
       False, "int"),
-    P("FS_GCS_ENABLE", 1, 0, 1, "", "1 = GCS-loss failsafe on (acts only after a GCS heartbeat was heard; "
-      "ArduPilot FS_GCS_ENABLE).", False, "int"),
+    P("FS_GCS_ENABLE", 0, 0, 1, "", "1 = GCS-loss failsafe on (acts only after a GCS heartbeat was heard; off "
+      "by default as ArduPilot's FS_GCS_ENABLE: one-shot tools such as `dragon gcs arm` are GCSs that leave).",
+      False, "int"),
     P("FS_GCS_TIMEOUT", 5.0, 0.5, 120, "s", "GCS heartbeat silence that triggers the GCS-loss failsafe (ArduPilot "
       "default 5 s)."),
     P("FS_GCS_ACT", 2, 0, 4, "", "GCS-loss action.", False, "int"),

@@ -197,8 +197,8 @@ FAULTS = (
           "0.5 s mocap dropout (at FS_MOCAP_TMO): the estimate bridges it; the scenario lands 3 s later",
           land_after_s=3.0),
     Fault("fs-mocap-5", (_at(0, "mocap_dropout:5"),), "mocap lost", "5 s mocap outage: mocap failsafe, land"),
-    Fault("fs-gcs-loss", (), "GCS lost", "the ground station's heartbeats stop: GCS failsafe after "
-          "FS_GCS_TIMEOUT, land", action="gcs_silent"),
+    Fault("fs-gcs-loss", (), "GCS lost", "FS_GCS_ENABLE 1 and the ground station's heartbeats stop: GCS "
+          "failsafe after FS_GCS_TIMEOUT, land", sets=("FS_GCS_ENABLE=1",), action="gcs_silent"),
     Fault("fs-battery", (_at(0, "battery_soc:0.25"),), "battery low",
           "the pack sags to ~20.1 V under load (below FS_BATT_MIN_V): battery failsafe, land"),
     Fault("fs-battery-crit", (_at(0, "battery_soc:0.08"),), "battery critical",
