@@ -164,6 +164,8 @@ def run(args) -> int:
             rc = 3
         except Terminated:
             say("stopped in a wait")
+        if vehicle.sensor_link_lost_armed:
+            rc = 4                       # the bridge went away in flight: the loop could not go on
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         vehicle.close()

@@ -274,6 +274,11 @@ class Scenario:
     pos_limit: tuple[float, float, float]
     att_limit: tuple[float, float, float]
     note: str
+    bridge_args: tuple[str, ...] = ()      # extra `dragon sim` arguments (fault events; later ones win)
+    sets: tuple[str, ...] = ()             # parameter sets of the scenario (the user's --set win)
+    fault_criteria: object = None          # ctx -> [Criterion] instead of the RMS criteria (fault scenarios)
+    ends_with_exit: bool = False           # the flight stack exiting is the scenario's end (bridge kill)
+    abort_on_crash: bool = True            # False: a crash is reported but the scenario goes on (fault figures)
 
 
 SCENARIOS = {
@@ -309,3 +314,4 @@ SCENARIO_POSES: dict[str, tuple[str, ...]] = {
     "hover": ("normal", "transformed"),          # a transform to `transformed` is commanded (and DENIED) on the ground
     "transform": ("normal", "transformed"),
 }
+from . import fault_scenarios  # noqa: E402,F401  (registers the fs-* fault scenarios into SCENARIOS)
