@@ -13,6 +13,16 @@ def test_bench_sitl_json_contract(capsys):
         assert out[key] > 0, key
     assert out["hover_tick_us_p50"] > 0 and out["hover_sim_s"] > 2
     assert out["hover_rtf_runs"] == [out["hover_rtf"]]          # one run: the best is that run
+    # self-referenced figures: ratios to MuJoCo's bare step for the robot in the air, measured in the same run
+    assert out["mj_step_us_air"] > 0 and out["mj_step_us_air_runs"] == [out["mj_step_us_air"]]
+    assert out["bridge_vs_mj_step_runs"] == [out["bridge_vs_mj_step"]]
+    assert abs(out["bridge_step_us"] - 1e3 / out["physics_rtf"]) <= 0.01 * out["bridge_step_us"]
+    assert abs(out["bridge_vs_mj_step"] - out["bridge_step_us"] / out["mj_step_us_air"]) \
+        <= 0.01 * out["bridge_vs_mj_step"]
+    assert out["bridge_vs_mj_step"] > 1.0  # the bridge steps MuJoCo and does more
+    assert out["hover_vs_bare_physics_runs"] == [out["hover_vs_bare_physics"]]
+    bare_s = out["hover_sim_s"] * 1000 * out["hover_mj_step_us_air"] * 1e-6
+    assert abs(out["hover_vs_bare_physics"] - out["hover_wall_s"] / bare_s) <= 0.01 * out["hover_vs_bare_physics"]
 
 
 def test_sitl_plots_its_own_log(capsys, tmp_path):

@@ -23,18 +23,32 @@ def _hover(seconds: float, seed: int, sets: list[str], realtime: bool = False) -
 
 
 def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1) -> dict:
-    """Best of `repeats` hover flights (the machine is shared; the best run is the least disturbed one)."""
-    best, all_rtf = None, []
+    """Best of `repeats` hover flights (the machine is shared; the best run is the least disturbed one), each
+    referenced to MuJoCo's bare step for the robot in the air measured before and after it (the lower of the
+    two): hover_vs_bare_physics = wall time / (simulated time at 1 kHz x mj_step_us_air), i.e. how many times
+    the bare physics of the same simulated time the whole lockstep SITL costs."""
+    from tools.bench_sitl import mj_step_us_air
+    from tools.sitl.runner import physics_hz_for
+    best, runs = None, []
     for _ in range(max(1, repeats)):
+        before = mj_step_us_air()
         r = _hover(seconds, seed, [])
         if not r["completed"]:
             raise RuntimeError(f"hover scenario failed: {r['error']}")
-        all_rtf.append(r["realtime_factor"])
-        if best is None or r["realtime_factor"] > best["realtime_factor"]:
-            best = r
-    return {"hover_rtf": best["realtime_factor"], "hover_rtf_runs": all_rtf, "hover_sim_s": best["sim_time_s"],
-            "hover_wall_s": best["wall_time_s"], "hover_startup_s": best["startup_s"],
-            "hover_tick_us_p50": best["loop"]["tick_us_p50"], "hover_tick_us_p99": best["loop"]["tick_us_p99"]}
+        mj = min(before, mj_step_us_air())
+        bare_s = r["sim_time_s"] * physics_hz_for(100.0) * mj * 1e-6  # the hover flies at 100 Hz
+        run = {"r": r, "mj": mj, "ratio": r["wall_time_s"] / bare_s}
+        runs.append(run)
+        if best is None or run["ratio"] < best["ratio"]:
+            best = run
+    r = best["r"]
+    return {"hover_rtf": max(x["r"]["realtime_factor"] for x in runs), "hover_rtf_runs": [x["r"]["realtime_factor"] for x in runs],
+            "hover_mj_step_us_air": round(best["mj"], 2),
+            "hover_mj_step_us_air_runs": [round(x["mj"], 2) for x in runs],
+            "hover_vs_bare_physics": round(best["ratio"], 3),
+            "hover_vs_bare_physics_runs": [round(x["ratio"], 3) for x in runs],
+            "hover_sim_s": r["sim_time_s"], "hover_wall_s": r["wall_time_s"], "hover_startup_s": r["startup_s"],
+            "hover_tick_us_p50": r["loop"]["tick_us_p50"], "hover_tick_us_p99": r["loop"]["tick_us_p99"]}
 
 
 def loop_timing(rate_hz: float, seconds: float = 10.0, realtime: bool = False, seed: int = 0) -> dict:

@@ -4,7 +4,13 @@ physics_rtf: robot alone in the air at its hover thrust (normal form), 1 kHz phy
 per-period work except sockets (ESC inversion, rotor lag, servo models, sensor models) at a 100 Hz frame rate.
 physics_contacts_rtf: the same in the plate scene with the robot resting on the floor (robot-floor contacts,
 the plate asleep on its frame). Also: the raw MuJoCo step cost, the frame encode cost and, unless --no-link,
-a lockstep TCP loopback run against the minimal reference client in a second process."""
+a lockstep TCP loopback run against the minimal reference client in a second process.
+
+The machines differ and drift (MuJoCo's own step for the robot took 12, 20 and 37 us on these VMs within days), so
+the figures that matter are ratios to `mj_step_us_air`, MuJoCo's bare `mj_step` for the robot hovering in the air,
+measured beside every run (before and after it; the lower is the less disturbed): `bridge_vs_mj_step` = the
+bridge's whole cost per physics step / mj_step_us_air, and `hover_vs_bare_physics` = the lockstep hover's wall
+time / (its simulated time in bare physics steps). Every run is listed; the headline figure is the best run."""
 from __future__ import annotations
 
 import subprocess
@@ -23,17 +29,46 @@ def _hover_fans(sim):
     return np.repeat(lam / 2, 2)
 
 
-def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
+def _hover_start(scene: str = "empty"):
+    """A simulator in the air at its hover thrust (normal form) and the hover command."""
     from sim_bridge.hardware import thrust_to_duty
     from sim_bridge.simulator import SimConfig, Simulator
-    pos = (0.0, 0.0, 2.0) if airborne else None
-    sim = Simulator(scene=scene, config=SimConfig(initial_position=pos))
-    fans = _hover_fans(sim) if airborne else np.zeros(sim.n_fans)
-    sim = Simulator(scene=scene, config=SimConfig(initial_position=pos,
-                                                   initial_thrust=tuple(fans) if airborne else None))
-    q = sim.backend.servo_angles()
-    duty = thrust_to_duty(fans, sim.battery.voltage, sim.desc.esc) if airborne else np.zeros(sim.n_fans)
-    cmd = sim.command_from_physical(duty, q, armed=airborne)
+    pos = (0.0, 0.0, 2.0)
+    fans = _hover_fans(Simulator(scene=scene, config=SimConfig(initial_position=pos)))
+    sim = Simulator(scene=scene, config=SimConfig(initial_position=pos, initial_thrust=tuple(fans)))
+    duty = thrust_to_duty(fans, sim.battery.voltage, sim.desc.esc)
+    return sim, sim.command_from_physical(duty, sim.backend.servo_angles())
+
+
+_AIR: list = []
+
+
+def mj_step_us_air(n: int = 2000) -> float:
+    """MuJoCo's bare `mj_step` [us] for the robot in the air at hover thrust (a fresh copy of the hover start
+    state every call, so every measurement steps the same flight)."""
+    import copy
+
+    import mujoco
+    if not _AIR:
+        sim, _ = _hover_start()
+        sim.backend.d.ctrl[:] = sim._rows[0]  # the hover controls (fan thrust targets, servo angles)
+        _AIR.append((sim.backend.m, copy.copy(sim.backend.d)))
+    m, d0 = _AIR[0]
+    d = copy.copy(d0)
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for _ in range(n):
+        step(m, d)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
+    from sim_bridge.simulator import Simulator
+    if airborne:
+        sim, cmd = _hover_start(scene)
+    else:
+        sim = Simulator(scene=scene)
+        cmd = sim.command_from_physical(np.zeros(sim.n_fans), sim.backend.servo_angles(), armed=False)
     for _ in range(50):  # warm up (objects fall asleep)
         sim.step(cmd)
     n = int(round(seconds * sim.cfg.rate_hz))
@@ -43,6 +78,15 @@ def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
     wall = time.perf_counter() - t0
     raw = _raw_step_us(sim)
     return n / sim.cfg.rate_hz / wall, raw
+
+
+def _air_run(seconds: float) -> dict:
+    """One in-air bridge run with MuJoCo's bare step measured before and after it."""
+    before = mj_step_us_air()
+    rtf, _ = _run("empty", seconds, True)
+    mj = min(before, mj_step_us_air())
+    step_us = 1e3 / rtf  # wall time per 1 ms physics step
+    return {"rtf": rtf, "mj_step_us": mj, "step_us": step_us, "ratio": step_us / mj}
 
 
 def _raw_step_us(sim, n: int = 2000) -> float:
@@ -99,12 +143,18 @@ def _link_rtf(seconds: float) -> float:
 def bench_sitl(args) -> dict:
     seconds = float(getattr(args, "seconds", 5.0))
     repeats = max(1, int(getattr(args, "repeats", 2)))
-    air = [_run("empty", seconds, True) for _ in range(repeats)]
+    air = [_air_run(seconds) for _ in range(repeats)]
     contact = [_run("plate", seconds, False) for _ in range(repeats)]
+    best = min(air, key=lambda r: r["ratio"])
     out = {
-        "physics_rtf": round(max(r for r, _ in air), 2),
+        "physics_rtf": round(max(r["rtf"] for r in air), 2),
         "physics_contacts_rtf": round(max(r for r, _ in contact), 2),
-        "mj_step_us_air": round(min(u for _, u in air), 2),
+        "mj_step_us_air": round(min(r["mj_step_us"] for r in air), 2),
+        "bridge_step_us": round(best["step_us"], 2),
+        "bridge_vs_mj_step": round(best["ratio"], 3),
+        "bridge_vs_mj_step_runs": [round(r["ratio"], 3) for r in air],
+        "bridge_step_us_runs": [round(r["step_us"], 2) for r in air],
+        "mj_step_us_air_runs": [round(r["mj_step_us"], 2) for r in air],
         "mj_step_us_contacts": round(min(u for _, u in contact), 2),
         "frame_encode_us": round(_encode_us(), 1),
         "physics_hz": 1000, "rate_hz": 100, "seconds": seconds, "repeats": repeats,
