@@ -29,13 +29,30 @@ def _hover_fans(sim):
     return np.repeat(lam / 2, 2)
 
 
+PROFILE = ["realistic"]  # the simulated world of the in-process runs (`--profile`; `dragon sim`'s default)
+
+
+def _config(**kw):
+    """SimConfig of the bench's profile, as `dragon sim` builds it with its default options."""
+    from types import SimpleNamespace
+
+    from sim_bridge.profiles import load_profile
+    from sim_bridge.sensors import SensorConfig
+    from sim_bridge.simulator import SimConfig
+    from tools.cmd_sim import _sensor_config
+    profile = load_profile(PROFILE[0])
+    opts = SimpleNamespace(imu_hz=None, mocap_latency=0.0, mocap_dropout=0.0, thrust_noise=None)
+    sensors, thrust_noise = _sensor_config(opts, profile, SensorConfig)
+    return SimConfig(sensors=sensors, thrust_noise=thrust_noise, profile=profile, **kw)
+
+
 def _hover_start(scene: str = "empty"):
     """A simulator in the air at its hover thrust (normal form) and the hover command."""
     from sim_bridge.hardware import thrust_to_duty
-    from sim_bridge.simulator import SimConfig, Simulator
+    from sim_bridge.simulator import Simulator
     pos = (0.0, 0.0, 2.0)
-    fans = _hover_fans(Simulator(scene=scene, config=SimConfig(initial_position=pos)))
-    sim = Simulator(scene=scene, config=SimConfig(initial_position=pos, initial_thrust=tuple(fans)))
+    fans = _hover_fans(Simulator(scene=scene, config=_config(initial_position=pos)))
+    sim = Simulator(scene=scene, config=_config(initial_position=pos, initial_thrust=tuple(fans)))
     duty = thrust_to_duty(fans, sim.battery.voltage, sim.desc.esc)
     return sim, sim.command_from_physical(duty, sim.backend.servo_angles())
 
@@ -67,7 +84,7 @@ def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
     if airborne:
         sim, cmd = _hover_start(scene)
     else:
-        sim = Simulator(scene=scene)
+        sim = Simulator(scene=scene, config=_config())
         cmd = sim.command_from_physical(np.zeros(sim.n_fans), sim.backend.servo_angles(), armed=False)
     for _ in range(50):  # warm up (objects fall asleep)
         sim.step(cmd)
@@ -141,6 +158,7 @@ def _link_rtf(seconds: float) -> float:
 
 
 def bench_sitl(args) -> dict:
+    PROFILE[0] = getattr(args, "profile", None) or "realistic"
     seconds = float(getattr(args, "seconds", 5.0))
     repeats = max(1, int(getattr(args, "repeats", 2)))
     air = [_air_run(seconds) for _ in range(repeats)]
@@ -157,7 +175,7 @@ def bench_sitl(args) -> dict:
         "mj_step_us_air_runs": [round(r["mj_step_us"], 2) for r in air],
         "mj_step_us_contacts": round(min(u for _, u in contact), 2),
         "frame_encode_us": round(_encode_us(), 1),
-        "physics_hz": 1000, "rate_hz": 100, "seconds": seconds, "repeats": repeats,
+        "physics_hz": 1000, "rate_hz": 100, "seconds": seconds, "repeats": repeats, "profile": PROFILE[0],
     }
     if not getattr(args, "no_link", False):
         out["lockstep_link_rtf"] = round(max(_link_rtf(min(seconds, 5.0)) for _ in range(repeats)), 2)
