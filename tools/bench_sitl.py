@@ -1,7 +1,8 @@
 """`dragon bench sitl`: how fast the SITL bridge's physics runs on this machine (real-time factors).
 
 physics_rtf: robot alone in the air at its hover thrust (normal form), 1 kHz physics, the bridge's whole
-per-period work except sockets (ESC inversion, rotor lag, servo models, sensor models) at a 100 Hz frame rate.
+per-period work except sockets (ESC inversion, rotor lag, servo models, sensor models) at a 100 Hz frame rate, in
+blocks of 1 s from the hover start (open loop, a drawn robot would otherwise fall to the floor within seconds).
 physics_contacts_rtf: the same in the plate scene with the robot resting on the floor (robot-floor contacts,
 the plate asleep on its frame). Also: the raw MuJoCo step cost, the frame encode cost and, unless --no-link,
 a lockstep TCP loopback run against the minimal reference client in a second process.
@@ -58,6 +59,7 @@ def _hover_start(scene: str = "empty"):
 
 
 _AIR: list = []
+AIR_BLOCK_FRAMES = 100
 
 
 def mj_step_us_air(n: int = 2000) -> float:
@@ -89,10 +91,19 @@ def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
     for _ in range(50):  # warm up (objects fall asleep)
         sim.step(cmd)
     n = int(round(seconds * sim.cfg.rate_hz))
-    t0 = time.perf_counter()
-    for _ in range(n):
-        sim.step(cmd)
-    wall = time.perf_counter() - t0
+    # in the air: blocks of 1 s from the hover start (the open-loop hover command of a drawn robot, whose fans
+    # differ, lets it fall to the floor within a few seconds; the reference mj_step_us_air is in the air)
+    block = AIR_BLOCK_FRAMES if airborne else n
+    wall, done = 0.0, 0
+    while done < n:
+        if airborne:
+            sim.reset()
+        k = min(block, n - done)
+        t0 = time.perf_counter()
+        for _ in range(k):
+            sim.step(cmd)
+        wall += time.perf_counter() - t0
+        done += k
     raw = _raw_step_us(sim)
     return n / sim.cfg.rate_hz / wall, raw
 
