@@ -17,12 +17,13 @@ from __future__ import annotations
 import time
 
 
-def _hover(seconds: float, seed: int, sets: list[str], realtime: bool = False) -> dict:
+def _hover(seconds: float, seed: int, sets: list[str], realtime: bool = False, profile: str = "realistic") -> dict:
     from tools.sitl.runner import SitlOptions, run_scenario
-    return run_scenario(SitlOptions("hover", duration=seconds, seed=seed, sets=sets, realtime=realtime))
+    return run_scenario(SitlOptions("hover", duration=seconds, seed=seed, sets=sets, realtime=realtime,
+                                    profile=profile))
 
 
-def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1) -> dict:
+def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1, profile: str = "realistic") -> dict:
     """Best of `repeats` hover flights (the machine is shared; the best run is the least disturbed one), each
     referenced to MuJoCo's bare step for the robot in the air measured before and after it (the lower of the
     two): hover_vs_bare_physics = wall time / (simulated time at 1 kHz x mj_step_us_air), i.e. how many times
@@ -32,7 +33,7 @@ def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1) -> dict:
     best, runs = None, []
     for _ in range(max(1, repeats)):
         before = mj_step_us_air()
-        r = _hover(seconds, seed, [])
+        r = _hover(seconds, seed, [], profile=profile)
         if not r["completed"]:
             raise RuntimeError(f"hover scenario failed: {r['error']}")
         mj = min(before, mj_step_us_air())

@@ -193,5 +193,6 @@ def bench_sitl(args) -> dict:
     if not getattr(args, "no_hover", False):
         # the whole SITL: bridge and flight stack processes plus the scenario driver, lockstep (tools.bench_hover)
         from tools.bench_hover import hover_rtf
-        out.update(hover_rtf(seconds=float(getattr(args, "hover_seconds", 10.0)), repeats=repeats))
+        out.update(hover_rtf(seconds=float(getattr(args, "hover_seconds", 10.0)), repeats=repeats,
+                             profile=PROFILE[0]))
     return out
