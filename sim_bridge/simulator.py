@@ -112,7 +112,8 @@ class Simulator:
             self.speed_limit = np.array([m.max_speed for m in sm])
             self.servo_delay = np.array([m.write_latency for m in sm])
             self.servos = ServoTrajectory(self.servo_delay, self.speed_limit, self.dt, self.n_sub)
-            self.esc_curve = EscCurve(self.thrust_map, self.draws.thrust_factor)
+            self.esc_curve = EscCurve(self.thrust_map, self.draws.thrust_factor,
+                                      interpolate=self.profile["rotor"]["esc_curve"] >= 0.5)
             self.readout = ServoReadout(sm, self.scales.scale)
             self.robot_mass = float(self.built.model.body_subtreemass[b.root_body])
         self._wind_on = self.cfg.wind is not None and (self.cfg.wind.speed > 0 or self.cfg.wind.turbulence)
@@ -151,9 +152,9 @@ class Simulator:
             self.mocap = MocapModel(cfg.sensors, rng_mocap)
         else:
             p = self.profile
-            self.imu = BoardImu(dict(p["imu"], rate_hz=cfg.sensors.imu_hz), rng_imu, self.draws.imu_gyro_bias, self.draws.imu_accel_bias,
-                                self.n_fans, self.robot_mass, max(r.max_thrust for r in self.desc.esc.references),
-                                p["rotor"]["max_speed_hz"])
+            self.imu = BoardImu(dict(p["imu"], rate_hz=cfg.sensors.imu_hz), rng_imu, self.draws.imu_gyro_bias,
+                                self.draws.imu_accel_bias, self.n_fans, self.robot_mass,
+                                max(r.max_thrust for r in self.desc.esc.references), p["rotor"]["max_speed_hz"])
             self.mocap = MocapModel(cfg.sensors, rng_mocap, jitter_mean=p["mocap"]["jitter_mean_s"],
                                     stamp_on_arrival=True)
             self.readout.reset()
