@@ -14,6 +14,7 @@ def test_bench_sitl_json_contract(capsys):
     assert out["hover_tick_us_p50"] > 0 and out["hover_sim_s"] > 2
     assert out["hover_rtf_runs"] == [out["hover_rtf"]]          # one run: the best is that run
     # self-referenced figures: ratios to MuJoCo's bare step for the robot in the air, measured in the same run
+    # (1 s: one block, so the ratio is exactly that block's bridge step over its bare step)
     assert out["mj_step_us_air"] > 0 and out["mj_step_us_air_runs"] == [out["mj_step_us_air"]]
     assert out["bridge_vs_mj_step_runs"] == [out["bridge_vs_mj_step"]]
     assert abs(out["bridge_step_us"] - 1e3 / out["physics_rtf"]) <= 0.01 * out["bridge_step_us"]

@@ -2,14 +2,16 @@
 
 physics_rtf: robot alone in the air at its hover thrust (normal form), 1 kHz physics, the bridge's whole
 per-period work except sockets (ESC inversion, rotor lag, servo models, sensor models) at a 100 Hz frame rate, in
-blocks of 1 s from the hover start (open loop, a drawn robot would otherwise fall to the floor within seconds).
+blocks of 1 s from the hover start (open loop, a drawn robot would otherwise fall to the floor within seconds), each
+followed by a block of bare MuJoCo steps over the same simulated time (the reference).
 physics_contacts_rtf: the same in the plate scene with the robot resting on the floor (robot-floor contacts,
 the plate asleep on its frame). Also: the raw MuJoCo step cost, the frame encode cost and, unless --no-link,
 a lockstep TCP loopback run against the minimal reference client in a second process.
 
 The machines differ and drift (MuJoCo's own step for the robot took 12, 20 and 37 us on these VMs within days), so
 the figures that matter are ratios to `mj_step_us_air`, MuJoCo's bare `mj_step` for the robot hovering in the air,
-measured beside every run (before and after it; the lower is the less disturbed): `bridge_vs_mj_step` = the
+measured beside every run (in-air bridge runs: after each of its 1 s blocks, the run's figure the median of its
+block ratios; the hover: before and after it, the lower): `bridge_vs_mj_step` = the
 bridge's whole cost per physics step / mj_step_us_air, and `hover_vs_bare_physics` = the lockstep hover's wall
 time / (its simulated time in bare physics steps). Every run is listed; the headline figure is the best run."""
 from __future__ import annotations
@@ -69,8 +71,7 @@ def mj_step_us_air(n: int = 2000) -> float:
 
     import mujoco
     if not _AIR:
-        sim, _ = _hover_start()
-        sim.backend.d.ctrl[:] = sim._rows[0]  # the hover controls (fan thrust targets, servo angles)
+        sim, _ = _hover_start()  # its controls are the hover thrusts and the servos' start angles
         _AIR.append((sim.backend.m, copy.copy(sim.backend.d)))
     m, d0 = _AIR[0]
     d = copy.copy(d0)
@@ -81,40 +82,43 @@ def mj_step_us_air(n: int = 2000) -> float:
     return (time.perf_counter() - t0) / n * 1e6
 
 
-def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
+def _run(scene: str, seconds: float) -> tuple[float, float]:
+    """The robot resting on the floor of `scene`, disarmed: real-time factor and the raw step after it."""
     from sim_bridge.simulator import Simulator
-    if airborne:
-        sim, cmd = _hover_start(scene)
-    else:
-        sim = Simulator(scene=scene, config=_config())
-        cmd = sim.command_from_physical(np.zeros(sim.n_fans), sim.backend.servo_angles(), armed=False)
+    sim = Simulator(scene=scene, config=_config())
+    cmd = sim.command_from_physical(np.zeros(sim.n_fans), sim.backend.servo_angles(), armed=False)
     for _ in range(50):  # warm up (objects fall asleep)
         sim.step(cmd)
     n = int(round(seconds * sim.cfg.rate_hz))
-    # in the air: blocks of 1 s from the hover start (the open-loop hover command of a drawn robot, whose fans
-    # differ, lets it fall to the floor within a few seconds; the reference mj_step_us_air is in the air)
-    block = AIR_BLOCK_FRAMES if airborne else n
-    wall, done = 0.0, 0
-    while done < n:
-        if airborne:
-            sim.reset()
-        k = min(block, n - done)
-        t0 = time.perf_counter()
-        for _ in range(k):
-            sim.step(cmd)
-        wall += time.perf_counter() - t0
-        done += k
+    t0 = time.perf_counter()
+    for _ in range(n):
+        sim.step(cmd)
+    wall = time.perf_counter() - t0
     raw = _raw_step_us(sim)
     return n / sim.cfg.rate_hz / wall, raw
 
 
 def _air_run(seconds: float) -> dict:
-    """One in-air bridge run with MuJoCo's bare step measured before and after it."""
-    before = mj_step_us_air()
-    rtf, _ = _run("empty", seconds, True)
-    mj = min(before, mj_step_us_air())
-    step_us = 1e3 / rtf  # wall time per 1 ms physics step
-    return {"rtf": rtf, "mj_step_us": mj, "step_us": step_us, "ratio": step_us / mj}
+    """One in-air bridge run, its 1 s blocks interleaved with blocks of MuJoCo's bare step over the same
+    simulated time (on a loaded machine the load changes within seconds; a reference taken beside each block
+    follows it): the run's ratio is the median of its block ratios, its mj_step_us the median bare step."""
+    sim, cmd = _hover_start()
+    for _ in range(50):  # warm up
+        sim.step(cmd)
+    n_blocks = max(1, int(round(seconds * sim.cfg.rate_hz / AIR_BLOCK_FRAMES)))
+    steps = AIR_BLOCK_FRAMES * sim.n_sub
+    bridge_us, bare_us = [], []
+    for _ in range(n_blocks):
+        sim.reset()
+        t0 = time.perf_counter()
+        for _ in range(AIR_BLOCK_FRAMES):
+            sim.step(cmd)
+        bridge_us.append((time.perf_counter() - t0) / steps * 1e6)
+        bare_us.append(mj_step_us_air(steps))
+    ratios = [b / m for b, m in zip(bridge_us, bare_us)]
+    step_us = float(np.median(bridge_us))  # wall time per 1 ms physics step
+    return {"rtf": 1e3 / step_us, "mj_step_us": float(np.median(bare_us)), "step_us": step_us,
+            "ratio": float(np.median(ratios))}
 
 
 def _raw_step_us(sim, n: int = 2000) -> float:
@@ -173,7 +177,7 @@ def bench_sitl(args) -> dict:
     seconds = float(getattr(args, "seconds", 5.0))
     repeats = max(1, int(getattr(args, "repeats", 2)))
     air = [_air_run(seconds) for _ in range(repeats)]
-    contact = [_run("plate", seconds, False) for _ in range(repeats)]
+    contact = [_run("plate", seconds) for _ in range(repeats)]
     best = min(air, key=lambda r: r["ratio"])
     out = {
         "physics_rtf": round(max(r["rtf"] for r in air), 2),
