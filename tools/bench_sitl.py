@@ -1,10 +1,19 @@
 """`dragon bench sitl`: how fast the SITL bridge's physics runs on this machine (real-time factors).
 
 physics_rtf: robot alone in the air at its hover thrust (normal form), 1 kHz physics, the bridge's whole
-per-period work except sockets (ESC inversion, rotor lag, servo models, sensor models) at a 100 Hz frame rate.
+per-period work except sockets (ESC inversion, rotor lag, servo models, sensor models) at a 100 Hz frame rate, in
+blocks of 1 s from the hover start (open loop, a drawn robot would otherwise fall to the floor within seconds), each
+followed by a block of bare MuJoCo steps over the same simulated time (the reference).
 physics_contacts_rtf: the same in the plate scene with the robot resting on the floor (robot-floor contacts,
 the plate asleep on its frame). Also: the raw MuJoCo step cost, the frame encode cost and, unless --no-link,
-a lockstep TCP loopback run against the minimal reference client in a second process."""
+a lockstep TCP loopback run against the minimal reference client in a second process.
+
+The machines differ and drift (MuJoCo's own step for the robot took 12, 20 and 37 us on these VMs within days), so
+the figures that matter are ratios to `mj_step_us_air`, MuJoCo's bare `mj_step` for the robot hovering in the air,
+measured beside every run (in-air bridge runs: after each of its 1 s blocks, the run's figure the median of its
+block ratios; the hover: before and after it, the lower): `bridge_vs_mj_step` = the
+bridge's whole cost per physics step / mj_step_us_air, and `hover_vs_bare_physics` = the lockstep hover's wall
+time / (its simulated time in bare physics steps). Every run is listed; the headline figure is the best run."""
 from __future__ import annotations
 
 import os
@@ -24,17 +33,61 @@ def _hover_fans(sim):
     return np.repeat(lam / 2, 2)
 
 
-def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
+PROFILE = ["realistic"]  # the simulated world of the in-process runs (`--profile`; `dragon sim`'s default)
+
+
+def _config(**kw):
+    """SimConfig of the bench's profile, as `dragon sim` builds it with its default options."""
+    from types import SimpleNamespace
+
+    from sim_bridge.profiles import load_profile
+    from sim_bridge.sensors import SensorConfig
+    from sim_bridge.simulator import SimConfig
+    from tools.cmd_sim import _sensor_config
+    profile = load_profile(PROFILE[0])
+    opts = SimpleNamespace(imu_hz=None, mocap_latency=0.0, mocap_dropout=0.0, thrust_noise=None)
+    sensors, thrust_noise = _sensor_config(opts, profile, SensorConfig)
+    return SimConfig(sensors=sensors, thrust_noise=thrust_noise, profile=profile, **kw)
+
+
+def _hover_start(scene: str = "empty"):
+    """A simulator in the air at its hover thrust (normal form) and the hover command."""
     from sim_bridge.hardware import thrust_to_duty
-    from sim_bridge.simulator import SimConfig, Simulator
-    pos = (0.0, 0.0, 2.0) if airborne else None
-    sim = Simulator(scene=scene, config=SimConfig(initial_position=pos))
-    fans = _hover_fans(sim) if airborne else np.zeros(sim.n_fans)
-    sim = Simulator(scene=scene, config=SimConfig(initial_position=pos,
-                                                   initial_thrust=tuple(fans) if airborne else None))
-    q = sim.backend.servo_angles()
-    duty = thrust_to_duty(fans, sim.battery.voltage, sim.desc.esc) if airborne else np.zeros(sim.n_fans)
-    cmd = sim.command_from_physical(duty, q, armed=airborne)
+    from sim_bridge.simulator import Simulator
+    pos = (0.0, 0.0, 2.0)
+    fans = _hover_fans(Simulator(scene=scene, config=_config(initial_position=pos)))
+    sim = Simulator(scene=scene, config=_config(initial_position=pos, initial_thrust=tuple(fans)))
+    duty = thrust_to_duty(fans, sim.battery.voltage, sim.desc.esc)
+    return sim, sim.command_from_physical(duty, sim.backend.servo_angles())
+
+
+_AIR: list = []
+AIR_BLOCK_FRAMES = 100
+
+
+def mj_step_us_air(n: int = 2000) -> float:
+    """MuJoCo's bare `mj_step` [us] for the robot in the air at hover thrust (a fresh copy of the hover start
+    state every call, so every measurement steps the same flight)."""
+    import copy
+
+    import mujoco
+    if not _AIR:
+        sim, _ = _hover_start()  # its controls are the hover thrusts and the servos' start angles
+        _AIR.append((sim.backend.m, copy.copy(sim.backend.d)))
+    m, d0 = _AIR[0]
+    d = copy.copy(d0)
+    step = mujoco.mj_step
+    t0 = time.perf_counter()
+    for _ in range(n):
+        step(m, d)
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def _run(scene: str, seconds: float) -> tuple[float, float]:
+    """The robot resting on the floor of `scene`, disarmed: real-time factor and the raw step after it."""
+    from sim_bridge.simulator import Simulator
+    sim = Simulator(scene=scene, config=_config())
+    cmd = sim.command_from_physical(np.zeros(sim.n_fans), sim.backend.servo_angles(), armed=False)
     for _ in range(50):  # warm up (objects fall asleep)
         sim.step(cmd)
     n = int(round(seconds * sim.cfg.rate_hz))
@@ -44,6 +97,29 @@ def _run(scene: str, seconds: float, airborne: bool) -> tuple[float, float]:
     wall = time.perf_counter() - t0
     raw = _raw_step_us(sim)
     return n / sim.cfg.rate_hz / wall, raw
+
+
+def _air_run(seconds: float) -> dict:
+    """One in-air bridge run, its 1 s blocks interleaved with blocks of MuJoCo's bare step over the same
+    simulated time (on a loaded machine the load changes within seconds; a reference taken beside each block
+    follows it): the run's ratio is the median of its block ratios, its mj_step_us the median bare step."""
+    sim, cmd = _hover_start()
+    for _ in range(50):  # warm up
+        sim.step(cmd)
+    n_blocks = max(1, int(round(seconds * sim.cfg.rate_hz / AIR_BLOCK_FRAMES)))
+    steps = AIR_BLOCK_FRAMES * sim.n_sub
+    bridge_us, bare_us = [], []
+    for _ in range(n_blocks):
+        sim.reset()
+        t0 = time.perf_counter()
+        for _ in range(AIR_BLOCK_FRAMES):
+            sim.step(cmd)
+        bridge_us.append((time.perf_counter() - t0) / steps * 1e6)
+        bare_us.append(mj_step_us_air(steps))
+    ratios = [b / m for b, m in zip(bridge_us, bare_us)]
+    step_us = float(np.median(bridge_us))  # wall time per 1 ms physics step
+    return {"rtf": 1e3 / step_us, "mj_step_us": float(np.median(bare_us)), "step_us": step_us,
+            "ratio": float(np.median(ratios))}
 
 
 def _raw_step_us(sim, n: int = 2000) -> float:
@@ -100,22 +176,30 @@ def _link_rtf(seconds: float) -> float:
 
 
 def bench_sitl(args) -> dict:
+    PROFILE[0] = getattr(args, "profile", None) or "realistic"
     seconds = float(getattr(args, "seconds", 5.0))
     repeats = max(1, int(getattr(args, "repeats", 2)))
-    air = [_run("empty", seconds, True) for _ in range(repeats)]
-    contact = [_run("plate", seconds, False) for _ in range(repeats)]
+    air = [_air_run(seconds) for _ in range(repeats)]
+    contact = [_run("plate", seconds) for _ in range(repeats)]
+    best = min(air, key=lambda r: r["ratio"])
     out = {
-        "physics_rtf": round(max(r for r, _ in air), 2),
+        "physics_rtf": round(max(r["rtf"] for r in air), 2),
         "physics_contacts_rtf": round(max(r for r, _ in contact), 2),
-        "mj_step_us_air": round(min(u for _, u in air), 2),
+        "mj_step_us_air": round(min(r["mj_step_us"] for r in air), 2),
+        "bridge_step_us": round(best["step_us"], 2),
+        "bridge_vs_mj_step": round(best["ratio"], 3),
+        "bridge_vs_mj_step_runs": [round(r["ratio"], 3) for r in air],
+        "bridge_step_us_runs": [round(r["step_us"], 2) for r in air],
+        "mj_step_us_air_runs": [round(r["mj_step_us"], 2) for r in air],
         "mj_step_us_contacts": round(min(u for _, u in contact), 2),
         "frame_encode_us": round(_encode_us(), 1),
-        "physics_hz": 1000, "rate_hz": 100, "seconds": seconds, "repeats": repeats,
+        "physics_hz": 1000, "rate_hz": 100, "seconds": seconds, "repeats": repeats, "profile": PROFILE[0],
     }
     if not getattr(args, "no_link", False):
         out["lockstep_link_rtf"] = round(max(_link_rtf(min(seconds, 5.0)) for _ in range(repeats)), 2)
     if not getattr(args, "no_hover", False):
         # the whole SITL: bridge and flight stack processes plus the scenario driver, lockstep (tools.bench_hover)
         from tools.bench_hover import hover_rtf
-        out.update(hover_rtf(seconds=float(getattr(args, "hover_seconds", 10.0)), repeats=repeats))
+        out.update(hover_rtf(seconds=float(getattr(args, "hover_seconds", 10.0)), repeats=repeats,
+                             profile=PROFILE[0]))
     return out
