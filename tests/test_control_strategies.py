@@ -44,11 +44,12 @@ def test_sr_inverse_bounds_the_thrust_gap_with_bounded_wrench_error():
     assert np.max(np.abs(lam0 - lam_tr0)) > 1.5            # the plain refined allocation needs a big thrust change
     lam, phi, th, lam_tr, _, info = run(ts.METHOD_PROPOSED, m, w_des, w_tr, cfg=cfg_on)
     assert int(info[ts.INFO_BRANCH]) & ts.BRANCH_SR_INVERSE
-    assert np.max(np.abs(lam - lam_tr)) <= 1.5 + 1e-9     # Delta-lambda respected
+    # Alg. 1 gives the wrench priority: the gap may pass Delta-lambda but never 2 Delta-lambda (the lab's exit)
+    assert np.max(np.abs(lam - lam_tr)) <= 2 * 1.5 + 1e-9
     assert np.array_equal(phi, phi0)                        # Alg. 1 never touches the rolls
     err = np.linalg.norm(w_des - achieved(m, lam, phi, th))
     assert err <= np.linalg.norm(w_des - w_tr) + 1e-6       # bounded: never worse than dropping the D terms
-    assert err < 0.9 * np.linalg.norm(w_des - w_tr)         # and it still realises part of them
+    assert err < 0.1 * np.linalg.norm(w_des - w_tr)         # and it realises most of them (0.18 of 6.0 N)
     assert info[ts.INFO_SR_EPS] > 0
 
 

@@ -233,11 +233,13 @@ def sr_inverse_allocation(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, 
     """Large thrust force avoidance, Alg. 1 with eqs 75-76: F~ = Q~*(w_des - w_tr) + F~_tr, Q~* = Q~'^T (Q~' Q~'^T +
     eps_sr E)^-1, eps_sr starting at eps0 and halved.
 
-    The two criteria pull in opposite directions (eps_sr -> inf gives lambda -> lambda_tr, eps_sr -> 0 gives the full
-    w_des); the search keeps the thrust gap ||lambda - lambda_tr||_inf within d_lambda and, within that, halves eps_sr
-    until the wrench gap ||w_des - w(F~)|| is within d_w (w(F~) = w_tr + Q~' (F~ - F~_tr), the linear map of eq 75).
-    If eps0 already violates the thrust gap, eps_sr is doubled instead until it holds. Writes lam, theta; returns
-    (eps_sr used, thrust gap, wrench gap, candidates tried)."""
+    eps_sr -> inf gives lambda -> lambda_tr, eps_sr -> 0 the full w_des. The paper gives the wrench deviation the
+    higher priority: eps_sr is halved while the wrench error ||(w_des - w_tr) - Q~'(F~ - F~_tr)|| (N and Nm, the
+    paper's w; Q~' the linear map of eq 75) exceeds d_w. The thrust gap ||lambda - lambda_tr||_inf may pass
+    d_lambda on the way; the search stops before it passes 2 d_lambda (the lab's exit, reference/jsk_dragon.md
+    sec. 1.3 step 4) and keeps the last candidate within it. At most iter_max candidates. Writes lam, theta; returns
+    (eps_sr used, thrust gap, wrench error, candidates tried); eps_sr = inf when even eps0 passes 2 d_lambda (the
+    truncated command is kept)."""
     n = lam_tr.shape[0]
     Qt2 = roll_fixed_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr)
     dw = w - w_tr
@@ -246,7 +248,6 @@ def sr_inverse_allocation(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, 
     best_eps, best_gap, best_werr = eps0, 0.0, 0.0
     cand_l = np.zeros(n)
     cand_t = np.zeros(n)
-    growing = False
     tries = 0
     while tries < iter_max:
         tries += 1
@@ -255,25 +256,21 @@ def sr_inverse_allocation(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, 
         gap = 0.0
         for i in range(n):
             gap = max(gap, abs(cand_l[i] - lam_tr[i]))
+        if gap > 2.0 * d_lambda:
+            break
         achieved = Qt2 @ dF
         werr = 0.0
         for r in range(6):
             werr += (dw[r] - achieved[r]) ** 2
         werr = np.sqrt(werr)
-        if gap > d_lambda:
-            if have:
-                break
-            growing = True
-            eps *= 2.0
-            continue
         have = True
         lam[:] = cand_l
         theta[:] = cand_t
         best_eps, best_gap, best_werr = eps, gap, werr
-        if werr <= d_w or growing:
+        if werr <= d_w:
             break
         eps *= 0.5
-    if not have:   # no eps_sr within the budget met the thrust gap: fall back to the truncated command
+    if not have:   # even eps0 passes 2 d_lambda: keep the truncated command
         lam[:] = lam_tr
         theta[:] = theta_tr
         best_eps, best_gap = np.inf, 0.0

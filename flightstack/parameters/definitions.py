@@ -81,19 +81,24 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     P("ATT_SLEW_RATE", 0.2, 0.01, 2.0, "rad/s", "Rate limit of the desired body attitude while transforming to a "
       "pose with a different body_rpy (quasi-static transformation)."),
     # ---- allocation, section 3.3 and Alg. 1
-    P("ALLOC_ITER_MAX", 10, 1, 100, "", "Iteration cap of the stage-1 (rough) allocation fixed point, eqs (46)-(61).",
-      False, "int"),
-    P("ALLOC_TOL", 1e-6, 1e-12, 1e-2, "", "Convergence tolerance of the stage-1 allocation iteration (relative "
-      "change of the rotor force vector between iterations)."),
+    P("ALLOC_ITER_MAX", 10, 1, 100, "", "Cap on the Gauss-Newton steps of every allocation stage: stage 1 (rough, "
+      "eqs 46-61), stage 2 (refined, eqs 62-69), the conventional allocation (eqs 31-32) and the fixed-roll re-solves "
+      "of the singularity avoidance (eqs 87-89).", False, "int"),
+    P("ALLOC_TOL", 1e-6, 1e-12, 1e-2, "", "Convergence tolerance of every allocation stage: an absolute bound on the "
+      "wrench residual ||w - Q(theta, phi) lambda|| (N and Nm in one 6-vector norm); a stage stops when its residual "
+      "is at or below it, or after ALLOC_ITER_MAX steps."),
     P("ALLOC_SR_ENABLE", 1, 0, 1, "", "1 = refine the stage-2 allocation with the iterative SR-inverse of Alg. 1 "
       "(eq 75); 0 = use eqs (62)-(63) as they are.", False, "int"),
-    P("ALLOC_SR_DLAM", 1.5, 0.01, 30, "N", "Delta-lambda of Alg. 1: bound on ||lambda_des - lambda_tr_des||_inf "
-      "(Table 2; lab sr_inverse_thrust_diff_thresh)."),
-    P("ALLOC_SR_DW", 0.05, 1e-4, 10, "", "Delta-w of Alg. 1: bound on ||w_des - w_tr_des|| (Table 2; lab "
-      "sr_inverse_acc_diff_thresh)."),
+    P("ALLOC_SR_DLAM", 1.5, 0.01, 30, "N", "Delta-lambda of Alg. 1 (Table 2; lab sr_inverse_thrust_diff_thresh): "
+      "Alg. 1 runs when the stage-2 thrust gap ||lambda_des - lambda_tr_des||_inf exceeds it, and stops halving "
+      "eps_sr before the gap passes twice it."),
+    P("ALLOC_SR_DW", 0.05, 1e-4, 10, "", "Delta-w of Alg. 1 (Table 2): eps_sr is halved while the wrench error "
+      "||(w_des - w_tr_des) - Q~'(F~ - F~_tr)|| of eq 75's command exceeds it; N and Nm in one 6-vector norm, the "
+      "paper's w (the lab's sr_inverse_acc_diff_thresh 0.05 bounds an acceleration instead, m/s^2 and rad/s^2)."),
     P("ALLOC_SR_EPS0", 1.0, 1e-3, 100, "", "Initial SR-inverse rate epsilon_sr of Alg. 1 (halved each iteration; "
       "the paper starts at 1)."),
-    P("ALLOC_SR_ITER", 10, 1, 50, "", "Maximum number of epsilon_sr halvings in Alg. 1.", False, "int"),
+    P("ALLOC_SR_ITER", 10, 1, 50, "", "Maximum number of epsilon_sr candidates Alg. 1 evaluates (eps0, eps0/2, ...).",
+      False, "int"),
     # ---- singularity avoidance, section 3.6.2
     P("SING_ENABLE", 1, 0, 1, "", "1 = enforce the controllability bounds (82)-(83) by the roll offset of eq (86); "
       "0 = plain first-stage allocation.", False, "int"),
