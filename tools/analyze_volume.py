@@ -51,6 +51,9 @@ def volume_at_hover(desc, pose_name: str, registry) -> dict:
     avoid[ts.CFG_SING_STEP] = 10.0
     lam1, phi1, theta1, info1 = hover_allocation(model, avoid, settle_ticks=2)
     f_free, tau_free = ctl.controllability(model)
+    f79_fixed = eq79_force_minimum(model, phi0, theta0)
+    f79_avoid = eq79_force_minimum(model, phi1, theta1)
+    locked = int(info1[ts.INFO_LOCKED])
     return {
         "pose": pose_name, "n_rotors": desc.n_rotors, "mass_kg": model.mass,
         "f_min": f_free, "tau_min": tau_free,
@@ -61,9 +64,23 @@ def volume_at_hover(desc, pose_name: str, registry) -> dict:
         "avoidance_active": bool(int(info1[ts.INFO_BRANCH]) & ts.BRANCH_SINGULARITY),
         "avoidance_roll_offset": float(info1[ts.INFO_SING_OFFSET]),
         "avoidance_phi": phi1.tolist(), "avoidance_thrust": lam1.tolist(),
+        "f_min_fixed_roll_eq79": f79_fixed, "f_min_after_avoidance_eq79": f79_avoid,
+        "locked_rotors": [i for i in range(desc.n_rotors) if locked >> i & 1],
+        "offset_rotor": int(info1[ts.INFO_SING_ROTOR]),
+        "bounds_met_after_avoidance": not bool(info1[ts.INFO_BOUND_UNMET]),
         "bounds": {"f_min": float(cfg[ts.CFG_SING_F_MIN]), "tau_min": float(cfg[ts.CFG_SING_TAU_MIN])},
         "_model": model, "_phi_fixed": phi0, "_theta_fixed": theta0, "_phi_avoid": phi1, "_theta_avoid": theta1,
     }
+
+
+def eq79_force_minimum(model, phi, theta) -> float:
+    """f'_min of V'_F (eq 77) with eq 79's generators as written (the exact d u / d theta form is f_min_fixed_roll).
+
+    Where they differ (every pose whose links are not level, e.g. the rhombus: 0.107 exact against 0.016 eq 79 at the
+    hover rolls), the exact form is what a frozen roll allows: eq 79 takes the lateral force direction from the link
+    yaw and the roll alone, which for a link rolled -pi/2 in a vertical plane no longer describes the pitch axis."""
+    m = RobotModel(model.desc).update(model.q, np.asarray(phi, float), np.asarray(theta, float), model.R_des)
+    return float(ctl.guaranteed_min_force(ctl.eq79_force_generators(m.link_R, np.asarray(phi, float))))
 
 
 def _zonotope_vertices(gen):

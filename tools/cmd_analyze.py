@@ -87,13 +87,21 @@ def run_volume(args) -> int:
         print(json.dumps(public))
     else:
         print(f"pose {rep['pose']}: free angles f_min = {rep['f_min']:.4f}, tau_min = {rep['tau_min']:.4f} Nm")
-        print(f"  rolls frozen at hover: f'_min = {rep['f_min_fixed_roll']:.4f}, "
+        if rep["locked_rotors"]:
+            print(f"  gimbal lock (roll undefined by eq 52, fixed): rotor(s) "
+                  f"{[i + 1 for i in rep['locked_rotors']]}; eq 86 offsets rotor {rep['offset_rotor'] + 1}")
+        print(f"  rolls frozen at hover: f'_min = {rep['f_min_fixed_roll']:.4f} "
+              f"(eq 79 as written: {rep['f_min_fixed_roll_eq79']:.4f}), "
               f"tau'_min = {rep['tau_min_fixed_roll']:.4f} Nm")
         state = (f"roll offset {rep['avoidance_roll_offset']:+.3f} rad" if rep["avoidance_active"]
                  else "not needed" if rep["f_min_fixed_roll"] >= rep["bounds"]["f_min"]
                  and rep["tau_min_fixed_roll"] >= rep["bounds"]["tau_min"] else "no offset helps")
-        print(f"  after singularity avoidance ({state}): f'_min = {rep['f_min_after_avoidance']:.4f}, "
+        print(f"  after singularity avoidance ({state}): f'_min = {rep['f_min_after_avoidance']:.4f} "
+              f"(eq 79 as written: {rep['f_min_after_avoidance_eq79']:.4f}), "
               f"tau'_min = {rep['tau_min_after_avoidance']:.4f} Nm")
+        if not rep["bounds_met_after_avoidance"]:
+            print(f"  WARNING: below the bounds f- = {rep['bounds']['f_min']:g} N, tau- = "
+                  f"{rep['bounds']['tau_min']:g} Nm (eqs 82-83) after singularity avoidance")
         if rolls is not None:
             print(f"  rolls frozen at {rolls}: f'_min = {rep['f_min_given_roll']:.4f}, "
                   f"tau'_min = {rep['tau_min_given_roll']:.4f} Nm")

@@ -126,10 +126,28 @@ def rough_allocation(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, 
                      theta_guess, f_in, fixed_idx, fixed_phi, tol, iter_max, lam, phi, theta):
     """Stage 1 (eqs 45-61, internal forces of eqs 73-74): min ||lambda||^2 s.t. w = Q(theta, phi) lambda.
 
-    F = Q~^# w (eq 50) with Q~ at the guess angles; per rotor f' = f + f_in (link frame) and eqs 51-53; then
-    Gauss-Newton on (lambda, phi, theta). With fixed_idx >= 0 that rotor's roll is held at fixed_phi: its block of
-    Q~ is replaced by the 2-column block of Q~' (eqs 87-89, 69) and its phi is not iterated.
+    With fixed_idx >= 0 that rotor's roll is held at fixed_phi (eqs 87-89); see rough_allocation_fixed.
     Writes lam, phi, theta; returns (steps, final ||eps||)."""
+    n = link_R.shape[0]
+    roll_fixed = np.zeros(n, dtype=np.bool_)
+    phi_fixed = np.zeros(n)
+    if fixed_idx >= 0:
+        roll_fixed[fixed_idx] = True
+        phi_fixed[fixed_idx] = fixed_phi
+    return rough_allocation_fixed(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
+                                  phi_guess, theta_guess, f_in, roll_fixed, phi_fixed, tol, iter_max, lam, phi, theta)
+
+
+@njit(cache=True)
+def rough_allocation_fixed(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess,
+                           theta_guess, f_in, roll_fixed, phi_fixed, tol, iter_max, lam, phi, theta):
+    """Stage 1 with the rolls of the rotors in the mask roll_fixed held at phi_fixed.
+
+    F = Q~''^# w (eqs 50, 87): a free rotor contributes the 3 columns of Q~ (eq 49), a fixed one the 2 columns of
+    Q~' (eq 69, its roll given); per rotor f' = f + f_in (link frame) and eqs 51-53 (fixed: lambda, theta from the
+    rolled-frame x, z); then Gauss-Newton on (lambda, the free phi, theta). One fixed rotor is the singularity
+    avoidance of eqs 86-89; the gimbal-locked rotors (eq 52 undefined) are fixed too, as the lab's stack does
+    (reference/jsk_dragon.md sec. 1.3 step 1). Writes lam, phi, theta; returns (steps, final ||eps||)."""
     n = link_R.shape[0]
     rotor_p = np.zeros((n, 3))
     rotor_u = np.zeros((n, 3))
@@ -137,26 +155,29 @@ def rough_allocation(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, 
     pitch_c = np.zeros((n, 3))
     Q = np.zeros((6, n))
     pg = phi_guess.copy()
-    if fixed_idx >= 0:
-        pg[fixed_idx] = fixed_phi
+    n_fixed = 0
+    for i in range(n):
+        if roll_fixed[i]:
+            pg[i] = phi_fixed[i]
+            n_fixed += 1
     cog = model_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, pg, theta_guess, rotor_p, rotor_u,
                    roll_c, pitch_c, Q)
     wg = wrench_at(w, f_ex_cog, R_des, cog, cog_ref)
     Qt = np.zeros((6, 3 * n))
     kin.vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt)
     roll_free = np.ones(n, dtype=np.bool_)
-    if fixed_idx < 0:
+    if n_fixed == 0:
         F = min_norm_solve(Qt, wg)
         for i in range(n):
             lam[i], phi[i], theta[i] = angles_from_vectored_force(F[3 * i:3 * i + 3] + f_in[i])
     else:
-        roll_free[fixed_idx] = False
         Qt2 = np.zeros((6, 2 * n))
         kin.roll_fixed_force_matrix(R_des, link_R, rotor_p, cog, pg, Qt2)
-        Qm = np.zeros((6, 3 * n - 1))   # Q~'' of eq 88: the fixed rotor contributes 2 columns
+        Qm = np.zeros((6, 3 * n - n_fixed))   # Q~'' of eq 88: a fixed rotor contributes 2 columns
         k = 0
         for i in range(n):
-            if i == fixed_idx:
+            if roll_fixed[i]:
+                roll_free[i] = False
                 Qm[:, k] = Qt2[:, 2 * i]
                 Qm[:, k + 1] = Qt2[:, 2 * i + 1]
                 k += 2
@@ -166,11 +187,11 @@ def rough_allocation(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, 
         F = min_norm_solve(Qm, wg)
         k = 0
         for i in range(n):
-            if i == fixed_idx:
-                fin = kin.mtv(kin.rot_x(fixed_phi), f_in[i])
+            if roll_fixed[i]:
+                fin = kin.mtv(kin.rot_x(phi_fixed[i]), f_in[i])
                 fx, fz = F[k] + fin[0], F[k + 1] + fin[2]
                 lam[i] = np.sqrt(fx * fx + fz * fz)
-                phi[i] = fixed_phi
+                phi[i] = phi_fixed[i]
                 theta[i] = np.arctan2(fx, fz)
                 k += 2
             else:
@@ -287,6 +308,23 @@ def vertical_rolls(R_des, link_R):
         d = kin.mtv(kin.mm(R_des, link_R[i]), kin.vec3(0.0, 0.0, 1.0))
         v[i] = np.arctan2(-d[1], d[2])
     return v
+
+
+@njit(cache=True)
+def locked_rotors(R_des, link_R, lock_angle):
+    """Gimbal lock: rotor i is locked when its vertical thrust direction lies within lock_angle of the link's x axis,
+    i.e. eq 53's hover pitch |theta_i| is within lock_angle of pi/2, where eq 52's roll atan2(-f_y, f_z) of a
+    vanishing (f_y, f_z) is undefined (the lab's gimbal_lock_threshold test, reference/jsk_dragon.md sec. 1.4).
+    lock_angle <= 0 locks nothing."""
+    n = link_R.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    if lock_angle <= 0.0:
+        return out
+    s = np.sin(lock_angle)
+    for i in range(n):
+        d = kin.mtv(kin.mm(R_des, link_R[i]), kin.vec3(0.0, 0.0, 1.0))
+        out[i] = np.sqrt(d[1] * d[1] + d[2] * d[2]) < s
+    return out
 
 
 @njit(cache=True)

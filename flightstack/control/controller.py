@@ -44,6 +44,7 @@ def allocation_config(registry, desc: RobotDescription, dt: float) -> np.ndarray
     c[ts.CFG_SR_ITER] = get("ALLOC_SR_ITER")
     c[ts.CFG_THRUST_MIN] = desc.rotor.thrust_min
     c[ts.CFG_THRUST_MAX] = desc.rotor.thrust_max
+    c[ts.CFG_LOCK_ANGLE] = get("SING_LOCK_ANGLE")
     return c
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .allocation import (apply_limits, fixed_roll_minima, refined_allocation, rough_allocation,
+from .allocation import (apply_limits, fixed_roll_minima, locked_rotors, refined_allocation, rough_allocation_fixed,
                          sr_inverse_allocation, vertical_rolls, wrench_residual)
 
 METHOD_PROPOSED = 0
@@ -26,7 +26,8 @@ CFG_SING_ENABLE, CFG_SING_F_MIN, CFG_SING_TAU_MIN, CFG_SING_DPHI, CFG_SING_DPHI_
 CFG_SING_STEP, CFG_SING_HYST = 7, 8        # roll offset change per tick (rate * dt), hysteresis ticks
 CFG_SR_ENABLE, CFG_SR_DLAM, CFG_SR_DW, CFG_SR_EPS0, CFG_SR_ITER = 9, 10, 11, 12, 13
 CFG_THRUST_MIN, CFG_THRUST_MAX = 14, 15
-N_CFG = 16
+CFG_LOCK_ANGLE = 16                        # gimbal-lock threshold (rad from theta = +-pi/2), 0 = no lock handling
+N_CFG = 17
 
 # singularity-avoidance state carried across ticks
 SING_ACTIVE, SING_SIGN, SING_OFFSET, SING_COUNTER, SING_TARGET = 0, 1, 2, 3, 4
@@ -49,7 +50,12 @@ INFO_SR_EPS = 12       # eps_sr used by Alg. 1 (0 when not run)
 INFO_SR_GAP = 13       # ||lambda - lambda_tr||_inf after Alg. 1
 INFO_ITER_SING = 14    # Gauss-Newton steps of the fixed-roll re-solve (eqs 87-89)
 INFO_RESIDUAL_REFINED = 15  # stage-2 ||w_des - Q lambda|| before Alg. 1 and limits
-N_INFO = 16
+INFO_LOCKED = 16       # bitmask (as a float) of the gimbal-locked rotors whose rolls were fixed (bit i = rotor i)
+INFO_SING_ROTOR = 17   # index of the rotor the roll offset of eq 86 was applied to (-1: none could be)
+INFO_BOUND_UNMET = 18  # 1 when, with avoidance on, f'_min or tau'_min of the commanded rolls stays below its bound
+N_INFO = 19
+
+LOCK_ROLL_CANDIDATES = 12   # grid of locked-roll candidates over a half turn (phi and phi + pi span the same sets)
 
 
 @njit(cache=True)
@@ -59,8 +65,80 @@ def _bound_score(f_fixed, tau_fixed, f_bound, tau_bound):
 
 
 @njit(cache=True)
+def offset_rotor(locked):
+    """The rotor eq 86 offsets: the N_r/2-th (index N_r/2 - 1), or, when its gimbal is locked (its roll moves no
+    thrust), the unlocked rotor nearest to it (N_r/2, N_r/2 - 2, N_r/2 + 1, ...); -1 when every gimbal is locked."""
+    n = locked.shape[0]
+    k0 = n // 2 - 1 if n >= 2 else 0
+    for d in range(n):
+        for k in (k0 + d, k0 - d):
+            if 0 <= k < n and not locked[k]:
+                return k
+    return -1
+
+
+@njit(cache=True)
+def _nearest_turn(c, ref, lo, hi):
+    """c + j pi nearest to ref within [lo, hi] (c itself when no such turn fits)."""
+    r = c + np.pi * np.round((ref - c) / np.pi)
+    for cand in (r, r - np.pi, r + np.pi):
+        if lo <= cand <= hi:
+            return cand
+    return c
+
+
+@njit(cache=True)
+def choose_locked_rolls(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta, locked, phi_guess, cfg,
+                        roll_lo, roll_hi, phi_lock):
+    """Rolls for the gimbal-locked rotors (eq 52 leaves them undefined; their roll only turns the direction of the
+    lateral force their pitch adds). As the lab's stack re-optimises locked rolls for the guaranteed minima
+    (reference/jsk_dragon.md sec. 1.4, COBYLA on min FCT and FCF), each locked roll is chosen on a grid of
+    LOCK_ROLL_CANDIDATES over a half turn to maximise min(f'_min / f-bound, tau'_min / tau-bound) of eqs 77-83 at the
+    stage-1 geometry, one rotor after the other, two sweeps. The turn of the winner nearest the previous roll
+    (phi_guess) within the roll limits is taken, approached by at most SING_STEP per tick. Writes phi_lock."""
+    n = locked.shape[0]
+    trial = phi.copy()
+    f_bound, tau_bound = cfg[CFG_SING_F_MIN], cfg[CFG_SING_TAU_MIN]
+    for i in range(n):
+        if locked[i]:
+            trial[i] = phi_guess[i]
+    for _ in range(2):
+        for i in range(n):
+            if not locked[i]:
+                continue
+            best, best_c = -1.0, trial[i]
+            for j in range(LOCK_ROLL_CANDIDATES):
+                c = _nearest_turn(-0.5 * np.pi + np.pi * j / LOCK_ROLL_CANDIDATES, phi_guess[i], roll_lo[i],
+                                  roll_hi[i])
+                trial[i] = c
+                f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, trial, theta)
+                sc = _bound_score(f1, t1, f_bound, tau_bound)
+                if sc > best + 1e-9:
+                    best, best_c = sc, c
+            trial[i] = best_c
+    rate = cfg[CFG_SING_STEP]
+    for i in range(n):
+        phi_lock[i] = 0.0
+        if locked[i]:
+            d = trial[i] - phi_guess[i]
+            phi_lock[i] = phi_guess[i] + min(max(d, -rate), rate)
+
+
+@njit(cache=True)
+def _fixed_solve(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess,
+                 theta_guess, f_in, locked, phi_lock, k, phi_k, tol, iters, lam, phi, theta):
+    """Stage 1 with the locked rolls fixed and rotor k's roll at phi_k (eqs 86-89)."""
+    mask = locked.copy()
+    vals = phi_lock.copy()
+    mask[k] = True
+    vals[k] = phi_k
+    return rough_allocation_fixed(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
+                                  phi_guess, theta_guess, f_in, mask, vals, tol, iters, lam, phi, theta)
+
+
+@njit(cache=True)
 def _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, theta_guess, f_in, cfg,
-                 k, phi):
+                 k, phi, locked, phi_lock):
     """Direction of the roll offset. Eq 84 keeps the side of the vertical roll v the stage-1 roll is on,
     sgn(phi - v); when phi sits almost on v (the singular poses themselves: |phi - v| of a few hundredths) that sign
     is decided by noise, so both directions are evaluated with Delta-phi and the one with the larger tau'_min
@@ -73,9 +151,9 @@ def _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, g
     cl, cp, ct = np.zeros(n), np.zeros(n), np.zeros(n)
     best, best_sign = -1.0, s84
     for sign in (s84, -s84):
-        rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
-                         theta_guess, f_in, k, phi[k] + sign * cfg[CFG_SING_DPHI], cfg[CFG_TOL],
-                         int(cfg[CFG_ITER_MAX]), cl, cp, ct)
+        _fixed_solve(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_guess,
+                     f_in, locked, phi_lock, k, phi[k] + sign * cfg[CFG_SING_DPHI], cfg[CFG_TOL],
+                     int(cfg[CFG_ITER_MAX]), cl, cp, ct)
         f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
         score = _bound_score(f1, t1, cfg[CFG_SING_F_MIN], cfg[CFG_SING_TAU_MIN])
         if score > best + 1e-9:
@@ -85,13 +163,18 @@ def _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, g
 
 @njit(cache=True)
 def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, theta_guess,
-                           f_in, cfg, sing, lam_tr, phi, theta_tr, info):
+                           f_in, cfg, sing, lam_tr, phi, theta_tr, info, locked, phi_lock):
     """Sec. 3.6.2: with f'_min / tau'_min of the stage-1 rolls below the bounds (eqs 82-83), offset the roll of rotor
     N_r/2 by Delta-phi sgn(phi - v) (eqs 84-86), re-solve the others with that roll fixed (eqs 87-89), enlarging
     Delta-phi until both bounds hold (up to SING_DPHI_MAX). Switching on/off needs SING_HYST consecutive ticks, and
-    the applied offset ramps by at most SING_STEP per tick, so phi never jumps. Updates lam_tr, phi, theta_tr."""
+    the applied offset ramps by at most SING_STEP per tick, so phi never jumps. A gimbal-locked rotor N_r/2 (its
+    roll turns no thrust) is replaced by the nearest unlocked one (offset_rotor); the locked rolls stay fixed at
+    phi_lock in every re-solve. Updates lam_tr, phi, theta_tr."""
     n = link_R.shape[0]
-    k = n // 2 - 1 if n >= 2 else 0          # the N_r/2-th rotor (1-based in the paper)
+    k = offset_rotor(locked)
+    info[INFO_SING_ROTOR] = k
+    if k < 0:
+        return
     f_bound, tau_bound = cfg[CFG_SING_F_MIN], cfg[CFG_SING_TAU_MIN]
     need = info[INFO_F_FIXED_TR] < f_bound or info[INFO_TAU_FIXED_TR] < tau_bound
     active = sing[SING_ACTIVE] > 0.5
@@ -104,7 +187,7 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
             if active and sing[SING_OFFSET] <= 1e-12:
                 sing[SING_TARGET] = 0.0
                 sing[SING_SIGN] = _offset_sign(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
-                                               R_des, theta_guess, f_in, cfg, k, phi)
+                                               R_des, theta_guess, f_in, cfg, k, phi, locked, phi_lock)
     else:
         sing[SING_COUNTER] = 0.0
     base = phi[k]
@@ -121,8 +204,9 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
             cand = cfg[CFG_SING_DPHI]
             last = -1.0
             while cand <= cfg[CFG_SING_DPHI_MAX] + 1e-12:
-                rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
-                                 theta_guess, f_in, k, base + sing[SING_SIGN] * cand, tol, iters, cl, cp, ct)
+                _fixed_solve(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
+                             theta_guess, f_in, locked, phi_lock, k, base + sing[SING_SIGN] * cand, tol, iters, cl, cp,
+                             ct)
                 f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
                 sc = _bound_score(f1, t1, f_bound, tau_bound)
                 last = cand
@@ -135,8 +219,9 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
             evaluated = best if last == best else -1.0   # cl, cp, ct hold the last candidate evaluated
         else:
             # keep the found Delta-phi; refresh its allocation (the command once the ramp is done)
-            rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
-                             theta_guess, f_in, k, base + sing[SING_SIGN] * sing[SING_TARGET], tol, iters, cl, cp, ct)
+            _fixed_solve(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
+                         theta_guess, f_in, locked, phi_lock, k, base + sing[SING_SIGN] * sing[SING_TARGET], tol,
+                         iters, cl, cp, ct)
             evaluated = sing[SING_TARGET]
     elif not active:
         sing[SING_TARGET] = 0.0
@@ -152,8 +237,9 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
             theta_tr[:] = ct
             steps = 0
         else:
-            steps, _ = rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
-                                        phi, theta_guess, f_in, k, base + off, tol, iters, lam_tr, phi, theta_tr)
+            steps, _ = _fixed_solve(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
+                                    theta_guess, f_in, locked, phi_lock, k, base + off, tol, iters, lam_tr, phi,
+                                    theta_tr)
         info[INFO_ITER_SING] = steps
         info[INFO_SING_OFFSET] = off
         info[INFO_BRANCH] += BRANCH_SINGULARITY
@@ -167,23 +253,45 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
              info):
     """Allocate (lambda, phi, theta) for the tick.
 
-    proposed: stage 1 on w_tr gives phi (phi_des = phi_tr) and (lambda_tr, theta_tr); singularity avoidance may
-    offset a roll (sec. 3.6.2); stage 2 refines (lambda, theta) against the full w_des with phi fixed (eqs 62-69), so
+    proposed: stage 1 on w_tr gives phi (phi_des = phi_tr) and (lambda_tr, theta_tr); gimbal-locked rotors
+    (CFG_LOCK_ANGLE) get their undefined rolls fixed (choose_locked_rolls) and stage 1 is re-solved around them;
+    singularity avoidance may offset a roll (sec. 3.6.2; INFO_BOUND_UNMET when eqs 82-83 still fail); stage 2 refines (lambda, theta) against the full w_des with phi fixed (eqs 62-69), so
     the D terms never move the rolls; Alg. 1 (sec. 3.6.1) bounds the thrust gap to stage 1.
     conventional: all of (lambda, phi, theta) from w_des (eqs 31-32); lambda_tr/theta_tr = the same.
     Then the command is limited and the residual of what will actually be commanded is reported (info)."""
     tol, iters = cfg[CFG_TOL], int(cfg[CFG_ITER_MAX])
     info[:] = 0.0
+    n = link_R.shape[0]
+    no_fixed = np.zeros(n, dtype=np.bool_)
+    locked = no_fixed
+    phi_lock = np.zeros(n)
+    info[INFO_SING_ROTOR] = -1.0
     if method == METHOD_CONVENTIONAL:
-        steps, err = rough_allocation(w_des, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
-                                      phi_guess, theta_guess, f_in, -1, 0.0, tol, iters, lam, phi, theta)
+        steps, err = rough_allocation_fixed(w_des, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
+                                            R_des, phi_guess, theta_guess, f_in, no_fixed, phi_lock, tol, iters, lam,
+                                            phi, theta)
         lam_tr[:] = lam
         theta_tr[:] = theta
         info[INFO_BRANCH] = BRANCH_CONVENTIONAL
     else:
-        steps, err = rough_allocation(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
-                                      phi_guess, theta_guess, f_in, -1, 0.0, tol, iters, lam_tr, phi, theta_tr)
+        steps, err = rough_allocation_fixed(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
+                                            R_des, phi_guess, theta_guess, f_in, no_fixed, phi_lock, tol, iters,
+                                            lam_tr, phi, theta_tr)
         info[INFO_BRANCH] = BRANCH_TWO_STAGE
+        locked = locked_rotors(R_des, link_R, cfg[CFG_LOCK_ANGLE])
+        bits = 0.0
+        for i in range(n):
+            if locked[i]:
+                bits += 2.0 ** i
+        if bits > 0.0:
+            # gimbal lock: eq 52 left these rolls undefined; fix them where the guaranteed minima are best
+            choose_locked_rolls(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr, locked, phi_guess,
+                                cfg, roll_lo, roll_hi, phi_lock)
+            s1, err = rough_allocation_fixed(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
+                                             R_des, phi_guess, theta_guess, f_in, locked, phi_lock, tol, iters,
+                                             lam_tr, phi, theta_tr)
+            steps += s1
+        info[INFO_LOCKED] = bits
     info[INFO_ITER] = steps
     info[INFO_RESIDUAL_TR] = err
     info[INFO_CONVERGED] = 1.0 if err <= tol else 0.0
@@ -195,7 +303,7 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
     if method != METHOD_CONVENTIONAL:
         if cfg[CFG_SING_ENABLE] > 0.5:
             _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
-                                   theta_guess, f_in, cfg, sing, lam_tr, phi, theta_tr, info)
+                                   theta_guess, f_in, cfg, sing, lam_tr, phi, theta_tr, info, locked, phi_lock)
         steps2, err2 = refined_allocation(w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
                                        R_des, phi, lam_tr, theta_tr, tol, iters, lam, theta)
         info[INFO_ITER_REFINED] = steps2
@@ -218,6 +326,8 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
         f1, t1 = f0, t0
     info[INFO_F_FIXED] = f1
     info[INFO_TAU_FIXED] = t1
+    if method != METHOD_CONVENTIONAL and cfg[CFG_SING_ENABLE] > 0.5:
+        info[INFO_BOUND_UNMET] = 1.0 if (f1 < cfg[CFG_SING_F_MIN] or t1 < cfg[CFG_SING_TAU_MIN]) else 0.0
     clipped = apply_limits(lam, phi, theta, cfg[CFG_THRUST_MIN], cfg[CFG_THRUST_MAX], roll_lo, roll_hi, pitch_lo,
                            pitch_hi)
     info[INFO_SATURATED] = 1.0 if clipped else 0.0
@@ -225,3 +335,18 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
         info[INFO_BRANCH] += BRANCH_SATURATED
     info[INFO_RESIDUAL] = wrench_residual(w_des, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
                                           lam, phi, theta)
+
+
+def controllability_bound_text(info, f_bound: float, tau_bound: float, was_unmet: bool) -> tuple[bool, str | None]:
+    """(unmet now, STATUSTEXT to announce or None) for the bounds of eqs 82-83 after singularity avoidance: the
+    guaranteed minima of the commanded rolls (INFO_F_FIXED, INFO_TAU_FIXED) below f-/tau-underbar are announced
+    once when they fall below and once when they recover, never silently."""
+    unmet = bool(info[INFO_BOUND_UNMET] > 0.5)
+    if unmet == was_unmet:
+        return unmet, None
+    if unmet:
+        locked = int(info[INFO_LOCKED])
+        lock = f", gimbal lock on rotor(s) {[i + 1 for i in range(64) if locked >> i & 1]}" if locked else ""
+        return unmet, (f"ALLOC: tau'_min {info[INFO_TAU_FIXED]:.3f} Nm / f'_min {info[INFO_F_FIXED]:.3f} N "
+                       f"below bounds {tau_bound:.3f} / {f_bound:.3f}{lock}")
+    return unmet, "ALLOC: controllability bounds met again"

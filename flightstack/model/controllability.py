@@ -96,6 +96,21 @@ def fixed_roll_force_generators(link_R_cog, phi, theta):
 
 
 @njit(cache=True)
+def eq79_force_generators(link_R_cog, phi):
+    """u_theta_i of eq 79 as the paper writes it: [cos(phi_i + psi_i), -sin(phi_i + psi_i)], psi_i the yaw of link i
+    in {CoG} (atan2 of its x axis' horizontal components). It ignores theta_i and the link's own tilt, so it equals
+    the exact horizontal part of d u_i / d theta_i (fixed_roll_force_generators) only in the geometry it was drawn
+    for; tools.analyze_volume reports both."""
+    n = link_R_cog.shape[0]
+    u = np.zeros((n, 2))
+    for i in range(n):
+        psi = np.arctan2(link_R_cog[i][1, 0], link_R_cog[i][0, 0])
+        u[i, 0] = np.cos(phi[i] + psi)
+        u[i, 1] = -np.sin(phi[i] + psi)
+    return u
+
+
+@njit(cache=True)
 def fixed_roll_torque_generators(link_R_cog, rotor_p, phi):
     """v''_i1, v''_i2 of eqs 80-81: p_{F_i} x (R_{CoG,L_i} R_x(phi_i) e_x) and ... e_z."""
     n = rotor_p.shape[0]

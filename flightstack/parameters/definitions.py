@@ -173,4 +173,7 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "never idles, so ticks start on time with warm caches (on this VM a sleeping loop's ticks take ~3x longer "
       "and overrun now and then at 400 Hz). Smaller values sleep first and free the core; 300 is the shortest "
       "tail that still removes the sleep's wake-up lateness. Not used in lockstep SITL.", True, "int"),
+    P("SING_LOCK_ANGLE", 0.3, 0.0, 1.0, "rad", "Gimbal lock: a rotor whose hover pitch (eq 53) is within this angle of "
+      "+-pi/2 has an undefined roll (eq 52); the proposed allocation then fixes that roll where f'_min/tau'_min of "
+      "eqs 77-81 are best and offsets another rotor for eq 86 (lab gimbal_lock_threshold). 0 = off."),
 )

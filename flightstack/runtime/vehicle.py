@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightstack.control.controller import Controller
+from flightstack.control.two_stage import controllability_bound_text
 from flightstack.estimation import RootStateEstimator
 from flightstack.link import GcsLink, VehicleTelemetry
 from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
@@ -105,6 +106,7 @@ class Vehicle:
         self.exit_reason = ""
         self._perf_said = -math.inf
         self._next_status = 0.0
+        self._bound_unmet = False      # eqs 82-83 unmet after singularity avoidance (announced by STATUSTEXT)
         self._link_every = max(1, int(round(self.rate_hz / LINK_SERVICE_HZ)))
         self._link_countdown = 0
         if config.tlog_path:
@@ -249,6 +251,11 @@ class Vehicle:
         if hz <= 0 or loop_now < self._next_status or self.out is None:
             return
         self._next_status = loop_now + 1.0 / hz
+        reg = self.registry
+        self._bound_unmet, text = controllability_bound_text(self.out.info, reg.get("SING_F_MIN"),
+                                                             reg.get("SING_TAU_MIN"), self._bound_unmet)
+        if text:
+            self._statustext(SEVERITY_WARNING if self._bound_unmet else SEVERITY_INFO, text)
         tel = self.telemetry
         tel.f_min, tel.tau_min, tel.f_min_fixed_roll, tel.tau_min_fixed_roll = self.controller.controllability()
 
