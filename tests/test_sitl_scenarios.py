@@ -112,6 +112,35 @@ def test_transform_scenario_beats_the_paper_figures():
     assert report["transform_joint_err_rad"] < 0.05 and report["transform_back_joint_err_rad"] < 0.05
     texts = [e["text"] for e in report["events"] if e["event"] == "text"]
     assert "Transform to 'transformed' complete" in texts and "Transform to 'normal' complete" in texts
+    _check_flight_figures(report)
+
+
+def _check_flight_figures(report):
+    """The Fig. 13-16 figures: measured gimbal roll rates, the IMU gyro at the bridge's 200 Hz, its PSD and bands."""
+    assert 0 < report["gimbal_roll_rate_rms_rad_s"] < 0.5
+    assert report["gyro_sample_rate_hz"] == 200.0
+    bands = report["gyro_band_power"]
+    assert [b["band_hz"] for b in bands] == [[0.1, 1.0], [1.0, 3.0], [3.0, 10.0], [10.0, 30.0], [30.0, 50.0]]
+    assert all(b["power"] > 0 for b in bands)
+    psd = report["gyro_psd"]
+    assert len(psd["freq_hz"]) == len(psd["psd_rad2_s2_hz"]) and psd["freq_hz"][-1] <= 50.0
+    assert 0 <= report["max_true_tilt_rad"] < 0.3
+
+
+def test_singular_scenario_proposed_method_hovers_the_rhombus():
+    """Paper 5.2.2: the rhombus is singular for the conventional method; the proposed one hovers it (Fig. 15)."""
+    report = run_scenario(SitlOptions("singular", duration=8.0, seed=2))
+    assert report["completed"] and not report["crashed"], report.get("error")
+    assert report["passed"], report["criteria"]
+    assert report["rms_phases"] == ["hover_rhombus"]
+    for v, lim in zip(report["rms_pos_err_m"], (0.06, 0.08, 0.02)):
+        assert v <= lim
+    for v, lim in zip(report["rms_att_err_rad"], (0.05, 0.03, 0.07)):
+        assert v <= lim
+    assert report["oscillation"] is None
+    _check_flight_figures(report)
+    texts = [e["text"] for e in report["events"] if e["event"] == "text"]
+    assert "Transform to 'rhombus' complete" in texts
 
 
 def test_criteria_and_physics_rate_helpers():

@@ -14,6 +14,7 @@ COMMANDS = {
     "gcs": "tools.cmd_gcs",
     "log": "tools.cmd_log",
     "param": "tools.cmd_param",
+    "report": "tools.cmd_report",
     "sim": "tools.cmd_sim",
     "sitl": "tools.cmd_sitl",
 }

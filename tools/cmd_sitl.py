@@ -11,7 +11,9 @@ def register(sub) -> None:
     p = sub.add_parser("sitl", help="fly a SITL scenario (bridge + flight stack + scripted GCS) and report",
                        description="Run a SITL scenario in lockstep: the bridge and the flight stack as separate "
                                    "processes, a scenario driver acting as ground station over MAVLink.")
-    p.add_argument("--scenario", required=True, help="hover | transform")
+    p.add_argument("form", nargs="?", choices=("compare",), default=None,
+                   help="compare: fly the scenario with both methods (same seed) and print them side by side")
+    p.add_argument("--scenario", required=True, help="hover | transform | singular")
     p.add_argument("--duration", type=float, default=None,
                    help="hover time of the scenario's measured hover phase, s (scenario default otherwise)")
     p.add_argument("--method", choices=("proposed", "conventional"), default="proposed",
@@ -29,9 +31,13 @@ def register(sub) -> None:
                    help="after the flight, write the log plots (dragon log plot) of its tlog into DIR")
     p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep the child processes' logs in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    p.add_argument("--json", action="store_true", help="compare: print one JSON object (both reports)")
     p.set_defaults(handler=run)
 
 
 def run(args) -> int:
+    if args.form == "compare":
+        from tools.sitl.compare import run_compare
+        return run_compare(args)
     from tools.sitl.runner import run_from_args
     return run_from_args(args)

@@ -33,6 +33,9 @@ import numpy as np
 from flightstack.link.transport import Transport
 
 MARKER_NAME = "SYNC"
+GYRO_NAME = "GYRO"     # before each marker: the window's IMU gyro samples (body FLU, rad/s), GYRO_PER_MSG per message
+GYRO_PER_MSG = 19      # samples (x, y, z) in data[0:57]; data[57] = samples in this message
+GYRO_MAX = 400         # samples kept per window (a 0.1 s window at the bridge's 200 Hz IMU holds 20)
 ACK_NAME = "SYNC_ACK"
 DATA_LEN = 58
 
@@ -55,6 +58,8 @@ W_TARGET = 28          # 28..30: CoG target, ENU
 W_GT_COG = 31          # 31..33: true CoG position, ENU (NaN without truth)
 W_Q_ERR_MAX = 34       # max |q_meas - q_cmd| at the marker
 W_SATURATED = 35       # ticks of the window whose allocation saturated
+W_PHI_RATE2 = 36       # sum over ticks of the mean over rotors of the measured gimbal roll rate^2, (rad/s)^2
+W_PHI_TICKS = 37       # ticks with servo rates in the window
 W_Q = 40               # 40..: measured joint angles at the marker (up to 18)
 N_Q_MAX = DATA_LEN - W_Q
 
@@ -64,9 +69,26 @@ class WindowStats:
 
     def __init__(self) -> None:
         self.data = np.zeros(DATA_LEN)
+        self.gyro = np.zeros((GYRO_MAX, 3))
+        self.n_gyro = 0
 
     def reset(self) -> None:
         self.data[:] = 0.0
+        self.n_gyro = 0
+
+    def add_gyro(self, gyro) -> None:
+        """One IMU gyro sample as the vehicle received it (the series of the paper's Fig. 14)."""
+        if self.n_gyro < GYRO_MAX:
+            self.gyro[self.n_gyro] = gyro
+            self.n_gyro += 1
+
+    def add_roll_rates(self, phi_rate) -> None:
+        """The measured gimbal roll rates of one tick (servo states)."""
+        n = len(phi_rate)
+        if n:
+            d = self.data
+            d[W_PHI_RATE2] += float(np.dot(phi_rate, phi_rate)) / n
+            d[W_PHI_TICKS] += 1.0
 
     def add_control(self, errors, saturated: bool) -> None:
         d = self.data
@@ -208,6 +230,14 @@ class SyncPoint:
     def sync(self, now: float, link, telemetry) -> None:
         """Send the marker with the window's statistics, then service the link until the driver acks it."""
         t_us = int(round(now * 1e6))
+        w = self.window
+        for k in range(0, w.n_gyro, GYRO_PER_MSG):
+            m = min(GYRO_PER_MSG, w.n_gyro - k)
+            chunk = [0.0] * DATA_LEN
+            chunk[:3 * m] = w.gyro[k:k + m].ravel().tolist()
+            chunk[DATA_LEN - 1] = float(m)
+            link.reply((self.transport, None),
+                       link.mav.debug_float_array_encode(t_us, GYRO_NAME.encode(), self.index & 0xFFFF, chunk))
         data = [float(v) for v in self.window.data]
         msg = link.mav.debug_float_array_encode(t_us, MARKER_NAME.encode(), self.index & 0xFFFF, data)
         link.reply((self.transport, None), msg)

@@ -195,7 +195,12 @@ class Vehicle:
         self.transport.send_command(frame.frame_seq, int(round(frame.t * 1e6)), self.duty, self.counts, sp.armed,
                                     self.torque_mask)
         if self.sync is not None:
-            self.sync.window.add_control(out.errors, out.saturated)
+            window = self.sync.window
+            window.add_control(out.errors, out.saturated)
+            for sample in frame.imu:
+                window.add_gyro(sample.gyro)
+            if rates is not None:
+                window.add_roll_rates(rates[1])
             gt = frame.ground_truth
             if gt is not None and frames:
                 self._truth_errors(gt, sp.targets)

@@ -43,6 +43,7 @@ class Marker:
     time_usec: int
     index: int
     data: list[float]
+    gyro: list[tuple[float, float, float]] = field(default_factory=list)   # the window's IMU gyro samples
 
     def get(self, i: int) -> float:
         return self.data[i]
@@ -89,6 +90,7 @@ class SitlGcs:
         self.markers = 0
         self._next_heartbeat = 0.0
         self._chunks: dict[int, list[str]] = {}
+        self._gyro: list[tuple[float, float, float]] = []
 
     def close(self) -> None:
         self.sock.close()
@@ -130,7 +132,14 @@ class SitlGcs:
             d = list(msg.data)
             v.mode = mode_name(int(d[S.W_MODE]))
             v.armed = d[S.W_ARMED] > 0.5
-            return Marker(self.now, int(msg.time_usec), int(msg.array_id), d)
+            gyro, self._gyro = self._gyro, []
+            return Marker(self.now, int(msg.time_usec), int(msg.array_id), d, gyro)
+        if kind == "DEBUG_FLOAT_ARRAY" and S._name(msg.name) == S.GYRO_NAME:
+            d = msg.data
+            m = int(d[S.DATA_LEN - 1])
+            if 0 < m <= S.GYRO_PER_MSG:
+                self._gyro.extend((d[3 * k], d[3 * k + 1], d[3 * k + 2]) for k in range(m))
+            return None
         if kind == "HEARTBEAT":
             v.heartbeats += 1
             v.system_status = msg.system_status

@@ -11,6 +11,12 @@ simulation time (like ArduPilot's autotest), and every wait is bounded.
 - `transform` (paper section 5.2.1): take off in the `normal` form, hover, transform to `transformed`, hover
   `duration` s, transform back to `normal`, hover, land. Measured: the two transformations and the hover between
   them (the flight the paper's RMS figures describe), each also reported on its own.
+- `singular` (paper section 5.2.2, Fig. 15): take off in the `normal` form, transform to the `rhombus` pose (the
+  links in a vertical plane: singular for the conventional method), hover `duration` s (measured:
+  "hover_rhombus"), land in the rhombus.
+
+`transform` and `singular` also report the paper's Fig. 13-16 figures over their measured phases (flight_figures):
+the RMS of the measured gimbal roll rates, the IMU gyro's PSD and band powers and any sustained oscillation.
 """
 from __future__ import annotations
 
@@ -45,6 +51,8 @@ class Accumulator:
         self.gt_er_max = [0.0] * 3
         self.gt_eatt_max = 0.0
         self.saturated = 0
+        self.phi_rate2 = 0.0
+        self.phi_ticks = 0
         self.t0: float | None = None
         self.t1: float | None = None
 
@@ -57,6 +65,8 @@ class Accumulator:
         self.t1 = t
         self.ticks += n
         self.saturated += int(d[S.W_SATURATED])
+        self.phi_rate2 += d[S.W_PHI_RATE2]
+        self.phi_ticks += int(d[S.W_PHI_TICKS])
         for k in range(3):
             self.er2[k] += d[S.W_ER2 + k]
             self.eatt2[k] += d[S.W_EATT2 + k]
@@ -75,6 +85,8 @@ class Accumulator:
         self.ticks += other.ticks
         self.gt_ticks += other.gt_ticks
         self.saturated += other.saturated
+        self.phi_rate2 += other.phi_rate2
+        self.phi_ticks += other.phi_ticks
         for k in range(3):
             self.er2[k] += other.er2[k]
             self.eatt2[k] += other.eatt2[k]
@@ -90,7 +102,9 @@ class Accumulator:
             return [round(math.sqrt(s / n), 5) for s in sums] if n else None
         out = {"ticks": self.ticks, "rms_pos_err_m": rms(self.er2, self.ticks),
                "rms_att_err_rad": rms(self.eatt2, self.ticks), "max_pos_err_m": [round(v, 5) for v in self.er_max],
-               "max_att_err_rad": round(self.eatt_max, 5), "saturated_ticks": self.saturated}
+               "max_att_err_rad": round(self.eatt_max, 5), "saturated_ticks": self.saturated,
+               "gimbal_roll_rate_rms_rad_s": (round(math.sqrt(self.phi_rate2 / self.phi_ticks), 5)
+                                              if self.phi_ticks else None)}
         if self.t0 is not None:
             out["from_s"], out["to_s"] = round(self.t0, 3), round(self.t1, 3)
         if self.gt_ticks:
@@ -122,8 +136,11 @@ class ScenarioContext:
     figures: dict = field(default_factory=dict)
     current_phase: str | None = None
     marker: object = None
+    marker_t: float | None = None
     max_tilt: float = 0.0
     crashed: bool = False
+    gyro: dict[str, list] = field(default_factory=dict)         # phase -> IMU gyro samples (rad/s, body FLU)
+    gyro_time: dict[str, float] = field(default_factory=dict)   # phase -> duration of the windows holding them
 
     @property
     def now(self) -> float:
@@ -144,8 +161,13 @@ class ScenarioContext:
         """Account the window that just ended to the phase that was active during it."""
         self.marker = marker
         d = marker.data
+        prev_t = self.marker_t
+        self.marker_t = marker.t
         if self.current_phase is not None:
             self.phases.setdefault(self.current_phase, Accumulator()).add(d, marker.t)
+            if marker.gyro and prev_t is not None:
+                self.gyro.setdefault(self.current_phase, []).extend(marker.gyro)
+                self.gyro_time[self.current_phase] = self.gyro_time.get(self.current_phase, 0.0) + marker.t - prev_t
         tilt = d[S.W_GT_TILT_MAX]
         if math.isfinite(tilt):
             self.max_tilt = max(self.max_tilt, tilt)
@@ -262,6 +284,50 @@ def transform(ctx: ScenarioContext, opt: dict):
         q = ctx.q_measured(desc.n_joints)
         ctx.figures[f"{name}_joint_err_rad"] = round(max(abs(a - b) for a, b in zip(q, desc.pose(pose).q)), 4)
     ctx.phase(None)
+    ctx.figures.update(flight_figures(ctx, list(SCENARIOS["transform"].rms_phases)))
+    yield from _land(ctx)
+
+
+PSD_MAX_HZ = 50.0        # the reported PSD's range (Fig. 14)
+
+
+def flight_figures(ctx: ScenarioContext, phases: list[str]) -> dict:
+    """The Fig. 13-16 figures over the measured phases: gimbal_roll_rate_rms_rad_s (measured servo rates, every
+    tick), the IMU gyro's PSD (summed over the axes, up to PSD_MAX_HZ), gyro_band_power (Fig. 14's bands) and
+    oscillation (a sustained one, else None; Fig. 15A/16b)."""
+    from flightstack.analysis.spectrum import band_power, detect_oscillation, power_spectral_density
+    out = {"gimbal_roll_rate_rms_rad_s": ctx.measured(phases).figures()["gimbal_roll_rate_rms_rad_s"]}
+    samples = [g for p in phases for g in ctx.gyro.get(p, [])]
+    seconds = sum(ctx.gyro_time.get(p, 0.0) for p in phases)
+    if len(samples) < 64 or seconds <= 0:
+        out.update(gyro_psd=None, gyro_band_power=None, oscillation=None, gyro_samples=len(samples))
+        return out
+    fs = round(len(samples) / seconds, 1)
+    f, p = power_spectral_density(samples, fs)
+    keep = f <= PSD_MAX_HZ
+    out.update(gyro_samples=len(samples), gyro_sample_rate_hz=fs,
+               gyro_psd={"freq_hz": [round(float(v), 4) for v in f[keep]],
+                         "psd_rad2_s2_hz": [float(f"{v:.5g}") for v in p[keep]],
+                         "source": "IMU gyro as received by the vehicle (body FLU), x+y+z, Welch 4 s Hann"},
+               gyro_band_power=[{"band_hz": b["band_hz"], "power": None if b["power"] is None
+                                 else float(f"{b['power']:.5g}")} for b in band_power(f, p)],
+               oscillation=detect_oscillation(samples, fs))
+    return out
+
+
+def singular(ctx: ScenarioContext, opt: dict):
+    yield from _ready_and_takeoff(ctx, opt["altitude"])
+    yield from ctx.wait(SETTLE_S)
+    t0 = ctx.now
+    ctx.phase("transform_rhombus")
+    yield from ctx.transform("rhombus")
+    yield from ctx.wait_until(lambda: ctx.mode == "HOVER", 120.0, "the transformation to 'rhombus'")
+    ctx.figures["transform_time_s"] = round(ctx.now - t0, 2)
+    yield from ctx.wait(3.0)          # the roll offset of eq 86 ramps in (SING_PHI_RATE) before the measurement
+    ctx.phase("hover_rhombus")
+    yield from ctx.wait(opt["duration"])
+    ctx.phase(None)
+    ctx.figures.update(flight_figures(ctx, ["hover_rhombus"]))
     yield from _land(ctx)
 
 
@@ -283,6 +349,9 @@ SCENARIOS = {
                           (0.07, 0.05, 0.03), (0.04, 0.03, 0.04),
                           "paper 5.2.1: normal -> transformed -> normal in flight; limits = the paper's real-robot "
                           "RMS; duration = the hover time in the transformed form"),
+    "singular": Scenario("singular", singular, 30.0, ("hover_rhombus",), (0.06, 0.08, 0.02), (0.05, 0.03, 0.07),
+                         "paper 5.2.2 (Fig. 15): hover in the rhombus pose, singular for the conventional method; "
+                         "limits = the paper's real-robot RMS; duration = the hover time in the rhombus"),
 }
 
 
