@@ -31,9 +31,7 @@ N_CFG = 17
 
 # singularity-avoidance state carried across ticks
 SING_ACTIVE, SING_SIGN, SING_OFFSET, SING_COUNTER, SING_TARGET = 0, 1, 2, 3, 4
-SING_UNMET, SING_NEXT_SIGN = 5, 6     # ticks the kept offset missed the bounds; the sign to take after a ramp-down
-N_SING = 7
-SING_RAMP_DOWN = -2.0                 # SING_TARGET while the offset ramps to 0 before its sign changes
+N_SING = 5
 
 # info vector layout
 INFO_ITER = 0          # stage-1 Gauss-Newton steps
@@ -225,34 +223,6 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
                          theta_guess, f_in, locked, phi_lock, k, base + sing[SING_SIGN] * sing[SING_TARGET], tol,
                          iters, cl, cp, ct)
             evaluated = sing[SING_TARGET]
-            # the pose moved on (a transformation, a slewing attitude) since the Delta-phi was found: when it misses
-            # the bounds for SING_HYST ticks, search both signs again; a better Delta-phi of the same sign is ramped
-            # to, one of the other sign after ramping the offset down to 0 (phi never jumps)
-            f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
-            kept = _bound_score(f1, t1, f_bound, tau_bound)
-            sing[SING_UNMET] = sing[SING_UNMET] + 1.0 if kept < 1.0 else 0.0
-            if sing[SING_UNMET] >= max(cfg[CFG_SING_HYST], 1.0):
-                sing[SING_UNMET] = 0.0
-                best_sign, best, best_score = sing[SING_SIGN], sing[SING_TARGET], kept
-                for sgn in (sing[SING_SIGN], -sing[SING_SIGN]):
-                    cand = cfg[CFG_SING_DPHI]
-                    while cand <= cfg[CFG_SING_DPHI_MAX] + 1e-12:
-                        _fixed_solve(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
-                                     phi, theta_guess, f_in, locked, phi_lock, k, base + sgn * cand, tol, iters,
-                                     cl, cp, ct)
-                        f1, t1 = fixed_roll_minima(link_R, link_o, s_fixed, total_mass, gimbal, R_des, cp, ct)
-                        sc = _bound_score(f1, t1, f_bound, tau_bound)
-                        if sc > best_score + 1e-9:
-                            best_sign, best, best_score = sgn, cand, sc
-                        if sc >= 1.0:
-                            break
-                        cand += step
-                evaluated = -1.0          # cl, cp, ct no longer hold the kept candidate
-                if best_sign == sing[SING_SIGN]:
-                    sing[SING_TARGET] = best
-                else:
-                    sing[SING_NEXT_SIGN] = best_sign
-                    sing[SING_TARGET] = SING_RAMP_DOWN
     elif not active:
         sing[SING_TARGET] = 0.0
     target = max(sing[SING_TARGET], 0.0)
@@ -275,9 +245,6 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
         info[INFO_BRANCH] += BRANCH_SINGULARITY
     else:
         sing[SING_OFFSET] = 0.0
-        if sing[SING_TARGET] == SING_RAMP_DOWN:      # ramped down: search again with the other sign
-            sing[SING_SIGN] = sing[SING_NEXT_SIGN]
-            sing[SING_TARGET] = 0.0
 
 
 @njit(cache=True)
@@ -289,7 +256,8 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
     proposed: stage 1 on w_tr gives phi (phi_des = phi_tr) and (lambda_tr, theta_tr); gimbal-locked rotors
     (CFG_LOCK_ANGLE) get their undefined rolls fixed (choose_locked_rolls) and stage 1 is re-solved around them;
     singularity avoidance may offset a roll (sec. 3.6.2; INFO_BOUND_UNMET when eqs 82-83 still fail); stage 2
-    refines (lambda, theta) against the full w_des with phi fixed (eqs 62-69), so the D terms never move the rolls; Alg. 1 (sec. 3.6.1) bounds the thrust gap to stage 1.
+    refines (lambda, theta) against the full w_des with phi fixed (eqs 62-69), so the D terms never move the rolls;
+    Alg. 1 (sec. 3.6.1) bounds the thrust gap to stage 1.
     conventional: all of (lambda, phi, theta) from w_des (eqs 31-32); lambda_tr/theta_tr = the same.
     Then the command is limited and the residual of what will actually be commanded is reported (info)."""
     tol, iters = cfg[CFG_TOL], int(cfg[CFG_ITER_MAX])
