@@ -1,4 +1,5 @@
 """`dragon report paper`: the page names every figure and table; sections are added by registration."""
+import html
 import json
 import re
 
@@ -25,7 +26,7 @@ def test_report_paper_page_has_every_figure_and_table(tmp_path, capsys):
     for figure in ("Fig. 4", "Figs. 7-8", "sec. 5.2.1", "sec. 5.2.2",
                    "tau'_min rhombus, rolls frozen at hover (Fig. 7)", "tau'_min after singularity avoidance",
                    "eq 79 as written", "transform, proposed: RMS e_r / e_R", "singular, proposed: RMS e_r / e_R"):
-        assert figure in page, figure
+        assert html.escape(figure) in page, figure
     assert "<th>seed</th><td>5</td>" in page and "<th>profile</th>" in page
     rows = re.findall(r"<tr><td>.*?</td><td>(.*?)</td><td>(.*?)</td><td>(.*?)</td><td class='\w*'>(.*?)</td></tr>",
                       page)
