@@ -29,6 +29,25 @@ def register(sub) -> None:
                    help="after the flight, write the log plots (dragon log plot) of its tlog into DIR")
     p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep the child processes' logs in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress line")
+    w = p.add_argument_group("simulated world (passed to the bridge, dragon sim; the report records what is set)")
+    w.add_argument("--scene", default="empty", help="empty | plate | box | cylinder (default empty)")
+    w.add_argument("--profile", default=None, metavar="NAME|FILE", help="simulation profile (the bridge's default)")
+    w.add_argument("--wind", default=None, metavar="SPEED[:DIR]", help="steady wind plus gusts (the bridge validates)")
+    w.add_argument("--sim-robot", default=None, metavar="FILE",
+                   help="the bridge simulates this description while the flight stack is given --robot "
+                        "(same number of links and joints)")
+    w.add_argument("--mass-error", type=float, default=None, help="simulated masses = description x (1 + E)")
+    w.add_argument("--inertia-error", type=float, default=None, help="simulated inertias = description x (1 + E)")
+    w.add_argument("--rotor-loss", action="append", default=[], metavar="I:FRACTION",
+                   help="rotor module I keeps FRACTION of its thrust from t=0 (repeatable)")
+    w.add_argument("--mocap-latency", type=float, default=None, help="motion-capture latency, s")
+    w.add_argument("--mocap-dropout", type=float, default=None, help="probability that a mocap sample is lost")
+    w.add_argument("--servo-stuck", action="append", type=int, default=[], metavar="I",
+                   help="servo I (wire order) stuck from t=0 (repeatable)")
+    w.add_argument("--noise-scale", type=float, default=None, help="sensor noise scale factor")
+    w.add_argument("--thrust-noise", type=float, default=None, help="thrust noise per fan, N (std dev)")
+    w.add_argument("--event", action="append", default=[], metavar="T:NAME[:ARG..]",
+                   help="scheduled scene event or fault, e.g. 5:rotor_loss:2:0.5 (repeatable)")
     p.set_defaults(handler=run)
 
 

@@ -1,7 +1,7 @@
 """`dragon sitl`: start the bridge and the flight stack as separate processes, drive the scenario, write the report.
 
 Processes (all on loopback, free ports):
-    dragon sim --scene empty --lockstep --port 0 ...          the bridge; its port is read from its log
+    dragon sim --lockstep --port 0 [world options] ...        the bridge; its port is read from its log
     dragon fly --hal sitl --sim-port P --sync udpout:...      the flight stack; joins the driver's lockstep
     this process                                               the scenario driver (tools/sitl/driver.py)
 Children are always terminated (finally + atexit); every wait is bounded in wall time as well as in sim time.
@@ -48,6 +48,18 @@ class SitlOptions:
     log: str | None = None
     keep_logs: str | None = None
     progress: bool = False
+    # the simulated world, passed through to the bridge (dragon sim); None / empty = the bridge's default
+    scene: str = "empty"
+    profile: str | None = None
+    wind: str | None = None
+    sim_robot: str | None = None
+    faults: dict = field(default_factory=dict)    # bridge option (no dashes) -> value, or list for repeatable ones
+
+
+# the bridge's fault options `dragon sitl` passes through: name -> repeatable
+BRIDGE_FAULTS = {"mass-error": False, "inertia-error": False, "rotor-loss": True, "mocap-latency": False,
+                 "mocap-dropout": False, "servo-stuck": True, "noise-scale": False, "thrust-noise": False,
+                 "event": True}
 
 
 class SitlError(RuntimeError):
@@ -69,6 +81,59 @@ def physics_hz_for(rate_hz: float) -> float:
         raise SitlError(f"LOOP_RATE_HZ {rate_hz:g} would need {hz} Hz physics (loop and {SENSOR_HZ} Hz sensor "
                         f"steps); choose a rate sharing more factors with {SENSOR_HZ}, e.g. 100, 200, 250, 400")
     return float(hz)
+
+
+def world_argv(opt: SitlOptions) -> list[str]:
+    """The bridge's world options: scene, profile, wind, the simulated robot and every fault option set."""
+    argv = ["--scene", opt.scene]
+    argv += ["--profile", opt.profile] if opt.profile is not None else []
+    argv += ["--wind", opt.wind] if opt.wind is not None else []
+    argv += ["--robot", opt.sim_robot or opt.robot] if (opt.sim_robot or opt.robot) else []
+    for name, value in opt.faults.items():
+        if name not in BRIDGE_FAULTS:
+            raise SitlError(f"unknown world option '{name}'; known: {', '.join(BRIDGE_FAULTS)}")
+        for v in (value if BRIDGE_FAULTS[name] else [value]):
+            argv += [f"--{name}", f"{v}"]
+    return argv
+
+
+def world_report(opt: SitlOptions) -> dict:
+    """What the report records of the world: the profile, the seed and every non-default option."""
+    world = {"profile": opt.profile if opt.profile is not None else "default", "seed": opt.seed,
+             "scene": opt.scene}
+    if opt.wind is not None:
+        world["wind"] = opt.wind
+    if opt.sim_robot:
+        world["sim_robot"] = opt.sim_robot
+    world.update({k: v for k, v in opt.faults.items() if v not in (None, [], ())})
+    return world
+
+
+def validate_world(opt: SitlOptions, desc) -> None:
+    """Refuse a world the bridge would refuse, before any process starts (one CommandError): the simulated robot
+    must load and match the flight stack's (links, joints); scene, faults and events are checked by building the
+    bridge's simulator from the same options (only when any is set: it costs a MuJoCo model). --profile and --wind
+    are the bridge's to validate (it refuses them with its own message, which the report's log tail shows)."""
+    import argparse
+
+    from params.robot_description import DescriptionError, load_description
+    from tools.cli import CommandError
+    if opt.sim_robot:
+        try:
+            sim_desc = load_description(opt.sim_robot)
+        except DescriptionError as e:
+            raise CommandError(f"--sim-robot: {e}") from None
+        if (sim_desc.n_links, sim_desc.n_joints) != (desc.n_links, desc.n_joints):
+            raise CommandError(f"--sim-robot {opt.sim_robot}: {sim_desc.n_links} links / {sim_desc.n_joints} "
+                               f"joints, but the flight stack's robot ({desc.name}) has {desc.n_links} links / "
+                               f"{desc.n_joints} joints; the simulated robot must have the same")
+    if opt.scene == "empty" and not any(v not in (None, [], ()) for v in opt.faults.values()):
+        return
+    from tools.cmd_sim import build_simulator, register
+    parser = argparse.ArgumentParser(prog="dragon", add_help=False)
+    register(parser.add_subparsers())
+    args, _ = parser.parse_known_args(["sim", *world_argv(opt)])   # options this bridge does not know: its own
+    build_simulator(args)
 
 
 def _child_env() -> dict:
@@ -166,6 +231,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     if opt.duration is not None and not opt.duration > 0:
         raise CommandError("--duration must be positive")
     desc = load_description(opt.robot)
+    validate_world(opt, desc)
     sets = list(opt.sets) + [f"CTRL_METHOD={0 if opt.method == 'proposed' else 1}"]
     registry = build_registry(opt.params, sets)   # validates everything before any process starts
     rate = float(registry.get("LOOP_RATE_HZ"))
@@ -185,11 +251,10 @@ def run_scenario(opt: SitlOptions) -> dict:
     marker = None
     wall0 = None
     try:
-        bridge = ["sim", "--scene", "empty", "--port", "0", "--control-port", "0", "--seed", str(opt.seed),
+        bridge = ["sim", *world_argv(opt), "--port", "0", "--control-port", "0", "--seed", str(opt.seed),
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
-        bridge += ["--robot", opt.robot] if opt.robot else []
         children.start("bridge", bridge)
         port = children.wait_port("bridge", 60.0)
         fly = ["fly", "--hal", "sitl", "--sim-port", str(port), "--sync", f"udpout:127.0.0.1:{gcs.address[1]}",
@@ -257,6 +322,7 @@ def run_scenario(opt: SitlOptions) -> dict:
         "scenario": opt.scenario,
         "method": opt.method,
         "seed": opt.seed,
+        "world": world_report(opt),
         "completed": completed,
         "crashed": ctx.crashed,
         "passed": completed and not ctx.crashed and all(c.ok for c in crit),
@@ -303,7 +369,10 @@ def run_from_args(args) -> int:
     opt = SitlOptions(scenario=args.scenario, duration=args.duration, method=args.method, robot=args.robot,
                       params=args.params, sets=list(args.set), seed=args.seed, realtime=args.realtime,
                       gcs=list(args.gcs), report=args.report, log=args.log, keep_logs=args.keep_logs,
-                      progress=sys.stderr.isatty() and not args.quiet)
+                      progress=sys.stderr.isatty() and not args.quiet, scene=args.scene,
+                      profile=args.profile, wind=args.wind, sim_robot=args.sim_robot,
+                      faults={name: getattr(args, name.replace("-", "_")) for name in BRIDGE_FAULTS
+                              if getattr(args, name.replace("-", "_")) not in (None, [])})
     from tools.cli import CommandError
     plots_dir = getattr(args, "plots", None)
     tmp_log = None
