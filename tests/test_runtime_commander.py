@@ -10,7 +10,8 @@ import pytest
 from flightstack.link.api import MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED
 from flightstack.link.modes import FlightMode
 from flightstack.parameters import ParameterRegistry
-from flightstack.runtime.commander import LEASH, Commander, Profile, TickInputs, so3_exp, so3_log
+from flightstack.runtime.commander import (LEASH, LEASH_MAX, TKOFF_STALL_S, Commander, Profile, TickInputs, so3_exp,
+                                           so3_log)
 from params.frames import rot_from_rpy
 from params.robot_description import load_description
 
@@ -110,7 +111,7 @@ def test_prearm_reasons_refuse_arming_with_a_prearm_text_and_change_nothing():
     assert q.c.arm(True).result == MAV_RESULT_ACCEPTED and q.c.mode == FlightMode.IDLE
 
 
-def test_takeoff_climbs_within_tkoff_speed_without_integrating_then_hovers():
+def test_takeoff_climbs_within_tkoff_speed_integrating_then_hovers():
     p = Plant()
     p.tick(5)
     p.c.arm(False)
@@ -119,16 +120,25 @@ def test_takeoff_climbs_within_tkoff_speed_without_integrating_then_hovers():
     assert not p.tick().reset_integrators
     home = p.c.home.copy()
     p.c.takeoff(1.0)
-    z, zs, integrate = p.c.targets.position[2], [], []
+    z, zs, vs, accs, integrate = p.c.targets.position[2], [], [], [], []
     while p.c.mode != FlightMode.HOVER:
         sp = p.tick()
         zs.append(sp.targets.position[2])
+        vs.append(sp.targets.velocity[2])
+        accs.append(sp.targets.acceleration[2])
         integrate.append(sp.integrate)
         assert len(zs) < 3000
     dz = np.diff([z] + zs)
     assert np.all(dz >= -1e-12) and dz.max() <= p.registry.get("TKOFF_SPEED") * DT + 1e-9
     assert zs[-1] == pytest.approx(home[2] + 1.0)
-    assert not any(integrate[:-1]) and integrate[-1]          # integrating from the tick HOVER begins
+    # the integrators run from the first tick of the climb (a heavier robot lifts off on them)
+    assert all(integrate)
+    # the feed-forward is the profile's own derivatives: rate ~ dz/dt, acceleration ~ d(rate)/dt, both bounded
+    assert np.allclose(np.diff(zs) / DT, np.array(vs[1:]), atol=0.2 * DT / 2.0 + 1e-9)
+    acc_max = max(abs(a) for a in accs)
+    assert acc_max == pytest.approx(p.registry.get("TKOFF_SPEED") / 2.0, rel=0.05)   # TKOFF_SPEED / CLIMB_RAMP_S
+    assert np.allclose(np.diff(vs) / DT, np.array(accs[1:]), atol=acc_max + 1e-9)
+    assert vs[-1] == 0.0 and accs[-1] == 0.0
     assert np.allclose(p.c.targets.position[:2], home[:2])
     sp = p.tick()
     assert sp.integrate and not sp.on_ground
@@ -141,9 +151,32 @@ def test_takeoff_target_waits_on_a_vehicle_that_does_not_rise():
     p.tick()
     p.c.takeoff(1.0)
     p.stuck = True
-    p.tick(500)
+    p.tick(100)
     assert p.c.mode == FlightMode.TAKEOFF
-    assert p.c.targets.position[2] <= p.pos[2] + LEASH + 1e-9
+    assert p.c.targets.position[2] <= p.pos[2] + LEASH + 0.1 + 1e-9       # the leash grows at 0.1 m/s ...
+    p.tick(400)
+    assert p.c.mode == FlightMode.TAKEOFF
+    assert p.c.targets.position[2] <= p.pos[2] + LEASH_MAX + 1e-9        # ... up to LEASH_MAX
+    assert p.c.targets.position[2] >= p.pos[2] + LEASH_MAX - 0.01
+    assert p.sp.integrate                                                  # the integrators lift a heavy robot
+    stalls = [(sev, t) for sev, t in p.texts if t.startswith("Takeoff: climb stalled")]
+    assert len(stalls) == 1 and stalls[0][0] == 4                          # once, a WARNING
+
+
+def test_takeoff_stall_is_announced_after_tkoff_stall_s_and_the_leash_resets_once_airborne():
+    p = Plant()
+    p.tick(5)
+    p.c.arm(False)
+    p.tick()
+    p.c.takeoff(1.0)
+    p.stuck = True
+    p.tick(int(round(1.5 / DT)))
+    assert not any(t.startswith("Takeoff: climb stalled") for _, t in p.texts)
+    assert p.run_until(lambda: any(t.startswith("Takeoff: climb stalled") for _, t in p.texts), TKOFF_STALL_S)
+    p.stuck = False                                                        # lifts off: follows the target
+    assert p.run_until(lambda: p.c.mode == FlightMode.HOVER, 20.0)
+    assert p.c._leash == LEASH
+    assert p.c.targets.position[2] == pytest.approx(p.c.home[2] + 1.0)
 
 
 def test_transform_moves_joints_within_joint_speed_and_returns_to_hover():
@@ -260,9 +293,31 @@ def test_set_mode_maps_to_the_commands():
 def test_hold_moves_the_target_and_yaw():
     p = Plant()
     fly_to_hover(p)
-    assert p.c.hold(1.0, 2.0, 1.5, 0.5).result == MAV_RESULT_ACCEPTED
-    assert np.allclose(p.c.targets.position, [1.0, 2.0, 1.5])
+    start = p.c.targets.position.copy()
+    goal = np.array([1.0, 2.0, 1.5])
+    assert p.c.hold(*goal, 0.5).result == MAV_RESULT_ACCEPTED
     assert np.allclose(p.c.targets.R, rot_from_rpy(0.0, 0.0, 0.5)) and p.c.yaw_target == 0.5
+    # not a step: the target moves along a straight bounded-speed, bounded-acceleration profile to the goal
+    assert np.linalg.norm(p.c.targets.position - start) < 1e-3
+    v_max, a_max = p.registry.get("HOLD_SPEED"), p.registry.get("HOLD_ACC")
+    path, vel, acc = [], [], []
+    while np.abs(p.c.targets.position - goal).max() > 1e-12:
+        p.tick()
+        path.append(p.c.targets.position.copy())
+        vel.append(p.c.targets.velocity.copy())
+        acc.append(p.c.targets.acceleration.copy())
+        assert len(path) < 3000
+    path, vel, acc = np.array(path), np.array(vel), np.array(acc)
+    direction = (goal - start) / np.linalg.norm(goal - start)
+    off_line = (path - start) - np.outer((path - start) @ direction, direction)
+    assert np.abs(off_line).max() < 1e-9
+    assert np.linalg.norm(np.diff(path, axis=0), axis=1).max() <= v_max * DT + 1e-9
+    assert np.linalg.norm(vel, axis=1).max() == pytest.approx(v_max)
+    assert np.linalg.norm(acc, axis=1).max() == pytest.approx(a_max)
+    assert np.all(np.linalg.norm(vel, axis=1) <= v_max + 1e-9)
+    assert np.allclose(vel[-1], 0.0) and np.allclose(acc[-1], 0.0)
+    p.tick(10)
+    assert np.allclose(p.c.targets.position, goal) and np.allclose(p.c.targets.velocity, 0.0)
 
 
 def test_profile_and_so3_helpers():

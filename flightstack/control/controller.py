@@ -5,6 +5,7 @@ Three njit calls per tick (model, pose control, allocation); everything else is 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,8 +21,12 @@ from params.robot_description import RobotDescription
 from . import pose_control as pc
 from . import two_stage as ts
 from .external import ExternalWrench, external_feedforward
+from .gain_scaling import attitude_bandwidth_scale, joint_mode_frequencies, scale_attitude_gains
 from .two_stage import (INFO_BRANCH, INFO_CONVERGED, INFO_ITER, INFO_ITER_REFINED, INFO_RESIDUAL, INFO_SATURATED,
                         METHOD_CONVENTIONAL, N_INFO, N_SING, allocate)
+
+
+JOINT_RESCALE_RAD = 0.02      # the attitude gains follow the pose when a joint has moved this far
 
 
 def allocation_config(registry, desc: RobotDescription, dt: float) -> np.ndarray:
@@ -82,10 +87,12 @@ class Targets:
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     R: np.ndarray = field(default_factory=lambda: np.eye(3))       # desired R_{W,CoG}
     omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))   # reference acceleration (world)
 
     @staticmethod
     def hold(position, yaw: float = 0.0) -> "Targets":
-        return Targets(np.asarray(position, float).copy(), np.zeros(3), rot_from_rpy(0.0, 0.0, yaw), np.zeros(3))
+        return Targets(np.asarray(position, float).copy(), np.zeros(3), rot_from_rpy(0.0, 0.0, yaw), np.zeros(3),
+                       np.zeros(3))
 
 
 @dataclass
@@ -159,6 +166,10 @@ class Controller:
         self._params_version = -1
         self._body_rpy, self._R_body = (0.0, 0.0, 0.0), np.eye(3)
         self._rate_model = None
+        self.att_gain_scale = 1.0            # attitude-loop frequency factor of the current pose (gain_scaling)
+        self.joint_mode_min = math.inf       # slowest joint-compliance mode of the current pose, rad/s
+        self._scale_q = None                 # joints at which att_gain_scale was computed
+        self._ki_last = np.zeros(3)
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -166,7 +177,9 @@ class Controller:
         if self.registry.version == self._params_version:
             return
         self._params_version = self.registry.version
-        self.gains = pose_gains(self.registry)
+        self.gains_nominal = pose_gains(self.registry)
+        self.gains = self.gains_nominal.copy()
+        self._scale_q = None                 # rescale from the new nominal gains
         self.method = int(self.registry.get("CTRL_METHOD"))
         self.tol = float(self.registry.get("ALLOC_TOL"))
         self.iter_max = int(self.registry.get("ALLOC_ITER_MAX"))
@@ -233,13 +246,18 @@ class Controller:
         self._refresh_params()
         m = self.model
         a = m.arrays
+        self._rescale_attitude_gains()
         if self.external:
             self.f_ex_world, self.tau_ff, self.f_ex_cog = external_feedforward(m, state.R, self.external)
         w_des = np.zeros(6)
         w_tr = np.zeros(6)
         err = np.zeros(6)
+        # the reference's acceleration enters eq 25's feed-forward beside gravity (m r_des'' - f_ex: not a D term,
+        # so in w_tr too, and not clipped by the feedback's acceleration limits)
+        acc = targets.acceleration
+        f_ff = self.f_ex_world if not (acc[0] or acc[1] or acc[2]) else self.f_ex_world - m.mass * acc
         pc.pose_control(self.gains, m.mass, m.inertia, self.desc.gravity, state.position, state.velocity, state.R,
-                        state.omega, targets.position, targets.velocity, targets.R, targets.omega, self.f_ex_world,
+                        state.omega, targets.position, targets.velocity, targets.R, targets.omega, f_ff,
                         self.tau_ff, self.int_pos, self.int_att, float(dt), bool(integrate), w_des, w_tr, err)
         n = self.n
         lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
@@ -253,6 +271,28 @@ class Controller:
         self._phi_cmd = phi
         self._theta_cmd = theta
         return ControlOutput(lam, phi, theta, lam_tr, theta_tr, w_des, w_tr, err, info)
+
+    def _rescale_attitude_gains(self) -> None:
+        """Attitude gains for the current pose: the loop's natural frequency at most 1/ATT_MODE_RATIO of the
+        slowest joint-compliance mode (gain_scaling). Recomputed when a joint has moved by JOINT_RESCALE_RAD."""
+        q = self.model.q
+        if self._scale_q is not None and (q.size == 0 or float(np.max(np.abs(q - self._scale_q))) < JOINT_RESCALE_RAD):
+            return
+        self._scale_q = q.copy()
+        g0, g = self.gains_nominal, self.gains
+        ratio = float(self.registry.get("ATT_MODE_RATIO"))
+        modes = joint_mode_frequencies(self.model, self.desc.joint_servo.kp) if self.n > 1 else np.zeros(0)
+        self.joint_mode_min = float(modes.min()) if modes.size else math.inf
+        s = attitude_bandwidth_scale(g0[pc.KP_ATT:pc.KP_ATT + 3], self.joint_mode_min, ratio)
+        self.att_gain_scale = s
+        kp, ki, kd = scale_attitude_gains(g0[pc.KP_ATT:pc.KP_ATT + 3], g0[pc.KI_ATT:pc.KI_ATT + 3],
+                                          g0[pc.KD_ATT:pc.KD_ATT + 3], s)
+        g[pc.KP_ATT:pc.KP_ATT + 3], g[pc.KI_ATT:pc.KI_ATT + 3], g[pc.KD_ATT:pc.KD_ATT + 3] = kp, ki, kd
+        # the stored attitude integral keeps its contribution K_i * int (no bump when the scale changes)
+        for k in range(3):
+            if g[pc.KI_ATT + k] > 0.0 and self._ki_last[k] > 0.0:
+                self.int_att[k] *= self._ki_last[k] / g[pc.KI_ATT + k]
+        self._ki_last = g[pc.KI_ATT:pc.KI_ATT + 3].copy()
 
     # ------------------------------------------------------------------ status
     def controllability(self, phi=None, theta=None) -> tuple[float, float, float, float]:

@@ -168,4 +168,13 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "never idles, so ticks start on time with warm caches (on this VM a sleeping loop's ticks take ~3x longer "
       "and overrun now and then at 400 Hz). Smaller values sleep first and free the core; 300 is the shortest "
       "tail that still removes the sleep's wake-up lateness. Not used in lockstep SITL.", True, "int"),
+    # ---- hold targets (appended)
+    P("HOLD_SPEED", 0.3, 0.05, 2.0, "m/s", "Speed limit of the reference's straight move to a new hold target "
+      "(MAV_CMD_DO_REPOSITION, SET_POSITION_TARGET_LOCAL_NED): a new target is never applied as a step."),
+    P("HOLD_ACC", 0.3, 0.05, 5.0, "m/s^2", "Acceleration (and braking) limit of the reference's move to a new hold "
+      "target; its velocity and acceleration are fed forward."),
+    P("ATT_MODE_RATIO", 3.0, 0.0, 10.0, "", "The attitude loop's natural frequency sqrt(ATT_KP_*) is kept at most "
+      "1/ATT_MODE_RATIO of the pose's slowest joint-compliance mode (two chain parts swinging on a joint servo's "
+      "stiffness): the attitude gains are scaled in frequency (K_p s^2, K_i s^3, K_d s) on long or heavy chains "
+      "(the quad keeps Table 2's gains). 0 = off."),
 )

@@ -9,11 +9,17 @@ Modes (flightstack.link.modes.FlightMode, the HEARTBEAT custom_mode):
 - IDLE: armed on the ground, fans at the ESC idle duty, integrators off.
 - TAKEOFF: the CoG altitude target climbs from the ground to home + the requested altitude along a trapezoidal
   profile (TKOFF_SPEED at most, CLIMB_RAMP_S to accelerate and to brake, its rate as velocity feed-forward); it
-  never runs more than LEASH ahead of the CoG (the profile waits, e.g. while the robot is still unsticking from the
-  floor). The integrators stay off during the climb (its tracking error would wind them up and overshoot the hover
-  height); they run from HOVER on (and while landing, down to LAND_NO_INT_HEIGHT above home).
+  never runs more than a leash ahead of the CoG (the profile waits, e.g. while the robot is still unsticking from the
+  floor). The integrators run from the start of the climb: a robot heavier than its description lifts off only
+  once they carry the missing thrust (the profile's acceleration is fed forward, so the climb's own tracking error
+  is small and cancels between the ramps). While the profile waits the leash lengthens (LEASH up to LEASH_MAX at
+  LEASH_GROW), so the P term helps the integrator; a climb that has waited TKOFF_STALL_S is announced once
+  ("Takeoff: climb stalled ..."). They also run in HOVER and TRANSFORM, and while landing down to
+  LAND_NO_INT_HEIGHT above home.
 - HOVER: holds the CoG at the target position with the {CoG} frame level at the target yaw (MAV_CMD_DO_REPOSITION
-  and SET_POSITION_TARGET_LOCAL_NED move the target).
+  and SET_POSITION_TARGET_LOCAL_NED move the target). A new target is never a step: the reference moves to it
+  along a straight bounded-speed, bounded-acceleration profile (HOLD_SPEED, HOLD_ACC; flightstack.control.
+  trajectory), its velocity and acceleration fed forward.
 - TRANSFORM (paper section 5.2.1): the joints move to a named pose along a synchronised trapezoidal profile whose
   fastest joint never exceeds JOINT_SPEED_MAX, and the pose's desired body attitude R_des (its body_rpy, which
   defines {CoG} = {L_1} R_des^T, jsk_dragon.md 1.3) slews along the geodesic at no more than ATT_SLEW_RATE on the
@@ -38,6 +44,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightstack.control.controller import Targets
+from flightstack.control.trajectory import LinearMove
 from flightstack.link.api import MAV_RESULT_UNSUPPORTED, CommandResult
 from flightstack.link.modes import FlightMode
 from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
@@ -54,7 +61,10 @@ LAND_BELOW_S = 0.1            # touchdown: target this far below the CoG ...
 LAND_STILL_VZ = 0.1           # ... while |v_z| stays below this (m/s) ...
 LAND_STILL_S = 0.5            # ... for this long
 CLIMB_RAMP_S = 2.0            # acceleration (and braking) time of the takeoff and landing ramps (see _step_takeoff)
-LEASH = 0.05                  # m: the climbing target waits when it is this far ahead of the CoG
+LEASH = 0.05                  # m: the climbing target waits when it is this far ahead of the CoG ...
+LEASH_MAX = 0.3               # m: ... a leash that grows up to this while the profile waits (a heavy robot) ...
+LEASH_GROW = 0.1              # m/s: ... at this rate
+TKOFF_STALL_S = 3.0           # s: a climb that has waited this long is announced as stalled
 LEASH_LAND = 0.2              # m: the descending target stays within this below the CoG (touchdown needs > 0.1)
 LAND_NO_INT_HEIGHT = 0.2      # no integration below this height above home while landing
 
@@ -159,6 +169,17 @@ class Profile:
             return self.rate_max
         return self.acc * (self.T - x)
 
+    def accel(self, t: float) -> float:
+        """d2s/dt2 at t."""
+        x = t - self.t0
+        if x <= 0.0 or x >= self.T:
+            return 0.0
+        if x < self.tr:
+            return self.acc
+        if x < self.T - self.tr:
+            return 0.0
+        return -self.acc
+
     def done(self, t: float) -> bool:
         return t - self.t0 >= self.T
 
@@ -189,6 +210,10 @@ class Commander:
         self._alt_final = 0.0
         self._climb = None                        # (z0, height, Profile) of the takeoff
         self._climb_t = 0.0
+        self._leash = LEASH
+        self._climb_wait_s = 0.0
+        self._stall_said = False
+        self._move: LinearMove | None = None     # the reference's move to a hold target
         self._land_t0 = 0.0
         self._land_still_since: float | None = None
         self._transform = None                    # (Profile, q0, q1, R0, log(R0^T R1), pose name)
@@ -214,6 +239,8 @@ class Commander:
         inp = self.inputs
         self.targets.position[:] = inp.cog_position
         self.targets.velocity[:] = 0.0
+        self.targets.acceleration[:] = 0.0
+        self._move = None
         self.yaw_target = yaw_of(inp.cog_R)
         self.targets.R[:] = rot_from_rpy(0.0, 0.0, self.yaw_target)
 
@@ -300,12 +327,15 @@ class Commander:
                 self._step_transform()
             elif mode == FlightMode.LAND:
                 self._step_land()
+            if self._move is not None:
+                self._step_move()
         sp = self.setpoints
         sp.armed = self.armed
         sp.on_ground = self.mode in (FlightMode.DISARMED, FlightMode.IDLE)
-        # integrators: only in the air and not while the takeoff climb lags its profile (the climb's tracking
-        # error would wind them up and overshoot the hover height), nor near the ground when landing
-        sp.integrate = self.airborne and self.mode in (FlightMode.HOVER, FlightMode.TRANSFORM) or (
+        # integrators: from the start of the climb (they lift a robot heavier than its model), in the air, and not
+        # near the ground when landing (the floor would wind them up)
+        sp.integrate = self.mode == FlightMode.TAKEOFF or (
+            self.airborne and self.mode in (FlightMode.HOVER, FlightMode.TRANSFORM)) or (
             self.mode == FlightMode.LAND and self.airborne and inp.cog_position[2] - self.home[2] >= LAND_NO_INT_HEIGHT)
         sp.reset_integrators = self._reset_pending
         self._reset_pending = False
@@ -315,22 +345,52 @@ class Commander:
         return self.inputs.dt
 
     def _step_takeoff(self) -> None:
-        """Climb along the profile. Targets carry no acceleration feed-forward, so the PD loop of eq 23 lags the
-        profile's acceleration a by about a / K_p,z (0.15 / 2.8 = 5 cm with the default gains): the ramps are long
-        (CLIMB_RAMP_S) to keep that lag, and the overshoot when braking, small."""
+        """Climb along the profile, its rate and acceleration fed forward. When the CoG lags by more than the
+        leash the profile waits; until the robot is airborne the leash grows while it waits (the P term pushes
+        harder while the integrators build up the thrust a heavier robot needs), and TKOFF_STALL_S on the ground
+        with the target a LEASH or more ahead is announced once; airborne, the leash is back to LEASH."""
         tg = self.targets
         z0, height, prof = self._climb
-        tau = self._climb_t + self._dt()
+        dt = self._dt()
+        tau = self._climb_t + dt
         z = z0 + height * prof.s(tau)
-        if z > self.inputs.cog_position[2] + LEASH:   # the CoG lags: the profile waits for it
+        cog_z = self.inputs.cog_position[2]
+        if not self.airborne and tg.position[2] - cog_z >= LEASH - 1e-9:   # on the ground, a leash behind
+            self._climb_wait_s += dt
+        if z > cog_z + self._leash:   # the CoG lags: the profile waits for it
             tg.velocity[2] = 0.0
+            tg.acceleration[2] = 0.0
+            self._leash = min(LEASH_MAX, self._leash + LEASH_GROW * dt)
+            if self._climb_wait_s >= TKOFF_STALL_S and not self._stall_said:
+                self._stall_said = True
+                self._say(SEVERITY_WARNING, f"Takeoff: climb stalled at {max(cog_z - self.home[2], 0.0):.2f} m "
+                                            f"(target {tg.position[2] - self.home[2]:.2f} m): heavier than its "
+                                            f"model? integrating thrust")
             return
+        if self.airborne:             # lifted off: the integrators carry the weight now
+            self._leash = LEASH
+            self._climb_wait_s = 0.0
         self._climb_t = tau
         tg.position[2] = z
         tg.velocity[2] = height * prof.rate(tau)
+        tg.acceleration[2] = height * prof.accel(tau)
         if prof.done(tau):
             tg.velocity[2] = 0.0
+            tg.acceleration[2] = 0.0
             self._set_mode(FlightMode.HOVER, f"Takeoff complete, hovering at {self._alt_final - self.home[2]:.2f} m")
+
+    def _step_move(self) -> None:
+        """The reference along its move to the hold target (position, velocity, acceleration feed-forward)."""
+        tg, now = self.targets, self.inputs.now
+        p, v, a = self._move.sample(now)
+        tg.position[:], tg.velocity[:], tg.acceleration[:] = p, v, a
+        if self._move.done(now):
+            self._move = None
+
+    def _stop_move(self) -> None:
+        self._move = None
+        self.targets.velocity[:] = 0.0
+        self.targets.acceleration[:] = 0.0
 
     def _step_transform(self) -> None:
         prof, q0, q1, R0, w, name = self._transform
@@ -351,6 +411,7 @@ class Commander:
         if self._transform is not None:   # stop the joints where they are
             self._transform = None
             self.pose_name = ""
+        self._stop_move()
         tg = self.targets
         tg.position[2] = min(tg.position[2], self.inputs.cog_position[2])
         tg.velocity[:] = 0.0
@@ -449,6 +510,9 @@ class Commander:
         self._climb = (z0, height, Profile(0.0, Profile.duration_for(height, self._p("TKOFF_SPEED"), CLIMB_RAMP_S),
                                            CLIMB_RAMP_S))
         self._climb_t = 0.0
+        self._leash = LEASH
+        self._climb_wait_s = 0.0
+        self._stall_said = False
         self.airborne = False
         self._set_mode(FlightMode.TAKEOFF, f"Takeoff to {altitude_m:.2f} m")
         return CommandResult.accepted()
@@ -465,8 +529,10 @@ class Commander:
             return CommandResult.denied(f"Hold: only while hovering (mode {self.mode.name})")
         if self.home is not None and z < self.home[2] + AIRBORNE_HEIGHT:
             return CommandResult.denied("Hold: target below the takeoff height; use land")
-        self.targets.position[:] = (x, y, z)
-        self.targets.velocity[:] = 0.0
+        # from where the reference is now, at rest (a hold during a move restarts the move from its current point)
+        self._move = LinearMove(self.targets.position, (x, y, z), self.inputs.now, self._p("HOLD_SPEED"),
+                                self._p("HOLD_ACC"))
+        self._step_move()
         if yaw is not None:
             self.yaw_target = float(yaw)
             self.targets.R[:] = rot_from_rpy(0.0, 0.0, self.yaw_target)

@@ -19,13 +19,14 @@ from params.mavlink.wire import StreamDecoder
 
 class InProcessSitl:
     """`Vehicle` + `Simulator` on loopback TCP in one thread. `gcs_urls` default: none but a local udpin on an
-    ephemeral port (the link needs one)."""
+    ephemeral port (the link needs one). `sim_desc`: the robot the simulator flies when it differs from the
+    flight stack's description `desc` (same links and joints), like `dragon sitl --sim-robot`."""
 
     def __init__(self, desc, registry, sim_config: SimConfig | None = None, seed: int = 0, scene: str = "empty",
-                 gcs_urls=None, warm_up: bool = True):
+                 gcs_urls=None, warm_up: bool = True, sim_desc=None):
         rate = float(registry.get("LOOP_RATE_HZ"))
         cfg = sim_config or SimConfig(rate_hz=rate)
-        self.sim = Simulator(desc, scene, cfg, seed=seed)
+        self.sim = Simulator(sim_desc if sim_desc is not None else desc, scene, cfg, seed=seed)
         self.encoder = FrameEncoder(cfg.sensors.mocap_position_noise, cfg.sensors.mocap_attitude_noise)
         self.decoder = StreamDecoder()
         self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
