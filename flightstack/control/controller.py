@@ -21,6 +21,7 @@ from params.robot_description import RobotDescription
 from . import pose_control as pc
 from . import two_stage as ts
 from .external import ExternalWrench, external_feedforward
+from .torque_observer import TorqueObserver
 from .gain_scaling import attitude_bandwidth_scale, joint_mode_frequencies, scale_attitude_gains
 from .two_stage import (INFO_BRANCH, INFO_CONVERGED, INFO_ITER, INFO_ITER_REFINED, INFO_RESIDUAL, INFO_SATURATED,
                         METHOD_CONVENTIONAL, N_INFO, N_SING, allocate)
@@ -88,6 +89,8 @@ class Targets:
     R: np.ndarray = field(default_factory=lambda: np.eye(3))       # desired R_{W,CoG}
     omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
     acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))   # reference acceleration (world)
+    in_air: bool = False      # the robot is off the ground (the commander's airborne): the torque observer runs
+    joints_still: bool = True  # no joint trajectory under way (the observer's quasi-static balance holds)
 
     @staticmethod
     def hold(position, yaw: float = 0.0) -> "Targets":
@@ -170,6 +173,8 @@ class Controller:
         self.joint_mode_min = math.inf       # slowest joint-compliance mode of the current pose, rad/s
         self._scale_q = None                 # joints at which att_gain_scale was computed
         self._ki_last = np.zeros(3)
+        self.torque_observer = TorqueObserver()
+        self._tau_cmd = np.zeros(3)          # torque commanded on the previous tick ({CoG})
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -184,10 +189,12 @@ class Controller:
         self.tol = float(self.registry.get("ALLOC_TOL"))
         self.iter_max = int(self.registry.get("ALLOC_ITER_MAX"))
         self.cfg = allocation_config(self.registry, self.desc, self.dt)
+        self._obs_gain = float(self.registry.get("ATT_TORQUE_OBS_K"))
 
     def reset_integrators(self) -> None:
         self.int_pos[:] = 0.0
         self.int_att[:] = 0.0
+        self.torque_observer.reset()
 
     # ------------------------------------------------------------------ external and internal wrenches
     def set_external_wrenches(self, wrenches) -> None:
@@ -256,9 +263,24 @@ class Controller:
         # so in w_tr too, and not clipped by the feedback's acceleration limits)
         acc = targets.acceleration
         f_ff = self.f_ex_world if not (acc[0] or acc[1] or acc[2]) else self.f_ex_world - m.mass * acc
+        tau_ff = self.tau_ff
+        k_obs = self._obs_gain * self.att_gain_scale    # as much slower as the attitude loop (gain_scaling)
+        if k_obs > 0.0 and targets.in_air:
+            # off the ground: learn the unmodelled torque and cancel it (torque_observer); held while the joints
+            # move or the integrators are frozen (allocation saturated); on the ground the floor's reaction is no
+            # disturbance
+            if not targets.joints_still or not integrate:
+                self.torque_observer.hold(m.inertia, state.omega, k_obs)
+            else:
+                limit = self.gains[pc.I_MAX_ATT] * np.diag(m.inertia)
+                self.torque_observer.update(m.inertia, state.omega, self._tau_cmd, float(dt), k_obs, limit)
+            tau_ff = tau_ff - self.torque_observer.tau_hat
+        else:
+            self.torque_observer.reset()
         pc.pose_control(self.gains, m.mass, m.inertia, self.desc.gravity, state.position, state.velocity, state.R,
                         state.omega, targets.position, targets.velocity, targets.R, targets.omega, f_ff,
-                        self.tau_ff, self.int_pos, self.int_att, float(dt), bool(integrate), w_des, w_tr, err)
+                        tau_ff, self.int_pos, self.int_att, float(dt), bool(integrate), w_des, w_tr, err)
+        self._tau_cmd[:] = w_des[3:]
         n = self.n
         lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
         lam_tr, theta_tr = np.zeros(n), np.zeros(n)

@@ -177,4 +177,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "1/ATT_MODE_RATIO of the pose's slowest joint-compliance mode (two chain parts swinging on a joint servo's "
       "stiffness): the attitude gains are scaled in frequency (K_p s^2, K_i s^3, K_d s) on long or heavy chains "
       "(the quad keeps Table 2's gains). 0 = off."),
+    P("ATT_TORQUE_OBS_K", 2.5, 0.0, 20.0, "1/s", "Rate of the momentum-based observer of the unmodelled torque (a CoG "
+      "offset, a mass distribution unlike the description), fed forward in the air; the lab's external wrench "
+      "observer uses 2.5 for its torque (jsk_dragon.md 6.1). 0 = off (the attitude integrator alone, K_tau,p / "
+      "K_tau,i = 50 s)."),
 )

@@ -330,6 +330,8 @@ class Commander:
             if self._move is not None:
                 self._step_move()
         sp = self.setpoints
+        self.targets.in_air = self.airborne and self.mode in FLYING
+        self.targets.joints_still = self._transform is None
         sp.armed = self.armed
         sp.on_ground = self.mode in (FlightMode.DISARMED, FlightMode.IDLE)
         # integrators: from the start of the climb (they lift a robot heavier than its model), in the air, and not

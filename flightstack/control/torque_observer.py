@@ -1,0 +1,47 @@
+"""Momentum-based estimate of the unmodelled torque on the robot (jsk_dragon.md 6.1, the lab's external wrench
+observer, rotational part), fed forward so that a CoG offset or a mass distribution unlike the description is
+cancelled in about 1 / K seconds instead of by the attitude integrator (K_tau,i = 0.3 of Table 2 with K_tau,p = 15
+integrates a constant torque away with a time constant K_p / K_i = 50 s).
+
+Body-frame angular momentum L = I omega obeys dL/dt = tau_cmd + tau_ext - omega x I omega (quasi-static: I is
+constant between ticks). With P = integral of (tau_cmd - omega x I omega + tau_hat) dt the estimate
+tau_hat = K (L - L_0 - P) converges to tau_ext as a first-order lag of rate K, with no differentiation of the gyro.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+class TorqueObserver:
+    """tau_hat of the unmodelled torque ({CoG} frame). `update` once per tick with the torque commanded on the
+    previous tick; `reset` on the ground (the floor's reaction is not a disturbance to learn)."""
+
+    def __init__(self):
+        self.tau_hat = np.zeros(3)
+        self._p = np.zeros(3)
+        self._l0: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self.tau_hat[:] = 0.0
+        self._p[:] = 0.0
+        self._l0 = None
+
+    def hold(self, inertia, omega, gain: float) -> np.ndarray:
+        """Keep tau_hat (while the joints move: I changes and the internal motion's momentum is not in I omega,
+        so the quasi-static balance would learn garbage), re-anchored so that `update` resumes from it."""
+        L = inertia @ omega
+        if self._l0 is None:
+            self._l0 = L.copy()
+        if gain > 0.0:
+            self._p[:] = L - self._l0 - self.tau_hat / gain
+        return self.tau_hat
+
+    def update(self, inertia, omega, tau_cmd, dt: float, gain: float, limit) -> np.ndarray:
+        """One step: tau_hat = K (I omega - L_0 - P), then P += (tau_cmd - omega x I omega + tau_hat) dt; each
+        component of tau_hat clamped to +-limit (Nm)."""
+        L = inertia @ omega
+        if self._l0 is None:
+            self._l0 = L.copy()
+        self.tau_hat[:] = np.clip(gain * (L - self._l0 - self._p), -limit, limit)
+        self._p += (np.asarray(tau_cmd, float) - np.cross(omega, L) + self.tau_hat) * dt
+        return self.tau_hat
