@@ -266,11 +266,13 @@ class Controller:
         tau_ff = self.tau_ff
         k_obs = self._obs_gain * self.att_gain_scale    # as much slower as the attitude loop (gain_scaling)
         if k_obs > 0.0 and targets.in_air:
-            # off the ground: learn the unmodelled torque and cancel it (torque_observer); held while the joints
-            # move or the integrators are frozen (allocation saturated); on the ground the floor's reaction is no
-            # disturbance
-            if not targets.joints_still or not integrate:
+            # off the ground: learn the unmodelled torque and cancel it (torque_observer); held while the
+            # integrators are frozen (allocation saturated), forgotten while the joints move (the torque of a CoG
+            # offset turns with the links); on the ground the floor's reaction is no disturbance
+            if not integrate:
                 self.torque_observer.hold(m.inertia, state.omega, k_obs)
+            elif not targets.joints_still:
+                self.torque_observer.forget(m.inertia, state.omega, k_obs, float(dt))
             else:
                 limit = self.gains[pc.I_MAX_ATT] * np.diag(m.inertia)
                 self.torque_observer.update(m.inertia, state.omega, self._tau_cmd, float(dt), k_obs, limit)

@@ -36,6 +36,13 @@ class TorqueObserver:
             self._p[:] = L - self._l0 - self.tau_hat / gain
         return self.tau_hat
 
+    def forget(self, inertia, omega, gain: float, dt: float) -> np.ndarray:
+        """While the joints move: tau_hat relaxes to zero at the observer's rate (a CoG offset's torque turns with
+        the links, so the learned value goes stale, and the moving links' own momentum is not in I omega, so
+        learning would take it for a disturbance: a six-link chain's transform back diverged), re-anchored."""
+        self.tau_hat *= max(0.0, 1.0 - gain * dt)
+        return self.hold(inertia, omega, gain)
+
     def update(self, inertia, omega, tau_cmd, dt: float, gain: float, limit) -> np.ndarray:
         """One step: tau_hat = K (I omega - L_0 - P), then P += (tau_cmd - omega x I omega + tau_hat) dt; each
         component of tau_hat clamped to +-limit (Nm)."""
