@@ -125,8 +125,8 @@ def validate_world(opt: SitlOptions, desc) -> None:
             raise CommandError(f"--sim-robot: {e}") from None
         if (sim_desc.n_links, sim_desc.n_joints) != (desc.n_links, desc.n_joints):
             raise CommandError(f"--sim-robot {opt.sim_robot}: {sim_desc.n_links} links / {sim_desc.n_joints} "
-                               f"joints, but the flight stack's robot ({desc.name}) has {desc.n_links} links / "
-                               f"{desc.n_joints} joints; the simulated robot must have the same")
+                               f"joint axes, but the flight stack's robot ({desc.name}) has {desc.n_links} links / "
+                               f"{desc.n_joints} joint axes; the simulated robot must have the same")
     if opt.scene == "empty" and not any(v not in (None, [], ()) for v in opt.faults.values()):
         return
     from tools.cmd_sim import build_simulator, register

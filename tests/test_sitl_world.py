@@ -1,0 +1,110 @@
+"""`dragon sitl` with a simulated world unlike the flight stack's description (issue 11 items 2 and 3), lockstep
+and deterministic: the world options reach the bridge and the report, bad worlds are refused before any process
+starts, and the stack flies a robot 20 % heavier than its description, with a 3 cm CoG offset and with both, and
+six- and three-link descriptions of its own (hover and transform). One flight per case."""
+import pytest
+import yaml
+
+from params.robot_description import description_to_dict, load_description
+from tests.sim_variants import cog_offset
+from tools.cli import CommandError
+from tools.sitl.runner import SitlOptions, run_scenario, validate_world, world_argv, world_report
+
+HEX, TRI = "params/robots/dragon_hex.yaml", "params/robots/dragon_tri.yaml"
+
+
+@pytest.fixture(scope="module")
+def cog3(tmp_path_factory):
+    """The quad with its CoG 3 cm off (x of the root link in the normal pose), the total mass unchanged."""
+    path = tmp_path_factory.mktemp("robots") / "quad_cog3.yaml"
+    path.write_text(yaml.safe_dump(description_to_dict(cog_offset(load_description(), [0.03, 0.0, 0.0]))))
+    return str(path)
+
+
+def test_world_options_become_bridge_options_and_report_entries():
+    opt = SitlOptions(scenario="hover", seed=4, scene="plate", profile="ideal", wind="3:90", sim_robot="x.yaml",
+                      robot="r.yaml", faults={"mass-error": 0.2, "rotor-loss": ["1:0.5", "2:0.8"],
+                                              "event": ["5:mocap_dropout:0.5"]})
+    argv = world_argv(opt)
+    assert argv == ["--scene", "plate", "--profile", "ideal", "--wind", "3:90", "--robot", "x.yaml",
+                    "--mass-error", "0.2", "--rotor-loss", "1:0.5", "--rotor-loss", "2:0.8",
+                    "--event", "5:mocap_dropout:0.5"]
+    assert world_report(opt) == {"profile": "ideal", "seed": 4, "scene": "plate", "wind": "3:90",
+                                 "sim_robot": "x.yaml", "mass-error": 0.2, "rotor-loss": ["1:0.5", "2:0.8"],
+                                 "event": ["5:mocap_dropout:0.5"]}
+    plain = SitlOptions(scenario="hover", robot="r.yaml")
+    assert world_argv(plain) == ["--scene", "empty", "--robot", "r.yaml"]        # the bridge flies --robot
+    assert world_report(plain) == {"profile": "default", "seed": 0, "scene": "empty"}
+
+
+@pytest.mark.parametrize("opt, message", [
+    (dict(sim_robot=TRI), "3 links / 4 joint axes, but the flight stack's robot (dragon_quad) has 4 links / 6 joint axes"),
+    (dict(sim_robot="/no/such.yaml"), "--sim-robot: /no/such.yaml: cannot read"),
+    (dict(faults={"event": ["3:nosuch"]}), "unknown event 'nosuch'"),
+    (dict(faults={"rotor-loss": ["7:0.5"]}), "rotor must be an integer in [0, 3]"),
+    (dict(faults={"mass-error": 30.0}), "mass_scale=31.0 is invalid"),
+    (dict(scene="moon"), "unknown scene 'moon'"),
+])
+def test_a_bad_world_is_refused_with_one_message_before_any_process(opt, message, monkeypatch):
+    import tools.sitl.runner as runner
+    monkeypatch.setattr(runner.Children, "start", lambda *a: pytest.fail("a process was started"))
+    with pytest.raises(CommandError) as e:
+        run_scenario(SitlOptions(scenario="hover", **opt))
+    assert message in str(e.value)
+
+
+def test_a_good_world_validates():
+    validate_world(SitlOptions(scenario="hover", sim_robot="params/robots/dragon_quad.yaml",
+                               faults={"mass-error": 0.2, "servo-stuck": [3], "event": ["4:rotor_loss:1:0.7"]}),
+                   load_description())
+
+
+def _flown(report, phases):
+    assert report["completed"] and not report["crashed"] and report["error"] is None, report.get("log_tail")
+    for name in phases:
+        assert report["phases"][name]["ticks"] > 0, name
+
+
+@pytest.mark.sitl
+def test_hover_with_the_robot_20_percent_heavier_announces_the_stalled_climb():
+    r = run_scenario(SitlOptions(scenario="hover", duration=5.0, seed=2, faults={"mass-error": 0.2}))
+    _flown(r, ["hover"])
+    assert r["passed"], r["criteria"]
+    assert r["world"] == {"profile": "default", "seed": 2, "scene": "empty", "mass-error": 0.2}
+    texts = [e["text"] for e in r["events"] if e["event"] == "text"]
+    assert any(t.startswith("Takeoff: climb stalled") for t in texts), texts
+    assert "Takeoff complete, hovering at 1.00 m" in texts
+
+
+@pytest.mark.sitl
+def test_hover_with_a_3_cm_cog_offset(cog3):
+    r = run_scenario(SitlOptions(scenario="hover", duration=5.0, seed=3, sim_robot=cog3))
+    _flown(r, ["hover"])
+    assert r["passed"], r["criteria"]
+    assert r["world"]["sim_robot"] == cog3
+    assert max(r["rms_att_err_rad"]) < 0.02           # the CoG offset's torque is observed, not left as a tilt
+
+
+@pytest.mark.sitl
+def test_transform_with_the_robot_20_percent_heavier_and_a_3_cm_cog_offset(cog3):
+    r = run_scenario(SitlOptions(scenario="transform", duration=3.0, seed=1, sim_robot=cog3,
+                                 faults={"mass-error": 0.2}))
+    _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back"])
+    hover = r["phases"]["hover_start"]
+    assert max(hover["rms_pos_err_m"]) < 0.03 and max(hover["rms_att_err_rad"]) < 0.03
+    assert max(r["rms_pos_err_m"]) < 0.07 and max(r["rms_att_err_rad"]) < 0.15   # transform phases
+    assert r["transform_joint_err_rad"] < 0.05 and r["transform_back_joint_err_rad"] < 0.05
+
+
+@pytest.mark.sitl
+@pytest.mark.parametrize("robot", [HEX, TRI])
+def test_six_and_three_link_descriptions_hover_and_transform(robot):
+    r = run_scenario(SitlOptions(scenario="transform", duration=3.0, seed=5, robot=robot))
+    _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back", "hover_normal"])
+    hover = r["phases"]["hover_start"]
+    assert max(hover["rms_pos_err_m"]) < 0.01 and max(hover["rms_att_err_rad"]) < 0.01
+    # the transform phases within the quad's limits of the paper in position, within 1.5x in attitude
+    assert max(r["rms_pos_err_m"]) < 0.07 and max(r["rms_att_err_rad"]) < 0.06, r["criteria"]
+    back = r["phases"]["hover_normal"]
+    assert max(back["rms_pos_err_m"]) < 0.03 and max(back["rms_att_err_rad"]) < 0.05
+    assert r["max_true_tilt_rad"] < 0.3
