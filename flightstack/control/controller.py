@@ -266,12 +266,14 @@ class Controller:
         tau_ff = self.tau_ff
         k_obs = self._obs_gain * self.att_gain_scale    # as much slower as the attitude loop (gain_scaling)
         if k_obs > 0.0 and targets.in_air:
-            # off the ground: learn the unmodelled torque and cancel it (torque_observer); held while the
-            # integrators are frozen (allocation saturated), forgotten while the joints move (the torque of a CoG
-            # offset turns with the links); on the ground the floor's reaction is no disturbance
+            # off the ground: learn the unmodelled torque and cancel it (torque_observer), also while the joints
+            # move (the torque of a CoG offset turns with the links) on a chain stiff enough for the quasi-static
+            # balance (attitude gains unscaled); on a compliant chain (scaled) the moving links' momentum
+            # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged).
+            # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
             if not integrate:
                 self.torque_observer.hold(m.inertia, state.omega, k_obs)
-            elif not targets.joints_still:
+            elif not targets.joints_still and self.att_gain_scale < 1.0:
                 self.torque_observer.forget(m.inertia, state.omega, k_obs, float(dt))
             else:
                 limit = self.gains[pc.I_MAX_ATT] * np.diag(m.inertia)
