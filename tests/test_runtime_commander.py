@@ -299,6 +299,10 @@ def test_hold_moves_the_target_and_yaw():
     assert np.allclose(p.c.targets.R, rot_from_rpy(0.0, 0.0, 0.5)) and p.c.yaw_target == 0.5
     # not a step: the target moves along a straight bounded-speed, bounded-acceleration profile to the goal
     assert np.linalg.norm(p.c.targets.position - start) < 1e-3
+    from flightstack.link.telemetry import VehicleTelemetry
+    tel = VehicleTelemetry()
+    p.c.fill_telemetry(tel)
+    assert np.array_equal(tel.cog_target_enu, goal)                    # the telemetry shows the goal
     v_max, a_max = p.registry.get("HOLD_SPEED"), p.registry.get("HOLD_ACC")
     path, vel, acc = [], [], []
     while np.abs(p.c.targets.position - goal).max() > 1e-12:

@@ -459,7 +459,8 @@ class Commander:
             MAV_STATE_ACTIVE if self.armed else MAV_STATE_STANDBY)
         tel.prearm_reasons = self._reasons
         tel.prearm_ok = not self._reasons
-        tel.cog_target_enu = self.targets.position
+        # the operator's target: the goal of a hold move under way (the reference moves to it)
+        tel.cog_target_enu = self._move.p1 if self._move is not None else self.targets.position
         tel.yaw_target = self.yaw_target
         tel.pose_name = self.pose_name
         tel.joint_q_target = self.q_cmd
