@@ -25,8 +25,6 @@ def register(sub) -> None:
     p.add_argument("--params", default=None, metavar="FILE", help="flight parameter file")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", help="set a parameter (repeatable)")
     p.add_argument("--seed", type=int, default=0, help="simulation seed (default 0)")
-    p.add_argument("--profile", default="realistic", metavar="ideal|realistic|FILE.yaml",
-                   help="the bridge's simulated world (dragon sim --profile; default realistic)")
     p.add_argument("--realtime", action="store_true", help="run the bridge free-running at real time")
     p.add_argument("--gcs", action="append", default=[], metavar="URL",
                    help="extra ground-station output of the vehicle, e.g. udpout:127.0.0.1:14550 (repeatable)")
@@ -40,6 +38,26 @@ def register(sub) -> None:
     p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep the child processes' logs in DIR")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--json", action="store_true", help="compare: print one JSON object (both reports)")
+    w = p.add_argument_group("simulated world (passed to the bridge, dragon sim; the report records what is set)")
+    w.add_argument("--scene", default="empty", help="empty | plate | box | cylinder (default empty)")
+    w.add_argument("--profile", default="realistic", metavar="ideal|realistic|FILE.yaml",
+                   help="simulation profile (dragon sim --profile; default realistic)")
+    w.add_argument("--wind", default=None, metavar="SPEED[:DIR]", help="steady wind plus gusts (the bridge validates)")
+    w.add_argument("--sim-robot", default=None, metavar="FILE",
+                   help="the bridge simulates this description while the flight stack is given --robot "
+                        "(same number of links and joints)")
+    w.add_argument("--mass-error", type=float, default=None, help="simulated masses = description x (1 + E)")
+    w.add_argument("--inertia-error", type=float, default=None, help="simulated inertias = description x (1 + E)")
+    w.add_argument("--rotor-loss", action="append", default=[], metavar="I:FRACTION",
+                   help="rotor module I keeps FRACTION of its thrust from t=0 (repeatable)")
+    w.add_argument("--mocap-latency", type=float, default=None, help="motion-capture latency, s")
+    w.add_argument("--mocap-dropout", type=float, default=None, help="probability that a mocap sample is lost")
+    w.add_argument("--servo-stuck", action="append", type=int, default=[], metavar="I",
+                   help="servo I (wire order) stuck from t=0 (repeatable)")
+    w.add_argument("--noise-scale", type=float, default=None, help="sensor noise scale factor")
+    w.add_argument("--thrust-noise", type=float, default=None, help="thrust noise per fan, N (std dev)")
+    w.add_argument("--event", action="append", default=[], metavar="T:NAME[:ARG..]",
+                   help="scheduled scene event or fault, e.g. 5:rotor_loss:2:0.5 (repeatable)")
     p.set_defaults(handler=run)
 
 

@@ -264,4 +264,17 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     P("SING_LOCK_ANGLE", 0.3, 0.0, 1.0, "rad", "Gimbal lock: a rotor whose hover pitch (eq 53) is within this angle of "
       "+-pi/2 has an undefined roll (eq 52); the proposed allocation then fixes that roll where f'_min/tau'_min of "
       "eqs 77-81 are best and offsets another rotor for eq 86 (lab gimbal_lock_threshold). 0 = off."),
+    # ---- hold targets (appended)
+    P("HOLD_SPEED", 0.3, 0.05, 2.0, "m/s", "Speed limit of the reference's straight move to a new hold target "
+      "(MAV_CMD_DO_REPOSITION, SET_POSITION_TARGET_LOCAL_NED): a new target is never applied as a step."),
+    P("HOLD_ACC", 0.3, 0.05, 5.0, "m/s^2", "Acceleration (and braking) limit of the reference's move to a new hold "
+      "target; its velocity and acceleration are fed forward."),
+    P("ATT_MODE_RATIO", 3.0, 0.0, 10.0, "", "The attitude loop's natural frequency sqrt(ATT_KP_*) is kept at most "
+      "1/ATT_MODE_RATIO of the pose's slowest joint-compliance mode (two chain parts swinging on a joint servo's "
+      "stiffness): the attitude gains are scaled in frequency (K_p s^2, K_i s^3, K_d s) on long or heavy chains "
+      "(the quad keeps Table 2's gains). 0 = off."),
+    P("ATT_TORQUE_OBS_K", 2.5, 0.0, 20.0, "1/s", "Rate of the momentum-based observer of the unmodelled torque (a CoG "
+      "offset, a mass distribution unlike the description), fed forward in the air; the lab's external wrench "
+      "observer uses 2.5 for its torque (jsk_dragon.md 6.1). 0 = off (the attitude integrator alone, K_tau,p / "
+      "K_tau,i = 50 s)."),
 )
