@@ -27,7 +27,7 @@ def test_report_paper_page_has_every_figure_and_table(tmp_path, capsys):
                    "tau'_min rhombus, rolls frozen at hover (Fig. 7)", "tau'_min after singularity avoidance",
                    "eq 79 as written", "transform, proposed: RMS e_r / e_R", "singular, proposed: RMS e_r / e_R"):
         assert html.escape(figure) in page, figure
-    assert "<th>seed</th><td>5</td>" in page and "<th>profile</th>" in page
+    assert "<th>seed</th><td>5</td>" in page and "<th>profile</th><td>realistic</td>" in page
     rows = re.findall(r"<tr><td>.*?</td><td>(.*?)</td><td>(.*?)</td><td>(.*?)</td><td class='\w*'>(.*?)</td></tr>",
                       page)
     assert len(rows) == summary["rows"] >= 9 and all(r[3] for r in rows)      # a verdict on every row

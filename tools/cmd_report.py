@@ -17,8 +17,8 @@ def register(sub) -> None:
     rsub.required = True
     r = rsub.add_parser("paper", help="rerun the paper's analyses and flight experiments; write an HTML page")
     r.add_argument("--out", required=True, metavar="DIR", help="output folder (index.html, PNGs, report.json)")
-    r.add_argument("--profile", default=None,
-                   help="simulation profile passed through to every flight (where this build's dragon sitl has one)")
+    r.add_argument("--profile", default="realistic", metavar="ideal|realistic|FILE.yaml",
+                   help="simulation profile of every flight (dragon sitl --profile; default realistic)")
     r.add_argument("--seed", type=int, default=0, help="simulation seed of every flight (default 0)")
     r.add_argument("--methods", default="proposed,conventional",
                    help="comma-separated control methods to fly (default both)")
@@ -32,9 +32,7 @@ def register(sub) -> None:
 def _fly(ctx, scenario: str, method: str, duration: float | None) -> dict:
     from tools.sitl.runner import SitlOptions, run_scenario
     opt = SitlOptions(scenario=scenario, method=method, duration=duration, seed=ctx.seed, robot=ctx.robot,
-                      progress=sys.stderr.isatty())
-    if ctx.profile is not None:
-        opt.profile = ctx.profile     # the field exists (checked by run_paper)
+                      progress=sys.stderr.isatty(), profile=ctx.profile)
     print(f"report: flying {scenario} with the {method} method (seed {ctx.seed})", file=sys.stderr)
     return run_scenario(opt)
 
@@ -42,7 +40,6 @@ def _fly(ctx, scenario: str, method: str, duration: float | None) -> dict:
 def run_paper(args) -> int:
     from tools.report.page import render_page
     from tools.report.registry import ReportContext, load_sections
-    from tools.sitl.runner import SitlOptions
     from tools.sitl.scenarios import SCENARIOS
 
     sections = load_sections()
@@ -55,8 +52,11 @@ def run_paper(args) -> int:
         raise CommandError(f"--methods {args.methods!r}: a comma-separated subset of proposed,conventional")
     if not args.duration_scale > 0:
         raise CommandError("--duration-scale must be positive")
-    if args.profile is not None and "profile" not in {f.name for f in dataclasses.fields(SitlOptions)}:
-        raise CommandError(f"--profile {args.profile!r}: this build's dragon sitl has no simulation profiles")
+    from sim_bridge.profiles import ProfileError, load_profile
+    try:
+        load_profile(args.profile)
+    except ProfileError as e:
+        raise CommandError(f"--profile: {e}") from None
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -71,7 +71,7 @@ def run_paper(args) -> int:
         print(f"report: section {n}", file=sys.stderr)
         results.append((sections[n], sections[n].run(ctx)))
     meta = {"command": "dragon " + " ".join(sys.argv[1:]) if sys.argv[0].endswith("dragon") else "dragon report paper",
-            "profile": args.profile or "the dragon sitl default", "seed": args.seed, "methods": list(methods),
+            "profile": args.profile, "seed": args.seed, "methods": list(methods),
             "durations": durations, "robot": args.robot or "params/robots/dragon_quad.yaml",
             "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")}
     (out / "index.html").write_text(render_page(meta, results))
