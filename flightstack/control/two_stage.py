@@ -48,7 +48,7 @@ INFO_TAU_FIXED_TR = 10
 INFO_SING_OFFSET = 11  # roll offset applied to rotor N_r/2 (rad, signed)
 INFO_SR_EPS = 12       # eps_sr used by Alg. 1 (0 when not run)
 INFO_SR_GAP = 13       # ||lambda - lambda_tr||_inf after Alg. 1
-INFO_ITER_SING = 14    # Gauss-Newton steps of the fixed-roll re-solve (eqs 87-89)
+INFO_ITER_SING = 14    # Gauss-Newton steps of the fixed-roll re-solves (gimbal lock; eqs 87-89)
 INFO_RESIDUAL_REFINED = 15  # stage-2 ||w_des - Q lambda|| before Alg. 1 and limits
 INFO_LOCKED = 16       # bitmask (as a float) of the gimbal-locked rotors whose rolls were fixed (bit i = rotor i)
 INFO_SING_ROTOR = 17   # index of the rotor the roll offset of eq 86 was applied to (-1: none could be)
@@ -240,7 +240,7 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
             steps, _ = _fixed_solve(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
                                     theta_guess, f_in, locked, phi_lock, k, base + off, tol, iters, lam_tr, phi,
                                     theta_tr)
-        info[INFO_ITER_SING] = steps
+        info[INFO_ITER_SING] += steps
         info[INFO_SING_OFFSET] = off
         info[INFO_BRANCH] += BRANCH_SINGULARITY
     else:
@@ -291,7 +291,7 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
             s1, err = rough_allocation_fixed(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
                                              R_des, phi_guess, theta_guess, f_in, locked, phi_lock, tol, iters,
                                              lam_tr, phi, theta_tr)
-            steps += s1
+            info[INFO_ITER_SING] = s1      # a fixed-roll re-solve (with avoidance's, if any, added to it)
         info[INFO_LOCKED] = bits
     info[INFO_ITER] = steps
     info[INFO_RESIDUAL_TR] = err
