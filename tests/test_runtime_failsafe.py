@@ -159,6 +159,7 @@ class Plant:
         self.q = np.array(self.desc.pose("normal").q)
         self.battery, self.gcs_t, self.imu_ok, self.servo_fault, self.follow = 25.0, None, True, False, True
         self.imu_t = 0.0
+        self.thrust_total = 0.0            # the commanded total thrust the vehicle would report (N)
 
     def inputs(self):
         if self.imu_ok:
@@ -167,7 +168,8 @@ class Plant:
                           cog_R=self.R.copy(), estimator_initialized=True, imu_healthy=True, mocap_healthy=True,
                           last_mocap_t=self.t, q_meas=self.q.copy(), servo_t=self.t, servo_fault=self.servo_fault,
                           battery_v=self.battery, cog_omega=self.omega.copy(), imu_t=self.imu_t,
-                          servo_torque=np.zeros(self.desc.n_joints), gcs_heartbeat_t=self.gcs_t)
+                          servo_torque=np.zeros(self.desc.n_joints), gcs_heartbeat_t=self.gcs_t,
+                          thrust_total=self.thrust_total)
 
     def tick(self, n=1):
         for _ in range(n):
@@ -319,18 +321,47 @@ def test_takeoff_without_progress_aborts_after_the_timeout():
     assert p.c.mode == FlightMode.DISARMED
 
 
+def test_takeoff_whose_thrust_command_still_rises_is_progress_until_it_stops_rising():
+    """A robot heavier than its model sits on the floor while the climb's integrators raise the thrust: that is
+    progress (no abort however long it takes); once the command stops rising (saturated) the timeout runs."""
+    p = Plant()
+    p.follow = False
+    p.tick(5)
+    assert p.c.arm(False).result == MAV_RESULT_ACCEPTED
+    assert p.c.takeoff(1.0).result == MAV_RESULT_ACCEPTED
+    tmo = p.registry.get("FS_TKOFF_TMO")
+    weight = p.fs.weight
+    p.thrust_total = 0.7 * weight
+    for _ in range(int(3 * tmo / DT)):           # rising by 3 % of the weight per second for 3 timeouts
+        p.thrust_total += 0.03 * weight * DT
+        p.tick()
+    assert p.c.mode == FlightMode.TAKEOFF and not p.failsafe_texts()
+    # saturated: the command no longer rises; the timeout runs from its last rise of a progress step (2 % of the
+    # weight, at most 0.02 / 0.03 s before the stop)
+    p.tick(int((tmo - 0.02 / 0.03) / DT) - 5)
+    assert p.c.mode == FlightMode.TAKEOFF
+    p.tick(int(0.02 / 0.03 / DT) + 10)
+    assert p.c.mode in (FlightMode.LAND, FlightMode.DISARMED)
+    assert "takeoff without progress" in p.failsafe_texts()[0]
+
+
 def test_fence_box_breach_acts_and_the_health_bit_says_so():
     p = Plant(FENCE_ENABLE=1, FENCE_XY_MAX=0.5)
     p.hover()
     assert p.c.hold(0.4, 0.0, p.pos[2], None).result == MAV_RESULT_ACCEPTED
-    p.tick(20)
-    assert p.c.mode == FlightMode.HOVER
+    p.tick(int(3.0 / DT))                        # the hold moves along a bounded-speed profile: there by now
+    assert p.c.mode == FlightMode.HOVER and abs(p.pos[0] - 0.4) < 1e-6
     tel = VehicleTelemetry()
     p.fs.fill_telemetry(tel)
     assert tel.geofence_ok is True
     assert p.c.hold(0.8, 0.0, p.pos[2], None).result == MAV_RESULT_ACCEPTED
-    p.tick(2)
+    for _ in range(int(3.0 / DT)):
+        p.tick()
+        if p.c.mode != FlightMode.HOVER:
+            break
+    # acted on the tick the CoG crossed the fence (the move steps at most HOLD_SPEED * DT per tick)
     assert p.c.mode == FlightMode.LAND and "fence breached" in p.failsafe_texts()[0]
+    assert 0.5 < p.pos[0] <= 0.5 + 2 * p.registry.get("HOLD_SPEED") * DT + 1e-9
     p.fs.fill_telemetry(tel)
     assert tel.geofence_ok is False
 

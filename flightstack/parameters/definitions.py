@@ -251,7 +251,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     P("FS_SERVO_T", 0.5, 0.0, 5.0, "s", "Stuck or overloaded servo: how long the condition must persist."),
     P("FS_SERVO_ACT", 2, 0, 4, "", "Stuck or overloaded servo action.", False, "int"),
     P("FS_TKOFF_TMO", 5.0, 0.5, 60, "s", "Takeoff without progress: TAKEOFF for this long without the CoG rising "
-      "FS_TKOFF_DZ above its best height so far aborts the takeoff."),
+      "FS_TKOFF_DZ above its best height so far and without the commanded total thrust rising 2 % of the weight "
+      "above its best (the climb's integrators lifting a robot heavier than its model are progress) aborts the "
+      "takeoff."),
     P("FS_TKOFF_DZ", 0.05, 0.005, 1.0, "m", "Takeoff progress step (see FS_TKOFF_TMO)."),
     P("FS_TKOFF_ACT", 2, 0, 4, "", "Takeoff-abort action (land: a robot still on the ground disarms at once).",
       False, "int"),

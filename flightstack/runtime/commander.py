@@ -105,6 +105,7 @@ class TickInputs:
     imu_t: float | None = None               # time of the newest IMU sample
     servo_torque: np.ndarray | None = None   # measured joint torques
     gcs_heartbeat_t: float | None = None     # loop time of the last GCS HEARTBEAT (None: none heard yet)
+    thrust_total: float = 0.0                # N, the previous tick's commanded thrust summed over the modules
 
 
 @dataclass

@@ -22,7 +22,9 @@ Detectors (pure, time in the loop clock, per tick):
   runtime/vehicle.py);
 - stuck or overloaded servo: |q_meas - q_cmd| beyond FS_SERVO_ERR, a servo error flag, or torque beyond
   FS_SERVO_TQ of max_torque, for FS_SERVO_T;
-- takeoff without progress: in TAKEOFF, the CoG not FS_TKOFF_DZ above its best height for FS_TKOFF_TMO;
+- takeoff without progress: in TAKEOFF, for FS_TKOFF_TMO neither the CoG FS_TKOFF_DZ above its best height nor
+  the commanded total thrust TAKEOFF_THRUST_STEP of the weight above its best (the climb's integrators still
+  lifting a robot heavier than its model is progress; a command that has stopped rising, saturated, is not);
 - geofence box: CoG beyond FENCE_XY_MAX horizontally or FENCE_ALT_MAX above home (FENCE_ENABLE).
 """
 from __future__ import annotations
@@ -43,6 +45,7 @@ MAV_STATE_EMERGENCY = 6
 LOST_FRACTION = 0.15          # a module with less than this fraction of its thrust left counts as lost
 THR_FILTER_S = 0.04           # low-pass of the commanded and measured wrenches of the thrust-loss monitor
 THR_EXPLAINED_MIN = 0.6       # the suspect module must explain this much of the unexplained wrench
+TAKEOFF_THRUST_STEP = 0.02    # a rise of the commanded total thrust by this fraction of the weight is takeoff progress
 THR_MIN_HEIGHT = 0.15         # m above home before the thrust-loss monitor runs (ground contact is unexplained)
 
 
@@ -174,6 +177,7 @@ class Failsafes:
         self.thrust = ThrustLossMonitor(mass, inertia, desc.gravity)
         self.effectiveness = np.ones(self.n)   # estimated thrust fraction per module (the allocation uses it)
         self.joint_max_torque = float(desc.joint_servo.max_torque)
+        self.weight = float(mass) * float(desc.gravity)
         self._build()
         self.active: dict[str, Trigger] = {}
         self.log: list[Trigger] = []
@@ -192,6 +196,7 @@ class Failsafes:
         self.fence = Debounce(0.0, 1.0)
         self._params_version = self.registry.version
         self._tk_best = -math.inf
+        self._tk_thrust = -math.inf
         self._tk_since = None
 
     def reset(self) -> None:
@@ -327,7 +332,7 @@ class Failsafes:
         servo = self.servo.update(flying and bad, now)
         fire("servo", servo, "FS_SERVO_ACT", what or "servo stuck or overloaded")
         # takeoff without progress
-        fire("takeoff", self._takeoff_stalled(mode_name, height, now), "FS_TKOFF_ACT",
+        fire("takeoff", self._takeoff_stalled(mode_name, height, inp.thrust_total, now), "FS_TKOFF_ACT",
              f"takeoff without progress ({height:.2f} m after {p('FS_TKOFF_TMO'):g} s)")
         # geofence box around home
         if p("FENCE_ENABLE") > 0 and home is not None:
@@ -359,12 +364,16 @@ class Failsafes:
                 return True, f"joint {j + 1} overloaded ({abs(tq[j]):.1f} Nm)"
         return False, ""
 
-    def _takeoff_stalled(self, mode_name: str, height: float, now: float) -> bool:
+    def _takeoff_stalled(self, mode_name: str, height: float, thrust_total: float, now: float) -> bool:
         if mode_name != "TAKEOFF":
-            self._tk_best, self._tk_since = -math.inf, None
+            self._tk_best, self._tk_thrust, self._tk_since = -math.inf, -math.inf, None
             return False
-        if self._tk_since is None or height > self._tk_best + self._p("FS_TKOFF_DZ"):
-            self._tk_best, self._tk_since = height, now
+        climbed = height > self._tk_best + self._p("FS_TKOFF_DZ")
+        pushing = thrust_total > self._tk_thrust + TAKEOFF_THRUST_STEP * self.weight
+        if self._tk_since is None or climbed or pushing:
+            self._tk_since = now
+            self._tk_best = max(self._tk_best, height)
+            self._tk_thrust = max(self._tk_thrust, thrust_total)
         return now - self._tk_since > self._p("FS_TKOFF_TMO")
 
 

@@ -190,6 +190,7 @@ class Vehicle:
         hb = self.link.last_gcs_heartbeat_s
         inp.gcs_heartbeat_t = hb + (self.loop_clock0 or 0.0) if hb is not None else None
         self._observe_thrust(cog)
+        inp.thrust_total = float(self.out.thrust.sum()) if self.out is not None else 0.0
         sp = self.commander.update(inp)
         if sp.reset_integrators:
             ctl.reset_integrators()
