@@ -43,8 +43,9 @@ def test_a_lockstep_sitl_flight_with_a_key_is_flown_by_signed_commands(tmp_path)
     key = tmp_path / "sitl.key"
     write_key_file(key, "dragon-sitl-key")
     env = dict(os.environ, MAVLINK20="1")
+    # the ideal profile: a 1 s hover is too short for the realistic robot's thrust-map error to integrate away
     proc = subprocess.run([sys.executable, "-m", "tools.cli", "sitl", "--scenario", "hover", "--duration", "1",
-                           "--key", str(key), "--quiet"], cwd=str(REPO), env=env, capture_output=True, text=True,
+                           "--profile", "ideal", "--key", str(key), "--quiet"], cwd=str(REPO), env=env, capture_output=True, text=True,
                           timeout=400)
     report = json.loads(proc.stdout)
     assert proc.returncode == 0 and report["passed"], proc.stderr[-2000:]

@@ -11,12 +11,14 @@ from tools.sitl.runner import SitlOptions, run_scenario
 pytestmark = pytest.mark.sitl
 
 
-def _fly(name: str, tmp_path) -> dict:
-    return run_scenario(SitlOptions(scenario=name, seed=1, report=str(tmp_path / f"{name}.json")))
+def _fly(name: str, tmp_path, profile: str = "realistic") -> dict:
+    return run_scenario(SitlOptions(scenario=name, seed=1, profile=profile, report=str(tmp_path / f"{name}.json")))
 
 
 def test_half_thrust_loss_of_one_module_in_hover_is_detected_degraded_and_landed(tmp_path):
-    r = _fly("fs-rotor-50", tmp_path)
+    # the ideal profile, so that the estimated fraction can be checked against the bridge's 50 % (the realistic
+    # robot's own thrust spread and ESC curve add to what the monitor sees: it reads about 72 % there)
+    r = _fly("fs-rotor-50", tmp_path, profile="ideal")
     assert r["completed"] and r["passed"] and not r["crashed"], r.get("error")
     f = r["fault"]
     # detected within 0.2 s of the fault, the right module and about the right fraction (the bridge keeps 50 %)

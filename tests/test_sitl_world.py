@@ -33,8 +33,9 @@ def test_world_options_become_bridge_options_and_report_entries():
                                  "sim_robot": "x.yaml", "mass-error": 0.2, "rotor-loss": ["1:0.5", "2:0.8"],
                                  "event": ["5:mocap_dropout:0.5"]}
     plain = SitlOptions(scenario="hover", robot="r.yaml")
-    assert world_argv(plain) == ["--scene", "empty", "--robot", "r.yaml"]        # the bridge flies --robot
-    assert world_report(plain) == {"profile": "default", "seed": 0, "scene": "empty"}
+    # the bridge flies --robot, in the default (realistic) profile, always named
+    assert world_argv(plain) == ["--scene", "empty", "--profile", "realistic", "--robot", "r.yaml"]
+    assert world_report(plain) == {"profile": "realistic", "seed": 0, "scene": "empty"}
 
 
 @pytest.mark.parametrize("opt, message", [
@@ -67,10 +68,11 @@ def _flown(report, phases):
 
 @pytest.mark.sitl
 def test_hover_with_the_robot_20_percent_heavier_announces_the_stalled_climb():
-    r = run_scenario(SitlOptions(scenario="hover", duration=5.0, seed=2, faults={"mass-error": 0.2}))
+    # the ideal profile: the simulated robot differs from its description by exactly the injected error
+    r = run_scenario(SitlOptions(scenario="hover", duration=5.0, seed=2, profile="ideal", faults={"mass-error": 0.2}))
     _flown(r, ["hover"])
     assert r["passed"], r["criteria"]
-    assert r["world"] == {"profile": "default", "seed": 2, "scene": "empty", "mass-error": 0.2}
+    assert r["world"] == {"profile": "ideal", "seed": 2, "scene": "empty", "mass-error": 0.2}
     texts = [e["text"] for e in r["events"] if e["event"] == "text"]
     assert any(t.startswith("Takeoff: climb stalled") for t in texts), texts
     assert "Takeoff complete, hovering at 1.00 m" in texts
@@ -78,7 +80,7 @@ def test_hover_with_the_robot_20_percent_heavier_announces_the_stalled_climb():
 
 @pytest.mark.sitl
 def test_hover_with_a_3_cm_cog_offset(cog3):
-    r = run_scenario(SitlOptions(scenario="hover", duration=5.0, seed=3, sim_robot=cog3))
+    r = run_scenario(SitlOptions(scenario="hover", duration=5.0, seed=3, profile="ideal", sim_robot=cog3))
     _flown(r, ["hover"])
     assert r["passed"], r["criteria"]
     assert r["world"]["sim_robot"] == cog3
@@ -87,7 +89,7 @@ def test_hover_with_a_3_cm_cog_offset(cog3):
 
 @pytest.mark.sitl
 def test_transform_with_the_robot_20_percent_heavier_and_a_3_cm_cog_offset(cog3):
-    r = run_scenario(SitlOptions(scenario="transform", duration=3.0, seed=1, sim_robot=cog3,
+    r = run_scenario(SitlOptions(scenario="transform", duration=3.0, seed=1, profile="ideal", sim_robot=cog3,
                                  faults={"mass-error": 0.2}))
     _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back"])
     hover = r["phases"]["hover_start"]
@@ -99,7 +101,7 @@ def test_transform_with_the_robot_20_percent_heavier_and_a_3_cm_cog_offset(cog3)
 @pytest.mark.sitl
 @pytest.mark.parametrize("robot", [HEX, TRI])
 def test_six_and_three_link_descriptions_hover_and_transform(robot):
-    r = run_scenario(SitlOptions(scenario="transform", duration=3.0, seed=5, robot=robot))
+    r = run_scenario(SitlOptions(scenario="transform", duration=3.0, seed=5, profile="ideal", robot=robot))
     _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back", "hover_normal"])
     hover = r["phases"]["hover_start"]
     assert max(hover["rms_pos_err_m"]) < 0.01 and max(hover["rms_att_err_rad"]) < 0.01

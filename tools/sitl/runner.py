@@ -113,7 +113,7 @@ def sitl_capacity_problem(desc, source: str = "the robot description") -> str | 
 def world_argv(opt: SitlOptions) -> list[str]:
     """The bridge's world options: scene, profile, wind, the simulated robot and every fault option set."""
     argv = ["--scene", opt.scene]
-    argv += ["--profile", opt.profile] if opt.profile is not None else []
+    argv += ["--profile", opt.profile]
     argv += ["--wind", opt.wind] if opt.wind is not None else []
     argv += ["--robot", opt.sim_robot or opt.robot] if (opt.sim_robot or opt.robot) else []
     for name, value in opt.faults.items():
@@ -126,7 +126,7 @@ def world_argv(opt: SitlOptions) -> list[str]:
 
 def world_report(opt: SitlOptions) -> dict:
     """What the report records of the world: the profile, the seed and every non-default option."""
-    world = {"profile": opt.profile if opt.profile is not None else "default", "seed": opt.seed,
+    world = {"profile": opt.profile, "seed": opt.seed,
              "scene": opt.scene}
     if opt.wind is not None:
         world["wind"] = opt.wind
