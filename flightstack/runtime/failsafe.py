@@ -13,7 +13,7 @@ Detectors (pure, time in the loop clock, per tick):
 - fly-away guard: while landing, tilt beyond FS_TILT_MAX or speed beyond FS_VEL_MAX for FS_CRASH_T -> disarm
   (ArduPilot's crash check): the vehicle never keeps thrust on while flipped or while its estimate runs away;
 - rotor thrust loss (ThrustLossMonitor): the commanded wrench Q lambda minus the measured one (m a, I alpha),
-  both low-passed alike, fitted by one module's column of Q (control/degraded.py); a deficit above FS_THR_LOSS_N
+  both low-passed alike, less the slowly learnt baseline of that difference (model error: THR_BASELINE_S), fitted by one module's column of Q (control/degraded.py); a deficit above FS_THR_LOSS_N
   explained by one module for FS_THR_LOSS_T marks the module degraded (remaining fraction estimated) and the
   allocation re-solves with it ("Potential Thrust Loss (N)", as ArduPilot says);
 - GCS loss: no GCS HEARTBEAT for FS_GCS_TIMEOUT once one was heard (FS_GCS_ENABLE);
@@ -44,6 +44,8 @@ SEVERITY_EMERGENCY, SEVERITY_CRITICAL = 0, 2
 MAV_STATE_EMERGENCY = 6
 LOST_FRACTION = 0.15          # a module with less than this fraction of its thrust left counts as lost
 THR_FILTER_S = 0.04           # low-pass of the commanded and measured wrenches of the thrust-loss monitor
+THR_BASELINE_S = 3.0          # slow low-pass of the unexplained wrench: model error (mass, CoG, thrust map) changes
+                              # slowly or with the joints, a lost rotor at once; only the departure from it counts
 THR_EXPLAINED_MIN = 0.6       # the suspect module must explain this much of the unexplained wrench
 TAKEOFF_THRUST_STEP = 0.02    # a rise of the commanded total thrust by this fraction of the weight is takeoff progress
 THR_MIN_HEIGHT = 0.15         # m above home before the thrust-loss monitor runs (ground contact is unexplained)
@@ -131,9 +133,12 @@ class ThrustLossMonitor:
         self._w_prev: np.ndarray | None = None
         self.suspect = (-1, 0.0, 0.0)       # (module, deficit N, explained fraction)
         self.lam_f = LowPass(THR_FILTER_S)
+        self.baseline = LowPass(THR_BASELINE_S)   # the unexplained wrench of the healthy robot (model error)
+        self.learnt_s = 0.0                         # how long the baseline has learnt since the last reset
 
     def reset(self) -> None:
-        self.w_cmd.reset(), self.w_meas.reset(), self.lam_f.reset()
+        self.w_cmd.reset(), self.w_meas.reset(), self.lam_f.reset(), self.baseline.reset()
+        self.learnt_s = 0.0
         self._v_prev = self._w_prev = None
         self.suspect = (-1, 0.0, 0.0)
 
@@ -151,7 +156,16 @@ class ThrustLossMonitor:
         lam = self.lam_f.update(lam_effective, dt)
         wc = self.w_cmd.update(np.asarray(Q) @ np.asarray(lam_effective, float), dt)
         wm = self.w_meas.update(measured_wrench(self.mass, self.inertia, self.gravity, R, acc, w, alpha), dt)
-        self.suspect = identify_thrust_loss(Q, wc - wm, self.W)
+        unexplained = wc - wm
+        base = self.baseline.y.copy() if self.baseline.y is not None else unexplained
+        self.baseline.update(unexplained, dt)
+        # a robot heavier than its model, or with its CoG off, leaves a standing unexplained wrench that turns with
+        # the joints (a transform): only the departure from the slowly learnt baseline is a loss
+        self.learnt_s += dt
+        if self.learnt_s < THR_BASELINE_S:        # the baseline is still learning (it starts during the climb)
+            self.suspect = (-1, 0.0, 0.0)
+        else:
+            self.suspect = identify_thrust_loss(Q, unexplained - base, self.W)
         k = self.suspect[0]
         self.expected = float(lam[k]) if k >= 0 else 0.0
         return self.suspect
