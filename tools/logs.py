@@ -1,9 +1,9 @@
-"""Flight logs: read a .tlog, summarise it, export it as CSV, and plot what an engineer looks at after a flight.
+"""Flight logs: read a .tlog, summarise it, and plot what an engineer looks at after a flight (CSV export in ENU
+with units: tools/log_export.py).
 
-    from tools.logs import read_tlog, summarize, export_csv, plot_log
+    from tools.logs import read_tlog, summarize, plot_log
     log = read_tlog("flight.tlog")                    # every decodable packet, with wall and vehicle time
     report = summarize(log)                           # JSON-ready dict (dragon log summary --json)
-    paths = export_csv(log, "csv/")                   # one CSV per message type
     paths = plot_log("flight.tlog", "plots/")         # PNGs; list of paths (what `dragon sitl --plots` calls)
 
 Time: `t` is the vehicle's clock in seconds (time_boot_ms / time_usec of its messages; simulation time in SITL), so
@@ -16,7 +16,6 @@ and counted, never fatal.
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 from collections import Counter
@@ -477,50 +476,6 @@ def format_summary(s: dict) -> str:
             lines.append(f"tracking {mode}: rms e_r {tr['rms_pos_err_m']} m, rms e_R {tr['rms_att_err_rad']} rad, "
                          f"max |e_R| {tr['max_att_err_rad']} rad ({tr['samples']} samples)")
     return "\n".join(lines) + "\n"
-
-
-# ============================================================================================ CSV
-def _flat_fields(msg) -> list[tuple[str, object]]:
-    out = []
-    for name in msg.get_fieldnames():
-        value = getattr(msg, name)
-        if isinstance(value, (bytes, bytearray)):
-            value = bytes(value).split(b"\0", 1)[0].decode("ascii", "replace")
-        if isinstance(value, (list, tuple)):
-            out += [(f"{name}_{i}", v) for i, v in enumerate(value)]
-        else:
-            out.append((name, value))
-    return out
-
-
-def export_csv(log: Tlog, out_dir, types: list[str] | None = None) -> list[Path]:
-    """Write `<TYPE>.csv` per message type (all sources; columns wall_time, t, src_system, src_component, then
-    the fields, arrays as NAME_0..NAME_k); returns the paths. Unknown `types` raise LogError."""
-    out = Path(out_dir)
-    wanted = sorted(log.by_type) if not types else [t.upper() for t in types]
-    missing = [t for t in wanted if t not in log.by_type]
-    if missing:
-        raise LogError(f"{log.path}: no messages of type {', '.join(missing)} (present: {', '.join(sorted(log.by_type))})")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise LogError(f"cannot create {out}: {e.strerror or e}") from None
-    paths = []
-    for mtype in wanted:
-        entries = log.by_type[mtype]
-        path = out / f"{mtype}.csv"
-        header = None
-        with open(path, "w", newline="") as f:
-            w = csv.writer(f)
-            for e in entries:
-                flat = _flat_fields(e.msg)
-                if header is None:
-                    header = [k for k, _ in flat]
-                    w.writerow(["wall_time", "t", "src_system", "src_component"] + header)
-                w.writerow([f"{e.wall:.6f}", f"{e.t:.6f}", e.msg.get_srcSystem(), e.msg.get_srcComponent()]
-                           + [v for _, v in flat])
-        paths.append(path)
-    return paths
 
 
 # ============================================================================================ plots
