@@ -110,6 +110,32 @@ def _num(v, fmt="{:+.3f}", none="-") -> str:
     return fmt.format(v)
 
 
+
+def _health_text(snap: dict, compact: bool) -> Text:
+    """The health and pre-arm panel: sensors, load, battery, pre-arm problems (compact: tighter numbers and at most
+    two problems, for an 80x24 screen)."""
+    health = snap.get("health") or {}
+    hl = Text()
+    for name, status in (health.get("sensors") or {}).items():
+        hl.append(f"{name} ", style="bold")
+        hl.append(f"{status} " if compact else f"{status}  ", style="green" if status == "ok" else "red")
+    if compact:
+        hl.append(f"\nload {_num(health.get('load_pct'), '{:.0f}')}% batt {_num(health.get('battery_v'), '{:.1f}')} V")
+    else:
+        hl.append(f"\nload {_num(health.get('load_pct'), '{:.1f}')}%  battery {_num(health.get('battery_v'), '{:.2f}')} V")
+    pre = snap.get("prearm") or {}
+    hl.append("\npre-arm: ")
+    if pre.get("ok"):
+        hl.append("ready", style="green")
+    elif pre.get("ok") is None:
+        hl.append("unknown", style="dim")
+    else:
+        hl.append("NOT READY", style="bold red")
+        problems = pre.get("problems") or ["(no reason yet)" if compact else "(no reason received yet)"]
+        for prob in problems[:2] if compact else problems:
+            hl.append(f"\n {prob}" if compact else f"\n  {prob}", style="red")
+    return hl
+
 def _deg(v, fmt="{:+.1f}") -> str:
     return _num(None if v is None else math.degrees(v), fmt)
 
@@ -172,22 +198,7 @@ def render(snap: dict, width: int | None = None, height: int | None = None) -> G
     pose.add_row("rates deg/s", *(_deg(r) for r in rates))
 
     # health and pre-arm
-    health = snap.get("health") or {}
-    hl = Text()
-    for name, status in (health.get("sensors") or {}).items():
-        hl.append(f"{name} ", style="bold")
-        hl.append(f"{status}  ", style="green" if status == "ok" else "red")
-    hl.append(f"\nload {_num(health.get('load_pct'), '{:.1f}')}%  battery {_num(health.get('battery_v'), '{:.2f}')} V")
-    pre = snap.get("prearm") or {}
-    hl.append("\npre-arm: ")
-    if pre.get("ok"):
-        hl.append("ready", style="green")
-    elif pre.get("ok") is None:
-        hl.append("unknown", style="dim")
-    else:
-        hl.append("NOT READY", style="bold red")
-        for prob in pre.get("problems") or ["(no reason received yet)"]:
-            hl.append(f"\n  {prob}", style="red")
+    hl = _health_text(snap, compact=False)
 
     # rotors
     rot = snap.get("rotors") or {}
@@ -267,22 +278,7 @@ def _render_compact(snap: dict, head: Text) -> Group:
     for i, axis in enumerate(("roll", "pitch", "yaw")):
         pose.add_row(f"{axis} deg", _deg(rpy[i]), _deg(targets[i]), _deg(aerr[i]))
 
-    health = snap.get("health") or {}
-    hl = Text()
-    for name, status in (health.get("sensors") or {}).items():
-        hl.append(f"{name} ", style="bold")
-        hl.append(f"{status} ", style="green" if status == "ok" else "red")
-    hl.append(f"\nload {_num(health.get('load_pct'), '{:.0f}')}% batt {_num(health.get('battery_v'), '{:.1f}')} V")
-    pre = snap.get("prearm") or {}
-    hl.append("\npre-arm: ")
-    if pre.get("ok"):
-        hl.append("ready", style="green")
-    elif pre.get("ok") is None:
-        hl.append("unknown", style="dim")
-    else:
-        hl.append("NOT READY", style="bold red")
-        for prob in (pre.get("problems") or ["(no reason yet)"])[:2]:
-            hl.append(f"\n {prob}", style="red")
+    hl = _health_text(snap, compact=True)
 
     rot = snap.get("rotors") or {}
     rotors = _table("rotors", ["#", "thrust N", "phi deg", "theta deg"])
