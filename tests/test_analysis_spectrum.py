@@ -64,3 +64,21 @@ def test_bad_input_is_one_clear_error():
         power_spectral_density([1.0, 2.0], FS)
     with pytest.raises(ValueError, match="sample rate"):
         power_spectral_density(np.zeros(100), 0.0)
+
+
+def test_band_power_by_axis_splits_the_total_and_finds_the_axis():
+    """A 2 Hz sine on z only: its power is in z's 1-3 Hz band; per band the three axes add up to the total."""
+    from flightstack.analysis.spectrum import band_power_by_axis
+    rng = np.random.default_rng(4)
+    t = _t(60)
+    g = rng.normal(0.0, 0.002, (t.size, 3))
+    g[:, 2] += 0.05 * np.sin(2 * math.pi * 2.0 * t)
+    axes = band_power_by_axis(g, FS)
+    total = band_power(*power_spectral_density(g, FS))
+    for i, b in enumerate(total):
+        assert sum(axes[a][i] for a in "xyz") == pytest.approx(b["power"], rel=1e-9)
+    k = [b["band_hz"] for b in total].index([1.0, 3.0])
+    assert axes["z"][k] == pytest.approx(0.05 ** 2 / 2, rel=0.05)
+    assert axes["x"][k] < 0.01 * axes["z"][k] and axes["y"][k] < 0.01 * axes["z"][k]
+    with pytest.raises(ValueError, match=r"shape \(N, 3\)"):
+        band_power_by_axis(np.zeros((100, 2)), FS)

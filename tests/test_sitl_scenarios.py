@@ -122,6 +122,9 @@ def _check_flight_figures(report):
     bands = report["gyro_band_power"]
     assert [b["band_hz"] for b in bands] == [[0.1, 1.0], [1.0, 3.0], [3.0, 10.0], [10.0, 30.0], [30.0, 50.0]]
     assert all(b["power"] > 0 for b in bands)
+    axes = report["gyro_band_power_axes"]     # per IMU axis: they add up to the band (5 significant digits)
+    for i, b in enumerate(bands):
+        assert sum(axes[a][i] for a in "xyz") == pytest.approx(b["power"], rel=1e-3)
     psd = report["gyro_psd"]
     assert len(psd["freq_hz"]) == len(psd["psd_rad2_s2_hz"]) and psd["freq_hz"][-1] <= 50.0
     assert 0 <= report["max_true_tilt_rad"] < 0.3

@@ -57,6 +57,22 @@ def band_power(f, psd, bands=DEFAULT_BANDS) -> list[dict]:
     return out
 
 
+AXIS_NAMES = ("x", "y", "z")
+
+
+def band_power_by_axis(samples, fs: float, bands=DEFAULT_BANDS, segment_s: float = SEGMENT_S) -> dict:
+    """{"x": [P per band], "y": [...], "z": [...]}: band_power of each axis of an (N, 3) rate series on its own
+    (same Welch estimate), so the axes' powers add up to power_spectral_density's band power. Which axis holds a
+    band's power tells the mode apart (docs/gyro_bands.md: the rhombus excess is all on the root link's z)."""
+    x = _as_2d(samples)
+    if x.shape[1] != len(AXIS_NAMES):
+        raise ValueError(f"need a series of shape (N, 3), got {np.shape(samples)}")
+    if not fs > 0:
+        raise ValueError(f"sample rate {fs!r} must be positive")
+    f, p = _welch(x, fs, segment_s)
+    return {name: [b["power"] for b in band_power(f, p[:, k], bands)] for k, name in enumerate(AXIS_NAMES)}
+
+
 def _peak_power(f, p, f0: float) -> float:
     k = int(np.argmin(np.abs(f - f0)))
     lo, hi = max(0, k - PEAK_HALF_WIDTH), min(len(f), k + PEAK_HALF_WIDTH + 1)

@@ -297,14 +297,15 @@ PSD_MAX_HZ = 50.0        # the reported PSD's range (Fig. 14)
 
 def flight_figures(ctx: ScenarioContext, phases: list[str]) -> dict:
     """The Fig. 13-16 figures over the measured phases: gimbal_roll_rate_rms_rad_s (measured servo rates, every
-    tick), the IMU gyro's PSD (summed over the axes, up to PSD_MAX_HZ), gyro_band_power (Fig. 14's bands) and
-    oscillation (a sustained one, else None; Fig. 15A/16b)."""
-    from flightstack.analysis.spectrum import band_power, detect_oscillation, power_spectral_density
+    tick), the IMU gyro's PSD (summed over the axes, up to PSD_MAX_HZ), gyro_band_power (Fig. 14's bands), the same
+    per IMU axis (gyro_band_power_axes) and oscillation (a sustained one, else None; Fig. 15A/16b)."""
+    from flightstack.analysis.spectrum import band_power, band_power_by_axis, detect_oscillation, power_spectral_density
     out = {"gimbal_roll_rate_rms_rad_s": ctx.measured(phases).figures()["gimbal_roll_rate_rms_rad_s"]}
     samples = [g for p in phases for g in ctx.gyro.get(p, [])]
     seconds = sum(ctx.gyro_time.get(p, 0.0) for p in phases)
     if len(samples) < 64 or seconds <= 0:
-        out.update(gyro_psd=None, gyro_band_power=None, oscillation=None, gyro_samples=len(samples))
+        out.update(gyro_psd=None, gyro_band_power=None, gyro_band_power_axes=None, oscillation=None,
+                   gyro_samples=len(samples))
         return out
     fs = round(len(samples) / seconds, 1)
     f, p = power_spectral_density(samples, fs)
@@ -315,7 +316,10 @@ def flight_figures(ctx: ScenarioContext, phases: list[str]) -> dict:
                          "source": "IMU gyro as received by the vehicle (body FLU), x+y+z, Welch 4 s Hann"},
                gyro_band_power=[{"band_hz": b["band_hz"], "power": None if b["power"] is None
                                  else float(f"{b['power']:.5g}")} for b in band_power(f, p)],
-               oscillation=detect_oscillation(samples, fs))
+               oscillation=detect_oscillation(samples, fs),
+               # which IMU axis holds each band's power (body FLU; docs/gyro_bands.md)
+               gyro_band_power_axes={k: [None if v is None else float(f"{v:.5g}") for v in vals]
+                                     for k, vals in band_power_by_axis(samples, fs).items()})
     return out
 
 
