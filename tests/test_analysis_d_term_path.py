@@ -78,7 +78,6 @@ def test_min_norm_gains_closed_form():
 def _hover_angles(model):
     """Stage-1 gimbal angles for the hover wrench of the pose (eqs 45-61)."""
     n = model.n
-    a = model.arrays
     w = np.r_[0.0, 0.0, model.mass * QUAD.gravity, 0.0, 0.0, 0.0]
     lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
     rough_allocation(w, np.zeros(3), model.cog_root, *_args(model)[:5], model.R_des, np.zeros(n), np.zeros(n),
