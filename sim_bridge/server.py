@@ -222,6 +222,7 @@ class BridgeServer:
         """Run until the duration is reached, the client leaves (lockstep) or Ctrl-C; returns a summary."""
         if self.listener is None:
             self.bind()
+        self.sim.prepare_kernel()  # numba's start-up once the port is open (clients may connect), not in frame 1
         self._command = None
         self._wall_first = None   # the summary's wall time runs from the first frame (not the wait for a client)
         wall0 = time.perf_counter()

@@ -80,7 +80,9 @@ class Simulator:
     frames, bit for bit (all noise from one seeded numpy SeedSequence, split per stream)."""
 
     def __init__(self, desc: RobotDescription | None = None, scene: str = "empty", config: SimConfig | None = None,
-                 seed: int = 0, events: tuple[SimEvent, ...] = ()):
+                 seed: int = 0, events: tuple[SimEvent, ...] = (), compiled: bool = True):
+        """compiled: run each period of the realistic profile on MuJoCo through the compiled kernel
+        (sim_bridge/period_kernel.py; False: the Python path, its oracle)."""
         self.desc = desc or load_description()
         self.scene_name = scene
         self.cfg = config or SimConfig()
@@ -144,6 +146,8 @@ class Simulator:
         self.mocap_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.mocap_hz))
         self.battery_frames = max(1, int(round(self.cfg.rate_hz / self.cfg.sensors.battery_hz)))
         self.initial_q = np.array(self.desc.pose(self.cfg.initial_pose).q)
+        self._kernel_wanted = bool(compiled) and self.profile is not None and self.cfg.physics == "mujoco"
+        self._kernel = None  # built by prepare_kernel (lazily: numba's import and cache load take a second or two)
         self._scheduled = sorted(events, key=lambda e: e.time)
         for e in self._scheduled:
             self.check_event(e.name, e.args, e.time)
@@ -291,7 +295,8 @@ class Simulator:
             b.set_plate_force((0.0, 0.0, 0.0))
             self.plate_push_until = -math.inf
         rows = self._rows
-        self._fan_rows(cmd, rows[:, :self.n_fans])
+        if not self._kernel_wanted:  # else the kernel fills the fan columns (same numbers)
+            self._fan_rows(cmd, rows[:, :self.n_fans])
         enabled = self._servo_inputs(cmd, t0)
         if enabled is self._all_enabled:
             self.servos.setpoints(t0, None, None, rows[:, self.n_fans:])
@@ -354,9 +359,21 @@ class Simulator:
         self.servos.receive(t0, target)
         return enabled
 
+    def prepare_kernel(self) -> None:
+        """Build the compiled period kernel now (if this world uses it): the bridge server calls it once its ports
+        are bound, so that numba's start-up is not in the first frame."""
+        if self._kernel_wanted and self._kernel is None:
+            from sim_bridge.period_kernel import PeriodKernel
+            self._kernel = PeriodKernel(self)
+
     def _run_physics(self) -> None:
         """Step the period's control rows in chunks between sensor sample instants, sampling at each."""
         b, s0, views = self.backend, self.step_count, self._row_views
+        if self._kernel_wanted:  # the same, compiled (sim_bridge/period_kernel.py), fan rows included
+            if self._kernel is None:
+                self.prepare_kernel()
+            self._kernel.run(self, s0)
+            return
         for j0, j1, imu, mocap in self._chunks(s0):
             b.step((j1 - j0) * self.dt, views[j0:j1])
             self.step_count = s0 + j1

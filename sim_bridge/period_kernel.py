@@ -1,0 +1,334 @@
+"""One compiled kernel for the physics of one sensor period of the realistic profile (issue 11 item 4).
+
+Per period the bridge steps MuJoCo n_sub times (1 kHz) and samples its sensors between the steps: the board IMU
+at its rate (`BoardImu.sample`: low-pass, noise, bias walk, rotor vibration; the true rates and specific force of
+`MujocoBackend.imu_truth`), the servo bus capture of `ServoReadout.capture` and the state the motion capture
+sees. In Python that is a few hundred microseconds of interpreter work per 10 ms frame, more than MuJoCo's own
+steps; here it is one call: the kernel writes each step's control row into mjData, calls MuJoCo's `mj_step`
+through its C entry point (the model and data of the Python bindings, by address: the same library, the same
+structs, bit-identical physics), and does the sensor arithmetic in compiled code.
+
+Numerics: the operations and their order are those of the Python path (`Simulator._run_physics` with
+`BoardImu.sample`, `MujocoBackend.imu_truth`), except the vibration's sum over the fans, which numpy hands to
+BLAS (its own blocking and FMA) and the kernel sums in fan order: the samples agree with the Python path to
+round-off (tests/test_period_kernel.py holds the Python path as the oracle, to 1e-12), the physics bit for bit.
+The noise is drawn by the caller from the same numpy stream, in the same order (12 normals per sample).
+
+Imported lazily (numba's import and cache load take ~1-2 s): `Simulator.prepare_kernel`, called by the bridge
+server after its ports are bound.
+"""
+from __future__ import annotations
+
+import ctypes
+import glob
+import math
+import os
+
+import mujoco
+import numpy as np
+from numba import njit
+
+_MJ_STEP = []
+
+
+def mj_step_entry():
+    """MuJoCo's `void mj_step(const mjModel*, mjData*)` from the library the Python bindings loaded (dlopen of the
+    same file returns the same handle)."""
+    if not _MJ_STEP:
+        libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")))
+        if not libs:
+            raise RuntimeError(f"libmujoco.so.{mujoco.__version__} not found beside the mujoco package")
+        fn = ctypes.CDLL(libs[0]).mj_step
+        fn.argtypes, fn.restype = [ctypes.c_void_p, ctypes.c_void_p], None
+        _MJ_STEP.append(fn)
+    return _MJ_STEP[0]
+
+
+# ------------------------------------------------------------------------------------------------ ESC
+@njit(cache=True)
+def _table_thrust(duty, k_ref, scale, pwm, xs, rpoly, rdpoly, c0, idle, dmax):
+    """`EscThrustMap.thrust` of one duty with reference k_ref (tables padded: leading zero coefficients in Horner
+    order change no bit): clamp, table look-up, linear interpolation, two Newton steps, times `scale`."""
+    target = 100.0 * (dmax if dmax < duty else duty)
+    if duty <= idle or target <= c0[k_ref]:
+        return 0.0
+    table = pwm[k_ref]
+    last = table.shape[0] - 2
+    k = np.searchsorted(table, target, side="right") - 1
+    k = 0 if k < 0 else (last if k > last else k)
+    p0, p1 = table[k], table[k + 1]
+    x = xs[k_ref, k] + (xs[k_ref, k + 1] - xs[k_ref, k]) * (target - p0) / (p1 - p0)
+    for _ in range(2):
+        f = 0.0
+        for c in rpoly[k_ref]:
+            f = f * x + c
+        g = 0.0
+        for c in rdpoly[k_ref]:
+            g = g * x + c
+        x -= (f - target) / g
+    return scale * (0.0 if x < 0.0 else x)
+
+
+@njit(cache=True)
+def _nearest(volts, voltage):
+    best, best_err = 0, abs(volts[0] - voltage)
+    for k in range(1, volts.shape[0]):
+        err = abs(volts[k] - voltage)
+        if err < best_err:
+            best, best_err = k, err
+    return best
+
+
+@njit(cache=True)
+def _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax):
+    """`EscThrustMap.thrust` (nearest table, scaled by (V/V_ref)^1.5) for every duty, into out."""
+    k_ref = _nearest(volts, voltage)
+    scale = 10.0 * (voltage / volts[k_ref]) ** 1.5
+    for i in range(duties.shape[0]):
+        out[i] = _table_thrust(duties[i], k_ref, scale, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+
+
+@njit(cache=True)
+def fan_targets(duties, voltage, interpolate, factor, fan_scale, density, volts, sorted_volts, pwm, xs, rpoly,
+                rdpoly, c0, idle, dmax, out):
+    """`EscCurve.thrust` x fan_scale (x density when != 1), as `Simulator._fan_rows` computes it, into out."""
+    nf = duties.shape[0]
+    v = sorted_volts
+    nv = v.shape[0]
+    if not interpolate:
+        _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        for i in range(nf):
+            out[i] = out[i] * factor[i]
+    elif voltage <= v[0] or voltage >= v[nv - 1]:
+        ref = v[0] if voltage <= v[0] else v[nv - 1]
+        _map_thrust(duties, ref, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        r = (voltage / ref) ** 1.5
+        for i in range(nf):
+            out[i] = out[i] * r * factor[i]
+    else:
+        k = 0
+        while not (v[k] <= voltage <= v[k + 1]):
+            k += 1
+        w = (voltage - v[k]) / (v[k + 1] - v[k])
+        lo = np.empty(nf)
+        _map_thrust(duties, v[k], lo, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        _map_thrust(duties, v[k + 1], out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        for i in range(nf):
+            out[i] = ((1.0 - w) * lo[i] + w * out[i]) * factor[i]
+    for i in range(nf):
+        out[i] = out[i] * fan_scale[i]
+        if density != 1.0:
+            out[i] = out[i] * density
+
+
+def esc_tables(esc_map) -> tuple:
+    """An EscThrustMap's tables as the kernel's arrays: reference voltages (description order), pwm and x tables,
+    Horner coefficients and their derivative's (front-padded with zeros to a common length), constant terms."""
+    n = len(esc_map.tables)
+    width = len(esc_map.tables[0][0])
+    if any(len(t[0]) != width for t in esc_map.tables):
+        raise ValueError("ESC inverse tables of different lengths")
+    pp = max(len(t[2]) for t in esc_map.tables)
+    pwm, xs = np.empty((n, width)), np.empty((n, width))
+    rpoly, rdpoly = np.zeros((n, pp)), np.zeros((n, pp - 1))
+    for k, (pt, xt, rp, rdp, _) in enumerate(esc_map.tables):
+        pwm[k], xs[k] = pt, xt
+        rpoly[k, pp - len(rp):] = rp
+        rdpoly[k, pp - 1 - len(rdp):] = rdp
+    c0 = np.array([t[4] for t in esc_map.tables], dtype=float)
+    return np.array(esc_map.voltages, dtype=float), pwm, xs, rpoly, rdpoly, c0
+
+
+# layout (int64): root_qadr, root_vadr, n_fans, n_servos, then fan actuator ids, servo qpos addresses, servo
+# actuator ids. imu_const (float64): gravity (3), flight-controller position (3), alpha (6), sigma (6), random-walk
+# step (6), then f_max, 1/F_max, 2 pi dt, 2 pi vib_gain, gyro_vib_ratio, f_3dB,a^-2, f_3dB,g^-2, noise_scale.
+_C_GRAV, _C_FC, _C_ALPHA, _C_SIGMA, _C_RW, _C_SCAL = 0, 3, 6, 12, 18, 24
+
+
+@njit(cache=True)
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def run_period(mj_step, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, rows, thrust, thrust_noise, noise_std,
+               schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu, out_servo, out_qpos):
+    """Fill the fan columns of rows (thrust + noise_std x thrust_noise, as `Simulator._fan_rows`), then step rows[j] for every physics step of the period; after the steps schedule[c, 0] (rows from the period
+    start) sample the IMU if schedule[c, 1] (into out_imu[k]: gyro, specific force, FLU; the caller turns them
+    FRD as `BoardImu.sample` does) and capture servo angles and
+    torques (out_servo[k]); capture qpos for the motion capture if schedule[c, 2] (out_qpos[i]). Returns the
+    number of IMU samples taken."""
+    nu = ctrl.shape[0]
+    qa, va, nf, ns = layout[0], layout[1], layout[2], layout[3]
+    fan_act = layout[4:4 + nf]
+    servo_qadr = layout[4 + nf:4 + nf + ns]
+    servo_act = layout[4 + nf + ns:4 + nf + 2 * ns]
+    c = imu_const
+    f_max, inv_fmax, c_ph, amp_hz = c[_C_SCAL], c[_C_SCAL + 1], c[_C_SCAL + 2], c[_C_SCAL + 3]
+    ratio, ia2, ig2, s = c[_C_SCAL + 4], c[_C_SCAL + 5], c[_C_SCAL + 6], c[_C_SCAL + 7]
+    two_pi = 2.0 * math.pi
+    j = 0
+    k = 0
+    i_mocap = 0
+    acc = np.empty(nf)
+    gyr = np.empty(nf)
+    for j in range(rows.shape[0]):
+        for i in range(nf):
+            rows[j, i] = thrust[i] + thrust_noise[j, i] * noise_std
+    j = 0
+    for ch in range(schedule.shape[0]):
+        while j < schedule[ch, 0]:
+            for u in range(nu):
+                ctrl[u] = rows[j, u]
+            mj_step(m_addr, d_addr)
+            j += 1
+        if schedule[ch, 1]:
+            # MujocoBackend.imu_truth: w, f = R^T (a_0 - g) + alpha x r + w x (w x r)
+            w0, w1, w2 = qvel[va + 3], qvel[va + 4], qvel[va + 5]
+            vx, vy, vz = qacc[va] - c[_C_GRAV], qacc[va + 1] - c[_C_GRAV + 1], qacc[va + 2] - c[_C_GRAV + 2]
+            qw, ux, uy, uz = qpos[qa + 3], -qpos[qa + 4], -qpos[qa + 5], -qpos[qa + 6]  # rotate by q^-1
+            t0, t1, t2 = _cross(ux, uy, uz, vx, vy, vz)
+            t0, t1, t2 = 2 * t0, 2 * t1, 2 * t2
+            e0, e1, e2 = _cross(ux, uy, uz, t0, t1, t2)
+            f0, f1, f2 = vx + qw * t0 + e0, vy + qw * t1 + e1, vz + qw * t2 + e2
+            r0, r1, r2 = c[_C_FC], c[_C_FC + 1], c[_C_FC + 2]
+            ar0, ar1, ar2 = _cross(qacc[va + 3], qacc[va + 4], qacc[va + 5], r0, r1, r2)
+            x0, x1, x2 = _cross(w0, w1, w2, r0, r1, r2)
+            ww0, ww1, ww2 = _cross(w0, w1, w2, x0, x1, x2)
+            truth = (w0, w1, w2, f0 + ar0 + ww0, f1 + ar1 + ww1, f2 + ar2 + ww2)
+            # BoardImu.sample: low-pass, bias walk, vibration, white noise
+            for i in range(6):
+                filtered[i] = filtered[i] + c[_C_ALPHA + i] * (truth[i] - filtered[i])
+            n = noise[12 * k:12 * k + 12]
+            for i in range(6):
+                bias[i] = bias[i] + c[_C_RW + i] * n[6 + i]
+            for i in range(nf):
+                F = force[fan_act[i]]
+                f = f_max * math.sqrt((F if F > 0.0 else 0.0) * inv_fmax)
+                p = (phase[i] + c_ph * f) % two_pi
+                phase[i] = p
+                amp = amp_hz * f
+                ff = f * f
+                acc[i] = math.sin(p) * amp / math.sqrt(1.0 + ff * ia2)
+                gyr[i] = math.cos(p) * amp * ratio / math.sqrt(1.0 + ff * ig2)
+            for a in range(3):
+                sa = 0.0
+                sg = 0.0
+                for i in range(nf):
+                    sa += acc[i] * vib_dir[i, a]
+                    sg += gyr[i] * vib_dir[i, a]
+                out_imu[k, a] = filtered[a] + s * ((bias[a] + c[_C_SIGMA + a] * n[a]) + sg)
+                out_imu[k, 3 + a] = filtered[3 + a] + s * ((bias[3 + a] + c[_C_SIGMA + 3 + a] * n[3 + a]) + sa)
+            for i in range(ns):
+                out_servo[k, i] = qpos[servo_qadr[i]]
+                out_servo[k, ns + i] = force[servo_act[i]]
+            k += 1
+        if schedule[ch, 2]:
+            for i in range(qpos.shape[0]):
+                out_qpos[i_mocap, i] = qpos[i]
+            i_mocap += 1
+    return k
+
+
+class PeriodKernel:
+    """The Simulator's period (`Simulator._run_physics`, realistic profile, MuJoCo) through `run_period`: builds
+    its arguments (the mjData views once; the IMU's constants per IMU model and noise scale), draws the IMU noise,
+    and turns the kernel's samples into what the Python path produces (IMU samples, servo captures, mocap
+    samples), in the same order."""
+
+    def __init__(self, sim):
+        b = sim.backend
+        d = b.d
+        self.b, self.mj_step, self.m_addr, self.d_addr = b, mj_step_entry(), b.m._address, d._address
+        self.views = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force)
+        self.ns = len(b.servo_act)
+        self.layout = np.array([b.root_qadr, b.root_vadr, b.n_fans, self.ns, *b.fan_act, *b.servo_qadr,
+                                *b.servo_act], dtype=np.int64)
+        self.nq = len(self.views[1])
+        self.thrust = np.zeros(b.n_fans)
+        self.no_thrust = np.zeros(b.n_fans)
+        if sim.profile is not None:
+            esc = sim.esc_curve
+            volts, pwm, xs, rpoly, rdpoly, c0 = esc_tables(esc.map)
+            self._esc_args = (esc.interpolate, esc.factor, sim.fan_scale, sim.density_ratio, volts,
+                              np.array(esc.volts, dtype=float), pwm, xs, rpoly, rdpoly, c0,
+                              float(esc.map.esc.duty_idle), float(esc.map.esc.duty_max))
+        self._schedules: dict = {}
+        self._const_key = None
+        self._const = None
+
+    def _imu_const(self, imu, noise_scale: float) -> np.ndarray:
+        key = (id(imu), noise_scale)
+        if key != self._const_key:
+            b = self.b
+            self._const = np.array([*b.gravity_t, *b.fc_pos_t, *imu._alpha_t, *imu._sigma_t, *imu._rw_t, imu.f_max,
+                                    1.0 / imu.fan_fmax, imu._two_pi_dt, imu._amp_per_hz, imu.gyro_vib_ratio,
+                                    imu._inv_fa2, imu._inv_fg2, noise_scale], dtype=float)
+            self._const_key = key
+        return self._const
+
+    def _schedule(self, sim, s0: int, chunks) -> tuple[np.ndarray, int, int]:
+        """(end row, sample IMU, capture mocap) per chunk, the IMU dropout applied; and the counts of both."""
+        dropout = sim.imu_dropout_until
+        key = s0 % (sim.imu_steps * sim.mocap_steps * sim.n_sub) if dropout == -math.inf else None
+        hit = self._schedules.get(key) if key is not None else None
+        if hit is None:
+            dt = sim.dt
+            rows = [(j1, 1 if imu and (s0 + j1) * dt >= dropout else 0, 1 if mocap else 0)
+                    for _, j1, imu, mocap in chunks]
+            hit = (np.array(rows, dtype=np.int64), sum(r[1] for r in rows), sum(r[2] for r in rows))
+            if key is not None:
+                self._schedules[key] = hit
+        return hit
+
+    def fan_thrust(self, sim) -> np.ndarray:
+        """Every fan's thrust target of this period (before the per-step noise), as `Simulator._fan_rows`."""
+        cmd = sim.command
+        if cmd is None or not cmd.armed:
+            return self.no_thrust
+        voltage = sim.battery.voltage
+        if not math.isfinite(voltage) or voltage <= 0:
+            raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
+        a = self._esc_args
+        if a[2] is not sim.fan_scale:  # reset() makes a new fan_scale array
+            a = self._esc_args = (a[0], a[1], sim.fan_scale, *a[3:])
+        fan_targets(np.asarray(cmd.esc_duty, dtype=float), voltage, *a, self.thrust)
+        return self.thrust
+
+    def run(self, sim, s0: int) -> None:
+        from sim_bridge.link_types import WireImuSample
+        from sim_bridge.sensors import rotate
+        thrust = self.fan_thrust(sim)
+        thrust_noise = sim.rng_thrust.standard_normal((sim.n_sub, sim.n_fans))
+        chunks = sim._chunks(s0)
+        schedule, n_imu, n_mocap = self._schedule(sim, s0, chunks)
+        imu, ns = sim.imu, self.ns
+        if imu.filtered is None:  # reset() samples the IMU at t = 0 in Python, so the filter state exists
+            raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
+        noise = imu.rng.standard_normal(12 * n_imu) if n_imu else np.empty(0)
+        out_imu, out_servo = np.empty((n_imu, 6)), np.empty((n_imu, 2 * ns))
+        out_qpos = np.empty((n_mocap, self.nq))
+        ctrl, qpos, qvel, qacc, force = self.views
+        run_period(self.mj_step, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, sim._rows, thrust,
+                   thrust_noise, float(sim.cfg.thrust_noise), schedule,
+                   self.layout, self._imu_const(imu, sim.noise_scale), imu.filtered, imu.bias, imu.phase,
+                   imu.vib_dir, noise, out_imu, out_servo, out_qpos)
+        sim.step_count = s0 + sim.n_sub
+        dt, b, k, i = sim.dt, self.b, 0, 0
+        imu_rows = out_imu.tolist()
+        for (_, j1, _, _), (_, imu_on, mocap_on) in zip(chunks, schedule.tolist()):
+            t = (s0 + j1) * dt
+            if imu_on:
+                g0, g1, g2, a0, a1, a2 = imu_rows[k]
+                sim._pending_imu.append(WireImuSample(t, (g0, -g1, -g2), (a0, -a1, -a2)))
+                sim.readout.capture(t, out_servo[k, :ns], out_servo[k, ns:])
+                k += 1
+            if mocap_on:
+                qp = out_qpos[i]
+                i += 1
+                qa = b.root_qadr
+                p, q = qp[qa:qa + 3].tolist(), qp[qa + 3:qa + 7].tolist()
+                o = rotate(q, b.mocap_pos_t)
+                objects = [(n, qp[a:a + 3].copy(), qp[a + 3:a + 7].copy())
+                           for n, a in zip(b.object_names, b.object_qadr)] if b.object_names else ()
+                sim.mocap.sample(t, ((p[0] + o[0], p[1] + o[1], p[2] + o[2]), q), objects, sim.noise_scale)

@@ -1,0 +1,127 @@
+"""The compiled period kernel (sim_bridge/period_kernel.py) against the Python path it replaces, its oracle
+(`Simulator(compiled=False)`): the same frames for the same seed and commands. Physics, fan rows, servo reports,
+motion capture, battery and ground truth bit for bit; the IMU samples to 1e-12 (the only reordered arithmetic:
+the fans' vibration sum, in fan order instead of numpy's BLAS blocking)."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from params.robot_description import load_description
+from sim_bridge.events import SimEvent
+from sim_bridge.hardware import EscThrustMap, thrust_to_duty
+from sim_bridge.profiles import load_profile
+from sim_bridge.realism import EscCurve
+from sim_bridge.sensors import SensorConfig
+from sim_bridge.simulator import SimConfig, Simulator
+from sim_bridge.wind import WindConfig
+
+REAL = load_profile("realistic")
+ROBOTS = {"quad": None, "hex": "params/robots/dragon_hex.yaml", "tri": "params/robots/dragon_tri.yaml"}
+
+
+def _config(**kw):
+    return SimConfig(profile=REAL, sensors=SensorConfig(mocap_latency=0.004, mocap_dropout_prob=0.05), **kw)
+
+
+def _fly(compiled: bool, desc, scene="empty", cfg=None, events=(), n=80, seed=3):
+    """Frames of a fixed, varying command sequence (thrust ramp, servo wiggle, a torque-enable change)."""
+    sim = Simulator(desc, scene, cfg or _config(), seed=seed, events=events, compiled=compiled)
+    q = sim.backend.servo_angles()
+    frames = [sim.last_frame]
+    for k in range(n):
+        duty = thrust_to_duty(np.full(sim.n_fans, 6.0 + 0.05 * k), 22.8 - 0.01 * k, sim.desc.esc)
+        mask = 0xFFFFFFFF if k < 50 or k > 60 else 0xFFFFFFFE  # servo 0 limp for a while
+        cmd = sim.command_from_physical(duty, q + 0.05 * np.sin(0.2 * k), armed=k > 5, torque_enable=mask)
+        frames.append(sim.step(cmd if k % 7 else None))
+    return sim, frames
+
+
+def _assert_same(fa, fb):
+    assert len(fa) == len(fb)
+    worst = 0.0
+    for a, b in zip(fa, fb):
+        assert (a.seq, a.time_s, a.period_s) == (b.seq, b.time_s, b.period_s)
+        assert a.truth == b.truth
+        assert a.mocap == b.mocap and a.objects == b.objects
+        assert a.battery == b.battery and a.events == b.events
+        for name in ("position", "velocity", "load", "error"):
+            assert np.array_equal(getattr(a.servo, name), getattr(b.servo, name)), name
+        assert len(a.imu) == len(b.imu)
+        for x, y in zip(a.imu, b.imu):
+            assert x.time_s == y.time_s
+            worst = max(worst, float(np.max(np.abs(np.r_[x.gyro, x.accel] - np.r_[y.gyro, y.accel]))))
+    assert worst <= 1e-12, worst
+    return worst
+
+
+@pytest.mark.parametrize("robot", sorted(ROBOTS))
+def test_kernel_frames_are_the_python_paths(robot):
+    desc = load_description(ROBOTS[robot])
+    sim_a, fa = _fly(True, desc)
+    sim_b, fb = _fly(False, desc)
+    assert sim_a._kernel is not None and sim_b._kernel is None
+    _assert_same(fa, fb)
+    for name in ("filtered", "bias", "phase"):  # the IMU's state too (the kernel updates it in place)
+        assert np.allclose(getattr(sim_a.imu, name), getattr(sim_b.imu, name), rtol=0, atol=1e-12), name
+
+
+def test_kernel_with_faults_wind_objects_and_a_reset():
+    """Scheduled faults (IMU and mocap dropouts, rotor loss, stuck servo, noise scale, battery sag), wind drag
+    and turbulence, a scene with an object the motion capture tracks; then reset() and the same flight again."""
+    events = (SimEvent(0.1, "imu_dropout", (0.033,)), SimEvent(0.2, "mocap_dropout", (0.05,)),
+              SimEvent(0.25, "rotor_loss", (1, 0.6)), SimEvent(0.3, "servo_stuck", (2,)),
+              SimEvent(0.4, "noise_scale", (2.5,)), SimEvent(0.5, "battery_soc", (0.2,)),
+              SimEvent(0.55, "mocap_latency", (0.02,)))
+    cfg = _config(wind=WindConfig(speed=3.0, direction_deg=40.0, turbulence="moderate"))
+    desc = load_description()
+    sim_a, fa = _fly(True, desc, "box", cfg, events)
+    sim_b, fb = _fly(False, desc, "box", cfg, events)
+    assert any(not f.imu for f in fa) and fa[-1].objects
+    _assert_same(fa, fb)
+    for sim in (sim_a, sim_b):
+        sim.reset()
+    _assert_same([sim_a.step(None) for _ in range(20)], [sim_b.step(None) for _ in range(20)])
+
+
+def test_kernel_at_other_sensor_rates():
+    """IMU at 1 kHz and 250 Hz (sample instants inside and across the 10 ms period), mocap at 50 Hz."""
+    desc = load_description()
+    for imu_hz, mocap_hz in ((1000.0, 100.0), (250.0, 50.0)):
+        cfg = replace(_config(), sensors=SensorConfig(imu_hz=imu_hz, mocap_hz=mocap_hz))
+        _assert_same(_fly(True, desc, cfg=cfg, n=30)[1], _fly(False, desc, cfg=cfg, n=30)[1])
+
+
+def test_ideal_world_and_jsbsim_keep_the_python_path():
+    sim = Simulator(config=SimConfig(), compiled=True)
+    sim.step(None)
+    assert sim._kernel is None
+    sim = Simulator(config=_config(physics="jsbsim"), compiled=True)
+    sim.step(None)
+    assert sim._kernel is None
+
+
+# ------------------------------------------------------------------------------------------------ ESC
+_MAP = EscThrustMap(load_description().esc)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 1.0, 0.05, 0.5])), min_size=1, max_size=16),
+       st.floats(14.0, 30.0), st.booleans(), st.integers(0, 2 ** 32 - 1), st.sampled_from([1.0, 0.93]))
+def test_fan_targets_are_the_esc_curve_bit_for_bit(duties, voltage, interpolate, seed, density):
+    """`fan_targets` against `EscCurve.thrust` x fan scale (x density) over duties from off to saturated and
+    battery voltages below, between and above the bench tables'."""
+    from sim_bridge.period_kernel import esc_tables, fan_targets
+    rng = np.random.default_rng(seed)
+    n = len(duties)
+    factor, scale = rng.normal(1.0, 0.03, n), np.where(rng.random(n) < 0.2, 0.5, 1.0)
+    curve = EscCurve(_MAP, factor, interpolate=interpolate)
+    want = np.multiply(curve.thrust(list(duties), voltage), scale)
+    if density != 1.0:
+        want = want * density
+    volts, pwm, xs, rpoly, rdpoly, c0 = esc_tables(_MAP)
+    out = np.empty(n)
+    fan_targets(np.array(duties), voltage, interpolate, factor, scale, density, volts, np.array(curve.volts), pwm,
+                xs, rpoly, rdpoly, c0, float(_MAP.esc.duty_idle), float(_MAP.esc.duty_max), out)
+    assert np.array_equal(out, want)
