@@ -26,22 +26,42 @@ import os
 
 import mujoco
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+from sim_bridge.link_types import WireImuSample
+from sim_bridge.sensors import rotate
 
 _MJ_STEP = []
 
 
-def mj_step_entry():
-    """MuJoCo's `void mj_step(const mjModel*, mjData*)` from the library the Python bindings loaded (dlopen of the
-    same file returns the same handle)."""
+def mj_step_address() -> int:
+    """Address of MuJoCo's `void mj_step(const mjModel*, mjData*)` in the library the Python bindings loaded
+    (dlopen of the same file returns the same handle)."""
     if not _MJ_STEP:
         libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")))
         if not libs:
             raise RuntimeError(f"libmujoco.so.{mujoco.__version__} not found beside the mujoco package")
         fn = ctypes.CDLL(libs[0]).mj_step
-        fn.argtypes, fn.restype = [ctypes.c_void_p, ctypes.c_void_p], None
-        _MJ_STEP.append(fn)
+        _MJ_STEP.append(ctypes.cast(fn, ctypes.c_void_p).value)
     return _MJ_STEP[0]
+
+
+@intrinsic
+def _call2(typingctx, fn_addr, a_addr, b_addr):
+    """Call the C function `void f(void*, void*)` at fn_addr with two addresses. (A ctypes function object as a
+    kernel argument costs a ctypes.cast per call in numba's dispatcher, and as a global it makes the kernel
+    uncacheable; an address is a plain integer.)"""
+    sig = types.void(types.intp, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):
+        ptr = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(fn, [builder.inttoptr(args[1], ptr), builder.inttoptr(args[2], ptr)])
+        return context.get_dummy_value()
+    return sig, codegen
 
 
 # ------------------------------------------------------------------------------------------------ ESC
@@ -180,7 +200,7 @@ def run_period(mj_step, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, rows, thr
         while j < schedule[ch, 0]:
             for u in range(nu):
                 ctrl[u] = rows[j, u]
-            mj_step(m_addr, d_addr)
+            _call2(mj_step, m_addr, d_addr)
             j += 1
         if schedule[ch, 1]:
             # MujocoBackend.imu_truth: w, f = R^T (a_0 - g) + alpha x r + w x (w x r)
@@ -239,7 +259,7 @@ class PeriodKernel:
     def __init__(self, sim):
         b = sim.backend
         d = b.d
-        self.b, self.mj_step, self.m_addr, self.d_addr = b, mj_step_entry(), b.m._address, d._address
+        self.b, self.mj_step, self.m_addr, self.d_addr = b, mj_step_address(), b.m._address, d._address
         self.views = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force)
         self.ns = len(b.servo_act)
         self.layout = np.array([b.root_qadr, b.root_vadr, b.n_fans, self.ns, *b.fan_act, *b.servo_qadr,
@@ -267,8 +287,9 @@ class PeriodKernel:
             self._const_key = key
         return self._const
 
-    def _schedule(self, sim, s0: int, chunks) -> tuple[np.ndarray, int, int]:
-        """(end row, sample IMU, capture mocap) per chunk, the IMU dropout applied; and the counts of both."""
+    def _schedule(self, sim, s0: int, chunks) -> tuple[np.ndarray, list, int, int]:
+        """(end row, sample IMU, capture mocap) per chunk, the IMU dropout applied, as the kernel's array and as
+        a list; and the counts of both."""
         dropout = sim.imu_dropout_until
         key = s0 % (sim.imu_steps * sim.mocap_steps * sim.n_sub) if dropout == -math.inf else None
         hit = self._schedules.get(key) if key is not None else None
@@ -276,7 +297,7 @@ class PeriodKernel:
             dt = sim.dt
             rows = [(j1, 1 if imu and (s0 + j1) * dt >= dropout else 0, 1 if mocap else 0)
                     for _, j1, imu, mocap in chunks]
-            hit = (np.array(rows, dtype=np.int64), sum(r[1] for r in rows), sum(r[2] for r in rows))
+            hit = (np.array(rows, dtype=np.int64), rows, sum(r[1] for r in rows), sum(r[2] for r in rows))
             if key is not None:
                 self._schedules[key] = hit
         return hit
@@ -296,39 +317,44 @@ class PeriodKernel:
         return self.thrust
 
     def run(self, sim, s0: int) -> None:
-        from sim_bridge.link_types import WireImuSample
-        from sim_bridge.sensors import rotate
         thrust = self.fan_thrust(sim)
-        thrust_noise = sim.rng_thrust.standard_normal((sim.n_sub, sim.n_fans))
-        chunks = sim._chunks(s0)
-        schedule, n_imu, n_mocap = self._schedule(sim, s0, chunks)
+        n_sub = sim.n_sub
+        thrust_noise = sim.rng_thrust.standard_normal((n_sub, sim.n_fans))
+        schedule, plan, n_imu, n_mocap = self._schedule(sim, s0, sim._chunks(s0))
         imu, ns = sim.imu, self.ns
         if imu.filtered is None:  # reset() samples the IMU at t = 0 in Python, so the filter state exists
             raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
-        noise = imu.rng.standard_normal(12 * n_imu) if n_imu else np.empty(0)
+        noise = imu.rng.standard_normal(12 * n_imu)
         out_imu, out_servo = np.empty((n_imu, 6)), np.empty((n_imu, 2 * ns))
         out_qpos = np.empty((n_mocap, self.nq))
         ctrl, qpos, qvel, qacc, force = self.views
         run_period(self.mj_step, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, sim._rows, thrust,
-                   thrust_noise, float(sim.cfg.thrust_noise), schedule,
-                   self.layout, self._imu_const(imu, sim.noise_scale), imu.filtered, imu.bias, imu.phase,
-                   imu.vib_dir, noise, out_imu, out_servo, out_qpos)
-        sim.step_count = s0 + sim.n_sub
-        dt, b, k, i = sim.dt, self.b, 0, 0
-        imu_rows = out_imu.tolist()
-        for (_, j1, _, _), (_, imu_on, mocap_on) in zip(chunks, schedule.tolist()):
-            t = (s0 + j1) * dt
+                   thrust_noise, float(sim.cfg.thrust_noise), schedule, self.layout, self._imu_const(imu, sim.noise_scale),
+                   imu.filtered, imu.bias, imu.phase, imu.vib_dir, noise, out_imu, out_servo, out_qpos)
+        sim.step_count = s0 + n_sub
+        dt, k, i = sim.dt, 0, 0
+        if n_imu:
+            pending, capture = sim._pending_imu, sim.readout.capture
+            imu_rows = out_imu.tolist()
+            angles, torques = out_servo[:, :ns], out_servo[:, ns:]
+        for j1, imu_on, mocap_on in plan:
             if imu_on:
+                t = (s0 + j1) * dt
                 g0, g1, g2, a0, a1, a2 = imu_rows[k]
-                sim._pending_imu.append(WireImuSample(t, (g0, -g1, -g2), (a0, -a1, -a2)))
-                sim.readout.capture(t, out_servo[k, :ns], out_servo[k, ns:])
+                pending.append(WireImuSample(t, (g0, -g1, -g2), (a0, -a1, -a2)))
+                capture(t, angles[k], torques[k])
                 k += 1
             if mocap_on:
-                qp = out_qpos[i]
+                self._mocap(sim, (s0 + j1) * dt, out_qpos[i])
                 i += 1
-                qa = b.root_qadr
-                p, q = qp[qa:qa + 3].tolist(), qp[qa + 3:qa + 7].tolist()
-                o = rotate(q, b.mocap_pos_t)
-                objects = [(n, qp[a:a + 3].copy(), qp[a + 3:a + 7].copy())
-                           for n, a in zip(b.object_names, b.object_qadr)] if b.object_names else ()
-                sim.mocap.sample(t, ((p[0] + o[0], p[1] + o[1], p[2] + o[2]), q), objects, sim.noise_scale)
+
+    def _mocap(self, sim, t: float, qp: np.ndarray) -> None:
+        """The motion-capture sample of the state captured at t (as `MujocoBackend.mocap_marker_pose` and
+        `object_poses` give it)."""
+        b = self.b
+        qa = b.root_qadr
+        p, q = qp[qa:qa + 3].tolist(), qp[qa + 3:qa + 7].tolist()
+        o = rotate(q, b.mocap_pos_t)
+        objects = [(n, qp[a:a + 3].copy(), qp[a + 3:a + 7].copy())
+                   for n, a in zip(b.object_names, b.object_qadr)] if b.object_names else ()
+        sim.mocap.sample(t, ((p[0] + o[0], p[1] + o[1], p[2] + o[2]), q), objects, sim.noise_scale)
