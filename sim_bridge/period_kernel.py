@@ -31,21 +31,25 @@ from numba import njit, types
 from numba.extending import intrinsic
 
 from sim_bridge.link_types import WireImuSample
-from sim_bridge.sensors import rotate
+from sim_bridge.sensors import _S, rotate
 
-_MJ_STEP = []
+_MJ_FNS = []
+# MuJoCo functions the kernel calls, each `void f(const mjModel*, mjData*)`: the step, then what
+# `MujocoBackend.cog` refreshes after it for the ground truth
+MJ_FUNCTIONS = ("mj_step", "mj_kinematics", "mj_comPos", "mj_comVel", "mj_subtreeVel")
 
 
-def mj_step_address() -> int:
-    """Address of MuJoCo's `void mj_step(const mjModel*, mjData*)` in the library the Python bindings loaded
-    (dlopen of the same file returns the same handle)."""
-    if not _MJ_STEP:
+def mj_addresses() -> np.ndarray:
+    """Addresses of MJ_FUNCTIONS in the library the Python bindings loaded (dlopen of the same file returns the
+    same handle, so the same code and the same structs as `mujoco.mj_step`)."""
+    if not _MJ_FNS:
         libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")))
         if not libs:
             raise RuntimeError(f"libmujoco.so.{mujoco.__version__} not found beside the mujoco package")
-        fn = ctypes.CDLL(libs[0]).mj_step
-        _MJ_STEP.append(ctypes.cast(fn, ctypes.c_void_p).value)
-    return _MJ_STEP[0]
+        lib = ctypes.CDLL(libs[0])
+        _MJ_FNS.append(np.array([ctypes.cast(getattr(lib, n), ctypes.c_void_p).value for n in MJ_FUNCTIONS],
+                                dtype=np.int64))
+    return _MJ_FNS[0]
 
 
 @intrinsic
@@ -161,7 +165,8 @@ def esc_tables(esc_map) -> tuple:
 
 # layout (int64): root_qadr, root_vadr, n_fans, n_servos, then fan actuator ids, servo qpos addresses, servo
 # actuator ids. imu_const (float64): gravity (3), flight-controller position (3), alpha (6), sigma (6), random-walk
-# step (6), then f_max, 1/F_max, 2 pi dt, 2 pi vib_gain, gyro_vib_ratio, f_3dB,a^-2, f_3dB,g^-2, noise_scale.
+# step (6), then f_max, 1/F_max, 2 pi dt, 2 pi vib_gain, gyro_vib_ratio, f_3dB,a^-2, f_3dB,g^-2, noise_scale,
+# sqrt(0.5). layout ends with the root body id.
 _C_GRAV, _C_FC, _C_ALPHA, _C_SIGMA, _C_RW, _C_SCAL = 0, 3, 6, 12, 18, 24
 
 
@@ -171,13 +176,15 @@ def _cross(a0, a1, a2, b0, b1, b2):
 
 
 @njit(cache=True)
-def run_period(mj_step, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, rows, thrust, thrust_noise, noise_std,
-               schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu, out_servo, out_qpos):
+def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust,
+               thrust_noise, noise_std, schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu,
+               out_servo, out_qpos, out_truth):
     """Fill the fan columns of rows (thrust + noise_std x thrust_noise, as `Simulator._fan_rows`), then step rows[j] for every physics step of the period; after the steps schedule[c, 0] (rows from the period
     start) sample the IMU if schedule[c, 1] (into out_imu[k]: gyro, specific force, FLU; the caller turns them
     FRD as `BoardImu.sample` does) and capture servo angles and
-    torques (out_servo[k]); capture qpos for the motion capture if schedule[c, 2] (out_qpos[i]). Returns the
-    number of IMU samples taken."""
+    torques (out_servo[k]); capture qpos for the motion capture if schedule[c, 2] (out_qpos[i]). At the end
+    the ground truth of `Simulator._truth` (NED/FRD: root position, attitude, CoG position and velocity after
+    `MujocoBackend.cog`'s refresh, root rates) into out_truth. Returns the number of IMU samples taken."""
     nu = ctrl.shape[0]
     qa, va, nf, ns = layout[0], layout[1], layout[2], layout[3]
     fan_act = layout[4:4 + nf]
@@ -200,7 +207,7 @@ def run_period(mj_step, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, rows, thr
         while j < schedule[ch, 0]:
             for u in range(nu):
                 ctrl[u] = rows[j, u]
-            _call2(mj_step, m_addr, d_addr)
+            _call2(fns[0], m_addr, d_addr)
             j += 1
         if schedule[ch, 1]:
             # MujocoBackend.imu_truth: w, f = R^T (a_0 - g) + alpha x r + w x (w x r)
@@ -247,6 +254,21 @@ def run_period(mj_step, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, rows, thr
             for i in range(qpos.shape[0]):
                 out_qpos[i_mocap, i] = qpos[i]
             i_mocap += 1
+    for f in range(1, 5):  # MujocoBackend.cog: kinematics, CoM frames, velocities at the period's end
+        _call2(fns[f], m_addr, d_addr)
+    root = layout[4 + nf + 2 * ns]
+    out_truth[0], out_truth[1], out_truth[2] = qpos[qa + 1], qpos[qa], -qpos[qa + 2]
+    qw, qx, qy, qz = qpos[qa + 3], qpos[qa + 4], qpos[qa + 5], qpos[qa + 6]
+    h = c[_C_SCAL + 8]  # sqrt(0.5): sensors.ned_frd_quat
+    q0, q1, q2, q3 = h * (qw + qz), h * (qx + qy), h * (qx - qy), h * (qw - qz)
+    if q0 < 0:
+        q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+    nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    out_truth[3], out_truth[4], out_truth[5], out_truth[6] = q0 / nq, q1 / nq, q2 / nq, q3 / nq
+    out_truth[7], out_truth[8], out_truth[9] = subtree_com[root, 1], subtree_com[root, 0], -subtree_com[root, 2]
+    out_truth[10], out_truth[11] = subtree_linvel[root, 1], subtree_linvel[root, 0]
+    out_truth[12] = -subtree_linvel[root, 2]
+    out_truth[13], out_truth[14], out_truth[15] = qvel[va + 3], -qvel[va + 4], -qvel[va + 5]
     return k
 
 
@@ -259,11 +281,11 @@ class PeriodKernel:
     def __init__(self, sim):
         b = sim.backend
         d = b.d
-        self.b, self.mj_step, self.m_addr, self.d_addr = b, mj_step_address(), b.m._address, d._address
-        self.views = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force)
+        self.b, self.fns, self.m_addr, self.d_addr = b, mj_addresses(), b.m._address, d._address
+        self.views = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force, d.subtree_com, d.subtree_linvel)
         self.ns = len(b.servo_act)
         self.layout = np.array([b.root_qadr, b.root_vadr, b.n_fans, self.ns, *b.fan_act, *b.servo_qadr,
-                                *b.servo_act], dtype=np.int64)
+                                *b.servo_act, b.root_body], dtype=np.int64)
         self.nq = len(self.views[1])
         self.thrust = np.zeros(b.n_fans)
         self.no_thrust = np.zeros(b.n_fans)
@@ -283,7 +305,7 @@ class PeriodKernel:
             b = self.b
             self._const = np.array([*b.gravity_t, *b.fc_pos_t, *imu._alpha_t, *imu._sigma_t, *imu._rw_t, imu.f_max,
                                     1.0 / imu.fan_fmax, imu._two_pi_dt, imu._amp_per_hz, imu.gyro_vib_ratio,
-                                    imu._inv_fa2, imu._inv_fg2, noise_scale], dtype=float)
+                                    imu._inv_fa2, imu._inv_fg2, noise_scale, _S], dtype=float)
             self._const_key = key
         return self._const
 
@@ -327,10 +349,13 @@ class PeriodKernel:
         noise = imu.rng.standard_normal(12 * n_imu)
         out_imu, out_servo = np.empty((n_imu, 6)), np.empty((n_imu, 2 * ns))
         out_qpos = np.empty((n_mocap, self.nq))
-        ctrl, qpos, qvel, qacc, force = self.views
-        run_period(self.mj_step, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, sim._rows, thrust,
-                   thrust_noise, float(sim.cfg.thrust_noise), schedule, self.layout, self._imu_const(imu, sim.noise_scale),
-                   imu.filtered, imu.bias, imu.phase, imu.vib_dir, noise, out_imu, out_servo, out_qpos)
+        ctrl, qpos, qvel, qacc, force, com, linvel = self.views
+        truth = np.empty(16)
+        run_period(self.fns, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, com, linvel, sim._rows, thrust,
+                   thrust_noise, float(sim.cfg.thrust_noise), schedule, self.layout,
+                   self._imu_const(imu, sim.noise_scale), imu.filtered, imu.bias, imu.phase, imu.vib_dir, noise,
+                   out_imu, out_servo, out_qpos, truth)
+        sim._kernel_truth = truth
         sim.step_count = s0 + n_sub
         dt, k, i = sim.dt, 0, 0
         if n_imu:

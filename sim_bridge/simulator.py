@@ -208,6 +208,7 @@ class Simulator:
         self._live: list[SimEvent] = []
         self.applied_events: list[SimEvent] = []
         self._pending_imu = []
+        self._kernel_truth = None  # the ground truth the period kernel computed for the next frame
         self.imu_dropout_until = -math.inf
         self._sample_sensors(imu=True, mocap=True)
         self.last_frame = self._frame(())
@@ -448,6 +449,10 @@ class Simulator:
 
     def _truth(self, t: float) -> WireGroundTruth:
         """Ground truth in NED/FRD: root pose, CoG position and velocity, root body rates."""
+        if self._kernel_truth is not None:  # the period kernel computed it at the period's end (the same numbers)
+            x, self._kernel_truth = self._kernel_truth.tolist(), None
+            return WireGroundTruth(t, (x[0], x[1], x[2]), (x[3], x[4], x[5], x[6]), (x[7], x[8], x[9]),
+                                   (x[10], x[11], x[12]), (x[13], x[14], x[15]))
         b = self.backend
         (x, y, z), q = (v.tolist() for v in b.root_pose())
         wx, wy, wz = b.root_velocity()[1].tolist()
