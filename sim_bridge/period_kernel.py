@@ -178,13 +178,15 @@ def _cross(a0, a1, a2, b0, b1, b2):
 @njit(cache=True)
 def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust,
                thrust_noise, noise_std, schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu,
-               out_servo, out_qpos, out_truth):
+               out_servo, out_qpos, out_truth, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
+               servo_const, stuck, out_counts, out_vel, out_err):
     """Fill the fan columns of rows (thrust + noise_std x thrust_noise, as `Simulator._fan_rows`), then step rows[j] for every physics step of the period; after the steps schedule[c, 0] (rows from the period
     start) sample the IMU if schedule[c, 1] (into out_imu[k]: gyro, specific force, FLU; the caller turns them
     FRD as `BoardImu.sample` does) and capture servo angles and
     torques (out_servo[k]); capture qpos for the motion capture if schedule[c, 2] (out_qpos[i]). At the end
     the ground truth of `Simulator._truth` (NED/FRD: root position, attitude, CoG position and velocity after
-    `MujocoBackend.cog`'s refresh, root rates) into out_truth. Returns the number of IMU samples taken."""
+    `MujocoBackend.cog`'s refresh, root rates) into out_truth, and the servo bus read of the frame
+    (`_servo_read`). Returns the number of IMU samples taken."""
     nu = ctrl.shape[0]
     qa, va, nf, ns = layout[0], layout[1], layout[2], layout[3]
     fan_act = layout[4:4 + nf]
@@ -249,6 +251,8 @@ def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, 
             for i in range(ns):
                 out_servo[k, i] = qpos[servo_qadr[i]]
                 out_servo[k, ns + i] = force[servo_act[i]]
+            _ring_capture((ring_state[3] + schedule[ch, 0]) * ring_times[0], out_servo[k, :ns], out_servo[k, ns:],
+                          ring_t, ring_a, ring_q, ring_state, ring_times[1])
             k += 1
         if schedule[ch, 2]:
             for i in range(qpos.shape[0]):
@@ -269,7 +273,66 @@ def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, 
     out_truth[10], out_truth[11] = subtree_linvel[root, 1], subtree_linvel[root, 0]
     out_truth[12] = -subtree_linvel[root, 2]
     out_truth[13], out_truth[14], out_truth[15] = qvel[va + 3], -qvel[va + 4], -qvel[va + 5]
+    _servo_read((ring_state[3] + rows.shape[0]) * ring_times[0], ring_t, ring_a, ring_q, ring_state, ring_times,
+                prev_counts, prev_vel, servo_const, stuck, out_counts, out_vel, out_err)
     return k
+
+
+# ------------------------------------------------------------------------------------------------ servo bus
+# ring_state (int64): first entry, entries, has a previous read, the period's first physics step, any servo stuck.
+# ring_times (float64): physics dt, read latency (the largest), time of the previous read.
+# servo_const rows: count scale, velocity LSB, position report scale, load report scale, position zero, overload.
+
+@njit(cache=True)
+def _ring_capture(t, angles, torques, ring_t, ring_a, ring_q, st, max_latency):
+    """`ServoReadout.capture` on a ring buffer: append, then drop the oldest while more than two are kept and
+    the second is at least the latency old."""
+    cap = ring_t.shape[0]
+    if st[1] == cap:
+        raise RuntimeError("servo readout ring buffer full")
+    w = (st[0] + st[1]) % cap
+    ring_t[w] = t
+    ring_a[w] = angles
+    ring_q[w] = torques
+    st[1] += 1
+    while st[1] > 2 and ring_t[(st[0] + 1) % cap] <= t - max_latency - 1e-9:
+        st[0] = (st[0] + 1) % cap
+        st[1] -= 1
+
+
+@njit(cache=True)
+def _servo_read(t, ring_t, ring_a, ring_q, st, times, prev_counts, prev_vel, sc, stuck, out_counts, out_vel,
+                out_err):
+    """`ServoReadout.read` then `Simulator._servo_states`: the newest sample at least the read latency old (the
+    oldest kept if none is), its encoder counts, the velocity from the count difference since the previous read
+    in the servo's LSB; positions and loads in counts (int16), errors (2 overloaded, 1 stuck)."""
+    cap = ring_t.shape[0]
+    ns = out_vel.shape[0]
+    due = t - times[1] + 1e-9
+    pick = st[0]
+    for e in range(st[1]):
+        r = (st[0] + e) % cap
+        if ring_t[r] <= due:
+            pick = r
+    ts = ring_t[pick]
+    fresh = st[2] != 0 and ts > times[2]
+    for i in range(ns):
+        a, q = ring_a[pick, i], ring_q[pick, i]
+        counts = np.rint(a / sc[0, i])
+        if fresh:
+            raw = (counts - prev_counts[i]) * sc[0, i] / (ts - times[2])
+            prev_vel[i] = np.rint(raw / sc[1, i]) * sc[1, i]
+        elif st[2] == 0:
+            prev_vel[i] = 0.0
+        prev_counts[i] = counts
+        out_vel[i] = prev_vel[i]
+        out_err[i] = 1 if st[4] != 0 and stuck[i] else (2 if abs(q) >= sc[5, i] else 0)
+        p = np.rint(a / sc[2, i]) + sc[4, i]
+        out_counts[i] = np.int16(min(max(p, -32768.0), 32767.0))
+        p = np.rint(q / sc[3, i]) + 0.0
+        out_counts[ns + i] = np.int16(min(max(p, -32768.0), 32767.0))
+    times[2] = ts
+    st[2] = 1
 
 
 class PeriodKernel:
@@ -296,6 +359,15 @@ class PeriodKernel:
                               np.array(esc.volts, dtype=float), pwm, xs, rpoly, rdpoly, c0,
                               float(esc.map.esc.duty_idle), float(esc.map.esc.duty_max))
         self._schedules: dict = {}
+        # the servo bus readout (ServoReadout's state, moved here at the first period after a reset)
+        ro = sim.readout
+        keep = int(ro.max_latency / (sim.imu_steps * sim.dt)) + 8  # > the at most latency / IMU period + 3 kept
+        self.ring_t, self.ring_a, self.ring_q = np.empty(keep), np.empty((keep, self.ns)), np.empty((keep, self.ns))
+        self.ring_state = np.zeros(5, dtype=np.int64)
+        self.ring_times = np.array([sim.dt, ro.max_latency, 0.0])
+        self.prev_counts, self.prev_vel = np.zeros(self.ns), np.zeros(self.ns)
+        self.servo_const = np.array([ro.count_scale, ro.lsb, sim._report_scale[:self.ns], sim._report_scale[self.ns:],
+                                     sim._report_zero[:self.ns], sim._overload_torque], dtype=float)
         self._const_key = None
         self._const = None
 
@@ -338,12 +410,31 @@ class PeriodKernel:
         fan_targets(np.asarray(cmd.esc_duty, dtype=float), voltage, *a, self.thrust)
         return self.thrust
 
+    def _take_readout(self, ro) -> None:
+        """Move the Python readout's samples and previous read (reset() fills them) into the kernel's ring."""
+        n = len(ro.samples)
+        if n > len(self.ring_t):
+            raise RuntimeError("servo readout ring buffer too small")
+        for k, (t, a, q) in enumerate(ro.samples):
+            self.ring_t[k], self.ring_a[k], self.ring_q[k] = t, a, q
+        st = self.ring_state
+        st[0], st[1], st[2] = 0, n, ro.prev is not None
+        if ro.prev is not None:
+            self.ring_times[2], self.prev_counts[:], self.prev_vel[:] = ro.prev
+        ro.samples, ro.prev = [], None
+
     def run(self, sim, s0: int) -> None:
+        if sim.readout.samples:
+            self._take_readout(sim.readout)
+        st = self.ring_state
+        st[3], st[4] = s0, sim._any_stuck
+        ns = self.ns
+        counts, velocity, error = np.empty(2 * ns, dtype=np.int16), np.empty(ns), np.empty(ns, dtype=np.uint8)
         thrust = self.fan_thrust(sim)
         n_sub = sim.n_sub
         thrust_noise = sim.rng_thrust.standard_normal((n_sub, sim.n_fans))
         schedule, plan, n_imu, n_mocap = self._schedule(sim, s0, sim._chunks(s0))
-        imu, ns = sim.imu, self.ns
+        imu = sim.imu
         if imu.filtered is None:  # reset() samples the IMU at t = 0 in Python, so the filter state exists
             raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
         noise = imu.rng.standard_normal(12 * n_imu)
@@ -354,20 +445,19 @@ class PeriodKernel:
         run_period(self.fns, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, com, linvel, sim._rows, thrust,
                    thrust_noise, float(sim.cfg.thrust_noise), schedule, self.layout,
                    self._imu_const(imu, sim.noise_scale), imu.filtered, imu.bias, imu.phase, imu.vib_dir, noise,
-                   out_imu, out_servo, out_qpos, truth)
-        sim._kernel_truth = truth
+                   out_imu, out_servo, out_qpos, truth, self.ring_t, self.ring_a, self.ring_q, st, self.ring_times,
+                   self.prev_counts, self.prev_vel, self.servo_const, sim.stuck, counts, velocity, error)
+        sim._kernel_truth, sim._kernel_servo = truth, (counts, velocity, error)
         sim.step_count = s0 + n_sub
         dt, k, i = sim.dt, 0, 0
         if n_imu:
-            pending, capture = sim._pending_imu, sim.readout.capture
+            pending = sim._pending_imu
             imu_rows = out_imu.tolist()
-            angles, torques = out_servo[:, :ns], out_servo[:, ns:]
         for j1, imu_on, mocap_on in plan:
             if imu_on:
                 t = (s0 + j1) * dt
                 g0, g1, g2, a0, a1, a2 = imu_rows[k]
                 pending.append(WireImuSample(t, (g0, -g1, -g2), (a0, -a1, -a2)))
-                capture(t, angles[k], torques[k])
                 k += 1
             if mocap_on:
                 self._mocap(sim, (s0 + j1) * dt, out_qpos[i])

@@ -209,6 +209,7 @@ class Simulator:
         self.applied_events: list[SimEvent] = []
         self._pending_imu = []
         self._kernel_truth = None  # the ground truth the period kernel computed for the next frame
+        self._kernel_servo = None  # and its servo report (counts, velocity, error)
         self.imu_dropout_until = -math.inf
         self._sample_sensors(imu=True, mocap=True)
         self.last_frame = self._frame(())
@@ -433,6 +434,9 @@ class Simulator:
         Positions and torques are converted as one vector (ServoScales.to_counts / to_load in fewer numpy calls).
         """
         b, n = self.backend, self.n_servos
+        if self._kernel_servo is not None:  # the period kernel's bus read (the same numbers)
+            (counts, velocity, error), self._kernel_servo = self._kernel_servo, None
+            return WireServoStates(t, counts[:n], velocity, counts[n:], error)
         if self.profile is None:
             angles, torques, velocity = b.servo_angles(), b.servo_torques(), b.servo_velocities()
         else:  # the bus read: latency, encoder counts, the servo's own velocity estimate
