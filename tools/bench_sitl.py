@@ -58,7 +58,17 @@ def _hover_start(scene: str = "empty"):
     fans = _hover_fans(Simulator(scene=scene, config=_config(initial_position=pos)))
     sim = Simulator(scene=scene, config=_config(initial_position=pos, initial_thrust=tuple(fans)))
     duty = thrust_to_duty(fans, sim.battery.voltage, sim.desc.esc)
-    return sim, sim.command_from_physical(duty, sim.backend.servo_angles())
+    return sim, _as_decoded(sim.command_from_physical(duty, sim.backend.servo_angles()))
+
+
+def _as_decoded(cmd):
+    """The command as the bridge's decoder hands it to the simulator: read-only arrays owning their data (so the
+    simulator validates it once, as it does a received command, not in every frame)."""
+    for a in (cmd.esc_duty, cmd.servo_target):
+        if a.base is not None:
+            raise ValueError("bench command arrays must own their data")
+        a.flags.writeable = False
+    return cmd
 
 
 _AIR: list = []
@@ -87,7 +97,7 @@ def _run(scene: str, seconds: float) -> tuple[float, float]:
     """The robot resting on the floor of `scene`, disarmed: real-time factor and the raw step after it."""
     from sim_bridge.simulator import Simulator
     sim = Simulator(scene=scene, config=_config())
-    cmd = sim.command_from_physical(np.zeros(sim.n_fans), sim.backend.servo_angles(), armed=False)
+    cmd = _as_decoded(sim.command_from_physical(np.zeros(sim.n_fans), sim.backend.servo_angles(), armed=False))
     for _ in range(50):  # warm up (objects fall asleep)
         sim.step(cmd)
     n = int(round(seconds * sim.cfg.rate_hz))
