@@ -194,8 +194,12 @@ class BatteryModel:
 
     def update(self, fan_thrust, dt: float) -> None:
         """Draw the current of the given fan thrusts for dt seconds."""
-        self.current = self.current_for(fan_thrust)
-        self.soc = max(self.soc - self.current * dt / (3600.0 * self.spec.capacity_ah), 0.0)
+        self.draw(self.current_for(fan_thrust), dt)
+
+    def draw(self, current: float, dt: float) -> None:
+        """Draw `current` for dt seconds."""
+        self.current = current
+        self.soc = max(self.soc - current * dt / (3600.0 * self.spec.capacity_ah), 0.0)
 
     @property
     def remaining_percent(self) -> int:

@@ -185,7 +185,8 @@ def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, 
     FRD as `BoardImu.sample` does) and capture servo angles and
     torques (out_servo[k]); capture qpos for the motion capture if schedule[c, 2] (out_qpos[i]). At the end
     the ground truth of `Simulator._truth` (NED/FRD: root position, attitude, CoG position and velocity after
-    `MujocoBackend.cog`'s refresh, root rates) into out_truth, and the servo bus read of the frame
+    `MujocoBackend.cog`'s refresh, root rates; then the fans' sum of F^1.5 for the battery) into out_truth, and
+    the servo bus read of the frame
     (`_servo_read`). Returns the number of IMU samples taken."""
     nu = ctrl.shape[0]
     qa, va, nf, ns = layout[0], layout[1], layout[2], layout[3]
@@ -273,9 +274,41 @@ def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, 
     out_truth[10], out_truth[11] = subtree_linvel[root, 1], subtree_linvel[root, 0]
     out_truth[12] = -subtree_linvel[root, 2]
     out_truth[13], out_truth[14], out_truth[15] = qvel[va + 3], -qvel[va + 4], -qvel[va + 5]
+    for i in range(nf):  # BatteryModel.current_for: sum of F^1.5, in numpy's pairwise order
+        F = force[fan_act[i]]
+        F = F if (F >= 0.0 or F != F) else 0.0  # np.maximum(F, 0)
+        acc[i] = F * math.sqrt(F)
+    out_truth[16] = _pairwise_sum(acc)
     _servo_read((ring_state[3] + rows.shape[0]) * ring_times[0], ring_t, ring_a, ring_q, ring_state, ring_times,
                 prev_counts, prev_vel, servo_const, stuck, out_counts, out_vel, out_err)
     return k
+
+
+@njit(cache=True)
+def _pairwise_sum(a):
+    """np.add.reduce of a 1-D float64 array, the same bits: numpy's pairwise summation (below 8 elements in
+    order; up to 128 in 8 interleaved partial sums; beyond, halves at a multiple of 8)."""
+    n = a.shape[0]
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r = a[:8].copy()
+        i = 8
+        while i < n - n % 8:
+            for j in range(8):
+                r[j] += a[i + j]
+            i += 8
+        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        while i < n:
+            res += a[i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a[:n2]) + _pairwise_sum(a[n2:])
 
 
 # ------------------------------------------------------------------------------------------------ servo bus
@@ -441,7 +474,7 @@ class PeriodKernel:
         out_imu, out_servo = np.empty((n_imu, 6)), np.empty((n_imu, 2 * ns))
         out_qpos = np.empty((n_mocap, self.nq))
         ctrl, qpos, qvel, qacc, force, com, linvel = self.views
-        truth = np.empty(16)
+        truth = np.empty(17)
         run_period(self.fns, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, com, linvel, sim._rows, thrust,
                    thrust_noise, float(sim.cfg.thrust_noise), schedule, self.layout,
                    self._imu_const(imu, sim.noise_scale), imu.filtered, imu.bias, imu.phase, imu.vib_dir, noise,

@@ -320,7 +320,10 @@ class Simulator:
                 ev = SimEvent(self.time, "release_object", ())
                 self.applied_events.append(ev)
                 events = tuple(events) + (ev,)
-        self.battery.update(b.fan_thrust(), self.period)
+        if self._kernel_truth is not None:  # the kernel's sum of F^1.5 (BatteryModel.current_for's, same bits)
+            self.battery.draw(float(self.battery.spec.current_per_thrust * self._kernel_truth[16]), self.period)
+        else:
+            self.battery.update(b.fan_thrust(), self.period)
         self.frame_seq += 1
         self.last_frame = self._frame(tuple(events))
         return self.last_frame

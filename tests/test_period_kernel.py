@@ -125,3 +125,13 @@ def test_fan_targets_are_the_esc_curve_bit_for_bit(duties, voltage, interpolate,
     fan_targets(np.array(duties), voltage, interpolate, factor, scale, density, volts, np.array(curve.volts), pwm,
                 xs, rpoly, rdpoly, c0, float(_MAP.esc.duty_idle), float(_MAP.esc.duty_max), out)
     assert np.array_equal(out, want)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 300), st.integers(0, 2 ** 32 - 1))
+def test_pairwise_sum_is_numpys_sum_bit_for_bit(n, seed):
+    """The kernel's sum of the fans' F^1.5 (battery current) against np.add.reduce, every length up to past the
+    pairwise block of 128."""
+    from sim_bridge.period_kernel import _pairwise_sum
+    a = np.random.default_rng(seed).uniform(0.0, 60.0, n) ** 1.5
+    assert _pairwise_sum(a) == np.add.reduce(a, axis=None)
