@@ -30,8 +30,8 @@ from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
 
-from sim_bridge.link_types import WireImuSample
-from sim_bridge.sensors import _S, rotate
+from sim_bridge.link_types import PoseSample, WireImuSample
+from sim_bridge.sensors import _S
 
 _MJ_FNS = []
 # MuJoCo functions the kernel calls, each `void f(const mjModel*, mjData*)`: the step, then what
@@ -166,7 +166,8 @@ def esc_tables(esc_map) -> tuple:
 # layout (int64): root_qadr, root_vadr, n_fans, n_servos, then fan actuator ids, servo qpos addresses, servo
 # actuator ids. imu_const (float64): gravity (3), flight-controller position (3), alpha (6), sigma (6), random-walk
 # step (6), then f_max, 1/F_max, 2 pi dt, 2 pi vib_gain, gyro_vib_ratio, f_3dB,a^-2, f_3dB,g^-2, noise_scale,
-# sqrt(0.5). layout ends with the root body id.
+# sqrt(0.5), the mocap marker's position on the root link (3), mocap position and attitude noise. layout ends
+# with the root body id, the number of scene objects and their qpos addresses.
 _C_GRAV, _C_FC, _C_ALPHA, _C_SIGMA, _C_RW, _C_SCAL = 0, 3, 6, 12, 18, 24
 
 
@@ -178,8 +179,8 @@ def _cross(a0, a1, a2, b0, b1, b2):
 @njit(cache=True)
 def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust,
                thrust_noise, noise_std, schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu,
-               out_servo, out_qpos, out_truth, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
-               servo_const, stuck, out_counts, out_vel, out_err):
+               out_servo, out_truth, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
+               servo_const, stuck, out_counts, out_vel, out_err, mocap_keep, mocap_noise, out_pose):
     """Fill the fan columns of rows (thrust + noise_std x thrust_noise, as `Simulator._fan_rows`), then step rows[j] for every physics step of the period; after the steps schedule[c, 0] (rows from the period
     start) sample the IMU if schedule[c, 1] (into out_imu[k]: gyro, specific force, FLU; the caller turns them
     FRD as `BoardImu.sample` does) and capture servo angles and
@@ -256,8 +257,8 @@ def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, 
                           ring_t, ring_a, ring_q, ring_state, ring_times[1])
             k += 1
         if schedule[ch, 2]:
-            for i in range(qpos.shape[0]):
-                out_qpos[i_mocap, i] = qpos[i]
+            if mocap_keep[i_mocap]:  # MocapModel.sample's poses, its noise drawn by the caller
+                _mocap_poses(qpos, qa, layout[4 + nf + 2 * ns + 1:], c, mocap_noise[i_mocap], out_pose[i_mocap])
             i_mocap += 1
     for f in range(1, 5):  # MujocoBackend.cog: kinematics, CoM frames, velocities at the period's end
         _call2(fns[f], m_addr, d_addr)
@@ -282,6 +283,50 @@ def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, 
     _servo_read((ring_state[3] + rows.shape[0]) * ring_times[0], ring_t, ring_a, ring_q, ring_state, ring_times,
                 prev_counts, prev_vel, servo_const, stuck, out_counts, out_vel, out_err)
     return k
+
+
+@njit(cache=True)
+def _quat_mul(w1, x1, y1, z1, w2, x2, y2, z2):
+    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+
+
+@njit(cache=True)
+def _noisy_pose(x, y, z, qw, qx, qy, qz, n, sp, sa, s, h, out):
+    """MocapModel._noisy: NED position with noise, attitude times the body-frame noise rotation (quat_exp), as
+    ned_frd_quat; out = position (3), quaternion (4)."""
+    rx, ry, rz = sa * (n[3] * s), sa * (n[4] * s), sa * (n[5] * s)
+    th = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if th < 1e-12:
+        ew, ex, ey, ez = 1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz
+    else:
+        k = math.sin(0.5 * th) / th
+        ew, ex, ey, ez = math.cos(0.5 * th), k * rx, k * ry, k * rz
+    w, a, b, c = _quat_mul(qw, qx, qy, qz, ew, ex, ey, ez)
+    out[0], out[1], out[2] = y + sp * (n[1] * s), x + sp * (n[0] * s), -(z + sp * (n[2] * s))
+    q0, q1, q2, q3 = h * (w + c), h * (a + b), h * (a - b), h * (w - c)
+    if q0 < 0:
+        q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+    nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    out[3], out[4], out[5], out[6] = q0 / nq, q1 / nq, q2 / nq, q3 / nq
+
+
+@njit(cache=True)
+def _mocap_poses(qpos, qa, objects, c, n, out):
+    """The marker pose (MujocoBackend.mocap_marker_pose: root origin + R(q) marker offset) and every scene
+    object's (objects = count, then qpos addresses), each through _noisy_pose with its 6 normals of n."""
+    qw, qx, qy, qz = qpos[qa + 3], qpos[qa + 4], qpos[qa + 5], qpos[qa + 6]
+    v0, v1, v2 = c[_C_SCAL + 9], c[_C_SCAL + 10], c[_C_SCAL + 11]
+    t0, t1, t2 = _cross(qx, qy, qz, v0, v1, v2)  # sensors.rotate
+    t0, t1, t2 = 2 * t0, 2 * t1, 2 * t2
+    e0, e1, e2 = _cross(qx, qy, qz, t0, t1, t2)
+    sp, sa, s, h = c[_C_SCAL + 12], c[_C_SCAL + 13], c[_C_SCAL + 7], c[_C_SCAL + 8]
+    _noisy_pose(qpos[qa] + (v0 + qw * t0 + e0), qpos[qa + 1] + (v1 + qw * t1 + e1),
+                qpos[qa + 2] + (v2 + qw * t2 + e2), qw, qx, qy, qz, n[:6], sp, sa, s, h, out[0])
+    for k in range(objects[0]):
+        a = objects[1 + k]
+        _noisy_pose(qpos[a], qpos[a + 1], qpos[a + 2], qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6],
+                    n[6 + 6 * k:12 + 6 * k], sp, sa, s, h, out[1 + k])
 
 
 @njit(cache=True)
@@ -381,7 +426,10 @@ class PeriodKernel:
         self.views = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force, d.subtree_com, d.subtree_linvel)
         self.ns = len(b.servo_act)
         self.layout = np.array([b.root_qadr, b.root_vadr, b.n_fans, self.ns, *b.fan_act, *b.servo_qadr,
-                                *b.servo_act, b.root_body], dtype=np.int64)
+                                *b.servo_act, b.root_body, len(b.object_names), *b.object_qadr],
+                               dtype=np.int64)
+        self.n_objects = len(b.object_names)
+        self.mocap_cfg = sim.cfg.sensors
         self.nq = len(self.views[1])
         self.thrust = np.zeros(b.n_fans)
         self.no_thrust = np.zeros(b.n_fans)
@@ -407,10 +455,11 @@ class PeriodKernel:
     def _imu_const(self, imu, noise_scale: float) -> np.ndarray:
         key = (id(imu), noise_scale)
         if key != self._const_key:
-            b = self.b
+            b, mc = self.b, self.mocap_cfg
             self._const = np.array([*b.gravity_t, *b.fc_pos_t, *imu._alpha_t, *imu._sigma_t, *imu._rw_t, imu.f_max,
                                     1.0 / imu.fan_fmax, imu._two_pi_dt, imu._amp_per_hz, imu.gyro_vib_ratio,
-                                    imu._inv_fa2, imu._inv_fg2, noise_scale, _S], dtype=float)
+                                    imu._inv_fa2, imu._inv_fg2, noise_scale, _S, *b.mocap_pos_t,
+                                    mc.mocap_position_noise, mc.mocap_attitude_noise], dtype=float)
             self._const_key = key
         return self._const
 
@@ -472,37 +521,41 @@ class PeriodKernel:
             raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
         noise = imu.rng.standard_normal(12 * n_imu)
         out_imu, out_servo = np.empty((n_imu, 6)), np.empty((n_imu, 2 * ns))
-        out_qpos = np.empty((n_mocap, self.nq))
+        # the motion capture's random draws, in its stream's order (they do not depend on the state): lost or
+        # not, delivery time, normals; an entry in its queue at once (a later sample's no-overtaking rule)
+        mocap, dt, n_obj = sim.mocap, sim.dt, self.n_objects
+        keep = np.zeros(n_mocap, dtype=np.int64)
+        mocap_noise = np.empty((n_mocap, 6 * (1 + n_obj)))
+        drawn = []
+        i = 0
+        for j1, _, mocap_on in plan:
+            if mocap_on:
+                d = mocap.draw((s0 + j1) * dt, n_obj)
+                if d is not None:
+                    keep[i] = 1
+                    mocap_noise[i] = d[2]
+                    mocap.pending.append((d[0], None, None))
+                    drawn.append((i, len(mocap.pending) - 1, d[0], d[1]))
+                i += 1
+        out_pose = np.empty((n_mocap, 1 + n_obj, 7))
         ctrl, qpos, qvel, qacc, force, com, linvel = self.views
         truth = np.empty(17)
         run_period(self.fns, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, com, linvel, sim._rows, thrust,
                    thrust_noise, float(sim.cfg.thrust_noise), schedule, self.layout,
                    self._imu_const(imu, sim.noise_scale), imu.filtered, imu.bias, imu.phase, imu.vib_dir, noise,
-                   out_imu, out_servo, out_qpos, truth, self.ring_t, self.ring_a, self.ring_q, st, self.ring_times,
-                   self.prev_counts, self.prev_vel, self.servo_const, sim.stuck, counts, velocity, error)
+                   out_imu, out_servo, truth, self.ring_t, self.ring_a, self.ring_q, st, self.ring_times,
+                   self.prev_counts, self.prev_vel, self.servo_const, sim.stuck, counts, velocity, error, keep,
+                   mocap_noise, out_pose)
         sim._kernel_truth, sim._kernel_servo = truth, (counts, velocity, error)
         sim.step_count = s0 + n_sub
-        dt, k, i = sim.dt, 0, 0
         if n_imu:
-            pending = sim._pending_imu
-            imu_rows = out_imu.tolist()
-        for j1, imu_on, mocap_on in plan:
-            if imu_on:
-                t = (s0 + j1) * dt
-                g0, g1, g2, a0, a1, a2 = imu_rows[k]
-                pending.append(WireImuSample(t, (g0, -g1, -g2), (a0, -a1, -a2)))
-                k += 1
-            if mocap_on:
-                self._mocap(sim, (s0 + j1) * dt, out_qpos[i])
-                i += 1
-
-    def _mocap(self, sim, t: float, qp: np.ndarray) -> None:
-        """The motion-capture sample of the state captured at t (as `MujocoBackend.mocap_marker_pose` and
-        `object_poses` give it)."""
-        b = self.b
-        qa = b.root_qadr
-        p, q = qp[qa:qa + 3].tolist(), qp[qa + 3:qa + 7].tolist()
-        o = rotate(q, b.mocap_pos_t)
-        objects = [(n, qp[a:a + 3].copy(), qp[a + 3:a + 7].copy())
-                   for n, a in zip(b.object_names, b.object_qadr)] if b.object_names else ()
-        sim.mocap.sample(t, ((p[0] + o[0], p[1] + o[1], p[2] + o[2]), q), objects, sim.noise_scale)
+            k, pending = 0, sim._pending_imu
+            for (j1, imu_on, _), (g0, g1, g2, a0, a1, a2) in zip((p for p in plan if p[1]), out_imu.tolist()):
+                pending.append(WireImuSample((s0 + j1) * dt, (g0, -g1, -g2), (a0, -a1, -a2)))
+        for i, slot, deliver, stamp in drawn:
+            poses = out_pose[i].tolist()
+            r = poses[0]
+            robot = PoseSample(stamp, (r[0], r[1], r[2]), (r[3], r[4], r[5], r[6]))
+            objs = [(k, name, PoseSample(stamp, (o[0], o[1], o[2]), (o[3], o[4], o[5], o[6])))
+                    for k, (name, o) in enumerate(zip(self.b.object_names, poses[1:]))]
+            mocap.pending[slot] = (deliver, robot, objs)

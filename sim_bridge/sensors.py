@@ -138,8 +138,9 @@ class MocapModel:
         self.jitter_mean, self.stamp_on_arrival = float(jitter_mean), bool(stamp_on_arrival)
         self.latencies: list[float] = []  # realised latency of every delivered sample (jitter models only)
 
-    def _noisy(self, t: float, pos_enu, q_enu, noise_scale: float) -> PoseSample:
-        n0, n1, n2, n3, n4, n5 = self.rng.standard_normal(6).tolist()
+    def _noisy(self, t: float, pos_enu, q_enu, noise_scale: float, n) -> PoseSample:
+        """The pose with its noise from the 6 standard normals n (position x, y, z; attitude x, y, z)."""
+        n0, n1, n2, n3, n4, n5 = n
         sp, sa = self.cfg.mocap_position_noise, self.cfg.mocap_attitude_noise
         x, y, z = pos_enu
         # attitude: a body-frame perturbation; position: ENU -> NED written out, (y, x, -z)
@@ -147,11 +148,14 @@ class MocapModel:
         return PoseSample(t, (float(y + sp * (n1 * noise_scale)), float(x + sp * (n0 * noise_scale)),
                               -float(z + sp * (n2 * noise_scale))), ned_frd_quat(q))
 
-    def sample(self, t: float, robot_pose, object_poses, noise_scale: float) -> None:
+    def draw(self, t: float, n_objects: int):
+        """The random part of the sample taken at t, in the stream's order: lost or not, its delivery time (the
+        latency's jitter), then 6 standard normals per pose (robot, then each object). None if it is lost;
+        else (deliver time, stamp, normals)."""
         lost = self.rng.random() < self.cfg.mocap_dropout_prob
         if t < self.dropout_until or lost:
             self.dropped += 1
-            return
+            return None
         deliver = t + self.cfg.mocap_latency + self.extra_latency
         if self.jitter_mean > 0.0:
             deliver += self.rng.exponential(self.jitter_mean)
@@ -159,8 +163,17 @@ class MocapModel:
                 deliver = self.pending[-1][0]  # one stream: a sample never overtakes the one before it
             self.latencies.append(deliver - t)
         stamp = deliver if self.stamp_on_arrival else t
-        robot = self._noisy(stamp, robot_pose[0], robot_pose[1], noise_scale)
-        objs = [(k, name, self._noisy(stamp, p, q, noise_scale)) for k, (name, p, q) in enumerate(object_poses)]
+        return deliver, stamp, self.rng.standard_normal(6 * (1 + n_objects))
+
+    def sample(self, t: float, robot_pose, object_poses, noise_scale: float) -> None:
+        drawn = self.draw(t, len(object_poses))
+        if drawn is None:
+            return
+        deliver, stamp, normals = drawn
+        n = normals.tolist()
+        robot = self._noisy(stamp, robot_pose[0], robot_pose[1], noise_scale, n[:6])
+        objs = [(k, name, self._noisy(stamp, p, q, noise_scale, n[6 + 6 * k:12 + 6 * k]))
+                for k, (name, p, q) in enumerate(object_poses)]
         self.pending.append((deliver, robot, objs))
 
     def deliver(self, now: float):

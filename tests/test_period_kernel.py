@@ -86,9 +86,10 @@ def test_kernel_with_faults_wind_objects_and_a_reset():
 
 
 def test_kernel_at_other_sensor_rates():
-    """IMU at 1 kHz and 250 Hz (sample instants inside and across the 10 ms period), mocap at 50 Hz."""
+    """IMU at 1 kHz and 250 Hz (sample instants inside and across the 10 ms period), mocap at 200 Hz (two
+    samples a period: the no-overtaking rule of the jittered latency between them) and 50 Hz."""
     desc = load_description()
-    for imu_hz, mocap_hz in ((1000.0, 100.0), (250.0, 50.0)):
+    for imu_hz, mocap_hz in ((1000.0, 200.0), (250.0, 50.0)):
         cfg = replace(_config(), sensors=SensorConfig(imu_hz=imu_hz, mocap_hz=mocap_hz))
         _assert_same(_fly(True, desc, cfg=cfg, n=30)[1], _fly(False, desc, cfg=cfg, n=30)[1])
 
