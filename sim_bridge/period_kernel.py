@@ -16,6 +16,9 @@ The noise is drawn by the caller from the same numpy stream, in the same order (
 
 Imported lazily (numba's import and cache load take ~1-2 s): `Simulator.prepare_kernel`, called by the bridge
 server after its ports are bound.
+
+One file on purpose (past 500 lines): numba's on-disk cache is invalidated per source file, so a cached kernel
+calling compiled helpers of another file would keep their old code after an edit there.
 """
 from __future__ import annotations
 
@@ -181,14 +184,16 @@ def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, 
                thrust_noise, noise_std, schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu,
                out_servo, out_truth, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
                servo_const, stuck, out_counts, out_vel, out_err, mocap_keep, mocap_noise, out_pose):
-    """Fill the fan columns of rows (thrust + noise_std x thrust_noise, as `Simulator._fan_rows`), then step rows[j] for every physics step of the period; after the steps schedule[c, 0] (rows from the period
-    start) sample the IMU if schedule[c, 1] (into out_imu[k]: gyro, specific force, FLU; the caller turns them
-    FRD as `BoardImu.sample` does) and capture servo angles and
-    torques (out_servo[k]); capture qpos for the motion capture if schedule[c, 2] (out_qpos[i]). At the end
-    the ground truth of `Simulator._truth` (NED/FRD: root position, attitude, CoG position and velocity after
-    `MujocoBackend.cog`'s refresh, root rates; then the fans' sum of F^1.5 for the battery) into out_truth, and
-    the servo bus read of the frame
-    (`_servo_read`). Returns the number of IMU samples taken."""
+    """One period of `Simulator.step` (realistic profile, MuJoCo), in order:
+
+    1. the fan columns of rows: thrust + noise_std x thrust_noise (`Simulator._fan_rows`);
+    2. per chunk c of the schedule: step rows up to schedule[c, 0] (mj_step at fns[0]); if schedule[c, 1], the
+       IMU sample k (`MujocoBackend.imu_truth` + `BoardImu.sample`, out_imu[k]: gyro, specific force, FLU; the
+       caller applies the FRD signs) and the servo capture (out_servo[k], `ServoReadout.capture` into the ring);
+       if schedule[c, 2] and mocap_keep, the motion-capture poses (`MocapModel._noisy`, out_pose);
+    3. at the end: `MujocoBackend.cog`'s refresh and the ground truth of `Simulator._truth` (out_truth[0:16]),
+       the fans' sum of F^1.5 for the battery (out_truth[16]), the servo bus read and report (`_servo_read`).
+    Returns the number of IMU samples taken."""
     nu = ctrl.shape[0]
     qa, va, nf, ns = layout[0], layout[1], layout[2], layout[3]
     fan_act = layout[4:4 + nf]
