@@ -57,9 +57,10 @@ def mj_addresses() -> np.ndarray:
 
 @intrinsic
 def _call2(typingctx, fn_addr, a_addr, b_addr):
-    """Call the C function `void f(void*, void*)` at fn_addr with two addresses. (A ctypes function object as a
-    kernel argument costs a ctypes.cast per call in numba's dispatcher, and as a global it makes the kernel
-    uncacheable; an address is a plain integer.)"""
+    """Call the C function `void f(void*, void*)` at fn_addr with two addresses.
+
+    A ctypes function object as a kernel argument costs a ctypes.cast per call in numba's dispatcher, and as a
+    global it makes the kernel uncacheable; an address is a plain integer."""
     sig = types.void(types.intp, types.intp, types.intp)
 
     def codegen(context, builder, signature, args):
@@ -184,7 +185,9 @@ def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, 
                thrust_noise, noise_std, schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu,
                out_servo, out_truth, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
                servo_const, stuck, out_counts, out_vel, out_err, mocap_keep, mocap_noise, out_pose):
-    """One period of `Simulator.step` (realistic profile, MuJoCo), in order:
+    """One period of `Simulator.step` (realistic profile, MuJoCo).
+
+    In order:
 
     1. the fan columns of rows: thrust + noise_std x thrust_noise (`Simulator._fan_rows`);
     2. per chunk c of the schedule: step rows up to schedule[c, 0] (mj_step at fns[0]); if schedule[c, 1], the
@@ -554,8 +557,8 @@ class PeriodKernel:
         sim._kernel_truth, sim._kernel_servo = truth, (counts, velocity, error)
         sim.step_count = s0 + n_sub
         if n_imu:
-            k, pending = 0, sim._pending_imu
-            for (j1, imu_on, _), (g0, g1, g2, a0, a1, a2) in zip((p for p in plan if p[1]), out_imu.tolist()):
+            pending = sim._pending_imu
+            for (j1, _, _), (g0, g1, g2, a0, a1, a2) in zip((p for p in plan if p[1]), out_imu.tolist()):
                 pending.append(WireImuSample((s0 + j1) * dt, (g0, -g1, -g2), (a0, -a1, -a2)))
         for i, slot, deliver, stamp in drawn:
             poses = out_pose[i].tolist()
