@@ -80,7 +80,9 @@ class Simulator:
     frames, bit for bit (all noise from one seeded numpy SeedSequence, split per stream)."""
 
     def __init__(self, desc: RobotDescription | None = None, scene: str = "empty", config: SimConfig | None = None,
-                 seed: int = 0, events: tuple[SimEvent, ...] = ()):
+                 seed: int = 0, events: tuple[SimEvent, ...] = (), compiled: bool = True):
+        """compiled: run each period of the realistic profile on MuJoCo through the compiled kernel
+        (sim_bridge/period_kernel.py; False: the Python path, its oracle)."""
         self.desc = desc or load_description()
         self.scene_name = scene
         self.cfg = config or SimConfig()
@@ -144,6 +146,8 @@ class Simulator:
         self.mocap_steps = int(round(self.cfg.model.physics_hz / self.cfg.sensors.mocap_hz))
         self.battery_frames = max(1, int(round(self.cfg.rate_hz / self.cfg.sensors.battery_hz)))
         self.initial_q = np.array(self.desc.pose(self.cfg.initial_pose).q)
+        self._kernel_wanted = bool(compiled) and self.profile is not None and self.cfg.physics == "mujoco"
+        self._kernel = None  # built by prepare_kernel (lazily: numba's import and cache load take a second or two)
         self._scheduled = sorted(events, key=lambda e: e.time)
         for e in self._scheduled:
             self.check_event(e.name, e.args, e.time)
@@ -204,6 +208,8 @@ class Simulator:
         self._live: list[SimEvent] = []
         self.applied_events: list[SimEvent] = []
         self._pending_imu = []
+        self._kernel_truth = None  # the ground truth the period kernel computed for the next frame
+        self._kernel_servo = None  # and its servo report (counts, velocity, error)
         self.imu_dropout_until = -math.inf
         self._sample_sensors(imu=True, mocap=True)
         self.last_frame = self._frame(())
@@ -291,7 +297,8 @@ class Simulator:
             b.set_plate_force((0.0, 0.0, 0.0))
             self.plate_push_until = -math.inf
         rows = self._rows
-        self._fan_rows(cmd, rows[:, :self.n_fans])
+        if not self._kernel_wanted:  # else the kernel fills the fan columns (same numbers)
+            self._fan_rows(cmd, rows[:, :self.n_fans])
         enabled = self._servo_inputs(cmd, t0)
         if enabled is self._all_enabled:
             self.servos.setpoints(t0, None, None, rows[:, self.n_fans:])
@@ -313,7 +320,10 @@ class Simulator:
                 ev = SimEvent(self.time, "release_object", ())
                 self.applied_events.append(ev)
                 events = tuple(events) + (ev,)
-        self.battery.update(b.fan_thrust(), self.period)
+        if self._kernel_truth is not None:  # the kernel's sum of F^1.5 (BatteryModel.current_for's, same bits)
+            self.battery.draw(float(self.battery.spec.current_per_thrust * self._kernel_truth[16]), self.period)
+        else:
+            self.battery.update(b.fan_thrust(), self.period)
         self.frame_seq += 1
         self.last_frame = self._frame(tuple(events))
         return self.last_frame
@@ -354,9 +364,21 @@ class Simulator:
         self.servos.receive(t0, target)
         return enabled
 
+    def prepare_kernel(self) -> None:
+        """Build the compiled period kernel now (if this world uses it): the bridge server calls it once its ports
+        are bound, so that numba's start-up is not in the first frame."""
+        if self._kernel_wanted and self._kernel is None:
+            from sim_bridge.period_kernel import PeriodKernel
+            self._kernel = PeriodKernel(self)
+
     def _run_physics(self) -> None:
         """Step the period's control rows in chunks between sensor sample instants, sampling at each."""
         b, s0, views = self.backend, self.step_count, self._row_views
+        if self._kernel_wanted:  # the same, compiled (sim_bridge/period_kernel.py), fan rows included
+            if self._kernel is None:
+                self.prepare_kernel()
+            self._kernel.run(self, s0)
+            return
         for j0, j1, imu, mocap in self._chunks(s0):
             b.step((j1 - j0) * self.dt, views[j0:j1])
             self.step_count = s0 + j1
@@ -415,6 +437,9 @@ class Simulator:
         Positions and torques are converted as one vector (ServoScales.to_counts / to_load in fewer numpy calls).
         """
         b, n = self.backend, self.n_servos
+        if self._kernel_servo is not None:  # the period kernel's bus read (the same numbers)
+            (counts, velocity, error), self._kernel_servo = self._kernel_servo, None
+            return WireServoStates(t, counts[:n], velocity, counts[n:], error)
         if self.profile is None:
             angles, torques, velocity = b.servo_angles(), b.servo_torques(), b.servo_velocities()
         else:  # the bus read: latency, encoder counts, the servo's own velocity estimate
@@ -431,6 +456,10 @@ class Simulator:
 
     def _truth(self, t: float) -> WireGroundTruth:
         """Ground truth in NED/FRD: root pose, CoG position and velocity, root body rates."""
+        if self._kernel_truth is not None:  # the period kernel computed it at the period's end (the same numbers)
+            x, self._kernel_truth = self._kernel_truth.tolist(), None
+            return WireGroundTruth(t, (x[0], x[1], x[2]), (x[3], x[4], x[5], x[6]), (x[7], x[8], x[9]),
+                                   (x[10], x[11], x[12]), (x[13], x[14], x[15]))
         b = self.backend
         (x, y, z), q = (v.tolist() for v in b.root_pose())
         wx, wy, wz = b.root_velocity()[1].tolist()

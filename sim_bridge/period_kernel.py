@@ -1,0 +1,569 @@
+"""One compiled kernel for the physics of one sensor period of the realistic profile (issue 11 item 4).
+
+Per period the bridge steps MuJoCo n_sub times (1 kHz) and samples its sensors between the steps: the board IMU
+at its rate (`BoardImu.sample`: low-pass, noise, bias walk, rotor vibration; the true rates and specific force of
+`MujocoBackend.imu_truth`), the servo bus capture of `ServoReadout.capture` and the state the motion capture
+sees. In Python that is a few hundred microseconds of interpreter work per 10 ms frame, more than MuJoCo's own
+steps; here it is one call: the kernel writes each step's control row into mjData, calls MuJoCo's `mj_step`
+through its C entry point (the model and data of the Python bindings, by address: the same library, the same
+structs, bit-identical physics), and does the sensor arithmetic in compiled code.
+
+Numerics: the operations and their order are those of the Python path (`Simulator._run_physics` with
+`BoardImu.sample`, `MujocoBackend.imu_truth`), except the vibration's sum over the fans, which numpy hands to
+BLAS (its own blocking and FMA) and the kernel sums in fan order: the samples agree with the Python path to
+round-off (tests/test_period_kernel.py holds the Python path as the oracle, to 1e-12), the physics bit for bit.
+The noise is drawn by the caller from the same numpy stream, in the same order (12 normals per sample).
+
+Imported lazily (numba's import and cache load take ~1-2 s): `Simulator.prepare_kernel`, called by the bridge
+server after its ports are bound.
+
+One file on purpose (past 500 lines): numba's on-disk cache is invalidated per source file, so a cached kernel
+calling compiled helpers of another file would keep their old code after an edit there.
+"""
+from __future__ import annotations
+
+import ctypes
+import glob
+import math
+import os
+
+import mujoco
+import numpy as np
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
+
+from sim_bridge.link_types import PoseSample, WireImuSample
+from sim_bridge.sensors import _S
+
+_MJ_FNS = []
+# MuJoCo functions the kernel calls, each `void f(const mjModel*, mjData*)`: the step, then what
+# `MujocoBackend.cog` refreshes after it for the ground truth
+MJ_FUNCTIONS = ("mj_step", "mj_kinematics", "mj_comPos", "mj_comVel", "mj_subtreeVel")
+
+
+def mj_addresses() -> np.ndarray:
+    """Addresses of MJ_FUNCTIONS in the library the Python bindings loaded (dlopen of the same file returns the
+    same handle, so the same code and the same structs as `mujoco.mj_step`)."""
+    if not _MJ_FNS:
+        libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), f"libmujoco.so.{mujoco.__version__}")))
+        if not libs:
+            raise RuntimeError(f"libmujoco.so.{mujoco.__version__} not found beside the mujoco package")
+        lib = ctypes.CDLL(libs[0])
+        _MJ_FNS.append(np.array([ctypes.cast(getattr(lib, n), ctypes.c_void_p).value for n in MJ_FUNCTIONS],
+                                dtype=np.int64))
+    return _MJ_FNS[0]
+
+
+@intrinsic
+def _call2(typingctx, fn_addr, a_addr, b_addr):
+    """Call the C function `void f(void*, void*)` at fn_addr with two addresses.
+
+    A ctypes function object as a kernel argument costs a ctypes.cast per call in numba's dispatcher, and as a
+    global it makes the kernel uncacheable; an address is a plain integer."""
+    sig = types.void(types.intp, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):
+        ptr = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr])
+        fn = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(fn, [builder.inttoptr(args[1], ptr), builder.inttoptr(args[2], ptr)])
+        return context.get_dummy_value()
+    return sig, codegen
+
+
+# ------------------------------------------------------------------------------------------------ ESC
+@njit(cache=True)
+def _table_thrust(duty, k_ref, scale, pwm, xs, rpoly, rdpoly, c0, idle, dmax):
+    """`EscThrustMap.thrust` of one duty with reference k_ref (tables padded: leading zero coefficients in Horner
+    order change no bit): clamp, table look-up, linear interpolation, two Newton steps, times `scale`."""
+    target = 100.0 * (dmax if dmax < duty else duty)
+    if duty <= idle or target <= c0[k_ref]:
+        return 0.0
+    table = pwm[k_ref]
+    last = table.shape[0] - 2
+    k = np.searchsorted(table, target, side="right") - 1
+    k = 0 if k < 0 else (last if k > last else k)
+    p0, p1 = table[k], table[k + 1]
+    x = xs[k_ref, k] + (xs[k_ref, k + 1] - xs[k_ref, k]) * (target - p0) / (p1 - p0)
+    for _ in range(2):
+        f = 0.0
+        for c in rpoly[k_ref]:
+            f = f * x + c
+        g = 0.0
+        for c in rdpoly[k_ref]:
+            g = g * x + c
+        x -= (f - target) / g
+    return scale * (0.0 if x < 0.0 else x)
+
+
+@njit(cache=True)
+def _nearest(volts, voltage):
+    best, best_err = 0, abs(volts[0] - voltage)
+    for k in range(1, volts.shape[0]):
+        err = abs(volts[k] - voltage)
+        if err < best_err:
+            best, best_err = k, err
+    return best
+
+
+@njit(cache=True)
+def _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax):
+    """`EscThrustMap.thrust` (nearest table, scaled by (V/V_ref)^1.5) for every duty, into out."""
+    k_ref = _nearest(volts, voltage)
+    scale = 10.0 * (voltage / volts[k_ref]) ** 1.5
+    for i in range(duties.shape[0]):
+        out[i] = _table_thrust(duties[i], k_ref, scale, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+
+
+@njit(cache=True)
+def fan_targets(duties, voltage, interpolate, factor, fan_scale, density, volts, sorted_volts, pwm, xs, rpoly,
+                rdpoly, c0, idle, dmax, out):
+    """`EscCurve.thrust` x fan_scale (x density when != 1), as `Simulator._fan_rows` computes it, into out."""
+    nf = duties.shape[0]
+    v = sorted_volts
+    nv = v.shape[0]
+    if not interpolate:
+        _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        for i in range(nf):
+            out[i] = out[i] * factor[i]
+    elif voltage <= v[0] or voltage >= v[nv - 1]:
+        ref = v[0] if voltage <= v[0] else v[nv - 1]
+        _map_thrust(duties, ref, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        r = (voltage / ref) ** 1.5
+        for i in range(nf):
+            out[i] = out[i] * r * factor[i]
+    else:
+        k = 0
+        while not (v[k] <= voltage <= v[k + 1]):
+            k += 1
+        w = (voltage - v[k]) / (v[k + 1] - v[k])
+        lo = np.empty(nf)
+        _map_thrust(duties, v[k], lo, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        _map_thrust(duties, v[k + 1], out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        for i in range(nf):
+            out[i] = ((1.0 - w) * lo[i] + w * out[i]) * factor[i]
+    for i in range(nf):
+        out[i] = out[i] * fan_scale[i]
+        if density != 1.0:
+            out[i] = out[i] * density
+
+
+def esc_tables(esc_map) -> tuple:
+    """An EscThrustMap's tables as the kernel's arrays: reference voltages (description order), pwm and x tables,
+    Horner coefficients and their derivative's (front-padded with zeros to a common length), constant terms."""
+    n = len(esc_map.tables)
+    width = len(esc_map.tables[0][0])
+    if any(len(t[0]) != width for t in esc_map.tables):
+        raise ValueError("ESC inverse tables of different lengths")
+    pp = max(len(t[2]) for t in esc_map.tables)
+    pwm, xs = np.empty((n, width)), np.empty((n, width))
+    rpoly, rdpoly = np.zeros((n, pp)), np.zeros((n, pp - 1))
+    for k, (pt, xt, rp, rdp, _) in enumerate(esc_map.tables):
+        pwm[k], xs[k] = pt, xt
+        rpoly[k, pp - len(rp):] = rp
+        rdpoly[k, pp - 1 - len(rdp):] = rdp
+    c0 = np.array([t[4] for t in esc_map.tables], dtype=float)
+    return np.array(esc_map.voltages, dtype=float), pwm, xs, rpoly, rdpoly, c0
+
+
+# layout (int64): root_qadr, root_vadr, n_fans, n_servos, then fan actuator ids, servo qpos addresses, servo
+# actuator ids. imu_const (float64): gravity (3), flight-controller position (3), alpha (6), sigma (6), random-walk
+# step (6), then f_max, 1/F_max, 2 pi dt, 2 pi vib_gain, gyro_vib_ratio, f_3dB,a^-2, f_3dB,g^-2, noise_scale,
+# sqrt(0.5), the mocap marker's position on the root link (3), mocap position and attitude noise. layout ends
+# with the root body id, the number of scene objects and their qpos addresses.
+_C_GRAV, _C_FC, _C_ALPHA, _C_SIGMA, _C_RW, _C_SCAL = 0, 3, 6, 12, 18, 24
+
+
+@njit(cache=True)
+def _cross(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@njit(cache=True)
+def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust,
+               thrust_noise, noise_std, schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu,
+               out_servo, out_truth, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
+               servo_const, stuck, out_counts, out_vel, out_err, mocap_keep, mocap_noise, out_pose):
+    """One period of `Simulator.step` (realistic profile, MuJoCo).
+
+    In order:
+
+    1. the fan columns of rows: thrust + noise_std x thrust_noise (`Simulator._fan_rows`);
+    2. per chunk c of the schedule: step rows up to schedule[c, 0] (mj_step at fns[0]); if schedule[c, 1], the
+       IMU sample k (`MujocoBackend.imu_truth` + `BoardImu.sample`, out_imu[k]: gyro, specific force, FLU; the
+       caller applies the FRD signs) and the servo capture (out_servo[k], `ServoReadout.capture` into the ring);
+       if schedule[c, 2] and mocap_keep, the motion-capture poses (`MocapModel._noisy`, out_pose);
+    3. at the end: `MujocoBackend.cog`'s refresh and the ground truth of `Simulator._truth` (out_truth[0:16]),
+       the fans' sum of F^1.5 for the battery (out_truth[16]), the servo bus read and report (`_servo_read`).
+    Returns the number of IMU samples taken."""
+    nu = ctrl.shape[0]
+    qa, va, nf, ns = layout[0], layout[1], layout[2], layout[3]
+    fan_act = layout[4:4 + nf]
+    servo_qadr = layout[4 + nf:4 + nf + ns]
+    servo_act = layout[4 + nf + ns:4 + nf + 2 * ns]
+    c = imu_const
+    f_max, inv_fmax, c_ph, amp_hz = c[_C_SCAL], c[_C_SCAL + 1], c[_C_SCAL + 2], c[_C_SCAL + 3]
+    ratio, ia2, ig2, s = c[_C_SCAL + 4], c[_C_SCAL + 5], c[_C_SCAL + 6], c[_C_SCAL + 7]
+    two_pi = 2.0 * math.pi
+    j = 0
+    k = 0
+    i_mocap = 0
+    acc = np.empty(nf)
+    gyr = np.empty(nf)
+    for j in range(rows.shape[0]):
+        for i in range(nf):
+            rows[j, i] = thrust[i] + thrust_noise[j, i] * noise_std
+    j = 0
+    for ch in range(schedule.shape[0]):
+        while j < schedule[ch, 0]:
+            for u in range(nu):
+                ctrl[u] = rows[j, u]
+            _call2(fns[0], m_addr, d_addr)
+            j += 1
+        if schedule[ch, 1]:
+            # MujocoBackend.imu_truth: w, f = R^T (a_0 - g) + alpha x r + w x (w x r)
+            w0, w1, w2 = qvel[va + 3], qvel[va + 4], qvel[va + 5]
+            vx, vy, vz = qacc[va] - c[_C_GRAV], qacc[va + 1] - c[_C_GRAV + 1], qacc[va + 2] - c[_C_GRAV + 2]
+            qw, ux, uy, uz = qpos[qa + 3], -qpos[qa + 4], -qpos[qa + 5], -qpos[qa + 6]  # rotate by q^-1
+            t0, t1, t2 = _cross(ux, uy, uz, vx, vy, vz)
+            t0, t1, t2 = 2 * t0, 2 * t1, 2 * t2
+            e0, e1, e2 = _cross(ux, uy, uz, t0, t1, t2)
+            f0, f1, f2 = vx + qw * t0 + e0, vy + qw * t1 + e1, vz + qw * t2 + e2
+            r0, r1, r2 = c[_C_FC], c[_C_FC + 1], c[_C_FC + 2]
+            ar0, ar1, ar2 = _cross(qacc[va + 3], qacc[va + 4], qacc[va + 5], r0, r1, r2)
+            x0, x1, x2 = _cross(w0, w1, w2, r0, r1, r2)
+            ww0, ww1, ww2 = _cross(w0, w1, w2, x0, x1, x2)
+            truth = (w0, w1, w2, f0 + ar0 + ww0, f1 + ar1 + ww1, f2 + ar2 + ww2)
+            # BoardImu.sample: low-pass, bias walk, vibration, white noise
+            for i in range(6):
+                filtered[i] = filtered[i] + c[_C_ALPHA + i] * (truth[i] - filtered[i])
+            n = noise[12 * k:12 * k + 12]
+            for i in range(6):
+                bias[i] = bias[i] + c[_C_RW + i] * n[6 + i]
+            for i in range(nf):
+                F = force[fan_act[i]]
+                f = f_max * math.sqrt((F if F > 0.0 else 0.0) * inv_fmax)
+                p = (phase[i] + c_ph * f) % two_pi
+                phase[i] = p
+                amp = amp_hz * f
+                ff = f * f
+                acc[i] = math.sin(p) * amp / math.sqrt(1.0 + ff * ia2)
+                gyr[i] = math.cos(p) * amp * ratio / math.sqrt(1.0 + ff * ig2)
+            for a in range(3):
+                sa = 0.0
+                sg = 0.0
+                for i in range(nf):
+                    sa += acc[i] * vib_dir[i, a]
+                    sg += gyr[i] * vib_dir[i, a]
+                out_imu[k, a] = filtered[a] + s * ((bias[a] + c[_C_SIGMA + a] * n[a]) + sg)
+                out_imu[k, 3 + a] = filtered[3 + a] + s * ((bias[3 + a] + c[_C_SIGMA + 3 + a] * n[3 + a]) + sa)
+            for i in range(ns):
+                out_servo[k, i] = qpos[servo_qadr[i]]
+                out_servo[k, ns + i] = force[servo_act[i]]
+            _ring_capture((ring_state[3] + schedule[ch, 0]) * ring_times[0], out_servo[k, :ns], out_servo[k, ns:],
+                          ring_t, ring_a, ring_q, ring_state, ring_times[1])
+            k += 1
+        if schedule[ch, 2]:
+            if mocap_keep[i_mocap]:  # MocapModel.sample's poses, its noise drawn by the caller
+                _mocap_poses(qpos, qa, layout[4 + nf + 2 * ns + 1:], c, mocap_noise[i_mocap], out_pose[i_mocap])
+            i_mocap += 1
+    for f in range(1, 5):  # MujocoBackend.cog: kinematics, CoM frames, velocities at the period's end
+        _call2(fns[f], m_addr, d_addr)
+    root = layout[4 + nf + 2 * ns]
+    out_truth[0], out_truth[1], out_truth[2] = qpos[qa + 1], qpos[qa], -qpos[qa + 2]
+    qw, qx, qy, qz = qpos[qa + 3], qpos[qa + 4], qpos[qa + 5], qpos[qa + 6]
+    h = c[_C_SCAL + 8]  # sqrt(0.5): sensors.ned_frd_quat
+    q0, q1, q2, q3 = h * (qw + qz), h * (qx + qy), h * (qx - qy), h * (qw - qz)
+    if q0 < 0:
+        q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+    nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    out_truth[3], out_truth[4], out_truth[5], out_truth[6] = q0 / nq, q1 / nq, q2 / nq, q3 / nq
+    out_truth[7], out_truth[8], out_truth[9] = subtree_com[root, 1], subtree_com[root, 0], -subtree_com[root, 2]
+    out_truth[10], out_truth[11] = subtree_linvel[root, 1], subtree_linvel[root, 0]
+    out_truth[12] = -subtree_linvel[root, 2]
+    out_truth[13], out_truth[14], out_truth[15] = qvel[va + 3], -qvel[va + 4], -qvel[va + 5]
+    for i in range(nf):  # BatteryModel.current_for: sum of F^1.5, in numpy's pairwise order
+        F = force[fan_act[i]]
+        F = F if (F >= 0.0 or F != F) else 0.0  # np.maximum(F, 0)
+        acc[i] = F * math.sqrt(F)
+    out_truth[16] = _pairwise_sum(acc)
+    _servo_read((ring_state[3] + rows.shape[0]) * ring_times[0], ring_t, ring_a, ring_q, ring_state, ring_times,
+                prev_counts, prev_vel, servo_const, stuck, out_counts, out_vel, out_err)
+    return k
+
+
+@njit(cache=True)
+def _quat_mul(w1, x1, y1, z1, w2, x2, y2, z2):
+    return (w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2, w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2, w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2)
+
+
+@njit(cache=True)
+def _noisy_pose(x, y, z, qw, qx, qy, qz, n, sp, sa, s, h, out):
+    """MocapModel._noisy: NED position with noise, attitude times the body-frame noise rotation (quat_exp), as
+    ned_frd_quat; out = position (3), quaternion (4)."""
+    rx, ry, rz = sa * (n[3] * s), sa * (n[4] * s), sa * (n[5] * s)
+    th = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if th < 1e-12:
+        ew, ex, ey, ez = 1.0, 0.5 * rx, 0.5 * ry, 0.5 * rz
+    else:
+        k = math.sin(0.5 * th) / th
+        ew, ex, ey, ez = math.cos(0.5 * th), k * rx, k * ry, k * rz
+    w, a, b, c = _quat_mul(qw, qx, qy, qz, ew, ex, ey, ez)
+    out[0], out[1], out[2] = y + sp * (n[1] * s), x + sp * (n[0] * s), -(z + sp * (n[2] * s))
+    q0, q1, q2, q3 = h * (w + c), h * (a + b), h * (a - b), h * (w - c)
+    if q0 < 0:
+        q0, q1, q2, q3 = -q0, -q1, -q2, -q3
+    nq = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    out[3], out[4], out[5], out[6] = q0 / nq, q1 / nq, q2 / nq, q3 / nq
+
+
+@njit(cache=True)
+def _mocap_poses(qpos, qa, objects, c, n, out):
+    """The marker pose (MujocoBackend.mocap_marker_pose: root origin + R(q) marker offset) and every scene
+    object's (objects = count, then qpos addresses), each through _noisy_pose with its 6 normals of n."""
+    qw, qx, qy, qz = qpos[qa + 3], qpos[qa + 4], qpos[qa + 5], qpos[qa + 6]
+    v0, v1, v2 = c[_C_SCAL + 9], c[_C_SCAL + 10], c[_C_SCAL + 11]
+    t0, t1, t2 = _cross(qx, qy, qz, v0, v1, v2)  # sensors.rotate
+    t0, t1, t2 = 2 * t0, 2 * t1, 2 * t2
+    e0, e1, e2 = _cross(qx, qy, qz, t0, t1, t2)
+    sp, sa, s, h = c[_C_SCAL + 12], c[_C_SCAL + 13], c[_C_SCAL + 7], c[_C_SCAL + 8]
+    _noisy_pose(qpos[qa] + (v0 + qw * t0 + e0), qpos[qa + 1] + (v1 + qw * t1 + e1),
+                qpos[qa + 2] + (v2 + qw * t2 + e2), qw, qx, qy, qz, n[:6], sp, sa, s, h, out[0])
+    for k in range(objects[0]):
+        a = objects[1 + k]
+        _noisy_pose(qpos[a], qpos[a + 1], qpos[a + 2], qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6],
+                    n[6 + 6 * k:12 + 6 * k], sp, sa, s, h, out[1 + k])
+
+
+@njit(cache=True)
+def _pairwise_sum(a):
+    """np.add.reduce of a 1-D float64 array, the same bits: numpy's pairwise summation (below 8 elements in
+    order; up to 128 in 8 interleaved partial sums; beyond, halves at a multiple of 8)."""
+    n = a.shape[0]
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    if n <= 128:
+        r = a[:8].copy()
+        i = 8
+        while i < n - n % 8:
+            for j in range(8):
+                r[j] += a[i + j]
+            i += 8
+        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        while i < n:
+            res += a[i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise_sum(a[:n2]) + _pairwise_sum(a[n2:])
+
+
+# ------------------------------------------------------------------------------------------------ servo bus
+# ring_state (int64): first entry, entries, has a previous read, the period's first physics step, any servo stuck.
+# ring_times (float64): physics dt, read latency (the largest), time of the previous read.
+# servo_const rows: count scale, velocity LSB, position report scale, load report scale, position zero, overload.
+
+@njit(cache=True)
+def _ring_capture(t, angles, torques, ring_t, ring_a, ring_q, st, max_latency):
+    """`ServoReadout.capture` on a ring buffer: append, then drop the oldest while more than two are kept and
+    the second is at least the latency old."""
+    cap = ring_t.shape[0]
+    if st[1] == cap:
+        raise RuntimeError("servo readout ring buffer full")
+    w = (st[0] + st[1]) % cap
+    ring_t[w] = t
+    ring_a[w] = angles
+    ring_q[w] = torques
+    st[1] += 1
+    while st[1] > 2 and ring_t[(st[0] + 1) % cap] <= t - max_latency - 1e-9:
+        st[0] = (st[0] + 1) % cap
+        st[1] -= 1
+
+
+@njit(cache=True)
+def _servo_read(t, ring_t, ring_a, ring_q, st, times, prev_counts, prev_vel, sc, stuck, out_counts, out_vel,
+                out_err):
+    """`ServoReadout.read` then `Simulator._servo_states`: the newest sample at least the read latency old (the
+    oldest kept if none is), its encoder counts, the velocity from the count difference since the previous read
+    in the servo's LSB; positions and loads in counts (int16), errors (2 overloaded, 1 stuck)."""
+    cap = ring_t.shape[0]
+    ns = out_vel.shape[0]
+    due = t - times[1] + 1e-9
+    pick = st[0]
+    for e in range(st[1]):
+        r = (st[0] + e) % cap
+        if ring_t[r] <= due:
+            pick = r
+    ts = ring_t[pick]
+    fresh = st[2] != 0 and ts > times[2]
+    for i in range(ns):
+        a, q = ring_a[pick, i], ring_q[pick, i]
+        counts = np.rint(a / sc[0, i])
+        if fresh:
+            raw = (counts - prev_counts[i]) * sc[0, i] / (ts - times[2])
+            prev_vel[i] = np.rint(raw / sc[1, i]) * sc[1, i]
+        elif st[2] == 0:
+            prev_vel[i] = 0.0
+        prev_counts[i] = counts
+        out_vel[i] = prev_vel[i]
+        out_err[i] = 1 if st[4] != 0 and stuck[i] else (2 if abs(q) >= sc[5, i] else 0)
+        p = np.rint(a / sc[2, i]) + sc[4, i]
+        out_counts[i] = np.int16(min(max(p, -32768.0), 32767.0))
+        p = np.rint(q / sc[3, i]) + 0.0
+        out_counts[ns + i] = np.int16(min(max(p, -32768.0), 32767.0))
+    times[2] = ts
+    st[2] = 1
+
+
+class PeriodKernel:
+    """The Simulator's period (`Simulator._run_physics`, realistic profile, MuJoCo) through `run_period`: builds
+    its arguments (the mjData views once; the IMU's constants per IMU model and noise scale), draws the IMU noise,
+    and turns the kernel's samples into what the Python path produces (IMU samples, servo captures, mocap
+    samples), in the same order."""
+
+    def __init__(self, sim):
+        b = sim.backend
+        d = b.d
+        self.b, self.fns, self.m_addr, self.d_addr = b, mj_addresses(), b.m._address, d._address
+        self.views = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force, d.subtree_com, d.subtree_linvel)
+        self.ns = len(b.servo_act)
+        self.layout = np.array([b.root_qadr, b.root_vadr, b.n_fans, self.ns, *b.fan_act, *b.servo_qadr,
+                                *b.servo_act, b.root_body, len(b.object_names), *b.object_qadr],
+                               dtype=np.int64)
+        self.n_objects = len(b.object_names)
+        self.mocap_cfg = sim.cfg.sensors
+        self.nq = len(self.views[1])
+        self.thrust = np.zeros(b.n_fans)
+        self.no_thrust = np.zeros(b.n_fans)
+        if sim.profile is not None:
+            esc = sim.esc_curve
+            volts, pwm, xs, rpoly, rdpoly, c0 = esc_tables(esc.map)
+            self._esc_args = (esc.interpolate, esc.factor, sim.fan_scale, sim.density_ratio, volts,
+                              np.array(esc.volts, dtype=float), pwm, xs, rpoly, rdpoly, c0,
+                              float(esc.map.esc.duty_idle), float(esc.map.esc.duty_max))
+        self._schedules: dict = {}
+        # the servo bus readout (ServoReadout's state, moved here at the first period after a reset)
+        ro = sim.readout
+        keep = int(ro.max_latency / (sim.imu_steps * sim.dt)) + 8  # > the at most latency / IMU period + 3 kept
+        self.ring_t, self.ring_a, self.ring_q = np.empty(keep), np.empty((keep, self.ns)), np.empty((keep, self.ns))
+        self.ring_state = np.zeros(5, dtype=np.int64)
+        self.ring_times = np.array([sim.dt, ro.max_latency, 0.0])
+        self.prev_counts, self.prev_vel = np.zeros(self.ns), np.zeros(self.ns)
+        self.servo_const = np.array([ro.count_scale, ro.lsb, sim._report_scale[:self.ns], sim._report_scale[self.ns:],
+                                     sim._report_zero[:self.ns], sim._overload_torque], dtype=float)
+        self._const_key = None
+        self._const = None
+
+    def _imu_const(self, imu, noise_scale: float) -> np.ndarray:
+        key = (id(imu), noise_scale)
+        if key != self._const_key:
+            b, mc = self.b, self.mocap_cfg
+            self._const = np.array([*b.gravity_t, *b.fc_pos_t, *imu._alpha_t, *imu._sigma_t, *imu._rw_t, imu.f_max,
+                                    1.0 / imu.fan_fmax, imu._two_pi_dt, imu._amp_per_hz, imu.gyro_vib_ratio,
+                                    imu._inv_fa2, imu._inv_fg2, noise_scale, _S, *b.mocap_pos_t,
+                                    mc.mocap_position_noise, mc.mocap_attitude_noise], dtype=float)
+            self._const_key = key
+        return self._const
+
+    def _schedule(self, sim, s0: int, chunks) -> tuple[np.ndarray, list, int, int]:
+        """(end row, sample IMU, capture mocap) per chunk, the IMU dropout applied, as the kernel's array and as
+        a list; and the counts of both."""
+        dropout = sim.imu_dropout_until
+        key = s0 % (sim.imu_steps * sim.mocap_steps * sim.n_sub) if dropout == -math.inf else None
+        hit = self._schedules.get(key) if key is not None else None
+        if hit is None:
+            dt = sim.dt
+            rows = [(j1, 1 if imu and (s0 + j1) * dt >= dropout else 0, 1 if mocap else 0)
+                    for _, j1, imu, mocap in chunks]
+            hit = (np.array(rows, dtype=np.int64), rows, sum(r[1] for r in rows), sum(r[2] for r in rows))
+            if key is not None:
+                self._schedules[key] = hit
+        return hit
+
+    def fan_thrust(self, sim) -> np.ndarray:
+        """Every fan's thrust target of this period (before the per-step noise), as `Simulator._fan_rows`."""
+        cmd = sim.command
+        if cmd is None or not cmd.armed:
+            return self.no_thrust
+        voltage = sim.battery.voltage
+        if not math.isfinite(voltage) or voltage <= 0:
+            raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
+        a = self._esc_args
+        if a[2] is not sim.fan_scale:  # reset() makes a new fan_scale array
+            a = self._esc_args = (a[0], a[1], sim.fan_scale, *a[3:])
+        fan_targets(np.asarray(cmd.esc_duty, dtype=float), voltage, *a, self.thrust)
+        return self.thrust
+
+    def _take_readout(self, ro) -> None:
+        """Move the Python readout's samples and previous read (reset() fills them) into the kernel's ring."""
+        n = len(ro.samples)
+        if n > len(self.ring_t):
+            raise RuntimeError("servo readout ring buffer too small")
+        for k, (t, a, q) in enumerate(ro.samples):
+            self.ring_t[k], self.ring_a[k], self.ring_q[k] = t, a, q
+        st = self.ring_state
+        st[0], st[1], st[2] = 0, n, ro.prev is not None
+        if ro.prev is not None:
+            self.ring_times[2], self.prev_counts[:], self.prev_vel[:] = ro.prev
+        ro.samples, ro.prev = [], None
+
+    def run(self, sim, s0: int) -> None:
+        if sim.readout.samples:
+            self._take_readout(sim.readout)
+        st = self.ring_state
+        st[3], st[4] = s0, sim._any_stuck
+        ns = self.ns
+        counts, velocity, error = np.empty(2 * ns, dtype=np.int16), np.empty(ns), np.empty(ns, dtype=np.uint8)
+        thrust = self.fan_thrust(sim)
+        n_sub = sim.n_sub
+        thrust_noise = sim.rng_thrust.standard_normal((n_sub, sim.n_fans))
+        schedule, plan, n_imu, n_mocap = self._schedule(sim, s0, sim._chunks(s0))
+        imu = sim.imu
+        if imu.filtered is None:  # reset() samples the IMU at t = 0 in Python, so the filter state exists
+            raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
+        noise = imu.rng.standard_normal(12 * n_imu)
+        out_imu, out_servo = np.empty((n_imu, 6)), np.empty((n_imu, 2 * ns))
+        # the motion capture's random draws, in its stream's order (they do not depend on the state): lost or
+        # not, delivery time, normals; an entry in its queue at once (a later sample's no-overtaking rule)
+        mocap, dt, n_obj = sim.mocap, sim.dt, self.n_objects
+        keep = np.zeros(n_mocap, dtype=np.int64)
+        mocap_noise = np.empty((n_mocap, 6 * (1 + n_obj)))
+        drawn = []
+        i = 0
+        for j1, _, mocap_on in plan:
+            if mocap_on:
+                d = mocap.draw((s0 + j1) * dt, n_obj)
+                if d is not None:
+                    keep[i] = 1
+                    mocap_noise[i] = d[2]
+                    mocap.pending.append((d[0], None, None))
+                    drawn.append((i, len(mocap.pending) - 1, d[0], d[1]))
+                i += 1
+        out_pose = np.empty((n_mocap, 1 + n_obj, 7))
+        ctrl, qpos, qvel, qacc, force, com, linvel = self.views
+        truth = np.empty(17)
+        run_period(self.fns, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, com, linvel, sim._rows, thrust,
+                   thrust_noise, float(sim.cfg.thrust_noise), schedule, self.layout,
+                   self._imu_const(imu, sim.noise_scale), imu.filtered, imu.bias, imu.phase, imu.vib_dir, noise,
+                   out_imu, out_servo, truth, self.ring_t, self.ring_a, self.ring_q, st, self.ring_times,
+                   self.prev_counts, self.prev_vel, self.servo_const, sim.stuck, counts, velocity, error, keep,
+                   mocap_noise, out_pose)
+        sim._kernel_truth, sim._kernel_servo = truth, (counts, velocity, error)
+        sim.step_count = s0 + n_sub
+        if n_imu:
+            pending = sim._pending_imu
+            for (j1, _, _), (g0, g1, g2, a0, a1, a2) in zip((p for p in plan if p[1]), out_imu.tolist()):
+                pending.append(WireImuSample((s0 + j1) * dt, (g0, -g1, -g2), (a0, -a1, -a2)))
+        for i, slot, deliver, stamp in drawn:
+            poses = out_pose[i].tolist()
+            r = poses[0]
+            robot = PoseSample(stamp, (r[0], r[1], r[2]), (r[3], r[4], r[5], r[6]))
+            objs = [(k, name, PoseSample(stamp, (o[0], o[1], o[2]), (o[3], o[4], o[5], o[6])))
+                    for k, (name, o) in enumerate(zip(self.b.object_names, poses[1:]))]
+            mocap.pending[slot] = (deliver, robot, objs)
