@@ -27,6 +27,9 @@ class ManipulationConfig:
     thrust_min: float     # N per rotor module
     thrust_max: float     # N per rotor module (Table 1: 30)
     root_z_min: float = -np.inf   # m, world height the root may not plan below (the floor; -inf = none)
+    # m, world height no link's rod axis may plan above, the end effector's link excepted (+inf = none): from
+    # below a plate, the frames it rests on (whole_body.ceiling_rows)
+    ceiling: float = np.inf
 
     def __post_init__(self):
         for name in ("e_r_max", "e_psi_max", "k_psi", "f_fric", "f_eta", "root_v_max", "root_w_max"):

@@ -56,9 +56,33 @@ def open_loop_object_position(task: ManipulationTask, r_ee) -> np.ndarray:
     return fb._vec(r_ee, 3, "end-effector position")[:2] + task.contact_offset
 
 
+def limit_step(ask, n1, n2, max_step: float, keep_direction: bool = False) -> np.ndarray:
+    """The end-effector displacement asked of the QP in one planning step, each component along n_1, n_2 and e_z
+    at most max_step (m).
+
+    keep_direction False: each horizontal component is clipped on its own (a saturated n_1 motion does not scale
+    down the yaw correction along n_2; the side push, where the ball slides along the edge and an n_2 motion only
+    moves the push point). True: the horizontal part is scaled down as a whole, so its direction stays eq 170's
+    Delta r, n_2 : n_1 = k_psi sat(e_psi) : sat(e_r) (the bottom contact: the ball's grip carries the object along
+    n_2 with it, so the n_2 motion is the object's sideways drift and must stay that fraction of the travel).
+    The vertical component is clipped on its own in both cases."""
+    a = fb._vec(ask, 3, "end-effector displacement")
+    n1, n2 = fb._vec(n1, 3, "n_1"), fb._vec(n2, 3, "n_2")
+    step = fb._scalar(max_step, "max step", nonneg=True)
+    s1, s2, sz = float(a @ n1), float(a @ n2), float(a @ fb.E_Z)
+    if keep_direction:
+        big = max(abs(s1), abs(s2))
+        k = 1.0 if big <= step else step / big
+        s1, s2 = k * s1, k * s2
+    else:
+        s1, s2 = float(np.clip(s1, -step, step)), float(np.clip(s2, -step, step))
+    return n1 * s1 + n2 * s2 + fb.E_Z * float(np.clip(sz, -step, step))
+
+
 def manipulation_step(wb: WholeBodyModel, cfg, task: ManipulationTask, xi: Configuration, r_obj=None,
                       psi_obj=None, r_ee=None, solver: str = DEFAULT_SOLVER,
-                      max_step: float | None = None, correction=None) -> ManipulationOutput:
+                      max_step: float | None = None, correction=None,
+                      keep_direction: bool = False) -> ManipulationOutput:
     """One planning step from the configuration xi (the previous step's xi^des, or the measured one).
 
     r_obj, psi_obj: the object pose from the motion capture (feedback.object_pose_from_mocap); None for both plans
@@ -69,7 +93,9 @@ def manipulation_step(wb: WholeBodyModel, cfg, task: ManipulationTask, xi: Confi
     its speed bound). Per component, so the yaw correction along n_2 is not scaled down by a saturated e_r along
     n_1. Delta r itself (the wrench direction of eq 177, the reported step) is unchanged.
     correction: a world 3-vector added to the displacement asked of the QP before that cut (the caller's
-    correction of the flight controller's tracking error, e.g. the measured end-effector height)."""
+    correction of the flight controller's tracking error, e.g. the measured end-effector height).
+    keep_direction: cut the horizontal part as a whole instead (limit_step), keeping eq 170's ratio of the n_2 to
+    the n_1 motion (the bottom contact, where the ball's grip carries the object along n_2 with it)."""
     ee_xi = wb.ee_position(xi)
     r_ee_t = ee_xi if r_ee is None else fb._vec(r_ee, 3, "end-effector position")
     if (r_obj is None) != (psi_obj is None):
@@ -83,8 +109,7 @@ def manipulation_step(wb: WholeBodyModel, cfg, task: ManipulationTask, xi: Confi
     if correction is not None:
         ask = ask + fb._vec(correction, 3, "correction")
     if max_step is not None:
-        axes = (task.n1, task.n2, fb.E_Z)
-        ask = sum(a * float(np.clip(ask @ a, -max_step, max_step)) for a in axes)
+        ask = limit_step(ask, task.n1, task.n2, max_step, keep_direction)
     step = plan_step(wb, xi, ask, f_ee, cfg, solver=solver)
     new = step.xi
     m = wb._at(new.q)

@@ -159,6 +159,29 @@ class WholeBodyModel:
         Jq = link_point_jacobians(m, p[None, :], np.array([self.ee_link]))[0]
         return np.hstack([np.eye(3), -skew(xi.R_root @ p), xi.R_root @ Jq])
 
+    def rod_points(self, xi: Configuration) -> tuple[np.ndarray, np.ndarray]:
+        """World positions of the rod ends (origin and far end along x at the link's length: the axis of the
+        collision capsule) of every link but the end effector's (it reaches up to the touched face; its origin is
+        its neighbour's far end, one inter-joint offset away), and their z rows of the Jacobian (K x (6 + N_j))
+        for delta xi = [delta r, delta omega, delta q]."""
+        m = self._at(xi.q)
+        pts, links = [], []
+        for i, link in enumerate(self.desc.links):
+            if i == self.ee_link:
+                continue
+            for end in (0.0, link.length):
+                pts.append(m.point_root(i, (end, 0.0, 0.0)))
+                links.append(i)
+        P = np.array(pts)
+        Jq = link_point_jacobians(m, P, np.array(links, dtype=int))          # K x 3 x Nj, root frame
+        Pw = xi.r_root + P @ xi.R_root.T
+        rows = np.zeros((len(P), 6 + self.nj))
+        rows[:, 2] = 1.0
+        # d(R p)_z / d omega = (omega x R p)_z = e_z . (omega x Rp) = omega . (Rp x e_z)
+        rows[:, 3:6] = np.cross(P @ xi.R_root.T, np.array([0.0, 0.0, 1.0]))
+        rows[:, 6:] = np.einsum("j,kjn->kn", xi.R_root[2], Jq)
+        return Pw, rows
+
     # ------------------------------------------------------------------ statics (eqs 19-21 at rest)
     def _segment_points(self, m) -> np.ndarray:
         """Root positions of the mass segments of self._segs (the order of jacobians.segment_masses), vectorised."""
@@ -356,6 +379,12 @@ def build_step_qp(wb: WholeBodyModel, xi: Configuration, delta_r, f_ee_world, cf
     A = np.vstack([Jl, Jt])
     lo = np.concatenate([cfg.thrust_min - st.thrust, -cfg.tau_max - st.torque])
     hi = np.concatenate([cfg.thrust_max - st.thrust, cfg.tau_max - st.torque])
+    if np.isfinite(getattr(cfg, "ceiling", np.inf)):
+        # every rod end stays below the ceiling (linear rows of eq 174: z + J_z delta xi <= ceiling)
+        pz, rows = wb.rod_points(xi)
+        A = np.vstack([A, rows])
+        lo = np.concatenate([lo, np.full(len(pz), -np.inf)])
+        hi = np.concatenate([hi, cfg.ceiling - pz[:, 2]])
     lo = np.minimum(lo, 0.0)          # already violated: no worse to first order
     hi = np.maximum(hi, 0.0)
     scale = 1.0 / np.maximum(np.linalg.norm(A, axis=1), 1e-9)   # unit rows: same set, better conditioned solves

@@ -132,11 +132,20 @@ class ManipulateSequence:
         self._ee_s0 = self._obj_s0 = 0.0          # end effector and object along n_1 at contact
         self._obj_z0 = 0.0                         # object height at contact (its support's)
         self._pct = (0.0, 0.0)
+        self._ceiling = np.inf                     # bottom contact: see MANIP_CEIL_GAP
 
     # ------------------------------------------------------------------ helpers
     @property
     def active(self) -> bool:
         return self.phase in (APPROACH, CONTACT, MOVE, RESET)
+
+    @property
+    def hold_z_integral(self) -> bool:
+        """While pressing the plate from below the flight controller's z integral is held (the vehicle restores it
+        after each tick): the ball is meant to be blocked by the plate, so the CoG's z error there is the contact's
+        (and the joints' sag under it), not an unmodelled weight. Integrated, it would grow the modelled press of
+        f_eta (eq 177, fed forward) without bound until the plate tips off its frames."""
+        return self.phase == MOVE and self.style == "bottom"
 
     def _p(self, name: str) -> float:
         return float(self.cmd.registry.get(name))
@@ -146,8 +155,11 @@ class ManipulateSequence:
         version = getattr(reg, "version", None)
         home = self.cmd.home
         z_min = (float(home[2]) + self._p("MANIP_ROOT_ZMIN")) if home is not None else -np.inf
-        if self._cfg is None or version is None or version != self._cfg_version or self._cfg.root_z_min != z_min:
-            self._cfg = dataclasses.replace(ManipulationConfig.from_registry(reg, self.cmd.desc), root_z_min=z_min)
+        ceiling = self._ceiling
+        if self._cfg is None or version is None or version != self._cfg_version or self._cfg.root_z_min != z_min \
+                or self._cfg.ceiling != ceiling:
+            self._cfg = dataclasses.replace(ManipulationConfig.from_registry(reg, self.cmd.desc), root_z_min=z_min,
+                                            ceiling=ceiling)
             self._cfg_version = version
         return self._cfg
 
@@ -173,7 +185,8 @@ class ManipulateSequence:
         f_eta = self._p("MANIP_F_ETA") if self.style == "bottom" else 0.0
         radius = self._wb.ee.radius
         plan = plan_approach(obj.r, z_top, obj.psi, self.goal, self._plate(), radius, self.style,
-                             standoff=self._p("MANIP_STANDOFF"), f_eta=f_eta)
+                             standoff=self._p("MANIP_STANDOFF"), f_eta=f_eta,
+                             edge_margin=self._p("MANIP_EDGE_MRG"))
         if self.style == "side":
             # the ball's lowest point stays SIDE_CLEARANCE above the plate's bottom face (its support surface: a
             # hatch flush with the floor), so it touches the edge without dragging on the floor
@@ -234,6 +247,9 @@ class ManipulateSequence:
             self._config()
             prev = (self.goal, self.style)
             self.goal, self.style = goal.copy(), CONTACTS[contact]
+            # from below, the body stays under the plate's frames (MANIP_CEIL_GAP under its bottom face)
+            self._ceiling = (obj.z - 0.5 * self._p("MANIP_PLATE_T") - self._p("MANIP_CEIL_GAP")
+                             if self.style == "bottom" else np.inf)
             try:
                 self._plan = self._approach_plan(obj)
             except ValueError:
@@ -348,6 +364,13 @@ class ManipulateSequence:
         z_new = min(max(z_plan + HEIGHT_GAIN * (z_des - z), z_des - HEIGHT_BAND), z_des + HEIGHT_BAND)
         return np.array([0.0, 0.0, z_new - z_plan])
 
+    def _move_height(self) -> float:
+        """The end effector's height target while moving: the contact's; from below, MANIP_LIFT above it (the ball
+        lifts the plate's trailing end off its frames: the press is then what carries that end, about half the
+        plate's weight with the contact near the edge, sec. 5.3.2)."""
+        z = float(self._plan.contact[2])
+        return z + self._p("MANIP_LIFT") if self.style == "bottom" else z
+
     def _apply(self, xi: Configuration) -> None:
         """xi^des to the flight controller's targets: CoG position by forward kinematics, {CoG} attitude, joints."""
         cmd, wb = self.cmd, self._wb
@@ -418,12 +441,14 @@ class ManipulateSequence:
         now = self.cmd.inputs.now
         task = self._task
         step = self._p("MANIP_EE_SPEED") * cfg.dt
+        keep = self.style == "bottom"          # planner.limit_step: the grip carries the plate along n_2
+        correction = self._height_correction(self._move_height())
         if self.feedback:
             out = self._timed(manipulation_step, self._wb, cfg, task, self._xi, obj.r, obj.psi, max_step=step,
-                              correction=self._height_correction(self._plan.contact[2]))
+                              correction=correction, keep_direction=keep)
         else:
             out = self._timed(manipulation_step, self._wb, cfg, task, self._xi, max_step=step,
-                              correction=self._height_correction(self._plan.contact[2]))
+                              correction=correction, keep_direction=keep)
         self.e_r, self.e_psi = out.e_r, out.e_psi
         self.ee_target = self._wb.ee_position(self._xi) + out.delta_r
         if not out.step.ok:

@@ -211,7 +211,10 @@ class Vehicle:
         if sp.reset_integrators:
             ctl.reset_integrators()
         saturated = self.out.saturated if self.out is not None else False
+        z_integral = float(ctl.int_pos[2])
         out = self.out = ctl.step(cog, sp.targets, inp.dt, sp.integrate and not saturated)
+        if self.commander.manip.hold_z_integral:     # pressing from below (ManipulateSequence.hold_z_integral)
+            ctl.int_pos[2] = z_integral
         self.grasp.observe(ctl.model, cog, out, inp.dt)      # eq 104 on the commanded wrench, Alg. 2
         setpoint = ActuatorSetpoint(out.thrust, out.phi, out.theta, sp.q_cmd, sp.armed, sp.on_ground)
         try:
