@@ -40,8 +40,9 @@ class SceneOptions:
     # ... to this far beyond its +y edge, where their posts stand clear of the robot's takeoff footprint (the quad
     # in the normal form spans ~0.7 m behind its tail ball)
     hatch_rear_room: float = 1.6
-    # box/cylinder: MuJoCo's elliptic friction cone with impratio 10, its documented setting for grasping (issue 13,
-    # _add_held_object); False = MuJoCo's defaults (pyramidal, 1), the world these scenes had before
+    # box/cylinder and hatch: MuJoCo's elliptic friction cone with impratio 10, its documented setting for grasping
+    # (issue 13, _add_held_object; the hatch's ball holds the plate by friction, _add_hatch); False = MuJoCo's
+    # defaults (pyramidal, 1), the world these scenes had before
     grasp_elliptic_cone: bool = True
 
     def __post_init__(self):
@@ -156,6 +157,13 @@ def _add_hatch(spec, o: SceneOptions, pos) -> SceneInfo:
     # the paper gives none, its sponge balls were "designed with the aim of obtaining sufficient friction", sec. 5).
     # With the plate's priority the ball would pull on its bottom face with the plate's 0.36, below what moving
     # it takes under f_eta (sec. 5.3.2); the side push (normal to the edge) does not depend on it.
+    # the ball holds the plate by friction alone (the pull of sec. 5.3.2) for the whole move: with MuJoCo's default
+    # pyramidal cone and impratio 1 its soft friction creeps under that sustained tangential load (the ball slid
+    # 5 cm off the plate's edge at |f_t| / f_n = 0.4, below mu = 1); the elliptic cone with impratio 10 is MuJoCo's
+    # documented setting for such holds (as for the grasp scenes, _add_held_object), the slide limit unchanged
+    if o.grasp_elliptic_cone:
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        spec.option.impratio = 10.0
     return _add_plate_body(spec, o, (cx, cy, z0 + top + o.plate_thickness / 2), mu, "hatch", pos, priority=0)
 
 

@@ -82,6 +82,10 @@ def plan_approach(r_obj, z_obj_top: float, psi_obj: float, r_obj_des, plate: Pla
         if margin >= s:
             raise ValueError(f"edge margin {margin} m reaches the plate centre (edge {s:.3f} m away)")
         normal = -E_Z
-        contact = centre - (s - margin) * n1 - (0.5 * plate.thickness + radius) * E_Z
+        # the leading edge (a rectangle is as far from its centre along +n_1 as along -n_1): the ball pulls
+        contact = centre + (s - margin) * n1 - (0.5 * plate.thickness + radius) * E_Z
+        # pulled from ahead of its centre the plate trails the ball and turns towards the pull: the ball's n_2
+        # motion turns it the other way than a push does, so n_2 is e_z x n_1 here (see feedback's docstring)
+        n2 = -n2
     return ApproachPlan(n1=n1, n2=n2, contact=contact, pre_contact=contact + standoff * normal,
                         surface_normal=normal, reaction=f_eta * normal, contact_style=contact_style)
