@@ -128,7 +128,7 @@ def test_a_rod_above_the_ceiling_is_not_planned_higher():
 def test_bottom_parameters_and_the_z_integral_hold():
     from flightstack.runtime.manipulate_sequence import MOVE, ManipulateSequence
     reg = ParameterRegistry()
-    assert reg.get("MANIP_EDGE_MRG") == 0.05 and reg.get("MANIP_LIFT") == 0.01 and reg.get("MANIP_CEIL_GAP") == 0.08
+    assert reg.get("MANIP_EDGE_MRG") == 0.05 and reg.get("MANIP_LIFT") == 0.01 and reg.get("MANIP_CEIL_GAP") == 0.1
 
     class _Cmd:
         registry = reg

@@ -136,9 +136,13 @@ def test_side_approach_hand_computed():
 def test_bottom_approach_hand_computed():
     a = plan_approach([1.2, 0.0], 0.10, 0.0, [1.2, 0.6], PLATE, 0.03, contact_style="bottom", standoff=0.1,
                       f_eta=5.0, edge_margin=0.1)
-    assert np.allclose(a.contact, [1.2, -0.3, 0.05 - 0.03])      # 0.1 inside the edge, under the bottom face
-    assert np.allclose(a.pre_contact, [1.2, -0.3, -0.08])
+    # the pull of sec. 5.3.2 (plate3): 0.1 inside the leading edge (y = +0.4 towards the goal), under the bottom face
+    assert np.allclose(a.contact, [1.2, 0.3, 0.05 - 0.03])
+    assert np.allclose(a.pre_contact, [1.2, 0.3, -0.08])
     assert np.allclose(a.reaction, [0, 0, -5.0])                 # f_eta of eq 177 for sec. 5.3.2
+    assert np.allclose(a.n1, [0, 1, 0]) and np.allclose(a.n2, [-1, 0, 0])   # n_2 = e_z x n_1 for the pull
+    side = plan_approach([1.2, 0.0], 0.10, 0.0, [1.2, 0.6], PLATE, 0.03, contact_style="side")
+    assert np.allclose(side.n2, [1, 0, 0])                       # n_2 = n_1 x e_z for the push
 
 
 def test_rotated_plate_edge_distance():

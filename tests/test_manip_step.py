@@ -26,7 +26,8 @@ def _start(style="side", f_eta=0.0):
     xi = Configuration.make(np.eye(3), [0.0, 0.0, 1.0], NORMAL)
     ee = WB.ee_position(xi)
     # the plate placed so that the end effector sits exactly at the planned contact point
-    ahead = 0.4 + 0.03 if style == "side" else 0.4 - 0.1     # edge + ball radius, or edge - margin
+    # edge + ball radius behind the plate's trailing edge, or (the pull) edge - margin inside its leading edge
+    ahead = 0.4 + 0.03 if style == "side" else -(0.4 - 0.1)
     r_obj = ee[:2] + np.array([0.0, ahead])
     z_top = ee[2] + 0.025 if style == "side" else ee[2] + 0.03 + 0.05
     goal = r_obj + np.array([0.0, 0.3])

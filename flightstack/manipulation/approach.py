@@ -2,7 +2,16 @@
 the end effector must be, just before and at contact, to move a rectangular plate towards its goal along n_1.
 
 Two contact styles of sec. 5.3: `side` (push the plate's edge that trails n_1, at mid-thickness; Fig. 17) and
-`bottom` (touch the bottom face near that trailing edge and drag the plate with a normal force f_eta; Fig. 19).
+`bottom` (press the bottom face near its leading edge with a normal force f_eta and pull the plate; Fig. 19,
+sec. 5.3.2: "the movement strategy was modified to pull the bottom surface of the plate").
+
+Why the leading edge from below: the ball holds the plate by friction, so the plate turns about the ball as it
+goes. Held behind its centre (pushed) it turns away from the travel, an unstable push: in SITL the plate turned
+0.08 rad within 2 s and slid off its 5 cm rail correcting it. Held ahead of its centre (pulled) it trails the ball
+like a towed load, turning back towards the pull by itself; the yaw feedback of eq 170 then steers the pull, with
+n_2 = e_z x n_1 (a pull's n_2 motion turns the plate the other way than a push's). Pressing half the plate's weight
+that near the edge (sec. 5.3.2) lifts its leading end: the plate then drags on its frames at its trailing end only
+("to reduce the contact area between the plate and the black frames").
 """
 from __future__ import annotations
 
@@ -60,8 +69,9 @@ def plan_approach(r_obj, z_obj_top: float, psi_obj: float, r_obj_des, plate: Pla
 
     side: the centre of the ball touches the trailing edge at mid-thickness: contact = r_obj - (s + radius) n_1 with s
       the centre-to-edge distance along -n_1; the pre-contact point is `standoff` further back. Normal = -n_1.
-    bottom: the ball touches the bottom face `edge_margin` inside the trailing edge: contact = r_obj - (s - margin) n_1
-      at z = bottom - radius; the pre-contact point is `standoff` below it. Normal = -e_z.
+    bottom: the ball touches the bottom face `edge_margin` inside the leading edge: contact = r_obj + (s - margin) n_1
+      at z = bottom - radius; the pre-contact point is `standoff` below it. Normal = -e_z; n_2 = e_z x n_1 (module
+      docstring).
     """
     if contact_style not in CONTACTS:
         raise ValueError(f"unknown contact style '{contact_style}'; known: {', '.join(CONTACTS)}")

@@ -4,10 +4,12 @@ The object moves in SE(2) on its support surface (a hatch plate on its frame): p
 plane and yaw psi_obj about the world z, as the motion capture sees it. n_1 is the travel direction (horizontal,
 unit), n_2 = n_1 x e_z the orthogonal one in the plane.
 
-Why n_2 = n_1 x e_z: the end effector pushes (or, from below, drags) the object at a point behind its centre along
--n_1. Moving that point by +d along n_2 = n_1 x e_z turns the push force F n_1 into a yaw moment
+Why n_2 = n_1 x e_z: the end effector pushes the object at a point behind its centre along -n_1. Moving that
+point by +d along n_2 = n_1 x e_z turns the push force F n_1 into a yaw moment
 (d n_2) x (F n_1) = d F (n_1 x e_z) x n_1 = +d F e_z, so a positive k_psi with e_psi > 0 (yaw must grow) turns the
-object the right way: eq 170's sign holds with k_psi >= 0.
+object the right way: eq 170's sign holds with k_psi >= 0. A pull from below (approach.py, bottom) holds the
+object ahead of its centre by friction: the object trails the pull, so moving the ball along +d n_2 turns it the
+other way, and its n_2 is e_z x n_1 (approach.plan_approach sets it).
 """
 from __future__ import annotations
 

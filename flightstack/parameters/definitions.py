@@ -327,11 +327,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "servo offsets) ramps from 0 to f_c^ref over this time after the contact (0 = a step)."),
     # ---- issue 14 (plate3): the bottom contact (sec. 5.3.2), runtime/manipulate_sequence.py
     P("MANIP_EDGE_MRG", 0.05, 0.0, 1.0, "m", "Bottom contact: the ball touches the plate's bottom face this far "
-      "inside its trailing edge (sec. 5.3.2: \"close to the edge\"; then f_eta = half the plate's weight carries "
-      "its trailing end)."),
+      "inside its leading edge (sec. 5.3.2: \"close to the edge\"; then f_eta = half the plate's weight carries "
+      "its leading end)."),
     P("MANIP_LIFT", 0.01, 0.0, 0.05, "m", "Bottom contact, while moving: the ball's height target this far above "
-      "the plate's bottom face at contact, so the ball lifts the trailing end off its frames and the plate rests on "
-      "its leading end (sec. 5.3.2: f_eta \"to reduce the contact area between the plate and the black frames\"); "
+      "the plate's bottom face at contact, so the ball lifts the leading end off its frames and the plate rests on "
+      "its trailing end (sec. 5.3.2: f_eta \"to reduce the contact area between the plate and the black frames\"); "
       "the pressing force is then the plate's own, not the height integrators' (0 = hold the contact height)."),
     P("MANIP_CEIL_GAP", 0.1, 0.0, 1.0, "m", "Bottom contact: no link's rod axis is planned higher than this below "
       "the plate's bottom face (a linear bound of eq 174), the end effector's link excepted: the body stays "

@@ -366,7 +366,7 @@ class ManipulateSequence:
 
     def _move_height(self) -> float:
         """The end effector's height target while moving: the contact's; from below, MANIP_LIFT above it (the ball
-        lifts the plate's trailing end off its frames: the press is then what carries that end, about half the
+        lifts the plate's leading end off its frames: the press is then what carries that end, about half the
         plate's weight with the contact near the edge, sec. 5.3.2)."""
         z = float(self._plan.contact[2])
         return z + self._p("MANIP_LIFT") if self.style == "bottom" else z

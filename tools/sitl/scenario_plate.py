@@ -11,9 +11,11 @@ the goal is the plate's start moved by the paper's travel along n_1, at the star
 plate-bottom flies the `hatch` scene instead (sec. 5.3.2, Fig. 19: "the robot was under the plate"): the same plate
 resting at its two edges along the travel on two raised black frames (0.05 m rails on end posts), open underneath,
 its bottom face at SceneOptions.hatch_height (1.2 m: the paper gives no height; ours lets the hovering quad pass
-under the rails) and centred at PLATE_XY. The end effector pulls the bottom face 0.1 m inside the trailing edge
-with f_eta = 5 N (MANIP_F_ETA) up against it. The plate's sideways motion (n_2) is not controlled (Appendix E);
-the rails carry it only while it stays within their width (frame_rail_width) of its start.
+under the rails) and centred at PLATE_XY. The end effector presses the bottom face MANIP_EDGE_MRG (0.05 m) inside
+the leading edge with f_eta = 5 N (MANIP_F_ETA), lifting that end MANIP_LIFT off the rails, and pulls the plate
+("pull the bottom surface", sec. 5.3.2; flightstack/manipulation/approach.py says why the leading edge); the body
+is planned MANIP_CEIL_GAP under the bottom face, clear of the rails. The plate's sideways motion (n_2) is not
+controlled (Appendix E); the rails carry it only while it stays within their width (frame_rail_width) of its start.
 
 Steps: take off, settle, a stop command while not manipulating must be DENIED; the manipulation status is asked at
 10 Hz; MAV_CMD_DRAGON_MANIPULATE with the goal; wait until the sequence is done (phase 5) or aborted; hover
