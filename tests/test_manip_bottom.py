@@ -137,3 +137,82 @@ def test_bottom_parameters_and_the_z_integral_hold():
     assert seq.hold_z_integral
     seq.style = "side"
     assert not seq.hold_z_integral
+
+
+@pytest.fixture(scope="module")
+def bottom_flight():
+    """Lockstep in-process SITL (ideal world, `hatch` scene, seed 0): take off under the plate's side, manipulate it
+    from below 0.6 m along -y (sec. 5.3.2, f_eta 5 N) to the end of the sequence; the truth of the plate, the ball's
+    contact force and every robot contact with the frames recorded each tick."""
+    import mujoco
+
+    from flightstack.link.api import MAV_RESULT_ACCEPTED
+    from flightstack.link.modes import FlightMode
+    from sim_bridge.scenes import SceneOptions
+    from sim_bridge.simulator import SimConfig
+    from tools.sitl.inprocess import InProcessSitl
+    reg = ParameterRegistry()
+    reg.set("MANIP_F_ETA", 5.0)
+    cfg = SimConfig(rate_hz=float(reg.get("LOOP_RATE_HZ")), scene=SceneOptions(object_position=(0.0, -0.75, 0.0)))
+    s = InProcessSitl(QUAD, reg, cfg, scene="hatch")
+    c = s.vehicle.commander
+    m, d = s.sim.backend.m, s.sim.backend.d
+    ball, plate = m.geom("tail_ball").id, m.body("plate").id
+    frames = {g for g in range(m.ngeom) if (m.geom(g).name or "").startswith("hatch_")}
+    robot_root = m.body(QUAD.links[0].name).id
+    texts = []
+    say = c._say
+    c._say = lambda sev, text: (texts.append(text), say(sev, text))
+    s.run_for(3.0)
+    assert c.arm(False).result == MAV_RESULT_ACCEPTED and c.takeoff(1.0).result == MAV_RESULT_ACCEPTED
+    assert s.run_for(20.0, until=lambda: c.mode == FlightMode.HOVER)
+    s.run_for(3.0)
+    p0 = c.inputs.objects["plate"].position.copy()
+    goal = (p0[0], p0[1] - 0.6)
+    assert c.manipulate(True, goal, 0.0, 1).result == MAV_RESULT_ACCEPTED
+    f6 = np.zeros(6)
+    rec = dict(press=[], frame_hits=0, yaw=[], q=[])
+
+    def watch():
+        from sim_bridge.model import body_in_subtree
+        for i in range(d.ncon):
+            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
+            if c.manip.phase == MOVE and ball in (g1, g2) and plate in (m.geom_bodyid[g1], m.geom_bodyid[g2]):
+                mujoco.mj_contactForce(m, d, i, f6)
+                rec["press"].append(f6[0])
+            for a, b in ((g1, g2), (g2, g1)):
+                if a in frames and body_in_subtree(m, int(m.geom_bodyid[b]), robot_root):
+                    rec["frame_hits"] += 1
+        qw = d.xquat[plate]
+        rec["yaw"].append(math.atan2(2 * (qw[0] * qw[3] + qw[1] * qw[2]), 1 - 2 * (qw[2] ** 2 + qw[3] ** 2)))
+        rec["q"].append(c.q_cmd.copy())
+        return c.manip.phase in (0, 5)
+    s.run_for(60.0, until=watch)
+    rec.update(phase=c.manip.phase, lost=c.manip.contact_lost, texts=texts, goal=np.array(goal),
+               plate=d.xpos[plate].copy())
+    s.close()
+    return rec
+
+
+def test_the_plate_is_pulled_to_its_goal_from_below_at_its_yaw(bottom_flight):
+    from flightstack.runtime.manipulate_sequence import DONE
+    f = bottom_flight
+    assert f["phase"] == DONE and f["lost"] == 0, f["texts"][-3:]
+    assert abs(f["plate"][1] - f["goal"][1]) <= 0.05                 # along n_1 = -y
+    assert abs(f["yaw"][-1]) <= 0.03                                  # Table 3's bound (paper 0.02)
+    assert abs(f["plate"][2] - 1.225) < 0.01                          # still on its frames
+
+
+def test_the_body_never_touches_the_frames_and_the_press_is_f_eta(bottom_flight):
+    f = bottom_flight
+    assert f["frame_hits"] == 0
+    press = np.array(f["press"])
+    # the ball carries the plate's lifted leading end: about half its weight (sec. 5.3.2: f_eta = 10/2 N), once
+    # the 2 s ramp of eq 177 is through (the median over the move)
+    assert 3.5 < float(np.median(press)) < 6.5
+
+
+def test_the_bottom_flight_never_commands_a_joint_past_its_range_or_speed(bottom_flight):
+    q = np.array(bottom_flight["q"])
+    assert np.all(q >= CFG.joint_lower) and np.all(q <= CFG.joint_upper)
+    assert np.max(np.abs(np.diff(q, axis=0))) <= CFG.joint_v_max * CFG.dt + 1e-12

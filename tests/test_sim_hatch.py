@@ -95,3 +95,43 @@ def test_the_plate_slides_on_the_rails_with_its_friction_and_the_ball_grips_with
     assert pairs[frozenset(("plate", "ball"))] == pytest.approx(1.0)
     rails = [f for k, f in pairs.items() if "plate" in k and any(n.startswith("hatch_rail") for n in k)]
     assert len(rails) >= 2 and all(f == pytest.approx(mu) for f in rails)
+
+
+def _hold_slip(elliptic: bool) -> tuple[float, float]:
+    """A 6 cm ball (free to translate, not to roll, like the robot's on its link) pressed up against the plate's
+    bottom 5 cm inside its -y edge with 5 N (f_eta, sec. 5.3.2) and pulled along the rails with 2 N
+    (|f_t| / f_n = 0.4 < mu = 1; above the rails' 0.36 x 4.8 N): (its slip relative to the plate over 1.2 s after
+    0.3 s of settling, the plate's y at the end)."""
+    from sim_bridge.collision import ROBOT_CONAFFINITY, ROBOT_CONTYPE
+    o = SceneOptions(grasp_elliptic_cone=elliptic)
+    spec = mujoco.MjSpec()
+    add_scene(spec, "hatch", o)
+    ball = spec.worldbody.add_body()
+    ball.name, ball.pos = "ball", [0.0, -1.1, o.hatch_height - 0.03]
+    for axis in ((1, 0, 0), (0, 1, 0), (0, 0, 1)):
+        j = ball.add_joint()
+        j.type, j.axis = mujoco.mjtJoint.mjJNT_SLIDE, list(axis)
+    g = ball.add_geom()
+    g.name, g.type, g.size, g.mass = "ball", mujoco.mjtGeom.mjGEOM_SPHERE, [0.03, 0, 0], 0.3
+    g.contype, g.conaffinity, g.condim = ROBOT_CONTYPE, ROBOT_CONAFFINITY, 3
+    m = spec.compile()
+    assert m.opt.cone == (mujoco.mjtCone.mjCONE_ELLIPTIC if elliptic else mujoco.mjtCone.mjCONE_PYRAMIDAL)
+    d = mujoco.MjData(m)
+    b, p = m.body("ball").id, m.body("plate").id
+    weight = m.body_mass[b] * -m.opt.gravity[2]
+    rel = []
+    for _ in range(int(1.5 / m.opt.timestep)):
+        d.xfrc_applied[b, :3] = [0.0, -2.0, weight + 5.0]
+        mujoco.mj_step(m, d)
+        rel.append(d.xpos[b, 1] - d.xpos[p, 1])
+    return abs(rel[-1] - rel[int(0.3 / m.opt.timestep)]), float(d.xpos[p, 1])
+
+
+def test_a_ball_pulling_below_the_friction_limit_holds_the_plate():
+    """With the hatch's elliptic cone and impratio 10 the ball drags the plate along the rails and slips less than
+    1 mm on it; with MuJoCo's default pyramidal cone (impratio 1) the same hold creeps over ten times as far (the
+    defect the option removes: in SITL the ball crept 5 cm off the plate's edge during the 0.6 m pull)."""
+    slip, y_plate = _hold_slip(True)
+    assert y_plate < -0.76 and slip < 0.001
+    creep, _ = _hold_slip(False)
+    assert creep > 10 * slip and creep > 0.005
