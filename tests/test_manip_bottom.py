@@ -15,8 +15,8 @@ from flightstack.manipulation.planner import limit_step
 from flightstack.manipulation.qp import solve_qp
 from flightstack.manipulation.whole_body import Configuration, WholeBodyModel, build_step_qp, plan_step, rotation_exp
 from flightstack.parameters import ParameterRegistry
+from flightstack.runtime.manipulate_sequence import DONE, MOVE, ManipulateSequence
 from params.robot_description import chain_description, load_description
-
 from tests.test_manip_planner import scipy_reference
 
 QUAD = load_description()
@@ -125,10 +125,27 @@ def test_a_rod_above_the_ceiling_is_not_planned_higher():
     assert step.ok and np.all(rows @ step.dxi <= 1e-7)
 
 
+@hyp
+@given(st.floats(0.0, 50.0), st.floats(0.01, 20.0), st.floats(0.0, 300.0))
+def test_unloaded_friction_is_coulomb_on_the_load_left(f_fric, mass, lift):
+    g = 9.80665
+    mu = f_fric / (mass * g)                               # the coefficient the measured friction implies
+    assert fb.unloaded_friction(f_fric, mass, g, lift) == pytest.approx(mu * max(0.0, mass * g - lift), abs=1e-9)
+
+
+def test_unloaded_friction_of_the_paper_plate_and_bad_input():
+    # sec. 5.3 / 5.3.2: 3.5 N for the 1 kg plate; 5 N pressed up leaves 4.81 N on the frames
+    assert fb.unloaded_friction(3.5, 1.0, 9.80665, 5.0) == pytest.approx(3.5 * (1 - 5.0 / 9.80665))
+    with pytest.raises(ValueError):
+        fb.unloaded_friction(3.5, 0.0, 9.80665, 5.0)
+    with pytest.raises(ValueError):
+        fb.unloaded_friction(3.5, 1.0, 9.80665, -1.0)
+
+
 def test_bottom_parameters_and_the_z_integral_hold():
-    from flightstack.runtime.manipulate_sequence import MOVE, ManipulateSequence
     reg = ParameterRegistry()
     assert reg.get("MANIP_EDGE_MRG") == 0.05 and reg.get("MANIP_LIFT") == 0.01 and reg.get("MANIP_CEIL_GAP") == 0.1
+    assert reg.get("MANIP_OBJ_MASS") == 1.0
 
     class _Cmd:
         registry = reg
@@ -195,7 +212,6 @@ def bottom_flight():
 
 
 def test_the_plate_is_pulled_to_its_goal_from_below_at_its_yaw(bottom_flight):
-    from flightstack.runtime.manipulate_sequence import DONE
     f = bottom_flight
     assert f["phase"] == DONE and f["lost"] == 0, f["texts"][-3:]
     assert abs(f["plate"][1] - f["goal"][1]) <= 0.05                 # along n_1 = -y

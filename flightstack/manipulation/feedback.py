@@ -103,6 +103,19 @@ def object_feedback(r_obj, psi_obj, r_obj_des, psi_obj_des, n1, n2, cfg) -> tupl
     return end_effector_step(e_r, e_psi, n1, n2, cfg.e_r_max, cfg.e_psi_max, cfg.k_psi), e_r, e_psi
 
 
+def unloaded_friction(f_fric: float, object_mass: float, gravity: float, lift: float) -> float:
+    """The sliding friction of eq 177 when the end effector carries `lift` N of the object's weight (sec. 5.3.2:
+    f_eta pressed up from below): Coulomb friction scales with the normal load left on the support,
+    f_fric (m g - lift) / (m g), never below 0 (f_fric is measured with the whole weight on it, sec. 5.3; Appendix E
+    estimates the friction "feed-forwardly" from the friction coefficient and the object mass)."""
+    f = _scalar(f_fric, "f_fric", nonneg=True)
+    w = _scalar(object_mass, "object mass", nonneg=True) * _scalar(gravity, "gravity", nonneg=True)
+    up = _scalar(lift, "lift", nonneg=True)
+    if not w > 0:
+        raise ValueError("the object's weight must be positive")
+    return f * max(0.0, 1.0 - up / w)
+
+
 def contact_force(delta_r, f_fric: float, f_eta) -> np.ndarray:
     """f_ee(t) = -f_fric Delta r / |Delta r| + f_eta (eq 177): the force the object exerts ON the end effector
     (world frame) while it slides at constant velocity along Delta r. f_eta is the contact normal reaction (a world

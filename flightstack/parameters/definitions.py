@@ -333,6 +333,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "the plate's bottom face at contact, so the ball lifts the leading end off its frames and the plate rests on "
       "its trailing end (sec. 5.3.2: f_eta \"to reduce the contact area between the plate and the black frames\"); "
       "the pressing force is then the plate's own, not the height integrators' (0 = hold the contact height)."),
+    P("MANIP_OBJ_MASS", 1.0, 0.01, 50.0, "kg", "Mass of the manipulated object (sec. 5.3: the plate, 1 kg): from "
+      "below the friction of eq 177 is MANIP_F_FRIC scaled by the normal load left on the frames, "
+      "(m g - f_eta) / (m g) (feedback.unloaded_friction)."),
     P("MANIP_CEIL_GAP", 0.1, 0.0, 1.0, "m", "Bottom contact: no link's rod axis is planned higher than this below "
       "the plate's bottom face (a linear bound of eq 174), the end effector's link excepted: the body stays "
       "clear of the frames the plate rests on (the hatch scene's 0.05 m rails, a 0.03 m rod radius and 0.02 m)."),

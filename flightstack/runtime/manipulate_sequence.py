@@ -158,8 +158,11 @@ class ManipulateSequence:
         ceiling = self._ceiling
         if self._cfg is None or version is None or version != self._cfg_version or self._cfg.root_z_min != z_min \
                 or self._cfg.ceiling != ceiling:
-            self._cfg = dataclasses.replace(ManipulationConfig.from_registry(reg, self.cmd.desc), root_z_min=z_min,
-                                            ceiling=ceiling)
+            cfg = ManipulationConfig.from_registry(reg, self.cmd.desc)
+            # from below the ball carries f_eta of the plate's weight: less friction on its frames (eq 177)
+            f_fric = (fb.unloaded_friction(cfg.f_fric, self._p("MANIP_OBJ_MASS"), self.cmd.desc.gravity, cfg.f_eta)
+                      if self.style == "bottom" else cfg.f_fric)
+            self._cfg = dataclasses.replace(cfg, root_z_min=z_min, ceiling=ceiling, f_fric=f_fric)
             self._cfg_version = version
         return self._cfg
 
