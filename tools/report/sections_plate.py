@@ -101,8 +101,11 @@ def plate_section(ctx: ReportContext) -> SectionResult:
                                                             "(object mocap pose as the flight stack sees it)"))
     res.notes.append("plate-bottom flies the `hatch` scene (sim_bridge/scenes.py; sec. 5.3.2, Fig. 19): the plate "
                      "rests at its two edges on raised 0.05 m rails, open underneath, its bottom face at 1.2 m (the "
-                     "paper gives no height: ours lets the quad hover under the rails); the ball pulls its bottom "
-                     "face with f_eta = 5 N. Its sideways motion (n_2) is not controlled (Appendix E), and the rails "
+                     "paper gives no height: ours lets the quad hover under the rails); the ball presses its bottom "
+                     "face 0.05 m inside the leading edge with f_eta = 5 N, lifting that end off the rails, and pulls "
+                     "the plate (sec. 5.3.2: \"pull the bottom surface\"); the body is planned clear under the "
+                     "rails. A pulled plate trails the ball and is yaw-stable by itself, so the previous planning "
+                     "turns it little too. Its sideways motion (n_2) is not controlled (Appendix E), and the rails "
                      "carry it only within their width of its start: plate_final_lateral_err_m is in each report.")
     res.notes.append("Table 3's Case 1 (the conventional control of Zhao et al. 2018a) is not flown here: our "
                      "scenarios use the proposed control (sec. 3) with both planning methods (Cases 2 and 3).")
