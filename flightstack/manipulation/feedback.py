@@ -4,10 +4,12 @@ The object moves in SE(2) on its support surface (a hatch plate on its frame): p
 plane and yaw psi_obj about the world z, as the motion capture sees it. n_1 is the travel direction (horizontal,
 unit), n_2 = n_1 x e_z the orthogonal one in the plane.
 
-Why n_2 = n_1 x e_z: the end effector pushes (or, from below, drags) the object at a point behind its centre along
--n_1. Moving that point by +d along n_2 = n_1 x e_z turns the push force F n_1 into a yaw moment
+Why n_2 = n_1 x e_z: the end effector pushes the object at a point behind its centre along -n_1. Moving that
+point by +d along n_2 = n_1 x e_z turns the push force F n_1 into a yaw moment
 (d n_2) x (F n_1) = d F (n_1 x e_z) x n_1 = +d F e_z, so a positive k_psi with e_psi > 0 (yaw must grow) turns the
-object the right way: eq 170's sign holds with k_psi >= 0.
+object the right way: eq 170's sign holds with k_psi >= 0. A pull from below (approach.py, bottom) holds the
+object ahead of its centre by friction: the object trails the pull, so moving the ball along +d n_2 turns it the
+other way, and its n_2 is e_z x n_1 (approach.plan_approach sets it).
 """
 from __future__ import annotations
 
@@ -99,6 +101,19 @@ def object_feedback(r_obj, psi_obj, r_obj_des, psi_obj_des, n1, n2, cfg) -> tupl
     e_r = position_error(r_obj_des, r_obj, n1)
     e_psi = yaw_error(psi_obj_des, psi_obj)
     return end_effector_step(e_r, e_psi, n1, n2, cfg.e_r_max, cfg.e_psi_max, cfg.k_psi), e_r, e_psi
+
+
+def unloaded_friction(f_fric: float, object_mass: float, gravity: float, lift: float) -> float:
+    """The sliding friction of eq 177 when the end effector carries `lift` N of the object's weight (sec. 5.3.2:
+    f_eta pressed up from below): Coulomb friction scales with the normal load left on the support,
+    f_fric (m g - lift) / (m g), never below 0 (f_fric is measured with the whole weight on it, sec. 5.3; Appendix E
+    estimates the friction "feed-forwardly" from the friction coefficient and the object mass)."""
+    f = _scalar(f_fric, "f_fric", nonneg=True)
+    w = _scalar(object_mass, "object mass", nonneg=True) * _scalar(gravity, "gravity", nonneg=True)
+    up = _scalar(lift, "lift", nonneg=True)
+    if not w > 0:
+        raise ValueError("the object's weight must be positive")
+    return f * max(0.0, 1.0 - up / w)
 
 
 def contact_force(delta_r, f_fric: float, f_eta) -> np.ndarray:
