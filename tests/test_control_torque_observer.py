@@ -82,3 +82,68 @@ def test_the_controllers_observer_cancels_a_cog_offset_torque_of_a_heavy_robot()
             R = R @ rot_from_rpy(*(omega * dt / 10))
     assert c.torque_observer.tau_hat[1] == pytest.approx(tau_ext[1], rel=0.05)
     assert abs(out.errors[4]) < 0.01, out.errors
+
+
+def gyrostat(I, omega, h, h_dot, tau, dt):
+    """One RK4 step of a rigid body carrying internal angular momentum h(t) (a gyrostat, body frame):
+    I w' = tau - h' - w x (I w + h), h and h' held over the step."""
+    Iinv = np.linalg.inv(I)
+    f = lambda w: Iinv @ (tau - h_dot - np.cross(w, I @ w + h))
+    k1 = f(omega); k2 = f(omega + 0.5 * dt * k1); k3 = f(omega + 0.5 * dt * k2); k4 = f(omega + dt * k3)
+    return omega + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def test_the_joint_motions_momentum_is_not_learned_as_a_disturbance():
+    """Links swinging inside the body carry h(t) = h0 sin(2 pi f t): counted in the momentum balance, the observer
+    still converges to the external torque alone; not counted, its estimate is off by about -dh/dt."""
+    I = np.diag([0.5, 0.45, 0.9])
+    tau_ext = np.array([0.4, -0.6, 0.1])
+    h0, f, K, dt = np.array([0.15, 0.1, 0.3]), 0.3, 2.5, 1e-3
+    with_h, without_h = TorqueObserver(), TorqueObserver()
+    omega = np.zeros(3)
+    err_with, err_without = [], []
+    for k in range(6000):
+        t = k * dt
+        h = h0 * math.sin(2 * math.pi * f * t)
+        h_dot = h0 * 2 * math.pi * f * math.cos(2 * math.pi * f * t)
+        with_h.update(I, omega, np.zeros(3), dt, K, np.full(3, 100.0), h)
+        without_h.update(I, omega, np.zeros(3), dt, K, np.full(3, 100.0))
+        if t > 3.0:
+            err_with.append(np.abs(with_h.tau_hat - tau_ext).max())
+            err_without.append(np.abs(without_h.tau_hat - tau_ext).max())
+        omega = gyrostat(I, omega, h, h_dot, tau_ext, dt)
+    assert max(err_with) < 0.01
+    assert max(err_without) > 0.5 * np.abs(h0 * 2 * math.pi * f).max()
+
+
+def test_the_controller_feeds_the_planned_joint_motions_reaction_forward():
+    """With a joint trajectory under way the commanded torque carries R_des dh/dt of the planned (q_dot, q_ddot)
+    (flightstack/model/momentum.py) on top of the quasi-static command, and nothing when the feed-forward is off
+    (ATT_JOINT_FF 0) or the joints are still."""
+    from flightstack.control.controller import Controller, Targets
+    from flightstack.model.momentum import joint_reaction_torque
+    from flightstack.model.robot_model import RobotModel
+    from flightstack.parameters import ParameterRegistry
+    from params.robot_description import load_description
+    desc = load_description()
+    q = np.array(desc.pose("normal").q, float)
+    rate = np.array([-0.1, -0.3, -0.1, -0.15, 0.0, 0.0])
+    acc = np.array([-0.2, -0.6, -0.2, -0.3, 0.0, 0.0])
+
+    def torque(joint_reaction: int, still: bool):
+        reg = ParameterRegistry()
+        reg.set("ATT_JOINT_FF", joint_reaction)
+        c = Controller(desc, reg)
+        c.update_model(q, np.zeros(4), np.zeros(4))
+        tg = Targets.hold(np.zeros(3))
+        tg.joints_still, tg.joint_rate, tg.joint_acc = still, rate, acc
+        cs = c.cog_state(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+        return c.step(cs, tg, 0.01, integrate=True).w_des[3:], c.model
+
+    off, model = torque(0, False)
+    on, _ = torque(1, False)
+    still, _ = torque(1, True)
+    expected = model.R_des @ joint_reaction_torque(model, RobotModel(desc), rate, acc)
+    assert np.linalg.norm(expected) > 0.05
+    np.testing.assert_allclose(on - off, expected, atol=1e-12)
+    np.testing.assert_array_equal(still, off)

@@ -19,12 +19,14 @@ from flightstack.model.controllability import (
     guaranteed_min_torque,
 )
 from flightstack.model.kinematics import cog_state_from_root
+from flightstack.model.momentum import joint_momentum_matrix, joint_reaction_torque
 from flightstack.model.robot_model import RobotModel
 from params.frames import rot_from_rpy
 from params.robot_description import RobotDescription
 
 from . import pose_control as pc, two_stage as ts
 from .allocation import apply_limits, wrench_residual
+from .cog_offset import CogOffsetTracker
 from .degraded import capped_allocation, kin_rot
 from .external import ExternalWrench, external_feedforward
 from .gain_scaling import attitude_bandwidth_scale, joint_mode_frequencies, scale_attitude_gains
@@ -107,6 +109,8 @@ class Targets:
     acceleration: np.ndarray = field(default_factory=lambda: np.zeros(3))   # reference acceleration (world)
     in_air: bool = False      # the robot is off the ground (the commander's airborne): the torque observer runs
     joints_still: bool = True  # no joint trajectory under way (the observer's quasi-static balance holds)
+    joint_rate: np.ndarray | None = None   # planned joint trajectory's q_dot (rad/s), None: no planned motion
+    joint_acc: np.ndarray | None = None    # and its q_ddot (rad/s^2): the joint reaction feed-forward (momentum)
 
     @staticmethod
     def hold(position, yaw: float = 0.0) -> "Targets":
@@ -198,6 +202,11 @@ class Controller:
         self._ki_last = np.zeros(3)
         self.torque_observer = TorqueObserver()
         self._tau_cmd = np.zeros(3)          # torque commanded on the previous tick ({CoG})
+        self._momentum_model = None          # second snapshot for d/dt of the joint momentum matrix
+        self.joint_momentum = np.zeros(3)    # h of the planned joint motion ({CoG}, momentum.py)
+        self.joint_reaction = np.zeros(3)    # dh/dt fed forward ({CoG})
+        self.cog_tracker = CogOffsetTracker()    # the learned CoG offset carried by the links through a transform
+        self.cog_offset_change = np.zeros(3)     # its predicted torque change ({CoG}), a modelled external torque
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -214,6 +223,8 @@ class Controller:
         self.cfg = allocation_config(self.registry, self.desc, self.dt)
         self._obs_gain = float(self.registry.get("ATT_TORQUE_OBS_K"))
         self._obs_cog_max = float(self.registry.get("ATT_OBS_COG_MAX"))
+        self._joint_reaction_ff = bool(self.registry.get("ATT_JOINT_FF"))
+        self._cog_track = bool(self.registry.get("ATT_COG_TRACK"))
 
     def reset_integrators(self) -> None:
         self.int_pos[:] = 0.0
@@ -290,6 +301,9 @@ class Controller:
         acc = targets.acceleration
         f_ff = self.f_ex_world if not (acc[0] or acc[1] or acc[2]) else self.f_ex_world - m.mass * acc
         tau_ff = self.tau_ff
+        h = self._joint_motion(targets)
+        if h is not None:
+            tau_ff = tau_ff + self.joint_reaction
         k_obs = self._obs_gain * self.att_gain_scale    # as much slower as the attitude loop (gain_scaling)
         if k_obs > 0.0 and targets.in_air:
             # off the ground: learn the unmodelled torque and cancel it (torque_observer), also while the joints
@@ -297,10 +311,12 @@ class Controller:
             # balance (attitude gains unscaled); on a compliant chain (scaled) the moving links' momentum
             # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged).
             # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
+            obs = self.torque_observer
+            delta = self._track_cog_offset(targets, state)
             if not integrate:
-                self.torque_observer.hold(m.inertia, state.omega, k_obs)
+                self.torque_observer.hold(m.inertia, state.omega, k_obs, h)
             elif not targets.joints_still and self.att_gain_scale < 1.0:
-                self.torque_observer.forget(m.inertia, state.omega, k_obs, float(dt))
+                self.torque_observer.forget(m.inertia, state.omega, k_obs, float(dt), h)
             else:
                 limit = self.gains[pc.I_MAX_ATT] * np.diag(m.inertia)
                 # a CoG offset d gives m g d about roll/pitch whatever the inertia (20 % heavier, 3 cm off: 2.7 Nm
@@ -310,11 +326,13 @@ class Controller:
                 # the modelled external torque (-tau_ff, eq 29) is known: the observer learns only what is not
                 # modelled, else it learns the modelled torque too and the pair compensates it twice (issue 14:
                 # a plate's 3.5 N friction below the CoG tilted the robot 0.1 rad the wrong way)
-                self.torque_observer.update(m.inertia, state.omega, self._tau_cmd - self.tau_ff, float(dt), k_obs,
-                                            limit)
-            tau_ff = tau_ff - self.torque_observer.tau_hat
+                # the predicted change of the CoG offset's torque (delta) is modelled too: learned is what it misses
+                obs.update(m.inertia, state.omega, self._tau_cmd - self.tau_ff + delta, float(dt), k_obs, limit, h)
+            tau_ff = tau_ff - obs.tau_hat - delta
         else:
             self.torque_observer.reset()
+            self.cog_tracker.release()
+            self.cog_offset_change[:] = 0.0
         pc.pose_control(self.gains, m.mass, m.inertia, self.desc.gravity, state.position, state.velocity, state.R,
                         state.omega, targets.position, targets.velocity, targets.R, targets.omega, f_ff,
                         tau_ff, self.int_pos, self.int_att, float(dt), bool(integrate), w_des, w_tr, err)
@@ -335,6 +353,41 @@ class Controller:
         self._phi_cmd = phi
         self._theta_cmd = theta
         return ControlOutput(lam, phi, theta, lam_tr, theta_tr, w_des, w_tr, err, info)
+
+    def _joint_motion(self, targets: Targets):
+        """The planned joint motion's angular momentum h and its reaction dh/dt ({CoG}, momentum.py) into
+        joint_momentum / joint_reaction; returns h (None when no joint trajectory is under way or the feed-forward
+        is off: the quasi-static model alone). Holding the root still while the links swing takes dh/dt from the
+        rotors, and the torque observer's momentum balance must count h too (else it learns -dh/dt as a
+        disturbance and cancels the feed-forward, one observer time constant late)."""
+        rate, acc = targets.joint_rate, targets.joint_acc
+        m = self.model
+        if (not self._joint_reaction_ff or rate is None or acc is None or targets.joints_still
+                or len(rate) != m.q.size or m.q.size == 0):
+            self.joint_momentum[:] = 0.0
+            self.joint_reaction[:] = 0.0
+            return None
+        rate, acc = np.asarray(rate, float), np.asarray(acc, float)
+        if self._momentum_model is None or self._momentum_model.desc is not m.desc:
+            self._momentum_model = RobotModel(m.desc)     # payloads included, as the snapshot's
+        self.joint_momentum[:] = m.R_des @ (joint_momentum_matrix(m) @ rate)
+        self.joint_reaction[:] = m.R_des @ joint_reaction_torque(m, self._momentum_model, rate, acc)
+        return self.joint_momentum
+
+    def _track_cog_offset(self, targets: Targets, state: CogState) -> np.ndarray:
+        """While a joint trajectory runs, the torque change of the learned CoG offset carried by the links
+        (cog_offset.py), anchored at the trajectory's first tick; at its end the change is folded into the
+        observer's estimate (the offset at the new pose is then the observer's constant again). {CoG}."""
+        tracker, m, g = self.cog_tracker, self.model, self.desc.gravity
+        moving = self._cog_track and targets.joint_rate is not None and not targets.joints_still
+        if moving and not tracker.active:
+            tracker.anchor(m, self.torque_observer.tau_hat, state.R, g)
+        elif not moving and tracker.active:
+            self.torque_observer.tau_hat += self.cog_offset_change
+            self.torque_observer.hold(m.inertia, state.omega, self._obs_gain * self.att_gain_scale)
+            tracker.release()
+        self.cog_offset_change[:] = tracker.change(m, state.R, g) if tracker.active else 0.0
+        return self.cog_offset_change
 
     def set_module_effectiveness(self, fraction) -> None:
         """Estimated thrust fraction per module (1 healthy, 0 lost; the thrust-loss failsafe's estimate): the

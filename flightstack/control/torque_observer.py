@@ -3,9 +3,11 @@ observer, rotational part), fed forward so that a CoG offset or a mass distribut
 cancelled in about 1 / K seconds instead of by the attitude integrator (K_tau,i = 0.3 of Table 2 with K_tau,p = 15
 integrates a constant torque away with a time constant K_p / K_i = 50 s).
 
-Body-frame angular momentum L = I omega obeys dL/dt = tau_cmd + tau_ext - omega x I omega (quasi-static: I is
-constant between ticks). With P = integral of (tau_cmd - omega x I omega + tau_hat) dt the estimate
-tau_hat = K (L - L_0 - P) converges to tau_ext as a first-order lag of rate K, with no differentiation of the gyro.
+Body-frame angular momentum L = I omega + h obeys dL/dt = tau_cmd + tau_ext - omega x L, h the momentum of the
+joint motion relative to the root (flightstack/model/momentum.py; 0 when the joints are still: the quasi-static
+model). With P = integral of (tau_cmd - omega x L + tau_hat) dt the estimate tau_hat = K (L - L_0 - P) converges to
+tau_ext as a first-order lag of rate K, with no differentiation of the gyro. Without h, a joint motion's reaction
+torque dh/dt (fed forward by the controller) would be learned as a disturbance of the opposite sign.
 """
 from __future__ import annotations
 
@@ -28,27 +30,32 @@ class TorqueObserver:
         self._p[:] = 0.0
         self._l0 = None
 
-    def hold(self, inertia, omega, gain: float) -> np.ndarray:
+    @staticmethod
+    def _momentum(inertia, omega, h):
+        L = inertia @ omega
+        return L if h is None else L + h
+
+    def hold(self, inertia, omega, gain: float, h=None) -> np.ndarray:
         """Keep tau_hat (while the joints move: I changes and the internal motion's momentum is not in I omega,
         so the quasi-static balance would learn garbage), re-anchored so that `update` resumes from it."""
-        L = inertia @ omega
+        L = self._momentum(inertia, omega, h)
         if self._l0 is None:
             self._l0 = L.copy()
         if gain > 0.0:
             self._p[:] = L - self._l0 - self.tau_hat / gain
         return self.tau_hat
 
-    def forget(self, inertia, omega, gain: float, dt: float) -> np.ndarray:
+    def forget(self, inertia, omega, gain: float, dt: float, h=None) -> np.ndarray:
         """While the joints move: tau_hat relaxes to zero at the observer's rate (a CoG offset's torque turns with
         the links, so the learned value goes stale, and the moving links' own momentum is not in I omega, so
         learning would take it for a disturbance: a six-link chain's transform back diverged), re-anchored."""
         self.tau_hat *= max(0.0, 1.0 - gain * dt)
-        return self.hold(inertia, omega, gain)
+        return self.hold(inertia, omega, gain, h)
 
-    def update(self, inertia, omega, tau_cmd, dt: float, gain: float, limit) -> np.ndarray:
-        """One step: tau_hat = K (I omega - L_0 - P), then P += (tau_cmd - omega x I omega + tau_hat) dt; each
-        component of tau_hat clamped to +-limit (Nm)."""
-        L = inertia @ omega
+    def update(self, inertia, omega, tau_cmd, dt: float, gain: float, limit, h=None) -> np.ndarray:
+        """One step: tau_hat = K (L - L_0 - P), then P += (tau_cmd - omega x L + tau_hat) dt, L = I omega + h (h:
+        the joint motion's momentum, None = still); each component of tau_hat clamped to +-limit (Nm)."""
+        L = self._momentum(inertia, omega, h)
         if self._l0 is None:
             self._l0 = L.copy()
         self.tau_hat[:] = np.clip(gain * (L - self._l0 - self._p), -limit, limit)

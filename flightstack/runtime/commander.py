@@ -362,6 +362,12 @@ class Commander:
         sp = self.setpoints
         self.targets.in_air = self.airborne and self.mode in FLYING
         self.targets.joints_still = self._transform is None and not self.manip.active
+        tr = self._transform          # the planned joint rates and accelerations (joint reaction feed-forward)
+        if tr is None:
+            self.targets.joint_rate = self.targets.joint_acc = None
+        else:
+            self.targets.joint_rate = tr[0].rate(inp.now) * (tr[2] - tr[1])
+            self.targets.joint_acc = tr[0].accel(inp.now) * (tr[2] - tr[1])
         sp.armed = self.armed
         sp.on_ground = self.mode in (FlightMode.DISARMED, FlightMode.IDLE)
         # integrators: from the start of the climb (they lift a robot heavier than its model), in the air, and not
