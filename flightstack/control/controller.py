@@ -331,7 +331,7 @@ class Controller:
             tau_ff = tau_ff - obs.tau_hat - delta
         else:
             self.torque_observer.reset()
-            self.cog_tracker.release()
+            self.cog_tracker.reset()
             self.cog_offset_change[:] = 0.0
         pc.pose_control(self.gains, m.mass, m.inertia, self.desc.gravity, state.position, state.velocity, state.R,
                         state.omega, targets.position, targets.velocity, targets.R, targets.omega, f_ff,
