@@ -307,17 +307,16 @@ class Controller:
         k_obs = self._obs_gain * self.att_gain_scale    # as much slower as the attitude loop (gain_scaling)
         if k_obs > 0.0 and targets.in_air:
             # off the ground: learn the unmodelled torque and cancel it (torque_observer), also while the joints
-            # move (the torque of a CoG offset turns with the links), the joint motion's momentum h counted in
-            # its balance (ATT_JOINT_FF). Without h, on a compliant chain (attitude gains scaled) the moving
-            # links' momentum exchange would be learned as a disturbance: forgotten while they move instead (a
-            # six-link transform back diverged). Held while the integrators are frozen (allocation saturated);
-            # reset on the ground (the floor)
+            # move (the torque of a CoG offset turns with the links) on a chain stiff enough for the quasi-static
+            # balance (attitude gains unscaled); on a compliant chain (scaled) the moving links' momentum
+            # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged).
+            # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
             obs = self.torque_observer
             delta = self._track_cog_offset(targets, state)
             if not integrate:
                 self.torque_observer.hold(m.inertia, state.omega, k_obs, h)
-            elif not targets.joints_still and self.att_gain_scale < 1.0 and h is None:
-                self.torque_observer.forget(m.inertia, state.omega, k_obs, float(dt))
+            elif not targets.joints_still and self.att_gain_scale < 1.0:
+                self.torque_observer.forget(m.inertia, state.omega, k_obs, float(dt), h)
             else:
                 limit = self.gains[pc.I_MAX_ATT] * np.diag(m.inertia)
                 # a CoG offset d gives m g d about roll/pitch whatever the inertia (20 % heavier, 3 cm off: 2.7 Nm
