@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flightstack.model.momentum import segment_inertias
+from flightstack.model.momentum import segment_arrays
 
 
 def offset_from_torque(tau_cog, R_world_cog, mass: float, gravity: float) -> np.ndarray:
@@ -42,9 +42,8 @@ def offset_torque(d_cog, R_world_cog, mass: float, gravity: float) -> np.ndarray
 
 
 def segment_rotations(model) -> np.ndarray:
-    """Root-frame rotation [K,3,3] of every mass segment of `segment_inertias` (a link's, or an inter-joint's)."""
-    return np.array([model.joint_R_root[inter] if inter is not None else model.link_R_root[link]
-                     for _, _, _, link, inter in segment_inertias(model)])
+    """Root-frame rotation [K,3,3] of every mass segment of `segment_arrays` (a link's, or an inter-joint's)."""
+    return segment_arrays(model)[3]
 
 
 def offset_rows(model, R_world_cog, gravity: float) -> tuple[np.ndarray, np.ndarray]:
@@ -57,7 +56,7 @@ def offset_rows(model, R_world_cog, gravity: float) -> tuple[np.ndarray, np.ndar
 
 
 def segment_masses(model) -> np.ndarray:
-    return np.array([s[0] for s in segment_inertias(model)])
+    return segment_arrays(model)[0]
 
 
 def min_norm_moments(rows, values, masses) -> np.ndarray:
@@ -79,8 +78,7 @@ def moments_offset(model, theta, mass: float) -> np.ndarray:
 def spread_offset(model, rotations_anchor, d_root_anchor) -> np.ndarray:
     """d(q) = sum_k m_k R_k(q) R_k(q_a)^T d_a / sum_k m_k (root coordinates): the anchor's offset d_a, spread over
     the segments by mass and carried by each in its own frame, at the model's current pose."""
-    segs = segment_inertias(model)
-    masses = np.array([s[0] for s in segs])
+    masses = segment_masses(model)
     R_now = segment_rotations(model)
     local = np.einsum("kji,j->ki", rotations_anchor, np.asarray(d_root_anchor, float))     # R_k(q_a)^T d_a
     return np.einsum("k,kij,kj->i", masses, R_now, local) / masses.sum()

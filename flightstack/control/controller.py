@@ -370,8 +370,9 @@ class Controller:
         rate, acc = np.asarray(rate, float), np.asarray(acc, float)
         if self._momentum_model is None or self._momentum_model.desc is not m.desc:
             self._momentum_model = RobotModel(m.desc)     # payloads included, as the snapshot's
-        self.joint_momentum[:] = m.R_des @ (joint_momentum_matrix(m) @ rate)
-        self.joint_reaction[:] = m.R_des @ joint_reaction_torque(m, self._momentum_model, rate, acc)
+        A = joint_momentum_matrix(m)
+        self.joint_momentum[:] = m.R_des @ (A @ rate)
+        self.joint_reaction[:] = m.R_des @ joint_reaction_torque(m, self._momentum_model, rate, acc, A=A)
         return self.joint_momentum
 
     def _track_cog_offset(self, targets: Targets, state: CogState) -> np.ndarray:

@@ -24,26 +24,45 @@ from .arrays import G_PITCH_MASS, G_ROLL_MASS
 from .jacobians import joint_axes
 
 
-def segment_inertias(model) -> list[tuple[float, np.ndarray, np.ndarray, int, int | None]]:
-    """Every mass segment of the snapshot as (mass, CoM [root], inertia about its CoM [root, 3x3], link,
-    inter_joint index or None): an inter-joint j turns with the pitch of joint j, not with its yaw."""
+def segment_arrays(model):
+    """Every mass segment of the snapshot as arrays: mass [K], CoM [K,3] (root), inertia about its CoM [K,3,3]
+    (root), rotation [K,3,3] (root), link [K], inter-joint index [K] (-1: none; an inter-joint j turns with the
+    pitch of joint j, not with its yaw). Order: per link its rod, roll module, pitch module; the inter-joints;
+    the fixed extras."""
     a = model.arrays
-    out = []
-    for i in range(model.n):
-        R = model.link_R_root[i]
-        out.append((a.link_mass[i], model.link_o_root[i] + R @ a.link_com[i], R @ a.link_inertia[i] @ R.T, i, None))
-        out.append((a.gimbal[i, G_ROLL_MASS], model.roll_c_root[i], R @ a.roll_inertia[i] @ R.T, i, None))
-        out.append((a.gimbal[i, G_PITCH_MASS], model.pitch_c_root[i], R @ a.pitch_inertia[i] @ R.T, i, None))
-    for j in range(model.n - 1):
-        R = model.joint_R_root[j]
-        out.append((a.joint_mass[j], model.joint_o_root[j] + R @ a.joint_com[j], R @ a.joint_inertia[j] @ R.T,
-                    j + 1, j))
-    for k in range(a.extra_mass.shape[0]):
-        li = int(a.extra_link[k]) % model.n
-        R = model.link_R_root[li]
-        out.append((a.extra_mass[k], model.link_o_root[li] + R @ a.extra_com[k], R @ a.extra_inertia[k] @ R.T,
-                    li, None))
-    return out
+    n = model.n
+    ne = a.extra_mass.shape[0]
+    extra_link = (a.extra_link.astype(int) % n) if ne else np.zeros(0, int)
+    R_link = model.link_R_root
+    R = np.concatenate([np.repeat(R_link, 3, axis=0), model.joint_R_root, R_link[extra_link]])
+    local = np.concatenate([np.stack([a.link_inertia, a.roll_inertia, a.pitch_inertia], axis=1).reshape(-1, 3, 3),
+                            a.joint_inertia[:n - 1], a.extra_inertia[:ne]])
+    inertia = np.einsum("kab,kbc,kdc->kad", R, local, R)
+    rod = model.link_o_root + np.einsum("kab,kb->ka", R_link, a.link_com)
+    com = np.concatenate([np.stack([rod, model.roll_c_root, model.pitch_c_root], axis=1).reshape(-1, 3),
+                          model.joint_o_root + np.einsum("kab,kb->ka", model.joint_R_root, a.joint_com[:n - 1]),
+                          model.link_o_root[extra_link] + np.einsum("kab,kb->ka", R_link[extra_link],
+                                                                    a.extra_com[:ne])])
+    mass = np.concatenate([np.stack([a.link_mass, a.gimbal[:, G_ROLL_MASS], a.gimbal[:, G_PITCH_MASS]],
+                                    axis=1).reshape(-1), a.joint_mass[:n - 1], a.extra_mass[:ne]])
+    link = np.concatenate([np.repeat(np.arange(n), 3), np.arange(1, n), extra_link])
+    inter = np.concatenate([np.full(3 * n, -1), np.arange(n - 1), np.full(ne, -1)])
+    return mass, com, inertia, R, link, inter
+
+
+def segment_inertias(model) -> list[tuple[float, np.ndarray, np.ndarray, int, int | None]]:
+    """`segment_arrays` as a list of (mass, CoM, inertia, link, inter_joint index or None)."""
+    mass, com, inertia, _, link, inter = segment_arrays(model)
+    return [(float(mass[k]), com[k], inertia[k], int(link[k]), None if inter[k] < 0 else int(inter[k]))
+            for k in range(mass.size)]
+
+
+def moved_by_joints(link, inter, n_joint_axes: int) -> np.ndarray:
+    """[K, Nj] 1 where joint axis j (pitch, yaw of each joint) moves segment k relative to the root."""
+    j = np.arange(n_joint_axes) // 2
+    yaw = (np.arange(n_joint_axes) % 2) == 1
+    own = np.where(inter < 0, link, inter)[:, None]
+    return np.where(inter[:, None] < 0, j[None, :] < own, (j[None, :] < own) | ((j[None, :] == own) & ~yaw[None, :]))
 
 
 def joint_momentum_matrix(model) -> np.ndarray:
@@ -51,18 +70,12 @@ def joint_momentum_matrix(model) -> np.ndarray:
     (root coordinates). Column of joint axis u through point o, for a segment it moves:
     m (p - c) x (u x (p - o)) + I u."""
     axes, points = joint_axes(model)
-    nj = axes.shape[0]
-    A = np.zeros((3, nj))
-    c = model.cog_root
-    for mass, p, inertia, link, inter in segment_inertias(model):
-        r = p - c
-        for k in range(nj):
-            j, is_yaw = divmod(k, 2)
-            moves = (j < link) if inter is None else (j < inter or (j == inter and not is_yaw))
-            if moves:
-                u = axes[k]
-                A[:, k] += mass * np.cross(r, np.cross(u, p - points[k])) + inertia @ u
-    return A
+    mass, p, inertia, _, link, inter = segment_arrays(model)
+    mask = moved_by_joints(link, inter, axes.shape[0])
+    v = np.cross(axes[None, :, :], p[:, None, :] - points[None, :, :])              # [K, Nj, 3]
+    orbit = mass[:, None, None] * np.cross((p - model.cog_root)[:, None, :], v)
+    spin = np.einsum("kab,jb->kja", inertia, axes)
+    return np.einsum("kj,kja->aj", mask, orbit + spin)
 
 
 def joint_angular_momentum(model, q_dot) -> np.ndarray:
@@ -70,13 +83,13 @@ def joint_angular_momentum(model, q_dot) -> np.ndarray:
     return joint_momentum_matrix(model) @ np.asarray(q_dot, float)
 
 
-def joint_reaction_torque(model, shifted, q_dot, q_ddot, step: float = 1e-3) -> np.ndarray:
+def joint_reaction_torque(model, shifted, q_dot, q_ddot, step: float = 1e-3, A=None) -> np.ndarray:
     """dh/dt = A(q) q_ddot + (dA/dt) q_dot (root coordinates): the torque about the CoG that holds the root link
     still while the joints follow (q_dot, q_ddot). dA/dt q_dot is the directional derivative of A along q_dot, by a
     forward difference on `shifted`, a second RobotModel of the same description that this call updates to
-    q + step q_dot (same gimbal angles)."""
+    q + step q_dot (same gimbal angles). A: joint_momentum_matrix(model) if the caller has it."""
     qd = np.asarray(q_dot, float)
-    A = joint_momentum_matrix(model)
+    A = joint_momentum_matrix(model) if A is None else A
     tau = A @ np.asarray(q_ddot, float)
     speed = float(np.max(np.abs(qd))) if qd.size else 0.0
     if speed > 0.0:
