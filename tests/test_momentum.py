@@ -95,3 +95,17 @@ def test_no_joint_motion_no_momentum_and_the_two_body_closed_form():
     assert np.allclose(joint_axes(model)[0][-1], [0.0, 0.0, 1.0])
     closed = (Ib + mb * (M - mb) / M * float((pb - pa)[:2] @ (pb - o)[:2])) * w
     assert h[2] == pytest.approx(closed, rel=1e-9)
+
+
+@pytest.mark.parametrize("path", ROBOTS)
+def test_compiled_momentum_matrix_matches_the_numpy_one(path):
+    from flightstack.control.cog_offset import segment_rotations
+    from flightstack.model.momentum import joint_momentum_matrix_numpy, segment_arrays
+    desc = load_description(path)
+    model = RobotModel(desc)
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        model.update(rng.uniform(-1.5, 1.5, desc.n_joints), rng.uniform(-0.5, 0.5, desc.n_links),
+                     rng.uniform(-0.5, 0.5, desc.n_links))
+        np.testing.assert_allclose(joint_momentum_matrix(model), joint_momentum_matrix_numpy(model), atol=1e-13)
+        np.testing.assert_array_equal(segment_rotations(model), segment_arrays(model)[3])

@@ -42,8 +42,12 @@ def offset_torque(d_cog, R_world_cog, mass: float, gravity: float) -> np.ndarray
 
 
 def segment_rotations(model) -> np.ndarray:
-    """Root-frame rotation [K,3,3] of every mass segment of `segment_arrays` (a link's, or an inter-joint's)."""
-    return segment_arrays(model)[3]
+    """Root-frame rotation [K,3,3] of every mass segment of `segment_arrays` (a link's, or an inter-joint's), the
+    same order, without the rest of the segment arrays (every tick of a transform)."""
+    a = model.arrays
+    extra_link = a.extra_link.astype(np.int64) % model.n
+    return np.concatenate([np.repeat(model.link_R_root, 3, axis=0), model.joint_R_root,
+                           model.link_R_root[extra_link]])
 
 
 def offset_rows(model, R_world_cog, gravity: float) -> tuple[np.ndarray, np.ndarray]:

@@ -19,6 +19,7 @@ Root coordinates throughout (rotate by R_des into {CoG}); joint vector q = [q1_p
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from .arrays import G_PITCH_MASS, G_ROLL_MASS
 from .jacobians import joint_axes
@@ -65,10 +66,10 @@ def moved_by_joints(link, inter, n_joint_axes: int) -> np.ndarray:
     return np.where(inter[:, None] < 0, j[None, :] < own, (j[None, :] < own) | ((j[None, :] == own) & ~yaw[None, :]))
 
 
-def joint_momentum_matrix(model) -> np.ndarray:
+def joint_momentum_matrix_numpy(model) -> np.ndarray:
     """A(q) (3 x 2(N-1)): the angular momentum about the CoG of the joint motion, h = A q_dot, root held still
     (root coordinates). Column of joint axis u through point o, for a segment it moves:
-    m (p - c) x (u x (p - o)) + I u."""
+    m (p - c) x (u x (p - o)) + I u. Plain numpy over `segment_arrays` (the oracle of the compiled kernel)."""
     axes, points = joint_axes(model)
     mass, p, inertia, _, link, inter = segment_arrays(model)
     mask = moved_by_joints(link, inter, axes.shape[0])
@@ -76,6 +77,75 @@ def joint_momentum_matrix(model) -> np.ndarray:
     orbit = mass[:, None, None] * np.cross((p - model.cog_root)[:, None, :], v)
     spin = np.einsum("kab,jb->kja", inertia, axes)
     return np.einsum("kj,kja->aj", mask, orbit + spin)
+
+
+@njit(cache=True)
+def _add_segment(A, mass, p, R, inertia_local, owner, inter, joint_R, joint_o, joint_offset, cog):
+    """Add one segment's columns m (p - c) x (u x (p - o)) + R I R^T u for every joint axis that moves it."""
+    I = R @ inertia_local @ R.T
+    r = p - cog
+    for k in range(A.shape[1]):
+        j, yaw = k // 2, k % 2
+        if inter < 0:
+            moves = j < owner
+        else:
+            moves = j < inter or (j == inter and yaw == 0)
+        if not moves:
+            continue
+        Rj = joint_R[j]
+        if yaw == 0:
+            u = Rj[:, 1].copy()
+            o = joint_o[j].copy()
+        else:
+            u = Rj[:, 2].copy()
+            o = joint_o[j] + Rj[:, 0] * joint_offset[j]
+        d = p - o
+        v0, v1, v2 = u[1] * d[2] - u[2] * d[1], u[2] * d[0] - u[0] * d[2], u[0] * d[1] - u[1] * d[0]
+        A[0, k] += mass * (r[1] * v2 - r[2] * v1) + I[0, 0] * u[0] + I[0, 1] * u[1] + I[0, 2] * u[2]
+        A[1, k] += mass * (r[2] * v0 - r[0] * v2) + I[1, 0] * u[0] + I[1, 1] * u[1] + I[1, 2] * u[2]
+        A[2, k] += mass * (r[0] * v1 - r[1] * v0) + I[2, 0] * u[0] + I[2, 1] * u[1] + I[2, 2] * u[2]
+
+
+@njit(cache=True)
+def momentum_matrix_kernel(link_R, link_o, joint_R, joint_o, roll_c, pitch_c, link_mass, link_com, link_inertia,
+                           roll_mass, roll_inertia, pitch_mass, pitch_inertia, joint_mass, joint_com, joint_inertia,
+                           joint_offset, extra_link, extra_mass, extra_com, extra_inertia, cog, A):
+    """A(q) into A (3 x 2(N-1)), the segments of `segment_arrays` (gimbal modules with their link's rotation)."""
+    A[:, :] = 0.0
+    n = link_R.shape[0]
+    for i in range(n):
+        R = link_R[i]
+        _add_segment(A, link_mass[i], link_o[i] + R @ link_com[i], R, link_inertia[i], i, -1, joint_R, joint_o,
+                     joint_offset, cog)
+        _add_segment(A, roll_mass[i], roll_c[i], R, roll_inertia[i], i, -1, joint_R, joint_o, joint_offset, cog)
+        _add_segment(A, pitch_mass[i], pitch_c[i], R, pitch_inertia[i], i, -1, joint_R, joint_o, joint_offset, cog)
+    for j in range(n - 1):
+        R = joint_R[j]
+        _add_segment(A, joint_mass[j], joint_o[j] + R @ joint_com[j], R, joint_inertia[j], j + 1, j, joint_R,
+                     joint_o, joint_offset, cog)
+    for k in range(extra_mass.shape[0]):
+        li = extra_link[k] % n
+        R = link_R[li]
+        _add_segment(A, extra_mass[k], link_o[li] + R @ extra_com[k], R, extra_inertia[k], li, -1, joint_R,
+                     joint_o, joint_offset, cog)
+
+
+def joint_momentum_matrix(model) -> np.ndarray:
+    """A(q) (3 x 2(N-1)): the angular momentum about the CoG of the joint motion, h = A q_dot, root held still
+    (root coordinates); the compiled kernel of `joint_momentum_matrix_numpy`."""
+    a = model.arrays
+    n = model.n
+    A = np.zeros((3, 2 * (n - 1)))
+    if n < 2:
+        return A
+    momentum_matrix_kernel(model.link_R_root, model.link_o_root, model.joint_R_root, model.joint_o_root,
+                           model.roll_c_root, model.pitch_c_root, a.link_mass, a.link_com, a.link_inertia,
+                           np.ascontiguousarray(a.gimbal[:, G_ROLL_MASS]), a.roll_inertia,
+                           np.ascontiguousarray(a.gimbal[:, G_PITCH_MASS]), a.pitch_inertia, a.joint_mass,
+                           a.joint_com, a.joint_inertia, a.joint_offset, a.extra_link.astype(np.int64),
+                           a.extra_mass, a.extra_com.reshape(-1, 3), a.extra_inertia.reshape(-1, 3, 3),
+                           model.cog_root, A)
+    return A
 
 
 def joint_angular_momentum(model, q_dot) -> np.ndarray:
