@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from flightstack.control.linalg import cross3
 from flightstack.model.momentum import segment_arrays
 
 
@@ -32,13 +33,13 @@ def offset_from_torque(tau_cog, R_world_cog, mass: float, gravity: float) -> np.
     """d ({CoG}) with M d x g = tau, g = R^T (0, 0, -gravity) the gravity in {CoG}: the minimum-norm solution, the
     part of tau about gravity's own axis (no CoG offset makes it) left out: d = g x tau / (M |g|^2)."""
     g = np.asarray(R_world_cog, float).T @ np.array([0.0, 0.0, -gravity])
-    return np.cross(g, np.asarray(tau_cog, float)) / (mass * float(g @ g))
+    return cross3(g, np.asarray(tau_cog, float)) / (mass * float(g @ g))
 
 
 def offset_torque(d_cog, R_world_cog, mass: float, gravity: float) -> np.ndarray:
     """tau = M d x g ({CoG}): gravity's torque about the modelled CoG of a mass M whose CoG is at d from it."""
     g = np.asarray(R_world_cog, float).T @ np.array([0.0, 0.0, -gravity])
-    return mass * np.cross(np.asarray(d_cog, float), g)
+    return mass * cross3(np.asarray(d_cog, float), g)
 
 
 def segment_rotations(model) -> np.ndarray:
