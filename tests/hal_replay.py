@@ -27,7 +27,13 @@ def record_flight() -> dict:
     from params.robot_description import load_description
     from tools.sitl.inprocess import InProcessSitl
 
-    s = InProcessSitl(load_description(), ParameterRegistry(), seed=SEED)
+    registry = ParameterRegistry()
+    # the fixture's flight predates the joint reaction feed-forward and the CoG offset tracker (issue 11 item 3,
+    # cogxf), which change the transform's commands by design; off, the controller computes what it did then, so
+    # the digests still prove the HAL boundary changes no bit
+    registry.set("ATT_JOINT_FF", 0)
+    registry.set("ATT_COG_TRACK", 0)
+    s = InProcessSitl(load_description(), registry, seed=SEED)
     commands, truth = hashlib.sha256(), hashlib.sha256()
     n = [0]
     read_command = s._read_command

@@ -94,8 +94,21 @@ def test_transform_with_the_robot_20_percent_heavier_and_a_3_cm_cog_offset(cog3)
     _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back"])
     hover = r["phases"]["hover_start"]
     assert max(hover["rms_pos_err_m"]) < 0.03 and max(hover["rms_att_err_rad"]) < 0.03
-    assert max(r["rms_pos_err_m"]) < 0.07 and max(r["rms_att_err_rad"]) < 0.15   # transform phases
+    # the transform phases within the paper's real-robot RMS (the scenario's criteria): the CoG offset is carried
+    # by the links as they turn (control/cog_offset.py) and the joint motion's reaction fed forward (model/
+    # momentum.py); before, the offset's torque swung 2.2 Nm within the 10 s while the observer relearned it
+    assert r["passed"], r["criteria"]
     assert r["transform_joint_err_rad"] < 0.05 and r["transform_back_joint_err_rad"] < 0.05
+
+
+@pytest.mark.sitl
+def test_transform_with_a_3_cm_cog_offset_meets_the_papers_attitude_rms_with_the_realistic_profile(cog3):
+    # seed 2, the realistic world: attitude RMS (0.0020, 0.0051, 0.0022) rad against the paper's real robot
+    # (0.04, 0.03, 0.04); it was (0.037-0.064) roll on seeds 0-4 with the offset's torque a {CoG} constant
+    r = run_scenario(SitlOptions(scenario="transform", seed=2, sim_robot=cog3))
+    _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back", "hover_normal"])
+    assert r["passed"], r["criteria"]
+    assert max(r["rms_att_err_rad"]) < 0.02
 
 
 @pytest.mark.sitl
