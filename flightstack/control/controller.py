@@ -309,18 +309,14 @@ class Controller:
             # off the ground: learn the unmodelled torque and cancel it (torque_observer), also while the joints
             # move (the torque of a CoG offset turns with the links) on a chain stiff enough for the quasi-static
             # balance (attitude gains unscaled); on a compliant chain (scaled) the moving links' momentum
-            # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged),
-            # or held while the CoG offset tracker carries what was learned through the motion (ATT_COG_TRACK).
+            # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged).
             # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
             obs = self.torque_observer
             delta = self._track_cog_offset(targets, state)
             if not integrate:
                 self.torque_observer.hold(m.inertia, state.omega, k_obs, h)
             elif not targets.joints_still and self.att_gain_scale < 1.0:
-                if self.cog_tracker.active:     # the learned offset is carried by the links (cog_offset.py)
-                    obs.hold(m.inertia, state.omega, k_obs, h)
-                else:
-                    obs.forget(m.inertia, state.omega, k_obs, float(dt), h)
+                self.torque_observer.forget(m.inertia, state.omega, k_obs, float(dt), h)
             else:
                 limit = self.gains[pc.I_MAX_ATT] * np.diag(m.inertia)
                 # a CoG offset d gives m g d about roll/pitch whatever the inertia (20 % heavier, 3 cm off: 2.7 Nm
