@@ -147,3 +147,25 @@ def test_the_controller_feeds_the_planned_joint_motions_reaction_forward():
     assert np.linalg.norm(expected) > 0.05
     np.testing.assert_allclose(on - off, expected, atol=1e-12)
     np.testing.assert_array_equal(still, off)
+
+
+def test_no_joint_reaction_feed_forward_on_a_compliant_chain():
+    """The six-link chain's attitude gains are scaled below its joint modes (gain_scaling): its joints do not
+    follow the plan rigidly, and the planned reaction is not fed forward there (measured worse in SITL)."""
+    from flightstack.control.controller import Controller, Targets
+    from flightstack.parameters import ParameterRegistry
+    from params.robot_description import load_description
+    desc = load_description("params/robots/dragon_hex.yaml")
+    q = np.array(desc.pose("normal").q, float)
+    out = []
+    for ff in (0, 1):
+        reg = ParameterRegistry()
+        reg.set("ATT_JOINT_FF", ff)
+        c = Controller(desc, reg)
+        c.update_model(q, np.zeros(desc.n_links), np.zeros(desc.n_links))
+        tg = Targets.hold(np.zeros(3))
+        tg.joints_still, tg.joint_rate, tg.joint_acc = False, np.full(desc.n_joints, 0.1), np.full(desc.n_joints, 0.2)
+        cs = c.cog_state(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
+        out.append(c.step(cs, tg, 0.01).w_des.copy())
+        assert c.att_gain_scale < 1.0 and not c.joint_reaction.any()
+    np.testing.assert_array_equal(out[0], out[1])

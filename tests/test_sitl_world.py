@@ -123,9 +123,10 @@ def test_six_and_three_link_descriptions_hover_and_transform(robot):
     # lambda as the lab's stack does) lets its stage-2 thrust part up to 3 N from stage 1 while the joints move
     # (roll RMS 0.114 rad, max tilt 0.45 rad; 0.071 / 0.27 with the gap capped at Delta-lambda: an open question
     # of issue 12, not settled by loosening the allocation here). The joint reaction feed-forward and the CoG
-    # offset tracker (issue 11 item 3) do not cure it: 0.113 / 0.499 with them, 0.108 / 0.432 without (seed 5);
-    # every variant meets the 0.4 rad attitude-error clamp during the transform, the oscillation near 2.5 Hz
-    # (gyro 1-3 Hz power 0.46 rad^2/s^2 against 4e-5 on the quad) is another mechanism, still open
+    # offset tracker (issue 11 item 3) do not cure it and stay off on this compliant chain: with them 0.113 /
+    # 0.499 and the hover after 0.059 rad, with the feed-forward alone a crash at landing; every variant meets the
+    # 0.4 rad attitude-error clamp during the transform: the oscillation near 2.5 Hz (gyro 1-3 Hz power 0.46
+    # rad^2/s^2 against 4e-5 on the quad) is another mechanism, still open
     assert max(r["rms_pos_err_m"]) < 0.07 and max(r["rms_att_err_rad"]) < 0.14, r["criteria"]
     back = r["phases"]["hover_normal"]
     assert max(back["rms_pos_err_m"]) < 0.03 and max(back["rms_att_err_rad"]) < 0.05

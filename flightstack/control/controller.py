@@ -362,8 +362,12 @@ class Controller:
         disturbance and cancels the feed-forward, one observer time constant late)."""
         rate, acc = targets.joint_rate, targets.joint_acc
         m = self.model
+        # only on a chain stiff enough to follow its joint trajectory as planned (attitude gains unscaled, as for
+        # the observer's learning below): on a compliant one (gain_scaling) the joints swing on their servos'
+        # compliance, and the planned reaction is not the one that happens (six-link transform, seed 5: with it
+        # the hover after the way back 0.059 rad RMS instead of 0.049, and alone it crashed at landing)
         if (not self._joint_reaction_ff or rate is None or acc is None or targets.joints_still
-                or len(rate) != m.q.size or m.q.size == 0):
+                or len(rate) != m.q.size or m.q.size == 0 or self.att_gain_scale < 1.0):
             self.joint_momentum[:] = 0.0
             self.joint_reaction[:] = 0.0
             return None
@@ -380,7 +384,10 @@ class Controller:
         (cog_offset.py), anchored at the trajectory's first tick; at its end the change is folded into the
         observer's estimate (the offset at the new pose is then the observer's constant again). {CoG}."""
         tracker, m, g = self.cog_tracker, self.model, self.desc.gravity
-        moving = self._cog_track and targets.joint_rate is not None and not targets.joints_still
+        # on a compliant chain the observer forgets during joint motion (no estimate to carry); there the tracker
+        # with the observer holding made the six-link transform's hover after worse (0.059 vs 0.049 rad)
+        moving = (self._cog_track and targets.joint_rate is not None and not targets.joints_still
+                  and self.att_gain_scale >= 1.0)
         if moving and not tracker.active:
             tracker.anchor(m, self.torque_observer.tau_hat, state.R, g)
         elif not moving and tracker.active:
