@@ -94,8 +94,21 @@ def test_transform_with_the_robot_20_percent_heavier_and_a_3_cm_cog_offset(cog3)
     _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back"])
     hover = r["phases"]["hover_start"]
     assert max(hover["rms_pos_err_m"]) < 0.03 and max(hover["rms_att_err_rad"]) < 0.03
-    assert max(r["rms_pos_err_m"]) < 0.07 and max(r["rms_att_err_rad"]) < 0.15   # transform phases
+    # the transform phases within the paper's real-robot RMS (the scenario's criteria): the CoG offset is carried
+    # by the links as they turn (control/cog_offset.py) and the joint motion's reaction fed forward (model/
+    # momentum.py); before, the offset's torque swung 2.2 Nm within the 10 s while the observer relearned it
+    assert r["passed"], r["criteria"]
     assert r["transform_joint_err_rad"] < 0.05 and r["transform_back_joint_err_rad"] < 0.05
+
+
+@pytest.mark.sitl
+def test_transform_with_a_3_cm_cog_offset_meets_the_papers_attitude_rms_with_the_realistic_profile(cog3):
+    # seed 2, the realistic world: attitude RMS (0.0020, 0.0051, 0.0022) rad against the paper's real robot
+    # (0.04, 0.03, 0.04); it was (0.037-0.064) roll on seeds 0-4 with the offset's torque a {CoG} constant
+    r = run_scenario(SitlOptions(scenario="transform", seed=2, sim_robot=cog3))
+    _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back", "hover_normal"])
+    assert r["passed"], r["criteria"]
+    assert max(r["rms_att_err_rad"]) < 0.02
 
 
 @pytest.mark.sitl
@@ -109,7 +122,11 @@ def test_six_and_three_link_descriptions_hover_and_transform(robot):
     # six-link chain's attitude loop is slowed below its joint modes, and Alg. 1 (sec. 3.6.1, stopping at 2 Delta-
     # lambda as the lab's stack does) lets its stage-2 thrust part up to 3 N from stage 1 while the joints move
     # (roll RMS 0.114 rad, max tilt 0.45 rad; 0.071 / 0.27 with the gap capped at Delta-lambda: an open question
-    # of issue 12, not settled by loosening the allocation here)
+    # of issue 12, not settled by loosening the allocation here). The joint reaction feed-forward and the CoG
+    # offset tracker (issue 11 item 3) do not cure it and stay off on this compliant chain: with them 0.113 /
+    # 0.499 and the hover after 0.059 rad, with the feed-forward alone a crash at landing; every variant meets the
+    # 0.4 rad attitude-error clamp during the transform: the oscillation near 2.5 Hz (gyro 1-3 Hz power 0.46
+    # rad^2/s^2 against 4e-5 on the quad) is another mechanism, still open
     assert max(r["rms_pos_err_m"]) < 0.07 and max(r["rms_att_err_rad"]) < 0.14, r["criteria"]
     back = r["phases"]["hover_normal"]
     assert max(back["rms_pos_err_m"]) < 0.03 and max(back["rms_att_err_rad"]) < 0.05
