@@ -4,8 +4,13 @@ and the spread offset's prediction against the CoG of a description whose link m
 import numpy as np
 import pytest
 
-from flightstack.control.cog_offset import (CogOffsetTracker, offset_from_torque, offset_torque, segment_rotations,
-                                            spread_offset)
+from flightstack.control.cog_offset import (
+    CogOffsetTracker,
+    offset_from_torque,
+    offset_torque,
+    segment_rotations,
+    spread_offset,
+)
 from flightstack.model.robot_model import RobotModel
 from params.frames import rot_from_rpy
 from params.robot_description import load_description

@@ -6,8 +6,12 @@ import numpy as np
 import pytest
 
 from flightstack.model.jacobians import joint_axes
-from flightstack.model.momentum import (joint_angular_momentum, joint_momentum_matrix, joint_reaction_torque,
-                                       segment_inertias)
+from flightstack.model.momentum import (
+    joint_angular_momentum,
+    joint_momentum_matrix,
+    joint_reaction_torque,
+    segment_inertias,
+)
 from flightstack.model.robot_model import RobotModel
 from params.robot_description import load_description
 from sim_bridge.model import ModelOptions, build_model
