@@ -133,7 +133,7 @@ def test_commands_in_the_wrong_state_are_refused_and_change_nothing():
 
 
 def test_open_close_contact_plan_mass_hold_release():
-    rig = Rig()
+    rig = Rig(sets=(("GRASP_TQ_TRACK_T", 0.0),))      # the bare hold offsets (the torque tracking: its own test)
     rig.hover()
     assert rig.cmd.grasp(0.0).result == MAV_RESULT_ACCEPTED
     assert rig.seq.phase == PHASE_APPROACH
@@ -155,13 +155,22 @@ def test_open_close_contact_plan_mass_hold_release():
     assert rig.seq.step_name == "contact" and rig.seq.phase == PHASE_CONTACT and rig.seq.contact
     # the yaw servos held at the contact angles plus the planned torques over their stiffness; pitch unchanged
     kp, lim = rig.desc.joint_servo.kp, rig.reg.get("GRASP_SERVO_FRAC") * rig.desc.joint_servo.max_torque
-    tau = np.clip(rig.seq.tau_planned[[1, 3, 5]], -lim, lim)      # within the servo's torque (q2 is limited)
-    assert np.allclose(rig.cmd.q_cmd[[1, 3, 5]], rig.q_fixed[[1, 3, 5]] + tau / kp)
+    tau = rig.seq.tau_planned[[1, 3, 5]]
+    # eq 102's bound: the whole plan scaled so that its largest joint torque (q2 here) is the servo's bound
+    assert np.abs(tau).max() == pytest.approx(lim, rel=1e-9)
+    hi = np.array([rig.desc.joints[j // 2].yaw_limit[1] for j in (1, 3, 5)])
+    # never beyond the joint limit (q2_yaw holds pi/2 of the open form, 0.01 rad inside its 1.58 limit)
+    assert np.allclose(rig.cmd.q_cmd[[1, 3, 5]], np.minimum(rig.q_fixed[[1, 3, 5]] + tau / kp, hi))
+    assert rig.cmd.q_cmd[3] == pytest.approx(hi[1])
     assert np.allclose(rig.cmd.q_cmd[[0, 2, 4]], rig.q_fixed[[0, 2, 4]])
     q_held = rig.cmd.q_cmd.copy()
     plan = plan_internal_wrench(grasp_geometry(rig.ctl.model), rig.reg.get("GRASP_FC_REF"),
                                 rig.reg.get("GRASP_W1"), rig.reg.get("GRASP_W2"))
-    assert np.allclose(rig.ctl.f_in, plan.f_in_link, atol=1e-9) and np.abs(plan.F_in).max() > 0.1
+    k = lim / np.abs(plan.tau_planned[[1, 3, 5]]).max()
+    assert k < 1.0 and rig.seq.f_c_plan == pytest.approx(k * rig.reg.get("GRASP_FC_REF"), rel=1e-9)
+    assert np.allclose(rig.seq.tau_planned, k * plan.tau_planned, atol=1e-9)
+    assert np.allclose(rig.seq.tau_joint_only, k * plan.tau_joint_only, atol=1e-9)
+    assert np.allclose(rig.ctl.f_in, k * plan.f_in_link, atol=1e-9) and np.abs(plan.F_in).max() > 0.1
     F_root = np.einsum("nij,nj->ni", rig.ctl.model.link_R_root, rig.ctl.f_in).reshape(-1)
     assert np.abs(internal_wrench_constraint(rig.ctl.model.rotor_p_root - rig.ctl.model.cog_root) @ F_root).max() \
         < 1e-9                                    # eqs 70-71: no net wrench
@@ -185,7 +194,7 @@ def test_open_close_contact_plan_mass_hold_release():
     tel = VehicleTelemetry()
     rig.seq.fill_telemetry(tel)
     assert tel.grasp_phase == PHASE_HOLD and tel.grasp_contact and tel.grasp_object_mass == rig.seq.object_mass
-    assert tel.grasp_contact_force == 10.0 and max(tel.grasp_internal_force_norm) > 0.1
+    assert tel.grasp_contact_force == pytest.approx(10.0 * k) and max(tel.grasp_internal_force_norm) > 0.1
     # transport: the hold target moves in GRASP
     assert rig.cmd.hold(0.3, 0.0, 1.2, None).result == MAV_RESULT_ACCEPTED
     # release: no internal wrench, no payload, the form reopens, back to HOVER
@@ -251,7 +260,49 @@ def test_contact_force_ramp_scales_the_plan_linearly():
     rig.to_contact()
     assert not rig.ctl.f_in.any()                 # the contact tick: f_c^ref x 0
     rig.run_until(lambda: False, 0.5)
-    half = rig.ctl.f_in.copy()
+    half, f_half = rig.ctl.f_in.copy(), rig.seq.f_c_plan
     rig.run_until(lambda: False, 0.6)
-    full = rig.ctl.f_in.copy()
-    assert np.abs(full).max() > 0.1 and np.allclose(half, 0.5 * full, rtol=0.03, atol=1e-3)
+    full, f_full = rig.ctl.f_in.copy(), rig.seq.f_c_plan
+    # halfway f_c^ref / 2; at the end f_c^ref, scaled down to the joint torque bound (eq 102)
+    assert f_half == pytest.approx(5.0, rel=0.03) and f_half < f_full <= 10.0
+    assert np.abs(full).max() > 0.1 and np.allclose(half, f_half / f_full * full, rtol=0.03, atol=1e-3)
+
+
+def test_hold_tracks_the_planned_torques_through_a_compliant_chain():
+    """Once the grasp squeezes, the contacts and links give and the joints close further: a position servo held at
+    the contact angle plus tau / kp then presses with only part of tau. Here the chain gives 1/(1.5 kp) rad per
+    Nm, so the bare offsets would give 60 % of the plan; the tracking (GRASP_TQ_TRACK_T) brings every joint that
+    is not at its limit to its planned torque, and the one at its limit (q2_yaw, pi/2 in the open form) is held at
+    the limit without wind-up. This chain is soft, 4 cm of give at the end effectors: the slip detection's gap is
+    widened to match.
+    """
+    rig = Rig(sets=(("GRASP_SLIP_GAP", 0.1),))
+    rig.to_contact()
+    kp, yaw = rig.desc.joint_servo.kp, [1, 3, 5]
+    k_chain = 1.5 * kp
+    hi = rig.desc.joints[1].yaw_limit[1]
+
+    def servo_step():
+        tau = kp * (rig.cmd.q_cmd - rig.q_fixed) / (1.0 + kp / k_chain)    # the servo spring against the chain
+        rig.q_offset[yaw] = tau[yaw] / k_chain
+        rig.torque[yaw] = tau[yaw]
+        rig.tick()
+    servo_step()
+    bare = rig.torque.copy()
+    for _ in range(300):
+        servo_step()
+    planned = rig.seq.tau_planned
+    assert bare[1] == pytest.approx(0.6 * planned[1], rel=0.05)          # what the bare offsets gave
+    for j in (1, 5):
+        assert rig.torque[j] == pytest.approx(planned[j], rel=1e-3)
+    assert rig.cmd.q_cmd[3] == pytest.approx(hi) and rig.torque[3] < planned[3]
+    # the stuck-servo failsafe compares q_cmd with q_meas: the tracking keeps them within the torque bound's offset
+    lim = rig.reg.get("GRASP_SERVO_FRAC") * rig.desc.joint_servo.max_torque
+    q_meas = rig.q_fixed + rig.q_offset
+    assert np.abs(rig.cmd.q_cmd - q_meas).max() <= 2 * lim / kp
+    # switched off: the hold angles stop moving
+    rig.reg.set("GRASP_TQ_TRACK_T", 0.0)
+    q_before = rig.cmd.q_cmd.copy()
+    rig.torque[yaw] = 0.0
+    rig.tick()
+    assert np.allclose(rig.cmd.q_cmd, q_before)

@@ -325,4 +325,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "this fraction of the servo's max torque (below the overload failsafe's FS_SERVO_TQ)."),
     P("GRASP_FC_RAMP", 0.0, 0.0, 5.0, "s", "The contact force of the plan (and with it the internal wrench and the "
       "servo offsets) ramps from 0 to f_c^ref over this time after the contact (0 = a step)."),
+    # ---- issue 13 (grasp3): the held squeeze follows the plan
+    P("GRASP_TQ_TRACK_T", 0.2, 0.0, 5.0, "s", "While holding, the yaw servos' hold angles are corrected so that the "
+      "torque each servo reports reaches the planned one, with this time constant (0 = off: the contact angles plus "
+      "tau / kp only). The grasp is a closed chain: once it squeezes, the contacts and links give and the joints "
+      "close further, so the bare offsets press with ~60 % of the plan (SITL, issue 13)."),
 )

@@ -26,6 +26,7 @@ import math
 import numpy as np
 
 from flightstack.grasp.config import GraspConfig, ObserverConfig
+from flightstack.grasp.esc_model import produced_module_thrust
 from flightstack.grasp.mass_estimation import MassEstimator
 from flightstack.grasp.observer import WrenchObserver
 from flightstack.grasp.payload import GRASPED_OBJECT, remove_object, set_object_mass
@@ -78,6 +79,8 @@ class GraspSequence:
         self.step_name = "idle"
         self.method = METHOD_THRUST_ASSISTED
         self.f_c_ref = self.cfg.f_c_ref
+        self.f_c_plan = 0.0             # the contact force planned this tick (f_c_ref, ramped and torque-limited)
+        self._dq_track = np.zeros(nj)   # hold-angle corrections of the torque tracking (GRASP_TQ_TRACK_T)
         self.contact = False
         self.object_mass = 0.0          # mass of the object in the model (kg)
         self.mass_estimate = 0.0        # Alg. 2's running maximum (kg)
@@ -98,6 +101,8 @@ class GraspSequence:
         self._fz_free: float | None = None      # w^_z averaged while free of the object (PRE_GRASP_AVG_S)
         self._offset_pre = 0.0
         self._now = 0.0
+        self._voltage: float | None = None      # battery voltage of this tick (the ESC model of the observer)
+        self._fans = desc.links[0].gimbal.fans.count
 
     # ------------------------------------------------------------------ helpers
     def _refresh(self) -> None:
@@ -115,6 +120,7 @@ class GraspSequence:
         self.slip_gap = float(g("GRASP_SLIP_GAP"))
         self.servo_frac = float(g("GRASP_SERVO_FRAC"))
         self.fc_ramp = float(g("GRASP_FC_RAMP"))
+        self.tq_track_t = float(g("GRASP_TQ_TRACK_T"))
 
     @property
     def active(self) -> bool:
@@ -158,6 +164,7 @@ class GraspSequence:
         """No internal wrench and no payload from this tick on (release, slip, disarm)."""
         self.ctl.set_internal_forces(self._zero_f)
         self.f_in_norm[:] = 0.0
+        self.f_c_plan = 0.0
         self.contact = False
         self._alg2 = None
         if any(p.name == GRASPED_OBJECT for p in model.desc.payloads):
@@ -214,6 +221,7 @@ class GraspSequence:
     def step(self, cmd, model, inp) -> None:
         """Joint targets, contact and slip detection, the internal-wrench plan of this tick (measured joints)."""
         self._now = inp.now
+        self._voltage = inp.battery_v
         self._refresh()
         if inp.servo_torque is not None:
             self.tau_measured[:] = inp.servo_torque
@@ -236,7 +244,7 @@ class GraspSequence:
             if self._slipped(model):
                 self._drop(cmd, model)
             else:
-                self._plan(model, cmd)
+                self._plan(model, cmd, inp)
         elif step == "reopen":
             if self._joint_move(cmd):
                 self._go("idle")
@@ -269,6 +277,7 @@ class GraspSequence:
         self.contact = True
         self._q_hold = np.array(inp.q_meas if inp.q_meas is not None else cmd.q_cmd, dtype=float)
         self._t_contact = self._now
+        self._dq_track[:] = 0.0
         self._gap0 = end_effector_gap(model, self.contacts)
         self._alg2 = MassEstimator(self.cfg.t_max, self.desc.gravity)
         # the offset of eq 105 is the pre-grasp estimate (the model error of the free robot, as the lab's planner
@@ -277,29 +286,48 @@ class GraspSequence:
         self._go("contact")
         self._say(SEVERITY_INFO, f"Grasp: contact (inner yaw joint torque {sensed:.2f} Nm), joints held, "
                                  f"estimating the object mass")
-        self._plan(model, cmd)
+        self._plan(model, cmd, inp)
 
     def _slipped(self, model) -> bool:
         """The end effectors closed in by GRASP_SLIP_GAP from their gap at contact: nothing holds them apart."""
         return end_effector_gap(model, self.contacts) < self._gap0 - self.slip_gap
 
-    def _plan(self, model, cmd) -> None:
+    def _plan(self, model, cmd, inp) -> None:
         """Eqs 90-97 on this tick's snapshot; the internal forces go to this tick's allocation (eqs 73-74) unless
         the grasp is joint-only (then only the planned torques are reported).
 
         The yaw joints share the squeeze with the thrust as planned: the position servos (stiffness kp of the
         description) are held at the contact angles plus tau / kp, tau the planned joint torque (thrust-assisted)
-        or the joint-only one, limited to GRASP_SERVO_FRAC of the servo's max torque. Held at the bare contact
-        angles they would press with only the contact-detection torque, and a 0.32 kg box slid out on the
-        first climb (SITL, issue 13)."""
+        or the joint-only one. Held at the bare contact angles they would press with only the contact-detection
+        torque, and a 0.32 kg box slid out on the first climb (SITL, issue 13).
+
+        Joint torque bound (eq 102, tau_max = GRASP_SERVO_FRAC of the servo's max torque): eqs 90-93 are linear in
+        f_c^ref, so when a joint's planned torque exceeds the bound the whole plan (contact force, internal forces,
+        every torque) is scaled down to it; clipping that one joint instead leaves torques that no contact force
+        balances, and the grasp then squeezes with less than either (SITL cylinder: 6 N of a 10 N plan).
+        Torque tracking (GRASP_TQ_TRACK_T): each hold angle is corrected until its servo reports the planned
+        torque (see the parameter)."""
         p = self.planner
         # the contact force ramps in over GRASP_FC_RAMP from the contact (eqs 90-93 are linear in f_c^ref): a step
         # of the internal wrench is a step for the gimbals, whose lag the observer would see as an external force
         ramp = min(1.0, (self._now - self._t_contact) / self.fc_ramp) if self.fc_ramp > 0 else 1.0
-        ok = p.plan(model, self.f_c_ref * ramp, self.cfg.w1, self.cfg.w2)
+        f_c = self.f_c_ref * ramp
+        ok = p.plan(model, f_c, self.cfg.w1, self.cfg.w2)
+        assisted = ok and self.method == METHOD_THRUST_ASSISTED
+        js = self.desc.joint_servo
+        lim = self.servo_frac * js.max_torque
+        if ok:
+            used = p.tau_planned if assisted else p.tau_joint_only
+            worst = max(abs(float(used[j])) for j in self.yaw_joints)
+            if worst > lim:
+                k = lim / worst
+                p.tau_planned *= k
+                p.tau_joint_only *= k
+                p.f_in_link *= k
+                f_c *= k
+        self.f_c_plan = f_c if ok else 0.0
         self.tau_planned[:] = p.tau_planned
         self.tau_joint_only[:] = p.tau_joint_only
-        assisted = ok and self.method == METHOD_THRUST_ASSISTED
         if assisted:
             self.ctl.set_internal_forces(p.f_in_link)
             self.f_in_norm[:] = np.linalg.norm(p.f_in_link, axis=1)
@@ -308,10 +336,20 @@ class GraspSequence:
             self.f_in_norm[:] = 0.0
         if ok:
             tau = self.tau_planned if assisted else self.tau_joint_only
-            js = self.desc.joint_servo
-            lim = self.servo_frac * js.max_torque
+            track = self.tq_track_t > 0 and inp is not None and inp.servo_torque is not None
+            k = min(1.0, inp.dt / self.tq_track_t) / js.kp if track else 0.0
             for j in self.yaw_joints:
-                cmd.q_cmd[j] = self._q_hold[j] + min(max(float(tau[j]), -lim), lim) / js.kp
+                base = self._q_hold[j] + min(max(float(tau[j]), -lim), lim) / js.kp
+                d = self._dq_track[j]
+                if track:   # integral correction of the hold angle, at most the offset of the whole torque bound
+                    d = min(max(d + k * (float(tau[j]) - float(inp.servo_torque[j])), -lim / js.kp), lim / js.kp)
+                # never beyond the joint's limit, which the servo driver would clamp to (the quad's q2_yaw holds
+                # pi/2 of the open form, 0.01 rad inside its 1.58 limit: it presses only as far as the contact
+                # bends it back): no wind-up there, and no target the stuck-servo failsafe takes for a blocked joint
+                lo, hi = self.desc.joints[j // 2].yaw_limit
+                d = min(max(base + d, lo), hi) - base
+                self._dq_track[j] = d if track else self._dq_track[j]
+                cmd.q_cmd[j] = base + d
 
     def _drop(self, cmd, model) -> None:
         gap = end_effector_gap(model, self.contacts)
@@ -324,17 +362,20 @@ class GraspSequence:
 
     # ------------------------------------------------------------------ per tick, after the control step
     def observe(self, model, cog, out, dt: float) -> None:
-        """Eq 104 with the wrench the rotors deliver: Q lambda at the measured gimbal angles, lambda the commanded
-        thrust through the rotors' first-order lag (eq 12, the description's time constant; the lab feeds the bare
-        command, whose tick-to-tick changes the rotors do not follow and the observer would take for an external
-        wrench), at OBS_RATE_HZ; Alg. 2 on its estimate while it runs (every new maximum goes into the model)."""
+        """Eq 104 with the wrench the rotors deliver: Q lambda at the measured gimbal angles, lambda the thrust the
+        fans produce for the commanded one (flightstack.grasp.esc_model: the ESC driver's duty read on the bench
+        tables interpolated in voltage) through the rotors' first-order lag (eq 12, the description's time
+        constant; the lab feeds the bare command, whose tick-to-tick changes the rotors do not follow and the
+        observer would take for an external wrench), at OBS_RATE_HZ; Alg. 2 on its estimate while it runs (every
+        new maximum goes into the model)."""
         if out is None or cog is None:
             return
         tc = float(self.desc.rotor.time_constant)
+        produced = produced_module_thrust(self.desc.esc, self._fans, out.thrust, self._voltage)
         if self._lam is None:
-            self._lam = np.array(out.thrust, dtype=float)
+            self._lam = produced
         else:
-            self._lam += (np.asarray(out.thrust, dtype=float) - self._lam) * (dt / (tc + dt) if tc > 0 else 1.0)
+            self._lam += (produced - self._lam) * (dt / (tc + dt) if tc > 0 else 1.0)
         self._obs_dt += dt
         if self._obs_dt + 1e-9 < 1.0 / self.obs_cfg.rate_hz:
             return
@@ -369,7 +410,7 @@ class GraspSequence:
         tel.object_mass_est = self.mass_estimate
         tel.grasp_phase = self.phase
         tel.grasp_contact = self.contact
-        tel.grasp_contact_force = self.f_c_ref if self.active else 0.0
+        tel.grasp_contact_force = self.f_c_plan if self.contact else (self.f_c_ref if self.active else 0.0)
         tel.grasp_internal_force_norm = self.f_in_norm.copy()
         tel.grasp_object_mass = self.object_mass
         tel.grasp_tau_planned = self.tau_planned.copy()

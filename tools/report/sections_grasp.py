@@ -101,7 +101,8 @@ def _grasp_detail_rows(name: str, rep: dict) -> list[Row]:
                     f"at our contact angles {_vec(rep.get('joint_q_at_grasp_rad'))} rad (see the planning rows)"))
     rows.append(Row(f"{name}: measured yaw torques during transport", _vec(rep.get("joint_torque_measured_nm")) +
                     " Nm", _vec(PAPER_BOX_MEASURED) + " Nm (box)",
-                    "position-held servos: the measured torque is the squeeze left at the held angles"))
+                    "the held servos track the planned torques (GRASP_TQ_TRACK_T), q2_yaw short of its plan "
+                    "where its joint limit stops its servo"))
     rows.append(Row(f"{name}: object dropped / transport RMS e_r, e_R",
                     f"{rep.get('object_dropped')} / {_vec(rep.get('rms_pos_err_m'), '{:.3f}')} m, "
                     f"{_vec(rep.get('rms_att_err_rad'), '{:.3f}')} rad", "held steadily",

@@ -45,6 +45,9 @@ OBJECTS = {"box": {"mass_kg": 0.32, "width_m": 0.2}, "cylinder": {"mass_kg": 1.0
 OBJECT_POSITION = (1.0, 0.0, 1.0)   # ENU, the held object's centre (sim_bridge/scenes.py's default)
 APPROACH_HEIGHT_M = 0.5             # above the grasp height while flying over the object
 FRICTION = 1.0                      # the scene's object friction (sim_bridge/scenes.py)
+# a person's precision grip keeps its grip force 10-40 % above the slip force (Johansson and Westling 1984, Exp.
+# Brain Res. 56: 550-564): the hand lets go once the robot's grip has the upper end of that margin
+HAND_SAFETY_MARGIN = 1.4
 ATT_RECOVERED_RAD = 0.05            # recovery: the true attitude error back under this (issue 13)
 DROP_DIST_M = 0.1                   # the object's mocap position this far from where the grasp held it: dropped
 MASS_TOL = 0.05
@@ -301,15 +304,18 @@ def grasp_slip(ctx, opt):
 
 def _bridge_args(obj: str, extra=()) -> tuple[str, ...]:
     spec = OBJECTS[obj]
-    # a hand lets go once the squeeze of each end effector could carry half the weight by friction alone
-    grip = spec["mass_kg"] * 9.80665 / (2.0 * FRICTION)
+    # a hand lets go once the robot's grip carries the weight by friction with the margin a person keeps over the
+    # slip force (each end effector pressing with HAND_SAFETY_MARGIN x half the weight / friction). Without a margin
+    # (1.0) the 0.32 kg box was let go 0.24 s before the robot's contact detection and slid ~4 cm at up to 0.22
+    # m/s, and stopping it loaded the robot with 3.9 N for its 3.1 N weight (SITL seed 2, issue 13)
+    grip = HAND_SAFETY_MARGIN * spec["mass_kg"] * 9.80665 / (2.0 * FRICTION)
     # --json: the bridge's summary (with the time the hand let go) ends its log, kept with --keep-logs
     return ("--json", "--object-pos", ",".join(f"{v:g}" for v in OBJECT_POSITION),
             "--event", f"0:release_on_grip:{grip:.3f}") + tuple(extra)
 
 
 _NOTE = ("paper 5.4.2: the object handed over in the air (the hand lets go once each end effector presses it with "
-         "half its weight / friction), grasped with vectored thrust (Table 2's W1 = 4E, W2 = E), mass estimated by "
+         f"{HAND_SAFETY_MARGIN:g} x half its weight / friction), grasped with vectored thrust (Table 2's W1 = 4E, W2 = E), mass estimated by "
          "Alg. 2, transported, released; the transport's RMS errors are reported, not judged; criteria: mass within "
          "5 %, recovery < 1 s, never dropped, planned thrust-assisted joint torques below the joint-only ones")
 SCENARIOS_GRASP = {

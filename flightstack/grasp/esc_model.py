@@ -1,0 +1,80 @@
+"""The thrust the rotors produce for the duty the ESC driver writes: the J w of eq 104 (issue 13).
+
+The ESC driver (hal/esc.py, the lab's firmware pwmConversion) turns a module thrust into duty with the bench table
+of the reference voltage NEAREST the battery voltage, scaled by (V_ref / V)^1.5. The bench tables are the thrust a
+fan gives at their own voltages; between two of them the fan's thrust at a duty lies between theirs, not on the
+nearest one's scaled curve. The two differ by a sawtooth in V of up to ~2 % of the whole thrust (24.7 V: +2.1 %,
+23.7 V: +2.2 %, 23.5 V: -1.4 %, exact at the reference voltages), and the battery sags under a grasped object's
+extra thrust: the observer fed the command then sees the step of that error at the grasp, 1.2 N (12 % of a 1 kg
+object) in SITL. Here the produced thrust is the bench tables read at the written duty and interpolated linearly in
+voltage (beyond the end tables the end table scaled by (V / V_ref)^1.5, the firmware's own voltage law).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hal.esc import nearest_reference, voltage_factor
+
+
+def _poly(c, x: float) -> float:
+    acc = 0.0
+    for a in reversed(c):
+        acc = acc * x + a
+    return acc
+
+
+def _dpoly(c, x: float) -> float:
+    acc = 0.0
+    for j in range(len(c) - 1, 0, -1):
+        acc = acc * x + j * c[j]
+    return acc
+
+
+def table_fan_thrust(ref, duty: float, x0: float | None = None) -> float:
+    """Thrust per fan (N) that the bench table `ref` gives at `duty`: the root x in [0, 0.1 max_thrust] of
+    pwm%(x) = 100 duty (Newton from x0, else from the middle; the tables are monotone there), F = 10 x.
+    Below the table's zero-thrust duty: 0; above its full-thrust duty: max_thrust."""
+    c, x_max = ref.poly, 0.1 * ref.max_thrust
+    target = 100.0 * float(duty)
+    if target <= _poly(c, 0.0):
+        return 0.0
+    if target >= _poly(c, x_max):
+        return float(ref.max_thrust)
+    x = min(max(0.5 * x_max if x0 is None else float(x0), 0.0), x_max)
+    for _ in range(30):
+        step = (_poly(c, x) - target) / _dpoly(c, x)
+        x = min(max(x - step, 0.0), x_max)
+        if abs(step) < 1e-12:
+            break
+    return 10.0 * x
+
+
+def produced_module_thrust(esc, fans_per_module: int, thrust, voltage) -> np.ndarray:
+    """Per module: the thrust its fans produce for the duty the ESC driver computes from `thrust` (N per module)
+    at battery `voltage` (V): the driver's duty (nearest table, clipped to [duty_min, duty_max]), then the bench
+    tables at that duty interpolated in voltage. `voltage` None (unknown): the command itself (the driver then
+    uses its first table unscaled, which is then also the model)."""
+    lam = np.asarray(thrust, dtype=float)
+    if voltage is None or not (math.isfinite(voltage) and voltage > 0):
+        return lam.copy()
+    v = float(voltage)
+    refs = sorted(esc.references, key=lambda r: r.voltage)
+    i = nearest_reference(esc, v)
+    near = esc.references[i]
+    vf = voltage_factor(near.voltage, v)
+    if v <= refs[0].voltage:
+        pairs = [(refs[0], (v / refs[0].voltage) ** 1.5)]
+    elif v >= refs[-1].voltage:
+        pairs = [(refs[-1], (v / refs[-1].voltage) ** 1.5)]
+    else:
+        k = next(j for j in range(len(refs) - 1) if refs[j].voltage <= v <= refs[j + 1].voltage)
+        w = (v - refs[k].voltage) / (refs[k + 1].voltage - refs[k].voltage)
+        pairs = [(refs[k], 1.0 - w), (refs[k + 1], w)]
+    out = np.empty_like(lam)
+    for m, t in enumerate(lam.tolist()):
+        f_e = min(max(t * vf / fans_per_module, 0.0), near.max_thrust)   # the driver's F_e and its clip
+        duty = min(max(0.01 * _poly(near.poly, 0.1 * f_e), esc.duty_min), esc.duty_max)
+        out[m] = fans_per_module * sum(wt * table_fan_thrust(r, duty, 0.1 * f_e) for r, wt in pairs)
+    return out
