@@ -2,8 +2,9 @@
 flight stack had in a SITL grasp, realistic profile, from 2 s before the contact to the end of t_max.
 
 Each fixture row is one observer update of `dragon sitl --scenario grasp-box --seed 1` / `grasp-cylinder --seed 0`
-(the box's other seeds came out 0.337-0.340 kg, 5.3-6.3 % high: docs/grasping.md): time, step length, model mass, the object mass the model held, inertia, CoG velocity, body rate, R_{W,CoG}, the rotors' wrench in
-{CoG} (the produced thrust of flightstack.grasp.esc_model) and the live w^_z; plus the contact time, the pre-grasp
+(the box's other seeds came out 0.337-0.340 kg, 5.3-6.3 % high: docs/grasping.md): time, step length, model
+mass, the object mass the model held, inertia, CoG velocity, body rate, R_{W,CoG}, the rotors' wrench in {CoG}
+(the produced thrust of flightstack.grasp.esc_model) and the live w^_z; plus the contact time, the pre-grasp
 offset of eq 105, t_max, K_w and Alg. 2's live result. The replay's observer starts from rest 2 s before the
 contact (10 time constants: it has forgotten its start by then) and its own Alg. 2 decides when the model gains
 the object (the observer re-based as the commander does); the states are the recorded closed loop's."""
