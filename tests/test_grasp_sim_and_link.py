@@ -81,3 +81,17 @@ def test_scenario_geometry_puts_the_surfaces_the_object_width_apart():
         assert np.linalg.norm(p0 - p1) - e0.radius - e1.radius == pytest.approx(spec["width_m"], abs=1e-6)
         assert np.allclose(mid, 0.5 * (p0 + p1)) and math.atan2(*(p0 - p1)[1::-1]) == pytest.approx(angle)
         assert q[1] == pytest.approx(q[5]) and DESC.pose("grasp_open").q[1] < q[1] < DESC.joints[0].yaw_limit[1]
+
+
+def test_hand_release_time_from_the_bridges_summary_and_recovery():
+    import json as _json
+
+    from tools.sitl.scenario_grasp import _recovery, hand_release_time
+    summary = {"frames": 10, "events": [{"time": 0.0, "name": "release_on_grip", "args": [2.2]},
+                                        {"time": 27.16, "name": "release_object", "args": []}]}
+    log = "dragon sim: listening\ndragon sim: flight stack disconnected\n" + _json.dumps(summary) + "\n"
+    assert hand_release_time(log) == pytest.approx(27.16)
+    assert hand_release_time("dragon sim: no summary\n") is None
+    assert hand_release_time(_json.dumps({"events": []})) is None
+    att = [(27.1, 0.01), (27.2, 0.08), (27.3, 0.06), (27.4, 0.049), (27.5, 0.051), (27.6, 0.02)]
+    assert _recovery(att, 27.16) == pytest.approx(0.34) and _recovery(att, 27.55) == 0.0

@@ -450,6 +450,7 @@ def run_scenario(opt: SitlOptions) -> dict:
     bridge_world = bridge_world_summary(children.log_text("bridge"))
     acc = ctx.measured(list(scenario.rms_phases))
     fig = acc.figures()
+    ctx.bridge_log = children.log_text("bridge")
     crit = scenario.fault_criteria(ctx) if scenario.fault_criteria else criteria(scenario, acc)
     sim_time = marker.t if marker is not None else 0.0
     events = sorted(ctx.events + [{"t": round(t, 3), "event": "text", "severity": sev, "text": text}

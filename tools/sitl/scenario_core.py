@@ -144,6 +144,7 @@ class ScenarioContext:
     crashed: bool = False
     gyro: dict[str, list] = field(default_factory=dict)         # phase -> IMU gyro samples (rad/s, body FLU)
     gyro_time: dict[str, float] = field(default_factory=dict)   # phase -> duration of the windows holding them
+    bridge_log: str = ""            # the bridge's log, set once it has ended (its closing summary: the events it applied)
 
     @property
     def now(self) -> float:

@@ -11,15 +11,16 @@ transport (ascend, descend, move horizontally, turn the body) measured as "trans
 report the lost contact, reopen and keep flying, and the scenario lands.
 
 Figures (from DRAGON_GRASP_STATUS at 10 Hz and the STATUSTEXTs): object_mass_est_kg, object_mass_true_kg,
-mass_est_time_s (contact to Alg. 2's final maximum), recovery_time_s (from the contact detection, which the hand's
-release follows: an upper bound of the time from the release, until the true {CoG} attitude error stays under
-0.05 rad), object_dropped (the vehicle lost contact, or the object's motion-capture position left the grasp by more
+mass_est_time_s (contact to Alg. 2's final maximum), recovery_time_s (from the hand's release, in the bridge's closing
+summary, until the true {CoG} attitude error stays under 0.05 rad; recovery_from_contact_s the same from the
+contact detection; hand_release_after_contact_s), object_dropped (the vehicle lost contact, or the object's motion-capture position left the grasp by more
 than DROP_DIST_M), contact_force_n, joint_torque_planned_joint_only_nm / _assisted_nm (yaw joints, as sec. 5.4.2
 quotes them), joint_torque_measured_nm (mean |servo torque| of the yaw joints during the transport), and the RMS
 errors of the transport phase.
 """
 from __future__ import annotations
 
+import json
 import math
 import re
 
@@ -204,10 +205,12 @@ def grasp_flight(ctx: ScenarioContext, opt: dict, obj: str, slip: bool = False):
     fig["joint_q_at_grasp_rad"] = [round(float(v), 3) for v in ctx.q_measured(desc.n_joints)]
     grip = _object_offset(ctx, st)
     ctx.phase(None)
-    # recovery: from the contact until the true attitude error stays under the bound
-    late = [t for t, e in watch.att if t >= t_contact and e >= ATT_RECOVERED_RAD]
-    fig["recovery_time_s"] = round(max(late) - t_contact, 2) if late else 0.0
+    # recovery: from the contact until the true attitude error stays under the bound (an upper bound of the time
+    # from the hand's release, which follows the contact; the release time itself is the bridge's, known only once
+    # it has ended: _criteria measures from it then)
+    fig["recovery_from_contact_s"] = fig["recovery_time_s"] = _recovery(watch.att, t_contact)
     fig["max_att_err_after_contact_rad"] = round(max((e for t, e in watch.att if t >= t_contact), default=0.0), 4)
+    ctx.grasp_attitude = (t_contact, list(watch.att))    # up to here: the transport turns the body on purpose
     if slip:
         yield from _slip(ctx, watch, fig, grip)
         return
@@ -233,6 +236,28 @@ def grasp_flight(ctx: ScenarioContext, opt: dict, obj: str, slip: bool = False):
     fig["release_time_s"] = round(ctx.now - t_rel, 2)
     yield from _wait(ctx, watch, 2.0)
     yield from _land(ctx)
+
+
+def _recovery(att, t0: float) -> float:
+    """Seconds from t0 until the true attitude error (per sync window) stays under ATT_RECOVERED_RAD."""
+    late = [t for t, e in att if t >= t0 and e >= ATT_RECOVERED_RAD]
+    return round(max(late) - t0, 2) if late else 0.0
+
+
+def hand_release_time(bridge_log: str):
+    """The simulation time at which the hand let go of the object, from the bridge's closing JSON summary (its
+    applied events), or None."""
+    for line in reversed(bridge_log.splitlines()):
+        if line.startswith("{"):
+            try:
+                summary = json.loads(line)
+            except ValueError:
+                continue
+            for ev in summary.get("events", []):
+                if ev.get("name") == "release_object":
+                    return float(ev["time"])
+            return None
+    return None
 
 
 def _object_offset(ctx, st):
@@ -276,6 +301,12 @@ def _criteria(ctx: ScenarioContext) -> list[Criterion]:
         ok = bool(f.get("slip_kept_flying")) and f.get("slip_internal_force_after_n", 1.0) == 0.0 and \
             f.get("slip_mass_in_model_after_kg", 1.0) == 0.0 and f.get("slip_detect_s") is not None
         return [Criterion("slip_handled", 1.0 if ok else 0.0, 1.0, ok)]
+    grasp_att = getattr(ctx, "grasp_attitude", None)
+    t_hand = hand_release_time(ctx.bridge_log)
+    if grasp_att is not None and t_hand is not None:    # the issue's recovery: from the hand's release
+        t_contact, att = grasp_att
+        f["hand_release_after_contact_s"] = round(t_hand - t_contact, 3)
+        f["recovery_time_s"] = _recovery(att, t_hand)
     m, mt = f.get("object_mass_est_kg"), f.get("object_mass_true_kg")
     err = abs(m - mt) / mt if m is not None and mt else None
     out.append(Criterion("object_mass_rel_err", err, MASS_TOL, err is not None and err <= MASS_TOL))
