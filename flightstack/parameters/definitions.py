@@ -322,7 +322,8 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "(no internal wrench; the planned torques are still reported), for the comparison of sec. 5.4.", False, "int"),
     P("GRASP_SERVO_FRAC", 0.85, 0.1, 0.95, "", "While holding, the yaw servos are commanded the contact angles plus "
       "tau / kp (tau the planned joint torque of eq 90, kp the servo stiffness of the description), tau limited to "
-      "this fraction of the servo's max torque (below the overload failsafe's FS_SERVO_TQ)."),
+      "this fraction of the servo's max torque (below the overload failsafe's FS_SERVO_TQ): the bound of eq 102, "
+      "met by scaling the whole plan (eqs 90-93 are linear in f_c)."),
     P("GRASP_FC_RAMP", 0.0, 0.0, 5.0, "s", "The contact force of the plan (and with it the internal wrench and the "
       "servo offsets) ramps from 0 to f_c^ref over this time after the contact (0 = a step)."),
     # ---- issue 13 (grasp3): the held squeeze follows the plan
