@@ -75,6 +75,9 @@ def produced_module_thrust(esc, fans_per_module: int, thrust, voltage) -> np.nda
     out = np.empty_like(lam)
     for m, t in enumerate(lam.tolist()):
         f_e = min(max(t * vf / fans_per_module, 0.0), near.max_thrust)   # the driver's F_e and its clip
-        duty = min(max(0.01 * _poly(near.poly, 0.1 * f_e), esc.duty_min), esc.duty_max)
-        out[m] = fans_per_module * sum(wt * table_fan_thrust(r, duty, 0.1 * f_e) for r, wt in pairs)
+        raw = 0.01 * _poly(near.poly, 0.1 * f_e)
+        duty = min(max(raw, esc.duty_min), esc.duty_max)
+        # the nearest table gives F_e back at an unclipped duty (no root to find); the others by Newton from it
+        out[m] = fans_per_module * sum(wt * (f_e if r is near and duty == raw else table_fan_thrust(r, duty, 0.1 * f_e))
+                                       for r, wt in pairs)
     return out
