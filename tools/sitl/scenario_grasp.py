@@ -11,15 +11,16 @@ transport (ascend, descend, move horizontally, turn the body) measured as "trans
 report the lost contact, reopen and keep flying, and the scenario lands.
 
 Figures (from DRAGON_GRASP_STATUS at 10 Hz and the STATUSTEXTs): object_mass_est_kg, object_mass_true_kg,
-mass_est_time_s (contact to Alg. 2's final maximum), recovery_time_s (from the contact detection, which the hand's
-release follows: an upper bound of the time from the release, until the true {CoG} attitude error stays under
-0.05 rad), object_dropped (the vehicle lost contact, or the object's motion-capture position left the grasp by more
+mass_est_time_s (contact to Alg. 2's final maximum), recovery_time_s (from the hand's release, in the bridge's closing
+summary, until the true {CoG} attitude error stays under 0.05 rad; recovery_from_contact_s the same from the
+contact detection; hand_release_after_contact_s), object_dropped (the vehicle lost contact, or the object's motion-capture position left the grasp by more
 than DROP_DIST_M), contact_force_n, joint_torque_planned_joint_only_nm / _assisted_nm (yaw joints, as sec. 5.4.2
 quotes them), joint_torque_measured_nm (mean |servo torque| of the yaw joints during the transport), and the RMS
 errors of the transport phase.
 """
 from __future__ import annotations
 
+import json
 import math
 import re
 
@@ -45,6 +46,9 @@ OBJECTS = {"box": {"mass_kg": 0.32, "width_m": 0.2}, "cylinder": {"mass_kg": 1.0
 OBJECT_POSITION = (1.0, 0.0, 1.0)   # ENU, the held object's centre (sim_bridge/scenes.py's default)
 APPROACH_HEIGHT_M = 0.5             # above the grasp height while flying over the object
 FRICTION = 1.0                      # the scene's object friction (sim_bridge/scenes.py)
+# a person's precision grip keeps its grip force 10-40 % above the slip force (Johansson and Westling 1984, Exp.
+# Brain Res. 56: 550-564): the hand lets go once the robot's grip has the upper end of that margin
+HAND_SAFETY_MARGIN = 1.4
 ATT_RECOVERED_RAD = 0.05            # recovery: the true attitude error back under this (issue 13)
 DROP_DIST_M = 0.1                   # the object's mocap position this far from where the grasp held it: dropped
 MASS_TOL = 0.05
@@ -201,10 +205,12 @@ def grasp_flight(ctx: ScenarioContext, opt: dict, obj: str, slip: bool = False):
     fig["joint_q_at_grasp_rad"] = [round(float(v), 3) for v in ctx.q_measured(desc.n_joints)]
     grip = _object_offset(ctx, st)
     ctx.phase(None)
-    # recovery: from the contact until the true attitude error stays under the bound
-    late = [t for t, e in watch.att if t >= t_contact and e >= ATT_RECOVERED_RAD]
-    fig["recovery_time_s"] = round(max(late) - t_contact, 2) if late else 0.0
+    # recovery: from the contact until the true attitude error stays under the bound (an upper bound of the time
+    # from the hand's release, which follows the contact; the release time itself is the bridge's, known only once
+    # it has ended: _criteria measures from it then)
+    fig["recovery_from_contact_s"] = fig["recovery_time_s"] = _recovery(watch.att, t_contact)
     fig["max_att_err_after_contact_rad"] = round(max((e for t, e in watch.att if t >= t_contact), default=0.0), 4)
+    ctx.grasp_attitude = (t_contact, list(watch.att))    # up to here: the transport turns the body on purpose
     if slip:
         yield from _slip(ctx, watch, fig, grip)
         return
@@ -230,6 +236,28 @@ def grasp_flight(ctx: ScenarioContext, opt: dict, obj: str, slip: bool = False):
     fig["release_time_s"] = round(ctx.now - t_rel, 2)
     yield from _wait(ctx, watch, 2.0)
     yield from _land(ctx)
+
+
+def _recovery(att, t0: float) -> float:
+    """Seconds from t0 until the true attitude error (per sync window) stays under ATT_RECOVERED_RAD."""
+    late = [t for t, e in att if t >= t0 and e >= ATT_RECOVERED_RAD]
+    return round(max(late) - t0, 2) if late else 0.0
+
+
+def hand_release_time(bridge_log: str):
+    """The simulation time at which the hand let go of the object, from the bridge's closing JSON summary (its
+    applied events), or None."""
+    for line in reversed(bridge_log.splitlines()):
+        if line.startswith("{"):
+            try:
+                summary = json.loads(line)
+            except ValueError:
+                continue
+            for ev in summary.get("events", []):
+                if ev.get("name") == "release_object":
+                    return float(ev["time"])
+            return None
+    return None
 
 
 def _object_offset(ctx, st):
@@ -273,6 +301,12 @@ def _criteria(ctx: ScenarioContext) -> list[Criterion]:
         ok = bool(f.get("slip_kept_flying")) and f.get("slip_internal_force_after_n", 1.0) == 0.0 and \
             f.get("slip_mass_in_model_after_kg", 1.0) == 0.0 and f.get("slip_detect_s") is not None
         return [Criterion("slip_handled", 1.0 if ok else 0.0, 1.0, ok)]
+    grasp_att = getattr(ctx, "grasp_attitude", None)
+    t_hand = hand_release_time(ctx.bridge_log)
+    if grasp_att is not None and t_hand is not None:    # the issue's recovery: from the hand's release
+        t_contact, att = grasp_att
+        f["hand_release_after_contact_s"] = round(t_hand - t_contact, 3)
+        f["recovery_time_s"] = _recovery(att, t_hand)
     m, mt = f.get("object_mass_est_kg"), f.get("object_mass_true_kg")
     err = abs(m - mt) / mt if m is not None and mt else None
     out.append(Criterion("object_mass_rel_err", err, MASS_TOL, err is not None and err <= MASS_TOL))
@@ -301,15 +335,18 @@ def grasp_slip(ctx, opt):
 
 def _bridge_args(obj: str, extra=()) -> tuple[str, ...]:
     spec = OBJECTS[obj]
-    # a hand lets go once the squeeze of each end effector could carry half the weight by friction alone
-    grip = spec["mass_kg"] * 9.80665 / (2.0 * FRICTION)
+    # a hand lets go once the robot's grip carries the weight by friction with the margin a person keeps over the
+    # slip force (each end effector pressing with HAND_SAFETY_MARGIN x half the weight / friction). Without a margin
+    # (1.0) the 0.32 kg box was let go 0.24 s before the robot's contact detection and slid ~4 cm at up to 0.22
+    # m/s, and stopping it loaded the robot with 3.9 N for its 3.1 N weight (SITL seed 2, issue 13)
+    grip = HAND_SAFETY_MARGIN * spec["mass_kg"] * 9.80665 / (2.0 * FRICTION)
     # --json: the bridge's summary (with the time the hand let go) ends its log, kept with --keep-logs
     return ("--json", "--object-pos", ",".join(f"{v:g}" for v in OBJECT_POSITION),
             "--event", f"0:release_on_grip:{grip:.3f}") + tuple(extra)
 
 
 _NOTE = ("paper 5.4.2: the object handed over in the air (the hand lets go once each end effector presses it with "
-         "half its weight / friction), grasped with vectored thrust (Table 2's W1 = 4E, W2 = E), mass estimated by "
+         f"{HAND_SAFETY_MARGIN:g} x half its weight / friction), grasped with vectored thrust (Table 2's W1 = 4E, W2 = E), mass estimated by "
          "Alg. 2, transported, released; the transport's RMS errors are reported, not judged; criteria: mass within "
          "5 %, recovery < 1 s, never dropped, planned thrust-assisted joint torques below the joint-only ones")
 SCENARIOS_GRASP = {
