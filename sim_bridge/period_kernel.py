@@ -180,8 +180,169 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
+# The kernel's arguments, bound once per simulator (numba's dispatcher pays per argument it unboxes: 40 arrays
+# cost a few times the call of 4): the mjData views, the period's control rows, and two buffers, F (float64)
+# and I (int64), whose sections hold the inputs, the state and the outputs. I's header: the MuJoCo function
+# addresses (5), model and data addresses, then the sizes below, then the offsets of F's sections and of I's.
+_H_NCH, _H_NIMU, _H_NMOC, _H_ARMED, _H_INTERP = 7, 8, 9, 10, 11  # per period: chunks, samples, armed; ESC mode
+_H_NF, _H_NS, _H_NOBJ, _H_CAP, _H_NTAB, _H_WIDTH, _H_PP = 12, 13, 14, 15, 16, 17, 18
+_H_HCAP, _H_HAS_CMD = 19, 20  # the servo target history's capacity; a command received (else: initial targets)
+_H_FOFF = 24  # offsets of F's sections (F_SECTIONS order), then of I's (I_SECTIONS order)
+F_SECTIONS = ("thrust_noise", "noise", "mocap_noise", "out_imu", "out_servo", "out_pose", "truth", "duty",
+              "scalars", "filtered", "bias", "phase", "vib_dir", "ring_t", "ring_a", "ring_q", "ring_times",
+              "prev_counts", "prev_vel", "servo_const", "imu_const", "volts", "sorted_volts", "pwm", "xs", "rpoly",
+              "rdpoly", "c0", "factor", "fan_scale", "stuck", "thrust", "counts", "velocity", "error", "servo_cmd", "enabled", "servo_zero", "servo_scale", "range_lo",
+              "range_hi", "stuck_angle", "init_target", "delay", "slew", "hist_t", "hist_v", "setpoint")
+I_SECTIONS = ("layout", "schedule", "mocap_keep", "ring_state", "hist_state")
+(_F_TN, _F_NOISE, _F_MN, _F_OIMU, _F_OSERVO, _F_OPOSE, _F_TRUTH, _F_DUTY, _F_SCAL, _F_FILT, _F_BIAS, _F_PHASE,
+ _F_VIB, _F_RT, _F_RA, _F_RQ, _F_RTIMES, _F_PC, _F_PV, _F_SC, _F_IC, _F_VOLTS, _F_SVOLTS, _F_PWM, _F_XS, _F_RP,
+ _F_RDP, _F_C0, _F_FACTOR, _F_FSCALE, _F_STUCK, _F_THRUST, _F_COUNTS, _F_VEL, _F_ERR, _F_SCMD, _F_ENABLED,
+ _F_SZERO, _F_SSCALE, _F_LO, _F_HI, _F_STUCK_ANGLE, _F_INIT, _F_DELAY, _F_SLEW, _F_HT, _F_HV,
+ _F_SETPOINT) = range(len(F_SECTIONS))
+_I_LAYOUT, _I_SCHED, _I_KEEP, _I_RSTATE, _I_HIST = range(len(F_SECTIONS), len(F_SECTIONS) + len(I_SECTIONS))
+# scalars: battery voltage, thrust noise std, density ratio, ESC idle and maximum duty, the period's start time,
+# the servos' longest delay, the period, the physics step
+_S_VOLT, _S_STD, _S_DENS, _S_IDLE, _S_DMAX, _S_T0, _S_MAXDELAY, _S_PERIOD, _S_DT = range(9)
+N_SCALARS = 9
+
+
 @njit(cache=True)
-def run_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust,
+def _f(F, I, sec, n):
+    o = I[_H_FOFF + sec]
+    return F[o:o + n]
+
+
+@njit(cache=True)
+def _f2(F, I, sec, n, m):
+    o = I[_H_FOFF + sec]
+    return F[o:o + n * m].reshape((n, m))
+
+
+@njit(cache=True)
+def _i(I, sec, n):
+    o = I[_H_FOFF + sec]
+    return I[o:o + n]
+
+
+@njit(cache=True)
+def _servo_rows(t0, has_cmd, cmd_counts, enabled, qpos, servo_qadr, init_target, zero, scale, lo, hi, any_stuck,
+                stuck, stuck_angle, delay, max_delay, period, dt, slew, hist_t, hist_v, hist, setpoint, out):
+    """The servos' setpoints of every physics step of the period from t0 into out (n_sub x servos), as
+    `Simulator._servo_inputs` then `ServoTrajectory.receive` and `.setpoints` compute them: the commanded counts
+    as angles within the joint range (the initial targets without a command; a stuck servo's held angle), into
+    the target history (a ring: hist = first entry, entries) when they changed, trimmed to what the longest
+    delay still reaches; then each step's target in effect (received `delay` before it), slewed at the speed
+    limit from where the segment of constant targets starts (a limp servo, not enabled: from its angle now,
+    and its setpoint stays that angle)."""
+    ns = out.shape[1]
+    cap = hist_t.shape[0]
+    target = np.empty(ns)
+    for i in range(ns):
+        if has_cmd:
+            x = (cmd_counts[i] - zero[i]) * scale[i]
+            if x < lo[i]:  # np.maximum / np.minimum (a NaN stays NaN)
+                x = lo[i]
+            if x > hi[i]:
+                x = hi[i]
+        else:
+            x = init_target[i]
+        target[i] = stuck_angle[i] if any_stuck and stuck[i] else x
+    last = (hist[0] + hist[1] - 1) % cap
+    same = True
+    for i in range(ns):
+        if not (target[i] == hist_v[last, i]):
+            same = False
+    if not same:  # ServoTrajectory.receive
+        if hist[1] == cap:
+            raise RuntimeError("servo target history full")
+        w = (hist[0] + hist[1]) % cap
+        hist_t[w] = t0
+        hist_v[w] = target
+        hist[1] += 1
+        horizon = t0 - max_delay - period
+        k = -1  # bisect_right(times, horizon) - 1
+        for e in range(hist[1]):
+            if hist_t[(hist[0] + e) % cap] <= horizon:
+                k = e
+        if k > 0:
+            hist[0] = (hist[0] + k) % cap
+            hist[1] -= k
+    sp = np.empty(ns)
+    angles = np.empty(ns)
+    for i in range(ns):
+        angles[i] = qpos[servo_qadr[i]]
+        sp[i] = setpoint[i] if enabled[i] else angles[i]
+    eff = np.empty(ns)
+    prev = np.empty(ns)
+    seg = 0
+    for j in range(out.shape[0]):
+        tj = t0 + dt * j
+        changed = False
+        for i in range(ns):
+            due = tj - delay[i] + 1e-9
+            idx = 0  # the newest entry received by due (bisect_right - 1), the oldest if none
+            for e in range(hist[1]):
+                if hist_t[(hist[0] + e) % cap] <= due:
+                    idx = e
+            eff[i] = hist_v[(hist[0] + idx) % cap, i]
+            if j > 0 and eff[i] != prev[i]:
+                changed = True
+        if changed:  # a new segment, slewed from where the last one ended
+            seg = j
+            for i in range(ns):
+                sp[i] = out[j - 1, i]
+        for i in range(ns):
+            s = slew[j - seg, i]
+            c = eff[i] - sp[i]
+            c = -s if c < -s else c  # np.maximum(., -slew) then np.minimum(., slew)
+            c = s if c > s else c
+            out[j, i] = sp[i] + c
+            prev[i] = eff[i]
+    n = out.shape[0]
+    for i in range(ns):
+        setpoint[i] = out[n - 1, i] if enabled[i] else angles[i]
+
+
+@njit(cache=True)
+def run_period(ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, F, I):
+    """One period of `Simulator.step` (realistic profile, MuJoCo), its inputs, state and outputs the sections
+    of F and I (`PeriodKernel`): `fan_targets` of the duties (zero unless armed), then `step_period`."""
+    nf, ns, n_obj, n_sub = I[_H_NF], I[_H_NS], I[_H_NOBJ], rows.shape[0]
+    n_imu, n_moc, cap = I[_H_NIMU], I[_H_NMOC], I[_H_CAP]
+    nt, width, pp = I[_H_NTAB], I[_H_WIDTH], I[_H_PP]
+    sc = _f(F, I, _F_SCAL, N_SCALARS)
+    hcap = I[_H_HCAP]
+    _servo_rows(sc[_S_T0], I[_H_HAS_CMD] != 0, _f(F, I, _F_SCMD, ns), _f(F, I, _F_ENABLED, ns) != 0.0, qpos,
+                _i(I, _I_LAYOUT, 4 + nf + ns)[4 + nf:], _f(F, I, _F_INIT, ns), _f(F, I, _F_SZERO, ns),
+                _f(F, I, _F_SSCALE, ns), _f(F, I, _F_LO, ns), _f(F, I, _F_HI, ns), _i(I, _I_RSTATE, 5)[4] != 0,
+                _f(F, I, _F_STUCK, ns) != 0.0, _f(F, I, _F_STUCK_ANGLE, ns), _f(F, I, _F_DELAY, ns),
+                sc[_S_MAXDELAY], sc[_S_PERIOD], sc[_S_DT], _f2(F, I, _F_SLEW, n_sub, ns), _f(F, I, _F_HT, hcap),
+                _f2(F, I, _F_HV, hcap, ns), _i(I, _I_HIST, 2), _f(F, I, _F_SETPOINT, ns), rows[:, nf:])
+    thrust = _f(F, I, _F_THRUST, nf)
+    if I[_H_ARMED]:
+        fan_targets(_f(F, I, _F_DUTY, nf), sc[_S_VOLT], I[_H_INTERP] != 0, _f(F, I, _F_FACTOR, nf),
+                    _f(F, I, _F_FSCALE, nf), sc[_S_DENS], _f(F, I, _F_VOLTS, nt), _f(F, I, _F_SVOLTS, nt),
+                    _f2(F, I, _F_PWM, nt, width), _f2(F, I, _F_XS, nt, width), _f2(F, I, _F_RP, nt, pp),
+                    _f2(F, I, _F_RDP, nt, pp - 1), _f(F, I, _F_C0, nt), sc[_S_IDLE], sc[_S_DMAX], thrust)
+    else:
+        thrust[:] = 0.0
+    n_layout = 4 + nf + 2 * ns + 2 + n_obj
+    stuck = _f(F, I, _F_STUCK, ns) != 0.0
+    return step_period(I[0:5], I[5], I[6], ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows,
+                       thrust, _f2(F, I, _F_TN, n_sub, nf), sc[_S_STD], _i(I, _I_SCHED, 3 * I[_H_NCH]).reshape(
+                           (I[_H_NCH], 3)), _i(I, _I_LAYOUT, n_layout), _f(F, I, _F_IC, 24 + 14),
+                       _f(F, I, _F_FILT, 6), _f(F, I, _F_BIAS, 6), _f(F, I, _F_PHASE, nf),
+                       _f2(F, I, _F_VIB, nf, 3), _f(F, I, _F_NOISE, 12 * n_imu), _f2(F, I, _F_OIMU, n_imu, 6),
+                       _f2(F, I, _F_OSERVO, n_imu, 2 * ns), _f(F, I, _F_TRUTH, 17), _f(F, I, _F_RT, cap),
+                       _f2(F, I, _F_RA, cap, ns), _f2(F, I, _F_RQ, cap, ns), _i(I, _I_RSTATE, 5),
+                       _f(F, I, _F_RTIMES, 3), _f(F, I, _F_PC, ns), _f(F, I, _F_PV, ns),
+                       _f2(F, I, _F_SC, 6, ns), stuck, _f(F, I, _F_COUNTS, 2 * ns), _f(F, I, _F_VEL, ns),
+                       _f(F, I, _F_ERR, ns), _i(I, _I_KEEP, n_moc), _f2(F, I, _F_MN, n_moc, 6 * (1 + n_obj)),
+                       _f(F, I, _F_OPOSE, n_moc * (1 + n_obj) * 7).reshape((n_moc, 1 + n_obj, 7)))
+
+
+@njit(cache=True)
+def step_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust,
                thrust_noise, noise_std, schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu,
                out_servo, out_truth, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
                servo_const, stuck, out_counts, out_vel, out_err, mocap_keep, mocap_noise, out_pose):
@@ -422,54 +583,112 @@ def _servo_read(t, ring_t, ring_a, ring_q, st, times, prev_counts, prev_vel, sc,
 
 
 class PeriodKernel:
-    """The Simulator's period (`Simulator._run_physics`, realistic profile, MuJoCo) through `run_period`: builds
-    its arguments (the mjData views once; the IMU's constants per IMU model and noise scale), draws the IMU noise,
-    and turns the kernel's samples into what the Python path produces (IMU samples, servo captures, mocap
-    samples), in the same order."""
+    """The Simulator's period (`Simulator._run_physics`, realistic profile, MuJoCo) through `run_period`: binds
+    its buffers once (F and I: the constants, the state it keeps between periods, room for every per-period
+    input and output; `Simulator._rows` becomes a view of F), per period writes the inputs into them (the duties,
+    the noise drawn straight into F from the same streams, in the same order), and turns the kernel's samples
+    into what the Python path produces (IMU samples, servo captures, mocap samples), in the same order."""
 
     def __init__(self, sim):
         b = sim.backend
         d = b.d
-        self.b, self.fns, self.m_addr, self.d_addr = b, mj_addresses(), b.m._address, d._address
+        self.b = b
         self.views = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force, d.subtree_com, d.subtree_linvel)
-        self.ns = len(b.servo_act)
-        self.layout = np.array([b.root_qadr, b.root_vadr, b.n_fans, self.ns, *b.fan_act, *b.servo_qadr,
-                                *b.servo_act, b.root_body, len(b.object_names), *b.object_qadr],
-                               dtype=np.int64)
-        self.n_objects = len(b.object_names)
+        ns = self.ns = len(b.servo_act)
+        nf, n_sub, nu = b.n_fans, sim.n_sub, b.nu
+        self.n_objects = n_obj = len(b.object_names)
         self.mocap_cfg = sim.cfg.sensors
-        self.nq = len(self.views[1])
-        self.thrust = np.zeros(b.n_fans)
-        self.no_thrust = np.zeros(b.n_fans)
-        if sim.profile is not None:
-            esc = sim.esc_curve
-            volts, pwm, xs, rpoly, rdpoly, c0 = esc_tables(esc.map)
-            self._esc_args = (esc.interpolate, esc.factor, sim.fan_scale, sim.density_ratio, volts,
-                              np.array(esc.volts, dtype=float), pwm, xs, rpoly, rdpoly, c0,
-                              float(esc.map.esc.duty_idle), float(esc.map.esc.duty_max))
-        self._schedules: dict = {}
-        # the servo bus readout (ServoReadout's state, moved here at the first period after a reset)
+        chunks = [sim._chunks(s) for s in range(0, sim.imu_steps * sim.mocap_steps * n_sub, n_sub)]
+        max_ch = max(len(c) for c in chunks)
+        max_imu = max(sum(1 for c in cs if c[2]) for cs in chunks)
+        max_moc = max(sum(1 for c in cs if c[3]) for cs in chunks)
         ro = sim.readout
-        keep = int(ro.max_latency / (sim.imu_steps * sim.dt)) + 8  # > the at most latency / IMU period + 3 kept
-        self.ring_t, self.ring_a, self.ring_q = np.empty(keep), np.empty((keep, self.ns)), np.empty((keep, self.ns))
-        self.ring_state = np.zeros(5, dtype=np.int64)
-        self.ring_times = np.array([sim.dt, ro.max_latency, 0.0])
-        self.prev_counts, self.prev_vel = np.zeros(self.ns), np.zeros(self.ns)
-        self.servo_const = np.array([ro.count_scale, ro.lsb, sim._report_scale[:self.ns], sim._report_scale[self.ns:],
-                                     sim._report_zero[:self.ns], sim._overload_torque], dtype=float)
+        cap = int(ro.max_latency / (sim.imu_steps * sim.dt)) + 8  # > the at most latency / IMU period + 3 kept
+        esc = sim.esc_curve
+        tr = sim.servos
+        # ServoTrajectory.receive keeps the targets newer than max delay + period and one before: at most one a
+        # period (step() receives once)
+        hcap = int(tr.max_delay / tr.period) + 4
+        volts, pwm, xs, rpoly, rdpoly, c0 = esc_tables(esc.map)
+        layout = np.array([b.root_qadr, b.root_vadr, nf, ns, *b.fan_act, *b.servo_qadr, *b.servo_act, b.root_body,
+                           n_obj, *b.object_qadr], dtype=np.int64)
+        sizes = {"thrust_noise": n_sub * nf, "noise": 12 * max_imu, "mocap_noise": max_moc * 6 * (1 + n_obj),
+                 "out_imu": 6 * max_imu, "out_servo": 2 * ns * max_imu, "out_pose": max_moc * (1 + n_obj) * 7,
+                 "truth": 17, "duty": nf, "scalars": N_SCALARS, "filtered": 6, "bias": 6, "phase": nf, "vib_dir": 3 * nf,
+                 "ring_t": cap, "ring_a": cap * ns, "ring_q": cap * ns, "ring_times": 3, "prev_counts": ns,
+                 "prev_vel": ns, "servo_const": 6 * ns, "imu_const": 38, "volts": volts.size,
+                 "sorted_volts": volts.size, "pwm": pwm.size, "xs": xs.size, "rpoly": rpoly.size,
+                 "rdpoly": rdpoly.size, "c0": c0.size, "factor": nf, "fan_scale": nf, "stuck": ns, "thrust": nf,
+                 "counts": 2 * ns, "velocity": ns, "error": ns, "servo_cmd": ns, "enabled": ns, "servo_zero": ns,
+                 "servo_scale": ns, "range_lo": ns, "range_hi": ns, "stuck_angle": ns, "init_target": ns,
+                 "delay": ns, "slew": n_sub * ns, "hist_t": hcap, "hist_v": hcap * ns, "setpoint": ns,
+                 "rows": n_sub * nu}
+        isizes = {"layout": layout.size, "schedule": 3 * max_ch, "mocap_keep": max_moc, "ring_state": 5,
+                  "hist_state": 2}
+        names = (*F_SECTIONS, "rows")
+        foff = np.cumsum([0] + [sizes[n] for n in names])
+        self.F = F = np.zeros(int(foff[-1]))
+        self.f = {n: F[foff[k]:foff[k + 1]] for k, n in enumerate(names)}
+        head = _H_FOFF + len(F_SECTIONS) + len(I_SECTIONS)
+        ioff = head + np.cumsum([0] + [isizes[n] for n in I_SECTIONS])
+        self.I = I = np.zeros(int(ioff[-1]), dtype=np.int64)
+        self.i = {n: I[ioff[k]:ioff[k + 1]] for k, n in enumerate(I_SECTIONS)}
+        I[0:5] = mj_addresses()
+        I[5], I[6] = b.m._address, d._address
+        I[_H_INTERP], I[_H_NF], I[_H_NS], I[_H_NOBJ], I[_H_CAP] = esc.interpolate, nf, ns, n_obj, cap
+        I[_H_NTAB], I[_H_WIDTH], I[_H_PP], I[_H_HCAP] = pwm.shape[0], pwm.shape[1], rpoly.shape[1], hcap
+        I[_H_FOFF:_H_FOFF + len(F_SECTIONS)] = foff[:len(F_SECTIONS)]
+        I[_H_FOFF + len(F_SECTIONS):head] = ioff[:-1]
+        f = self.f
+        self.i["layout"][:] = layout
+        for n, v in (("volts", volts), ("sorted_volts", np.array(esc.volts, dtype=float)), ("pwm", pwm),
+                     ("xs", xs), ("rpoly", rpoly), ("rdpoly", rdpoly), ("c0", c0), ("factor", esc.factor)):
+            f[n][:] = np.ravel(v)
+        f["scalars"][:] = (0.0, float(sim.cfg.thrust_noise), sim.density_ratio, float(esc.map.esc.duty_idle),
+                           float(esc.map.esc.duty_max), 0.0, tr.max_delay, tr.period, tr.dt)
+        for n, v in (("servo_zero", sim.scales.zero), ("servo_scale", sim.scales.scale), ("range_lo", sim._range_lo),
+                     ("range_hi", sim._range_hi), ("delay", tr.delay), ("slew", tr.slew)):
+            f[n][:] = np.ravel(v)
+        self.hist_v = f["hist_v"].reshape(hcap, ns)
+        self._servo_times = None
+        f["ring_times"][:] = (sim.dt, ro.max_latency, 0.0)
+        f["servo_const"][:] = np.ravel([ro.count_scale, ro.lsb, sim._report_scale[:ns], sim._report_scale[ns:],
+                                        sim._report_zero[:ns], sim._overload_torque])
+        self.ring_a, self.ring_q = f["ring_a"].reshape(cap, ns), f["ring_q"].reshape(cap, ns)
+        self.ring_state = self.i["ring_state"]
+        # the period's control rows: the kernel's fan columns, the servo setpoints Simulator.step writes
+        # (what step() wrote there already, when the kernel is built inside the first period)
+        f["rows"][:] = np.ravel(sim._rows)
+        sim._rows = f["rows"].reshape(n_sub, nu)
+        sim._row_views = list(sim._rows)
+        self.out_imu_all = f["out_imu"].reshape(max_imu, 6)
+        self.out_pose_all = f["out_pose"].reshape(max_moc, 1 + n_obj, 7)
+        self.mocap_noise_all = f["mocap_noise"].reshape(max_moc, 6 * (1 + n_obj))
+        self.thrust_noise = f["thrust_noise"].reshape(n_sub, nf)
+        self._schedules: dict = {}
         self._const_key = None
-        self._const = None
+        self._imu = None
 
-    def _imu_const(self, imu, noise_scale: float) -> np.ndarray:
+    def _bind_imu(self, imu, noise_scale: float) -> None:
+        """The IMU model's state into F (its arrays become F's views: the kernel updates them in place) and its
+        constants, when the model (reset() makes a new one) or the noise scale changed."""
+        f = self.f
+        if imu is not self._imu:
+            if imu.filtered is None:  # reset() samples the IMU at t = 0 in Python, so the filter state exists
+                raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
+            for name in ("filtered", "bias", "phase"):
+                f[name][:] = getattr(imu, name)
+                setattr(imu, name, f[name])
+            f["vib_dir"][:] = np.ravel(imu.vib_dir)
+            self._imu = imu
         key = (id(imu), noise_scale)
         if key != self._const_key:
             b, mc = self.b, self.mocap_cfg
-            self._const = np.array([*b.gravity_t, *b.fc_pos_t, *imu._alpha_t, *imu._sigma_t, *imu._rw_t, imu.f_max,
-                                    1.0 / imu.fan_fmax, imu._two_pi_dt, imu._amp_per_hz, imu.gyro_vib_ratio,
-                                    imu._inv_fa2, imu._inv_fg2, noise_scale, _S, *b.mocap_pos_t,
-                                    mc.mocap_position_noise, mc.mocap_attitude_noise], dtype=float)
+            f["imu_const"][:] = (*b.gravity_t, *b.fc_pos_t, *imu._alpha_t, *imu._sigma_t, *imu._rw_t, imu.f_max,
+                                 1.0 / imu.fan_fmax, imu._two_pi_dt, imu._amp_per_hz, imu.gyro_vib_ratio,
+                                 imu._inv_fa2, imu._inv_fg2, noise_scale, _S, *b.mocap_pos_t,
+                                 mc.mocap_position_noise, mc.mocap_attitude_noise)
             self._const_key = key
-        return self._const
 
     def _schedule(self, sim, s0: int, chunks) -> tuple[np.ndarray, list, int, int]:
         """(end row, sample IMU, capture mocap) per chunk, the IMU dropout applied, as the kernel's array and as
@@ -481,89 +700,103 @@ class PeriodKernel:
             dt = sim.dt
             rows = [(j1, 1 if imu and (s0 + j1) * dt >= dropout else 0, 1 if mocap else 0)
                     for _, j1, imu, mocap in chunks]
-            hit = (np.array(rows, dtype=np.int64), rows, sum(r[1] for r in rows), sum(r[2] for r in rows))
+            hit = (np.array(rows, dtype=np.int64).ravel(), rows, sum(r[1] for r in rows), sum(r[2] for r in rows),
+                   [p[0] for p in rows if p[1]])
             if key is not None:
                 self._schedules[key] = hit
         return hit
 
-    def fan_thrust(self, sim) -> np.ndarray:
-        """Every fan's thrust target of this period (before the per-step noise), as `Simulator._fan_rows`."""
-        cmd = sim.command
-        if cmd is None or not cmd.armed:
-            return self.no_thrust
-        voltage = sim.battery.voltage
-        if not math.isfinite(voltage) or voltage <= 0:
-            raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
-        a = self._esc_args
-        if a[2] is not sim.fan_scale:  # reset() makes a new fan_scale array
-            a = self._esc_args = (a[0], a[1], sim.fan_scale, *a[3:])
-        fan_targets(np.asarray(cmd.esc_duty, dtype=float), voltage, *a, self.thrust)
-        return self.thrust
+    def _take_servos(self, sim) -> None:
+        """Move the servo trajectory's state (reset() makes it anew) into the kernel's target history."""
+        tr = sim.servos
+        n = len(tr.times)
+        if n > len(self.f["hist_t"]):
+            raise RuntimeError("servo target history too small")
+        f = self.f
+        for k, (t, v) in enumerate(zip(tr.times, tr.targets)):
+            f["hist_t"][k], self.hist_v[k] = t, v
+        self.i["hist_state"][:] = (0, n)
+        f["setpoint"][:] = tr.setpoint
+        f["init_target"][:] = sim.initial_targets
+        self._servo_times = tr.times
 
     def _take_readout(self, ro) -> None:
         """Move the Python readout's samples and previous read (reset() fills them) into the kernel's ring."""
         n = len(ro.samples)
-        if n > len(self.ring_t):
+        f = self.f
+        if n > len(f["ring_t"]):
             raise RuntimeError("servo readout ring buffer too small")
         for k, (t, a, q) in enumerate(ro.samples):
-            self.ring_t[k], self.ring_a[k], self.ring_q[k] = t, a, q
+            f["ring_t"][k], self.ring_a[k], self.ring_q[k] = t, a, q
         st = self.ring_state
         st[0], st[1], st[2] = 0, n, ro.prev is not None
         if ro.prev is not None:
-            self.ring_times[2], self.prev_counts[:], self.prev_vel[:] = ro.prev
+            f["ring_times"][2], f["prev_counts"][:], f["prev_vel"][:] = ro.prev
         ro.samples, ro.prev = [], None
 
-    def run(self, sim, s0: int) -> None:
+    def run(self, sim, s0: int, enabled: np.ndarray) -> None:
+        """One period from physics step s0 with the servos' torque-enable mask (`Simulator._servo_mask`)."""
         if sim.readout.samples:
             self._take_readout(sim.readout)
+        if sim.servos.times is not self._servo_times:
+            self._take_servos(sim)
+        f, I = self.f, self.I
         st = self.ring_state
         st[3], st[4] = s0, sim._any_stuck
-        ns = self.ns
-        counts, velocity, error = np.empty(2 * ns, dtype=np.int16), np.empty(ns), np.empty(ns, dtype=np.uint8)
-        thrust = self.fan_thrust(sim)
-        n_sub = sim.n_sub
-        thrust_noise = sim.rng_thrust.standard_normal((n_sub, sim.n_fans))
-        schedule, plan, n_imu, n_mocap = self._schedule(sim, s0, sim._chunks(s0))
+        if sim._any_stuck:
+            f["stuck"][:] = sim.stuck
+            f["stuck_angle"][:] = sim.stuck_angle
+        cmd = sim.command
+        f["scalars"][_S_T0] = s0 * sim.dt
+        if cmd is not None:
+            f["servo_cmd"][:] = cmd.servo_target
+        I[_H_HAS_CMD] = cmd is not None
+        f["enabled"][:] = enabled
+        armed = cmd is not None and cmd.armed
+        I[_H_ARMED] = armed
+        if armed:
+            voltage = sim.battery.voltage
+            if not math.isfinite(voltage) or voltage <= 0:
+                raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
+            f["scalars"][_S_VOLT] = voltage
+            f["duty"][:] = cmd.esc_duty
+        f["fan_scale"][:] = sim.fan_scale
+        sim.rng_thrust.standard_normal(out=self.thrust_noise)
+        schedule, plan, n_imu, n_mocap, imu_rows = self._schedule(sim, s0, sim._chunks(s0))
+        self.i["schedule"][:len(schedule)] = schedule
+        I[_H_NCH], I[_H_NIMU], I[_H_NMOC] = len(plan), n_imu, n_mocap
         imu = sim.imu
-        if imu.filtered is None:  # reset() samples the IMU at t = 0 in Python, so the filter state exists
-            raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
-        noise = imu.rng.standard_normal(12 * n_imu)
-        out_imu, out_servo = np.empty((n_imu, 6)), np.empty((n_imu, 2 * ns))
+        self._bind_imu(imu, sim.noise_scale)
+        if n_imu:
+            imu.rng.standard_normal(out=f["noise"][:12 * n_imu])
         # the motion capture's random draws, in its stream's order (they do not depend on the state): lost or
         # not, delivery time, normals; an entry in its queue at once (a later sample's no-overtaking rule)
-        mocap, dt, n_obj = sim.mocap, sim.dt, self.n_objects
-        keep = np.zeros(n_mocap, dtype=np.int64)
-        mocap_noise = np.empty((n_mocap, 6 * (1 + n_obj)))
         drawn = []
-        i = 0
-        for j1, _, mocap_on in plan:
-            if mocap_on:
-                d = mocap.draw((s0 + j1) * dt, n_obj)
-                if d is not None:
-                    keep[i] = 1
-                    mocap_noise[i] = d[2]
-                    mocap.pending.append((d[0], None, None))
-                    drawn.append((i, len(mocap.pending) - 1, d[0], d[1]))
-                i += 1
-        out_pose = np.empty((n_mocap, 1 + n_obj, 7))
+        if n_mocap:
+            mocap, dt, n_obj, keep = sim.mocap, sim.dt, self.n_objects, self.i["mocap_keep"]
+            i = 0
+            for j1, _, mocap_on in plan:
+                if mocap_on:
+                    d = mocap.draw((s0 + j1) * dt, n_obj)
+                    keep[i] = d is not None
+                    if d is not None:
+                        self.mocap_noise_all[i] = d[2]
+                        mocap.pending.append((d[0], None, None))
+                        drawn.append((i, len(mocap.pending) - 1, d[0], d[1]))
+                    i += 1
         ctrl, qpos, qvel, qacc, force, com, linvel = self.views
-        truth = np.empty(17)
-        run_period(self.fns, self.m_addr, self.d_addr, ctrl, qpos, qvel, qacc, force, com, linvel, sim._rows, thrust,
-                   thrust_noise, float(sim.cfg.thrust_noise), schedule, self.layout,
-                   self._imu_const(imu, sim.noise_scale), imu.filtered, imu.bias, imu.phase, imu.vib_dir, noise,
-                   out_imu, out_servo, truth, self.ring_t, self.ring_a, self.ring_q, st, self.ring_times,
-                   self.prev_counts, self.prev_vel, self.servo_const, sim.stuck, counts, velocity, error, keep,
-                   mocap_noise, out_pose)
-        sim._kernel_truth, sim._kernel_servo = truth, (counts, velocity, error)
-        sim.step_count = s0 + n_sub
+        run_period(ctrl, qpos, qvel, qacc, force, com, linvel, sim._rows, self.F, I)
+        sim._kernel_truth = f["truth"]
+        sim._kernel_servo = (f["counts"].astype(np.int16), f["velocity"].copy(), f["error"].astype(np.uint8))
+        sim.step_count = s0 + sim.n_sub
         if n_imu:
-            pending = sim._pending_imu
-            for (j1, _, _), (g0, g1, g2, a0, a1, a2) in zip((p for p in plan if p[1]), out_imu.tolist()):
+            pending, dt = sim._pending_imu, sim.dt
+            for j1, (g0, g1, g2, a0, a1, a2) in zip(imu_rows, self.out_imu_all[:n_imu].tolist()):
                 pending.append(WireImuSample((s0 + j1) * dt, (g0, -g1, -g2), (a0, -a1, -a2)))
         for i, slot, deliver, stamp in drawn:
-            poses = out_pose[i].tolist()
+            poses = self.out_pose_all[i].tolist()
             r = poses[0]
             robot = PoseSample(stamp, (r[0], r[1], r[2]), (r[3], r[4], r[5], r[6]))
             objs = [(k, name, PoseSample(stamp, (o[0], o[1], o[2]), (o[3], o[4], o[5], o[6])))
                     for k, (name, o) in enumerate(zip(self.b.object_names, poses[1:]))]
-            mocap.pending[slot] = (deliver, robot, objs)
+            sim.mocap.pending[slot] = (deliver, robot, objs)

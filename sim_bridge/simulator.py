@@ -297,13 +297,15 @@ class Simulator:
             b.set_plate_force((0.0, 0.0, 0.0))
             self.plate_push_until = -math.inf
         rows = self._rows
-        if not self._kernel_wanted:  # else the kernel fills the fan columns (same numbers)
-            self._fan_rows(cmd, rows[:, :self.n_fans])
-        enabled = self._servo_inputs(cmd, t0)
-        if enabled is self._all_enabled:
-            self.servos.setpoints(t0, None, None, rows[:, self.n_fans:])
+        if self._kernel_wanted:  # the kernel fills the fan and servo columns (same numbers)
+            self._kernel_enabled = self._servo_mask(cmd)
         else:
-            self.servos.setpoints(t0, enabled, b.servo_angles(), rows[:, self.n_fans:])
+            self._fan_rows(cmd, rows[:, :self.n_fans])
+            enabled = self._servo_inputs(cmd, t0)
+            if enabled is self._all_enabled:
+                self.servos.setpoints(t0, None, None, rows[:, self.n_fans:])
+            else:
+                self.servos.setpoints(t0, enabled, b.servo_angles(), rows[:, self.n_fans:])
         if self.wind is not None:  # drag of this period's wind, held over its physics steps
             self.wind.advance()
             links = b.link_bodies()
@@ -344,6 +346,17 @@ class Simulator:
         noise = self.rng_thrust.standard_normal(out.shape)
         np.add(thrust, np.multiply(noise, self.cfg.thrust_noise, out=noise), out=out)
 
+    def _servo_mask(self, cmd: ActuatorCommand | None) -> np.ndarray:
+        """The torque-enable mask of `_servo_inputs` (applied to the physics when it changes), for the period
+        kernel (which converts the targets and runs the servo trajectory itself)."""
+        enabled = self._all_enabled if cmd is None else self._enable_mask(int(cmd.servo_torque_enable))
+        if self._any_stuck:
+            enabled = enabled | self.stuck
+        if enabled is not self.enabled and not np.array_equal(enabled, self.enabled):
+            self.backend.set_servo_enabled(enabled)
+        self.enabled = enabled
+        return enabled
+
     def _servo_inputs(self, cmd: ActuatorCommand | None, t0: float) -> np.ndarray:
         """Servo targets (counts -> angle within the joint range) into the servos' history, and the torque-enable
         mask (applied to the physics when it changes); stuck servos hold their angle. Returns the mask."""
@@ -377,7 +390,7 @@ class Simulator:
         if self._kernel_wanted:  # the same, compiled (sim_bridge/period_kernel.py), fan rows included
             if self._kernel is None:
                 self.prepare_kernel()
-            self._kernel.run(self, s0)
+            self._kernel.run(self, s0, self._kernel_enabled)
             return
         for j0, j1, imu, mocap in self._chunks(s0):
             b.step((j1 - j0) * self.dt, views[j0:j1])
