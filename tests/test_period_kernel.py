@@ -136,3 +136,57 @@ def test_pairwise_sum_is_numpys_sum_bit_for_bit(n, seed):
     from sim_bridge.period_kernel import _pairwise_sum
     a = np.random.default_rng(seed).uniform(0.0, 60.0, n) ** 1.5
     assert _pairwise_sum(a) == np.add.reduce(a, axis=None)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_servo_rows_are_the_servo_trajectorys_bit_for_bit(seed):
+    """The kernel's servo part (`_servo_rows`: counts -> clipped angles, stuck servos, the target history, delay
+    groups with mid-period deliveries, slew, limp servos) against `Simulator._servo_inputs`' conversion and
+    `ServoTrajectory.receive` / `.setpoints`, the Python path, over random commands."""
+    import math
+
+    from sim_bridge.period_kernel import _servo_rows
+    from sim_bridge.servos import ServoTrajectory
+    rng = np.random.default_rng(200 + seed)
+    n, dt, n_sub = 9, 0.001, int(rng.choice([4, 5, 10]))
+    delay = rng.choice([0.0, 0.01, 0.0035, 0.007, 0.025], n)
+    speed = rng.uniform(0.3, 15.0, n)
+    zero, scale = rng.uniform(1900, 2200, n), rng.uniform(0.0005, 0.002, n)
+    lo, hi = rng.uniform(-1.5, -0.5, n), rng.uniform(0.5, 1.5, n)
+    start = rng.uniform(-0.5, 0.5, n)
+    servos = ServoTrajectory(delay, speed, dt, n_sub)
+    servos.reset(start)
+    cap = int(servos.max_delay / servos.period) + 4
+    hist_t, hist_v, hist = np.empty(cap), np.empty((cap, n)), np.array([0, 1], dtype=np.int64)
+    hist_t[0], hist_v[0] = -math.inf, start
+    setpoint = start.copy()
+    qpos, qadr = rng.uniform(-1, 1, n + 3), np.arange(3, n + 3, dtype=np.int64)
+    stuck, stuck_angle = np.zeros(n, dtype=bool), rng.uniform(-0.3, 0.3, n)
+    counts = np.rint(zero).astype(np.int16)
+    out, want = np.empty((n_sub, n)), np.empty((n_sub, n))
+    for k in range(150):
+        t0 = k * n_sub * dt
+        has_cmd = rng.random() < 0.9
+        if rng.random() < 0.6:  # new counts for some servos, a few beyond the joint range
+            counts = np.where(rng.random(n) < 0.5, rng.integers(0, 4096, n), counts).astype(np.int16)
+        if k == 70:
+            stuck[2] = True
+        enabled = rng.random(n) < 0.9
+        qpos[3:] = rng.uniform(-1, 1, n)
+        if has_cmd:
+            target = np.subtract(counts, zero)
+            target *= scale
+            np.minimum(np.maximum(target, lo, out=target), hi, out=target)
+        else:
+            target = start
+        if stuck.any():
+            target = np.where(stuck, stuck_angle, target)
+        servos.receive(t0, target)
+        angles = qpos[qadr].copy()
+        servos.setpoints(t0, None if enabled.all() else enabled, None if enabled.all() else angles, want)
+        _servo_rows(t0, has_cmd, counts.astype(float), enabled, qpos, qadr, start, zero, scale, lo, hi,
+                    bool(stuck.any()), stuck, stuck_angle, delay, servos.max_delay, servos.period, dt, servos.slew,
+                    hist_t, hist_v, hist, setpoint, out)
+        assert np.array_equal(out, want), k
+        assert np.array_equal(setpoint, servos.setpoint), k
+        assert hist[1] == len(servos.times)
