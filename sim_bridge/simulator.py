@@ -82,7 +82,7 @@ class Simulator:
     def __init__(self, desc: RobotDescription | None = None, scene: str = "empty", config: SimConfig | None = None,
                  seed: int = 0, events: tuple[SimEvent, ...] = (), compiled: bool = True):
         """compiled: run each period of the realistic profile on MuJoCo through the compiled kernel
-        (sim_bridge/period_kernel.py; False: the Python path, its oracle)."""
+        (sim_bridge/period_kernel.py, bound by period_binding.py; False: the Python path, its oracle)."""
         self.desc = desc or load_description()
         self.scene_name = scene
         self.cfg = config or SimConfig()
@@ -381,7 +381,7 @@ class Simulator:
         """Build the compiled period kernel now (if this world uses it): the bridge server calls it once its ports
         are bound, so that numba's start-up is not in the first frame."""
         if self._kernel_wanted and self._kernel is None:
-            from sim_bridge.period_kernel import PeriodKernel
+            from sim_bridge.period_binding import PeriodKernel
             self._kernel = PeriodKernel(self)
 
     def _run_physics(self) -> None:
