@@ -74,3 +74,24 @@ def test_identify_thrust_loss_is_its_first_form_bit_for_bit(seed, n):
     for _ in range(5):
         dw = Q @ rng.uniform(-2, 2, n) + rng.normal(0, 0.3, 6)
         assert identify_thrust_loss(Q, dw, W) == _identify_thrust_loss_reference(Q, dw, W)
+
+
+def _generalized_drive_reference(mass, inertia, R, wrench, omega, gravity):
+    """grasp.observer.generalized_drive as first written, with np.cross (the oracle of its cross3 form)."""
+    w, om = np.asarray(wrench, dtype=float), np.asarray(omega, dtype=float)
+    out = np.empty(6)
+    out[:3] = np.asarray(R, dtype=float) @ w[:3]
+    out[2] -= float(mass) * gravity
+    out[3:] = w[3:] - np.cross(om, np.asarray(inertia, dtype=float) @ om)
+    return out
+
+
+@given(st.integers(0, 2 ** 32 - 1))
+def test_generalized_drive_is_its_np_cross_form_bit_for_bit(seed):
+    from flightstack.grasp.observer import generalized_drive
+    from params.rotation import quat_to_rot
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(3, 3))
+    inertia, R = A @ A.T + 0.05 * np.eye(3), quat_to_rot(rng.normal(size=4) / 2.0 + np.array([1.0, 0, 0, 0]))
+    args = (rng.uniform(3, 12), inertia, R, rng.normal(0, 20, 6), rng.normal(0, 3, 3), 9.80665)
+    assert np.array_equal(generalized_drive(*args), _generalized_drive_reference(*args))

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from flightstack.control.linalg import cross3
+
 
 def generalized_momentum(mass: float, inertia, v_world, omega_cog) -> np.ndarray:
     """P = M v = [m v; I omega] (eq 103)."""
@@ -32,7 +34,7 @@ def generalized_drive(mass: float, inertia, R_world_cog, wrench_cog, omega_cog, 
     out = np.empty(6)
     out[:3] = np.asarray(R_world_cog, dtype=float) @ w[:3]
     out[2] -= float(mass) * gravity
-    out[3:] = w[3:] - np.cross(om, np.asarray(inertia, dtype=float) @ om)
+    out[3:] = w[3:] - cross3(om, np.asarray(inertia, dtype=float) @ om)  # = np.cross, bit for bit
     return out
 
 
