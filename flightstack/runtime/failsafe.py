@@ -307,14 +307,17 @@ class Failsafes:
         height = float(inp.cog_position[2] - home[2]) if home is not None else 0.0
         R = inp.cog_R
         tilt = math.acos(max(-1.0, min(1.0, float(R[2, 2]))))
-        rate = float(np.linalg.norm(inp.cog_omega))
-        speed = float(np.linalg.norm(inp.cog_velocity))
+        # sqrt(x . x): np.linalg.norm's own formula for a vector, bit for bit, without its dispatch
+        om, vel = np.asarray(inp.cog_omega, dtype=float), np.asarray(inp.cog_velocity, dtype=float)
+        rate = math.sqrt(float(om.dot(om)))
+        speed = math.sqrt(float(vel.dot(vel)))
 
         def fire(name, cond, action_param, text, severity=SEVERITY_CRITICAL, state=MAV_STATE_CRITICAL,
                  action=None):
+            # `text` is a callable: the message is only formatted when the failsafe fires (every tick it is not)
             if cond and name not in self.active:
                 act = int(p(action_param)) if action is None else action
-                trig = Trigger(name, act, f"Failsafe: {text}, {ACTION_NAMES[act]}", severity, state, now)
+                trig = Trigger(name, act, f"Failsafe: {text()}, {ACTION_NAMES[act]}", severity, state, now)
                 self.active[name] = trig
                 self.log.append(trig)
                 fired.append(trig)
@@ -324,12 +327,14 @@ class Failsafes:
 
         # loss of control and the fly-away guard
         loc = self.loc.update(airborne and (tilt > p("FS_TILT_MAX") or rate > p("FS_RATE_MAX")), now)
-        fire("loss of control", loc, "FS_LOC_ACT", f"loss of control (tilt {tilt:.2f} rad, rate {rate:.1f} rad/s)",
+        fire("loss of control", loc, "FS_LOC_ACT",
+             lambda: f"loss of control (tilt {tilt:.2f} rad, rate {rate:.1f} rad/s)",
              SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
         runaway = flying and (landing or self.action >= ACT_FORCE_LAND) and \
             (tilt > p("FS_TILT_MAX") or speed > p("FS_VEL_MAX"))
         fire("crash", self.crash.update(runaway, now), "FS_LOC_ACT",
-             f"crash check (tilt {tilt:.2f} rad, speed {speed:.1f} m/s)", SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY,
+             lambda: f"crash check (tilt {tilt:.2f} rad, speed {speed:.1f} m/s)", SEVERITY_EMERGENCY,
+             MAV_STATE_EMERGENCY,
              action=ACT_DISARM)
         # rotor thrust loss
         k, deficit, explained = self.thrust.suspect
@@ -339,38 +344,39 @@ class Failsafes:
             expected = max(self.thrust.expected, 1e-6)
             left = max(0.0, min(1.0, 1.0 - deficit / expected)) * self.effectiveness[k]
             self.effectiveness[k] = 0.0 if left < LOST_FRACTION else left
-            fire("thrust loss", True, "FS_THR_LOSS_ACT", f"thrust loss on module {k + 1} ({100 * left:.0f} % left)",
+            fire("thrust loss", True, "FS_THR_LOSS_ACT",
+                 lambda: f"thrust loss on module {k + 1} ({100 * left:.0f} % left)",
                  SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
         # GCS loss (only once a GCS was heard, as ArduPilot)
         gcs_lost = p("FS_GCS_ENABLE") > 0 and inp.gcs_heartbeat_t is not None and \
             now - inp.gcs_heartbeat_t > p("FS_GCS_TIMEOUT")
-        fire("GCS lost", gcs_lost, "FS_GCS_ACT", f"GCS lost for > {p('FS_GCS_TIMEOUT'):g} s")
+        fire("GCS lost", gcs_lost, "FS_GCS_ACT", lambda: f"GCS lost for > {p('FS_GCS_TIMEOUT'):g} s")
         # battery (latched)
         v = inp.battery_v if inp.battery_v is not None else math.nan
         if p("FS_BATT_MIN_V") > 0:
-            fire("battery low", self.batt_low.update(v, now), "FS_BATT_LOW_ACT", f"battery low ({v:.1f} V)")
+            fire("battery low", self.batt_low.update(v, now), "FS_BATT_LOW_ACT", lambda: f"battery low ({v:.1f} V)")
         if p("FS_BATT_CRT_V") > 0:
             fire("battery critical", self.batt_crit.update(v, now), "FS_BATT_CRT_ACT",
-                 f"battery critical ({v:.1f} V)", SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
+                 lambda: f"battery critical ({v:.1f} V)", SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
         # sensor loss
         imu_lost = inp.imu_t is not None and now - inp.imu_t > p("FS_IMU_TMO")
-        fire("IMU lost", imu_lost, "FS_SENS_ACT", f"IMU silent for > {p('FS_IMU_TMO'):g} s", SEVERITY_EMERGENCY,
+        fire("IMU lost", imu_lost, "FS_SENS_ACT", lambda: f"IMU silent for > {p('FS_IMU_TMO'):g} s", SEVERITY_EMERGENCY,
              MAV_STATE_EMERGENCY)
         bus_lost = inp.servo_t is None or now - inp.servo_t > p("FS_SERVO_TMO")
-        fire("servo bus lost", bus_lost, "FS_SENS_ACT", f"servo bus silent for > {p('FS_SERVO_TMO'):g} s")
+        fire("servo bus lost", bus_lost, "FS_SENS_ACT", lambda: f"servo bus silent for > {p('FS_SERVO_TMO'):g} s")
         # stuck or overloaded servo
         bad, what = self._servo_problem(inp, q_cmd)
         servo = self.servo.update(flying and bad, now)
-        fire("servo", servo, "FS_SERVO_ACT", what or "servo stuck or overloaded")
+        fire("servo", servo, "FS_SERVO_ACT", lambda: what or "servo stuck or overloaded")
         # takeoff without progress
         fire("takeoff", self._takeoff_stalled(mode_name, height, inp.thrust_total, now), "FS_TKOFF_ACT",
-             f"takeoff without progress ({height:.2f} m after {p('FS_TKOFF_TMO'):g} s)")
+             lambda: f"takeoff without progress ({height:.2f} m after {p('FS_TKOFF_TMO'):g} s)")
         # geofence box around home
         if p("FENCE_ENABLE") > 0 and home is not None:
             d = inp.cog_position - home
             out = max(abs(float(d[0])), abs(float(d[1]))) > p("FENCE_XY_MAX") or float(d[2]) > p("FENCE_ALT_MAX")
             fire("fence", self.fence.update(flying and out, now), "FENCE_ACTION",
-                 f"fence breached ({float(d[0]):.2f}, {float(d[1]):.2f}, {float(d[2]):.2f}) m from home")
+                 lambda: f"fence breached ({float(d[0]):.2f}, {float(d[1]):.2f}, {float(d[2]):.2f}) m from home")
         return fired
 
     def _rebuild_keep_state(self) -> None:
