@@ -65,7 +65,10 @@ def _identify_thrust_loss_reference(Q, dw, W):
 
 
 @given(st.integers(0, 2 ** 32 - 1), st.sampled_from([3, 4, 6]))
-def test_identify_thrust_loss_is_its_first_form_bit_for_bit(seed, n):
+def test_identify_thrust_loss_is_its_first_form_to_1e_12(seed, n):
+    """The compiled search (loops) against its numpy form: numpy's BLAS products sum in their own order (and may
+    fuse multiply-adds), so the last bits of d and explained may differ; the module and both figures agree to 1e-12
+    (relative), and the precomputed metric M = W^T W gives what W gives."""
     from flightstack.control.degraded import acceleration_weights, identify_thrust_loss
     rng = np.random.default_rng(seed)
     A = rng.normal(size=(3, 3))
@@ -73,7 +76,10 @@ def test_identify_thrust_loss_is_its_first_form_bit_for_bit(seed, n):
     Q = rng.normal(size=(6, n))
     for _ in range(5):
         dw = Q @ rng.uniform(-2, 2, n) + rng.normal(0, 0.3, 6)
-        assert identify_thrust_loss(Q, dw, W) == _identify_thrust_loss_reference(Q, dw, W)
+        got, ref = identify_thrust_loss(Q, dw, W), _identify_thrust_loss_reference(Q, dw, W)
+        assert got == identify_thrust_loss(Q, dw, W, W.T @ W)
+        assert got[0] == ref[0]
+        assert np.allclose(got[1:], ref[1:], rtol=1e-12, atol=0.0)
 
 
 def _generalized_drive_reference(mass, inertia, R, wrench, omega, gravity):

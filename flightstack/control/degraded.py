@@ -15,6 +15,7 @@ which poses can still hover with a module lost.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from flightstack.control.linalg import cross3
 from flightstack.model.controllability import free_torque_generators, guaranteed_min_torque
@@ -38,7 +39,7 @@ def measured_wrench(mass: float, inertia, gravity: float, R, acc_world, omega, a
     return np.concatenate([f, tau])
 
 
-def identify_thrust_loss(Q, dw, W) -> tuple[int, float, float]:
+def identify_thrust_loss(Q, dw, W, M=None) -> tuple[int, float, float]:
     """Which single module explains the unexplained wrench dw = Q lambda_cmd - w_measured best.
 
     For each module k, dw ~ Q_k d_k in the W-weighted least-squares sense: d_k = <Q_k, dw>_W / <Q_k, Q_k>_W (a
@@ -46,27 +47,47 @@ def identify_thrust_loss(Q, dw, W) -> tuple[int, float, float]:
     in [0, 1], for the best-explaining module with a positive deficit whose vertical force deficit is there too
     (dw_z >= d_k Q_zk / 2: in acceleration space the torque dominates, and an excess at one module has nearly the
     torque of a deficit at the opposite one; the vertical acceleration deficit tells them apart); (-1, 0, 0) when
-    none qualifies."""
-    Q = np.asarray(Q, dtype=float)
-    dw = np.asarray(dw, dtype=float)
-    M = W.T @ W
-    total = float(dw @ M @ dw)
-    best = (-1, 0.0, 0.0)
+    none qualifies. M = W^T W may be given (the monitor's weights are fixed); one compiled call per tick (the
+    numpy form, 4 matrix products per module, cost ~40 us: tests/test_speed_equivalence.py keeps it as oracle)."""
+    Q = np.ascontiguousarray(Q, dtype=float)
+    dw = np.ascontiguousarray(dw, dtype=float)
+    if M is None:
+        M = W.T @ W
+    k, d, explained = _identify_kernel(Q, dw, np.ascontiguousarray(M, dtype=float))
+    return (int(k), float(d), float(explained)) if k >= 0 else (-1, 0.0, 0.0)
+
+
+@njit(cache=True)
+def _identify_kernel(Q, dw, M):
+    """identify_thrust_loss's search in loops: the same sums as the numpy products, in a fixed order."""
+    n6 = dw.shape[0]
+    total = 0.0
+    for i in range(n6):                       # (dw M) dw, as dw @ M @ dw
+        acc = 0.0
+        for j in range(n6):
+            acc += dw[j] * M[j, i]
+        total += acc * dw[i]
+    best_k, best_d, best_e = -1, 0.0, 0.0
     if total <= 1e-18:
-        return best
+        return best_k, best_d, best_e
     for k in range(Q.shape[1]):
-        c = Q[:, k]
-        cM = c @ M                            # shared by both products: (c M) c and (c M) dw, as before
-        cc = float(cM @ c)
+        cc = 0.0
+        cdw = 0.0
+        for i in range(n6):
+            cm = 0.0                          # (c M)_i
+            for j in range(n6):
+                cm += Q[j, k] * M[j, i]
+            cc += cm * Q[i, k]
+            cdw += cm * dw[i]
         if cc <= 1e-18:
             continue
-        d = float(cM @ dw) / cc
-        if d <= 0.0 or dw[2] < 0.5 * d * c[2]:
+        d = cdw / cc
+        if d <= 0.0 or dw[2] < 0.5 * d * Q[2, k]:
             continue
         explained = d * d * cc / total        # 1 - |dw - c d|^2 / |dw|^2 for the optimal d
-        if explained > best[2]:
-            best = (k, d, explained)
-    return best
+        if explained > best_e:
+            best_k, best_d, best_e = k, d, explained
+    return best_k, best_d, best_e
 
 
 def angles_from_force(f) -> tuple[float, float, float]:

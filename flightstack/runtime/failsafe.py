@@ -126,6 +126,7 @@ class ThrustLossMonitor:
     def __init__(self, mass: float, inertia, gravity: float):
         self.mass, self.gravity = float(mass), float(gravity)
         self.W = acceleration_weights(mass, inertia)
+        self.M = self.W.T @ self.W          # identify_thrust_loss's metric, fixed with the weights
         self.inertia = np.asarray(inertia, dtype=float)
         self.w_cmd = LowPass(THR_FILTER_S)
         self.w_meas = LowPass(THR_FILTER_S)
@@ -165,7 +166,7 @@ class ThrustLossMonitor:
         if self.learnt_s < THR_BASELINE_S:        # the baseline is still learning (it starts during the climb)
             self.suspect = (-1, 0.0, 0.0)
         else:
-            self.suspect = identify_thrust_loss(Q, unexplained - base, self.W)
+            self.suspect = identify_thrust_loss(Q, unexplained - base, self.W, self.M)
         k = self.suspect[0]
         self.expected = float(lam[k]) if k >= 0 else 0.0
         return self.suspect
@@ -189,6 +190,8 @@ class Failsafes:
         self.desc, self.registry = desc, registry
         self.n = desc.n_links
         self.thrust = ThrustLossMonitor(mass, inertia, desc.gravity)
+        # compile (or load) the monitor's kernel now, not on the first tick after its baseline is learnt in flight
+        identify_thrust_loss(np.zeros((6, self.n)), np.ones(6), self.thrust.W, self.thrust.M)
         self.effectiveness = np.ones(self.n)   # estimated thrust fraction per module (the allocation uses it)
         self.joint_max_torque = float(desc.joint_servo.max_torque)
         self.weight = float(mass) * float(desc.gravity)
