@@ -101,3 +101,32 @@ def test_generalized_drive_is_its_np_cross_form_bit_for_bit(seed):
     inertia, R = A @ A.T + 0.05 * np.eye(3), quat_to_rot(rng.normal(size=4) / 2.0 + np.array([1.0, 0, 0, 0]))
     args = (rng.uniform(3, 12), inertia, R, rng.normal(0, 20, 6), rng.normal(0, 3, 3), 9.80665)
     assert np.array_equal(generalized_drive(*args), _generalized_drive_reference(*args))
+
+
+@settings(max_examples=30)  # each example is 20 updates of a stateful observer
+@given(st.integers(0, 2 ** 32 - 1))
+def test_wrench_observer_update_is_its_first_form_bit_for_bit(seed):
+    """WrenchObserver.update (N's gyroscopic and weight terms shared by both drives of a tick) against the
+    update as first written (two full generalized_drive calls with np.cross), over a random flight."""
+    from flightstack.grasp.observer import WrenchObserver, generalized_momentum, observer_update
+    from params.rotation import quat_to_rot
+    rng = np.random.default_rng(seed)
+    K = rng.uniform(0, 10, 6)
+    obs = WrenchObserver(K)
+    P0 = integral = wrench = drive = None
+    w_hat = np.zeros(6)
+    for _ in range(20):
+        A = rng.normal(size=(3, 3))
+        m, inertia = rng.uniform(3, 12), A @ A.T + 0.05 * np.eye(3)
+        R = quat_to_rot(rng.normal(size=4) / 2.0 + np.array([1.0, 0, 0, 0]))
+        v, om, w = rng.normal(0, 1, 3), rng.normal(0, 3, 3), rng.normal(0, 20, 6)
+        dt = rng.uniform(0.002, 0.02)
+        got = obs.update(dt, m, inertia, v, om, R, w)
+        P = generalized_momentum(m, inertia, v, om)
+        if P0 is None:
+            P0, integral = P.copy(), np.zeros(6)
+        else:
+            end = _generalized_drive_reference(m, inertia, R, wrench, om, obs.gravity)
+            integral, w_hat = observer_update(integral, w_hat, 0.5 * (drive + end), P, P0, K, dt)
+        wrench, drive = w.copy(), _generalized_drive_reference(m, inertia, R, w, om, obs.gravity)
+        assert np.array_equal(got, w_hat)

@@ -29,12 +29,19 @@ def generalized_momentum(mass: float, inertia, v_world, omega_cog) -> np.ndarray
 
 def generalized_drive(mass: float, inertia, R_world_cog, wrench_cog, omega_cog, gravity: float) -> np.ndarray:
     """J w - N of eq 103: the rotor wrench (force turned into {W}) less gravity and the gyroscopic term."""
-    w = np.asarray(wrench_cog, dtype=float)
     om = np.asarray(omega_cog, dtype=float)
+    gyro = cross3(om, np.asarray(inertia, dtype=float) @ om)  # = np.cross, bit for bit
+    return _drive(np.asarray(R_world_cog, dtype=float), np.asarray(wrench_cog, dtype=float), gyro,
+                  float(mass) * gravity)
+
+
+def _drive(R, w, gyro, weight: float) -> np.ndarray:
+    """generalized_drive with N's parts given: gyro = omega x I omega, weight = m g (shared by both wrenches of
+    an update: the one of the last tick and the new one, at the same attitude and rate)."""
     out = np.empty(6)
-    out[:3] = np.asarray(R_world_cog, dtype=float) @ w[:3]
-    out[2] -= float(mass) * gravity
-    out[3:] = w[3:] - cross3(om, np.asarray(inertia, dtype=float) @ om)  # = np.cross, bit for bit
+    out[:3] = R @ w[:3]
+    out[2] -= weight
+    out[3:] = w[3:] - gyro
     return out
 
 
@@ -75,15 +82,19 @@ class WrenchObserver:
 
     def update(self, dt: float, mass: float, inertia, v_world, omega_cog, R_world_cog, wrench_cog) -> np.ndarray:
         P = generalized_momentum(mass, inertia, v_world, omega_cog)
+        om = np.asarray(omega_cog, dtype=float)
+        R = np.asarray(R_world_cog, dtype=float)
+        gyro = cross3(om, np.asarray(inertia, dtype=float) @ om)   # N's parts, as generalized_drive has them
+        weight = float(mass) * self.gravity
         if self._P0 is None:
             self._P0 = P.copy()
         else:
             # the wrench commanded last tick, at this tick's attitude and rate: the end of the interval it acted on
-            end = generalized_drive(mass, inertia, R_world_cog, self._wrench, omega_cog, self.gravity)
+            end = _drive(R, self._wrench, gyro, weight)
             self._integral, self.w_hat = observer_update(self._integral, self.w_hat, 0.5 * (self._drive + end), P,
                                                          self._P0, self.K, dt)
         self._wrench = np.array(wrench_cog, dtype=float)
-        self._drive = generalized_drive(mass, inertia, R_world_cog, wrench_cog, omega_cog, self.gravity)
+        self._drive = _drive(R, self._wrench, gyro, weight)
         self._last = (float(mass), np.array(inertia, dtype=float), np.array(v_world, dtype=float),
                       np.array(omega_cog, dtype=float))
         return self.w_hat.copy()
