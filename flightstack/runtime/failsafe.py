@@ -302,7 +302,12 @@ class Failsafes:
         """Run every detector; returns the failsafes that fired this tick (each fires once until it clears)."""
         if self.registry.version != self._params_version:
             self._rebuild_keep_state()
-        p = self._p
+        self._p("FS_TILT_MAX")            # refills the cache if the registry moved; then the cache is read directly
+        cache, get = self._p_cache, self._p
+
+        def p(name):
+            value = cache.get(name)
+            return get(name) if value is None else value
         now = inp.now
         landing = mode_name == "LAND"
         flying = mode_name not in ("IDLE", "DISARMED")      # any airborne mode, also ones added later
@@ -391,17 +396,23 @@ class Failsafes:
         p = self._p
         if inp.servo_fault:
             return True, "servo error flag"
+        # plain floats (the same differences and magnitudes; max() keeps argmax's first maximum): numpy's
+        # abs/argmax on a few values cost more than the test
         q = inp.q_meas
         if q is not None and qc is not None and len(q):
-            err = np.abs(np.asarray(q) - np.asarray(qc))
-            j = int(np.argmax(err))
+            qm, qt = np.asarray(q, dtype=float).tolist(), np.asarray(qc, dtype=float).tolist()
+            if len(qm) != len(qt):
+                raise ValueError(f"servo check: {len(qm)} measured joints for {len(qt)} commanded")
+            err = [abs(a - b) for a, b in zip(qm, qt)]
+            j = max(range(len(err)), key=err.__getitem__)
             if err[j] > p("FS_SERVO_ERR"):
                 return True, f"joint {j + 1} stuck ({err[j]:.2f} rad off)"
         tq = inp.servo_torque
         if tq is not None and len(tq) and self.joint_max_torque > 0:
-            j = int(np.argmax(np.abs(tq)))
-            if abs(tq[j]) > p("FS_SERVO_TQ") * self.joint_max_torque:
-                return True, f"joint {j + 1} overloaded ({abs(tq[j]):.1f} Nm)"
+            mag = [abs(x) for x in np.asarray(tq, dtype=float).tolist()]
+            j = max(range(len(mag)), key=mag.__getitem__)
+            if mag[j] > p("FS_SERVO_TQ") * self.joint_max_torque:
+                return True, f"joint {j + 1} overloaded ({mag[j]:.1f} Nm)"
         return False, ""
 
     def _takeoff_stalled(self, mode_name: str, height: float, thrust_total: float, now: float) -> bool:
