@@ -1,4 +1,4 @@
-"""`dragon bench control|sitl|loop|manip [--json]`: speed is measured here, never asserted by timed tests."""
+"""`dragon bench control|sitl|loop|tick|manip [--json]`: speed is measured here, never asserted by timed tests."""
 from __future__ import annotations
 
 import importlib
@@ -32,6 +32,13 @@ def register(sub) -> None:
     lp.add_argument("--seconds", type=float, default=10.0, help="hover seconds per case (default 10)")
     lp.add_argument("--rates", default="100,400", help="loop rates in Hz, comma-separated (default 100,400)")
     lp.set_defaults(handler=_runner("tools.bench_hover", "bench_loop_command"))
+    tk = bsub.add_parser("tick", help="the flight tick's stages in an in-process lockstep hover (tools.bench_tick)")
+    tk.add_argument("--json", action="store_true", help="print one JSON object")
+    tk.add_argument("--ticks", type=int, default=1000, help="hover ticks to time (default 1000, at least 100)")
+    tk.add_argument("--seed", type=int, default=0, help="seed of the simulated world")
+    tk.add_argument("--profile", default="realistic", metavar="ideal|realistic|FILE.yaml",
+                    help="simulated world (default realistic)")
+    tk.set_defaults(handler=_runner("tools.bench_tick", "bench_tick"))
     mp = bsub.add_parser("manip", help="QP solvers of the whole-body manipulation planning step (Appendix E) and "
                                        "the planning step's cost (tools.bench_manip)")
     mp.add_argument("--json", action="store_true", help="print one JSON object")

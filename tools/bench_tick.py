@@ -1,0 +1,78 @@
+"""`dragon bench tick`: where the flight stack's 100 Hz tick spends its time (issue 11 item 4).
+
+One in-process lockstep hover (tools.sitl.inprocess: the bridge's Simulator with the bench's profile and the
+Vehicle on loopback TCP, one thread) takes off, settles for a second, then times `--ticks` ticks: the whole
+Vehicle.tick, Vehicle.between, and each stage of the tick (wall time per call, p50 and mean in us, the stage's
+share of the tick's p50). Stages nest: failsafes.check runs inside commander.update. In-process the simulator's
+step runs between two ticks (cold caches), so stages cost more here than alone in a loop; on a shared machine
+compare runs of the same session only (the `uptime` load is recorded)."""
+from __future__ import annotations
+
+import os
+import time
+
+import numpy as np
+
+# (object path on the vehicle, method, stage name), in the order the tick runs them
+STAGES = (("estimator", "step", "estimator.step"), ("controller", "update_model", "controller.update_model"),
+          ("controller", "cog_state", "controller.cog_state"), ("", "_observe_thrust", "vehicle.observe_thrust"),
+          ("commander", "update", "commander.update"), ("failsafes", "check", "failsafes.check"),
+          ("grasp", "step", "grasp.step"), ("controller", "step", "controller.step"),
+          ("grasp", "observe", "grasp.observe"), ("hal", "write", "hal.write"))
+
+
+def _timed(samples: list, f):
+    clock = time.perf_counter
+
+    def wrapper(*a, **k):
+        t0 = clock()
+        r = f(*a, **k)
+        samples.append(clock() - t0)
+        return r
+    return wrapper
+
+
+def tick_breakdown(ticks: int = 1000, seed: int = 0, profile: str = "realistic") -> dict:
+    from flightstack.link.modes import FlightMode
+    from flightstack.parameters import ParameterRegistry
+    from params.robot_description import load_description
+    from tools import bench_sitl
+    from tools.sitl.inprocess import InProcessSitl
+    if ticks < 100:
+        raise ValueError(f"bench tick: --ticks {ticks}; allowed: >= 100")
+    bench_sitl.PROFILE[0] = profile
+    desc, reg = load_description(), ParameterRegistry()
+    s = InProcessSitl(desc, reg, sim_config=bench_sitl._config(rate_hz=float(reg.get("LOOP_RATE_HZ"))), seed=seed)
+    try:
+        v, c = s.vehicle, s.vehicle.commander
+        s.run_for(0.5)
+        c.arm(False)
+        s.run_for(0.1)
+        c.takeoff(1.0)
+        if not s.run_for(20.0, until=lambda: c.mode == FlightMode.HOVER):
+            raise RuntimeError("bench tick: the hover was not reached within 20 s")
+        s.run_for(1.0)
+        samples: dict[str, list] = {}
+        for path, method, name in STAGES + (("", "tick", "TICK"), ("", "between", "between")):
+            obj = getattr(v, path) if path else v
+            samples[name] = []
+            setattr(obj, method, _timed(samples[name], getattr(obj, method)))
+        load = os.getloadavg()[0]
+        s.run_for(ticks / float(reg.get("LOOP_RATE_HZ")))
+    finally:
+        s.close()
+    tick_p50 = float(np.median(samples["TICK"])) * 1e6
+    out = {"tick_us_p50": round(tick_p50, 1), "tick_us_mean": round(float(np.mean(samples["TICK"])) * 1e6, 1),
+           "between_us_p50": round(float(np.median(samples["between"])) * 1e6, 1), "ticks": len(samples["TICK"]),
+           "profile": profile, "load_1min": round(load, 2)}
+    for _, _, name in STAGES:
+        x = samples[name]
+        if x:
+            p50 = float(np.median(x)) * 1e6
+            out[f"{name}_us_p50"] = round(p50, 1)
+            out[f"{name}_share"] = round(p50 / tick_p50, 3)
+    return out
+
+
+def bench_tick(args) -> dict:
+    return tick_breakdown(int(args.ticks), int(args.seed), args.profile)
