@@ -126,6 +126,7 @@ class ThrustLossMonitor:
     def __init__(self, mass: float, inertia, gravity: float):
         self.mass, self.gravity = float(mass), float(gravity)
         self.W = acceleration_weights(mass, inertia)
+        self.M = self.W.T @ self.W          # identify_thrust_loss's metric, fixed with the weights
         self.inertia = np.asarray(inertia, dtype=float)
         self.w_cmd = LowPass(THR_FILTER_S)
         self.w_meas = LowPass(THR_FILTER_S)
@@ -165,7 +166,7 @@ class ThrustLossMonitor:
         if self.learnt_s < THR_BASELINE_S:        # the baseline is still learning (it starts during the climb)
             self.suspect = (-1, 0.0, 0.0)
         else:
-            self.suspect = identify_thrust_loss(Q, unexplained - base, self.W)
+            self.suspect = identify_thrust_loss(Q, unexplained - base, self.W, self.M)
         k = self.suspect[0]
         self.expected = float(lam[k]) if k >= 0 else 0.0
         return self.suspect
@@ -189,6 +190,8 @@ class Failsafes:
         self.desc, self.registry = desc, registry
         self.n = desc.n_links
         self.thrust = ThrustLossMonitor(mass, inertia, desc.gravity)
+        # compile (or load) the monitor's kernel now, not on the first tick after its baseline is learnt in flight
+        identify_thrust_loss(np.zeros((6, self.n)), np.ones(6), self.thrust.W, self.thrust.M)
         self.effectiveness = np.ones(self.n)   # estimated thrust fraction per module (the allocation uses it)
         self.joint_max_torque = float(desc.joint_servo.max_torque)
         self.weight = float(mass) * float(desc.gravity)
@@ -299,7 +302,12 @@ class Failsafes:
         """Run every detector; returns the failsafes that fired this tick (each fires once until it clears)."""
         if self.registry.version != self._params_version:
             self._rebuild_keep_state()
-        p = self._p
+        self._p("FS_TILT_MAX")            # refills the cache if the registry moved; then the cache is read directly
+        cache, get = self._p_cache, self._p
+
+        def p(name):
+            value = cache.get(name)
+            return get(name) if value is None else value
         now = inp.now
         landing = mode_name == "LAND"
         flying = mode_name not in ("IDLE", "DISARMED")      # any airborne mode, also ones added later
@@ -307,14 +315,17 @@ class Failsafes:
         height = float(inp.cog_position[2] - home[2]) if home is not None else 0.0
         R = inp.cog_R
         tilt = math.acos(max(-1.0, min(1.0, float(R[2, 2]))))
-        rate = float(np.linalg.norm(inp.cog_omega))
-        speed = float(np.linalg.norm(inp.cog_velocity))
+        # sqrt(x . x): np.linalg.norm's own formula for a vector, bit for bit, without its dispatch
+        om, vel = np.asarray(inp.cog_omega, dtype=float), np.asarray(inp.cog_velocity, dtype=float)
+        rate = math.sqrt(float(om.dot(om)))
+        speed = math.sqrt(float(vel.dot(vel)))
 
         def fire(name, cond, action_param, text, severity=SEVERITY_CRITICAL, state=MAV_STATE_CRITICAL,
                  action=None):
+            # `text` is a callable: the message is only formatted when the failsafe fires (every tick it is not)
             if cond and name not in self.active:
                 act = int(p(action_param)) if action is None else action
-                trig = Trigger(name, act, f"Failsafe: {text}, {ACTION_NAMES[act]}", severity, state, now)
+                trig = Trigger(name, act, f"Failsafe: {text()}, {ACTION_NAMES[act]}", severity, state, now)
                 self.active[name] = trig
                 self.log.append(trig)
                 fired.append(trig)
@@ -324,12 +335,14 @@ class Failsafes:
 
         # loss of control and the fly-away guard
         loc = self.loc.update(airborne and (tilt > p("FS_TILT_MAX") or rate > p("FS_RATE_MAX")), now)
-        fire("loss of control", loc, "FS_LOC_ACT", f"loss of control (tilt {tilt:.2f} rad, rate {rate:.1f} rad/s)",
+        fire("loss of control", loc, "FS_LOC_ACT",
+             lambda: f"loss of control (tilt {tilt:.2f} rad, rate {rate:.1f} rad/s)",
              SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
         runaway = flying and (landing or self.action >= ACT_FORCE_LAND) and \
             (tilt > p("FS_TILT_MAX") or speed > p("FS_VEL_MAX"))
         fire("crash", self.crash.update(runaway, now), "FS_LOC_ACT",
-             f"crash check (tilt {tilt:.2f} rad, speed {speed:.1f} m/s)", SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY,
+             lambda: f"crash check (tilt {tilt:.2f} rad, speed {speed:.1f} m/s)", SEVERITY_EMERGENCY,
+             MAV_STATE_EMERGENCY,
              action=ACT_DISARM)
         # rotor thrust loss
         k, deficit, explained = self.thrust.suspect
@@ -339,38 +352,39 @@ class Failsafes:
             expected = max(self.thrust.expected, 1e-6)
             left = max(0.0, min(1.0, 1.0 - deficit / expected)) * self.effectiveness[k]
             self.effectiveness[k] = 0.0 if left < LOST_FRACTION else left
-            fire("thrust loss", True, "FS_THR_LOSS_ACT", f"thrust loss on module {k + 1} ({100 * left:.0f} % left)",
+            fire("thrust loss", True, "FS_THR_LOSS_ACT",
+                 lambda: f"thrust loss on module {k + 1} ({100 * left:.0f} % left)",
                  SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
         # GCS loss (only once a GCS was heard, as ArduPilot)
         gcs_lost = p("FS_GCS_ENABLE") > 0 and inp.gcs_heartbeat_t is not None and \
             now - inp.gcs_heartbeat_t > p("FS_GCS_TIMEOUT")
-        fire("GCS lost", gcs_lost, "FS_GCS_ACT", f"GCS lost for > {p('FS_GCS_TIMEOUT'):g} s")
+        fire("GCS lost", gcs_lost, "FS_GCS_ACT", lambda: f"GCS lost for > {p('FS_GCS_TIMEOUT'):g} s")
         # battery (latched)
         v = inp.battery_v if inp.battery_v is not None else math.nan
         if p("FS_BATT_MIN_V") > 0:
-            fire("battery low", self.batt_low.update(v, now), "FS_BATT_LOW_ACT", f"battery low ({v:.1f} V)")
+            fire("battery low", self.batt_low.update(v, now), "FS_BATT_LOW_ACT", lambda: f"battery low ({v:.1f} V)")
         if p("FS_BATT_CRT_V") > 0:
             fire("battery critical", self.batt_crit.update(v, now), "FS_BATT_CRT_ACT",
-                 f"battery critical ({v:.1f} V)", SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
+                 lambda: f"battery critical ({v:.1f} V)", SEVERITY_EMERGENCY, MAV_STATE_EMERGENCY)
         # sensor loss
         imu_lost = inp.imu_t is not None and now - inp.imu_t > p("FS_IMU_TMO")
-        fire("IMU lost", imu_lost, "FS_SENS_ACT", f"IMU silent for > {p('FS_IMU_TMO'):g} s", SEVERITY_EMERGENCY,
+        fire("IMU lost", imu_lost, "FS_SENS_ACT", lambda: f"IMU silent for > {p('FS_IMU_TMO'):g} s", SEVERITY_EMERGENCY,
              MAV_STATE_EMERGENCY)
         bus_lost = inp.servo_t is None or now - inp.servo_t > p("FS_SERVO_TMO")
-        fire("servo bus lost", bus_lost, "FS_SENS_ACT", f"servo bus silent for > {p('FS_SERVO_TMO'):g} s")
+        fire("servo bus lost", bus_lost, "FS_SENS_ACT", lambda: f"servo bus silent for > {p('FS_SERVO_TMO'):g} s")
         # stuck or overloaded servo
         bad, what = self._servo_problem(inp, q_cmd)
         servo = self.servo.update(flying and bad, now)
-        fire("servo", servo, "FS_SERVO_ACT", what or "servo stuck or overloaded")
+        fire("servo", servo, "FS_SERVO_ACT", lambda: what or "servo stuck or overloaded")
         # takeoff without progress
         fire("takeoff", self._takeoff_stalled(mode_name, height, inp.thrust_total, now), "FS_TKOFF_ACT",
-             f"takeoff without progress ({height:.2f} m after {p('FS_TKOFF_TMO'):g} s)")
+             lambda: f"takeoff without progress ({height:.2f} m after {p('FS_TKOFF_TMO'):g} s)")
         # geofence box around home
         if p("FENCE_ENABLE") > 0 and home is not None:
             d = inp.cog_position - home
             out = max(abs(float(d[0])), abs(float(d[1]))) > p("FENCE_XY_MAX") or float(d[2]) > p("FENCE_ALT_MAX")
             fire("fence", self.fence.update(flying and out, now), "FENCE_ACTION",
-                 f"fence breached ({float(d[0]):.2f}, {float(d[1]):.2f}, {float(d[2]):.2f}) m from home")
+                 lambda: f"fence breached ({float(d[0]):.2f}, {float(d[1]):.2f}, {float(d[2]):.2f}) m from home")
         return fired
 
     def _rebuild_keep_state(self) -> None:
@@ -382,17 +396,23 @@ class Failsafes:
         p = self._p
         if inp.servo_fault:
             return True, "servo error flag"
+        # plain floats (the same differences and magnitudes; max() keeps argmax's first maximum): numpy's
+        # abs/argmax on a few values cost more than the test
         q = inp.q_meas
         if q is not None and qc is not None and len(q):
-            err = np.abs(np.asarray(q) - np.asarray(qc))
-            j = int(np.argmax(err))
+            qm, qt = np.asarray(q, dtype=float).tolist(), np.asarray(qc, dtype=float).tolist()
+            if len(qm) != len(qt):
+                raise ValueError(f"servo check: {len(qm)} measured joints for {len(qt)} commanded")
+            err = [abs(a - b) for a, b in zip(qm, qt)]
+            j = max(range(len(err)), key=err.__getitem__)
             if err[j] > p("FS_SERVO_ERR"):
                 return True, f"joint {j + 1} stuck ({err[j]:.2f} rad off)"
         tq = inp.servo_torque
         if tq is not None and len(tq) and self.joint_max_torque > 0:
-            j = int(np.argmax(np.abs(tq)))
-            if abs(tq[j]) > p("FS_SERVO_TQ") * self.joint_max_torque:
-                return True, f"joint {j + 1} overloaded ({abs(tq[j]):.1f} Nm)"
+            mag = [abs(x) for x in np.asarray(tq, dtype=float).tolist()]
+            j = max(range(len(mag)), key=mag.__getitem__)
+            if mag[j] > p("FS_SERVO_TQ") * self.joint_max_torque:
+                return True, f"joint {j + 1} overloaded ({mag[j]:.1f} Nm)"
         return False, ""
 
     def _takeoff_stalled(self, mode_name: str, height: float, thrust_total: float, now: float) -> bool:
