@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from sim_bridge.link_types import PoseSample, WireImuSample
@@ -123,6 +124,10 @@ class PeriodKernel:
         self._schedules: dict = {}
         self._const_key = None
         self._imu = None
+        # compiled (or loaded from numba's cache) here, not inside the first period: with a cold cache (a fresh
+        # install, an edit of the kernel) that takes 20-60 s, and a flight stack that has its first frame then
+        # gives up after its frame timeout (30 s; the sensor-link failsafe stopped a plate flight at t=0)
+        run_period.compile(tuple(numba.typeof(a) for a in (*self.views, sim._rows, self.F, self.I)))
 
     def _bind_imu(self, imu, noise_scale: float) -> None:
         """The IMU model's state into F (its arrays become F's views: the kernel updates them in place) and its

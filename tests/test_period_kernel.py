@@ -94,6 +94,18 @@ def test_kernel_at_other_sensor_rates():
         _assert_same(_fly(True, desc, cfg=cfg, n=30)[1], _fly(False, desc, cfg=cfg, n=30)[1])
 
 
+def test_the_kernel_is_compiled_when_prepared_not_in_the_first_period(monkeypatch):
+    """A cold numba cache takes 20-60 s to compile the kernel: that must happen in prepare_kernel (before the
+    bridge's first frame), not inside a period (a flight stack holding its first frame gives up after 30 s)."""
+    import sim_bridge.period_binding as binding
+    compiled = []
+    monkeypatch.setattr(binding.run_period, "compile", lambda sig: compiled.append(sig))
+    sim = Simulator(None, "empty", _config(), seed=1, compiled=True)
+    sim.prepare_kernel()
+    assert len(compiled) == 1 and len(compiled[0]) == 10            # the kernel's ten arguments, typed
+    assert compiled[0][-1].dtype.name == "int64"                    # I, the integer buffer
+
+
 def test_ideal_world_and_jsbsim_keep_the_python_path():
     sim = Simulator(config=SimConfig(), compiled=True)
     sim.step(None)

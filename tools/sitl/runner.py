@@ -34,6 +34,8 @@ from tools import lifecycle
 
 STARTUP_TIMEOUT_S = 300.0     # cold numba compile of a fresh clone included
 MARKER_TIMEOUT_S = 60.0
+CONNECT_TIMEOUT_S = 180.0     # the flight stack's wait for the bridge's first frame: a cold period-kernel compile
+                              # (20-60 s) runs after the port is announced, beside the flight stack's own
 BRIDGE_TIMEOUT_S = 120.0      # the bridge gives up after this long without an actuator command
 SIM_MARGIN_S = 300.0          # the bridge stops by itself this long (simulated) after the scenario should have
 CHILD_STOP_S = 1.2            # a child still there this long after SIGTERM is killed
@@ -380,7 +382,7 @@ def run_scenario(opt: SitlOptions) -> dict:
             port = children.wait_port("bridge", 60.0)
             fly = ["fly", "--hal", "sitl", "--sim-port", str(port)]
         fly += ["--sync", f"udpout:127.0.0.1:{gcs.address[1]}",
-                "--summary", str(summary_path), "--connect-timeout", "60", "--sync-timeout", f"{MARKER_TIMEOUT_S:g}"]
+                "--summary", str(summary_path), "--connect-timeout", f"{CONNECT_TIMEOUT_S:g}", "--sync-timeout", f"{MARKER_TIMEOUT_S:g}"]
         for url in opt.gcs:
             fly += ["--gcs", url]
         fly += ["--robot", opt.robot] if opt.robot else []
