@@ -92,8 +92,13 @@ def test_scale_keeps_the_loop_below_the_mode_and_scales_stiffness_not_damping():
     assert math.sqrt(kp.max() * s * s) == pytest.approx(6.0 / 3.0)
     assert attitude_bandwidth_scale(kp, 6.0, 0.0) == 1.0               # 0 = off
     kp2, ki2, kd2 = scale_attitude_gains(kp, [0.3, 0.3, 0.1], [5.0, 5.0, 5.0], 0.5)
-    assert np.allclose(kp2, kp * 0.25) and np.allclose(ki2, [0.075, 0.075, 0.025]) and np.allclose(kd2, 5.0)
+    assert np.allclose(kp2, kp * 0.25) and np.allclose(ki2, [0.075, 0.075, 0.025]) and np.allclose(kd2, 2.5)
     assert np.allclose(kp2 / ki2, kp / np.array([0.3, 0.3, 0.1]))     # integrator time constant unchanged
+    # the rigid loop's damping ratio K_d / (2 sqrt(K_p)) unchanged: the poles of s^2 + K_d s + K_p move by s
+    assert np.allclose(kd2 / (2.0 * np.sqrt(kp2)), 5.0 / (2.0 * np.sqrt(kp)))
+    for k in range(3):
+        assert np.allclose(np.sort_complex(np.roots([1.0, kd2[k], kp2[k]])),
+                           np.sort_complex(0.5 * np.roots([1.0, 5.0, kp[k]])))
 
 
 def test_controller_keeps_table_2_gains_on_the_quad_and_slows_the_hex():
@@ -111,7 +116,7 @@ def test_controller_keeps_table_2_gains_on_the_quad_and_slows_the_hex():
         s = c.att_gain_scale
         assert 0.0 < s < 1.0
         assert math.sqrt(g[pc.KP_ATT:pc.KP_ATT + 3].max()) == pytest.approx(c.joint_mode_min / 3.0)
-        assert np.allclose(g[pc.KD_ATT:pc.KD_ATT + 3], g0[pc.KD_ATT:pc.KD_ATT + 3])
+        assert np.allclose(g[pc.KD_ATT:pc.KD_ATT + 3], s * g0[pc.KD_ATT:pc.KD_ATT + 3])
         assert np.array_equal(g[:pc.KP_ATT], g0[:pc.KP_ATT])              # position gains untouched
         reg.set("ATT_MODE_RATIO", 0.0)
         c._refresh_params()

@@ -8,8 +8,8 @@ two sides' inertias about that axis. The rotors of the far links move with that 
 does not see it in time; when the attitude loop's frequency comes near the slowest joint mode the loop pumps it
 and the oscillation grows (a six-link zig-zag at 0.7 Hz, though the allocation's margins stay healthy). A chain of
 more or heavier links has a slower mode, so the attitude gains must scale with the pose's inertia: the natural
-frequency is kept at most 1/ratio of the slowest joint mode, scaling K_p by s^2, K_d by s and K_i by s^3 (the
-characteristic polynomial s^3 + K_d s^2 + K_p s + K_i scaled in frequency: same damping, same pole pattern).
+frequency is kept at most 1/ratio of the slowest joint mode, scaling K_p by s^2 and K_d by s (the rigid loop's
+damping ratio kept) and K_i by s^2 (its time constant K_p / K_i kept; see scale_attitude_gains).
 """
 from __future__ import annotations
 
@@ -87,7 +87,12 @@ def attitude_bandwidth_scale(kp_att: np.ndarray, omega_mode_min: float, ratio: f
 
 
 def scale_attitude_gains(kp, ki, kd, s: float):
-    """The attitude PID with its stiffness scaled by s^2 (K_p s^2, K_i s^2: the integrator's time constant
-    K_p / K_i unchanged) and its rate damping K_d kept: the loop's natural frequency moves down by s, its
-    damping ratio K_d / (2 sqrt(K_p)) up by 1 / s."""
-    return np.asarray(kp) * s * s, np.asarray(ki) * s * s, np.asarray(kd, dtype=float).copy()
+    """The attitude PID slowed down in frequency by s: K_p s^2, K_d s (the damping ratio K_d / (2 sqrt(K_p))
+    unchanged), K_i s^2 (the integrator's time constant K_p / K_i unchanged).
+
+    K_d must scale too: above the rigid loop's bandwidth the attitude PID is a rate damper of gain K_d, and the
+    root-link gyro it feeds on sees the chain's compliance modes non-collocated with the far links' rotors that
+    act on them. Keeping Table 2's K_d on a six-link zig-zag (s = 0.61) pumped a ~2.5 Hz roll oscillation
+    mid-transform (seed 5, ideal: transform roll RMS 0.108 rad, 0.4 rad error clamp hit; ATT_KD 3 -> 0.065,
+    7 -> 0.144: monotone in K_d, and in ATT_MODE_RATIO the other way, 0 and 2 crashed)."""
+    return np.asarray(kp) * s * s, np.asarray(ki) * s * s, np.asarray(kd, dtype=float) * s
