@@ -118,16 +118,16 @@ def test_six_and_three_link_descriptions_hover_and_transform(robot):
     _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back", "hover_normal"])
     hover = r["phases"]["hover_start"]
     assert max(hover["rms_pos_err_m"]) < 0.01 and max(hover["rms_att_err_rad"]) < 0.01
-    # the transform phases within the quad's limits of the paper in position, within 3.5x in attitude: the
-    # six-link chain's attitude loop is slowed below its joint modes, and Alg. 1 (sec. 3.6.1, stopping at 2 Delta-
-    # lambda as the lab's stack does) lets its stage-2 thrust part up to 3 N from stage 1 while the joints move
-    # (roll RMS 0.114 rad, max tilt 0.45 rad; 0.071 / 0.27 with the gap capped at Delta-lambda: an open question
-    # of issue 12, not settled by loosening the allocation here). The joint reaction feed-forward and the CoG
-    # offset tracker (issue 11 item 3) do not cure it and stay off on this compliant chain: with them 0.113 /
-    # 0.499 and the hover after 0.059 rad, with the feed-forward alone a crash at landing; every variant meets the
-    # 0.4 rad attitude-error clamp during the transform: the oscillation near 2.5 Hz (gyro 1-3 Hz power 0.46
-    # rad^2/s^2 against 4e-5 on the quad) is another mechanism, still open
-    assert max(r["rms_pos_err_m"]) < 0.07 and max(r["rms_att_err_rad"]) < 0.14, r["criteria"]
+    # the transform phases within the quad's limits of the paper in position, within 2.5x in attitude on the
+    # ideal profile (the realistic one meets the paper's limits on this seed: roll RMS 0.019 rad). The six-link
+    # chain's attitude loop is slowed below its joint modes (gain_scaling); with Table 2's K_d kept there, the
+    # rate feedback from the root gyro pumped a ~2.5 Hz roll oscillation mid-transform (q1 yaw near 0, 3-5 s into
+    # the cruise, not at the profile's acceleration steps): roll RMS 0.108 rad, max tilt 0.43 rad, the 0.4 rad
+    # error clamp hit, gyro 1-3 Hz power 0.46 rad^2/s^2. K_d scaled with the loop's frequency: 0.072 / 0.33 rad,
+    # max error 0.32 rad, 1-3 Hz power 0.29 (the quad's 4e-5 not reached: still open, see the report of issue 11
+    # item 3; Alg. 1's stage-2 thrust gap, issue 12, is the other lead)
+    assert max(r["rms_pos_err_m"]) < 0.05 and max(r["rms_att_err_rad"]) < 0.10, r["criteria"]
+    assert r["max_att_err_rad"] < 0.38
     back = r["phases"]["hover_normal"]
-    assert max(back["rms_pos_err_m"]) < 0.03 and max(back["rms_att_err_rad"]) < 0.05
-    assert r["max_true_tilt_rad"] < 0.5
+    assert max(back["rms_pos_err_m"]) < 0.02 and max(back["rms_att_err_rad"]) < 0.035
+    assert r["max_true_tilt_rad"] < 0.4
