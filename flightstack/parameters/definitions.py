@@ -272,7 +272,7 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "target; its velocity and acceleration are fed forward."),
     P("ATT_MODE_RATIO", 3.0, 0.0, 10.0, "", "The attitude loop's natural frequency sqrt(ATT_KP_*) is kept at most "
       "1/ATT_MODE_RATIO of the pose's slowest joint-compliance mode (two chain parts swinging on a joint servo's "
-      "stiffness): the attitude gains are scaled in frequency (K_p s^2, K_d s, and K_i s^2: the code has always scaled the integral as the proportional gain) on long or heavy chains "
+      "stiffness): the attitude gains are scaled (K_p s^2, K_d s, K_i s^2) on long or heavy chains "
       "(the quad keeps Table 2's gains). 0 = off."),
     P("ATT_TORQUE_OBS_K", 2.5, 0.0, 20.0, "1/s", "Rate of the momentum-based observer of the unmodelled torque (a CoG "
       "offset, a mass distribution unlike the description), fed forward in the air; the lab's external wrench "
