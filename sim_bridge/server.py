@@ -222,11 +222,13 @@ class BridgeServer:
         """Run until the duration is reached, the client leaves (lockstep) or Ctrl-C; returns a summary."""
         if self.listener is None:
             self.bind()
-        self.sim.prepare_kernel()  # numba's start-up once the port is open (clients may connect), not in frame 1
         self._command = None
         self._wall_first = None   # the summary's wall time runs from the first frame (not the wait for a client)
         wall0 = time.perf_counter()
         try:
+            # numba's start-up (and a cold cache's compile, 20-60 s) once the port is open, not in frame 1; inside
+            # the try: a signal meanwhile still ends with the summary
+            self.sim.prepare_kernel()
             self.stats.reason = self._serve_lockstep() if self.lockstep else self._serve_realtime()
         except KeyboardInterrupt:
             self.stats.reason = "interrupted"

@@ -203,6 +203,12 @@ def run(args) -> int:
         port = server.bind()
     except OSError as e:
         raise CommandError(f"cannot listen on 127.0.0.1:{args.port}: {e.strerror}") from None
+    # the compiled period kernel is ready before "listening" (which says it serves): numba's start-up ~1 s, a cold
+    # cache's compile 20-60 s; a signal meanwhile ends the process by the shell's convention, without a summary
+    try:
+        sim.prepare_kernel()
+    except KeyboardInterrupt:
+        return 128 + int(lifecycle.received or signal.SIGINT)
     print(f"dragon sim: listening on 127.0.0.1:{port} (scene {args.scene}, "
           f"{'lockstep' if args.lockstep else 'free-running'})", file=sys.stderr, flush=True)
     summary = server.serve()

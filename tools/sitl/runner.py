@@ -379,7 +379,7 @@ def run_scenario(opt: SitlOptions) -> dict:
             fly = hil.fly_argv(*children.wait_for("bridge", hil.devices, 60.0))
         else:
             children.start("bridge", bridge)
-            port = children.wait_port("bridge", 60.0)
+            port = children.wait_port("bridge", STARTUP_TIMEOUT_S)   # the kernel compiles before it listens
             fly = ["fly", "--hal", "sitl", "--sim-port", str(port)]
         fly += ["--sync", f"udpout:127.0.0.1:{gcs.address[1]}",
                 "--summary", str(summary_path), "--connect-timeout", f"{CONNECT_TIMEOUT_S:g}", "--sync-timeout", f"{MARKER_TIMEOUT_S:g}"]
