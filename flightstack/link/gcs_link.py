@@ -155,6 +155,7 @@ class GcsLink:
         self._prearm_said: tuple[frozenset, float] | None = None
         self._encode_failed: set[int] = set()
         self._closed = False
+        self._refresh = None          # service()'s telemetry refresh, until it has been called
         self._dispatch = {
             "HEARTBEAT": self._on_heartbeat,
             "PARAM_REQUEST_LIST": lambda r, msg, now: self.params.handle_request_list(r, msg),
@@ -183,13 +184,32 @@ class GcsLink:
         }
 
     # ------------------------------------------------------------------ public API
-    def service(self, now_s: float, telemetry: VehicleTelemetry | None = None) -> None:
+    def service(self, now_s: float, telemetry: VehicleTelemetry | None = None, refresh=None) -> None:
         """Handle all pending input and send what is due at vehicle time `now_s`; never blocks, never raises
-        because of what a ground station sent."""
+        because of what a ground station sent.
+
+        `refresh`, if given, completes the telemetry snapshot and is called at most once, just before the first
+        thing of this call that reads more of it than the mode, arming, pre-arm and mission fields (a message
+        to handle, the heartbeat, a telemetry message to encode); most ticks need none of that, and filling the
+        whole snapshot every tick cost the loop ~20-40 us (issue 11 item 4)."""
         if self._closed:
             return
         if telemetry is not None:
             self.telemetry = telemetry
+        self._refresh = refresh
+        try:
+            self._service(now_s)
+        finally:
+            self._refresh = None
+
+    def _fresh(self) -> None:
+        """The telemetry snapshot complete (see `service`'s `refresh`)."""
+        refresh = self._refresh
+        if refresh is not None:
+            self._refresh = None
+            refresh()
+
+    def _service(self, now_s: float) -> None:
         if self.registry.version != self._rates_version:
             self._apply_rate_params()
         for transport in self.transports:
@@ -264,6 +284,7 @@ class GcsLink:
 
     # ------------------------------------------------------------------ input
     def _handle(self, route, msg, now_s: float) -> None:
+        self._fresh()
         if not self._for_us(msg):
             self.rx_ignored += 1
             return
@@ -389,6 +410,7 @@ class GcsLink:
         clock_went_back = nxt is not None and now_s < nxt - HEARTBEAT_PERIOD_S  # earlier than the last send
         if nxt is not None and now_s < nxt and not clock_went_back:
             return
+        self._fresh()
         self.broadcast(encode_heartbeat(self.mav, self.telemetry, self.mav_type))
         if nxt is None or clock_went_back or now_s >= nxt + HEARTBEAT_PERIOD_S:
             self._next_heartbeat_s = now_s + HEARTBEAT_PERIOD_S  # (re)start the phase instead of bursting
@@ -397,6 +419,7 @@ class GcsLink:
 
     def _encode(self, msg_id: int):
         """Telemetry message `msg_id` from the latest snapshot, or None (logged once) if the snapshot is unusable."""
+        self._fresh()
         try:
             if msg_id == m.MAVLINK_MSG_ID_SYS_STATUS:
                 errors = sum(t.rx_dropped for t in self.transports)
@@ -411,6 +434,7 @@ class GcsLink:
     def _build_message(self, msg_id: int):
         """Answer to MAV_CMD_REQUEST_MESSAGE: the message, None if not available now (no home yet, or the snapshot
         cannot be encoded), LookupError if this vehicle never sends it."""
+        self._fresh()
         if msg_id == m.MAVLINK_MSG_ID_HEARTBEAT:
             return encode_heartbeat(self.mav, self.telemetry, self.mav_type)
         if msg_id == m.MAVLINK_MSG_ID_AUTOPILOT_VERSION:

@@ -263,9 +263,15 @@ class Vehicle:
 
     # ------------------------------------------------------------------ between ticks
     def fill_telemetry(self) -> None:
+        """The whole telemetry snapshot."""
+        self.telemetry.time_boot_s = max(0.0, self._loop_now())
+        self.commander.fill_telemetry(self.telemetry)
+        self._fill_vehicle_telemetry()
+
+    def _fill_vehicle_telemetry(self) -> None:
+        """The snapshot's fields beyond the commander's (mode, arming, pre-arm, targets, mission: the ones the link
+        reads on every service call); the link asks for them when it needs them (GcsLink.service's refresh)."""
         tel, st, cog, out = self.telemetry, self.state, self.cog, self.out
-        tel.time_boot_s = max(0.0, self._loop_now())
-        self.commander.fill_telemetry(tel)
         if st is not None:
             tel.imu_healthy = st.imu_healthy
             tel.mocap_healthy = st.mocap_healthy
@@ -325,9 +331,11 @@ class Vehicle:
         self._link_countdown -= 1
         if self._link_countdown <= 0:
             self._link_countdown = self._link_every
-            self.fill_telemetry()
-            self._controller_status(self._loop_now())
-            self.link.service(self._loop_now(), self.telemetry)
+            tel = self.telemetry
+            tel.time_boot_s = max(0.0, self._loop_now())
+            self.commander.fill_telemetry(tel)
+            self._controller_status(self._loop_now())       # its fields are not the snapshot's refresh
+            self.link.service(self._loop_now(), tel, refresh=self._fill_vehicle_telemetry)
         self._health_countdown -= 1
         if self._health_countdown <= 0:
             self._health_countdown = self._health_every
