@@ -21,6 +21,9 @@ class StreamSchedule:
         self._overridden: set[int] = set()     # rates set by SET_MESSAGE_INTERVAL: defaults no longer apply
         self._next: dict[int, float] = {}
         self._last_now: float | None = None
+        # the earliest due time of the active streams once every one has its phase (-inf: not known, the full
+        # scan runs): most ticks have nothing due, and `due` runs every tick
+        self._earliest = -math.inf
 
     def set_default_hz(self, msg_id: int, hz: float) -> None:
         """A new default rate (e.g. from TELEM_RATE_HZ); it takes effect at once unless SET_MESSAGE_INTERVAL
@@ -33,6 +36,7 @@ class StreamSchedule:
         if msg_id not in self._overridden and self._interval[msg_id] != self._default[msg_id]:
             self._interval[msg_id] = self._default[msg_id]
             self._next.pop(msg_id, None)  # re-phase from now
+            self._earliest = -math.inf
 
     def known(self, msg_id: int) -> bool:
         return msg_id in self._default
@@ -64,12 +68,16 @@ class StreamSchedule:
             self._interval[msg_id] = interval_us * 1e-6
             self._overridden.add(msg_id)
         self._next.pop(msg_id, None)  # re-phase from now
+        self._earliest = -math.inf
 
     def due(self, now_s: float) -> list[int]:
         """Message ids due at `now_s`; a stream that fell behind skips the missed slots instead of bursting."""
         if self._last_now is not None and now_s < self._last_now:  # vehicle clock reset (new SITL run)
             self._next.clear()
+            self._earliest = -math.inf
         self._last_now = now_s
+        if now_s < self._earliest:     # every stream phased, none due: the scan below would find nothing
+            return []
         out = []
         active = [mid for mid, iv in self._interval.items() if iv > 0]
         for k, mid in enumerate(active):
@@ -82,6 +90,8 @@ class StreamSchedule:
                 out.append(mid)
                 nxt += interval
                 self._next[mid] = nxt if nxt > now_s else now_s + interval
+        nxt = self._next
+        self._earliest = min((nxt[mid] for mid in active), default=math.inf)
         return out
 
 
