@@ -135,6 +135,17 @@ class WindowStats:
             d[W_GT_Z_MIN] = z
 
 
+def truth_rotation(q) -> np.ndarray:
+    """params.rotation.quat_to_rot(q) bit for bit (normalised by sqrt(q.q) as np.linalg.norm does, the nine
+    entries in the same float operations), on Python floats: the per-tick truth errors of the sync window
+    (tests/test_sync_window_fast.py compares)."""
+    q = np.asarray(q, dtype=float)
+    w, x, y, z = (q / math.sqrt(float(q.dot(q)))).tolist()
+    return np.array(((1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)),
+                     (2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)),
+                     (2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y))))
+
+
 BATCH_MAX_BYTES = 48 * 1024   # one held datagram to the driver stays well below UDP's 65507-byte limit
 
 

@@ -35,7 +35,6 @@ from flightstack.link.transport import open_transport
 from flightstack.parameters import ParameterRegistry
 from hal.interface import ActuatorSetpoint, Hal
 from hal.types import SensorFrame
-from params.frames import quat_to_rot
 from params.robot_description import RobotDescription
 from params.rotation import rot_to_quat_floats
 
@@ -44,7 +43,19 @@ from .failsafe import SEVERITY_CRITICAL, Failsafes
 from .grasp_sequence import GraspSequence
 from .loop import LockstepPacer, RealtimePacer, lockstep_spin_s, reduce_timer_slack, run_loop, set_realtime_priority
 from .stats import LoopStats
-from .sync import N_Q_MAX, W_ARMED, W_COG, W_GT_COG, W_MODE, W_Q, W_Q_ERR_MAX, W_TARGET, SyncPoint, SyncTransport
+from .sync import (
+    N_Q_MAX,
+    W_ARMED,
+    W_COG,
+    W_GT_COG,
+    W_MODE,
+    W_Q,
+    W_Q_ERR_MAX,
+    W_TARGET,
+    SyncPoint,
+    SyncTransport,
+    truth_rotation,
+)
 
 PERF_TEXT_INTERVAL_S = 10.0     # at most one "PERF:" warning per this much loop time
 POLL_TIMEOUT_S = 2e-4           # real-time pacer: how long one non-blocking frame poll may wait
@@ -254,7 +265,7 @@ class Vehicle:
             self.controller.set_module_effectiveness(fs.effectiveness)
 
     def _truth_errors(self, gt, targets) -> None:
-        R_true = quat_to_rot(gt.root_quaternion) @ self.commander.body_R.T
+        R_true = truth_rotation(gt.root_quaternion) @ self.commander.body_R.T
         e_pos = targets.position - gt.cog_position
         e_att = attitude_error(R_true, targets.R)
         tilt = math.acos(max(-1.0, min(1.0, float(R_true[2, 2]))))
