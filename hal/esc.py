@@ -85,6 +85,10 @@ class EscDriver:
 
         Raises ValueError (and computes nothing) for a wrong length or a non-finite thrust or voltage.
         Same values as `duty_from_fan_thrust` on the repeated, voltage-scaled module thrusts (the tests compare)."""
+        return np.array(self.duty_list(thrust_per_module, voltage, armed, on_ground))
+
+    def duty_list(self, thrust_per_module, voltage: float | None, armed: bool, on_ground: bool) -> list[float]:
+        """`duty_from_thrust` as a list of Python floats (what the wire packer takes; the SITL write's path)."""
         lam = np.asarray(thrust_per_module, dtype=float)
         if lam.shape != (self.n_modules,):
             raise ValueError(f"EscDriver: thrust_per_module has shape {lam.shape}; allowed: ({self.n_modules},)")
@@ -93,9 +97,9 @@ class EscDriver:
             raise ValueError(f"EscDriver: thrust_per_module {thrusts} has non-finite values")
         i, v = self.reference_for(voltage)
         if not armed:
-            return np.zeros(self.n_fans)
+            return [0.0] * self.n_fans
         if on_ground:
-            return self._idle.copy()
+            return [self.esc.duty_idle] * self.n_fans
         scale = v / self.fans_per_module
         lead, rest, max_thrust = self._maps[i]
         lo, hi, k = self.esc.duty_min, self.esc.duty_max, self.fans_per_module
@@ -113,4 +117,4 @@ class EscDriver:
             d = pwm * 0.01
             d = d if d >= lo else lo
             duty += [d if d <= hi else hi] * k  # every fan of a module gets the module's duty
-        return np.array(duty)
+        return duty

@@ -87,12 +87,20 @@ class ServoDriver:
 
         One kernel call doing what rint(count_zero + clamp_angles(pack_angles(...)) / count_scale) does (the
         tests compare): a dozen numpy calls on 14-element vectors cost several times the arithmetic."""
+        self._convert(q, phi, theta)
+        return self._counts.copy()
+
+    def counts_list(self, q, phi, theta) -> list[int]:
+        """`counts_from_angles` as a list of Python ints (what the wire packer takes; the SITL write's path)."""
+        self._convert(q, phi, theta)
+        return self._counts.tolist()
+
+    def _convert(self, q, phi, theta) -> None:
         q, phi, theta = self._checked(q, phi, theta)
         if not _counts_kernel(q, phi, theta, self.lower, self.upper, self.count_zero, self.count_scale,
                               self._counts, self._clamped):
             self.pack_angles(q, phi, theta)  # raises the non-finite error
         self.clamped = self._clamped.copy()
-        return self._counts.copy()
 
     def angles_from_counts(self, counts) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(q, phi, theta) in radians from servo-order counts."""

@@ -224,14 +224,19 @@ class SitlTransport:
         if not (0 <= frame_seq < 2 ** 32 and 0 <= time_usec < 2 ** 64 and 0 <= torque_enable_mask < 2 ** 32):
             raise ValueError(f"send_command: frame_seq {frame_seq}, time_usec {time_usec} or torque mask "
                              f"{torque_enable_mask} out of its wire range")
+        self._send_command_lists(int(frame_seq), int(time_usec), duty, counts, armed, int(torque_enable_mask))
+
+    def _send_command_lists(self, frame_seq: int, time_usec: int, duty: list, counts: list, armed: bool,
+                            mask: int) -> None:
+        """The command packed and sent, its values already in their wire ranges (send_command checks them;
+        `write`'s drivers produce them so: duties clipped to the description's [duty_min, duty_max] within [0, 1],
+        counts clamped to limits the servo driver proved to fit int16)."""
         if self._sock is None:
             raise SitlDisconnected("not connected")
         # the unused outputs are zeros (the wire arrays have a fixed length)
-        esc = duty + self._esc_pad[len(duty):]
-        srv = counts + self._servo_pad[len(counts):]
         self._send_bytes(self._packer.pack(ACTUATOR_COMMAND_ID, (
-            int(time_usec), int(frame_seq), len(duty), len(counts), 1 if armed else 0, int(torque_enable_mask),
-            esc, srv)))
+            time_usec, frame_seq, len(duty), len(counts), 1 if armed else 0, mask,
+            duty + self._esc_pad[len(duty):], counts + self._servo_pad[len(counts):])))
         self.stats.commands_sent += 1
 
     # ---------------------------------------------------------------------------------- HAL interface
@@ -242,13 +247,16 @@ class SitlTransport:
         frame = self._delivered
         if frame is None:
             raise SitlDisconnected("no frame delivered yet: nothing to answer")
-        voltage = frame.battery.voltage if frame.battery is not None else None
-        duty = self.esc.duty_from_thrust(sp.thrust, voltage, sp.armed, sp.on_ground)
-        counts = self.servo.counts_from_angles(sp.joints, sp.gimbal_roll, sp.gimbal_pitch)
+        battery = frame.battery
+        duty = self.esc.duty_list(sp.thrust, battery.voltage if battery is not None else None, sp.armed, sp.on_ground)
+        counts = self.servo.counts_list(sp.joints, sp.gimbal_roll, sp.gimbal_pitch)
         mask = self.servo.torque_enable_mask(sp.torque_joints, sp.torque_gimbals) \
             if not (sp.torque_joints and sp.torque_gimbals) else self.servo.all_enabled_mask
-        self.send_command(frame.frame_seq, int(round(frame.t * 1e6)), duty, counts, sp.armed, mask)
-        self.esc_duty = duty
+        if len(duty) > MAX_ESC or len(counts) > MAX_SERVO:
+            raise ValueError(f"write: {len(duty)} ESC / {len(counts)} servo outputs; allowed: "
+                             f"<= {MAX_ESC} / <= {MAX_SERVO}")
+        self._send_command_lists(frame.frame_seq, int(round(frame.t * 1e6)), duty, counts, sp.armed, mask)
+        self.esc_duty = np.array(duty)
 
     def use_lockstep(self, spin_s: float) -> None:
         """A lockstep bridge: poll this long for its next frame before blocking (see `spin_s`)."""
