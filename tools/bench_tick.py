@@ -3,7 +3,12 @@
 One in-process lockstep hover (tools.sitl.inprocess: the bridge's Simulator with the bench's profile and the
 Vehicle on loopback TCP, one thread) takes off, settles for a second, then times `--ticks` ticks: the whole
 Vehicle.tick, Vehicle.between, and each stage of the tick (wall time per call, p50 and mean in us, the stage's
-share of the tick's p50). Stages nest: failsafes.check runs inside commander.update. In-process the simulator's
+share of the tick's p50). Stages nest: failsafes.check runs inside commander.update. As in `dragon sitl`, the
+vehicle accumulates a scenario driver's sync window while timed (its per-tick instrumentation, stage
+vehicle.truth_errors, is flight-process work of every SITL hover; no marker is sent). Outside the tick:
+`next_frame` (hal.next_frame: the frame's framing and decoding, the bytes already there, no wait) and
+`between`; `period_us_p50` is the three p50s summed, the flight process's work per period but for the
+lockstep hand-off itself. In-process the simulator's
 step runs between two ticks (cold caches), so stages cost more here than alone in a loop; on a shared machine
 compare runs of the same session only (the `uptime` load is recorded)."""
 from __future__ import annotations
@@ -18,7 +23,8 @@ STAGES = (("estimator", "step", "estimator.step"), ("controller", "update_model"
           ("controller", "cog_state", "controller.cog_state"), ("", "_observe_thrust", "vehicle.observe_thrust"),
           ("commander", "update", "commander.update"), ("failsafes", "check", "failsafes.check"),
           ("grasp", "step", "grasp.step"), ("controller", "step", "controller.step"),
-          ("grasp", "observe", "grasp.observe"), ("hal", "write", "hal.write"))
+          ("grasp", "observe", "grasp.observe"), ("hal", "write", "hal.write"),
+          ("", "_truth_errors", "vehicle.truth_errors"))
 
 
 def _timed(samples: list, f):
@@ -34,7 +40,9 @@ def _timed(samples: list, f):
 
 def tick_breakdown(ticks: int = 1000, seed: int = 0, profile: str = "realistic") -> dict:
     from flightstack.link.modes import FlightMode
+    from flightstack.link.transport import open_transport
     from flightstack.parameters import ParameterRegistry
+    from flightstack.runtime.sync import SyncPoint, SyncTransport
     from params.robot_description import load_description
     from tools import bench_sitl
     from tools.sitl.inprocess import InProcessSitl
@@ -43,6 +51,7 @@ def tick_breakdown(ticks: int = 1000, seed: int = 0, profile: str = "realistic")
     bench_sitl.PROFILE[0] = profile
     desc, reg = load_description(), ParameterRegistry()
     s = InProcessSitl(desc, reg, sim_config=bench_sitl._config(rate_hz=float(reg.get("LOOP_RATE_HZ"))), seed=seed)
+    sync_transport = None
     try:
         v, c = s.vehicle, s.vehicle.commander
         s.run_for(0.5)
@@ -52,18 +61,28 @@ def tick_breakdown(ticks: int = 1000, seed: int = 0, profile: str = "realistic")
         if not s.run_for(20.0, until=lambda: c.mode == FlightMode.HOVER):
             raise RuntimeError("bench tick: the hover was not reached within 20 s")
         s.run_for(1.0)
+        # the scenario driver's window (never flushed: idle() does not run in process)
+        sync_transport = SyncTransport(open_transport("udpout:127.0.0.1:9"))
+        v.sync = SyncPoint(sync_transport, 0.1)
         samples: dict[str, list] = {}
         for path, method, name in STAGES + (("", "tick", "TICK"), ("", "between", "between")):
             obj = getattr(v, path) if path else v
             samples[name] = []
             setattr(obj, method, _timed(samples[name], getattr(obj, method)))
+        samples["next_frame"] = []
+        s.transport.next_frame = _timed(samples["next_frame"], s.transport.next_frame)
         load = os.getloadavg()[0]
         s.run_for(ticks / float(reg.get("LOOP_RATE_HZ")))
     finally:
         s.close()
+        if sync_transport is not None:
+            sync_transport.inner.close()
     tick_p50 = float(np.median(samples["TICK"])) * 1e6
+    between_p50 = float(np.median(samples["between"])) * 1e6
+    frame_p50 = float(np.median(samples["next_frame"])) * 1e6
     out = {"tick_us_p50": round(tick_p50, 1), "tick_us_mean": round(float(np.mean(samples["TICK"])) * 1e6, 1),
-           "between_us_p50": round(float(np.median(samples["between"])) * 1e6, 1), "ticks": len(samples["TICK"]),
+           "between_us_p50": round(between_p50, 1), "next_frame_us_p50": round(frame_p50, 1),
+           "period_us_p50": round(tick_p50 + between_p50 + frame_p50, 1), "ticks": len(samples["TICK"]),
            "profile": profile, "load_1min": round(load, 2)}
     for _, _, name in STAGES:
         x = samples[name]
