@@ -43,13 +43,15 @@ def padded(values, n: int, fill: float = 0.0) -> list[float]:
 
 
 def ned(v_enu) -> list[float]:
-    """World vector ENU -> NED."""
-    return [float(x) for x in frames.vec_enu_to_ned(padded(v_enu, 3))]
+    """World vector ENU -> NED (frames.vec_enu_to_ned on floats)."""
+    x, y, z = padded(v_enu, 3)
+    return [y, x, -z]
 
 
 def frd(v_flu) -> list[float]:
-    """Body vector FLU -> FRD."""
-    return [float(x) for x in frames.vec_flu_to_frd(padded(v_flu, 3))]
+    """Body vector FLU -> FRD (frames.vec_flu_to_frd on floats)."""
+    x, y, z = padded(v_flu, 3)
+    return [x, -y, -z]
 
 
 def heading_ned(yaw_enu: float) -> float:
@@ -62,14 +64,53 @@ def heading_enu(yaw_ned: float) -> float:
     return heading_ned(yaw_ned)
 
 
-def attitude_ned_frd(q_enu_flu) -> tuple[np.ndarray, np.ndarray] | None:
-    """(quaternion w,x,y,z FRD->NED, roll/pitch/yaw) of a FLU->ENU quaternion; None if it is not a rotation."""
+def attitude_ned_frd(q_enu_flu) -> tuple[tuple, tuple] | None:
+    """(quaternion w,x,y,z FRD->NED, roll/pitch/yaw) of a FLU->ENU quaternion; None if it is not a rotation.
+
+    What frames.rot_to_quat / rpy_from_rot of frames.rot_enu_flu_to_ned_frd(frames.quat_to_rot(q / |q|)) give,
+    on Python floats (the numpy form cost ~40 us per ATTITUDE / ATTITUDE_QUATERNION; tests compare): the norms
+    as np.linalg.norm takes them (sqrt of numpy's dot), the frame change as the signed permutation it is, the
+    same quaternion and angle operations (the angles through numpy's own arcsin / arctan2)."""
     q = np.asarray(padded(q_enu_flu, 4), dtype=float)
-    norm = float(np.linalg.norm(q))
+    norm = math.sqrt(float(q.dot(q)))
     if not math.isfinite(norm) or norm < 1e-9:
         return None
-    R = frames.rot_enu_flu_to_ned_frd(frames.quat_to_rot(q / norm))
-    return frames.rot_to_quat(R), frames.rpy_from_rot(R)
+    q = q / norm
+    w, x, y, z = (q / math.sqrt(float(q.dot(q)))).tolist()       # quat_to_rot normalises once more
+    r00, r01, r02 = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)
+    r10, r11, r12 = 2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)
+    r20, r21, r22 = 2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)
+    rows = ((r00, r01, r02), (r10, r11, r12), (r20, r21, r22))
+    if 0.0 in rows[0] or 0.0 in rows[1] or 0.0 in rows[2]:
+        # the matrix product's signed zeros (+-0 sums) are not the permutation's, and atan2 tells them apart
+        R = tuple(map(tuple, frames.rot_enu_flu_to_ned_frd(np.array(rows)).tolist()))
+    else:   # ENU <- NED swap on the left, FLU <- FRD sign flip on the right: R' = P R F, exactly
+        R = ((r10, -r11, -r12), (r00, -r01, -r02), (-r20, r21, r22))
+    pitch = float(np.arcsin(min(max(-R[2][0], -1.0), 1.0)))      # np.clip: max then min, as here
+    rpy = (float(np.arctan2(R[2][1], R[2][2])), pitch, float(np.arctan2(R[1][0], R[0][0])))
+    return _rot_to_quat(R), rpy
+
+
+def _rot_to_quat(R) -> tuple[float, float, float, float]:
+    """params.rotation.rot_to_quat_floats for a nested tuple (the same operations)."""
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = R
+    tr = a00 + a11 + a22
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(tr + 1.0)
+        w, x, y, z = 0.25 * s, (a21 - a12) / s, (a02 - a20) / s, (a10 - a01) / s
+    elif a00 > a11 and a00 > a22:
+        s = 2.0 * math.sqrt(1.0 + a00 - a11 - a22)
+        w, x, y, z = (a21 - a12) / s, 0.25 * s, (a01 + a10) / s, (a02 + a20) / s
+    elif a11 > a22:
+        s = 2.0 * math.sqrt(1.0 + a11 - a00 - a22)
+        w, x, y, z = (a02 - a20) / s, (a01 + a10) / s, 0.25 * s, (a12 + a21) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + a22 - a00 - a11)
+        w, x, y, z = (a10 - a01) / s, (a02 + a20) / s, (a12 + a21) / s, 0.25 * s
+    n = math.sqrt(w * w + x * x + y * y + z * z)
+    if w < 0.0:
+        n = -n
+    return (w / n, x / n, y / n, z / n)
 
 
 def time_boot_ms(t: VehicleTelemetry) -> int:
