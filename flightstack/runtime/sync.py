@@ -66,16 +66,33 @@ W_Q = 40               # 40..: measured joint angles at the marker (up to 18)
 N_Q_MAX = DATA_LEN - W_Q
 
 
+# the slots the ticks accumulate into (the others are set at the marker by the vehicle)
+ACCUMULATED = tuple(range(W_TICKS, W_GT_TILT_MAX + 1)) + tuple(range(W_SATURATED, W_PHI_TICKS + 1))
+
+
 class WindowStats:
-    """Accumulates the per-tick errors of one sync window (preallocated; `add_*` allocate nothing)."""
+    """Accumulates the per-tick errors of one sync window. The ticks add into a list of Python floats (numpy
+    scalar indexing cost several times the arithmetic, every tick); `data` folds them into the window's array
+    (the marker's layout), whose other slots the vehicle fills at the marker. The same float64 operations in
+    the same order, so the same sums."""
 
     def __init__(self) -> None:
-        self.data = np.zeros(DATA_LEN)
+        self._data = np.zeros(DATA_LEN)
+        self._acc = [0.0] * DATA_LEN
         self.gyro = np.zeros((GYRO_MAX, 3))
         self.n_gyro = 0
 
+    @property
+    def data(self) -> np.ndarray:
+        """The window in the marker's layout (the accumulated slots as of now)."""
+        d, acc = self._data, self._acc
+        for k in ACCUMULATED:
+            d[k] = acc[k]
+        return d
+
     def reset(self) -> None:
-        self.data[:] = 0.0
+        self._data[:] = 0.0
+        self._acc = [0.0] * DATA_LEN
         self.n_gyro = 0
 
     def add_gyro(self, gyro) -> None:
@@ -88,13 +105,14 @@ class WindowStats:
         """The measured gimbal roll rates of one tick (servo states)."""
         n = len(phi_rate)
         if n:
-            d = self.data
+            d = self._acc
             d[W_PHI_RATE2] += float(np.dot(phi_rate, phi_rate)) / n
             d[W_PHI_TICKS] += 1.0
 
     def add_control(self, errors, saturated: bool) -> None:
-        d = self.data
+        d = self._acc
         d[W_TICKS] += 1.0
+        errors = _floats(errors)
         for k in range(3):
             e = errors[k]
             d[W_ER2 + k] += e * e
@@ -110,8 +128,9 @@ class WindowStats:
             d[W_SATURATED] += 1.0
 
     def add_truth(self, e_pos, e_att, tilt: float) -> None:
-        d = self.data
+        d = self._acc
         d[W_GT_TICKS] += 1.0
+        e_pos, e_att = _floats(e_pos), _floats(e_att)
         for k in range(3):
             e = e_pos[k]
             d[W_GT_ER2 + k] += e * e
@@ -123,16 +142,23 @@ class WindowStats:
             a = abs(e)
             if a > d[W_GT_EATT_MAX]:
                 d[W_GT_EATT_MAX] = a
+        tilt = float(tilt)
         if tilt > d[W_GT_TILT_MAX]:
             d[W_GT_TILT_MAX] = tilt
 
     def add_truth_height(self, z: float, vz: float) -> None:
         """True CoG height and vertical velocity of one tick (impact speed and touchdown of the fault reports)."""
-        d = self.data
+        d = self._acc
+        z, vz = float(z), float(vz)
         if vz < d[W_GT_VZ_MIN]:
             d[W_GT_VZ_MIN] = vz
         if d[W_GT_TICKS] <= 1.0 or z < d[W_GT_Z_MIN]:
             d[W_GT_Z_MIN] = z
+
+
+def _floats(values) -> list:
+    """A vector's values as Python floats (the same doubles)."""
+    return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
 
 
 def truth_rotation(q) -> np.ndarray:
