@@ -105,7 +105,7 @@ class Vehicle:
         # the grasp sequence and the wrench observer (runtime/grasp_sequence.py): joints, internal wrench, payload
         self.grasp = GraspSequence(desc, registry, self.controller, self._statustext, self.failsafes)
         self.commander.grasp_sequence = self.grasp
-        self._effectiveness = np.ones(desc.n_links)
+        self._effectiveness = [1.0] * desc.n_links   # the module effectiveness last given to the controller
         self._manip_external: list = []      # the manipulate sequence's contact wrench last given to the controller
         self.link = GcsLink(urls, registry, self.commander, signing_key=config.signing_key)
         self.inputs = TickInputs(dt=self.period)
@@ -203,7 +203,7 @@ class Vehicle:
         inp.last_mocap_t = est.last_mocap_time
         inp.q_meas = q if servos is not None else None
         inp.servo_t = servos.t if servos is not None else None
-        inp.servo_fault = bool(servos is not None and servos.error.any())
+        inp.servo_fault = servos is not None and any(servos.error.tolist())
         battery = frame.battery
         inp.battery_v = battery.voltage if battery is not None else None
         inp.cog_omega = cog.omega
@@ -260,8 +260,9 @@ class Vehicle:
         if self.out is not None and cmd.home is not None:
             fs.observe_thrust(self.controller.model.Q, self.out.thrust, cog.R, cog.velocity, cog.omega,
                               self.inputs.dt, float(cog.position[2] - cmd.home[2]), cmd.mode in FLYING)
-        if not np.array_equal(fs.effectiveness, self._effectiveness):
-            self._effectiveness[:] = fs.effectiveness
+        effectiveness = fs.effectiveness.tolist()     # a list compare: np.array_equal cost ~3 us every tick
+        if effectiveness != self._effectiveness:
+            self._effectiveness = effectiveness
             self.controller.set_module_effectiveness(fs.effectiveness)
 
     def _truth_errors(self, gt, targets) -> None:
