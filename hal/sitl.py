@@ -10,6 +10,7 @@ drivers reject are counted in `stats` (and in the frame's `rejected`) and droppe
 from __future__ import annotations
 
 import math
+import select
 import socket
 import time
 from collections import deque
@@ -36,7 +37,8 @@ ACTUATOR_COMMAND_ID = mavlink.MAVLINK_MSG_ID_DRAGON_ACTUATOR_COMMAND
 SIM_FRAME_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME
 
 
-SHORT_WAIT_S = 0.002   # waits shorter than this are polled, not left to the socket timeout (whole milliseconds)
+SHORT_WAIT_S = 0.002   # waits shorter than this are polled, not left to a blocking wait
+SEND_TIMEOUT_S = 1.0   # a send that finds no room in the socket buffer for this long: the link is lost
 
 
 class SitlTimeout(HalTimeout):
@@ -120,6 +122,9 @@ class SitlTransport:
                 last = e
                 time.sleep(min(0.05, max(0.0, deadline - time.monotonic())))
         sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        # non-blocking for good: a socket timeout costs a mode switch (ioctl) per change and a poll(2) before
+        # every send and recv, on the lockstep's path each period; waits are select(2)s (`_wait_readable`)
+        sock.setblocking(False)
         self._sock = sock
         # a new connection is a new run of the bridge: its clock may start over
         self._decoder.reset()
@@ -151,14 +156,14 @@ class SitlTransport:
         if deadline - now <= 0:
             raise SitlTimeout("no complete SITL frame within the timeout")
         try:
-            # poll first: for `spin_s`, and always for waits shorter than SHORT_WAIT_S (a socket timeout is
-            # rounded up to whole milliseconds: a 0.2 ms poll of the real-time loop took 1.3 ms)
+            # poll first: for `spin_s`, and always for waits shorter than SHORT_WAIT_S (a blocking wait can
+            # come back late: a socket timeout is rounded up to whole milliseconds, a 0.2 ms poll of the
+            # real-time loop took 1.3 ms)
             data = self._recv_polling(min(deadline, now + max(self.spin_s, SHORT_WAIT_S)))
             if data is None:
                 left = deadline - time.monotonic()
-                if left <= 0:
+                if left <= 0 or not self._wait_readable(left):
                     raise SitlTimeout("no complete SITL frame within the timeout")
-                self._sock.settimeout(left)
                 data = self._sock.recv(65536)
         except (socket.timeout, BlockingIOError):
             raise SitlTimeout("no complete SITL frame within the timeout") from None
@@ -174,7 +179,6 @@ class SitlTransport:
         """Poll the socket without blocking until `end` (monotonic s); the bytes, or None when nothing came
         (the caller then blocks for the rest of its timeout). See `spin_s`."""
         sock = self._sock
-        sock.settimeout(0.0)
         now = time.monotonic
         while True:
             try:
@@ -281,10 +285,35 @@ class SitlTransport:
             raise SitlDisconnected("not connected")
         self._send_bytes(self._packer.pack_message(msg))
 
+    def _wait_readable(self, timeout: float) -> bool:
+        """Block until the socket has data (or the peer closed it) or `timeout` s passed; whether it is readable."""
+        return bool(select.select([self._sock], [], [], timeout)[0])
+
     def _send_bytes(self, data: bytes) -> None:
+        """Send all of `data`: at once on the non-blocking socket as a rule (a command is ~150 bytes), waiting
+        for room up to SEND_TIMEOUT_S in all when the bridge stops reading."""
         try:
-            self._sock.settimeout(1.0)
-            self._sock.sendall(data)
+            sent = self._sock.send(data)
+        except BlockingIOError:
+            sent = 0
+        except OSError as e:
+            self.close()
+            raise SitlDisconnected(f"SITL link lost while sending: {e}") from None
+        if sent < len(data):
+            self._send_rest(memoryview(data)[sent:])
+
+    def _send_rest(self, view: memoryview) -> None:
+        deadline = time.monotonic() + SEND_TIMEOUT_S
+        sock = self._sock
+        try:
+            while view:
+                left = deadline - time.monotonic()
+                if left <= 0 or not select.select([], [sock], [], left)[1]:
+                    raise socket.timeout("timed out")
+                try:
+                    view = view[sock.send(view):]
+                except BlockingIOError:
+                    pass
         except OSError as e:
             self.close()
             raise SitlDisconnected(f"SITL link lost while sending: {e}") from None

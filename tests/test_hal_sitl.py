@@ -375,31 +375,60 @@ def test_lockstep_spin_wait_still_times_out_and_reports_a_disconnect(link):
         hal.next_frame(2.0)
 
 
-def test_short_waits_are_polled_never_left_to_the_socket_timeout(link):
-    """A socket timeout is rounded up to whole milliseconds, so a 0.2 ms frame poll of the real-time loop took
-    ~1.3 ms: waits shorter than SHORT_WAIT_S must never reach settimeout(); longer ones still block."""
+def test_short_waits_are_polled_never_left_to_a_blocking_wait(link):
+    """A blocking wait can come back late (a socket timeout is rounded up to whole milliseconds: a 0.2 ms frame
+    poll of the real-time loop took ~1.3 ms): waits shorter than SHORT_WAIT_S must never block; longer ones poll
+    SHORT_WAIT_S, then block once for the rest. The socket stays non-blocking throughout (no timeout mode
+    switches on the lockstep's path)."""
     from hal import sitl
     bridge, hal = link
-    real = hal._sock
-    timeouts = []
+    blocking = []
+    real_wait = hal._wait_readable
 
-    class Recorder:
-        def settimeout(self, t):
-            timeouts.append(t)
-            real.settimeout(t)
+    def recording_wait(timeout):
+        blocking.append(timeout)
+        return real_wait(timeout)
 
-        def __getattr__(self, name):
-            return getattr(real, name)
-
-    hal._sock = Recorder()
+    hal._wait_readable = recording_wait
     for timeout in (0.0002, 0.001, 0.0019):
         with pytest.raises(SitlTimeout):
             hal.next_frame(timeout)
-    assert all(t == 0.0 for t in timeouts)              # non-blocking polls only
+    assert blocking == []                               # non-blocking polls only
     with pytest.raises(SitlTimeout):
         hal.next_frame(0.05)                            # a long wait polls SHORT_WAIT_S, then blocks for the rest
-    blocking = [t for t in timeouts if t > 0]
     assert len(blocking) == 1 and 0.04 < blocking[0] <= 0.05 - sitl.SHORT_WAIT_S + 1e-3
+    assert hal._sock.gettimeout() == 0.0
     bridge.send(bridge.frame_bytes(3))
-    hal._sock = real
     assert hal.next_frame(1.0).frame_seq == 3
+    assert len(blocking) <= 2 and hal._sock.gettimeout() == 0.0
+
+
+def test_a_send_that_finds_the_socket_buffer_full_waits_for_room_then_gives_up(link, monkeypatch):
+    """The socket is non-blocking: a command that does not fit the send buffer goes out in pieces as the bridge
+    reads (every byte, in order), and when the bridge stops reading for SEND_TIMEOUT_S the link is lost."""
+    import threading
+
+    from hal import sitl
+    bridge, hal = link
+    hal._sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4096)
+    blob = bytes(range(256)) * 1024                      # 256 KiB: many times the send buffer
+    got = bytearray()
+
+    def read_all():
+        bridge.conn.settimeout(2.0)
+        while len(got) < len(blob):
+            chunk = bridge.conn.recv(65536)
+            if not chunk:
+                break
+            got.extend(chunk)
+
+    reader = threading.Thread(target=read_all)
+    reader.start()
+    hal._send_bytes(blob)                                # blocks in select while the reader drains
+    reader.join(5.0)
+    assert bytes(got) == blob and hal.connected
+    monkeypatch.setattr(sitl, "SEND_TIMEOUT_S", 0.2)
+    with pytest.raises(SitlDisconnected, match="while sending"):
+        for _ in range(64):                              # nobody reads now: the buffers fill, then 0.2 s pass
+            hal._send_bytes(blob * 4)
+    assert not hal.connected
