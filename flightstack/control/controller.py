@@ -346,7 +346,7 @@ class Controller:
                  self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in, self.cfg,
                  self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, self.sing_state, lam, phi, theta, lam_tr,
                  theta_tr, info)
-        if np.any(self.module_cap < self.cfg[ts.CFG_THRUST_MAX]):
+        if min(self.module_cap.tolist(), default=math.inf) < self.cfg[ts.CFG_THRUST_MAX]:   # a degraded module
             self._degraded(w_des, lam, phi, theta, info)
         elif info[INFO_SATURATED] > 0.5 and float(lam.max()) >= self.cfg[ts.CFG_THRUST_MAX] - 1e-9:
             self._thrust_capped(w_des, lam, phi, theta, info)
@@ -493,9 +493,13 @@ class Controller:
         """Attitude gains for the current pose: the loop's natural frequency at most 1/ATT_MODE_RATIO of the
         slowest joint-compliance mode (gain_scaling). Recomputed when a joint has moved by JOINT_RESCALE_RAD."""
         q = self.model.q
-        if self._scale_q is not None and (q.size == 0 or float(np.max(np.abs(q - self._scale_q))) < JOINT_RESCALE_RAD):
-            return
-        self._scale_q = q.copy()
+        if self._scale_q is not None:
+            # the largest joint change on Python floats (every tick; np.max(np.abs(q - q0)) took three numpy
+            # calls); a NaN rescales, as np.max's NaN did (the sum carries it whatever max returns)
+            change = [abs(a - b) for a, b in zip(q.tolist(), self._scale_q)]
+            if not change or (max(change) < JOINT_RESCALE_RAD and sum(change) == sum(change)):
+                return
+        self._scale_q = q.tolist()
         g0, g = self.gains_nominal, self.gains
         ratio = float(self.registry.get("ATT_MODE_RATIO"))
         modes = joint_mode_frequencies(self.model, self.desc.joint_servo.kp) if self.n > 1 else np.zeros(0)
