@@ -125,6 +125,8 @@ class MocapModel:
     """Motion capture of the root marker and scene objects: noisy samples at mocap_hz, delivered after the
     latency (plus any extra latency fault), lost during a dropout window or with the dropout probability."""
 
+    LATENCY_WINDOW = 4096  # samples of realised latency kept (41 s at 100 Hz)
+
     def __init__(self, cfg: SensorConfig, rng: np.random.Generator, jitter_mean: float = 0.0,
                  stamp_on_arrival: bool = False):
         """jitter_mean > 0: each sample's latency is the configured one plus an exponential delay of that mean
@@ -136,7 +138,9 @@ class MocapModel:
         self.dropout_until = -math.inf
         self.dropped = 0
         self.jitter_mean, self.stamp_on_arrival = float(jitter_mean), bool(stamp_on_arrival)
-        self.latencies: list[float] = []  # realised latency of every delivered sample (jitter models only)
+        # realised latency of the latest LATENCY_WINDOW samples (jitter models only): bounded, a long flight
+        # must not grow it by one entry per sample
+        self.latencies: deque = deque(maxlen=self.LATENCY_WINDOW)
 
     def _noisy(self, t: float, pos_enu, q_enu, noise_scale: float, n) -> PoseSample:
         """The pose with its noise from the 6 standard normals n (position x, y, z; attitude x, y, z)."""

@@ -285,6 +285,22 @@ def test_mocap_latency_distribution_and_dropouts():
     assert all(s.time_s == pytest.approx(d) for d, s, _ in out)  # stamped on arrival
 
 
+def test_mocap_latency_record_is_bounded():
+    """The realised-latency record keeps the latest LATENCY_WINDOW samples, not one entry per sample of the
+    flight (a long flight leaked memory): after three windows of samples it holds one window, the newest."""
+    cfg = SensorConfig(mocap_latency=0.004)
+    m = MocapModel(cfg, np.random.default_rng(4), jitter_mean=0.002)
+    n = 3 * MocapModel.LATENCY_WINDOW
+    deliver = []
+    for k in range(n):
+        m.sample(0.01 * k, ((0.0, 0.0, 1.0), (1.0, 0.0, 0.0, 0.0)), (), 1.0)
+        deliver.append(m.pending[-1][0] - 0.01 * k)
+        m.deliver(0.01 * k)                     # delivered as the frames go (the queue stays short too)
+    assert len(m.latencies) == MocapModel.LATENCY_WINDOW
+    assert list(m.latencies) == deliver[-MocapModel.LATENCY_WINDOW:]
+    assert len(m.pending) <= 2
+
+
 # ------------------------------------------------------------------------------------------------ servos
 def test_servo_gains_from_the_datasheet_closed_form():
     pwm = REAL["servo_common"]["pwm_limit"]
