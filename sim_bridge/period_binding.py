@@ -6,58 +6,38 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numba
 import numpy as np
 
+from sim_bridge import period_kernel as K
 from sim_bridge.link_types import PoseSample, WireImuSample
-from sim_bridge.period_kernel import (
-    _H_ARMED,
-    _H_CAP,
-    _H_FOFF,
-    _H_HAS_CMD,
-    _H_HCAP,
-    _H_INTERP,
-    _H_NCH,
-    _H_NF,
-    _H_NIMU,
-    _H_NMOC,
-    _H_NOBJ,
-    _H_NS,
-    _H_NTAB,
-    _H_PP,
-    _H_WIDTH,
-    _S_T0,
-    _S_VOLT,
-    F_SECTIONS,
-    I_SECTIONS,
-    N_SCALARS,
-    esc_tables,
-    mj_addresses,
-    run_period,
-)
+from sim_bridge.mj_guard import guarded_call_address, last_error
+from sim_bridge.period_kernel import F_SECTIONS, I_SECTIONS, MOCAP_HEAD, N_SCALARS, esc_tables, mj_addresses, run_period
 from sim_bridge.sensors import _S
 
 
 class PeriodKernel:
     """The Simulator's period (`Simulator._run_physics`, realistic profile, MuJoCo) through `run_period`: binds
     its buffers once (F and I: the constants, the state it keeps between periods, room for every per-period
-    input and output; `Simulator._rows` becomes a view of F), per period writes the inputs into them (the duties,
-    the noise drawn straight into F from the same streams, in the same order), and turns the kernel's samples
-    into what the Python path produces (IMU samples, servo captures, mocap samples), in the same order."""
+    input and output; `Simulator._rows` becomes a view of F; mjData's arrays and the random streams by address),
+    per period writes what changed into them (the command, the torque-enable mask, the battery voltage; the
+    world's fault state when an event or reset changed it) and turns the kernel's samples into what the Python
+    path produces (IMU samples, servo captures, mocap samples), in the same order. The kernel draws the thrust,
+    IMU and mocap noise itself from the simulator's numpy Generators (numpy's algorithms, the same streams in the
+    same order as the Python path: its oracle, tests/test_period_kernel.py)."""
 
     def __init__(self, sim):
         b = sim.backend
         d = b.d
         self.b = b
-        self.views = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force, d.subtree_com, d.subtree_linvel)
+        self._arrays = (d.ctrl, d.qpos, d.qvel, d.qacc, d.actuator_force, d.subtree_com, d.subtree_linvel)
         ns = self.ns = len(b.servo_act)
         nf, n_sub, nu = b.n_fans, sim.n_sub, b.nu
         self.n_objects = n_obj = len(b.object_names)
         self.mocap_cfg = sim.cfg.sensors
-        chunks = [sim._chunks(s) for s in range(0, sim.imu_steps * sim.mocap_steps * n_sub, n_sub)]
-        max_ch = max(len(c) for c in chunks)
-        max_imu = max(sum(1 for c in cs if c[2]) for cs in chunks)
-        max_moc = max(sum(1 for c in cs if c[3]) for cs in chunks)
+        max_imu = n_sub // sim.imu_steps + 1  # sample instants in n_sub consecutive steps, at most
+        max_moc = n_sub // sim.mocap_steps + 1
         ro = sim.readout
         cap = int(ro.max_latency / (sim.imu_steps * sim.dt)) + 8  # > the at most latency / IMU period + 3 kept
         esc = sim.esc_curve
@@ -68,40 +48,44 @@ class PeriodKernel:
         volts, pwm, xs, rpoly, rdpoly, c0 = esc_tables(esc.map)
         layout = np.array([b.root_qadr, b.root_vadr, nf, ns, *b.fan_act, *b.servo_qadr, *b.servo_act, b.root_body,
                            n_obj, *b.object_qadr], dtype=np.int64)
-        sizes = {"thrust_noise": n_sub * nf, "noise": 12 * max_imu, "mocap_noise": max_moc * 6 * (1 + n_obj),
-                 "out_imu": 6 * max_imu, "out_servo": 2 * ns * max_imu, "out_pose": max_moc * (1 + n_obj) * 7,
-                 "truth": 17, "duty": nf, "scalars": N_SCALARS, "filtered": 6, "bias": 6, "phase": nf, "vib_dir": 3 * nf,
-                 "ring_t": cap, "ring_a": cap * ns, "ring_q": cap * ns, "ring_times": 3, "prev_counts": ns,
-                 "prev_vel": ns, "servo_const": 6 * ns, "imu_const": 38, "volts": volts.size,
-                 "sorted_volts": volts.size, "pwm": pwm.size, "xs": xs.size, "rpoly": rpoly.size,
-                 "rdpoly": rdpoly.size, "c0": c0.size, "factor": nf, "fan_scale": nf, "stuck": ns, "thrust": nf,
-                 "counts": 2 * ns, "velocity": ns, "error": ns, "servo_cmd": ns, "enabled": ns, "servo_zero": ns,
-                 "servo_scale": ns, "range_lo": ns, "range_hi": ns, "stuck_angle": ns, "init_target": ns,
-                 "delay": ns, "slew": n_sub * ns, "hist_t": hcap, "hist_v": hcap * ns, "setpoint": ns,
-                 "rows": n_sub * nu}
-        isizes = {"layout": layout.size, "schedule": 3 * max_ch, "mocap_keep": max_moc, "ring_state": 5,
-                  "hist_state": 2}
-        names = (*F_SECTIONS, "rows")
-        foff = np.cumsum([0] + [sizes[n] for n in names])
+        sizes = {"out_imu": 7 * max_imu, "out_servo": 2 * ns * max_imu,
+                 "out_mocap": max_moc * (MOCAP_HEAD + 7 * (1 + n_obj)), "truth": 17, "duty": nf,
+                 "scalars": N_SCALARS, "filtered": 6, "bias": 6, "phase": nf, "vib_dir": 3 * nf, "ring_t": cap,
+                 "ring_a": cap * ns, "ring_q": cap * ns, "ring_times": 3, "prev_counts": ns, "prev_vel": ns,
+                 "servo_const": 6 * ns, "imu_const": 38, "volts": volts.size, "sorted_volts": volts.size,
+                 "pwm": pwm.size, "xs": xs.size, "rpoly": rpoly.size, "rdpoly": rdpoly.size, "c0": c0.size,
+                 "factor": nf, "fan_scale": nf, "stuck": ns, "thrust": nf, "counts": 2 * ns, "velocity": ns,
+                 "error": ns, "servo_cmd": ns, "enabled": ns, "servo_zero": ns, "servo_scale": ns, "range_lo": ns,
+                 "range_hi": ns, "stuck_angle": ns, "init_target": ns, "delay": ns, "slew": n_sub * ns,
+                 "hist_t": hcap, "hist_v": hcap * ns, "setpoint": ns, "rows": n_sub * nu}
+        isizes = {"layout": layout.size, "ring_state": 5, "hist_state": 2}
+        foff = np.cumsum([0] + [sizes[n] for n in F_SECTIONS])
         self.F = F = np.zeros(int(foff[-1]))
-        self.f = {n: F[foff[k]:foff[k + 1]] for k, n in enumerate(names)}
-        head = _H_FOFF + len(F_SECTIONS) + len(I_SECTIONS)
+        self.f = {n: F[foff[k]:foff[k + 1]] for k, n in enumerate(F_SECTIONS)}
+        head = K._H_FOFF + len(F_SECTIONS) + len(I_SECTIONS)
         ioff = head + np.cumsum([0] + [isizes[n] for n in I_SECTIONS])
         self.I = I = np.zeros(int(ioff[-1]), dtype=np.int64)
         self.i = {n: I[ioff[k]:ioff[k + 1]] for k, n in enumerate(I_SECTIONS)}
-        I[0:5] = mj_addresses()
-        I[5], I[6] = b.m._address, d._address
-        I[_H_INTERP], I[_H_NF], I[_H_NS], I[_H_NOBJ], I[_H_CAP] = esc.interpolate, nf, ns, n_obj, cap
-        I[_H_NTAB], I[_H_WIDTH], I[_H_PP], I[_H_HCAP] = pwm.shape[0], pwm.shape[1], rpoly.shape[1], hcap
-        I[_H_FOFF:_H_FOFF + len(F_SECTIONS)] = foff[:len(F_SECTIONS)]
-        I[_H_FOFF + len(F_SECTIONS):head] = ioff[:-1]
+        I[K._H_MJ:K._H_MJ + 5] = mj_addresses()
+        I[K._H_M], I[K._H_D], I[K._H_GUARD] = b.m._address, d._address, guarded_call_address()
+        I[K._H_ARR:K._H_ARR + 7] = [a.ctypes.data for a in self._arrays]
+        I[K._H_NU], I[K._H_NQ], I[K._H_NV], I[K._H_NBODY] = nu, b.m.nq, b.m.nv, b.m.nbody
+        for h, v in ((K._H_INTERP, esc.interpolate), (K._H_NF, nf), (K._H_NS, ns), (K._H_NOBJ, n_obj),
+                     (K._H_CAP, cap), (K._H_NTAB, pwm.shape[0]), (K._H_WIDTH, pwm.shape[1]),
+                     (K._H_PP, rpoly.shape[1]), (K._H_HCAP, hcap), (K._H_IMU_STEPS, sim.imu_steps),
+                     (K._H_MOCAP_STEPS, sim.mocap_steps), (K._H_NSUB, n_sub), (K._H_MAX_IMU, max_imu),
+                     (K._H_MAX_MOC, max_moc)):
+            I[h] = v
+        I[K._H_FOFF:K._H_FOFF + len(F_SECTIONS)] = foff[:-1]
+        I[K._H_FOFF + len(F_SECTIONS):head] = ioff[:-1]
         f = self.f
+        self.sc = f["scalars"]
         self.i["layout"][:] = layout
         for n, v in (("volts", volts), ("sorted_volts", np.array(esc.volts, dtype=float)), ("pwm", pwm),
                      ("xs", xs), ("rpoly", rpoly), ("rdpoly", rdpoly), ("c0", c0), ("factor", esc.factor)):
             f[n][:] = np.ravel(v)
-        f["scalars"][:] = (0.0, float(sim.cfg.thrust_noise), sim.density_ratio, float(esc.map.esc.duty_idle),
-                           float(esc.map.esc.duty_max), 0.0, tr.max_delay, tr.period, tr.dt)
+        self.sc[:9] = (0.0, float(sim.cfg.thrust_noise), sim.density_ratio, float(esc.map.esc.duty_idle),
+                       float(esc.map.esc.duty_max), 0.0, tr.max_delay, tr.period, tr.dt)
         for n, v in (("servo_zero", sim.scales.zero), ("servo_scale", sim.scales.scale), ("range_lo", sim._range_lo),
                      ("range_hi", sim._range_hi), ("delay", tr.delay), ("slew", tr.slew)):
             f[n][:] = np.ravel(v)
@@ -117,54 +101,59 @@ class PeriodKernel:
         f["rows"][:] = np.ravel(sim._rows)
         sim._rows = f["rows"].reshape(n_sub, nu)
         sim._row_views = list(sim._rows)
-        self.out_imu_all = f["out_imu"].reshape(max_imu, 6)
-        self.out_pose_all = f["out_pose"].reshape(max_moc, 1 + n_obj, 7)
-        self.mocap_noise_all = f["mocap_noise"].reshape(max_moc, 6 * (1 + n_obj))
-        self.thrust_noise = f["thrust_noise"].reshape(n_sub, nf)
-        self._schedules: dict = {}
-        self._const_key = None
-        self._imu = None
+        self.out_imu = f["out_imu"].reshape(max_imu, 7)
+        self.out_mocap = f["out_mocap"].reshape(max_moc, MOCAP_HEAD + 7 * (1 + n_obj))
+        self._imu = self._mocap = self._rng_thrust = None
+        self._world_rev = None
+        self._cmd = self._enabled = None
+        self._check_arrays()
         # compiled (or loaded from numba's cache) here, not inside the first period: with a cold cache (a fresh
         # install, an edit of the kernel) that takes 20-60 s, and a flight stack that has its first frame then
         # gives up after its frame timeout (30 s; the sensor-link failsafe stopped a plate flight at t=0)
-        run_period.compile(tuple(numba.typeof(a) for a in (*self.views, sim._rows, self.F, self.I)))
+        run_period.compile((numba.typeof(self.F), numba.typeof(self.I)))
 
-    def _bind_imu(self, imu, noise_scale: float) -> None:
-        """The IMU model's state into F (its arrays become F's views: the kernel updates them in place) and its
-        constants, when the model (reset() makes a new one) or the noise scale changed."""
-        f = self.f
-        if imu is not self._imu:
-            if imu.filtered is None:  # reset() samples the IMU at t = 0 in Python, so the filter state exists
-                raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
-            for name in ("filtered", "bias", "phase"):
-                f[name][:] = getattr(imu, name)
-                setattr(imu, name, f[name])
-            f["vib_dir"][:] = np.ravel(imu.vib_dir)
-            self._imu = imu
-        key = (id(imu), noise_scale)
-        if key != self._const_key:
-            b, mc = self.b, self.mocap_cfg
-            f["imu_const"][:] = (*b.gravity_t, *b.fc_pos_t, *imu._alpha_t, *imu._sigma_t, *imu._rw_t, imu.f_max,
-                                 1.0 / imu.fan_fmax, imu._two_pi_dt, imu._amp_per_hz, imu.gyro_vib_ratio,
-                                 imu._inv_fa2, imu._inv_fg2, noise_scale, _S, *b.mocap_pos_t,
-                                 mc.mocap_position_noise, mc.mocap_attitude_noise)
-            self._const_key = key
+    def _check_arrays(self) -> None:
+        """mjData's arrays, bound by address: C-contiguous float64 (the kernel's carray views assume it)."""
+        for a in self._arrays:
+            if a.dtype != np.float64 or not a.flags.c_contiguous:
+                raise RuntimeError("mjData arrays must be C-contiguous float64")
 
-    def _schedule(self, sim, s0: int, chunks) -> tuple[np.ndarray, list, int, int]:
-        """(end row, sample IMU, capture mocap) per chunk, the IMU dropout applied, as the kernel's array and as
-        a list; and the counts of both."""
-        dropout = sim.imu_dropout_until
-        key = s0 % (sim.imu_steps * sim.mocap_steps * sim.n_sub) if dropout == -math.inf else None
-        hit = self._schedules.get(key) if key is not None else None
-        if hit is None:
-            dt = sim.dt
-            rows = [(j1, 1 if imu and (s0 + j1) * dt >= dropout else 0, 1 if mocap else 0)
-                    for _, j1, imu, mocap in chunks]
-            hit = (np.array(rows, dtype=np.int64).ravel(), rows, sum(r[1] for r in rows), sum(r[2] for r in rows),
-                   [p[0] for p in rows if p[1]])
-            if key is not None:
-                self._schedules[key] = hit
-        return hit
+    def _bind_models(self, sim) -> None:
+        """The IMU model's state into F (its arrays become F's views: the kernel updates them in place), its
+        constants, and the three random streams' addresses, when reset() made new models."""
+        f, I = self.f, self.I
+        imu, mocap = sim.imu, sim.mocap
+        if imu.filtered is None:  # reset() samples the IMU at t = 0 in Python, so the filter state exists
+            raise RuntimeError("the IMU filter has no state yet (reset() takes the first sample)")
+        for name in ("filtered", "bias", "phase"):
+            f[name][:] = getattr(imu, name)
+            setattr(imu, name, f[name])
+        f["vib_dir"][:] = np.ravel(imu.vib_dir)
+        for h, rng in ((K._H_RNG_THRUST, sim.rng_thrust), (K._H_RNG_IMU, imu.rng), (K._H_RNG_MOCAP, mocap.rng)):
+            I[h:h + 4] = K.generator_addresses(rng)
+        # the Generators stay referenced here while the kernel uses their state by address
+        self._imu, self._mocap, self._rng_thrust = imu, mocap, sim.rng_thrust
+        I[K._H_JITTER], I[K._H_ON_ARRIVAL] = mocap.jitter_mean > 0.0, mocap.stamp_on_arrival
+        mc = mocap.cfg
+        self.sc[K._S_MOC_LAT], self.sc[K._S_MOC_JITTER] = mc.mocap_latency, mocap.jitter_mean
+        self.sc[K._S_MOC_LOSS] = mc.mocap_dropout_prob
+        self._world_rev = None
+
+    def _bind_world(self, sim) -> None:
+        """The fault state events and reset() change (Simulator._world_rev counts the changes): rotor loss, stuck
+        servos, noise scale, the IMU and mocap dropouts, extra mocap latency."""
+        f, b, imu, mc, sc = self.f, self.b, sim.imu, self.mocap_cfg, self.sc
+        f["fan_scale"][:] = sim.fan_scale
+        f["stuck"][:] = sim.stuck
+        f["stuck_angle"][:] = sim.stuck_angle
+        self.ring_state[4] = sim._any_stuck
+        f["imu_const"][:] = (*b.gravity_t, *b.fc_pos_t, *imu._alpha_t, *imu._sigma_t, *imu._rw_t, imu.f_max,
+                             1.0 / imu.fan_fmax, imu._two_pi_dt, imu._amp_per_hz, imu.gyro_vib_ratio,
+                             imu._inv_fa2, imu._inv_fg2, sim.noise_scale, _S, *b.mocap_pos_t,
+                             mc.mocap_position_noise, mc.mocap_attitude_noise)
+        sc[K._S_IMU_OFF], sc[K._S_MOC_OFF] = sim.imu_dropout_until, sim.mocap.dropout_until
+        sc[K._S_MOC_EXTRA] = sim.mocap.extra_latency
+        self._world_rev = sim._world_rev
 
     def _take_servos(self, sim) -> None:
         """Move the servo trajectory's state (reset() makes it anew) into the kernel's target history."""
@@ -200,63 +189,56 @@ class PeriodKernel:
             self._take_readout(sim.readout)
         if sim.servos.times is not self._servo_times:
             self._take_servos(sim)
-        f, I = self.f, self.I
-        st = self.ring_state
-        st[3], st[4] = s0, sim._any_stuck
-        if sim._any_stuck:
-            f["stuck"][:] = sim.stuck
-            f["stuck_angle"][:] = sim.stuck_angle
+        mocap = sim.mocap
+        if sim.imu is not self._imu or mocap is not self._mocap or sim.rng_thrust is not self._rng_thrust:
+            self._bind_models(sim)
+        if sim._world_rev != self._world_rev:
+            self._bind_world(sim)
+        f, I, sc = self.f, self.I, self.sc
         cmd = sim.command
-        f["scalars"][_S_T0] = s0 * sim.dt
-        if cmd is not None:
-            f["servo_cmd"][:] = cmd.servo_target
-        I[_H_HAS_CMD] = cmd is not None
-        f["enabled"][:] = enabled
-        armed = cmd is not None and cmd.armed
-        I[_H_ARMED] = armed
-        if armed:
+        # a command is copied once: the codec's (validated, its arrays read-only: `_valid_for`) cannot change
+        if cmd is not self._cmd or (cmd is not None and not cmd._valid_for):
+            if cmd is not None:
+                f["servo_cmd"][:] = cmd.servo_target
+                f["duty"][:] = cmd.esc_duty
+            I[K._H_HAS_CMD] = cmd is not None
+            I[K._H_ARMED] = cmd is not None and cmd.armed
+            self._cmd = cmd
+        if enabled is not self._enabled:
+            f["enabled"][:] = enabled
+            self._enabled = enabled
+        I[K._H_S0] = s0
+        if I[K._H_ARMED]:
             voltage = sim.battery.voltage
             if not math.isfinite(voltage) or voltage <= 0:
                 raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
-            f["scalars"][_S_VOLT] = voltage
-            f["duty"][:] = cmd.esc_duty
-        f["fan_scale"][:] = sim.fan_scale
-        sim.rng_thrust.standard_normal(out=self.thrust_noise)
-        schedule, plan, n_imu, n_mocap, imu_rows = self._schedule(sim, s0, sim._chunks(s0))
-        self.i["schedule"][:len(schedule)] = schedule
-        I[_H_NCH], I[_H_NIMU], I[_H_NMOC] = len(plan), n_imu, n_mocap
-        imu = sim.imu
-        self._bind_imu(imu, sim.noise_scale)
-        if n_imu:
-            imu.rng.standard_normal(out=f["noise"][:12 * n_imu])
-        # the motion capture's random draws, in its stream's order (they do not depend on the state): lost or
-        # not, delivery time, normals; an entry in its queue at once (a later sample's no-overtaking rule)
-        drawn = []
-        if n_mocap:
-            mocap, dt, n_obj, keep = sim.mocap, sim.dt, self.n_objects, self.i["mocap_keep"]
-            i = 0
-            for j1, _, mocap_on in plan:
-                if mocap_on:
-                    d = mocap.draw((s0 + j1) * dt, n_obj)
-                    keep[i] = d is not None
-                    if d is not None:
-                        self.mocap_noise_all[i] = d[2]
-                        mocap.pending.append((d[0], None, None))
-                        drawn.append((i, len(mocap.pending) - 1, d[0], d[1]))
-                    i += 1
-        ctrl, qpos, qvel, qacc, force, com, linvel = self.views
-        run_period(ctrl, qpos, qvel, qacc, force, com, linvel, sim._rows, self.F, I)
+            sc[K._S_VOLT] = voltage
+        pending = mocap.pending
+        I[K._H_HAS_LAST] = len(pending)
+        if pending:
+            sc[K._S_LAST] = pending[-1][0]
+        if run_period(self.F, I):
+            sim.step_count = s0 + int(I[K._H_ERROR])
+            raise mujoco.FatalError(last_error())
         sim._kernel_truth = f["truth"]
         sim._kernel_servo = (f["counts"].astype(np.int16), f["velocity"].copy(), f["error"].astype(np.uint8))
         sim.step_count = s0 + sim.n_sub
+        n_imu, n_moc = int(I[K._H_NIMU]), int(I[K._H_NMOC])
         if n_imu:
-            pending, dt = sim._pending_imu, sim.dt
-            for j1, (g0, g1, g2, a0, a1, a2) in zip(imu_rows, self.out_imu_all[:n_imu].tolist()):
-                pending.append(WireImuSample((s0 + j1) * dt, (g0, -g1, -g2), (a0, -a1, -a2)))
-        for i, slot, deliver, stamp in drawn:
-            poses = self.out_pose_all[i].tolist()
-            r = poses[0]
-            robot = PoseSample(stamp, (r[0], r[1], r[2]), (r[3], r[4], r[5], r[6]))
-            objs = [(k, name, PoseSample(stamp, (o[0], o[1], o[2]), (o[3], o[4], o[5], o[6])))
-                    for k, (name, o) in enumerate(zip(self.b.object_names, poses[1:]))]
-            sim.mocap.pending[slot] = (deliver, robot, objs)
+            out = sim._pending_imu
+            for r in self.out_imu[:n_imu].tolist():
+                out.append(WireImuSample(r[0], (r[1], r[2], r[3]), (r[4], r[5], r[6])))
+        if n_moc:
+            if I[K._H_DROPPED]:
+                mocap.dropped += int(I[K._H_DROPPED])
+            jitter = mocap.jitter_mean > 0.0
+            for r in self.out_mocap[:n_moc].tolist():
+                if r[0]:
+                    stamp = r[2]
+                    robot = PoseSample(stamp, (r[4], r[5], r[6]), (r[7], r[8], r[9], r[10]))
+                    objs = [(k, name, PoseSample(stamp, (r[o], r[o + 1], r[o + 2]),
+                                                 (r[o + 3], r[o + 4], r[o + 5], r[o + 6])))
+                            for k, (name, o) in enumerate(zip(self.b.object_names, range(11, len(r), 7)))]
+                    pending.append((r[1], robot, objs))
+                    if jitter:
+                        mocap.latencies.append(r[3])

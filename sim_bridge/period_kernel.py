@@ -12,11 +12,16 @@ Numerics: the operations and their order are those of the Python path (`Simulato
 `BoardImu.sample`, `MujocoBackend.imu_truth`), except the vibration's sum over the fans, which numpy hands to
 BLAS (its own blocking and FMA) and the kernel sums in fan order: the samples agree with the Python path to
 round-off (tests/test_period_kernel.py holds the Python path as the oracle, to 1e-12), the physics bit for bit.
-The noise is drawn by the caller from the same numpy stream, in the same order (12 normals per sample).
+The kernel draws the noise itself, from the simulator's numpy Generators (thrust, IMU, mocap streams) bound by
+address (`_generator`): numba runs numpy's own algorithms on the bit generator's state, so the same numbers in
+the same order as the Python path (n_sub x fans thrust normals at the period's start; 12 normals per IMU sample;
+per mocap sample: lost or not, the latency jitter, then 6 normals per pose).
 
-Its arguments are bound once per simulator (sim_bridge/period_binding.py, `PeriodKernel`: two buffers whose
-sections hold the inputs, the state and the outputs). Imported lazily (numba's import and cache load take
-~1-2 s): `Simulator.prepare_kernel`, called by the bridge server after its ports are bound.
+Its two arguments (F, I) are bound once per simulator (sim_bridge/period_binding.py, `PeriodKernel`: buffers
+whose sections hold the inputs, the state and the outputs; mjData's arrays by address). MuJoCo is called
+through sim_bridge/mj_guard.py, so that a fatal error inside mj_step (an exhausted arena) raises
+mujoco.FatalError as the Python path does, instead of ending the process. Imported lazily (numba's import and
+cache load take ~1-2 s): `Simulator.prepare_kernel`, called by the bridge server after its ports are bound.
 
 One file on purpose (past 500 lines): numba's on-disk cache is invalidated per source file, so a cached kernel
 calling compiled helpers of another file would keep their old code after an edit there (the Python side that
@@ -32,7 +37,8 @@ import os
 import mujoco
 import numpy as np
 from llvmlite import ir
-from numba import njit, types
+from numba import carray, njit, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 _MJ_FNS = []
@@ -55,20 +61,58 @@ def mj_addresses() -> np.ndarray:
 
 
 @intrinsic
-def _call2(typingctx, fn_addr, a_addr, b_addr):
-    """Call the C function `void f(void*, void*)` at fn_addr with two addresses.
+def _call_guarded(typingctx, guard_addr, fn_addr, a_addr, b_addr):
+    """`guarded_call(fn, a, b)` at guard_addr (sim_bridge/mj_guard.py): MuJoCo's `void f(mjModel*, mjData*)` at
+    fn_addr, 1 if MuJoCo reported a fatal error inside it (else 0).
 
     A ctypes function object as a kernel argument costs a ctypes.cast per call in numba's dispatcher, and as a
     global it makes the kernel uncacheable; an address is a plain integer."""
-    sig = types.void(types.intp, types.intp, types.intp)
+    sig = types.int32(types.intp, types.intp, types.intp, types.intp)
 
     def codegen(context, builder, signature, args):
-        ptr = ir.IntType(8).as_pointer()
-        fnty = ir.FunctionType(ir.VoidType(), [ptr, ptr])
+        i64 = ir.IntType(64)
+        fnty = ir.FunctionType(ir.IntType(32), [i64, i64, i64])
         fn = builder.inttoptr(args[0], fnty.as_pointer())
-        builder.call(fn, [builder.inttoptr(args[1], ptr), builder.inttoptr(args[2], ptr)])
-        return context.get_dummy_value()
+        return builder.call(fn, [args[1], args[2], args[3]])
     return sig, codegen
+
+
+@intrinsic
+def _f64_at(typingctx, addr):
+    """A float64 pointer from an address (an mjData array, bound by address: no array argument to unbox)."""
+    sig = types.CPointer(types.float64)(types.intp)
+
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
+    return sig, codegen
+
+
+_BITGEN = types.NumPyRandomBitGeneratorType("bit_generator")
+
+
+@intrinsic
+def _generator(typingctx, state, next_u64, next_u32, next_double):
+    """A numpy Generator inside the kernel from its bit generator's C interface (`bit_generator.ctypes`: the
+    state and the next_uint64 / next_uint32 / next_double functions, as addresses). numba's Generator methods run
+    numpy's own algorithms on it (the same numbers, the stream advanced in place); passing the Generator object
+    instead costs ~11 us of unboxing per call (its ctypes interface is rebuilt every time)."""
+    sig = types.npy_rng(types.intp, types.intp, types.intp, types.intp)
+
+    def codegen(context, builder, signature, args):
+        bits = cgutils.create_struct_proxy(_BITGEN)(context, builder)
+        bits.state_address, bits.state = args[0], args[0]
+        bits.fnptr_next_uint64, bits.fnptr_next_uint32, bits.fnptr_next_double = args[1], args[2], args[3]
+        gen = cgutils.create_struct_proxy(types.npy_rng)(context, builder)
+        gen.bit_generator = bits._getvalue()  # meminfo and parent stay null: the Python side keeps it alive
+        return gen._getvalue()
+    return sig, codegen
+
+
+def generator_addresses(rng: np.random.Generator) -> list[int]:
+    """What `_generator` takes: the state and function addresses of rng's bit generator."""
+    c = rng.bit_generator.ctypes
+    return [c.state_address] + [ctypes.cast(f, ctypes.c_void_p).value for f in (c.next_uint64, c.next_uint32,
+                                                                                 c.next_double)]
 
 
 # ------------------------------------------------------------------------------------------------ ESC
@@ -179,30 +223,41 @@ def _cross(a0, a1, a2, b0, b1, b2):
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
-# The kernel's arguments, bound once per simulator (numba's dispatcher pays per argument it unboxes: 40 arrays
-# cost a few times the call of 4): the mjData views, the period's control rows, and two buffers, F (float64)
-# and I (int64), whose sections hold the inputs, the state and the outputs. I's header: the MuJoCo function
-# addresses (5), model and data addresses, then the sizes below, then the offsets of F's sections and of I's.
-_H_NCH, _H_NIMU, _H_NMOC, _H_ARMED, _H_INTERP = 7, 8, 9, 10, 11  # per period: chunks, samples, armed; ESC mode
-_H_NF, _H_NS, _H_NOBJ, _H_CAP, _H_NTAB, _H_WIDTH, _H_PP = 12, 13, 14, 15, 16, 17, 18
-_H_HCAP, _H_HAS_CMD = 19, 20  # the servo target history's capacity; a command received (else: initial targets)
-_H_FOFF = 24  # offsets of F's sections (F_SECTIONS order), then of I's (I_SECTIONS order)
-F_SECTIONS = ("thrust_noise", "noise", "mocap_noise", "out_imu", "out_servo", "out_pose", "truth", "duty",
-              "scalars", "filtered", "bias", "phase", "vib_dir", "ring_t", "ring_a", "ring_q", "ring_times",
-              "prev_counts", "prev_vel", "servo_const", "imu_const", "volts", "sorted_volts", "pwm", "xs", "rpoly",
-              "rdpoly", "c0", "factor", "fan_scale", "stuck", "thrust", "counts", "velocity", "error", "servo_cmd", "enabled", "servo_zero", "servo_scale", "range_lo",
-              "range_hi", "stuck_angle", "init_target", "delay", "slew", "hist_t", "hist_v", "setpoint")
-I_SECTIONS = ("layout", "schedule", "mocap_keep", "ring_state", "hist_state")
-(_F_TN, _F_NOISE, _F_MN, _F_OIMU, _F_OSERVO, _F_OPOSE, _F_TRUTH, _F_DUTY, _F_SCAL, _F_FILT, _F_BIAS, _F_PHASE,
- _F_VIB, _F_RT, _F_RA, _F_RQ, _F_RTIMES, _F_PC, _F_PV, _F_SC, _F_IC, _F_VOLTS, _F_SVOLTS, _F_PWM, _F_XS, _F_RP,
- _F_RDP, _F_C0, _F_FACTOR, _F_FSCALE, _F_STUCK, _F_THRUST, _F_COUNTS, _F_VEL, _F_ERR, _F_SCMD, _F_ENABLED,
- _F_SZERO, _F_SSCALE, _F_LO, _F_HI, _F_STUCK_ANGLE, _F_INIT, _F_DELAY, _F_SLEW, _F_HT, _F_HV,
- _F_SETPOINT) = range(len(F_SECTIONS))
-_I_LAYOUT, _I_SCHED, _I_KEEP, _I_RSTATE, _I_HIST = range(len(F_SECTIONS), len(F_SECTIONS) + len(I_SECTIONS))
-# scalars: battery voltage, thrust noise std, density ratio, ESC idle and maximum duty, the period's start time,
-# the servos' longest delay, the period, the physics step
-_S_VOLT, _S_STD, _S_DENS, _S_IDLE, _S_DMAX, _S_T0, _S_MAXDELAY, _S_PERIOD, _S_DT = range(9)
-N_SCALARS = 9
+# The kernel's two arguments, bound once per simulator (numba's dispatcher pays per argument it unboxes): F
+# (float64) and I (int64), whose sections hold the inputs, the state and the outputs; mjData's arrays are read and
+# written by address. I's header (_H_*): addresses (MuJoCo's functions, model, data, the guarded call, mjData's
+# arrays, the three random streams' bit generators), sizes and per-period values; then the offsets of F's
+# sections and of I's.
+_H_MJ, _H_M, _H_D, _H_GUARD = 0, 5, 6, 7  # MJ_FUNCTIONS (5), mjModel*, mjData*, mj_guard.guarded_call
+_H_ARR = 8  # mjData's ctrl, qpos, qvel, qacc, actuator_force, subtree_com, subtree_linvel (7 addresses)
+_H_NU, _H_NQ, _H_NV, _H_NBODY = 15, 16, 17, 18
+_H_RNG_THRUST, _H_RNG_IMU, _H_RNG_MOCAP = 19, 23, 27  # 4 addresses each (`generator_addresses`)
+_H_S0, _H_ARMED, _H_HAS_CMD = 31, 32, 33  # per period: its first physics step, armed, a command received
+_H_NIMU, _H_NMOC, _H_DROPPED, _H_ERROR = 34, 35, 36, 37  # out: IMU and mocap samples, mocap lost, MuJoCo error
+_H_HAS_LAST = 38  # in/out: the mocap queue holds a sample (its delivery time: scalars[_S_LAST])
+_H_INTERP, _H_NF, _H_NS, _H_NOBJ, _H_CAP, _H_NTAB, _H_WIDTH, _H_PP, _H_HCAP = 39, 40, 41, 42, 43, 44, 45, 46, 47
+_H_IMU_STEPS, _H_MOCAP_STEPS, _H_NSUB, _H_JITTER, _H_ON_ARRIVAL, _H_MAX_IMU, _H_MAX_MOC = (48, 49, 50, 51, 52,
+                                                                                           53, 54)
+_H_FOFF = 64  # offsets of F's sections (F_SECTIONS order), then of I's (I_SECTIONS order)
+F_SECTIONS = ("out_imu", "out_servo", "out_mocap", "truth", "duty", "scalars", "filtered", "bias", "phase",
+              "vib_dir", "ring_t", "ring_a", "ring_q", "ring_times", "prev_counts", "prev_vel", "servo_const",
+              "imu_const", "volts", "sorted_volts", "pwm", "xs", "rpoly", "rdpoly", "c0", "factor", "fan_scale",
+              "stuck", "thrust", "counts", "velocity", "error", "servo_cmd", "enabled", "servo_zero", "servo_scale",
+              "range_lo", "range_hi", "stuck_angle", "init_target", "delay", "slew", "hist_t", "hist_v", "setpoint",
+              "rows")
+I_SECTIONS = ("layout", "ring_state", "hist_state")
+(_F_OIMU, _F_OSERVO, _F_OMOC, _F_TRUTH, _F_DUTY, _F_SCAL, _F_FILT, _F_BIAS, _F_PHASE, _F_VIB, _F_RT, _F_RA, _F_RQ,
+ _F_RTIMES, _F_PC, _F_PV, _F_SC, _F_IC, _F_VOLTS, _F_SVOLTS, _F_PWM, _F_XS, _F_RP, _F_RDP, _F_C0, _F_FACTOR,
+ _F_FSCALE, _F_STUCK, _F_THRUST, _F_COUNTS, _F_VEL, _F_ERR, _F_SCMD, _F_ENABLED, _F_SZERO, _F_SSCALE, _F_LO, _F_HI,
+ _F_STUCK_ANGLE, _F_INIT, _F_DELAY, _F_SLEW, _F_HT, _F_HV, _F_SETPOINT, _F_ROWS) = range(len(F_SECTIONS))
+_I_LAYOUT, _I_RSTATE, _I_HIST = range(len(F_SECTIONS), len(F_SECTIONS) + len(I_SECTIONS))
+# scalars: battery voltage, thrust noise std, density ratio, ESC idle and maximum duty, (unused), the servos'
+# longest delay, the period, the physics step; the IMU dropout's end; the motion capture's dropout end, latency,
+# extra latency (fault), jitter mean, loss probability, and the delivery time of its queue's newest sample
+(_S_VOLT, _S_STD, _S_DENS, _S_IDLE, _S_DMAX, _S_UNUSED, _S_MAXDELAY, _S_PERIOD, _S_DT, _S_IMU_OFF, _S_MOC_OFF,
+ _S_MOC_LAT, _S_MOC_EXTRA, _S_MOC_JITTER, _S_MOC_LOSS, _S_LAST) = range(16)
+N_SCALARS = 16
+MOCAP_HEAD = 4  # out_mocap row: kept, delivery time, stamp, latency; then the poses (7 each: robot, objects)
 
 
 @njit(cache=True)
@@ -303,15 +358,23 @@ def _servo_rows(t0, has_cmd, cmd_counts, enabled, qpos, servo_qadr, init_target,
 
 
 @njit(cache=True)
-def run_period(ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, F, I):
+def run_period(F, I):
     """One period of `Simulator.step` (realistic profile, MuJoCo), its inputs, state and outputs the sections
-    of F and I (`PeriodKernel`): `fan_targets` of the duties (zero unless armed), then `step_period`."""
-    nf, ns, n_obj, n_sub = I[_H_NF], I[_H_NS], I[_H_NOBJ], rows.shape[0]
-    n_imu, n_moc, cap = I[_H_NIMU], I[_H_NMOC], I[_H_CAP]
+    of F and I (`PeriodKernel`): the servo rows (`_servo_rows`), `fan_targets` of the duties (zero unless armed),
+    then `step_period`. Returns 0, or 1 if MuJoCo reported a fatal error (its message: mj_guard.last_error; the
+    period stopped there)."""
+    nf, ns, n_obj, n_sub = I[_H_NF], I[_H_NS], I[_H_NOBJ], I[_H_NSUB]
+    nu, nbody = I[_H_NU], I[_H_NBODY]
+    cap, hcap = I[_H_CAP], I[_H_HCAP]
     nt, width, pp = I[_H_NTAB], I[_H_WIDTH], I[_H_PP]
+    a = I[_H_ARR:_H_ARR + 7]
+    ctrl, qpos, qvel = carray(_f64_at(a[0]), nu), carray(_f64_at(a[1]), I[_H_NQ]), carray(_f64_at(a[2]), I[_H_NV])
+    qacc, force = carray(_f64_at(a[3]), I[_H_NV]), carray(_f64_at(a[4]), nu)
+    subtree_com, subtree_linvel = carray(_f64_at(a[5]), (nbody, 3)), carray(_f64_at(a[6]), (nbody, 3))
+    rows = _f2(F, I, _F_ROWS, n_sub, nu)
     sc = _f(F, I, _F_SCAL, N_SCALARS)
-    hcap = I[_H_HCAP]
-    _servo_rows(sc[_S_T0], I[_H_HAS_CMD] != 0, _f(F, I, _F_SCMD, ns), _f(F, I, _F_ENABLED, ns) != 0.0, qpos,
+    s0 = I[_H_S0]
+    _servo_rows(s0 * sc[_S_DT], I[_H_HAS_CMD] != 0, _f(F, I, _F_SCMD, ns), _f(F, I, _F_ENABLED, ns) != 0.0, qpos,
                 _i(I, _I_LAYOUT, 4 + nf + ns)[4 + nf:], _f(F, I, _F_INIT, ns), _f(F, I, _F_SZERO, ns),
                 _f(F, I, _F_SSCALE, ns), _f(F, I, _F_LO, ns), _f(F, I, _F_HI, ns), _i(I, _I_RSTATE, 5)[4] != 0,
                 _f(F, I, _F_STUCK, ns) != 0.0, _f(F, I, _F_STUCK_ANGLE, ns), _f(F, I, _F_DELAY, ns),
@@ -326,62 +389,80 @@ def run_period(ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows,
     else:
         thrust[:] = 0.0
     n_layout = 4 + nf + 2 * ns + 2 + n_obj
-    stuck = _f(F, I, _F_STUCK, ns) != 0.0
-    return step_period(I[0:5], I[5], I[6], ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows,
-                       thrust, _f2(F, I, _F_TN, n_sub, nf), sc[_S_STD], _i(I, _I_SCHED, 3 * I[_H_NCH]).reshape(
-                           (I[_H_NCH], 3)), _i(I, _I_LAYOUT, n_layout), _f(F, I, _F_IC, 24 + 14),
-                       _f(F, I, _F_FILT, 6), _f(F, I, _F_BIAS, 6), _f(F, I, _F_PHASE, nf),
-                       _f2(F, I, _F_VIB, nf, 3), _f(F, I, _F_NOISE, 12 * n_imu), _f2(F, I, _F_OIMU, n_imu, 6),
-                       _f2(F, I, _F_OSERVO, n_imu, 2 * ns), _f(F, I, _F_TRUTH, 17), _f(F, I, _F_RT, cap),
-                       _f2(F, I, _F_RA, cap, ns), _f2(F, I, _F_RQ, cap, ns), _i(I, _I_RSTATE, 5),
-                       _f(F, I, _F_RTIMES, 3), _f(F, I, _F_PC, ns), _f(F, I, _F_PV, ns),
-                       _f2(F, I, _F_SC, 6, ns), stuck, _f(F, I, _F_COUNTS, 2 * ns), _f(F, I, _F_VEL, ns),
-                       _f(F, I, _F_ERR, ns), _i(I, _I_KEEP, n_moc), _f2(F, I, _F_MN, n_moc, 6 * (1 + n_obj)),
-                       _f(F, I, _F_OPOSE, n_moc * (1 + n_obj) * 7).reshape((n_moc, 1 + n_obj, 7)))
+    max_imu, max_moc = I[_H_MAX_IMU], I[_H_MAX_MOC]
+    r = _H_RNG_THRUST
+    rng_thrust = _generator(I[r], I[r + 1], I[r + 2], I[r + 3])
+    r = _H_RNG_IMU
+    rng_imu = _generator(I[r], I[r + 1], I[r + 2], I[r + 3])
+    r = _H_RNG_MOCAP
+    rng_mocap = _generator(I[r], I[r + 1], I[r + 2], I[r + 3])
+    return step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust, sc,
+                       rng_thrust, rng_imu, rng_mocap, _i(I, _I_LAYOUT, n_layout), _f(F, I, _F_IC, 24 + 14),
+                       _f(F, I, _F_FILT, 6), _f(F, I, _F_BIAS, 6), _f(F, I, _F_PHASE, nf), _f2(F, I, _F_VIB, nf, 3),
+                       _f2(F, I, _F_OIMU, max_imu, 7), _f2(F, I, _F_OSERVO, max_imu, 2 * ns),
+                       _f(F, I, _F_TRUTH, 17), _f(F, I, _F_RT, cap), _f2(F, I, _F_RA, cap, ns),
+                       _f2(F, I, _F_RQ, cap, ns), _i(I, _I_RSTATE, 5), _f(F, I, _F_RTIMES, 3), _f(F, I, _F_PC, ns),
+                       _f(F, I, _F_PV, ns), _f2(F, I, _F_SC, 6, ns), _f(F, I, _F_STUCK, ns) != 0.0,
+                       _f(F, I, _F_COUNTS, 2 * ns), _f(F, I, _F_VEL, ns), _f(F, I, _F_ERR, ns),
+                       _f2(F, I, _F_OMOC, max_moc, MOCAP_HEAD + 7 * (1 + n_obj)))
 
 
 @njit(cache=True)
-def step_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust,
-               thrust_noise, noise_std, schedule, layout, imu_const, filtered, bias, phase, vib_dir, noise, out_imu,
-               out_servo, out_truth, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
-               servo_const, stuck, out_counts, out_vel, out_err, mocap_keep, mocap_noise, out_pose):
+def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust, sc, rng_thrust,
+                rng_imu, rng_mocap, layout, imu_const, filtered, bias, phase, vib_dir, out_imu, out_servo, out_truth,
+                ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel, servo_const, stuck,
+                out_counts, out_vel, out_err, out_mocap):
     """One period of `Simulator.step` (realistic profile, MuJoCo).
 
     In order:
 
-    1. the fan columns of rows: thrust + noise_std x thrust_noise (`Simulator._fan_rows`);
-    2. per chunk c of the schedule: step rows up to schedule[c, 0] (mj_step at fns[0]); if schedule[c, 1], the
-       IMU sample k (`MujocoBackend.imu_truth` + `BoardImu.sample`, out_imu[k]: gyro, specific force, FLU; the
-       caller applies the FRD signs) and the servo capture (out_servo[k], `ServoReadout.capture` into the ring);
-       if schedule[c, 2] and mocap_keep, the motion-capture poses (`MocapModel._noisy`, out_pose);
+    1. the fan columns of rows: thrust + noise std x standard normals of the thrust stream, row by row
+       (`Simulator._fan_rows`);
+    2. per physics step s of the period: the row into ctrl, mj_step (through mj_guard's guarded call); at an IMU
+       instant (s a multiple of the IMU's steps, not in an IMU dropout), the IMU sample k
+       (`MujocoBackend.imu_truth` + `BoardImu.sample` with its 12 normals of the IMU stream, out_imu[k]: time,
+       gyro, specific force, FRD) and the servo capture (`ServoReadout.capture` into the ring); at a mocap instant,
+       `MocapModel.draw`'s random draws from the mocap stream in its order (lost, delivery jitter, normals) and,
+       if kept, the poses (`MocapModel._noisy`, out_mocap);
     3. at the end: `MujocoBackend.cog`'s refresh and the ground truth of `Simulator._truth` (out_truth[0:16]),
        the fans' sum of F^1.5 for the battery (out_truth[16]), the servo bus read and report (`_servo_read`).
-    Returns the number of IMU samples taken."""
+
+    Returns 0, or 1 after a MuJoCo error (I[_H_ERROR]: the physics step it stopped at, 1-based)."""
     nu = ctrl.shape[0]
     qa, va, nf, ns = layout[0], layout[1], layout[2], layout[3]
     fan_act = layout[4:4 + nf]
     servo_qadr = layout[4 + nf:4 + nf + ns]
     servo_act = layout[4 + nf + ns:4 + nf + 2 * ns]
+    objects = layout[4 + nf + 2 * ns + 1:]
+    n_obj = objects[0]
     c = imu_const
     f_max, inv_fmax, c_ph, amp_hz = c[_C_SCAL], c[_C_SCAL + 1], c[_C_SCAL + 2], c[_C_SCAL + 3]
     ratio, ia2, ig2, s = c[_C_SCAL + 4], c[_C_SCAL + 5], c[_C_SCAL + 6], c[_C_SCAL + 7]
+    guard, m_addr, d_addr = I[_H_GUARD], I[_H_M], I[_H_D]
+    dt, s0, imu_steps, mocap_steps = sc[_S_DT], I[_H_S0], I[_H_IMU_STEPS], I[_H_MOCAP_STEPS]
     two_pi = 2.0 * math.pi
-    j = 0
     k = 0
     i_mocap = 0
+    dropped = 0
     acc = np.empty(nf)
     gyr = np.empty(nf)
+    n = np.empty(12)
+    normals = np.empty(6 * (1 + n_obj))
+    noise_std = sc[_S_STD]
     for j in range(rows.shape[0]):
         for i in range(nf):
-            rows[j, i] = thrust[i] + thrust_noise[j, i] * noise_std
-    j = 0
-    for ch in range(schedule.shape[0]):
-        while j < schedule[ch, 0]:
-            for u in range(nu):
-                ctrl[u] = rows[j, u]
-            _call2(fns[0], m_addr, d_addr)
-            j += 1
-        if schedule[ch, 1]:
+            rows[j, i] = thrust[i] + rng_thrust.standard_normal() * noise_std
+    I[_H_ERROR] = 0
+    for j in range(rows.shape[0]):
+        for u in range(nu):
+            ctrl[u] = rows[j, u]
+        if _call_guarded(guard, I[_H_MJ], m_addr, d_addr):
+            I[_H_ERROR] = j + 1
+            I[_H_NIMU], I[_H_NMOC], I[_H_DROPPED] = k, i_mocap, dropped
+            return 1
+        step = s0 + j + 1
+        t = step * dt  # Simulator.time
+        if step % imu_steps == 0 and t >= sc[_S_IMU_OFF]:
             # MujocoBackend.imu_truth: w, f = R^T (a_0 - g) + alpha x r + w x (w x r)
             w0, w1, w2 = qvel[va + 3], qvel[va + 4], qvel[va + 5]
             vx, vy, vz = qacc[va] - c[_C_GRAV], qacc[va + 1] - c[_C_GRAV + 1], qacc[va + 2] - c[_C_GRAV + 2]
@@ -398,7 +479,8 @@ def step_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com,
             # BoardImu.sample: low-pass, bias walk, vibration, white noise
             for i in range(6):
                 filtered[i] = filtered[i] + c[_C_ALPHA + i] * (truth[i] - filtered[i])
-            n = noise[12 * k:12 * k + 12]
+            for i in range(12):
+                n[i] = rng_imu.standard_normal()
             for i in range(6):
                 bias[i] = bias[i] + c[_C_RW + i] * n[6 + i]
             for i in range(nf):
@@ -410,26 +492,46 @@ def step_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com,
                 ff = f * f
                 acc[i] = math.sin(p) * amp / math.sqrt(1.0 + ff * ia2)
                 gyr[i] = math.cos(p) * amp * ratio / math.sqrt(1.0 + ff * ig2)
+            out_imu[k, 0] = t
             for a in range(3):
                 sa = 0.0
                 sg = 0.0
                 for i in range(nf):
                     sa += acc[i] * vib_dir[i, a]
                     sg += gyr[i] * vib_dir[i, a]
-                out_imu[k, a] = filtered[a] + s * ((bias[a] + c[_C_SIGMA + a] * n[a]) + sg)
-                out_imu[k, 3 + a] = filtered[3 + a] + s * ((bias[3 + a] + c[_C_SIGMA + 3 + a] * n[3 + a]) + sa)
+                g = filtered[a] + s * ((bias[a] + c[_C_SIGMA + a] * n[a]) + sg)
+                f = filtered[3 + a] + s * ((bias[3 + a] + c[_C_SIGMA + 3 + a] * n[3 + a]) + sa)
+                out_imu[k, 1 + a] = g if a == 0 else -g  # FLU -> FRD
+                out_imu[k, 4 + a] = f if a == 0 else -f
             for i in range(ns):
                 out_servo[k, i] = qpos[servo_qadr[i]]
                 out_servo[k, ns + i] = force[servo_act[i]]
-            _ring_capture((ring_state[3] + schedule[ch, 0]) * ring_times[0], out_servo[k, :ns], out_servo[k, ns:],
-                          ring_t, ring_a, ring_q, ring_state, ring_times[1])
+            _ring_capture(t, out_servo[k, :ns], out_servo[k, ns:], ring_t, ring_a, ring_q, ring_state,
+                          ring_times[1])
             k += 1
-        if schedule[ch, 2]:
-            if mocap_keep[i_mocap]:  # MocapModel.sample's poses, its noise drawn by the caller
-                _mocap_poses(qpos, qa, layout[4 + nf + 2 * ns + 1:], c, mocap_noise[i_mocap], out_pose[i_mocap])
+        if step % mocap_steps == 0:  # MocapModel.draw, then its poses
+            row = out_mocap[i_mocap]
+            row[0] = 0.0
+            lost = rng_mocap.random() < sc[_S_MOC_LOSS]
+            if t < sc[_S_MOC_OFF] or lost:
+                dropped += 1
+            else:
+                deliver = t + sc[_S_MOC_LAT] + sc[_S_MOC_EXTRA]
+                if I[_H_JITTER]:
+                    deliver += rng_mocap.exponential(sc[_S_MOC_JITTER])
+                    if I[_H_HAS_LAST] and deliver < sc[_S_LAST]:
+                        deliver = sc[_S_LAST]  # one stream: a sample never overtakes the one before it
+                row[0], row[1], row[2], row[3] = 1.0, deliver, deliver if I[_H_ON_ARRIVAL] else t, deliver - t
+                for i in range(normals.shape[0]):
+                    normals[i] = rng_mocap.standard_normal()
+                _mocap_poses(qpos, qa, objects, c, normals, row[MOCAP_HEAD:].reshape((1 + n_obj, 7)))
+                I[_H_HAS_LAST], sc[_S_LAST] = 1, deliver
             i_mocap += 1
-    for f in range(1, 5):  # MujocoBackend.cog: kinematics, CoM frames, velocities at the period's end
-        _call2(fns[f], m_addr, d_addr)
+    I[_H_NIMU], I[_H_NMOC], I[_H_DROPPED] = k, i_mocap, dropped
+    for fn in range(1, 5):  # MujocoBackend.cog: kinematics, CoM frames, velocities at the period's end
+        if _call_guarded(guard, I[_H_MJ + fn], m_addr, d_addr):
+            I[_H_ERROR] = rows.shape[0]
+            return 1
     root = layout[4 + nf + 2 * ns]
     out_truth[0], out_truth[1], out_truth[2] = qpos[qa + 1], qpos[qa], -qpos[qa + 2]
     qw, qx, qy, qz = qpos[qa + 3], qpos[qa + 4], qpos[qa + 5], qpos[qa + 6]
@@ -448,9 +550,9 @@ def step_period(fns, m_addr, d_addr, ctrl, qpos, qvel, qacc, force, subtree_com,
         F = F if (F >= 0.0 or F != F) else 0.0  # np.maximum(F, 0)
         acc[i] = F * math.sqrt(F)
     out_truth[16] = _pairwise_sum(acc)
-    _servo_read((ring_state[3] + rows.shape[0]) * ring_times[0], ring_t, ring_a, ring_q, ring_state, ring_times,
-                prev_counts, prev_vel, servo_const, stuck, out_counts, out_vel, out_err)
-    return k
+    _servo_read((s0 + rows.shape[0]) * dt, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
+                servo_const, stuck, out_counts, out_vel, out_err)
+    return 0
 
 
 @njit(cache=True)

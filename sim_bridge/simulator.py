@@ -148,6 +148,8 @@ class Simulator:
         self.initial_q = np.array(self.desc.pose(self.cfg.initial_pose).q)
         self._kernel_wanted = bool(compiled) and self.profile is not None and self.cfg.physics == "mujoco"
         self._kernel = None  # built by prepare_kernel (lazily: numba's import and cache load take a second or two)
+        # counts the changes of the fault state (events, reset): the kernel copies it when it changed
+        self._world_rev = 0
         self._scheduled = sorted(events, key=lambda e: e.time)
         for e in self._scheduled:
             self.check_event(e.name, e.args, e.time)
@@ -211,6 +213,7 @@ class Simulator:
         self._kernel_truth = None  # the ground truth the period kernel computed for the next frame
         self._kernel_servo = None  # and its servo report (counts, velocity, error)
         self.imu_dropout_until = -math.inf
+        self._world_rev += 1
         self._sample_sensors(imu=True, mocap=True)
         self.last_frame = self._frame(())
         return self.last_frame
@@ -265,6 +268,7 @@ class Simulator:
             self.battery.soc = ev.args[0]
         elif ev.name == "imu_dropout":
             self.imu_dropout_until = self.time + ev.args[0]
+        self._world_rev += 1
 
     def _apply_due_events(self) -> list[SimEvent]:
         now = self.time + 1e-9

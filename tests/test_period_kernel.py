@@ -102,8 +102,8 @@ def test_the_kernel_is_compiled_when_prepared_not_in_the_first_period(monkeypatc
     monkeypatch.setattr(binding.run_period, "compile", lambda sig: compiled.append(sig))
     sim = Simulator(None, "empty", _config(), seed=1, compiled=True)
     sim.prepare_kernel()
-    assert len(compiled) == 1 and len(compiled[0]) == 10            # the kernel's ten arguments, typed
-    assert compiled[0][-1].dtype.name == "int64"                    # I, the integer buffer
+    assert len(compiled) == 1 and len(compiled[0]) == 2             # the kernel's two arguments (F, I), typed
+    assert compiled[0][0].dtype.name == "float64" and compiled[0][-1].dtype.name == "int64"
 
 
 def test_ideal_world_and_jsbsim_keep_the_python_path():
@@ -202,3 +202,102 @@ def test_servo_rows_are_the_servo_trajectorys_bit_for_bit(seed):
         assert np.array_equal(out, want), k
         assert np.array_equal(setpoint, servos.setpoint), k
         assert hist[1] == len(servos.times)
+
+
+# ------------------------------------------------------------------------------------------------ MuJoCo errors
+def _tiny_arena_sim(monkeypatch, compiled: bool):
+    """The plate scene (robot resting on the floor: contacts) compiled with a 40 kB arena: MuJoCo's stack runs
+    out inside mj_step after a few frames ("mj_stackAlloc: out of memory"), a fatal error."""
+    import sim_bridge.simulator as simulator
+    build = simulator.build_model
+
+    def small_arena(*args, **kw):
+        built = build(*args, **kw)
+        built.spec.memory = 40000
+        built.model = built.spec.compile()
+        return built
+    monkeypatch.setattr(simulator, "build_model", small_arena)
+    sim = Simulator(None, "plate", _config(), seed=2, compiled=compiled)
+    sim.prepare_kernel()
+    return sim
+
+
+def test_a_mujoco_fatal_error_in_a_kernel_step_raises_fatal_error_as_the_python_path(monkeypatch, tmp_path):
+    """MuJoCo's fatal error inside a step called by address (the kernel's mj_step) used to end the process
+    (MuJoCo's default handler exits); through mj_guard it raises mujoco.FatalError with MuJoCo's message, as the
+    Python path's mujoco.mj_step does, at the same frame; the process and later simulators carry on."""
+    import mujoco
+    monkeypatch.chdir(tmp_path)   # MuJoCo's handler logs the warnings to MUJOCO_LOG.TXT here
+    raised = {}
+    for compiled in (False, True):
+        sim = _tiny_arena_sim(monkeypatch, compiled)
+        assert (sim._kernel is not None) == compiled
+        with pytest.raises(mujoco.FatalError) as err:
+            for k in range(200):
+                sim.step(None)
+        raised[compiled] = (k, str(err.value))
+    assert raised[True] == raised[False]
+    assert raised[True][1].startswith("mj_stackAlloc: out of memory")
+    monkeypatch.undo()   # the usual arena (and directory): the kernel runs on
+    _assert_same(_fly(True, load_description(), n=10)[1], _fly(False, load_description(), n=10)[1])
+
+
+def test_mj_guard_passes_warnings_on(monkeypatch, tmp_path):
+    """Warnings inside a guarded call reach MuJoCo's handler as before (counted in mjData.warning, the call
+    completes): only errors jump back."""
+    import ctypes
+
+    import mujoco
+
+    from sim_bridge.mj_guard import guarded_call_address
+    from sim_bridge.period_kernel import mj_addresses
+    monkeypatch.chdir(tmp_path)
+    bodies = "".join(f'<body pos="{0.05 * i} 0 {0.1 + 0.02 * i}"><freejoint/><geom type="box" size=".1 .1 .1"/>'
+                     f'</body>' for i in range(8))
+    m = mujoco.MjModel.from_xml_string(f'<mujoco><size memory="1M"/><worldbody><geom type="plane" size="5 5 .1"/>'
+                                       f'{bodies}</worldbody></mujoco>')
+    d = mujoco.MjData(m)
+    d.qvel[0] = np.nan   # a bad state: MuJoCo warns (mjWARN_BADQVEL) and resets the data
+    call = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64)(guarded_call_address())
+    assert call(int(mj_addresses()[0]), m._address, d._address) == 0
+    assert d.warning[mujoco.mjtWarning.mjWARN_BADQVEL].number == 1
+
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.integers(0, 2 ** 63 - 1), st.floats(1e-4, 0.1))
+def test_the_kernels_generator_draws_numpys_stream(seed, scale):
+    """`_generator` (a numpy Generator rebuilt in compiled code from its bit generator's addresses): the same
+    numbers as numpy's own methods, in a mixed order (uniform, exponential, normals: the mocap stream's), and the
+    stream advanced in place (numpy's next draw follows on)."""
+    from sim_bridge.period_kernel import generator_addresses
+    a, b = np.random.default_rng(seed), np.random.default_rng(seed)
+    got = _mixed_draws(np.array(generator_addresses(a), dtype=np.int64), 50, scale)
+    want = []
+    for _ in range(50):
+        want += [b.random(), b.exponential(scale), *b.standard_normal(6).tolist()]
+    assert np.array_equal(got, np.array(want))
+    assert a.standard_normal() == b.standard_normal()
+
+
+_DRAWS: list = []
+
+
+def _mixed_draws(addresses, n, scale):
+    """n rounds of (uniform, exponential(scale), 6 normals) through `_generator` (compiled once per session)."""
+    if not _DRAWS:
+        from numba import njit
+
+        from sim_bridge.period_kernel import _generator
+
+        @njit
+        def draws(ad, n, scale):
+            rng = _generator(ad[0], ad[1], ad[2], ad[3])
+            out = np.empty(8 * n)
+            for k in range(n):
+                out[8 * k], out[8 * k + 1] = rng.random(), rng.exponential(scale)
+                for i in range(6):
+                    out[8 * k + 2 + i] = rng.standard_normal()
+            return out
+        _DRAWS.append(draws)
+    return _DRAWS[0](addresses, n, scale)
