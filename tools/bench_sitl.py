@@ -12,7 +12,7 @@ The machines differ and drift (MuJoCo's own step for the robot took 12, 20 and 3
 the figures that matter are ratios to `mj_step_us_air`, MuJoCo's bare `mj_step` for the robot hovering in the air,
 measured beside every run (in-air bridge runs: after each of its 1 s blocks, the run's figure the median of its
 block ratios; the hover: before and after it, the lower): `bridge_vs_mj_step` = the
-bridge's whole cost per physics step / mj_step_us_air, and `hover_vs_bare_physics` = the lockstep hover's wall
+bridge's whole cost per physics step / mj_step_us_air (`bridge_vs_mj_step_cpu_runs`: the same in CPU time), and `hover_vs_bare_physics` = the lockstep hover's wall
 time / (its simulated time in bare physics steps). Every run is listed; the headline figure is the best run."""
 from __future__ import annotations
 
@@ -78,6 +78,11 @@ AIR_BLOCK_FRAMES = 100
 def mj_step_us_air(n: int = 2000) -> float:
     """MuJoCo's bare `mj_step` [us] for the robot in the air at hover thrust (a fresh copy of the hover start
     state every call, so every measurement steps the same flight)."""
+    return _mj_step_air(n)[0]
+
+
+def _mj_step_air(n: int) -> tuple[float, float]:
+    """`mj_step_us_air`'s wall time and this thread's CPU time per step [us]."""
     import copy
 
     import mujoco
@@ -87,10 +92,10 @@ def mj_step_us_air(n: int = 2000) -> float:
     m, d0 = _AIR[0]
     d = copy.copy(d0)
     step = mujoco.mj_step
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     for _ in range(n):
         step(m, d)
-    return (time.perf_counter() - t0) / n * 1e6
+    return (time.perf_counter() - t0) / n * 1e6, (time.thread_time() - c0) / n * 1e6
 
 
 def _run(scene: str, seconds: float) -> tuple[float, float]:
@@ -118,18 +123,21 @@ def _air_run(seconds: float) -> dict:
         sim.step(cmd)
     n_blocks = max(1, int(round(seconds * sim.cfg.rate_hz / AIR_BLOCK_FRAMES)))
     steps = AIR_BLOCK_FRAMES * sim.n_sub
-    bridge_us, bare_us = [], []
+    bridge_us, bare_us, cpu_ratios = [], [], []
     for _ in range(n_blocks):
         sim.reset()
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         for _ in range(AIR_BLOCK_FRAMES):
             sim.step(cmd)
         bridge_us.append((time.perf_counter() - t0) / steps * 1e6)
-        bare_us.append(mj_step_us_air(steps))
+        cpu_us = (time.thread_time() - c0) / steps * 1e6
+        wall, cpu = _mj_step_air(steps)
+        bare_us.append(wall)
+        cpu_ratios.append(cpu_us / cpu)
     ratios = [b / m for b, m in zip(bridge_us, bare_us)]
     step_us = float(np.median(bridge_us))  # wall time per 1 ms physics step
     return {"rtf": 1e3 / step_us, "mj_step_us": float(np.median(bare_us)), "step_us": step_us,
-            "ratio": float(np.median(ratios))}
+            "ratio": float(np.median(ratios)), "cpu_ratio": float(np.median(cpu_ratios))}
 
 
 def _raw_step_us(sim, n: int = 2000) -> float:
@@ -199,6 +207,9 @@ def bench_sitl(args) -> dict:
         "bridge_step_us": round(best["step_us"], 2),
         "bridge_vs_mj_step": round(best["ratio"], 3),
         "bridge_vs_mj_step_runs": [round(r["ratio"], 3) for r in air],
+        # the same ratio in this thread's CPU time (what the process computes, not the time it waited for a
+        # core: steadier on a loaded machine; the headline stays the wall-time one)
+        "bridge_vs_mj_step_cpu_runs": [round(r["cpu_ratio"], 3) for r in air],
         "bridge_step_us_runs": [round(r["step_us"], 2) for r in air],
         "mj_step_us_air_runs": [round(r["mj_step_us"], 2) for r in air],
         "mj_step_us_contacts": round(min(u for _, u in contact), 2),
