@@ -101,6 +101,7 @@ class PeriodKernel:
         f["rows"][:] = np.ravel(sim._rows)
         sim._rows = f["rows"].reshape(n_sub, nu)
         sim._row_views = list(sim._rows)
+        self._truth, self._counts, self._velocity, self._error = f["truth"], f["counts"], f["velocity"], f["error"]
         self.out_imu = f["out_imu"].reshape(max_imu, 7)
         self.out_mocap = f["out_mocap"].reshape(max_moc, MOCAP_HEAD + 7 * (1 + n_obj))
         self._imu = self._mocap = self._rng_thrust = None
@@ -220,8 +221,9 @@ class PeriodKernel:
         if run_period(self.F, I):
             sim.step_count = s0 + int(I[K._H_ERROR])
             raise mujoco.FatalError(last_error())
-        sim._kernel_truth = f["truth"]
-        sim._kernel_servo = (f["counts"].astype(np.int16), f["velocity"].copy(), f["error"].astype(np.uint8))
+        sim._kernel_truth = self._truth
+        # the frame's arrays, its own (a frame is kept by its receiver)
+        sim._kernel_servo = (self._counts.astype(np.int16), self._velocity.copy(), self._error.astype(np.uint8))
         sim.step_count = s0 + sim.n_sub
         n_imu, n_moc = int(I[K._H_NIMU]), int(I[K._H_NMOC])
         if n_imu:

@@ -270,8 +270,10 @@ class Simulator:
             self.imu_dropout_until = self.time + ev.args[0]
         self._world_rev += 1
 
-    def _apply_due_events(self) -> list[SimEvent]:
-        now = self.time + 1e-9
+    def _apply_due_events(self) -> list[SimEvent] | tuple:
+        now = self.step_count * self.dt + 1e-9  # self.time
+        if not self._live and (not self._due or self._due[0].time > now):
+            return ()  # nothing due (most periods)
         done = []
         while self._due and self._due[0].time <= now:
             ev = self._due.pop(0)
@@ -435,11 +437,14 @@ class Simulator:
             self.mocap.sample(t, b.mocap_marker_pose(), b.object_poses(), self.noise_scale)
 
     def _frame(self, events) -> WireSensorFrame:
-        t = self.time
+        t = self.step_count * self.dt  # self.time
         imu, self._pending_imu = tuple(self._pending_imu), []
         delivered = self.mocap.deliver(t)
-        mocap = tuple(r for _, r, _ in delivered)
-        objects = tuple(ObjectPoseSample(k, name, p) for _, _, objs in delivered for k, name, p in objs)
+        if delivered:
+            mocap = tuple([r for _, r, _ in delivered])
+            objects = tuple([ObjectPoseSample(k, name, p) for _, _, objs in delivered for k, name, p in objs])
+        else:
+            mocap = objects = ()
         battery = None
         if self.frame_seq % self.battery_frames == 0:
             v = self.battery.voltage + self.cfg.sensors.battery_voltage_noise * self.noise_scale \
