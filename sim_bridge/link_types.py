@@ -5,7 +5,7 @@ The `Wire*` names keep them apart from the flight stack's decoded types in hal/t
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field, fields
 
 import numpy as np
 
@@ -123,3 +123,19 @@ class ActuatorCommand:
 def _frozen(a: np.ndarray) -> bool:
     """Read-only and owning its data (so no writable view of it exists elsewhere)."""
     return not a.flags.writeable and a.base is None
+
+
+def fast_constructor(cls):
+    """A constructor of the frozen dataclass `cls` taking all its fields in order, which sets the instance's
+    __dict__ at once: the __init__ dataclasses generate for a frozen class sets the fields one by one through
+    object.__setattr__, a third of the Python cost of the simulator's per-frame objects. The same instance
+    (equality, repr, hash); only for classes without __post_init__ and whose fields all take part in __init__."""
+    names = [f.name for f in fields(cls)]
+    if hasattr(cls, "__post_init__") or any(not f.init or f.default_factory is not MISSING for f in fields(cls)):
+        raise TypeError(f"{cls.__name__}: fast_constructor needs plain fields and no __post_init__")
+    scope = {"new": object.__new__, "set_dict": object.__setattr__, "cls": cls}
+    exec(f"def make({', '.join(names)}):\n    o = new(cls)\n"  # noqa: S102 - generated from the dataclass' fields
+         f"    set_dict(o, '__dict__', {{{', '.join(f'{n!r}: {n}' for n in names)}}})\n    return o\n", scope)
+    make = scope["make"]
+    make.__doc__ = f"{cls.__name__}({', '.join(names)}), built at once (link_types.fast_constructor)"
+    return make

@@ -11,10 +11,12 @@ import numba
 import numpy as np
 
 from sim_bridge import period_kernel as K
-from sim_bridge.link_types import PoseSample, WireImuSample
+from sim_bridge.link_types import PoseSample, WireImuSample, fast_constructor
 from sim_bridge.mj_guard import guarded_call_address, last_error
 from sim_bridge.period_kernel import F_SECTIONS, I_SECTIONS, MOCAP_HEAD, N_SCALARS, esc_tables, mj_addresses, run_period
 from sim_bridge.sensors import _S
+
+_imu_sample, _pose_sample = fast_constructor(WireImuSample), fast_constructor(PoseSample)
 
 
 class PeriodKernel:
@@ -107,6 +109,7 @@ class PeriodKernel:
         self._imu = self._mocap = self._rng_thrust = None
         self._world_rev = None
         self._cmd = self._enabled = None
+        self._armed = False
         self._check_arrays()
         # compiled (or loaded from numba's cache) here, not inside the first period: with a cold cache (a fresh
         # install, an edit of the kernel) that takes 20-60 s, and a flight stack that has its first frame then
@@ -203,43 +206,42 @@ class PeriodKernel:
                 f["servo_cmd"][:] = cmd.servo_target
                 f["duty"][:] = cmd.esc_duty
             I[K._H_HAS_CMD] = cmd is not None
-            I[K._H_ARMED] = cmd is not None and cmd.armed
+            I[K._H_ARMED] = self._armed = cmd is not None and cmd.armed
             self._cmd = cmd
         if enabled is not self._enabled:
             f["enabled"][:] = enabled
             self._enabled = enabled
-        I[K._H_S0] = s0
-        if I[K._H_ARMED]:
+        sc[K._S_S0] = s0
+        if self._armed:
             voltage = sim.battery.voltage
             if not math.isfinite(voltage) or voltage <= 0:
                 raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
             sc[K._S_VOLT] = voltage
         pending = mocap.pending
-        I[K._H_HAS_LAST] = len(pending)
-        if pending:
-            sc[K._S_LAST] = pending[-1][0]
-        if run_period(self.F, I):
+        sc[K._S_LAST] = pending[-1][0] if pending else -math.inf
+        counts = run_period(self.F, I)
+        if counts < 0:
             sim.step_count = s0 + int(I[K._H_ERROR])
             raise mujoco.FatalError(last_error())
         sim._kernel_truth = self._truth
         # the frame's arrays, its own (a frame is kept by its receiver)
         sim._kernel_servo = (self._counts.astype(np.int16), self._velocity.copy(), self._error.astype(np.uint8))
         sim.step_count = s0 + sim.n_sub
-        n_imu, n_moc = int(I[K._H_NIMU]), int(I[K._H_NMOC])
+        n_imu, n_moc = counts & 0xFFFF, (counts >> 16) & 0xFFFF
         if n_imu:
             out = sim._pending_imu
             for r in self.out_imu[:n_imu].tolist():
-                out.append(WireImuSample(r[0], (r[1], r[2], r[3]), (r[4], r[5], r[6])))
+                out.append(_imu_sample(r[0], (r[1], r[2], r[3]), (r[4], r[5], r[6])))
         if n_moc:
-            if I[K._H_DROPPED]:
-                mocap.dropped += int(I[K._H_DROPPED])
+            if counts >> 32:
+                mocap.dropped += counts >> 32
             jitter = mocap.jitter_mean > 0.0
             for r in self.out_mocap[:n_moc].tolist():
                 if r[0]:
                     stamp = r[2]
-                    robot = PoseSample(stamp, (r[4], r[5], r[6]), (r[7], r[8], r[9], r[10]))
-                    objs = [(k, name, PoseSample(stamp, (r[o], r[o + 1], r[o + 2]),
-                                                 (r[o + 3], r[o + 4], r[o + 5], r[o + 6])))
+                    robot = _pose_sample(stamp, (r[4], r[5], r[6]), (r[7], r[8], r[9], r[10]))
+                    objs = [(k, name, _pose_sample(stamp, (r[o], r[o + 1], r[o + 2]),
+                                                   (r[o + 3], r[o + 4], r[o + 5], r[o + 6])))
                             for k, (name, o) in enumerate(zip(self.b.object_names, range(11, len(r), 7)))]
                     pending.append((r[1], robot, objs))
                     if jitter:

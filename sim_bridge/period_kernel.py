@@ -232,9 +232,8 @@ _H_MJ, _H_M, _H_D, _H_GUARD = 0, 5, 6, 7  # MJ_FUNCTIONS (5), mjModel*, mjData*,
 _H_ARR = 8  # mjData's ctrl, qpos, qvel, qacc, actuator_force, subtree_com, subtree_linvel (7 addresses)
 _H_NU, _H_NQ, _H_NV, _H_NBODY = 15, 16, 17, 18
 _H_RNG_THRUST, _H_RNG_IMU, _H_RNG_MOCAP = 19, 23, 27  # 4 addresses each (`generator_addresses`)
-_H_S0, _H_ARMED, _H_HAS_CMD = 31, 32, 33  # per period: its first physics step, armed, a command received
-_H_NIMU, _H_NMOC, _H_DROPPED, _H_ERROR = 34, 35, 36, 37  # out: IMU and mocap samples, mocap lost, MuJoCo error
-_H_HAS_LAST = 38  # in/out: the mocap queue holds a sample (its delivery time: scalars[_S_LAST])
+_H_ARMED, _H_HAS_CMD = 32, 33  # per period: armed, a command received
+_H_ERROR = 37  # out: the physics step (1-based) a MuJoCo error stopped the period at
 _H_INTERP, _H_NF, _H_NS, _H_NOBJ, _H_CAP, _H_NTAB, _H_WIDTH, _H_PP, _H_HCAP = 39, 40, 41, 42, 43, 44, 45, 46, 47
 _H_IMU_STEPS, _H_MOCAP_STEPS, _H_NSUB, _H_JITTER, _H_ON_ARRIVAL, _H_MAX_IMU, _H_MAX_MOC = (48, 49, 50, 51, 52,
                                                                                            53, 54)
@@ -253,10 +252,11 @@ I_SECTIONS = ("layout", "ring_state", "hist_state")
 _I_LAYOUT, _I_RSTATE, _I_HIST = range(len(F_SECTIONS), len(F_SECTIONS) + len(I_SECTIONS))
 # scalars: battery voltage, thrust noise std, density ratio, ESC idle and maximum duty, (unused), the servos'
 # longest delay, the period, the physics step; the IMU dropout's end; the motion capture's dropout end, latency,
-# extra latency (fault), jitter mean, loss probability, and the delivery time of its queue's newest sample
+# extra latency (fault), jitter mean, loss probability, and the delivery time of its queue's newest sample (-inf:
+# the queue is empty); the period's first physics step (a whole number: a float64 store costs less than int64's)
 (_S_VOLT, _S_STD, _S_DENS, _S_IDLE, _S_DMAX, _S_UNUSED, _S_MAXDELAY, _S_PERIOD, _S_DT, _S_IMU_OFF, _S_MOC_OFF,
- _S_MOC_LAT, _S_MOC_EXTRA, _S_MOC_JITTER, _S_MOC_LOSS, _S_LAST) = range(16)
-N_SCALARS = 16
+ _S_MOC_LAT, _S_MOC_EXTRA, _S_MOC_JITTER, _S_MOC_LOSS, _S_LAST, _S_S0) = range(17)
+N_SCALARS = 17
 MOCAP_HEAD = 4  # out_mocap row: kept, delivery time, stamp, latency; then the poses (7 each: robot, objects)
 
 
@@ -361,8 +361,8 @@ def _servo_rows(t0, has_cmd, cmd_counts, enabled, qpos, servo_qadr, init_target,
 def run_period(F, I):
     """One period of `Simulator.step` (realistic profile, MuJoCo), its inputs, state and outputs the sections
     of F and I (`PeriodKernel`): the servo rows (`_servo_rows`), `fan_targets` of the duties (zero unless armed),
-    then `step_period`. Returns 0, or 1 if MuJoCo reported a fatal error (its message: mj_guard.last_error; the
-    period stopped there)."""
+    then `step_period`. Returns step_period's counts, or -1 if MuJoCo reported a fatal error (its message:
+    mj_guard.last_error; the period stopped there)."""
     nf, ns, n_obj, n_sub = I[_H_NF], I[_H_NS], I[_H_NOBJ], I[_H_NSUB]
     nu, nbody = I[_H_NU], I[_H_NBODY]
     cap, hcap = I[_H_CAP], I[_H_HCAP]
@@ -373,7 +373,7 @@ def run_period(F, I):
     subtree_com, subtree_linvel = carray(_f64_at(a[5]), (nbody, 3)), carray(_f64_at(a[6]), (nbody, 3))
     rows = _f2(F, I, _F_ROWS, n_sub, nu)
     sc = _f(F, I, _F_SCAL, N_SCALARS)
-    s0 = I[_H_S0]
+    s0 = np.int64(sc[_S_S0])
     _servo_rows(s0 * sc[_S_DT], I[_H_HAS_CMD] != 0, _f(F, I, _F_SCMD, ns), _f(F, I, _F_ENABLED, ns) != 0.0, qpos,
                 _i(I, _I_LAYOUT, 4 + nf + ns)[4 + nf:], _f(F, I, _F_INIT, ns), _f(F, I, _F_SZERO, ns),
                 _f(F, I, _F_SSCALE, ns), _f(F, I, _F_LO, ns), _f(F, I, _F_HI, ns), _i(I, _I_RSTATE, 5)[4] != 0,
@@ -427,7 +427,8 @@ def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, r
     3. at the end: `MujocoBackend.cog`'s refresh and the ground truth of `Simulator._truth` (out_truth[0:16]),
        the fans' sum of F^1.5 for the battery (out_truth[16]), the servo bus read and report (`_servo_read`).
 
-    Returns 0, or 1 after a MuJoCo error (I[_H_ERROR]: the physics step it stopped at, 1-based)."""
+    Returns the IMU samples + 2^16 the mocap instants + 2^32 the mocap samples lost (each < 2^16: at most n_sub + 1),
+    or -1 after a MuJoCo error (I[_H_ERROR]: the physics step it stopped at, 1-based)."""
     nu = ctrl.shape[0]
     qa, va, nf, ns = layout[0], layout[1], layout[2], layout[3]
     fan_act = layout[4:4 + nf]
@@ -439,7 +440,7 @@ def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, r
     f_max, inv_fmax, c_ph, amp_hz = c[_C_SCAL], c[_C_SCAL + 1], c[_C_SCAL + 2], c[_C_SCAL + 3]
     ratio, ia2, ig2, s = c[_C_SCAL + 4], c[_C_SCAL + 5], c[_C_SCAL + 6], c[_C_SCAL + 7]
     guard, m_addr, d_addr = I[_H_GUARD], I[_H_M], I[_H_D]
-    dt, s0, imu_steps, mocap_steps = sc[_S_DT], I[_H_S0], I[_H_IMU_STEPS], I[_H_MOCAP_STEPS]
+    dt, s0, imu_steps, mocap_steps = sc[_S_DT], np.int64(sc[_S_S0]), I[_H_IMU_STEPS], I[_H_MOCAP_STEPS]
     two_pi = 2.0 * math.pi
     k = 0
     i_mocap = 0
@@ -458,8 +459,7 @@ def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, r
             ctrl[u] = rows[j, u]
         if _call_guarded(guard, I[_H_MJ], m_addr, d_addr):
             I[_H_ERROR] = j + 1
-            I[_H_NIMU], I[_H_NMOC], I[_H_DROPPED] = k, i_mocap, dropped
-            return 1
+            return -1
         step = s0 + j + 1
         t = step * dt  # Simulator.time
         if step % imu_steps == 0 and t >= sc[_S_IMU_OFF]:
@@ -519,19 +519,18 @@ def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, r
                 deliver = t + sc[_S_MOC_LAT] + sc[_S_MOC_EXTRA]
                 if I[_H_JITTER]:
                     deliver += rng_mocap.exponential(sc[_S_MOC_JITTER])
-                    if I[_H_HAS_LAST] and deliver < sc[_S_LAST]:
+                    if deliver < sc[_S_LAST]:
                         deliver = sc[_S_LAST]  # one stream: a sample never overtakes the one before it
                 row[0], row[1], row[2], row[3] = 1.0, deliver, deliver if I[_H_ON_ARRIVAL] else t, deliver - t
                 for i in range(normals.shape[0]):
                     normals[i] = rng_mocap.standard_normal()
                 _mocap_poses(qpos, qa, objects, c, normals, row[MOCAP_HEAD:].reshape((1 + n_obj, 7)))
-                I[_H_HAS_LAST], sc[_S_LAST] = 1, deliver
+                sc[_S_LAST] = deliver
             i_mocap += 1
-    I[_H_NIMU], I[_H_NMOC], I[_H_DROPPED] = k, i_mocap, dropped
     for fn in range(1, 5):  # MujocoBackend.cog: kinematics, CoM frames, velocities at the period's end
         if _call_guarded(guard, I[_H_MJ + fn], m_addr, d_addr):
             I[_H_ERROR] = rows.shape[0]
-            return 1
+            return -1
     root = layout[4 + nf + 2 * ns]
     out_truth[0], out_truth[1], out_truth[2] = qpos[qa + 1], qpos[qa], -qpos[qa + 2]
     qw, qx, qy, qz = qpos[qa + 3], qpos[qa + 4], qpos[qa + 5], qpos[qa + 6]
@@ -552,7 +551,7 @@ def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, r
     out_truth[16] = _pairwise_sum(acc)
     _servo_read((s0 + rows.shape[0]) * dt, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
                 servo_const, stuck, out_counts, out_vel, out_err)
-    return 0
+    return k | (i_mocap << 16) | (dropped << 32)
 
 
 @njit(cache=True)

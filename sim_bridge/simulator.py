@@ -24,6 +24,7 @@ from sim_bridge.link_types import (
     WireGroundTruth,
     WireSensorFrame,
     WireServoStates,
+    fast_constructor,
 )
 from sim_bridge.model import ModelOptions, build_model
 from sim_bridge.profiles import Profile, draw_robot
@@ -36,6 +37,9 @@ from sim_bridge.wind import WindConfig, WindModel, link_drag_areas
 # children of the seed's SeedSequence: 0-4 the ideal world's streams (thrust, IMU, mocap, battery, spare),
 # then the realistic profile's manufacturing draws and the wind
 _STREAMS, _DRAW_STREAM, _WIND_STREAM = 5, 5, 6
+# the per-frame objects, built at once (the same instances as their dataclass constructors make)
+_new_frame, _new_truth, _new_servo_states, _new_object_pose = (
+    fast_constructor(c) for c in (WireSensorFrame, WireGroundTruth, WireServoStates, ObjectPoseSample))
 
 
 @dataclass(frozen=True)
@@ -442,7 +446,7 @@ class Simulator:
         delivered = self.mocap.deliver(t)
         if delivered:
             mocap = tuple([r for _, r, _ in delivered])
-            objects = tuple([ObjectPoseSample(k, name, p) for _, _, objs in delivered for k, name, p in objs])
+            objects = tuple([_new_object_pose(k, name, p) for _, _, objs in delivered for k, name, p in objs])
         else:
             mocap = objects = ()
         battery = None
@@ -450,8 +454,8 @@ class Simulator:
             v = self.battery.voltage + self.cfg.sensors.battery_voltage_noise * self.noise_scale \
                 * self.rng_battery.standard_normal()
             battery = WireBatteryState(t, float(v), self.battery.current, self.battery.remaining_percent)
-        return WireSensorFrame(self.frame_seq, t, self.period, self.cfg.lockstep, imu, mocap, self._servo_states(t),
-                           battery, objects, self._truth(t), events)
+        return _new_frame(self.frame_seq, t, self.period, self.cfg.lockstep, imu, mocap, self._servo_states(t),
+                          battery, objects, self._truth(t), events)
 
     def _servo_states(self, t: float) -> WireServoStates:
         """What the servos report: position and load in counts, velocity, error (1 stuck, 2 overloaded).
@@ -461,7 +465,7 @@ class Simulator:
         b, n = self.backend, self.n_servos
         if self._kernel_servo is not None:  # the period kernel's bus read (the same numbers)
             (counts, velocity, error), self._kernel_servo = self._kernel_servo, None
-            return WireServoStates(t, counts[:n], velocity, counts[n:], error)
+            return _new_servo_states(t, counts[:n], velocity, counts[n:], error)
         if self.profile is None:
             angles, torques, velocity = b.servo_angles(), b.servo_torques(), b.servo_velocities()
         else:  # the bus read: latency, encoder counts, the servo's own velocity estimate
@@ -480,8 +484,8 @@ class Simulator:
         """Ground truth in NED/FRD: root pose, CoG position and velocity, root body rates."""
         if self._kernel_truth is not None:  # the period kernel computed it at the period's end (the same numbers)
             x, self._kernel_truth = self._kernel_truth.tolist(), None
-            return WireGroundTruth(t, (x[0], x[1], x[2]), (x[3], x[4], x[5], x[6]), (x[7], x[8], x[9]),
-                                   (x[10], x[11], x[12]), (x[13], x[14], x[15]))
+            return _new_truth(t, (x[0], x[1], x[2]), (x[3], x[4], x[5], x[6]), (x[7], x[8], x[9]),
+                              (x[10], x[11], x[12]), (x[13], x[14], x[15]))
         b = self.backend
         (x, y, z), q = (v.tolist() for v in b.root_pose())
         wx, wy, wz = b.root_velocity()[1].tolist()
