@@ -24,7 +24,8 @@ import mujoco
 
 _STATE: dict = {}
 MJ_LOG_ERROR = 3  # mjtLogLevel (mjtype.h)
-_SUBJECT_OFFSET, _SUBJECT_LEN = 8, 1024  # mjLogMessage: int level, int topic, char subject[1024], ...
+# mjLogMessage (mjtype.h): int level, int topic, char subject[1024], const char* body, const char* func, ...
+_SUBJECT_OFFSET, _SUBJECT_LEN, _FUNC_OFFSET = 8, 1024, 8 + 1024 + 8
 
 
 def _lib() -> ctypes.CDLL:
@@ -53,6 +54,10 @@ def _build() -> dict:
     jmp_buf.align = 16
     message = ir.GlobalVariable(mod, ir.ArrayType(ir.IntType(8), _SUBJECT_LEN), "message")
     message.initializer = ir.Constant(message.type.pointee, None)
+    text = bytearray(b"%s: %s\0")
+    fmt = ir.GlobalVariable(mod, ir.ArrayType(ir.IntType(8), len(text)), "format")
+    fmt.initializer = ir.Constant(fmt.type.pointee, text)
+    fmt.global_constant = True
     forward = ir.GlobalVariable(mod, handler_t.as_pointer(), "forward")
     forward.initializer = ir.Constant(forward.type.pointee, None)
 
@@ -64,10 +69,17 @@ def _build() -> dict:
     b = ir.IRBuilder(handler.append_basic_block("entry"))
     level = b.load(b.bitcast(handler.args[0], i32.as_pointer()))
     with b.if_else(b.icmp_signed("==", level, ir.Constant(i32, MJ_LOG_ERROR))) as (error, other):
-        with error:
-            memcpy = const_fn(b, addr(libc, "memcpy"), ir.FunctionType(i8p, [i8p, i8p, i64]))
-            b.call(memcpy, [b.bitcast(message, i8p), b.gep(handler.args[0], [ir.Constant(i64, _SUBJECT_OFFSET)]),
-                            ir.Constant(i64, _SUBJECT_LEN)])
+        with error:  # the message as the bindings format it: "func: subject", or the subject
+            subject = b.gep(handler.args[0], [ir.Constant(i64, _SUBJECT_OFFSET)])
+            func = b.load(b.bitcast(b.gep(handler.args[0], [ir.Constant(i64, _FUNC_OFFSET)]), i8p.as_pointer()))
+            with b.if_else(b.icmp_unsigned("==", func, ir.Constant(i8p, None))) as (no_func, with_func):
+                with no_func:
+                    memcpy = const_fn(b, addr(libc, "memcpy"), ir.FunctionType(i8p, [i8p, i8p, i64]))
+                    b.call(memcpy, [b.bitcast(message, i8p), subject, ir.Constant(i64, _SUBJECT_LEN)])
+                with with_func:
+                    snprintf = const_fn(b, addr(libc, "snprintf"), ir.FunctionType(i32, [i8p, i64, i8p], var_arg=True))
+                    b.call(snprintf, [b.bitcast(message, i8p), ir.Constant(i64, _SUBJECT_LEN),
+                                      b.bitcast(fmt, i8p), func, subject])
             longjmp = const_fn(b, addr(libc, "longjmp"), ir.FunctionType(void, [i8p, i32]))
             b.call(longjmp, [b.bitcast(jmp_buf, i8p), ir.Constant(i32, 1)])
             b.unreachable()

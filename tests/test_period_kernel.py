@@ -301,3 +301,19 @@ def _mixed_draws(addresses, n, scale):
             return out
         _DRAWS.append(draws)
     return _DRAWS[0](addresses, n, scale)
+
+
+def test_mj_guard_returns_from_an_error_with_its_message(monkeypatch, tmp_path):
+    """MuJoCo's own mju_error called through the guard (as MuJoCo calls it inside a step): the guarded call
+    returns 1 with the message instead of MuJoCo's default handler ending the process, and the guard works again
+    afterwards."""
+    import ctypes
+
+    from sim_bridge.mj_guard import _lib, guarded_call_address, last_error
+    monkeypatch.chdir(tmp_path)
+    call = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64)(guarded_call_address())
+    mju_error = ctypes.cast(_lib().mju_error, ctypes.c_void_p).value
+    for text in (b"first failure", b"second failure"):
+        msg = ctypes.create_string_buffer(text)
+        assert call(mju_error, ctypes.addressof(msg), 0) == 1
+        assert last_error() == text.decode()
