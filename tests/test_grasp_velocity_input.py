@@ -10,9 +10,10 @@ seed 0) the root link swings at up to 0.25 rad/s and its estimated vertical velo
 object-on-robot contact force through the observer's filter 0.315 kg (docs/grasping.md).
 
 Bound: Alg. 2 within 5 % of the 0.32 kg box needs |K_w m dv| <= 0.05 x 0.32 x g, i.e. dv <= 4 mm/s for the quad's
-7.6 kg at K_w = 5/s. The first test checks the harness (an unfiltered accelerometer is tracked within the bound); the
-second is the defect, marked xfail(strict) until the estimator models the accelerometer's filter (not in the grasp
-room): it fails loudly once that is done, so the marker is removed then.
+7.6 kg at K_w = 5/s. The first test checks the harness (an unfiltered accelerometer, estimator without a filter model,
+is tracked within the bound); the second is the defect: the estimator configured with the board's DLPF
+(EST_ACC_LPF_HZ, kernels.accel_dlpf_inverse) tracks the filtered accelerometer within the bound (before it modelled
+the filter: 31 mm/s here); the third pins what the model is for: without it the filtered accelerometer is 8x over.
 """
 from __future__ import annotations
 
@@ -33,12 +34,12 @@ PROFILE = Path(__file__).resolve().parents[1] / "sim_bridge" / "profiles" / "rea
 DV_BOUND = 0.05 * 0.32 * GRAVITY / (5.0 * 7.6)
 
 
-def _max_velocity_error(accel_lpf_hz: float | None) -> float:
+def _max_velocity_error(accel_lpf_hz: float | None, modelled_lpf_hz: float = 0.0) -> float:
     """Largest |v_z estimated - v_z true| around a vertical velocity pulse of 0.1 m/s over 0.3 s (peak 1.05 m/s^2,
     the size of the root link's swing at the box's release), level attitude; the accelerometer's specific force
     through a first-order low-pass of accel_lpf_hz (None: unfiltered), sampled at 200 Hz; mocap at 100 Hz,
-    noise-free, stamped at capture. Truth integrated at 1 kHz."""
-    est = RootStateEstimator()
+    noise-free, stamped at capture. Truth integrated at 1 kHz. The estimator models a DLPF of modelled_lpf_hz."""
+    est = RootStateEstimator(accel_lpf_hz=modelled_lpf_hz)
     dt, amp, width, t0 = 1e-3, 0.1, 0.3, 2.0
     alpha = 1.0 - math.exp(-2.0 * math.pi * accel_lpf_hz * dt) if accel_lpf_hz else 1.0
     f_meas, z, v, worst = GRAVITY, 0.0, 0.0, 0.0
@@ -62,9 +63,16 @@ def test_the_estimator_tracks_an_unfiltered_accelerometer_within_the_mass_bound(
     assert _max_velocity_error(None) < 0.25 * DV_BOUND
 
 
-@pytest.mark.xfail(strict=True, reason="the root estimator integrates the ICM-20948's 5.7 Hz DLPF output as current "
-                                       "acceleration (measured 31 mm/s here, 35 mm/s in the box SITL flight)")
-def test_the_estimator_tracks_the_realistic_accelerometer_within_the_mass_bound():
+def _realistic_lpf() -> float:
     lpf = float(yaml.safe_load(PROFILE.read_text())["imu"]["accel_lpf_hz"]["value"])
     assert lpf == pytest.approx(5.7)
-    assert _max_velocity_error(lpf) < DV_BOUND
+    return lpf
+
+
+def test_the_estimator_tracks_the_realistic_accelerometer_within_the_mass_bound():
+    lpf = _realistic_lpf()
+    assert _max_velocity_error(lpf, modelled_lpf_hz=lpf) < DV_BOUND
+
+
+def test_the_filtered_accelerometer_taken_as_current_misses_the_bound():
+    assert _max_velocity_error(_realistic_lpf(), modelled_lpf_hz=0.0) > 5.0 * DV_BOUND

@@ -65,6 +65,10 @@ class RootStateEstimator:
     gate: chi-square gate on the position innovation (3 dof); attitude_gate: rad; after max_rejects gated
         samples in a row the state is reset to the measurement (a real jump, e.g. a mocap re-origin);
     mocap_timeout, imu_timeout: s without a fused sample before the health flags drop.
+    accel_lpf_hz: 3 dB cutoff of the first-order low-pass the board applies to the accelerometer before it reports
+        a sample (the lab's ICM-20948 DLPF, setAccelLpf(6): 5.7 Hz, parameter EST_ACC_LPF_HZ); each sample is
+        taken back through that filter's inverse before it is integrated (kernels.accel_dlpf_inverse). 0: the
+        samples are the specific force itself (an unfiltered sensor, the SITL ideal profile's).
     """
 
     def __init__(self, desc: RobotDescription | None = None, *, mocap_latency: float = 0.0,
@@ -73,7 +77,7 @@ class RootStateEstimator:
                  attitude_gain: float = 3.0, gyro_bias_gain: float = 3.0, gate: float = 100.0,
                  attitude_gate: float = 0.35, max_rejects: int = 10, init_velocity_std: float = 0.5,
                  init_accel_bias_std: float = 0.2, mocap_timeout: float = 0.1, imu_timeout: float = 0.05,
-                 imu_position=None, mocap_position=None):
+                 imu_position=None, mocap_position=None, accel_lpf_hz: float = 0.0):
         desc = desc if desc is not None else load_description()
         for site, name in ((desc.flight_controller, "flight_controller"), (desc.mocap, "mocap")):
             if site.link != 0:
@@ -102,6 +106,7 @@ class RootStateEstimator:
         prm[K.P_MAXREJ] = max_rejects
         prm[K.P_COMPENSATE] = 1.0 if latency_compensation else 0.0
         prm[K.P_DELAY] = _positive("mocap_latency", mocap_latency, True)
+        prm[K.P_ACC_LPF] = _positive("accel_lpf_hz", accel_lpf_hz, True)
         self.mocap_timeout = _positive("mocap_timeout", mocap_timeout)
         self.imu_timeout = _positive("imu_timeout", imu_timeout)
         n = int(math.ceil(_positive("history", history) * _positive("max_imu_rate", max_imu_rate))) + 2
@@ -206,7 +211,7 @@ def _imu_rows(imu: list) -> np.ndarray:
         rows = [[s.t, *s.gyro.tolist(), *s.accel.tolist()] for s in imu]
     except AttributeError:  # vectors given as sequences
         rows = [[s.t, *s.gyro, *s.accel] for s in imu]
-    return _checked_rows(rows, K.HIST_W)
+    return _checked_rows(rows, K.IMU_ROW_W)
 
 
 def _mocap_rows(mocap: list) -> np.ndarray:
@@ -228,4 +233,4 @@ def _checked_rows(rows: list, width: int) -> np.ndarray:
 
 
 MOCAP_W = 8  # mocap row: [t, position, quaternion]
-_NO_IMU_ROWS, _NO_MOCAP_ROWS = np.empty((0, K.HIST_W)), np.empty((0, MOCAP_W))
+_NO_IMU_ROWS, _NO_MOCAP_ROWS = np.empty((0, K.IMU_ROW_W)), np.empty((0, MOCAP_W))

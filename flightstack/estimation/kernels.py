@@ -14,6 +14,10 @@ State x (NX = 16): q (w, x, y, z; root FLU -> ENU), gyro bias b_g (FLU), IMU-poi
   Discretisation (trapezoid in w and R f over one IMU interval): F = [[I, dt I, -dt^2/2 R], [0, I, -dt R],
   [0, 0, I]], Q from white acceleration noise q_a (pp dt^3/3, pv dt^2/2, vv dt) and bias random walk q_ba dt.
   Update in Joseph form.
+* Accelerometer filter: the board configures the chip's accelerometer DLPF (the lab's ICM-20948 setAccelLpf(6):
+  5.7 Hz), a first-order lag of 1 / (2 pi f_c) = 28 ms, so each sample is f_k = f_k-1 + alpha (a_k - f_k-1),
+  alpha = 1 - exp(-2 pi f_c dt). `accel_dlpf_inverse` recovers a_k from two filtered samples before the filter
+  integrates them (the mocap correction's ~1 Hz bandwidth leaves the velocity above it to the accelerometer).
 * Latency: IMU samples and the state after each are kept in a ring; a mocap sample taken at t_m is fused into
   the state at t_m (propagated from the newest snapshot before it with the IMU interpolated linearly) and the
   later samples are replayed, like the lab's KF delay buffer (reference/jsk_dragon.md section 3.3).
@@ -32,13 +36,15 @@ from params import rotation
 NX = 16
 X_Q, X_BG, X_P, X_V, X_BA = 0, 4, 7, 10, 13
 SNAP_W = 1 + NX + 81          # snapshot row: [t, x, P.ravel()]
-HIST_W = 7                    # IMU row: [t, gyro, accel]
+IMU_ROW_W = 7                 # IMU input row: [t, gyro, accel as the board reports it]
+HIST_W = 10                   # IMU history row: [t, gyro, accel through accel_dlpf_inverse, accel as reported]
 
 # prm layout
 P_G, P_QA, P_QBA, P_RM, P_KP, P_KI, P_GATE, P_ATT_GATE, P_RIMU, P_RMOC, P_V0, P_BA0, P_MAXDT, P_MAXREJ = (
     0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 14, 15, 16, 17)
 P_COMPENSATE, P_DELAY = 18, 19
-N_PRM = 20
+P_ACC_LPF = 20                # Hz, the board's accelerometer DLPF 3 dB cutoff (0: no filter)
+N_PRM = 21
 # meta (int64) layout
 M_HEAD, M_COUNT, M_INIT, M_REJECT_RUN = 0, 1, 2, 3
 N_META = 4
@@ -97,6 +103,24 @@ def _normalise(q):
 
 
 # ------------------------------------------------------------------------------------------ filter steps
+@njit(cache=True)
+def accel_dlpf_inverse(f, f_prev, dt, cutoff_hz, out):
+    """The specific force before the board's accelerometer DLPF, from the filtered sample f and the one before it,
+    f_prev, dt earlier, into out (3,). The DLPF is a first-order low-pass of 3 dB cutoff cutoff_hz, discretised with
+    its input held over the sample interval: f = f_prev + alpha (a - f_prev), alpha = 1 - exp(-2 pi f_c dt), hence
+    a = f_prev + (f - f_prev) / alpha (exact for that filter; for the chip's filter run at its 1.1 kHz internal
+    rate and decimated, the interval's mean input). The output's white noise is that of f times
+    sqrt(1 + (1 - alpha)^2) / alpha (7.9 at 5.7 Hz and 200 Hz), but integrated into a velocity it adds only
+    ~tau f_noise: the inverse's gain falls off where the integration's rises. cutoff_hz <= 0 or dt <= 0: out = f."""
+    if cutoff_hz <= 0.0 or not dt > 0.0:
+        for i in range(3):
+            out[i] = f[i]
+        return
+    alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
+    for i in range(3):
+        out[i] = f_prev[i] + (f[i] - f_prev[i]) / alpha
+
+
 @njit(cache=True)
 def propagate(x, P, dt, w0, f0, w1, f1, prm):
     """Advance x, P (in place) by dt with gyro/accel w0, f0 at the start and w1, f1 at the end (trapezoid)."""

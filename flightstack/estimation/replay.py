@@ -1,6 +1,8 @@
 """njit ring buffer of IMU samples and estimator snapshots: IMU propagation, delayed mocap fusion with replay.
 
-hist[j] = [t_j, gyro_j, accel_j]; snap[j] = [ts_j, x, P] is the state after sample j and any mocap update
+hist[j] = [t_j, gyro_j, accel_j, reported_j]: accel_j is the specific force before the board's accelerometer DLPF
+(kernels.accel_dlpf_inverse of the reported sample and the one before it), what propagation and replay use;
+snap[j] = [ts_j, x, P] is the state after sample j and any mocap update
 before the next sample, so ts_j is t_j or the time of that update (t_j <= ts_j < t_j+1). The newest snapshot
 (index meta[M_HEAD]) is the current estimate. Between samples the IMU is interpolated linearly; past the
 newest sample it is held.
@@ -30,6 +32,7 @@ from .kernels import (
     MOCAP_RESET,
     MOCAP_TOO_OLD,
     NX,
+    P_ACC_LPF,
     P_ATT_GATE,
     P_BA0,
     P_COMPENSATE,
@@ -48,6 +51,7 @@ from .kernels import (
     X_P,
     X_Q,
     X_V,
+    accel_dlpf_inverse,
     attitude_correct,
     attitude_log_error,
     position_update,
@@ -102,7 +106,11 @@ def add_imu(hist, snap, meta, prm, t, w, f):
     new = (head + 1) % n
     hist[new, 0] = t
     hist[new, 1:4] = w
-    hist[new, 4:7] = f
+    if count > 0:  # the filter's input from this sample and the previous one as reported
+        accel_dlpf_inverse(f, hist[head, 7:10], t - hist[head, 0], prm[P_ACC_LPF], hist[new, 4:7])
+    else:
+        hist[new, 4:7] = f
+    hist[new, 7:10] = f
     if meta[M_INIT] == 1 and count > 0:
         x = np.empty(NX)
         P = np.empty((9, 9))
@@ -110,7 +118,7 @@ def add_imu(hist, snap, meta, prm, t, w, f):
         ts = snap[head, 0]
         w0, f0 = np.empty(3), np.empty(3)
         _lerp_imu(hist, head, new, ts, w0, f0)
-        propagate(x, P, t - ts, w0, f0, w, f, prm)
+        propagate(x, P, t - ts, w0, f0, w, hist[new, 4:7], prm)
         _store(snap, new, max(t, ts), x, P)
     else:
         snap[new, 0] = t

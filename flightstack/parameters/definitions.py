@@ -356,4 +356,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "torque each servo reports reaches the planned one, with this time constant (0 = off: the contact angles plus "
       "tau / kp only). The grasp is a closed chain: once it squeezes, the contacts and links give and the joints "
       "close further, so the bare offsets press with ~60 % of the plan (SITL, issue 13)."),
+    # ---- issue 13 (grasp5): the board's accelerometer filter, modelled by the root estimator
+    P("EST_ACC_LPF_HZ", 5.7, 0.0, 1000.0, "Hz", "3 dB cutoff of the first-order low-pass the flight-controller "
+      "board applies to its accelerometer (the lab's ICM-20948 DLPF, jsk icm_20948.cpp setAccelLpf(6): 5.7 Hz, a "
+      "28 ms lag); the root estimator takes each sample back through that filter's inverse before integrating it "
+      "(its velocity above the mocap correction's ~1 Hz is the accelerometer's: the wrench observer's momentum and "
+      "Alg. 2's mass). 0 = the samples are unfiltered; dragon sitl sets the simulated board's value (0 with "
+      "--profile ideal, whose IMU has no filter). Read when the flight stack starts.", True),
 )

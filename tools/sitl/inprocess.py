@@ -15,6 +15,7 @@ from hal.sitl import SitlTransport
 from params.mavlink.wire import StreamDecoder
 from sim_bridge.codec import FrameEncoder, command_from_message
 from sim_bridge.simulator import SimConfig, Simulator
+from tools.sitl.runner import board_sets
 
 
 class InProcessSitl:
@@ -27,6 +28,10 @@ class InProcessSitl:
         rate = float(registry.get("LOOP_RATE_HZ"))
         cfg = sim_config or SimConfig(rate_hz=rate)
         self.sim = Simulator(sim_desc if sim_desc is not None else desc, scene, cfg, seed=seed)
+        for setting in board_sets(cfg.profile):  # the simulated board's, as dragon sitl (unless the caller chose)
+            name, value = setting.split("=")
+            if name not in registry.changed_from_default():
+                registry.set(name, float(value))
         self.encoder = FrameEncoder(cfg.sensors.mocap_position_noise, cfg.sensors.mocap_attitude_noise)
         self.decoder = StreamDecoder()
         self.listener = socket.socket(socket.AF_INET, socket.SOCK_STREAM)

@@ -83,6 +83,14 @@ METHOD_SETS = {"proposed": ("CTRL_METHOD=0",), "conventional": ("CTRL_METHOD=1",
                "joint-only": ("CTRL_METHOD=0", "GRASP_METHOD=1")}
 
 
+def board_sets(profile) -> list[str]:
+    """The flight stack's settings of the simulated board (where --params or --set leave the default): the
+    accelerometer DLPF the estimator inverts, EST_ACC_LPF_HZ, is the profile's (the realistic board's 5.7 Hz, the
+    default) or 0 for the ideal world's unfiltered IMU (profile None)."""
+    lpf = 0.0 if profile is None else float(profile["imu"]["accel_lpf_hz"])
+    return [f"EST_ACC_LPF_HZ={lpf:g}"]
+
+
 class SitlError(RuntimeError):
     """The SITL processes could not be started."""
 
@@ -332,16 +340,20 @@ def run_scenario(opt: SitlOptions) -> dict:
     # Busy-waiting through the idle time (the default, for an idle machine) competes with the bridge and the
     # driver for the 2 cores of a loaded machine: transform at load 11-12, 472 overruns in 5298 ticks busy-waiting,
     # 304 in 5170 sleeping (the tick itself slower, p50 2.1 -> 3.7 ms: cold caches); --params or --set win
+    from sim_bridge.profiles import ProfileError, load_profile
+    try:
+        profile = load_profile(opt.profile)
+    except ProfileError as e:
+        raise SitlError(str(e)) from None
     sets = list(scenario.sets) + list(opt.sets) + list(METHOD_SETS[opt.method])
     registry = build_registry(opt.params, sets)   # validates everything before any process starts
+    board = [s for s in board_sets(profile) if s.split("=")[0] not in registry.changed_from_default()]
+    if board:   # the simulated board's settings, unless --params or --set chose them
+        sets = board + sets
+        registry = build_registry(opt.params, sets)
     if opt.realtime and opt.hal == "sitl" and "LOOP_SPIN_US" not in registry.changed_from_default():
         sets.insert(0, f"LOOP_SPIN_US={REALTIME_LOOP_SPIN_US}")
         registry = build_registry(opt.params, sets)
-    from sim_bridge.profiles import ProfileError, load_profile
-    try:
-        load_profile(opt.profile)
-    except ProfileError as e:
-        raise SitlError(str(e)) from None
     key = load_key(opt.key)
     if opt.realtime:
         # imported now, not at the end of the measured phases (flight_figures): scipy.signal takes 2 s to import
