@@ -26,7 +26,7 @@ from params.robot_description import RobotDescription
 
 from . import pose_control as pc, two_stage as ts
 from .allocation import apply_limits, wrench_residual
-from .cog_offset import CogOffsetTracker
+from .cog_offset import CogOffsetTracker, offset_torque
 from .degraded import capped_allocation, kin_rot
 from .external import ExternalWrench, external_feedforward
 from .gain_scaling import attitude_bandwidth_scale, joint_mode_frequencies, scale_attitude_gains
@@ -207,6 +207,7 @@ class Controller:
         self.joint_reaction = np.zeros(3)    # dh/dt fed forward ({CoG})
         self.cog_tracker = CogOffsetTracker()    # the learned CoG offset carried by the links through a transform
         self.cog_offset_change = np.zeros(3)     # its predicted torque change ({CoG}), a modelled external torque
+        self._moved_moment_root = np.zeros(3)    # M' (c' - c) of model changes not yet re-based (model_mass_moved)
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -230,6 +231,16 @@ class Controller:
         self.int_pos[:] = 0.0
         self.int_att[:] = 0.0
         self.torque_observer.reset()
+
+    def model_mass_moved(self, cog_root_before) -> None:
+        """The model's mass distribution changed under the controller (a payload attached, re-weighed by Alg. 2 or
+        released while still held, sec. 4.3); call after the change with the root-frame CoG before it. The weight's
+        torque about the old CoG, M' (c' - c) x g (exact for any mass added or removed at any point), is the
+        model's from now on: the next step moves it out of the torque observer's learned torque, so that model +
+        observer stay continuous. Else what the observer had learned of it is compensated twice while it unlearns
+        (issue 13: the cylinder's attitude swung through zero, 1.23 s recovery)."""
+        m = self.model
+        self._moved_moment_root += m.mass * (m.cog_root - np.asarray(cog_root_before, float))
 
     # ------------------------------------------------------------------ external and internal wrenches
     def set_external_wrenches(self, wrenches) -> None:
@@ -312,6 +323,10 @@ class Controller:
             # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged).
             # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
             obs = self.torque_observer
+            if self._moved_moment_root.any():   # the model took over this torque (model_mass_moved)
+                obs.tau_hat -= offset_torque(m.R_des @ self._moved_moment_root, state.R, 1.0, self.desc.gravity)
+                obs.hold(m.inertia, state.omega, k_obs, h)
+                self._moved_moment_root[:] = 0.0
             delta = self._track_cog_offset(targets, state)
             if not integrate:
                 self.torque_observer.hold(m.inertia, state.omega, k_obs, h)
@@ -331,6 +346,7 @@ class Controller:
             tau_ff = tau_ff - obs.tau_hat - delta
         else:
             self.torque_observer.reset()
+            self._moved_moment_root[:] = 0.0
             self.cog_tracker.reset()
             self.cog_offset_change[:] = 0.0
         pc.pose_control(self.gains, m.mass, m.inertia, self.desc.gravity, state.position, state.velocity, state.R,

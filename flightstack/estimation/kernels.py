@@ -111,12 +111,13 @@ def accel_dlpf_inverse(f, f_prev, dt, cutoff_hz, out):
     a = f_prev + (f - f_prev) / alpha (exact for that filter; for the chip's filter run at its 1.1 kHz internal
     rate and decimated, the interval's mean input). The output's white noise is that of f times
     sqrt(1 + (1 - alpha)^2) / alpha (7.9 at 5.7 Hz and 200 Hz), but integrated into a velocity it adds only
-    ~tau f_noise: the inverse's gain falls off where the integration's rises. cutoff_hz <= 0 or dt <= 0: out = f."""
-    if cutoff_hz <= 0.0 or not dt > 0.0:
+    ~tau f_noise: the inverse's gain falls off where the integration's rises. cutoff_hz <= 0 or dt <= 0, or a
+    cutoff so low that alpha underflows (the filter would not move): out = f."""
+    alpha = -math.expm1(-2.0 * math.pi * cutoff_hz * dt) if cutoff_hz > 0.0 and dt > 0.0 else 0.0
+    if not alpha > 0.0:
         for i in range(3):
             out[i] = f[i]
         return
-    alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * dt)
     for i in range(3):
         out[i] = f_prev[i] + (f[i] - f_prev[i]) / alpha
 

@@ -137,8 +137,12 @@ class GraspSequence:
         self.step_name = step
         self._event(f"GRASP {step}")
 
-    def _model_changed(self, model) -> None:
-        """The object joined or left the model: the observer and the thrust-loss monitor follow the new mass."""
+    def _model_changed(self, model, cog_root_before=None) -> None:
+        """The object joined or left the model: the observer and the thrust-loss monitor follow the new mass; with
+        the CoG before the change, the controller's torque observer gives up the torque the model now explains
+        (Controller.model_mass_moved)."""
+        if cog_root_before is not None:
+            self.ctl.model_mass_moved(cog_root_before)
         self.observer.model_changed(model.mass, model.inertia)
         if self.failsafes is not None:
             self.failsafes.model_changed(model.mass, model.inertia)
@@ -160,16 +164,20 @@ class GraspSequence:
             return True
         return False
 
-    def _clear_grasp(self, model) -> None:
-        """No internal wrench and no payload from this tick on (release, slip, disarm)."""
+    def _clear_grasp(self, model, still_held: bool = False) -> None:
+        """No internal wrench and no payload from this tick on (release, slip, disarm). still_held: the object is
+        in the grip at this tick (a commanded release: it leaves as the joints open), so the torque observer takes
+        over the weight's torque the model gives up and unlearns it as the object goes; after a slip the object
+        has left already and the model's removal is the truth."""
         self.ctl.set_internal_forces(self._zero_f)
         self.f_in_norm[:] = 0.0
         self.f_c_plan = 0.0
         self.contact = False
         self._alg2 = None
         if any(p.name == GRASPED_OBJECT for p in model.desc.payloads):
+            cog0 = model.cog_root.copy()
             remove_object(model)
-            self._model_changed(model)
+            self._model_changed(model, cog0 if still_held else None)
         self.object_mass = 0.0
 
     # ------------------------------------------------------------------ commands (from the commander)
@@ -212,7 +220,7 @@ class GraspSequence:
         else:
             self._say(SEVERITY_INFO, f"Release: letting go of the object ({self.object_mass:.2f} kg in the model), "
                                      f"reopening")
-            self._clear_grasp(self.ctl.model)
+            self._clear_grasp(self.ctl.model, still_held=True)
         self._start_joint_move(cmd, self.desc.pose(OPEN_POSE).q)
         self._go("reopen")
         return CommandResult.accepted()
@@ -393,9 +401,10 @@ class GraspSequence:
         if new is not None:
             self.mass_estimate = new
             self.mass_time_s = self._now - self._t_contact
+            cog0 = model.cog_root.copy()
             set_object_mass(model, new)
             self.object_mass = new
-            self._model_changed(model)
+            self._model_changed(model, cog0)
         if alg2.done(self._now):
             self._alg2 = None
             self._go("hold")
