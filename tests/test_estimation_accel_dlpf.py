@@ -10,8 +10,7 @@ from hypothesis import given, settings, strategies as st
 from scipy.signal import lfilter
 
 import flightstack  # noqa: F401  (sets NUMBA_CACHE_DIR)
-from flightstack.estimation import RootStateEstimator
-from flightstack.estimation import kernels as K
+from flightstack.estimation import RootStateEstimator, kernels as K
 from hal.types import ImuSample, MocapSample
 from params.robot_description import load_description
 
