@@ -171,24 +171,28 @@ def test_no_joint_reaction_feed_forward_on_a_compliant_chain():
     np.testing.assert_array_equal(out[0], out[1])
 
 
+
 def _torque_about(out, shift_cog):
     """The commanded torque ({CoG}) moved to a point at -shift_cog from the CoG: tau + shift x f."""
     return out.w_des[3:] + np.cross(shift_cog, out.w_des[:3])
 
 
-def test_model_plus_observer_is_continuous_across_a_payload_attach_and_detach():
-    """Issue 13 (the cylinder's 1.23 s): the observer had learned part of the object's torque when Alg. 2 put the
-    object into the model; the model then explained all of it and the learned copy was compensated twice. With
-    model_mass_moved the torque the rotors make about a fixed point (the CoG before the change) is the same on
-    the ticks before and after the model change, attach and detach; without it it jumps by the weight's torque."""
+@pytest.mark.parametrize("share", [0.0, 0.4, 1.0, 1.5])
+def test_a_newly_modelled_payload_torque_is_not_compensated_twice(share):
+    """Issue 13 (the cylinder's 1.23 s): the observer had learned part of the object's torque u when Alg. 2 put the
+    object into the model, which then explained all of u, and the learned copy was compensated twice while it
+    unlearned. With model_mass_moved the rotors' torque about a fixed point (the CoG before the change) after the
+    change compensates the object's torque once: what the observer had learned of it since the contact (share u;
+    b before, w across u) is taken out, up to all of u (beyond that the observer keeps its excess: continuous);
+    what it had not learned the model adds at once. Without it the model adds the whole u on top."""
     from flightstack.control.controller import Controller, Targets
-    from flightstack.grasp.payload import remove_object, set_object_mass
+    from flightstack.grasp.payload import set_object_mass
     from flightstack.parameters import ParameterRegistry
     from params.robot_description import load_description
     desc = load_description()
-    learned = np.array([0.33, -0.72, 0.05])          # what the observer had learned of the object's torque
+    b = np.array([0.12, -0.05, 0.03])              # learned before the contact (a CoG offset of the free robot)
 
-    def fly(rebase: bool):
+    def fly(rebase: bool, learned_of_object):
         c = Controller(desc, ParameterRegistry())
         c.update_model(np.array(desc.pose("normal").q), np.zeros(4), np.zeros(4))
         R = np.eye(3)
@@ -200,25 +204,21 @@ def test_model_plus_observer_is_continuous_across_a_payload_attach_and_detach():
             return c.step(cs, tg, 0.01, integrate=False), c.model.R_des @ c.model.cog_root
 
         c.step(c.cog_state(np.zeros(3), np.zeros(3), R, np.zeros(3)), Targets.hold(np.zeros(3)), 0.01, False)
-        c.torque_observer.tau_hat[:] = learned
+        c.torque_observer.tau_hat[:] = b + learned_of_object
         c.torque_observer.hold(c.model.inertia, np.zeros(3), 1.0)
-        outs = [step()]
-        for change in (lambda m: set_object_mass(m, 1.0), remove_object):
-            cog0 = c.model.cog_root.copy()
-            change(c.model)
-            if rebase:
-                c.model_mass_moved(cog0)
-            outs.append(step())
-        return c, outs
+        (o0, c0) = step()
+        cog0 = c.model.cog_root.copy()
+        set_object_mass(c.model, 1.0)
+        if rebase:
+            c.model_mass_moved(cog0, b)
+        (o1, c1) = step()
+        u = c.model.mass * np.cross(c1 - c0, [0.0, 0.0, -desc.gravity])    # the object's torque about c0
+        return o0, _torque_about(o1, c1 - c0), u
 
-    c, outs = fly(True)
-    g = desc.gravity
-    (o0, c0), (o1, c1), (o2, c2) = outs
-    weight_torque = np.linalg.norm(np.cross(c1 - c0, [0.0, 0.0, -g])) * c.model.mass
-    assert np.linalg.norm(c1 - c0) > 0.02 and weight_torque > 0.5     # the object moves the CoG (1 kg)
-    assert _torque_about(o1, c1 - c0) == pytest.approx(o0.w_des[3:], abs=1e-6 * weight_torque + 1e-9)
-    assert _torque_about(o2, c2 - c1) == pytest.approx(o1.w_des[3:], abs=1e-6 * weight_torque + 1e-9)
-    assert c2 == pytest.approx(c0, abs=1e-12)
-    _, (n0, n1, _) = fly(False)
-    jump = np.linalg.norm(_torque_about(n1[0], n1[1] - n0[1]) - n0[0].w_des[3:])
-    assert jump > 0.9 * weight_torque                # today's jump: the whole weight torque, twice compensated
+    _, _, u = fly(False, np.zeros(3))
+    assert np.linalg.norm(u) > 0.5                          # 1 kg between the end effectors: a torque to compensate
+    w = np.cross(u, [0.0, 0.0, 1.0]) * 0.2 / np.linalg.norm(u)   # learned since the contact, not the object's
+    o0, after, _ = fly(True, share * u + w)
+    assert after - o0.w_des[3:] == pytest.approx(-(max(share, 1.0) - share) * u, abs=1e-9 * np.linalg.norm(u))
+    o0, after, _ = fly(False, share * u + w)
+    assert after - o0.w_des[3:] == pytest.approx(-u, abs=1e-9 * np.linalg.norm(u))   # today: u on top of the copy

@@ -208,6 +208,7 @@ class Controller:
         self.cog_tracker = CogOffsetTracker()    # the learned CoG offset carried by the links through a transform
         self.cog_offset_change = np.zeros(3)     # its predicted torque change ({CoG}), a modelled external torque
         self._moved_moment_root = np.zeros(3)    # M' (c' - c) of model changes not yet re-based (model_mass_moved)
+        self._learned_since = np.zeros(3)        # the observer's estimate before the newly modelled torque began
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -232,15 +233,31 @@ class Controller:
         self.int_att[:] = 0.0
         self.torque_observer.reset()
 
-    def model_mass_moved(self, cog_root_before) -> None:
-        """The model's mass distribution changed under the controller (a payload attached, re-weighed by Alg. 2 or
-        released while still held, sec. 4.3); call after the change with the root-frame CoG before it. The weight's
-        torque about the old CoG, M' (c' - c) x g (exact for any mass added or removed at any point), is the
-        model's from now on: the next step moves it out of the torque observer's learned torque, so that model +
-        observer stay continuous. Else what the observer had learned of it is compensated twice while it unlearns
-        (issue 13: the cylinder's attitude swung through zero, 1.23 s recovery)."""
+    def model_mass_moved(self, cog_root_before, learned_since) -> None:
+        """The model's mass distribution changed under the controller (Alg. 2 put a grasped object into it or
+        re-weighed it, sec. 4.3); call after the change with the root-frame CoG before it and the torque observer's
+        estimate before the torque began (`learned_since`, {CoG}: at the grasp's contact). The weight's torque about
+        the old CoG, u = M' (c' - c) x g (exact for any mass added or removed at any point), is the model's from the
+        next step on; what the observer has learned of it since then, the part of tau_hat - learned_since along u
+        (between none and all of u), is taken out of the observer there, so the object's torque is not compensated
+        twice while the observer unlearns its copy (issue 13: the cylinder's attitude swung through zero, 1.23 s
+        recovery). What the observer has not learned yet the model adds at once (taking all of u out, model +
+        observer continuous, leaves the transient to the observer's rate: the box's peak error went 0.047 ->
+        0.159 rad)."""
         m = self.model
         self._moved_moment_root += m.mass * (m.cog_root - np.asarray(cog_root_before, float))
+        self._learned_since = np.asarray(learned_since, float).copy()
+
+    def _rebase_torque_observer(self, obs, state, k_obs: float, h) -> None:
+        """model_mass_moved's re-basing, at the first step after the change (state.R needed for the torque)."""
+        m = self.model
+        u = offset_torque(m.R_des @ self._moved_moment_root, state.R, 1.0, self.desc.gravity)
+        uu = float(u @ u)
+        if uu > 0.0:
+            share = min(1.0, max(0.0, float((obs.tau_hat - self._learned_since) @ u) / uu))
+            obs.tau_hat -= share * u
+            obs.hold(m.inertia, state.omega, k_obs, h)
+        self._moved_moment_root[:] = 0.0
 
     # ------------------------------------------------------------------ external and internal wrenches
     def set_external_wrenches(self, wrenches) -> None:
@@ -324,9 +341,7 @@ class Controller:
             # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
             obs = self.torque_observer
             if self._moved_moment_root.any():   # the model took over this torque (model_mass_moved)
-                obs.tau_hat -= offset_torque(m.R_des @ self._moved_moment_root, state.R, 1.0, self.desc.gravity)
-                obs.hold(m.inertia, state.omega, k_obs, h)
-                self._moved_moment_root[:] = 0.0
+                self._rebase_torque_observer(obs, state, k_obs, h)
             delta = self._track_cog_offset(targets, state)
             if not integrate:
                 self.torque_observer.hold(m.inertia, state.omega, k_obs, h)

@@ -94,6 +94,7 @@ class GraspSequence:
         self._profile = None              # (Profile, q0, q1) of the open / reopen joint move
         self._t_close0 = 0.0
         self._t_contact = 0.0
+        self._tau_obs_contact = np.zeros(3)   # the torque observer's estimate at contact (see _on_contact)
         self._gap0 = 0.0
         self._zero_f = np.zeros((desc.n_links, 3))
         self._obs_dt = 0.0
@@ -139,10 +140,10 @@ class GraspSequence:
 
     def _model_changed(self, model, cog_root_before=None) -> None:
         """The object joined or left the model: the observer and the thrust-loss monitor follow the new mass; with
-        the CoG before the change, the controller's torque observer gives up the torque the model now explains
-        (Controller.model_mass_moved)."""
+        the CoG before an Alg. 2 update, the controller's torque observer gives up what it has learned of the
+        torque the model now explains (Controller.model_mass_moved)."""
         if cog_root_before is not None:
-            self.ctl.model_mass_moved(cog_root_before)
+            self.ctl.model_mass_moved(cog_root_before, self._tau_obs_contact)
         self.observer.model_changed(model.mass, model.inertia)
         if self.failsafes is not None:
             self.failsafes.model_changed(model.mass, model.inertia)
@@ -164,20 +165,17 @@ class GraspSequence:
             return True
         return False
 
-    def _clear_grasp(self, model, still_held: bool = False) -> None:
-        """No internal wrench and no payload from this tick on (release, slip, disarm). still_held: the object is
-        in the grip at this tick (a commanded release: it leaves as the joints open), so the torque observer takes
-        over the weight's torque the model gives up and unlearns it as the object goes; after a slip the object
-        has left already and the model's removal is the truth."""
+    def _clear_grasp(self, model) -> None:
+        """No internal wrench and no payload from this tick on (release, slip, disarm). The torque observer is not
+        re-based: it has learned nothing of the object's absence, so the model's removal is no double count."""
         self.ctl.set_internal_forces(self._zero_f)
         self.f_in_norm[:] = 0.0
         self.f_c_plan = 0.0
         self.contact = False
         self._alg2 = None
         if any(p.name == GRASPED_OBJECT for p in model.desc.payloads):
-            cog0 = model.cog_root.copy()
             remove_object(model)
-            self._model_changed(model, cog0 if still_held else None)
+            self._model_changed(model)
         self.object_mass = 0.0
 
     # ------------------------------------------------------------------ commands (from the commander)
@@ -220,7 +218,7 @@ class GraspSequence:
         else:
             self._say(SEVERITY_INFO, f"Release: letting go of the object ({self.object_mass:.2f} kg in the model), "
                                      f"reopening")
-            self._clear_grasp(self.ctl.model, still_held=True)
+            self._clear_grasp(self.ctl.model)
         self._start_joint_move(cmd, self.desc.pose(OPEN_POSE).q)
         self._go("reopen")
         return CommandResult.accepted()
@@ -285,6 +283,8 @@ class GraspSequence:
         self.contact = True
         self._q_hold = np.array(inp.q_meas if inp.q_meas is not None else cmd.q_cmd, dtype=float)
         self._t_contact = self._now
+        # what the torque observer has learned before the object loads the robot (Controller.model_mass_moved)
+        self._tau_obs_contact = self.ctl.torque_observer.tau_hat.copy()
         self._dq_track[:] = 0.0
         self._gap0 = end_effector_gap(model, self.contacts)
         self._alg2 = MassEstimator(self.cfg.t_max, self.desc.gravity)
