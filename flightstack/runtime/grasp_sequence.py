@@ -122,6 +122,7 @@ class GraspSequence:
         self.servo_frac = float(g("GRASP_SERVO_FRAC"))
         self.fc_ramp = float(g("GRASP_FC_RAMP"))
         self.tq_track_t = float(g("GRASP_TQ_TRACK_T"))
+        self.obs_rebase = bool(g("GRASP_OBS_REBASE"))
 
     @property
     def active(self) -> bool:
@@ -142,7 +143,7 @@ class GraspSequence:
         """The object joined or left the model: the observer and the thrust-loss monitor follow the new mass; with
         the CoG before an Alg. 2 update, the controller's torque observer gives up what it has learned of the
         torque the model now explains (Controller.model_mass_moved)."""
-        if cog_root_before is not None:
+        if cog_root_before is not None and self.obs_rebase:
             self.ctl.model_mass_moved(cog_root_before, self._tau_obs_contact)
         self.observer.model_changed(model.mass, model.inertia)
         if self.failsafes is not None:
