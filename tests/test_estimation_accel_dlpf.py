@@ -120,3 +120,15 @@ def test_estimator_on_a_filtered_accelerometer_follows_the_unfiltered_one():
 def test_bad_cutoff_is_a_clear_error(bad):
     with pytest.raises(ValueError, match="accel_lpf_hz"):
         RootStateEstimator(DESC, accel_lpf_hz=bad)
+
+
+def test_sitl_configures_the_estimator_for_the_simulated_board():
+    """dragon sitl / InProcessSitl set EST_ACC_LPF_HZ to the profile's DLPF (the realistic board's 5.7 Hz, the
+    parameter's default: the lab's setAccelLpf(6)), 0 for the ideal world's unfiltered IMU."""
+    from flightstack.parameters import ParameterRegistry
+    from sim_bridge.profiles import load_profile
+    from tools.sitl.runner import board_sets
+    realistic = load_profile("realistic")
+    assert board_sets(None) == ["EST_ACC_LPF_HZ=0"]
+    assert board_sets(realistic) == ["EST_ACC_LPF_HZ=5.7"]
+    assert ParameterRegistry().get("EST_ACC_LPF_HZ") == pytest.approx(float(realistic["imu"]["accel_lpf_hz"]))

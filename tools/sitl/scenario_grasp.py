@@ -50,6 +50,7 @@ FRICTION = 1.0                      # the scene's object friction (sim_bridge/sc
 # Brain Res. 56: 550-564): the hand lets go once the robot's grip has the upper end of that margin
 HAND_SAFETY_MARGIN = 1.4
 ATT_RECOVERED_RAD = 0.05            # recovery: the true attitude error back under this (issue 13)
+ATT_TRACE_S = 1.6                   # the report's attitude-error trace after the hand's release (s)
 DROP_DIST_M = 0.1                   # the object's mocap position this far from where the grasp held it: dropped
 MASS_TOL = 0.05
 RECOVERY_MAX_S = 1.0
@@ -307,6 +308,9 @@ def _criteria(ctx: ScenarioContext) -> list[Criterion]:
         t_contact, att = grasp_att
         f["hand_release_after_contact_s"] = round(t_hand - t_contact, 3)
         f["recovery_time_s"] = _recovery(att, t_hand)
+        # the true attitude error per sync window from the hand's release (what the recovery is read from)
+        f["att_err_after_hand_release"] = [[round(t - t_hand, 2), round(e, 4)] for t, e in att
+                                           if 0.0 <= t - t_hand <= ATT_TRACE_S]
     m, mt = f.get("object_mass_est_kg"), f.get("object_mass_true_kg")
     err = abs(m - mt) / mt if m is not None and mt else None
     out.append(Criterion("object_mass_rel_err", err, MASS_TOL, err is not None and err <= MASS_TOL))
