@@ -177,14 +177,15 @@ def _torque_about(out, shift_cog):
     return out.w_des[3:] + np.cross(shift_cog, out.w_des[:3])
 
 
-@pytest.mark.parametrize("share", [0.0, 0.4, 1.0, 1.5])
-def test_a_newly_modelled_payload_torque_is_not_compensated_twice(share):
+@pytest.mark.parametrize("share,unmodelled", [(0.0, 0.0), (0.4, 0.0), (1.0, 0.0), (1.5, 0.0), (0.4, 0.1), (0.4, 0.6)])
+def test_a_newly_modelled_payload_torque_is_not_compensated_twice(share, unmodelled):
     """Issue 13 (the cylinder's 1.23 s): the observer had learned part of the object's torque u when Alg. 2 put the
     object into the model, which then explained all of u, and the learned copy was compensated twice while it
-    unlearned. With model_mass_moved the rotors' torque about a fixed point (the CoG before the change) after the
-    change compensates the object's torque once: what the observer had learned of it since the contact (share u;
-    b before, w across u) is taken out, up to all of u (beyond that the observer keeps its excess: continuous);
-    what it had not learned the model adds at once. Without it the model adds the whole u on top."""
+    unlearned. With model_mass_moved the rotors' torque about a fixed point (the CoG without the object) after the
+    change compensates the object's torque (1 + unmodelled) u, the truth as the model estimates it: of what the
+    observer had learned of it since the contact (share u; b before, w across u stay) the excess over the
+    unmodelled share is taken out, at most all of u (beyond that the observer keeps its own: continuous). Without
+    it the model adds the whole u on top of the observer's copy."""
     from flightstack.control.controller import Controller, Targets
     from flightstack.grasp.payload import set_object_mass
     from flightstack.parameters import ParameterRegistry
@@ -207,10 +208,10 @@ def test_a_newly_modelled_payload_torque_is_not_compensated_twice(share):
         c.torque_observer.tau_hat[:] = b + learned_of_object
         c.torque_observer.hold(c.model.inertia, np.zeros(3), 1.0)
         (o0, c0) = step()
-        cog0 = c.model.cog_root.copy()
+        cog_free = c.model.cog_root.copy()
         set_object_mass(c.model, 1.0)
         if rebase:
-            c.model_mass_moved(cog0, b)
+            c.model_mass_moved(cog_free, b, unmodelled)
         (o1, c1) = step()
         u = c.model.mass * np.cross(c1 - c0, [0.0, 0.0, -desc.gravity])    # the object's torque about c0
         return o0, _torque_about(o1, c1 - c0), u
@@ -218,7 +219,8 @@ def test_a_newly_modelled_payload_torque_is_not_compensated_twice(share):
     _, _, u = fly(False, np.zeros(3))
     assert np.linalg.norm(u) > 0.5                          # 1 kg between the end effectors: a torque to compensate
     w = np.cross(u, [0.0, 0.0, 1.0]) * 0.2 / np.linalg.norm(u)   # learned since the contact, not the object's
+    taken_out = min(1.0, max(0.0, share - unmodelled))
     o0, after, _ = fly(True, share * u + w)
-    assert after - o0.w_des[3:] == pytest.approx(-(max(share, 1.0) - share) * u, abs=1e-9 * np.linalg.norm(u))
+    assert after - o0.w_des[3:] == pytest.approx(-(1.0 - taken_out) * u, abs=1e-9 * np.linalg.norm(u))
     o0, after, _ = fly(False, share * u + w)
     assert after - o0.w_des[3:] == pytest.approx(-u, abs=1e-9 * np.linalg.norm(u))   # today: u on top of the copy

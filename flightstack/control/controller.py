@@ -207,8 +207,9 @@ class Controller:
         self.joint_reaction = np.zeros(3)    # dh/dt fed forward ({CoG})
         self.cog_tracker = CogOffsetTracker()    # the learned CoG offset carried by the links through a transform
         self.cog_offset_change = np.zeros(3)     # its predicted torque change ({CoG}), a modelled external torque
-        self._moved_moment_root = np.zeros(3)    # M' (c' - c) of model changes not yet re-based (model_mass_moved)
+        self._moved_moment_root = np.zeros(3)    # M' (c' - c_free) of an Alg. 2 update not yet re-based
         self._learned_since = np.zeros(3)        # the observer's estimate before the newly modelled torque began
+        self._unmodelled_fraction = 0.0          # of the newly modelled torque, the share the model still lacks
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -233,20 +234,25 @@ class Controller:
         self.int_att[:] = 0.0
         self.torque_observer.reset()
 
-    def model_mass_moved(self, cog_root_before, learned_since) -> None:
-        """The model's mass distribution changed under the controller (Alg. 2 put a grasped object into it or
-        re-weighed it, sec. 4.3); call after the change with the root-frame CoG before it and the torque observer's
-        estimate before the torque began (`learned_since`, {CoG}: at the grasp's contact). The weight's torque about
-        the old CoG, u = M' (c' - c) x g (exact for any mass added or removed at any point), is the model's from the
-        next step on; what the observer has learned of it since then, the part of tau_hat - learned_since along u
-        (between none and all of u), is taken out of the observer there, so the object's torque is not compensated
-        twice while the observer unlearns its copy (issue 13: the cylinder's attitude swung through zero, 1.23 s
-        recovery). What the observer has not learned yet the model adds at once (taking all of u out, model +
-        observer continuous, leaves the transient to the observer's rate: the box's peak error went 0.047 ->
-        0.159 rad)."""
+    def model_mass_moved(self, cog_root_free, learned_since, unmodelled_fraction: float) -> None:
+        """Alg. 2 put a grasped object into the model or re-weighed it (sec. 4.3); call after the change with the
+        root-frame CoG of the model without the object (`cog_root_free`), the torque observer's estimate before the
+        object's torque began (`learned_since`, {CoG}: at the grasp's contact) and the estimated share of the
+        object's weight the model still lacks (`unmodelled_fraction` of the object's mass in the model).
+
+        The object's torque, u = M' (c' - c_free) x g (the whole object's weight about the CoG without it: exact for
+        any mass at any point), is the model's from the next step on. The observer has meanwhile learned x, the
+        part of tau_hat - learned_since along u (in units of u). Model + observer then compensate (1 + x) u against
+        a truth of about (1 + unmodelled_fraction) u, so the next step takes the excess, x - unmodelled_fraction
+        (between none and all of u), out of the observer: otherwise that copy is compensated twice while the
+        observer unlearns it (issue 13: the cylinder's attitude swung through zero, 1.23 s recovery). While the
+        model still lags the object (a fast rise: a large unmodelled fraction) the observer's copy is no excess and
+        stays; taking it out then, or all of u at each update (model + observer continuous), left the transient to
+        the observer's rate and raised the error peak (cylinder 0.134 -> 0.19 rad, box 0.047 -> 0.159 rad)."""
         m = self.model
-        self._moved_moment_root += m.mass * (m.cog_root - np.asarray(cog_root_before, float))
+        self._moved_moment_root[:] = m.mass * (m.cog_root - np.asarray(cog_root_free, float))
         self._learned_since = np.asarray(learned_since, float).copy()
+        self._unmodelled_fraction = max(0.0, float(unmodelled_fraction))
 
     def _rebase_torque_observer(self, obs, state, k_obs: float, h) -> None:
         """model_mass_moved's re-basing, at the first step after the change (state.R needed for the torque)."""
@@ -254,8 +260,8 @@ class Controller:
         u = offset_torque(m.R_des @ self._moved_moment_root, state.R, 1.0, self.desc.gravity)
         uu = float(u @ u)
         if uu > 0.0:
-            share = min(1.0, max(0.0, float((obs.tau_hat - self._learned_since) @ u) / uu))
-            obs.tau_hat -= share * u
+            learned = float((obs.tau_hat - self._learned_since) @ u) / uu
+            obs.tau_hat -= min(1.0, max(0.0, learned - self._unmodelled_fraction)) * u
             obs.hold(m.inertia, state.omega, k_obs, h)
         self._moved_moment_root[:] = 0.0
 

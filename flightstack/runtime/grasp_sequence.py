@@ -95,6 +95,8 @@ class GraspSequence:
         self._t_close0 = 0.0
         self._t_contact = 0.0
         self._tau_obs_contact = np.zeros(3)   # the torque observer's estimate at contact (see _on_contact)
+        self._cog_free = np.zeros(3)          # the model's root-frame CoG at contact, without the object
+        self._last_update = None              # (t, mass) of Alg. 2's last model update
         self._gap0 = 0.0
         self._zero_f = np.zeros((desc.n_links, 3))
         self._obs_dt = 0.0
@@ -139,15 +141,23 @@ class GraspSequence:
         self.step_name = step
         self._event(f"GRASP {step}")
 
-    def _model_changed(self, model, cog_root_before=None) -> None:
-        """The object joined or left the model: the observer and the thrust-loss monitor follow the new mass; with
-        the CoG before an Alg. 2 update, the controller's torque observer gives up what it has learned of the
-        torque the model now explains (Controller.model_mass_moved)."""
-        if cog_root_before is not None and self.obs_rebase:
-            self.ctl.model_mass_moved(cog_root_before, self._tau_obs_contact)
+    def _model_changed(self, model) -> None:
+        """The object joined or left the model: the observer and the thrust-loss monitor follow the new mass."""
         self.observer.model_changed(model.mass, model.inertia)
         if self.failsafes is not None:
             self.failsafes.model_changed(model.mass, model.inertia)
+
+    def _rebase_torque_observer(self, mass: float) -> None:
+        """After an Alg. 2 update to `mass`: the controller's torque observer gives up what it has learned of the
+        object's torque beyond the share the model still lacks (Controller.model_mass_moved). That share is read
+        from the update's rate through the wrench observer's first-order lag: the estimate rises as dm/dt =
+        K_w (m_true - m), so m_true - m = (dm/dt) / K_w (the rate between this update and the last; none known at
+        the first, which then keeps the observer's copy)."""
+        last, self._last_update = self._last_update, (self._now, mass)
+        if not self.obs_rebase or last is None or not self._now > last[0] or not mass > 0.0:
+            return
+        rate = (mass - last[1]) / (self._now - last[0])
+        self.ctl.model_mass_moved(self._cog_free, self._tau_obs_contact, rate / self.obs_cfg.kw_force / mass)
 
     def _start_joint_move(self, cmd, q1) -> None:
         from .commander import Profile
@@ -284,8 +294,11 @@ class GraspSequence:
         self.contact = True
         self._q_hold = np.array(inp.q_meas if inp.q_meas is not None else cmd.q_cmd, dtype=float)
         self._t_contact = self._now
-        # what the torque observer has learned before the object loads the robot (Controller.model_mass_moved)
+        # what the torque observer has learned before the object loads the robot, the model's CoG without it and the
+        # last Alg. 2 update (Controller.model_mass_moved)
         self._tau_obs_contact = self.ctl.torque_observer.tau_hat.copy()
+        self._cog_free = model.cog_root.copy()
+        self._last_update = None
         self._dq_track[:] = 0.0
         self._gap0 = end_effector_gap(model, self.contacts)
         self._alg2 = MassEstimator(self.cfg.t_max, self.desc.gravity)
@@ -402,10 +415,10 @@ class GraspSequence:
         if new is not None:
             self.mass_estimate = new
             self.mass_time_s = self._now - self._t_contact
-            cog0 = model.cog_root.copy()
             set_object_mass(model, new)
+            self._rebase_torque_observer(new)
             self.object_mass = new
-            self._model_changed(model, cog0)
+            self._model_changed(model)
         if alg2.done(self._now):
             self._alg2 = None
             self._go("hold")
