@@ -306,3 +306,34 @@ def test_hold_tracks_the_planned_torques_through_a_compliant_chain():
     rig.torque[yaw] = 0.0
     rig.tick()
     assert np.allclose(rig.cmd.q_cmd, q_before)
+
+
+@pytest.mark.parametrize("rebase", [1, 0])
+def test_alg2_updates_hand_the_torque_observer_the_share_the_model_still_lacks(rebase):
+    """Each Alg. 2 update (after the first) tells the controller the object's CoG-free reference, the torque
+    observer's estimate at the contact and the unmodelled share of the object, read from the update rate through
+    the wrench observer's first-order lag: for an estimate rising as m_obj (1 - exp(-K_w t)) (eq 104's response to
+    a step) the share is (m_obj - m) / m. GRASP_OBS_REBASE=0: never."""
+    rig = Rig(sets=(("GRASP_OBS_REBASE", rebase),))
+    calls = []
+    rig.ctl.model_mass_moved = lambda cog_free, learned, frac: calls.append((cog_free.copy(), learned.copy(), frac,
+                                                                             rig.seq.mass_estimate))
+    rig.ctl.torque_observer.tau_hat[:] = [0.1, -0.2, 0.0]
+    rig.to_contact()
+    cog_contact = rig.ctl.model.cog_root.copy()
+    kw, m_obj, t0 = rig.reg.get("OBS_KW_F"), 1.0, rig.now
+    masses = []
+    for _ in range(60):
+        seen = m_obj * (1.0 - math.exp(-kw * (rig.now - t0)))
+        rig.obs.w_hat[2] = -(seen - rig.seq.object_mass) * G
+        rig.tick()
+        rig.observe()
+        masses.append(rig.seq.object_mass)
+    if not rebase:
+        assert not calls
+        return
+    assert len(calls) == len(set(masses) - {0.0}) - 1 and len(calls) > 20   # every update but the first
+    for cog_free, learned, frac, m in calls:
+        assert np.array_equal(cog_free, cog_contact) and np.allclose(learned, [0.1, -0.2, 0.0])
+    for _, _, frac, m in calls[5:40]:                       # the rise (its first updates: the discrete rate's lag)
+        assert frac == pytest.approx((m_obj - m) / m, rel=0.15, abs=0.02)
