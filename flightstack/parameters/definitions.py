@@ -364,9 +364,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "Alg. 2's mass). 0 = the samples are unfiltered; dragon sitl sets the simulated board's value (0 with "
       "--profile ideal, whose IMU has no filter). Read when the flight stack starts.", True),
     P("GRASP_OBS_REBASE", 1, 0, 1, "", "1 = when Alg. 2 puts the grasped object into the model (or re-weighs it), "
-      "what the attitude torque observer has learned of the object's torque since the contact (its estimate's "
-      "change along the weight torque the model now explains, at most all of it) is taken out of the observer, so "
-      "that torque is not compensated twice while the observer unlearns its copy (Controller.model_mass_moved); "
-      "0 = the observer unlearns it at its own rate (the cylinder's attitude swung through zero: 1.23 s recovery).",
+      "what the attitude torque observer has learned of the object's torque since the contact beyond the share the "
+      "model still lacks (read from the update rate through the wrench observer's lag, (dm/dt) / OBS_KW_F) is taken "
+      "out of the observer, at most the whole modelled torque, so that torque is not compensated twice while the "
+      "observer unlearns its copy (Controller.model_mass_moved); 0 = the observer unlearns it at its own rate.",
       False, "int"),
 )
