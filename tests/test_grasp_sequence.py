@@ -310,9 +310,9 @@ def test_hold_tracks_the_planned_torques_through_a_compliant_chain():
 
 @pytest.mark.parametrize("rebase", [1, 0])
 def test_alg2_updates_hand_the_torque_observer_the_share_the_model_still_lacks(rebase):
-    """Each Alg. 2 update (after the first) tells the controller the object's CoG-free reference, the torque
-    observer's estimate at the contact and the unmodelled share of the object, read from the update rate through
-    the wrench observer's first-order lag: for an estimate rising as m_obj (1 - exp(-K_w t)) (eq 104's response to
+    """Each Alg. 2 update (once the updates span a quarter of 1 / K_w) tells the controller the object's CoG-free
+    reference, the torque observer's estimate at the contact and the unmodelled share of the object, read from the
+    update rate over that span through the wrench observer's first-order lag: for an estimate rising as m_obj (1 - exp(-K_w t)) (eq 104's response to
     a step) the share is (m_obj - m) / m. GRASP_OBS_REBASE=0: never."""
     rig = Rig(sets=(("GRASP_OBS_REBASE", rebase),))
     calls = []
@@ -332,7 +332,8 @@ def test_alg2_updates_hand_the_torque_observer_the_share_the_model_still_lacks(r
     if not rebase:
         assert not calls
         return
-    assert len(calls) == len(set(masses) - {0.0}) - 1 and len(calls) > 20   # every update but the first
+    span = int(round(0.25 / kw / DT))                      # the rate is read over a quarter of 1 / K_w
+    assert len(calls) == len(set(masses) - {0.0}) - span and len(calls) > 20   # every update from then on
     for cog_free, learned, frac, m in calls:
         assert np.array_equal(cog_free, cog_contact) and np.allclose(learned, [0.1, -0.2, 0.0])
     for _, _, frac, m in calls[5:40]:                       # the rise (its first updates: the discrete rate's lag)

@@ -261,8 +261,10 @@ class Controller:
         uu = float(u @ u)
         if uu > 0.0:
             learned = float((obs.tau_hat - self._learned_since) @ u) / uu
-            obs.tau_hat -= min(1.0, max(0.0, learned - self._unmodelled_fraction)) * u
-            obs.hold(m.inertia, state.omega, k_obs, h)
+            excess = min(1.0, max(0.0, learned - self._unmodelled_fraction))
+            if excess > 0.0:   # (re-anchored only then: a hold every update would freeze the observer's learning)
+                obs.tau_hat -= excess * u
+                obs.hold(m.inertia, state.omega, k_obs, h)
         self._moved_moment_root[:] = 0.0
 
     # ------------------------------------------------------------------ external and internal wrenches

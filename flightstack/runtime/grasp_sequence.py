@@ -43,6 +43,7 @@ METHOD_THRUST_ASSISTED, METHOD_JOINT_ONLY = 0, 1
 SEVERITY_CRITICAL = 2
 CLOSE_LIMIT_MARGIN = 0.02         # rad: the closing joints stop this far inside their yaw limit
 PRE_GRASP_AVG_S = 0.5             # s: averaging time of the pre-grasp w^_z (the offset of eq 105)
+RATE_SPAN_OF_LAG = 0.25          # Alg. 2's update rate is read over this fraction of the wrench observer's 1 / K_w
 
 
 def closing_and_sensing_joints(desc) -> tuple[list[int], list[int]]:
@@ -96,7 +97,7 @@ class GraspSequence:
         self._t_contact = 0.0
         self._tau_obs_contact = np.zeros(3)   # the torque observer's estimate at contact (see _on_contact)
         self._cog_free = np.zeros(3)          # the model's root-frame CoG at contact, without the object
-        self._last_update = None              # (t, mass) of Alg. 2's last model update
+        self._updates: list = []              # (t, mass) of Alg. 2's model updates since the contact
         self._gap0 = 0.0
         self._zero_f = np.zeros((desc.n_links, 3))
         self._obs_dt = 0.0
@@ -150,14 +151,20 @@ class GraspSequence:
     def _rebase_torque_observer(self, mass: float) -> None:
         """After an Alg. 2 update to `mass`: the controller's torque observer gives up what it has learned of the
         object's torque beyond the share the model still lacks (Controller.model_mass_moved). That share is read
-        from the update's rate through the wrench observer's first-order lag: the estimate rises as dm/dt =
-        K_w (m_true - m), so m_true - m = (dm/dt) / K_w (the rate between this update and the last; none known at
-        the first, which then keeps the observer's copy)."""
-        last, self._last_update = self._last_update, (self._now, mass)
-        if not self.obs_rebase or last is None or not self._now > last[0] or not mass > 0.0:
+        from the updates' rate through the wrench observer's first-order lag: the estimate rises as dm/dt =
+        K_w (m_true - m), so m_true - m = (dm/dt) / K_w. The rate is taken over the last quarter of the lag's time
+        constant 1 / K_w (Alg. 2 keeps a maximum of a noisy estimate: from one update to the next it jumps, and a
+        momentary low rate took the observer's copy out mid-rise); none before the updates span that."""
+        kw = self.obs_cfg.kw_force
+        self._updates.append((self._now, mass))
+        if not self.obs_rebase or not mass > 0.0 or not kw > 0.0:
             return
-        rate = (mass - last[1]) / (self._now - last[0])
-        self.ctl.model_mass_moved(self._cog_free, self._tau_obs_contact, rate / self.obs_cfg.kw_force / mass)
+        span = RATE_SPAN_OF_LAG / kw
+        ref = next((u for u in reversed(self._updates) if self._now - u[0] >= span - 1e-9), None)
+        if ref is None:
+            return
+        rate = (mass - ref[1]) / (self._now - ref[0])
+        self.ctl.model_mass_moved(self._cog_free, self._tau_obs_contact, rate / kw / mass)
 
     def _start_joint_move(self, cmd, q1) -> None:
         from .commander import Profile
@@ -294,11 +301,11 @@ class GraspSequence:
         self.contact = True
         self._q_hold = np.array(inp.q_meas if inp.q_meas is not None else cmd.q_cmd, dtype=float)
         self._t_contact = self._now
-        # what the torque observer has learned before the object loads the robot, the model's CoG without it and the
-        # last Alg. 2 update (Controller.model_mass_moved)
+        # what the torque observer has learned before the object loads the robot, the model's CoG without it and
+        # Alg. 2's updates (Controller.model_mass_moved)
         self._tau_obs_contact = self.ctl.torque_observer.tau_hat.copy()
         self._cog_free = model.cog_root.copy()
-        self._last_update = None
+        self._updates = []
         self._dq_track[:] = 0.0
         self._gap0 = end_effector_gap(model, self.contacts)
         self._alg2 = MassEstimator(self.cfg.t_max, self.desc.gravity)
