@@ -169,3 +169,58 @@ def test_no_joint_reaction_feed_forward_on_a_compliant_chain():
         out.append(c.step(cs, tg, 0.01).w_des.copy())
         assert c.att_gain_scale < 1.0 and not c.joint_reaction.any()
     np.testing.assert_array_equal(out[0], out[1])
+
+
+
+def _torque_about(out, shift_cog):
+    """The commanded torque ({CoG}) moved to a point at -shift_cog from the CoG: tau + shift x f."""
+    return out.w_des[3:] + np.cross(shift_cog, out.w_des[:3])
+
+
+@pytest.mark.parametrize("share,unmodelled", [(0.0, 0.0), (0.4, 0.0), (1.0, 0.0), (1.5, 0.0), (0.4, 0.1), (0.4, 0.6)])
+def test_a_newly_modelled_payload_torque_is_not_compensated_twice(share, unmodelled):
+    """Issue 13 (the cylinder's 1.23 s): the observer had learned part of the object's torque u when Alg. 2 put the
+    object into the model, which then explained all of u, and the learned copy was compensated twice while it
+    unlearned. With model_mass_moved the rotors' torque about a fixed point (the CoG without the object) after the
+    change compensates the object's torque (1 + unmodelled) u, the truth as the model estimates it: of what the
+    observer had learned of it since the contact (share u; b before, w across u stay) the excess over the
+    unmodelled share is taken out, at most all of u (beyond that the observer keeps its own: continuous). Without
+    it the model adds the whole u on top of the observer's copy."""
+    from flightstack.control.controller import Controller, Targets
+    from flightstack.grasp.payload import set_object_mass
+    from flightstack.parameters import ParameterRegistry
+    from params.robot_description import load_description
+    desc = load_description()
+    b = np.array([0.12, -0.05, 0.03])              # learned before the contact (a CoG offset of the free robot)
+
+    def fly(rebase: bool, learned_of_object):
+        c = Controller(desc, ParameterRegistry())
+        c.update_model(np.array(desc.pose("normal").q), np.zeros(4), np.zeros(4))
+        R = np.eye(3)
+
+        def step():
+            cs = c.cog_state(np.zeros(3), np.zeros(3), R, np.zeros(3))
+            tg = Targets.hold(cs.position)             # no pose error: the torque is the compensation alone
+            tg.in_air = True
+            return c.step(cs, tg, 0.01, integrate=False), c.model.R_des @ c.model.cog_root
+
+        c.step(c.cog_state(np.zeros(3), np.zeros(3), R, np.zeros(3)), Targets.hold(np.zeros(3)), 0.01, False)
+        c.torque_observer.tau_hat[:] = b + learned_of_object
+        c.torque_observer.hold(c.model.inertia, np.zeros(3), 1.0)
+        (o0, c0) = step()
+        cog_free = c.model.cog_root.copy()
+        set_object_mass(c.model, 1.0)
+        if rebase:
+            c.model_mass_moved(cog_free, b, unmodelled)
+        (o1, c1) = step()
+        u = c.model.mass * np.cross(c1 - c0, [0.0, 0.0, -desc.gravity])    # the object's torque about c0
+        return o0, _torque_about(o1, c1 - c0), u
+
+    _, _, u = fly(False, np.zeros(3))
+    assert np.linalg.norm(u) > 0.5                          # 1 kg between the end effectors: a torque to compensate
+    w = np.cross(u, [0.0, 0.0, 1.0]) * 0.2 / np.linalg.norm(u)   # learned since the contact, not the object's
+    taken_out = min(1.0, max(0.0, share - unmodelled))
+    o0, after, _ = fly(True, share * u + w)
+    assert after - o0.w_des[3:] == pytest.approx(-(1.0 - taken_out) * u, abs=1e-9 * np.linalg.norm(u))
+    o0, after, _ = fly(False, share * u + w)
+    assert after - o0.w_des[3:] == pytest.approx(-u, abs=1e-9 * np.linalg.norm(u))   # today: u on top of the copy

@@ -26,7 +26,7 @@ from params.robot_description import RobotDescription
 
 from . import pose_control as pc, two_stage as ts
 from .allocation import apply_limits, wrench_residual
-from .cog_offset import CogOffsetTracker
+from .cog_offset import CogOffsetTracker, offset_torque
 from .degraded import capped_allocation, kin_rot
 from .external import ExternalWrench, external_feedforward
 from .gain_scaling import attitude_bandwidth_scale, joint_mode_frequencies, scale_attitude_gains
@@ -207,6 +207,9 @@ class Controller:
         self.joint_reaction = np.zeros(3)    # dh/dt fed forward ({CoG})
         self.cog_tracker = CogOffsetTracker()    # the learned CoG offset carried by the links through a transform
         self.cog_offset_change = np.zeros(3)     # its predicted torque change ({CoG}), a modelled external torque
+        self._moved_moment_root = np.zeros(3)    # M' (c' - c_free) of an Alg. 2 update not yet re-based
+        self._learned_since = np.zeros(3)        # the observer's estimate before the newly modelled torque began
+        self._unmodelled_fraction = 0.0          # of the newly modelled torque, the share the model still lacks
         self._refresh_params()
 
     # ------------------------------------------------------------------ parameters
@@ -230,6 +233,39 @@ class Controller:
         self.int_pos[:] = 0.0
         self.int_att[:] = 0.0
         self.torque_observer.reset()
+
+    def model_mass_moved(self, cog_root_free, learned_since, unmodelled_fraction: float) -> None:
+        """Alg. 2 put a grasped object into the model or re-weighed it (sec. 4.3); call after the change with the
+        root-frame CoG of the model without the object (`cog_root_free`), the torque observer's estimate before the
+        object's torque began (`learned_since`, {CoG}: at the grasp's contact) and the estimated share of the
+        object's weight the model still lacks (`unmodelled_fraction` of the object's mass in the model).
+
+        The object's torque, u = M' (c' - c_free) x g (the whole object's weight about the CoG without it: exact for
+        any mass at any point), is the model's from the next step on. The observer has meanwhile learned x, the
+        part of tau_hat - learned_since along u (in units of u). Model + observer then compensate (1 + x) u against
+        a truth of about (1 + unmodelled_fraction) u, so the next step takes the excess, x - unmodelled_fraction
+        (between none and all of u), out of the observer: otherwise that copy is compensated twice while the
+        observer unlearns it (issue 13: the cylinder's attitude swung through zero, 1.23 s recovery). While the
+        model still lags the object (a fast rise: a large unmodelled fraction) the observer's copy is no excess and
+        stays; taking it out then, or all of u at each update (model + observer continuous), left the transient to
+        the observer's rate and raised the error peak (cylinder 0.134 -> 0.19 rad, box 0.047 -> 0.159 rad)."""
+        m = self.model
+        self._moved_moment_root[:] = m.mass * (m.cog_root - np.asarray(cog_root_free, float))
+        self._learned_since = np.asarray(learned_since, float).copy()
+        self._unmodelled_fraction = max(0.0, float(unmodelled_fraction))
+
+    def _rebase_torque_observer(self, obs, state, k_obs: float, h) -> None:
+        """model_mass_moved's re-basing, at the first step after the change (state.R needed for the torque)."""
+        m = self.model
+        u = offset_torque(m.R_des @ self._moved_moment_root, state.R, 1.0, self.desc.gravity)
+        uu = float(u @ u)
+        if uu > 0.0:
+            learned = float((obs.tau_hat - self._learned_since) @ u) / uu
+            excess = min(1.0, max(0.0, learned - self._unmodelled_fraction))
+            if excess > 0.0:   # (re-anchored only then: a hold every update would freeze the observer's learning)
+                obs.tau_hat -= excess * u
+                obs.hold(m.inertia, state.omega, k_obs, h)
+        self._moved_moment_root[:] = 0.0
 
     # ------------------------------------------------------------------ external and internal wrenches
     def set_external_wrenches(self, wrenches) -> None:
@@ -312,6 +348,8 @@ class Controller:
             # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged).
             # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
             obs = self.torque_observer
+            if self._moved_moment_root.any():   # the model took over this torque (model_mass_moved)
+                self._rebase_torque_observer(obs, state, k_obs, h)
             delta = self._track_cog_offset(targets, state)
             if not integrate:
                 self.torque_observer.hold(m.inertia, state.omega, k_obs, h)
@@ -331,6 +369,7 @@ class Controller:
             tau_ff = tau_ff - obs.tau_hat - delta
         else:
             self.torque_observer.reset()
+            self._moved_moment_root[:] = 0.0
             self.cog_tracker.reset()
             self.cog_offset_change[:] = 0.0
         pc.pose_control(self.gains, m.mass, m.inertia, self.desc.gravity, state.position, state.velocity, state.R,

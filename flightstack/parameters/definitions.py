@@ -356,4 +356,17 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "torque each servo reports reaches the planned one, with this time constant (0 = off: the contact angles plus "
       "tau / kp only). The grasp is a closed chain: once it squeezes, the contacts and links give and the joints "
       "close further, so the bare offsets press with ~60 % of the plan (SITL, issue 13)."),
+    # ---- issue 13 (grasp5): the board's accelerometer filter, modelled by the root estimator
+    P("EST_ACC_LPF_HZ", 5.7, 0.0, 1000.0, "Hz", "3 dB cutoff of the first-order low-pass the flight-controller "
+      "board applies to its accelerometer (the lab's ICM-20948 DLPF, jsk icm_20948.cpp setAccelLpf(6): 5.7 Hz, a "
+      "28 ms lag); the root estimator takes each sample back through that filter's inverse before integrating it "
+      "(its velocity above the mocap correction's ~1 Hz is the accelerometer's: the wrench observer's momentum and "
+      "Alg. 2's mass). 0 = the samples are unfiltered; dragon sitl sets the simulated board's value (0 with "
+      "--profile ideal, whose IMU has no filter). Read when the flight stack starts.", True),
+    P("GRASP_OBS_REBASE", 1, 0, 1, "", "1 = when Alg. 2 puts the grasped object into the model (or re-weighs it), "
+      "what the attitude torque observer has learned of the object's torque since the contact beyond the share the "
+      "model still lacks (read from the update rate through the wrench observer's lag, (dm/dt) / OBS_KW_F) is taken "
+      "out of the observer, at most the whole modelled torque, so that torque is not compensated twice while the "
+      "observer unlearns its copy (Controller.model_mass_moved); 0 = the observer unlearns it at its own rate.",
+      False, "int"),
 )
