@@ -18,7 +18,7 @@ from numba import njit
 
 from flightstack.model import controllability as ctl, kinematics as kin
 
-from .linalg import damped_min_norm_solve, min_norm_solve
+from .linalg import damped_min_norm_solve, min_norm_solve, symmetric_eigen
 
 
 @njit(cache=True)
@@ -245,6 +245,54 @@ def refined_allocation(w, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tota
     roll_free = np.zeros(link_R.shape[0], dtype=np.bool_)
     return gauss_newton(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta,
                         roll_free, tol, iter_max)
+
+
+@njit(cache=True)
+def conditioned_increment(Qt, Qt2, dw, gain_max):
+    """Beyond the paper (issue 12, docs/gyro_bands.md sec. 6): the stage-2 force increment dF (rolled-frame x/z
+    forces) for the wrench increment dw = w_des - w_tr, never more than gain_max times the force change the free
+    map Q~ (eq 49, every gimbal angle free) needs for the same dw.
+
+    Q~' = Q~ B with B isometric (flightstack/analysis/d_term_path.py), so in the metric of the free map,
+    W = (Q~ Q~^T)^-1/2, the whitened fixed-roll map A = W Q~' has singular values s_k in [0, 1]: 1/s_k is how many
+    times the free map's force stage 2 needs for a wrench along direction k (unit-free: N and Nm are not mixed).
+    Along directions with s_k >= 1/gain_max, dF is eq 65's minimum-norm solution Q~'^# dw (the paper's); along the
+    others the pseudo-inverse's 1/s_k is floored to gain_max, so that share of dw is realised only in part
+    (s_k gain_max of it). Then ||dF|| <= gain_max ||Q~^# dw|| for every dw. Returns dF; Qt2 @ dF is the wrench
+    increment that is realised. gain_max <= 0: the paper's Q~'^# dw."""
+    if gain_max <= 0.0:
+        return min_norm_solve(Qt2, dw)
+    ev, U = symmetric_eigen(Qt @ Qt.T)
+    W = np.zeros((6, 6))
+    for k in range(6):
+        g = 1.0 / np.sqrt(max(ev[k], 1e-300))
+        for r in range(6):
+            for c in range(6):
+                W[r, c] += g * U[r, k] * U[c, k]
+    A = W @ Qt2
+    s2, V = symmetric_eigen(A @ A.T)
+    y = V.T @ (W @ dw)
+    floor = 1.0 / gain_max
+    for k in range(6):
+        s = np.sqrt(max(s2[k], 0.0))
+        y[k] = y[k] / (s * max(s, floor)) if s > 1e-12 else 0.0
+    return A.T @ (V @ y)
+
+
+@njit(cache=True)
+def conditioned_stage2_wrench(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr, gain_max):
+    """The wrench stage 2 realises when its force change is bounded (conditioned_increment; beyond the paper):
+    w_tr + Q~' dF, the maps at the stage-1 geometry (phi, theta_tr) as eq 65's initial guess uses them. It equals
+    w where the fixed-roll map needs at most gain_max times the free map's force. gain_max <= 0: w (the paper)."""
+    if gain_max <= 0.0:
+        return w.copy()
+    n = link_R.shape[0]
+    rotor_p, cog = rotor_points_and_cog(link_R, link_o, s_fixed, total_mass, gimbal, phi, theta_tr)
+    Qt = np.zeros((6, 3 * n))
+    kin.vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt)
+    Qt2 = np.zeros((6, 2 * n))
+    kin.roll_fixed_force_matrix(R_des, link_R, rotor_p, cog, phi, Qt2)
+    return w_tr + Qt2 @ conditioned_increment(Qt, Qt2, w - w_tr, gain_max)
 
 
 @njit(cache=True)

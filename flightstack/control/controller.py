@@ -68,6 +68,7 @@ def allocation_config(registry, desc: RobotDescription, dt: float) -> np.ndarray
     c[ts.CFG_THRUST_MIN] = desc.rotor.thrust_min
     c[ts.CFG_THRUST_MAX] = desc.rotor.thrust_max
     c[ts.CFG_LOCK_ANGLE] = get("SING_LOCK_ANGLE")
+    c[ts.CFG_S2_GAIN] = get("ALLOC_S2_GAIN")
     return c
 
 

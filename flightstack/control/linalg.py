@@ -85,3 +85,48 @@ def min_norm_solve(A, b):
 def damped_min_norm_solve(A, b, eps):
     """SR-inverse (eq 76): x = A^T (A A^T + eps E)^-1 b."""
     return transpose_times(A, cholesky_solve(gram(A, eps), b))
+
+
+@njit(cache=True)
+def symmetric_eigen(A, sweeps=30):
+    """Eigenvalues and eigenvectors (columns) of a small symmetric matrix by cyclic Jacobi rotations (Golub & Van
+    Loan, Matrix Computations, sec. 8.5): A = V diag(ev) V^T, no LAPACK call. Unsorted; stops when the off-diagonal
+    mass is below 1e-30 of the total (or after `sweeps` sweeps)."""
+    n = A.shape[0]
+    a = A.copy()
+    V = np.eye(n)
+    total = 0.0
+    for i in range(n):
+        for j in range(n):
+            total += a[i, j] * a[i, j]
+    for _ in range(sweeps):
+        off = 0.0
+        for i in range(n):
+            for j in range(i + 1, n):
+                off += a[i, j] * a[i, j]
+        if off <= 1e-30 * total or off == 0.0:
+            break
+        for p in range(n - 1):
+            for q in range(p + 1, n):
+                if a[p, q] == 0.0:
+                    continue
+                tau = (a[q, q] - a[p, p]) / (2.0 * a[p, q])
+                t = (1.0 if tau >= 0.0 else -1.0) / (abs(tau) + np.sqrt(1.0 + tau * tau))
+                c = 1.0 / np.sqrt(1.0 + t * t)
+                s = t * c
+                for k in range(n):          # a <- a J (columns p, q)
+                    akp, akq = a[k, p], a[k, q]
+                    a[k, p] = c * akp - s * akq
+                    a[k, q] = s * akp + c * akq
+                for k in range(n):          # a <- J^T a (rows p, q)
+                    apk, aqk = a[p, k], a[q, k]
+                    a[p, k] = c * apk - s * aqk
+                    a[q, k] = s * apk + c * aqk
+                for k in range(n):
+                    vkp, vkq = V[k, p], V[k, q]
+                    V[k, p] = c * vkp - s * vkq
+                    V[k, q] = s * vkp + c * vkq
+    ev = np.zeros(n)
+    for i in range(n):
+        ev[i] = a[i, i]
+    return ev, V

@@ -8,6 +8,7 @@ from numba import njit
 
 from .allocation import (
     apply_limits,
+    conditioned_stage2_wrench,
     fixed_roll_minima,
     locked_rotors,
     refined_allocation,
@@ -35,7 +36,8 @@ CFG_SING_STEP, CFG_SING_HYST = 7, 8        # roll offset change per tick (rate *
 CFG_SR_ENABLE, CFG_SR_DLAM, CFG_SR_DW, CFG_SR_EPS0, CFG_SR_ITER = 9, 10, 11, 12, 13
 CFG_THRUST_MIN, CFG_THRUST_MAX = 14, 15
 CFG_LOCK_ANGLE = 16                        # gimbal-lock threshold (rad from theta = +-pi/2), 0 = no lock handling
-N_CFG = 17
+CFG_S2_GAIN = 17                           # stage-2 force bound, times the free map's (0 = the paper's stage 2)
+N_CFG = 18
 
 # singularity-avoidance state carried across ticks
 SING_ACTIVE, SING_SIGN, SING_OFFSET, SING_COUNTER, SING_TARGET = 0, 1, 2, 3, 4
@@ -57,11 +59,12 @@ INFO_SING_OFFSET = 11  # roll offset applied to rotor N_r/2 (rad, signed)
 INFO_SR_EPS = 12       # eps_sr used by Alg. 1 (0 when not run)
 INFO_SR_GAP = 13       # ||lambda - lambda_tr||_inf after Alg. 1
 INFO_ITER_SING = 14    # Gauss-Newton steps of the fixed-roll re-solves (gimbal lock; eqs 87-89)
-INFO_RESIDUAL_REFINED = 15  # stage-2 ||w_des - Q lambda|| before Alg. 1 and limits
+INFO_RESIDUAL_REFINED = 15  # stage-2 ||w_2 - Q lambda|| before Alg. 1 and limits (w_2 = w_des unless CFG_S2_GAIN bounds it)
 INFO_LOCKED = 16       # bitmask (as a float) of the gimbal-locked rotors whose rolls were fixed (bit i = rotor i)
 INFO_SING_ROTOR = 17   # index of the rotor the roll offset of eq 86 was applied to (-1: none could be)
 INFO_BOUND_UNMET = 18  # 1 when, with avoidance on, f'_min or tau'_min of the commanded rolls stays below its bound
-N_INFO = 19
+INFO_S2_WITHHELD = 19  # ||w_des - w_2||: the part of the D terms the bounded stage 2 (CFG_S2_GAIN) did not realise
+N_INFO = 20
 
 LOCK_ROLL_CANDIDATES = 12   # grid of locked-roll candidates over a half turn (phi and phi + pi span the same sets)
 
@@ -265,7 +268,9 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
     (CFG_LOCK_ANGLE) get their undefined rolls fixed (choose_locked_rolls) and stage 1 is re-solved around them;
     singularity avoidance may offset a roll (sec. 3.6.2; INFO_BOUND_UNMET when eqs 82-83 still fail); stage 2
     refines (lambda, theta) against the full w_des with phi fixed (eqs 62-69), so the D terms never move the rolls;
-    Alg. 1 (sec. 3.6.1) bounds the thrust gap to stage 1.
+    with CFG_S2_GAIN > 0 (beyond the paper) against w_2, the part of w_des it can realise with at most that multiple
+    of the free map's force change (conditioned_stage2_wrench); Alg. 1 (sec. 3.6.1) bounds the thrust gap to
+    stage 1 (on w_2). INFO_RESIDUAL is always against w_des, the withheld part included.
     conventional: all of (lambda, phi, theta) from w_des (eqs 31-32); lambda_tr/theta_tr = the same.
     Then the command is limited and the residual of what will actually be commanded is reported (info)."""
     tol, iters = cfg[CFG_TOL], int(cfg[CFG_ITER_MAX])
@@ -313,7 +318,11 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
         if cfg[CFG_SING_ENABLE] > 0.5:
             _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des,
                                    theta_guess, f_in, cfg, sing, lam_tr, phi, theta_tr, info, locked, phi_lock)
-        steps2, err2 = refined_allocation(w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
+        # w_2 = w_des (the paper), or with the stage-2 force change bounded (CFG_S2_GAIN; beyond the paper)
+        w2 = conditioned_stage2_wrench(w_des, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
+                                       theta_tr, cfg[CFG_S2_GAIN])
+        info[INFO_S2_WITHHELD] = np.sqrt(np.sum((w_des - w2) ** 2))
+        steps2, err2 = refined_allocation(w2, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
                                        R_des, phi, lam_tr, theta_tr, tol, iters, lam, theta)
         info[INFO_ITER_REFINED] = steps2
         info[INFO_RESIDUAL_REFINED] = err2
@@ -322,7 +331,7 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
             for i in range(lam.shape[0]):
                 gap = max(gap, abs(lam[i] - lam_tr[i]))
             if gap > cfg[CFG_SR_DLAM]:
-                eps, gap2, _, _ = sr_inverse_allocation(w_des, w_tr, link_R, link_o, s_fixed, total_mass, gimbal,
+                eps, gap2, _, _ = sr_inverse_allocation(w2, w_tr, link_R, link_o, s_fixed, total_mass, gimbal,
                                                         R_des, phi, lam_tr, theta_tr, cfg[CFG_SR_DLAM],
                                                         cfg[CFG_SR_DW], cfg[CFG_SR_EPS0], int(cfg[CFG_SR_ITER]),
                                                         lam, theta)

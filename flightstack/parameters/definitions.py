@@ -356,4 +356,10 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "torque each servo reports reaches the planned one, with this time constant (0 = off: the contact angles plus "
       "tau / kp only). The grasp is a closed chain: once it squeezes, the contacts and links give and the joints "
       "close further, so the bare offsets press with ~60 % of the plan (SITL, issue 13)."),
+    # ---- issue 12 (cmp12): stage 2 with a bounded force change (beyond the paper), docs/gyro_bands.md sec. 6
+    P("ALLOC_S2_GAIN", 2.0, 0.0, 100.0, "", "Beyond the paper: stage 2 (eqs 62-69, rolls fixed) realises the D "
+      "terms w_des - w_tr with at most this many times the rotor-force change the free map of eq 49 (every gimbal "
+      "angle free) needs for them; along wrench directions where the fixed-roll map would need more (poorly "
+      "conditioned poses: mid-transformation, the rhombus) only that share is realised "
+      "(allocation.conditioned_increment). 0 = the paper's stage 2 (all of w_des)."),
 )
