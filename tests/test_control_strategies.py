@@ -37,8 +37,10 @@ def test_sr_inverse_bounds_the_thrust_gap_with_bounded_wrench_error():
     m = pose_model("vertical")
     w_tr = hover(m)
     w_des = w_tr + np.array([0.0, 6.0, 0.0, 0.3, 0.0, 0.2])   # lateral push out of the robot's plane
-    cfg_off = default_cfg(ALLOC_SR_ENABLE=0, SING_ENABLE=0)
-    cfg_on = default_cfg(ALLOC_SR_ENABLE=1, SING_ENABLE=0)
+    # Alg. 1 on the paper's stage 2 (ALLOC_S2_GAIN=0): the bounded stage 2 (its default) withholds most of this
+    # out-of-plane push itself and keeps the gap below 1.5 N (test_control_stage2_bound)
+    cfg_off = default_cfg(ALLOC_SR_ENABLE=0, SING_ENABLE=0, ALLOC_S2_GAIN=0)
+    cfg_on = default_cfg(ALLOC_SR_ENABLE=1, SING_ENABLE=0, ALLOC_S2_GAIN=0)
     lam0, phi0, th0, lam_tr0, _, info0 = run(ts.METHOD_PROPOSED, m, w_des, w_tr, cfg=cfg_off)
     assert np.max(np.abs(lam0 - lam_tr0)) > 1.5            # the plain refined allocation needs a big thrust change
     lam, phi, th, lam_tr, _, info = run(ts.METHOD_PROPOSED, m, w_des, w_tr, cfg=cfg_on)
