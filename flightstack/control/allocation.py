@@ -296,6 +296,22 @@ def conditioned_stage2_wrench(w, w_tr, link_R, link_o, s_fixed, total_mass, gimb
 
 
 @njit(cache=True)
+def _sr_candidate(Qt2, dw, eps, lam_tr, theta_tr, cand_l, cand_t):
+    """One candidate of Alg. 1: eq 75's command for eps_sr (written to cand_l, cand_t); returns (thrust gap
+    ||lambda - lambda_tr||_inf, wrench error ||dw - Q~' dF||)."""
+    dF = damped_min_norm_solve(Qt2, dw, eps)
+    forces_from_increment(dF, lam_tr, theta_tr, cand_l, cand_t)
+    gap = 0.0
+    for i in range(lam_tr.shape[0]):
+        gap = max(gap, abs(cand_l[i] - lam_tr[i]))
+    achieved = Qt2 @ dF
+    werr = 0.0
+    for r in range(6):
+        werr += (dw[r] - achieved[r]) ** 2
+    return gap, np.sqrt(werr)
+
+
+@njit(cache=True)
 def sr_inverse_allocation(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, lam_tr, theta_tr,
                           d_lambda, d_w, eps0, iter_max, lam, theta):
     """Large thrust force avoidance, Alg. 1 with eqs 75-76: F~ = Q~*(w_des - w_tr) + F~_tr, Q~* = Q~'^T (Q~' Q~'^T +
@@ -321,18 +337,9 @@ def sr_inverse_allocation(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, 
     tries = 0
     while tries < iter_max:
         tries += 1
-        dF = damped_min_norm_solve(Qt2, dw, eps)
-        forces_from_increment(dF, lam_tr, theta_tr, cand_l, cand_t)
-        gap = 0.0
-        for i in range(n):
-            gap = max(gap, abs(cand_l[i] - lam_tr[i]))
+        gap, werr = _sr_candidate(Qt2, dw, eps, lam_tr, theta_tr, cand_l, cand_t)
         if gap > 2.0 * d_lambda:
             break
-        achieved = Qt2 @ dF
-        werr = 0.0
-        for r in range(6):
-            werr += (dw[r] - achieved[r]) ** 2
-        werr = np.sqrt(werr)
         have = True
         lam[:] = cand_l
         theta[:] = cand_t
@@ -347,20 +354,12 @@ def sr_inverse_allocation(w, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, 
     eps = 2.0 * eps0
     while not have and tries < iter_max:
         tries += 1
-        dF = damped_min_norm_solve(Qt2, dw, eps)
-        forces_from_increment(dF, lam_tr, theta_tr, cand_l, cand_t)
-        gap = 0.0
-        for i in range(n):
-            gap = max(gap, abs(cand_l[i] - lam_tr[i]))
+        gap, werr = _sr_candidate(Qt2, dw, eps, lam_tr, theta_tr, cand_l, cand_t)
         if gap <= 2.0 * d_lambda:
-            achieved = Qt2 @ dF
-            werr = 0.0
-            for r in range(6):
-                werr += (dw[r] - achieved[r]) ** 2
             have = True
             lam[:] = cand_l
             theta[:] = cand_t
-            best_eps, best_gap, best_werr = eps, gap, np.sqrt(werr)
+            best_eps, best_gap, best_werr = eps, gap, werr
         eps *= 2.0
     if not have:   # no candidate fits: keep the truncated command
         lam[:] = lam_tr
