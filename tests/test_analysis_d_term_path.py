@@ -101,3 +101,34 @@ def test_mid_transformation_pose_needs_several_times_the_force_for_yaw_with_the_
     m.update(m.q, phi, theta)
     normal = model_d_term_force_gains(m, phi, theta)["ratio"]
     assert normal[5] == pytest.approx(1.0, abs=0.02)
+
+
+@hyp
+@given(st.sampled_from([4, 6]), st.integers(0, 2 ** 31))
+def test_whitened_conditioning_bounds_every_component_ratio(n, seed):
+    """s_k in [0, 1] (Q~' = Q~ B, B isometric) and max per-component ratio <= 1/s_min."""
+    from flightstack.analysis.d_term_path import fixed_roll_conditioning
+    model = MODELS[n]
+    phi, theta = _pose(model, np.random.default_rng(seed))
+    s = fixed_roll_conditioning(*_args(model), phi, theta)
+    assert np.all(s <= 1 + 1e-9) and np.all(s >= 0)
+    assert np.max(d_term_force_gains(*_args(model), phi, theta)["ratio"]) <= (1 + 1e-9) / s[-1]
+
+
+def test_conditioning_of_the_poses_of_docs_gyro_bands():
+    """docs/gyro_bands.md sec. 6: 1/s_min at the hover rolls of each pose: normal sqrt(2) (the bounded stage 2 with
+    its default 2 is the paper's there), mid-transformation ~6, rhombus at the rolls +-pi/2 ~43."""
+    from flightstack.analysis.d_term_path import fixed_roll_conditioning
+    m = RobotModel(QUAD)
+    out = {}
+    for name, q in (("normal", QUAD.pose("normal").q), ("mid", [-0.32, -0.12, -0.32, 0.72, 0.0, 1.57]),
+                    ("rhombus", QUAD.pose("rhombus").q)):
+        m.update(np.array(q), np.zeros(4), np.zeros(4))
+        if name == "rhombus":
+            m.set_pose_attitude(tuple(QUAD.pose("rhombus").body_rpy))
+        phi, theta = _hover_angles(m)
+        m.update(m.q, phi, theta, m.R_des)
+        out[name] = 1.0 / fixed_roll_conditioning(*_args(m), phi, theta)[-1]
+    assert out["normal"] == pytest.approx(2 ** 0.5, rel=0.01)
+    assert 5.0 < out["mid"] < 7.0
+    assert out["rhombus"] > 30.0

@@ -53,3 +53,15 @@ def model_d_term_force_gains(model, phi, theta) -> dict:
     a = model.arrays
     return d_term_force_gains(model.link_R_root, model.link_o_root, model.s_fixed, a.total_mass, a.gimbal,
                               model.R_des, phi, theta)
+
+
+def fixed_roll_conditioning(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta) -> np.ndarray:
+    """[6], descending in [0, 1]: singular values s_k of the fixed-roll map whitened by the free one,
+    (Q~ Q~^T)^-1/2 Q~' (numpy SVD). 1/s_k is how many times the free map's force change stage 2 needs for a wrench
+    change along direction k; 1/s_min bounds every per-component ratio of d_term_force_gains. The bounded stage 2
+    (ALLOC_S2_GAIN = c) realises the D terms exactly where 1/s_k <= c, and s_k c of them elsewhere."""
+    Qt = vectored_force_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta)
+    Qt2 = roll_fixed_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, np.asarray(phi, float),
+                         np.asarray(theta, float))
+    U, S, _ = np.linalg.svd(Qt, full_matrices=False)
+    return np.linalg.svd((U / S) @ U.T @ Qt2, compute_uv=False)
