@@ -98,9 +98,11 @@ def _settled_rhombus(cfg):
 @pytest.mark.parametrize("axis", [1, 3, 5])        # fy, tau_x, tau_z: the rhombus's poorly conditioned components
 def test_rhombus_force_per_d_term_is_bounded_by_the_free_maps(axis):
     """docs/gyro_bands.md sec. 3: with the rolls fixed at +-pi/2 (rhombus), the paper's stage 2 needs 26-41x the
-    free map's force change per unit D term of fy, tau_x, tau_z; with ALLOC_S2_GAIN (default 2) at most 2x, in the
-    full allocation (Gauss-Newton steps included). The withheld part is reported and counted in the residual."""
-    for gain, check in ((0.0, lambda r: r > 10.0), (None, lambda r: r <= 2.0 * 1.02)):
+    free map's force change per unit D term of fy, tau_x, tau_z; with ALLOC_S2_GAIN (its default) at most that
+    multiple, in the full allocation (Gauss-Newton steps included). The withheld part is reported and counted in the residual."""
+    bound = default_cfg()[ts.CFG_S2_GAIN]
+    assert bound > 0.0                                  # the default is the bounded stage 2
+    for gain, check in ((0.0, lambda r: r > 10.0), (None, lambda r: r <= bound * 1.02)):
         cfg = default_cfg(SING_ENABLE=0, ALLOC_SR_ENABLE=0) if gain is None else \
             default_cfg(SING_ENABLE=0, ALLOC_SR_ENABLE=0, ALLOC_S2_GAIN=gain)
         m, w, phi, th = _settled_rhombus(cfg)
