@@ -117,7 +117,7 @@ def test_whitened_conditioning_bounds_every_component_ratio(n, seed):
 
 def test_conditioning_of_the_poses_of_docs_gyro_bands():
     """docs/gyro_bands.md sec. 6: 1/s_min at the hover rolls of each pose: normal sqrt(2) (the bounded stage 2 with
-    its default 2 is the paper's there), mid-transformation ~6, rhombus at the rolls +-pi/2 ~43."""
+    its default 1.5 is the paper's there), mid-transformation ~6, rhombus at the rolls +-pi/2 ~43."""
     from flightstack.analysis.d_term_path import fixed_roll_conditioning
     m = RobotModel(QUAD)
     out = {}

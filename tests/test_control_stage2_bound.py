@@ -75,7 +75,8 @@ def test_well_conditioned_directions_are_the_papers_increment():
     phi, theta = np.zeros(4), np.zeros(4)
     Qt, Qt2 = _maps(model, phi, theta)
     dw = np.array([0.3, -0.2, 0.5, 0.02, -0.03, 0.04])
-    np.testing.assert_allclose(al.conditioned_increment(Qt, Qt2, dw, 2.0), np.linalg.pinv(Qt2) @ dw, atol=1e-10)
+    gain = default_cfg()[ts.CFG_S2_GAIN]                # 1/s_min = sqrt(2) here: below the default bound
+    np.testing.assert_allclose(al.conditioned_increment(Qt, Qt2, dw, gain), np.linalg.pinv(Qt2) @ dw, atol=1e-10)
 
 
 def _rolled_forces(lam, theta):

@@ -357,9 +357,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "tau / kp only). The grasp is a closed chain: once it squeezes, the contacts and links give and the joints "
       "close further, so the bare offsets press with ~60 % of the plan (SITL, issue 13)."),
     # ---- issue 12 (cmp12): stage 2 with a bounded force change (beyond the paper), docs/gyro_bands.md sec. 6
-    P("ALLOC_S2_GAIN", 2.0, 0.0, 100.0, "", "Beyond the paper: stage 2 (eqs 62-69, rolls fixed) realises the D "
+    P("ALLOC_S2_GAIN", 1.5, 0.0, 100.0, "", "Beyond the paper: stage 2 (eqs 62-69, rolls fixed) realises the D "
       "terms w_des - w_tr with at most this many times the rotor-force change the free map of eq 49 (every gimbal "
       "angle free) needs for them; along wrench directions where the fixed-roll map would need more (poorly "
       "conditioned poses: mid-transformation, the rhombus) only that share is realised "
-      "(allocation.conditioned_increment). 0 = the paper's stage 2 (all of w_des)."),
+      "(allocation.conditioned_increment). 0 = the paper's stage 2 (all of w_des). 1.5: just above the sqrt 2 the "
+      "normal form needs, so there stage 2 stays the paper's; 2 left 3-11 % of the 1-3 Hz gyro excess "
+      "in transform (docs/gyro_bands.md sec. 6)."),
 )
