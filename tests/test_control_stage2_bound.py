@@ -100,7 +100,8 @@ def _settled_rhombus(cfg):
 def test_rhombus_force_per_d_term_is_bounded_by_the_free_maps(axis):
     """docs/gyro_bands.md sec. 3: with the rolls fixed at +-pi/2 (rhombus), the paper's stage 2 needs 26-41x the
     free map's force change per unit D term of fy, tau_x, tau_z; with ALLOC_S2_GAIN (its default) at most that
-    multiple, in the full allocation (Gauss-Newton steps included). The withheld part is reported and counted in the residual."""
+    multiple, in the full allocation (Gauss-Newton steps included). The withheld part is reported and counted in
+    the residual."""
     bound = default_cfg()[ts.CFG_S2_GAIN]
     assert bound > 0.0                                  # the default is the bounded stage 2
     for gain, check in ((0.0, lambda r: r > 10.0), (None, lambda r: r <= bound * 1.02)):

@@ -59,7 +59,7 @@ INFO_SING_OFFSET = 11  # roll offset applied to rotor N_r/2 (rad, signed)
 INFO_SR_EPS = 12       # eps_sr used by Alg. 1 (0 when not run)
 INFO_SR_GAP = 13       # ||lambda - lambda_tr||_inf after Alg. 1
 INFO_ITER_SING = 14    # Gauss-Newton steps of the fixed-roll re-solves (gimbal lock; eqs 87-89)
-INFO_RESIDUAL_REFINED = 15  # stage-2 ||w_2 - Q lambda|| before Alg. 1 and limits (w_2 = w_des unless CFG_S2_GAIN bounds it)
+INFO_RESIDUAL_REFINED = 15  # stage-2 ||w_2 - Q lambda|| before Alg. 1 and limits (w_2: see INFO_S2_WITHHELD)
 INFO_LOCKED = 16       # bitmask (as a float) of the gimbal-locked rotors whose rolls were fixed (bit i = rotor i)
 INFO_SING_ROTOR = 17   # index of the rotor the roll offset of eq 86 was applied to (-1: none could be)
 INFO_BOUND_UNMET = 18  # 1 when, with avoidance on, f'_min or tau'_min of the commanded rolls stays below its bound
