@@ -130,3 +130,27 @@ def test_bounded_stage2_keeps_the_command_continuous_at_w_des_equal_w_tr():
     np.testing.assert_allclose(lam, lam_tr, atol=1e-9)
     np.testing.assert_allclose(th2, th_tr, atol=1e-9)
     assert info[ts.INFO_S2_WITHHELD] == 0.0
+
+
+def test_a_wrench_the_free_map_cannot_make_is_withheld_not_amplified():
+    """Rotors on one line (rank-5 free map: no torque about the line): that component of dw is withheld, the rest
+    realised as the oracle does on the free map's range; the force stays bounded."""
+    n = 4
+    rng = np.random.default_rng(7)
+    x = np.linspace(-0.5, 0.5, n)
+    Qt = np.zeros((6, 3 * n))
+    for i in range(n):
+        p = np.array([x[i], 0.0, 0.0])
+        P = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+        Qt[:3, 3 * i:3 * i + 3] = np.eye(3)
+        Qt[3:, 3 * i:3 * i + 3] = P
+    B = np.zeros((3 * n, 2 * n))
+    for i in range(n):
+        a = rng.uniform(-1, 1)
+        B[3 * i:3 * i + 3, 2 * i:2 * i + 2] = np.array([[1, 0], [0, -np.sin(a)], [0, np.cos(a)]])
+    Qt2 = Qt @ B
+    dw = np.array([0.1, 0.2, 0.3, 0.05, 0.02, -0.03])          # tau_x = 0.05 about the rotors' line
+    dF = al.conditioned_increment(Qt, Qt2, dw, 1.5)
+    assert np.all(np.isfinite(dF))
+    assert (Qt2 @ dF)[3] == pytest.approx(0.0, abs=1e-9)       # the impossible torque is withheld
+    assert np.linalg.norm(dF) <= 1.5 * np.linalg.norm(np.linalg.pinv(Qt, rcond=1e-9) @ dw) * (1 + 1e-9)

@@ -263,9 +263,11 @@ def conditioned_increment(Qt, Qt2, dw, gain_max):
     if gain_max <= 0.0:
         return min_norm_solve(Qt2, dw)
     ev, U = symmetric_eigen(Qt @ Qt.T)
+    ev_max = max(np.max(ev), 1e-300)
     W = np.zeros((6, 6))
     for k in range(6):
-        g = 1.0 / np.sqrt(max(ev[k], 1e-300))
+        # a wrench direction the free map cannot produce (rotors in a line: rank 5) no fixed-roll force can: withheld
+        g = 1.0 / np.sqrt(ev[k]) if ev[k] > 1e-12 * ev_max else 0.0
         for r in range(6):
             for c in range(6):
                 W[r, c] += g * U[r, k] * U[c, k]
