@@ -369,4 +369,12 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "out of the observer, at most the whole modelled torque, so that torque is not compensated twice while the "
       "observer unlearns its copy (Controller.model_mass_moved); 0 = the observer unlearns it at its own rate.",
       False, "int"),
+    # ---- issue 12 (cmp12): stage 2 with a bounded force change (beyond the paper), docs/gyro_bands.md sec. 6
+    P("ALLOC_S2_GAIN", 1.5, 0.0, 100.0, "", "Beyond the paper: stage 2 (eqs 62-69, rolls fixed) realises the D "
+      "terms w_des - w_tr with at most this many times the rotor-force change the free map of eq 49 (every gimbal "
+      "angle free) needs for them; along wrench directions where the fixed-roll map would need more (poorly "
+      "conditioned poses: mid-transformation, the rhombus) only that share is realised "
+      "(allocation.conditioned_increment). 0 = the paper's stage 2 (all of w_des). 1.5: just above the sqrt 2 the "
+      "normal form needs, so there stage 2 stays the paper's; 2 left 3-11 % of the 1-3 Hz gyro excess "
+      "in transform (docs/gyro_bands.md sec. 6)."),
 )
