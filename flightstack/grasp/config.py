@@ -29,6 +29,7 @@ class ObserverConfig:
     kw_force: float    # 1/s, K_w(1:3) of eq 104 (Table 2: 5)
     kw_torque: float   # 1/s, K_w(4:6) of eq 104 (Table 2: 2.5)
     rate_hz: float     # observer update rate
+    vel_lpf_hz: float = 0.0  # Hz, first-order low-pass of the CoG velocity and rate fed to eq 103 (0 = none)
 
     @property
     def gains(self) -> np.ndarray:
@@ -38,4 +39,5 @@ class ObserverConfig:
     @classmethod
     def from_registry(cls, registry) -> "ObserverConfig":
         g = registry.get
-        return cls(kw_force=float(g("OBS_KW_F")), kw_torque=float(g("OBS_KW_T")), rate_hz=float(g("OBS_RATE_HZ")))
+        return cls(kw_force=float(g("OBS_KW_F")), kw_torque=float(g("OBS_KW_T")), rate_hz=float(g("OBS_RATE_HZ")),
+                   vel_lpf_hz=float(g("OBS_VEL_LPF_HZ")))

@@ -45,6 +45,17 @@ def _drive(R, w, gyro, weight: float) -> np.ndarray:
     return out
 
 
+def low_pass_step(prev, x, dt: float, cutoff_hz: float):
+    """One step of a first-order low-pass with the 3 dB cutoff `cutoff_hz`, exact for an input held over dt
+    (y += (1 - exp(-2 pi f dt)) (x - y)); the lab filters the CoG velocity and rate it feeds eq 103 this way
+    (OBS_VEL_LPF_HZ). prev None starts the filter at x; cutoff <= 0 passes x through."""
+    x = np.asarray(x, dtype=float)
+    if prev is None or cutoff_hz <= 0.0:
+        return x.copy()
+    a = 1.0 - np.exp(-2.0 * np.pi * float(cutoff_hz) * max(float(dt), 0.0))
+    return prev + a * (x - prev)
+
+
 def observer_update(integral, w_hat, drive_mean, P, P0, K, dt: float):
     """One step of eq 104: integral += (mean of J w - N over the step + w^_{k-1}) dt, then
     w^ = K_w (P - P0 - integral). Returns the new (integral, w_hat); pure (inputs are not modified)."""

@@ -377,4 +377,10 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "(allocation.conditioned_increment). 0 = the paper's stage 2 (all of w_des). 1.5: just above the sqrt 2 the "
       "normal form needs, so there stage 2 stays the paper's; 2 left 3-11 % of the 1-3 Hz gyro excess "
       "in transform (docs/gyro_bands.md sec. 6)."),
+    # ---- issue 13 (lead): the velocity the wrench observer's momentum is made of, filtered as the lab's stack does
+    P("OBS_VEL_LPF_HZ", 10.0, 0.0, 1000.0, "Hz", "Cutoff of the first-order low-pass applied to the CoG velocity "
+      "and rate that make the wrench observer's momentum P = M v (eqs 103-104): the lab's Dragon IMU plugin exports "
+      "a 10 Hz-cutoff filtered CoG velocity and omega for its observer (StateEstimation.yaml: imu sample 200, "
+      "cutoff 10). P enters eq 104 unfiltered through K_w, so the velocity's white noise (mocap, quantised servo "
+      "rates) reaches the force estimate at K_w m and Alg. 2's running maximum keeps its peaks. 0 = unfiltered."),
 )

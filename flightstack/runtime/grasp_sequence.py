@@ -28,7 +28,7 @@ import numpy as np
 from flightstack.grasp.config import GraspConfig, ObserverConfig
 from flightstack.grasp.esc_model import produced_module_thrust
 from flightstack.grasp.mass_estimation import MassEstimator
-from flightstack.grasp.observer import WrenchObserver
+from flightstack.grasp.observer import WrenchObserver, low_pass_step
 from flightstack.grasp.payload import GRASPED_OBJECT, remove_object, set_object_mass
 from flightstack.grasp.plan_kernel import GraspPlanner
 from flightstack.link.api import CommandResult
@@ -102,6 +102,8 @@ class GraspSequence:
         self._zero_f = np.zeros((desc.n_links, 3))
         self._obs_dt = 0.0
         self._lam: np.ndarray | None = None     # the rotors' thrust as the observer models it
+        self._v_obs: np.ndarray | None = None   # CoG velocity and rate as the observer sees them (OBS_VEL_LPF_HZ)
+        self._om_obs: np.ndarray | None = None
         self._fz_free: float | None = None      # w^_z averaged while free of the object (PRE_GRASP_AVG_S)
         self._offset_pre = 0.0
         self._now = 0.0
@@ -395,8 +397,9 @@ class GraspSequence:
         fans produce for the commanded one (flightstack.grasp.esc_model: the ESC driver's duty read on the bench
         tables interpolated in voltage) through the rotors' first-order lag (eq 12, the description's time
         constant; the lab feeds the bare command, whose tick-to-tick changes the rotors do not follow and the
-        observer would take for an external wrench), at OBS_RATE_HZ; Alg. 2 on its estimate while it runs (every
-        new maximum goes into the model)."""
+        observer would take for an external wrench), at OBS_RATE_HZ, with the CoG velocity and rate low-passed at
+        OBS_VEL_LPF_HZ as the lab's observer has them; Alg. 2 on its estimate while it runs (every new maximum goes
+        into the model)."""
         if out is None or cog is None:
             return
         tc = float(self.desc.rotor.time_constant)
@@ -405,11 +408,14 @@ class GraspSequence:
             self._lam = produced
         else:
             self._lam += (produced - self._lam) * (dt / (tc + dt) if tc > 0 else 1.0)
+        fc = self.obs_cfg.vel_lpf_hz
+        self._v_obs = low_pass_step(self._v_obs, cog.velocity, dt, fc)
+        self._om_obs = low_pass_step(self._om_obs, cog.omega, dt, fc)
         self._obs_dt += dt
         if self._obs_dt + 1e-9 < 1.0 / self.obs_cfg.rate_hz:
             return
         step_dt, self._obs_dt = self._obs_dt, 0.0
-        w_hat = self.observer.update(step_dt, model.mass, model.inertia, cog.velocity, cog.omega, cog.R,
+        w_hat = self.observer.update(step_dt, model.mass, model.inertia, self._v_obs, self._om_obs, cog.R,
                                      model.wrench(self._lam))
         if self.step_name in ("idle", "open"):    # free of the object: the pre-grasp offset of eq 105
             k = min(1.0, step_dt / PRE_GRASP_AVG_S)
