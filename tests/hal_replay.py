@@ -33,6 +33,8 @@ def record_flight() -> dict:
     # the digests still prove the HAL boundary changes no bit
     registry.set("ATT_JOINT_FF", 0)
     registry.set("ATT_COG_TRACK", 0)
+    # likewise stage 2's bounded force change (issue 12, cmp12; 0 = the paper's stage 2, which the fixture flew)
+    registry.set("ALLOC_S2_GAIN", 0.0)
     s = InProcessSitl(load_description(), registry, seed=SEED)
     commands, truth = hashlib.sha256(), hashlib.sha256()
     n = [0]

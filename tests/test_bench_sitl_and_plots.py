@@ -20,7 +20,8 @@ def test_bench_sitl_json_contract(capsys):
     assert abs(out["bridge_step_us"] - 1e3 / out["physics_rtf"]) <= 0.01 * out["bridge_step_us"]
     assert abs(out["bridge_vs_mj_step"] - out["bridge_step_us"] / out["mj_step_us_air"]) \
         <= 0.01 * out["bridge_vs_mj_step"]
-    assert out["bridge_vs_mj_step"] > 1.0  # the bridge steps MuJoCo and does more
+    # that the bridge costs more than its bare steps is checked on CPU time only: the wall-time ratio divides two
+    # blocks measured at different moments, and under load (CI, other processes) it was measured 0.89
     assert len(out["bridge_vs_mj_step_cpu_runs"]) == 1 and out["bridge_vs_mj_step_cpu_runs"][0] > 1.0  # CPU time
     # the JSBSim backend's in-air run, referenced to the same bare MuJoCo step (issue 18)
     assert out["jsbsim_physics_rtf"] > 0 and out["jsbsim_bridge_vs_mj_step_runs"] == [out["jsbsim_bridge_vs_mj_step"]]
