@@ -29,7 +29,7 @@ bytecode: $(STAMP) $(DIALECT)
 	$(PY) -m compileall -q params flightstack hal sim_bridge tools > /dev/null
 
 test: bytecode
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=30
 
 # ruff (pinned in the test extra; rules in pyproject.toml): pyflakes, pycodestyle errors, import order, docstrings
 lint: $(STAMP)
