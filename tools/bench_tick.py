@@ -5,7 +5,8 @@ Vehicle on loopback TCP, one thread) takes off, settles for a second, then times
 Vehicle.tick, Vehicle.between, and each stage of the tick (wall time per call, p50 and mean in us, the stage's
 share of the tick's p50). Stages nest: failsafes.check runs inside commander.update. As in `dragon sitl`, the
 vehicle accumulates a scenario driver's sync window while timed (its per-tick instrumentation, stage
-vehicle.truth_errors, is flight-process work of every SITL hover; no marker is sent). Outside the tick:
+vehicle.sync_window: the control and truth errors, roll rates and gyro samples, is flight-process work of every
+SITL hover; no marker is sent; before it was named vehicle.truth_errors and held the truth part only). Outside the tick:
 `next_frame` (hal.next_frame: the frame's framing and decoding, the bytes already there, no wait) and
 `between`; `period_us_p50` is the three p50s summed, the flight process's work per period but for the
 lockstep hand-off itself. In-process the simulator's
@@ -24,7 +25,7 @@ STAGES = (("estimator", "step", "estimator.step"), ("controller", "update_model"
           ("commander", "update", "commander.update"), ("failsafes", "check", "failsafes.check"),
           ("grasp", "step", "grasp.step"), ("controller", "step", "controller.step"),
           ("grasp", "observe", "grasp.observe"), ("hal", "write", "hal.write"),
-          ("", "_truth_errors", "vehicle.truth_errors"))
+          ("", "_sync_window", "vehicle.sync_window"))
 
 
 def _timed(samples: list, f):

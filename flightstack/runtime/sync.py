@@ -68,31 +68,30 @@ N_Q_MAX = DATA_LEN - W_Q
 
 # the slots the ticks accumulate into (the others are set at the marker by the vehicle)
 ACCUMULATED = tuple(range(W_TICKS, W_GT_TILT_MAX + 1)) + tuple(range(W_SATURATED, W_PHI_TICKS + 1))
+_ACCUMULATED_INDEX = np.array(ACCUMULATED)
 
 
 class WindowStats:
-    """Accumulates the per-tick errors of one sync window. The ticks add into a list of Python floats (numpy
-    scalar indexing cost several times the arithmetic, every tick); `data` folds them into the window's array
-    (the marker's layout), whose other slots the vehicle fills at the marker. The same float64 operations in
-    the same order, so the same sums."""
+    """Accumulates the per-tick errors of one sync window into `acc` (the marker's layout); `data` folds the
+    accumulated slots into the window's array, whose other slots the vehicle fills at the marker. The vehicle's
+    tick adds with one compiled kernel (runtime/sync_kernel.py: window_tick); the methods below are the same
+    float64 operations in the same order, so the same sums."""
 
     def __init__(self) -> None:
         self._data = np.zeros(DATA_LEN)
-        self._acc = [0.0] * DATA_LEN
+        self.acc = np.zeros(DATA_LEN)
         self.gyro = np.zeros((GYRO_MAX, 3))
         self.n_gyro = 0
 
     @property
     def data(self) -> np.ndarray:
         """The window in the marker's layout (the accumulated slots as of now)."""
-        d, acc = self._data, self._acc
-        for k in ACCUMULATED:
-            d[k] = acc[k]
-        return d
+        self._data[_ACCUMULATED_INDEX] = self.acc[_ACCUMULATED_INDEX]
+        return self._data
 
     def reset(self) -> None:
         self._data[:] = 0.0
-        self._acc = [0.0] * DATA_LEN
+        self.acc[:] = 0.0
         self.n_gyro = 0
 
     def add_gyro(self, gyro) -> None:
@@ -105,12 +104,12 @@ class WindowStats:
         """The measured gimbal roll rates of one tick (servo states)."""
         n = len(phi_rate)
         if n:
-            d = self._acc
+            d = self.acc
             d[W_PHI_RATE2] += float(np.dot(phi_rate, phi_rate)) / n
             d[W_PHI_TICKS] += 1.0
 
     def add_control(self, errors, saturated: bool) -> None:
-        d = self._acc
+        d = self.acc
         d[W_TICKS] += 1.0
         errors = _floats(errors)
         for k in range(3):
@@ -128,7 +127,7 @@ class WindowStats:
             d[W_SATURATED] += 1.0
 
     def add_truth(self, e_pos, e_att, tilt: float) -> None:
-        d = self._acc
+        d = self.acc
         d[W_GT_TICKS] += 1.0
         e_pos, e_att = _floats(e_pos), _floats(e_att)
         for k in range(3):
@@ -148,7 +147,7 @@ class WindowStats:
 
     def add_truth_height(self, z: float, vz: float) -> None:
         """True CoG height and vertical velocity of one tick (impact speed and touchdown of the fault reports)."""
-        d = self._acc
+        d = self.acc
         z, vz = float(z), float(vz)
         if vz < d[W_GT_VZ_MIN]:
             d[W_GT_VZ_MIN] = vz

@@ -25,7 +25,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightstack.control.controller import Controller
-from flightstack.control.pose_control import attitude_error
 from flightstack.control.two_stage import controllability_bound_text
 from flightstack.estimation import RootStateEstimator
 from flightstack.link import GcsLink, VehicleTelemetry
@@ -54,13 +53,14 @@ from .sync import (
     W_TARGET,
     SyncPoint,
     SyncTransport,
-    truth_rotation,
 )
+from .sync_kernel import truth_rotation_kernel, window_tick
 
 PERF_TEXT_INTERVAL_S = 10.0     # at most one "PERF:" warning per this much loop time
 POLL_TIMEOUT_S = 2e-4           # real-time pacer: how long one non-blocking frame poll may wait
 LINK_SERVICE_HZ = 100.0         # the GCS link is serviced every tick up to this rate, every k-th tick above it
 HAL_HEALTH_HZ = 10.0            # how often the HAL's device health is read (a new fault: one STATUSTEXT)
+_ZERO3, _EYE3 = np.zeros(3), np.eye(3)   # window_tick's arguments when a tick has none
 
 
 @dataclass
@@ -168,6 +168,9 @@ class Vehicle:
         cs = ctl.cog_state(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
         ctl.step(cs, Targets.hold(cs.position), self.period, integrate=True)
         ctl.controllability()
+        window_tick(np.zeros(len(self.sync.window.acc)) if self.sync else np.zeros(64), np.zeros(6), False,
+                    0.0, 0, True, truth_rotation_kernel(np.array([1.0, 0, 0, 0])) @ np.eye(3), np.zeros(3),
+                    np.eye(3), np.zeros(3), np.zeros(3))
         est = RootStateEstimator(self.desc)
         g = np.array([0.0, 0.0, self.desc.gravity])
         imu = [ImuSample(0.005 * k, np.zeros(3), g) for k in range(1, 4)]
@@ -244,15 +247,7 @@ class Vehicle:
             except ValueError:         # refused again: nothing goes out this tick (counted), the loop goes on
                 self.output_errors += 1
         if self.sync is not None:
-            window = self.sync.window
-            window.add_control(out.errors, out.saturated)
-            for sample in frame.imu:
-                window.add_gyro(sample.gyro)
-            if rates is not None:
-                window.add_roll_rates(rates[1])
-            gt = frame.ground_truth
-            if gt is not None and frames:
-                self._truth_errors(gt, sp.targets)
+            self._sync_window(frame, bool(frames), out, rates, sp.targets)
 
     def _observe_thrust(self, cog) -> None:
         """The failsafe's thrust-loss monitor gets the last command and the measured motion; a module it found
@@ -266,13 +261,22 @@ class Vehicle:
             self._effectiveness = effectiveness
             self.controller.set_module_effectiveness(fs.effectiveness)
 
-    def _truth_errors(self, gt, targets) -> None:
-        R_true = truth_rotation(gt.root_quaternion) @ self.commander.body_R.T
-        e_pos = targets.position - gt.cog_position
-        e_att = attitude_error(R_true, targets.R)
-        tilt = math.acos(max(-1.0, min(1.0, float(R_true[2, 2]))))
-        self.sync.window.add_truth(e_pos, e_att, tilt)
-        self.sync.window.add_truth_height(float(gt.cog_position[2]), float(gt.cog_velocity[2]))
+    def _sync_window(self, frame, new_frame: bool, out, rates, targets) -> None:
+        """The scenario driver's window (SITL instrumentation): this tick's control errors, gimbal roll rates,
+        gyro samples and, on a new frame with ground truth, the errors against the truth; one kernel
+        (runtime/sync_kernel.py) but for R_true = R(q_truth) R_body^T, numpy's product (see there)."""
+        window = self.sync.window
+        for sample in frame.imu:
+            window.add_gyro(sample.gyro)
+        phi_dot, n_phi = (float(np.dot(rates[1], rates[1])), len(rates[1])) if rates is not None else (0.0, 0)
+        gt = frame.ground_truth
+        if gt is not None and new_frame:
+            R_true = truth_rotation_kernel(gt.root_quaternion) @ self.commander.body_R.T
+            window_tick(window.acc, out.errors, out.saturated, phi_dot, n_phi, True, R_true, targets.position,
+                        targets.R, gt.cog_position, gt.cog_velocity)
+        else:
+            window_tick(window.acc, out.errors, out.saturated, phi_dot, n_phi, False, _EYE3, _ZERO3, _EYE3, _ZERO3,
+                        _ZERO3)
 
     # ------------------------------------------------------------------ between ticks
     def fill_telemetry(self) -> None:
