@@ -31,19 +31,24 @@ class ImuDriver:
     def decode(self, msg) -> ImuSample:
         """SensorError (state unchanged) for another instance, missing accel/gyro fields, non-finite or
         out-of-range values, or a stamp not newer than the previous one."""
-        if msg.id != self.imu_id:
-            raise SensorError(f"HIGHRES_IMU: instance id {msg.id}; this driver reads id {self.imu_id}")
-        if msg.fields_updated & HIGHRES_IMU_ACCEL_GYRO != HIGHRES_IMU_ACCEL_GYRO:
-            raise SensorError(f"HIGHRES_IMU: fields_updated 0x{msg.fields_updated:x} lacks accel and gyro (0x3f)")
-        gx, gy, gz = float(msg.xgyro), float(msg.ygyro), float(msg.zgyro)
-        ax, ay, az = float(msg.xacc), float(msg.yacc), float(msg.zacc)
+        return self.decode_fields(msg.time_usec, msg.xacc, msg.yacc, msg.zacc, msg.xgyro, msg.ygyro, msg.zgyro,
+                                  msg.fields_updated, msg.id)
+
+    def decode_fields(self, time_usec, xacc, yacc, zacc, xgyro, ygyro, zgyro, fields_updated, imu_id) -> ImuSample:
+        """`decode` on the message's fields (the SITL link's fast path passes them straight from the wire)."""
+        if imu_id != self.imu_id:
+            raise SensorError(f"HIGHRES_IMU: instance id {imu_id}; this driver reads id {self.imu_id}")
+        if fields_updated & HIGHRES_IMU_ACCEL_GYRO != HIGHRES_IMU_ACCEL_GYRO:
+            raise SensorError(f"HIGHRES_IMU: fields_updated 0x{fields_updated:x} lacks accel and gyro (0x3f)")
+        gx, gy, gz = float(xgyro), float(ygyro), float(zgyro)
+        ax, ay, az = float(xacc), float(yacc), float(zacc)
         gr, ar = self.gyro_range, self.accel_range
         # plain floats: a few numpy calls would cost more than the whole decode. A NaN fails every
         # comparison, so this one test accepts exactly the finite, in-range samples; `_refuse` says why not.
         if not (-gr <= gx <= gr and -gr <= gy <= gr and -gr <= gz <= gr and -ar <= ax <= ar and -ar <= ay <= ar
                 and -ar <= az <= ar):
             self._refuse((gx, gy, gz), (ax, ay, az))
-        t = msg.time_usec * 1e-6
+        t = time_usec * 1e-6
         if t <= self.last_t:
             raise SensorError(f"HIGHRES_IMU: stamp {t:.6f} s is not newer than the previous {self.last_t:.6f} s")
         self.last_t = t

@@ -114,20 +114,26 @@ class MocapDriver:
         than the previous sample's."""
         kind = msg.get_type()
         if kind == "ODOMETRY":
-            if msg.frame_id not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD) or msg.child_frame_id != MAV_FRAME_BODY_FRD:
-                raise SensorError(f"ODOMETRY: frame_id {msg.frame_id}, child_frame_id {msg.child_frame_id}; allowed: "
-                                  f"frame_id {MAV_FRAME_LOCAL_NED} or {MAV_FRAME_LOCAL_FRD}, child {MAV_FRAME_BODY_FRD}")
-            if msg.quality < 0:
-                raise SensorError(f"ODOMETRY: quality {msg.quality} (tracking failed)")
-            p_ned = (msg.x, msg.y, msg.z)
-        elif kind == "ATT_POS_MOCAP":
-            p_ned = (msg.x, msg.y, msg.z)
-        else:
-            raise SensorError(f"MocapDriver: cannot decode {kind}")
-        t = msg.time_usec * 1e-6
+            return self.decode_odometry(msg.time_usec, msg.frame_id, msg.child_frame_id, msg.quality,
+                                        (msg.x, msg.y, msg.z), msg.q)
+        if kind == "ATT_POS_MOCAP":
+            return self._decode_pose(kind, msg.time_usec, (msg.x, msg.y, msg.z), msg.q)
+        raise SensorError(f"MocapDriver: cannot decode {kind}")
+
+    def decode_odometry(self, time_usec, frame_id, child_frame_id, quality, p_ned, q) -> MocapSample:
+        """`decode` of an ODOMETRY on its fields (the SITL link's fast path passes them straight from the wire)."""
+        if frame_id not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_FRD) or child_frame_id != MAV_FRAME_BODY_FRD:
+            raise SensorError(f"ODOMETRY: frame_id {frame_id}, child_frame_id {child_frame_id}; allowed: "
+                              f"frame_id {MAV_FRAME_LOCAL_NED} or {MAV_FRAME_LOCAL_FRD}, child {MAV_FRAME_BODY_FRD}")
+        if quality < 0:
+            raise SensorError(f"ODOMETRY: quality {quality} (tracking failed)")
+        return self._decode_pose("ODOMETRY", time_usec, p_ned, q)
+
+    def _decode_pose(self, kind: str, time_usec, p_ned, q) -> MocapSample:
+        t = time_usec * 1e-6
         if self._last is not None and t <= self._last[0]:
             raise SensorError(f"{kind}: stamp {t:.6f} s is not newer than the previous {self._last[0]:.6f} s")
-        pose = pose_floats(p_ned, msg.q, kind)
+        pose = pose_floats(p_ned, q, kind)
         self._record(t, pose)
         return MocapSample(t, np.array(pose[:3]), np.array(pose[3:]))
 

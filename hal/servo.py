@@ -124,19 +124,24 @@ class ServoDriver:
     def decode_state(self, msg) -> ServoStates:
         """DRAGON_SERVO_STATE -> ServoStates (angles rad, torque N m). SensorError on a wrong servo count or
         non-finite values."""
-        if msg.n_servo != self.n_servo:
-            raise SensorError(f"DRAGON_SERVO_STATE: n_servo {msg.n_servo}; allowed: {self.n_servo}")
+        return self.decode_state_fields(msg.time_usec, msg.n_servo, msg.position, msg.velocity, msg.load, msg.error)
+
+    def decode_state_fields(self, time_usec, n_servo, position, velocity, load, error) -> ServoStates:
+        """`decode_state` on the message's fields (sequences for the arrays; the SITL link's fast path passes
+        them straight from the wire)."""
+        if n_servo != self.n_servo:
+            raise SensorError(f"DRAGON_SERVO_STATE: n_servo {n_servo}; allowed: {self.n_servo}")
         n = self.n_servo
-        vel = msg.velocity[:n]
+        vel = velocity[:n]
         if not all(map(math.isfinite, vel)):
             raise SensorError(f"DRAGON_SERVO_STATE: non-finite velocity {[float(v) for v in vel]}")
         # one conversion and two in-place operations for all three: (counts - zero) * scale, velocity (- 0, * 1:
         # unchanged), load * torque_scale; the three are views of the sample's own buffer
-        values = np.array([*msg.position[:n], *vel, *msg.load[:n]], dtype=float)
+        values = np.array([*position[:n], *vel, *load[:n]], dtype=float)
         values -= self._state_offset
         values *= self._state_scale
         angle, velocity, torque = values[:n], values[n:2 * n], values[2 * n:]
-        return ServoStates(msg.time_usec * 1e-6, angle, velocity, torque, np.array(msg.error[:n], dtype=np.uint8))
+        return ServoStates(time_usec * 1e-6, angle, velocity, torque, np.array(error[:n], dtype=np.uint8))
 
 
 @njit(cache=True)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from params.mavlink import dragon as mavlink
-from params.mavlink.wire import Packer, StreamDecoder
+from params.mavlink.wire import Packer
 from params.robot_description import RobotDescription, load_description
 
 from .battery import BatteryDriver
@@ -29,6 +29,7 @@ from .interface import ActuatorSetpoint, DeviceHealth, HalDisconnected, HalTimeo
 from .mavlink_framing import FramingStats
 from .mocap import MocapDriver, decode_object_pose, pose_floats
 from .servo import ServoDriver
+from .sitl_wire import FastStreamDecoder, field_positions
 from .types import GroundTruth, SensorError, SensorFrame
 
 SYSID, COMPID = 1, 1
@@ -79,7 +80,7 @@ class SitlTransport:
         self.stats = LinkStats()
         self._sock: socket.socket | None = None
         self._packer = Packer(SYSID, COMPID)  # our packets, one running sequence number (as pymavlink's)
-        self._decoder = StreamDecoder(self.stats)
+        self._decoder = FastStreamDecoder(self.stats)   # the frame's messages as wire tuples (hal/sitl_wire.py)
         self._pending: deque = deque()
         self._last_seq: int | None = None
         self._servos = None
@@ -98,6 +99,7 @@ class SitlTransport:
             M.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH: self._on_ground_truth,
             M.MAVLINK_MSG_ID_STATUSTEXT: self._on_statustext,
         }
+        self._fast_handlers = self._tuple_handlers()
         # lockstep: how long to poll for the bridge's next frame before blocking. A vCPU that halts while its
         # process blocks comes back with cold caches (this machine: ~40 % more work per frame), and the bridge
         # answers within ~0.5 ms; 0 = always block (the default; the runtime sets it for lockstep)
@@ -192,16 +194,23 @@ class SitlTransport:
         next call. Raises SitlTimeout (partial data kept) or SitlDisconnected."""
         deadline = time.monotonic() + timeout
         pending, handlers = self._pending, self._handlers
+        fast = self._fast_handlers
         while True:
             while pending:
                 msg = pending.popleft()
-                msg_id = msg.get_msgId()  # not msg.id: HIGHRES_IMU has a field named id
-                if msg_id == SIM_FRAME_ID:
-                    return self._finish_frame(msg)
-                handler = handlers.get(msg_id)
-                if handler is None:
-                    self.stats.ignored += 1
-                    continue
+                if msg.__class__ is tuple:     # (msg_id, wire tuple) of the frame's fixed set (hal/sitl_wire.py)
+                    msg_id, msg = msg
+                    if msg_id == SIM_FRAME_ID:
+                        return self._finish_frame_fields(*self._frame_fields(msg))
+                    handler = fast[msg_id]
+                else:
+                    msg_id = msg.get_msgId()  # not msg.id: HIGHRES_IMU has a field named id
+                    if msg_id == SIM_FRAME_ID:
+                        return self._finish_frame(msg)
+                    handler = handlers.get(msg_id)
+                    if handler is None:
+                        self.stats.ignored += 1
+                        continue
                 try:
                     handler(msg)
                 except (SensorError, ValueError, TypeError, IndexError) as e:
@@ -326,18 +335,55 @@ class SitlTransport:
         self._frame_rejected = 0
 
     def _finish_frame(self, msg) -> SensorFrame:
-        seq = msg.frame_seq
+        return self._finish_frame_fields(msg.time_usec, msg.frame_seq, msg.period_us, msg.lockstep)
+
+    def _finish_frame_fields(self, time_usec, seq, period_us, lockstep) -> SensorFrame:
         if self._last_seq is not None and seq > self._last_seq + 1:
             self.stats.frames_skipped += seq - self._last_seq - 1
         self._last_seq = seq
         self.stats.frames += 1
-        frame = SensorFrame(msg.time_usec * 1e-6, seq, msg.period_us * 1e-6, bool(msg.lockstep),
+        frame = SensorFrame(time_usec * 1e-6, seq, period_us * 1e-6, bool(lockstep),
                             self._frame_imu, self._frame_mocap, self._servos, self._battery,
                             dict(self._objects), self._frame_gt, self._frame_rejected)
         self._new_frame()
         self._frame_t = frame.t
         self._delivered = frame
         return frame
+
+    def _tuple_handlers(self) -> dict:
+        """msg_id -> handler of the message's unpacked wire tuple (the same drivers as `_handlers`, given the
+        fields at their wire positions, `field_positions`)."""
+        from operator import itemgetter
+        M = mavlink
+        f = field_positions(M.MAVLINK_MSG_ID_HIGHRES_IMU)
+        imu_fields = itemgetter(*(f[k] for k in ("time_usec", "xacc", "yacc", "zacc", "xgyro", "ygyro", "zgyro",
+                                                 "fields_updated", "id")))
+        f = field_positions(M.MAVLINK_MSG_ID_ODOMETRY)
+        odo_fields = itemgetter(*(f[k] for k in ("time_usec", "frame_id", "child_frame_id", "quality")))
+        odo_p, odo_q = itemgetter(f["x"], f["y"], f["z"]), f["q"]
+        f = field_positions(M.MAVLINK_MSG_ID_DRAGON_SERVO_STATE)
+        servo_fields = itemgetter(*(f[k] for k in ("time_usec", "n_servo", "position", "velocity", "load", "error")))
+        f = field_positions(M.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH)
+        gt_fields = itemgetter(*(f[k] for k in ("time_usec", "root_position", "root_q", "cog_position",
+                                                "cog_velocity", "root_rates")))
+        f = field_positions(SIM_FRAME_ID)
+        self._frame_fields = itemgetter(*(f[k] for k in ("time_usec", "frame_seq", "period_us", "lockstep")))
+        imu, mocap, servo = self.imu, self.mocap, self.servo
+
+        def on_imu(t) -> None:
+            self._frame_imu.append(imu.decode_fields(*imu_fields(t)))
+
+        def on_odometry(t) -> None:
+            self._frame_mocap.append(mocap.decode_odometry(*odo_fields(t), odo_p(t), t[odo_q]))
+
+        def on_servo(t) -> None:
+            self._servos = servo.decode_state_fields(*servo_fields(t))
+
+        def on_ground_truth(t) -> None:
+            self._frame_gt = ground_truth_from_fields(*gt_fields(t))
+
+        return {M.MAVLINK_MSG_ID_HIGHRES_IMU: on_imu, M.MAVLINK_MSG_ID_ODOMETRY: on_odometry,
+                M.MAVLINK_MSG_ID_DRAGON_SERVO_STATE: on_servo, M.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH: on_ground_truth}
 
     def _on_imu(self, msg) -> None:
         self._frame_imu.append(self.imu.decode(msg))
@@ -367,15 +413,20 @@ class SitlTransport:
 
 def decode_ground_truth(msg) -> GroundTruth:
     """DRAGON_GROUND_TRUTH (NED/FRD) -> GroundTruth (ENU/FLU)."""
-    pose = pose_floats(msg.root_position, msg.root_q, "DRAGON_GROUND_TRUTH")
-    cog, vel, rates = msg.cog_position, msg.cog_velocity, msg.root_rates
+    return ground_truth_from_fields(msg.time_usec, msg.root_position, msg.root_q, msg.cog_position, msg.cog_velocity,
+                                    msg.root_rates)
+
+
+def ground_truth_from_fields(time_usec, root_position, root_q, cog, vel, rates) -> GroundTruth:
+    """`decode_ground_truth` on the message's fields (sequences for the arrays; the fast path's way)."""
+    pose = pose_floats(root_position, root_q, "DRAGON_GROUND_TRUTH")
     if len(cog) != 3 or len(vel) != 3 or len(rates) != 3 or not all(map(math.isfinite, (*cog, *vel, *rates))):
         raise SensorError("DRAGON_GROUND_TRUTH: non-finite CoG position, velocity or rates")
     # params.frames' conversions written out on floats (the tests compare): NED -> ENU (y, x, -z) for the CoG
     # position and velocity, FRD -> FLU (x, -y, -z) for the rates; one array, the five fields views of it
     v = np.array(pose + (float(cog[1]), float(cog[0]), -float(cog[2]), float(vel[1]), float(vel[0]), -float(vel[2]),
                          float(rates[0]), -float(rates[1]), -float(rates[2])))
-    return GroundTruth(msg.time_usec * 1e-6, v[0:3], v[3:7], v[7:10], v[10:13], v[13:16])
+    return GroundTruth(time_usec * 1e-6, v[0:3], v[3:7], v[7:10], v[10:13], v[13:16])
 
 
 def _floats(values) -> list[float]:

@@ -52,7 +52,7 @@ def truth_rotation_kernel(q):
 
 @njit(cache=True)
 def window_tick(acc, errors, saturated, phi_dot, n_phi, truth, R_true, target_pos, R_des, gt_pos, gt_vel):
-    """One tick into the window's accumulator `acc` (the marker layout of runtime/sync.py):
+    """One tick into the window's accumulator `acc` (the marker layout of runtime/sync.py).
 
     add_control(errors, saturated); add_roll_rates of n_phi roll rates whose np.dot with themselves is phi_dot
     (nothing when n_phi is 0; the dot stays numpy's: OpenBLAS sums 16 and more in SIMD lanes); and, when `truth`,
