@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from params.robot_description import Esc, RobotDescription
 
@@ -57,6 +58,7 @@ class EscDriver:
         self._idle = np.full(self.n_fans, self.esc.duty_idle)
         # per reference: (leading coefficient, the others from high to low degree, max thrust per fan)
         self._maps = [(r.poly[-1], tuple(reversed(r.poly[:-1])), r.max_thrust) for r in self.esc.references]
+        self._kernel_maps = [(float(lead), np.array(rest, dtype=float), float(mt)) for lead, rest, mt in self._maps]
         self._last_voltage: object = None  # the last valid voltage and its reference_for result
         self._last_reference = (0, 1.0)
 
@@ -86,6 +88,21 @@ class EscDriver:
         Raises ValueError (and computes nothing) for a wrong length or a non-finite thrust or voltage.
         Same values as `duty_from_fan_thrust` on the repeated, voltage-scaled module thrusts (the tests compare)."""
         return np.array(self.duty_list(thrust_per_module, voltage, armed, on_ground))
+
+    def duty_into(self, out: np.ndarray, thrust_per_module, voltage: float | None, armed: bool,
+                  on_ground: bool) -> None:
+        """`duty_from_thrust` written into `out` (n_fans floats) by one kernel, the operations of `duty_list`
+        (the SITL write's path; tests/test_sitl_command.py compares). Bad input raises `duty_list`'s error."""
+        lam = np.asarray(thrust_per_module, dtype=float)
+        try:
+            i, v = self.reference_for(voltage)
+        except ValueError:
+            i = None
+        if lam.shape != (self.n_modules,) or i is None or not _duty_kernel(
+                lam, armed, on_ground, v / self.fans_per_module, *self._kernel_maps[i], self.esc.duty_min,
+                self.esc.duty_max, self.fans_per_module, self.esc.duty_idle, out):
+            self.duty_list(thrust_per_module, voltage, armed, on_ground)   # raises, checks in their order
+            raise AssertionError("EscDriver.duty_into: the kernel refused what duty_list accepts")
 
     def duty_list(self, thrust_per_module, voltage: float | None, armed: bool, on_ground: bool) -> list[float]:
         """`duty_from_thrust` as a list of Python floats (what the wire packer takes; the SITL write's path)."""
@@ -118,3 +135,32 @@ class EscDriver:
             d = d if d >= lo else lo
             duty += [d if d <= hi else hi] * k  # every fan of a module gets the module's duty
         return duty
+
+
+@njit(cache=True)
+def _duty_kernel(thrust, armed, on_ground, scale, lead, rest, max_thrust, lo, hi, k, idle, out) -> bool:
+    """EscDriver.duty_list's arithmetic into `out` (zeros disarmed, idle on the ground, else each module's duty
+    on its k fans): the same float operations in the same order (np.clip's max/min as a >= b ? a : b). False
+    (out untouched) if a thrust is not finite, checked first as duty_list does."""
+    for t in thrust:
+        if not math.isfinite(t):
+            return False
+    if not armed:
+        out[:] = 0.0
+        return True
+    if on_ground:
+        out[:] = idle
+        return True
+    for m in range(thrust.shape[0]):
+        f = thrust[m] * scale
+        f = f if f >= 0.0 else 0.0
+        x = 0.1 * (f if f <= max_thrust else max_thrust)
+        pwm = lead
+        for c in rest:
+            pwm = pwm * x + c
+        d = pwm * 0.01
+        d = d if d >= lo else lo
+        d = d if d <= hi else hi
+        for j in range(k):
+            out[m * k + j] = d
+    return True

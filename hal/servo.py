@@ -95,6 +95,10 @@ class ServoDriver:
         self._convert(q, phi, theta)
         return self._counts.tolist()
 
+    def convert(self, q, phi, theta) -> None:
+        """`counts_from_angles` into the driver's own count buffer `_counts` (the SITL write packs from there)."""
+        self._convert(q, phi, theta)
+
     def _convert(self, q, phi, theta) -> None:
         q, phi, theta = self._checked(q, phi, theta)
         if not _counts_kernel(q, phi, theta, self.lower, self.upper, self.count_zero, self.count_scale,

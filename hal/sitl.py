@@ -29,6 +29,7 @@ from .interface import ActuatorSetpoint, DeviceHealth, HalDisconnected, HalTimeo
 from .mavlink_framing import FramingStats
 from .mocap import MocapDriver, decode_object_pose, pose_floats
 from .servo import ServoDriver
+from .sitl_command import PACKET_MAX, pack_actuator_command
 from .sitl_wire import FastStreamDecoder, field_positions
 from .types import GroundTruth, SensorError, SensorFrame
 
@@ -76,6 +77,12 @@ class SitlTransport:
         self.esc = EscDriver(desc)
         self.battery = BatteryDriver(desc)
         self.esc_duty = np.zeros(self.esc.n_fans)   # the duties of the last write (telemetry)
+        self._duty = np.zeros(self.esc.n_fans)      # write's duty kernel output
+        self._command_buf = np.zeros(PACKET_MAX, dtype=np.uint8)   # write's packet (hal/sitl_command.py)
+        self._command_view = memoryview(self._command_buf)
+        # compile (or load from the cache) write's kernels now, not in the first control tick
+        self.esc.duty_into(self._duty, np.zeros(self.esc.n_modules), None, True, False)
+        pack_actuator_command(self._command_buf, 0, SYSID, COMPID, 0, 0, 0, False, self._duty, self.servo._counts)
         self._delivered: SensorFrame | None = None  # the last frame next_frame returned: write answers it
         self.stats = LinkStats()
         self._sock: socket.socket | None = None
@@ -261,15 +268,29 @@ class SitlTransport:
         if frame is None:
             raise SitlDisconnected("no frame delivered yet: nothing to answer")
         battery = frame.battery
-        duty = self.esc.duty_list(sp.thrust, battery.voltage if battery is not None else None, sp.armed, sp.on_ground)
-        counts = self.servo.counts_list(sp.joints, sp.gimbal_roll, sp.gimbal_pitch)
-        mask = self.servo.torque_enable_mask(sp.torque_joints, sp.torque_gimbals) \
-            if not (sp.torque_joints and sp.torque_gimbals) else self.servo.all_enabled_mask
-        if len(duty) > MAX_ESC or len(counts) > MAX_SERVO:
-            raise ValueError(f"write: {len(duty)} ESC / {len(counts)} servo outputs; allowed: "
+        duty, servo = self._duty, self.servo
+        # the drivers' kernels: duties into self._duty, counts into servo._counts (ValueError on a bad set)
+        self.esc.duty_into(duty, sp.thrust, battery.voltage if battery is not None else None, sp.armed, sp.on_ground)
+        servo.convert(sp.joints, sp.gimbal_roll, sp.gimbal_pitch)
+        mask = servo.torque_enable_mask(sp.torque_joints, sp.torque_gimbals) \
+            if not (sp.torque_joints and sp.torque_gimbals) else servo.all_enabled_mask
+        if len(duty) > MAX_ESC or servo.n_servo > MAX_SERVO:
+            raise ValueError(f"write: {len(duty)} ESC / {servo.n_servo} servo outputs; allowed: "
                              f"<= {MAX_ESC} / <= {MAX_SERVO}")
-        self._send_command_lists(frame.frame_seq, int(round(frame.t * 1e6)), duty, counts, sp.armed, mask)
-        self.esc_duty = np.array(duty)
+        time_usec = int(round(frame.t * 1e6))
+        if self._sock is None:
+            raise SitlDisconnected("not connected")
+        if not 0 <= time_usec < 2 ** 63:      # beyond the kernel's int64 (never in a simulation): the shared packer
+            self._send_command_lists(frame.frame_seq, time_usec, duty.tolist(), servo._counts.tolist(), sp.armed,
+                                     mask)
+        else:
+            packer = self._packer
+            n = pack_actuator_command(self._command_buf, packer.seq, packer.sysid, packer.compid, time_usec,
+                                      frame.frame_seq, mask, sp.armed, duty, servo._counts)
+            packer.seq = (packer.seq + 1) & 0xFF
+            self._send_bytes(self._command_view[:n])
+            self.stats.commands_sent += 1
+        self.esc_duty = duty.copy()
 
     def use_lockstep(self, spin_s: float) -> None:
         """A lockstep bridge: poll this long for its next frame before blocking (see `spin_s`)."""
