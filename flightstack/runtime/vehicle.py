@@ -11,7 +11,9 @@ One tick (`Vehicle.tick`, DESIGN.md "One control tick"):
 4. the controller runs pose control and the allocation (thrust, gimbal roll/pitch per rotor);
 5. the actuator set goes to the HAL in SI units (thrust per rotor, gimbal angles, joint targets, armed); its
    drivers turn it into ESC duties (battery-voltage compensated; zero disarmed, idle armed on the ground) and servo
-   counts (hal/interface.py: the one boundary, SITL or hardware backend).
+   counts (hal/interface.py: the one boundary, SITL or hardware backend);
+6. then the work that only later ticks use: the wrench observer and Alg. 2 on this tick's output (grasp.observe)
+   and the SITL instrumentation; in lockstep the bridge steps its physics meanwhile (the command is already out).
 
 Between ticks (`between`): telemetry snapshot, GCS link service (commands reach the commander here), loop
 statistics window, instrumentation (ground-truth errors in SITL). `idle` does the scenario driver's sync, if any.
@@ -230,7 +232,6 @@ class Vehicle:
         out = self.out = ctl.step(cog, sp.targets, inp.dt, sp.integrate and not saturated)
         if self.commander.manip.hold_z_integral:     # pressing from below (ManipulateSequence.hold_z_integral)
             ctl.int_pos[2] = z_integral
-        self.grasp.observe(ctl.model, cog, out, inp.dt)      # eq 104 on the commanded wrench, Alg. 2
         setpoint = ActuatorSetpoint(out.thrust, out.phi, out.theta, sp.q_cmd, sp.armed, sp.on_ground)
         try:
             self.hal.write(setpoint)
@@ -246,6 +247,9 @@ class Vehicle:
                 self.hal.write(self.setpoint)
             except ValueError:         # refused again: nothing goes out this tick (counted), the loop goes on
                 self.output_errors += 1
+        # after the command is out (in lockstep the bridge steps meanwhile): the observer reads this tick's output
+        # and changes only what later ticks use
+        self.grasp.observe(ctl.model, cog, out, inp.dt)      # eq 104 on the commanded wrench, Alg. 2
         if self.sync is not None:
             self._sync_window(frame, bool(frames), out, rates, sp.targets)
 
