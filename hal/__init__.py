@@ -16,7 +16,7 @@ Data (hal.types)
 
 Drivers
     EscDriver(desc).duty_from_thrust(thrust_per_module[n_rotors] N, voltage V | None, armed, on_ground)
-        -> duty per fan [n_rotors * fans]; .max_module_thrust(voltage)
+        -> duty per fan [n_rotors * fans]; .duty_into(out, ...) the same by one kernel; .max_module_thrust(voltage)
     ServoDriver(desc).counts_from_angles(q, phi, theta) -> int counts [n_servo] (clamped to the limits,
         .clamped = mask); .angles_from_counts(counts) -> (q, phi, theta); .decode_state(msg) -> ServoStates;
         .torque_enable_mask(joints=True, gimbals=True) -> int; .split_angles(angles) -> (q, phi, theta)
@@ -24,12 +24,15 @@ Drivers
     MocapDriver(max_age, min_rate, jump_distance, jump_angle, ...).decode(ODOMETRY | ATT_POS_MOCAP)
         -> MocapSample; .health(now) -> MocapHealth(rate_hz, age_s, jump, healthy)
     ImuDriver(imu_id=0).decode(HIGHRES_IMU) -> ImuSample
+    (each message decoder has a `*_fields` form taking the message's fields: decode_fields, decode_odometry,
+    decode_state_fields, hal.sitl.ground_truth_from_fields; the SITL link's fast path, hal/sitl_wire.py, calls them)
     BatteryDriver(desc).decode(BATTERY_STATUS, t) -> BatteryState
 
 Transport (hal.sitl, imports the MAVLink dialect)
     SitlTransport(host='127.0.0.1', port=4560, desc=None): connect(timeout), next_frame(timeout) -> SensorFrame,
         send_command(frame_seq, time_usec, esc_duty, servo_counts, armed, torque_enable_mask), close(), stats.
-        Raises SitlTimeout / SitlDisconnected; never raises on garbage input.
+        Raises SitlTimeout / SitlDisconnected; never raises on garbage input. The frame's fixed message set is
+        framed and decoded by hal/sitl_wire.py, DRAGON_ACTUATOR_COMMAND packed by hal/sitl_command.py.
 """
 from params.kernel_cache import configure_numba_cache as _configure_numba_cache
 
