@@ -14,6 +14,8 @@ def test_bench_tick_json_contract(capsys):
     assert out["tick_us_p50"] > 0 and out["between_us_p50"] > 0 and out["next_frame_us_p50"] > 0
     assert out["period_us_p50"] == pytest.approx(out["tick_us_p50"] + out["between_us_p50"]
                                                  + out["next_frame_us_p50"], abs=0.2)
+    # frame in -> command out: next_frame and the tick up to hal.write, less than the whole of them
+    assert 0 < out["frame_to_command_us_p50"] < 1.5 * (out["tick_us_p50"] + out["next_frame_us_p50"])
     for _, _, name in STAGES:                       # every stage ran each tick of the hover and was timed
         assert out[f"{name}_us_p50"] > 0 and 0 < out[f"{name}_share"] < 1
     # stages that run one after the other in the tick cannot take more than the tick

@@ -9,7 +9,9 @@ vehicle.sync_window: the control and truth errors, roll rates and gyro samples, 
 SITL hover; no marker is sent; before it was named vehicle.truth_errors and held the truth part only). Outside the tick:
 `next_frame` (hal.next_frame: the frame's framing and decoding, the bytes already there, no wait) and
 `between`; `period_us_p50` is the three p50s summed, the flight process's work per period but for the
-lockstep hand-off itself. In-process the simulator's
+lockstep hand-off itself; `frame_to_command_us_p50` is next_frame's start to the end of hal.write (the command
+out), the flight process's part of the lockstep's critical path (the rest of the tick and `between` overlap the
+bridge's step in a two-process hover). In-process the simulator's
 step runs between two ticks (cold caches), so stages cost more here than alone in a loop; on a shared machine
 compare runs of the same session only (the `uptime` load is recorded)."""
 from __future__ import annotations
@@ -37,6 +39,26 @@ def _timed(samples: list, f):
         samples.append(clock() - t0)
         return r
     return wrapper
+
+
+def _time_frame_to_command(transport, hal, samples: list) -> None:
+    """Wall time from the start of next_frame to the end of the tick's hal.write (the command is out): the flight
+    process's share of the lockstep's critical path; what runs after it overlaps the bridge's step."""
+    clock = time.perf_counter
+    start = [None]
+    next_frame, write = transport.next_frame, hal.write
+
+    def frame(*a, **k):
+        start[0] = clock()
+        return next_frame(*a, **k)
+
+    def command(*a, **k):
+        r = write(*a, **k)
+        if start[0] is not None:
+            samples.append(clock() - start[0])
+            start[0] = None
+        return r
+    transport.next_frame, hal.write = frame, command
 
 
 def tick_breakdown(ticks: int = 1000, seed: int = 0, profile: str = "realistic") -> dict:
@@ -72,6 +94,8 @@ def tick_breakdown(ticks: int = 1000, seed: int = 0, profile: str = "realistic")
             setattr(obj, method, _timed(samples[name], getattr(obj, method)))
         samples["next_frame"] = []
         s.transport.next_frame = _timed(samples["next_frame"], s.transport.next_frame)
+        samples["frame_to_command"] = []
+        _time_frame_to_command(s.transport, v.hal, samples["frame_to_command"])
         load = os.getloadavg()[0]
         s.run_for(ticks / float(reg.get("LOOP_RATE_HZ")))
     finally:
@@ -81,7 +105,8 @@ def tick_breakdown(ticks: int = 1000, seed: int = 0, profile: str = "realistic")
     tick_p50 = float(np.median(samples["TICK"])) * 1e6
     between_p50 = float(np.median(samples["between"])) * 1e6
     frame_p50 = float(np.median(samples["next_frame"])) * 1e6
-    out = {"tick_us_p50": round(tick_p50, 1), "tick_us_mean": round(float(np.mean(samples["TICK"])) * 1e6, 1),
+    f2c = float(np.median(samples["frame_to_command"])) * 1e6
+    out = {"tick_us_p50": round(tick_p50, 1), "frame_to_command_us_p50": round(f2c, 1), "tick_us_mean": round(float(np.mean(samples["TICK"])) * 1e6, 1),
            "between_us_p50": round(between_p50, 1), "next_frame_us_p50": round(frame_p50, 1),
            "period_us_p50": round(tick_p50 + between_p50 + frame_p50, 1), "ticks": len(samples["TICK"]),
            "profile": profile, "load_1min": round(load, 2)}
