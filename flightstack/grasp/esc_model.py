@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from flightstack.grasp.kernels import produced_thrust
 from hal.esc import nearest_reference, voltage_factor
 
 
@@ -81,3 +82,56 @@ def produced_module_thrust(esc, fans_per_module: int, thrust, voltage) -> np.nda
         out[m] = fans_per_module * sum(wt * (f_e if r is near and duty == raw else table_fan_thrust(r, duty, 0.1 * f_e))
                                        for r, wt in pairs)
     return out
+
+
+class ProducedThrust:
+    """produced_module_thrust for one description's ESC, compiled (grasp.kernels.produced_thrust): the bench tables
+    as arrays once, the voltage's tables and weights (the ** 1.5 laws, in Python as above) once per battery reading,
+    the per-module Newton solves in one call. Same bits as produced_module_thrust (tests/test_grasp_kernels.py)."""
+
+    def __init__(self, esc, fans_per_module: int):
+        self.esc, self.fans = esc, int(fans_per_module)
+        refs = esc.references
+        self._n_coef = np.array([len(r.poly) for r in refs], dtype=np.int64)
+        self._polys = np.zeros((len(refs), int(self._n_coef.max())))
+        for i, r in enumerate(refs):
+            self._polys[i, :len(r.poly)] = [float(c) for c in r.poly]
+        self._max_thrust = np.array([float(r.max_thrust) for r in refs])
+        self._voltage: float | None = None
+        self._at_voltage: tuple = ()
+        self._pair_ref = np.zeros(2, dtype=np.int64)
+        self._pair_w = np.zeros(2)
+
+    def _tables_at(self, v: float) -> tuple:
+        """(nearest table, its voltage factor, number of tables to interpolate) at voltage v; the tables' indices
+        and weights into _pair_ref, _pair_w: produced_module_thrust's choice, in its arithmetic."""
+        if v == self._voltage:
+            return self._at_voltage
+        esc = self.esc
+        refs = sorted(esc.references, key=lambda r: r.voltage)
+        i = nearest_reference(esc, v)
+        vf = voltage_factor(esc.references[i].voltage, v)
+        if v <= refs[0].voltage:
+            pairs = [(refs[0], (v / refs[0].voltage) ** 1.5)]
+        elif v >= refs[-1].voltage:
+            pairs = [(refs[-1], (v / refs[-1].voltage) ** 1.5)]
+        else:
+            k = next(j for j in range(len(refs) - 1) if refs[j].voltage <= v <= refs[j + 1].voltage)
+            w = (v - refs[k].voltage) / (refs[k + 1].voltage - refs[k].voltage)
+            pairs = [(refs[k], 1.0 - w), (refs[k + 1], w)]
+        for p, (r, wt) in enumerate(pairs):
+            self._pair_ref[p] = next(j for j, ref in enumerate(esc.references) if ref is r)
+            self._pair_w[p] = wt
+        self._voltage, self._at_voltage = v, (i, vf, len(pairs))
+        return self._at_voltage
+
+    def into(self, thrust, voltage, out: np.ndarray) -> np.ndarray:
+        """produced_module_thrust(esc, fans, thrust, voltage) written into out (float64, one per module)."""
+        lam = np.asarray(thrust, dtype=float)
+        if voltage is None or not (math.isfinite(voltage) and voltage > 0):
+            out[:] = lam
+            return out
+        near, vf, n_pairs = self._tables_at(float(voltage))
+        produced_thrust(lam, self.fans, self._polys, self._n_coef, self._max_thrust, near, vf, self._pair_ref,
+                        self._pair_w, n_pairs, float(self.esc.duty_min), float(self.esc.duty_max), out)
+        return out

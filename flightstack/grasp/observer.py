@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from flightstack.control.linalg import cross3
+from flightstack.grasp.kernels import observer_step
 
 
 def generalized_momentum(mass: float, inertia, v_world, omega_cog) -> np.ndarray:
@@ -83,8 +84,13 @@ class WrenchObserver:
         self._integral = np.zeros(6)
         self._drive = np.zeros(6)
         self._wrench = np.zeros(6)
-        self._P0 = None
-        self._last = None            # (mass, inertia, v, omega) of the last update
+        self._P0 = np.zeros(6)
+        self._based = False           # P(t_0) taken (the first update after a reset takes it)
+        # mass, inertia, v, omega of the last update (model_changed re-bases with them), filled in place
+        self._last_mass: float | None = None
+        self._last_inertia = np.zeros((3, 3))
+        self._last_v = np.zeros(3)
+        self._last_om = np.zeros(3)
 
     @property
     def estimate(self) -> np.ndarray:
@@ -92,31 +98,40 @@ class WrenchObserver:
         return self.w_hat.copy()
 
     def update(self, dt: float, mass: float, inertia, v_world, omega_cog, R_world_cog, wrench_cog) -> np.ndarray:
-        P = generalized_momentum(mass, inertia, v_world, omega_cog)
-        om = np.asarray(omega_cog, dtype=float)
-        R = np.asarray(R_world_cog, dtype=float)
-        gyro = cross3(om, np.asarray(inertia, dtype=float) @ om)   # N's parts, as generalized_drive has them
-        weight = float(mass) * self.gravity
-        if self._P0 is None:
-            self._P0 = P.copy()
-        else:
-            # the wrench commanded last tick, at this tick's attitude and rate: the end of the interval it acted on
-            end = _drive(R, self._wrench, gyro, weight)
-            self._integral, self.w_hat = observer_update(self._integral, self.w_hat, 0.5 * (self._drive + end), P,
-                                                         self._P0, self.K, dt)
-        self._wrench = np.array(wrench_cog, dtype=float)
-        self._drive = _drive(R, self._wrench, gyro, weight)
-        self._last = (float(mass), np.array(inertia, dtype=float), np.array(v_world, dtype=float),
-                      np.array(omega_cog, dtype=float))
+        """step(), returning a copy of the new estimate."""
+        self.step(dt, mass, inertia, v_world, omega_cog, R_world_cog, wrench_cog)
         return self.w_hat.copy()
+
+    def step(self, dt: float, mass: float, inertia, v_world, omega_cog, R_world_cog, wrench_cog) -> None:
+        """One update of eq 104 in place (w_hat). The matrix products are numpy's (BLAS: I omega serves both P and
+        the gyroscopic term, R f both drives), the rest one compiled call (grasp.kernels.observer_step: the
+        arithmetic of generalized_momentum, _drive and observer_update in their order, tests/test_grasp_kernels.py)."""
+        om = np.asarray(omega_cog, dtype=float)
+        I = np.asarray(inertia, dtype=float)
+        R = np.asarray(R_world_cog, dtype=float)
+        v = np.asarray(v_world, dtype=float)
+        w = np.ascontiguousarray(wrench_cog, dtype=float)
+        I_om = I @ om
+        Rf_new = R @ w[:3]
+        first = not self._based
+        # the wrench commanded last tick, at this tick's attitude and rate: the end of the interval it acted on
+        Rf_last = Rf_new if first else R @ self._wrench[:3]
+        m = float(mass)
+        observer_step(first, float(dt), m, I_om, v, om, Rf_last, Rf_new, w, m * self.gravity, self.K, self._P0,
+                      self._integral, self.w_hat, self._drive, self._wrench)
+        self._based = True
+        self._last_mass = m
+        self._last_inertia[:] = I
+        self._last_v[:] = v
+        self._last_om[:] = om
 
     def model_changed(self, new_mass: float, new_inertia) -> None:
         """The model gained or lost a payload (Alg. 2, release): re-base the state so the estimate continues
         smoothly. The momentum P = M v is redefined (P(t_0) absorbs the jump M' v - M v) and the weight now modelled
         in N leaves the force estimate (w^_z += dm g); the torque estimate converges with its own time constant."""
-        if self._last is None or self._P0 is None:
+        if self._last_mass is None or not self._based:
             return
-        m, inertia, v, om = self._last
+        m, inertia, v, om = self._last_mass, self._last_inertia, self._last_v, self._last_om
         dP = generalized_momentum(new_mass, new_inertia, v, om) - generalized_momentum(m, inertia, v, om)
         self._P0 = self._P0 + dP
         shift = np.zeros(6)
@@ -126,4 +141,5 @@ class WrenchObserver:
             self._integral = self._integral - np.where(self.K > 0, shift / self.K, 0.0)
         # drive of the last tick with the new model: the rotors' wrench is unchanged, N is the new one
         self._drive[2] -= shift[2]
-        self._last = (float(new_mass), np.array(new_inertia, dtype=float), v, om)
+        self._last_mass = float(new_mass)
+        self._last_inertia[:] = np.asarray(new_inertia, dtype=float)

@@ -26,9 +26,10 @@ import math
 import numpy as np
 
 from flightstack.grasp.config import GraspConfig, ObserverConfig
-from flightstack.grasp.esc_model import produced_module_thrust
+from flightstack.grasp.esc_model import ProducedThrust
+from flightstack.grasp.kernels import lag_and_filter
 from flightstack.grasp.mass_estimation import MassEstimator
-from flightstack.grasp.observer import WrenchObserver, low_pass_step
+from flightstack.grasp.observer import WrenchObserver
 from flightstack.grasp.payload import GRASPED_OBJECT, remove_object, set_object_mass
 from flightstack.grasp.plan_kernel import GraspPlanner
 from flightstack.link.api import CommandResult
@@ -109,6 +110,10 @@ class GraspSequence:
         self._now = 0.0
         self._voltage: float | None = None      # battery voltage of this tick (the ESC model of the observer)
         self._fans = desc.links[0].gimbal.fans.count
+        self._esc_model = ProducedThrust(desc.esc, self._fans)   # the ESC model of the observer, compiled
+        self._produced: np.ndarray | None = None
+        self._lp_key: tuple | None = None       # (dt, cutoff) of the velocity low-pass coefficient _lp_a
+        self._lp_a = 0.0
 
     # ------------------------------------------------------------------ helpers
     def _refresh(self) -> None:
@@ -402,15 +407,23 @@ class GraspSequence:
         into the model)."""
         if out is None or cog is None:
             return
+        thrust = np.asarray(out.thrust, dtype=float)
+        first = self._lam is None
+        if first:
+            n = thrust.shape[0]
+            self._lam, self._produced = np.empty(n), np.empty(n)
+            self._v_obs, self._om_obs = np.empty(3), np.empty(3)
+        produced = self._esc_model.into(thrust, self._voltage, self._produced)
         tc = float(self.desc.rotor.time_constant)
-        produced = produced_module_thrust(self.desc.esc, self._fans, out.thrust, self._voltage)
-        if self._lam is None:
-            self._lam = produced
-        else:
-            self._lam += (produced - self._lam) * (dt / (tc + dt) if tc > 0 else 1.0)
         fc = self.obs_cfg.vel_lpf_hz
-        self._v_obs = low_pass_step(self._v_obs, cog.velocity, dt, fc)
-        self._om_obs = low_pass_step(self._om_obs, cog.omega, dt, fc)
+        lp_pass = first or fc <= 0.0
+        # low_pass_step's coefficient, with its np.exp, once per (dt, cutoff)
+        if not lp_pass and (dt, fc) != self._lp_key:
+            self._lp_key = (dt, fc)
+            self._lp_a = float(1.0 - np.exp(-2.0 * np.pi * float(fc) * max(float(dt), 0.0)))
+        lag_and_filter(produced, self._lam, (dt / (tc + dt) if tc > 0 else 1.0), first,
+                       np.asarray(cog.velocity, dtype=float), self._v_obs, np.asarray(cog.omega, dtype=float),
+                       self._om_obs, 0.0 if lp_pass else self._lp_a, lp_pass)
         self._obs_dt += dt
         if self._obs_dt + 1e-9 < 1.0 / self.obs_cfg.rate_hz:
             return
