@@ -34,7 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flightstack.control.degraded import acceleration_weights, identify_thrust_loss, measured_wrench
+from flightstack.control.degraded import acceleration_weights
+from flightstack.runtime.failsafe_kernels import LEARNT, state_size, thrust_loss_sample
 from flightstack.link.telemetry import MAV_STATE_CRITICAL
 
 ACT_REPORT, ACT_HOLD, ACT_LAND, ACT_FORCE_LAND, ACT_DISARM = 0, 1, 2, 3, 4
@@ -121,54 +122,52 @@ class LowPass:
 
 
 class ThrustLossMonitor:
-    """Unexplained thrust deficit of one module (see the module docstring); `sample` per tick, `suspect` after."""
+    """Unexplained thrust deficit of one module (see the module docstring); `sample` per tick, `suspect` after.
+
+    The sample is one compiled call (failsafe_kernels.thrust_loss_sample, numpy's arithmetic and BLAS products bit
+    for bit: tests/test_failsafe_kernels.py) on a state array: the last motion, the commanded and measured wrenches
+    and the modules' effective thrust low-passed at THR_FILTER_S, the baseline at THR_BASELINE_S."""
 
     def __init__(self, mass: float, inertia, gravity: float):
         self.mass, self.gravity = float(mass), float(gravity)
         self.W = acceleration_weights(mass, inertia)
         self.M = self.W.T @ self.W          # identify_thrust_loss's metric, fixed with the weights
         self.inertia = np.asarray(inertia, dtype=float)
-        self.w_cmd = LowPass(THR_FILTER_S)
-        self.w_meas = LowPass(THR_FILTER_S)
-        self._v_prev: np.ndarray | None = None
-        self._w_prev: np.ndarray | None = None
+        self._state: np.ndarray | None = None     # failsafe_kernels' layout, sized at the first sample
         self.suspect = (-1, 0.0, 0.0)       # (module, deficit N, explained fraction)
-        self.lam_f = LowPass(THR_FILTER_S)
-        self.baseline = LowPass(THR_BASELINE_S)   # the unexplained wrench of the healthy robot (model error)
-        self.learnt_s = 0.0                         # how long the baseline has learnt since the last reset
+        self.expected = 0.0                 # the suspect module's filtered effective thrust (N)
 
     def reset(self) -> None:
-        self.w_cmd.reset(), self.w_meas.reset(), self.lam_f.reset(), self.baseline.reset()
-        self.learnt_s = 0.0
-        self._v_prev = self._w_prev = None
+        if self._state is not None:
+            self._state[:] = 0.0
         self.suspect = (-1, 0.0, 0.0)
+
+    @property
+    def learnt_s(self) -> float:
+        """How long the baseline has learnt since the last reset (s)."""
+        return float(self._state[LEARNT]) if self._state is not None else 0.0
 
     def sample(self, Q, lam_effective, R, velocity, omega, dt: float) -> tuple[int, float, float]:
         """One tick: Q (6 x N at the measured angles), the thrust the model expects from the last command, the
-        estimated {CoG} attitude, CoG velocity (world) and body rate."""
-        v = np.asarray(velocity, dtype=float)
-        w = np.asarray(omega, dtype=float)
-        if self._v_prev is None or dt <= 0:
-            self._v_prev, self._w_prev = v.copy(), w.copy()
+        estimated {CoG} attitude, CoG velocity (world) and body rate. The finite-difference accelerations, the
+        wrench the command should give (Q lambda) and the one the motion shows (control.degraded.measured_wrench),
+        both low-passed alike, their difference less its slowly learnt baseline: a robot heavier than its model, or
+        with its CoG off, leaves a standing unexplained wrench that turns with the joints (a transform), so only the
+        departure from the baseline is a loss; the single-module fit (control.degraded.identify_thrust_loss) once
+        the baseline has learnt for THR_BASELINE_S (it starts during the climb). Inputs are taken C-contiguous
+        (the vehicle's are), the layout numpy's products had."""
+        lam = np.ascontiguousarray(lam_effective, dtype=float)
+        if self._state is None or self._state.shape[0] != state_size(lam.shape[0]):
+            self._state = np.zeros(state_size(lam.shape[0]))
+        k, deficit, explained, expected = thrust_loss_sample(
+            np.ascontiguousarray(Q, dtype=float), lam, np.ascontiguousarray(R, dtype=float),
+            np.ascontiguousarray(velocity, dtype=float), np.ascontiguousarray(omega, dtype=float),
+            np.ascontiguousarray(self.inertia), self.M, self._state, float(dt), self.mass, self.gravity,
+            THR_FILTER_S, THR_BASELINE_S, THR_BASELINE_S)
+        if k == -2:                         # the first motion sample (or dt <= 0): stored, nothing else
             return self.suspect
-        acc = (v - self._v_prev) / dt
-        alpha = (w - self._w_prev) / dt
-        self._v_prev, self._w_prev = v.copy(), w.copy()
-        lam = self.lam_f.update(lam_effective, dt)
-        wc = self.w_cmd.update(np.asarray(Q) @ np.asarray(lam_effective, float), dt)
-        wm = self.w_meas.update(measured_wrench(self.mass, self.inertia, self.gravity, R, acc, w, alpha), dt)
-        unexplained = wc - wm
-        base = self.baseline.y.copy() if self.baseline.y is not None else unexplained
-        self.baseline.update(unexplained, dt)
-        # a robot heavier than its model, or with its CoG off, leaves a standing unexplained wrench that turns with
-        # the joints (a transform): only the departure from the slowly learnt baseline is a loss
-        self.learnt_s += dt
-        if self.learnt_s < THR_BASELINE_S:        # the baseline is still learning (it starts during the climb)
-            self.suspect = (-1, 0.0, 0.0)
-        else:
-            self.suspect = identify_thrust_loss(Q, unexplained - base, self.W, self.M)
-        k = self.suspect[0]
-        self.expected = float(lam[k]) if k >= 0 else 0.0
+        self.suspect = (int(k), float(deficit), float(explained)) if k >= 0 else (-1, 0.0, 0.0)
+        self.expected = float(expected)
         return self.suspect
 
 
@@ -190,8 +189,10 @@ class Failsafes:
         self.desc, self.registry = desc, registry
         self.n = desc.n_links
         self.thrust = ThrustLossMonitor(mass, inertia, desc.gravity)
-        # compile (or load) the monitor's kernel now, not on the first tick after its baseline is learnt in flight
-        identify_thrust_loss(np.zeros((6, self.n)), np.ones(6), self.thrust.W, self.thrust.M)
+        # compile (or load) the monitor's kernel now, not on its first tick in flight (a scratch monitor)
+        scratch = ThrustLossMonitor(mass, inertia, desc.gravity)
+        for _ in range(2):
+            scratch.sample(np.zeros((6, self.n)), np.zeros(self.n), np.eye(3), np.zeros(3), np.zeros(3), 0.01)
         self.effectiveness = np.ones(self.n)   # estimated thrust fraction per module (the allocation uses it)
         self.joint_max_torque = float(desc.joint_servo.max_torque)
         self.weight = float(mass) * float(desc.gravity)
