@@ -35,7 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightstack.control.degraded import acceleration_weights
-from flightstack.runtime.failsafe_kernels import LEARNT, state_size, thrust_loss_sample
+from flightstack.runtime.failsafe_kernels import (LEARNT, largest_abs, largest_abs_difference, state_size,
+                                                  thrust_loss_sample)
 from flightstack.link.telemetry import MAV_STATE_CRITICAL
 
 ACT_REPORT, ACT_HOLD, ACT_LAND, ACT_FORCE_LAND, ACT_DISARM = 0, 1, 2, 3, 4
@@ -198,6 +199,8 @@ class Failsafes:
         self.weight = float(mass) * float(desc.gravity)
         self._p_cache: dict[str, float] = {}
         self._p_version = -1
+        self._quiet_version: int | None = None     # _quiet_params' tuple, of the cache of this registry version
+        self._quiet_values: tuple = ()
         self._build()
         self.active: dict[str, Trigger] = {}
         self.log: list[Trigger] = []
@@ -300,10 +303,84 @@ class Failsafes:
 
     # ------------------------------------------------------------------ per tick
     def check(self, inp, mode_name: str, home, airborne: bool, q_cmd=None) -> list[Trigger]:
-        """Run every detector; returns the failsafes that fired this tick (each fires once until it clears)."""
+        """Run every detector; returns the failsafes that fired this tick (each fires once until it clears).
+
+        The common tick (no failsafe active, every detector at rest: no condition true and none pending in its
+        debounce, not in TAKEOFF, whose detector keeps state) changes nothing in any detector: only the conditions
+        are evaluated (_quiet). Any other tick runs every detector (_check_all). tests/test_failsafe_kernels.py
+        drives both paths over random ticks and compares what fires and every detector's state."""
         if self.registry.version != self._params_version:
             self._rebuild_keep_state()
         self._p("FS_TILT_MAX")            # refills the cache if the registry moved; then the cache is read directly
+        motion = self._motion(inp, home)
+        if not self.active and mode_name != "TAKEOFF" and self._quiet(inp, mode_name, home, airborne, q_cmd, motion):
+            self._takeoff_stalled(mode_name, motion[0], inp.thrust_total, inp.now)   # outside TAKEOFF: its reset
+            return []
+        return self._check_all(inp, mode_name, home, airborne, q_cmd, motion)
+
+    @staticmethod
+    def _motion(inp, home) -> tuple[float, float, float, float]:
+        """(height above home, tilt of {CoG}, body rate, speed) of this tick."""
+        height = float(inp.cog_position[2] - home[2]) if home is not None else 0.0
+        R = inp.cog_R
+        tilt = math.acos(max(-1.0, min(1.0, float(R[2, 2]))))
+        # sqrt(x . x): np.linalg.norm's own formula for a vector, bit for bit, without its dispatch
+        om, vel = np.asarray(inp.cog_omega, dtype=float), np.asarray(inp.cog_velocity, dtype=float)
+        return height, tilt, math.sqrt(float(om.dot(om))), math.sqrt(float(vel.dot(vel)))
+
+    def _param(self, name: str) -> float:
+        value = self._p_cache.get(name)
+        return self._p(name) if value is None else value
+
+    def _quiet(self, inp, mode_name: str, home, airborne: bool, q_cmd, motion) -> bool:
+        """True when _check_all would change nothing and fire nothing this tick (no failsafe active, not TAKEOFF):
+        every debounce at rest and each detector's condition false, in _check_all's terms."""
+        for deb in (self.loc, self.crash, self.thr, self.servo, self.fence, self.batt_low._deb, self.batt_crit._deb):
+            if deb.active or deb._since is not None:
+                return False
+        (tilt_max, rate_max, vel_max, thr_loss_n, gcs_enable, gcs_timeout, batt_min_v, batt_crt_v, imu_tmo,
+         servo_tmo, fence_enable, fence_xy, fence_alt) = self._quiet_params()
+        height, tilt, rate, speed = motion
+        now = inp.now
+        flying = mode_name not in ("IDLE", "DISARMED")
+        if airborne and (tilt > tilt_max or rate > rate_max):
+            return False
+        if flying and mode_name == "LAND" and (tilt > tilt_max or speed > vel_max):   # no action active
+            return False
+        k, deficit, explained = self.thrust.suspect
+        if flying and k >= 0 and deficit > thr_loss_n and explained >= THR_EXPLAINED_MIN:
+            return False
+        if gcs_enable > 0 and inp.gcs_heartbeat_t is not None and now - inp.gcs_heartbeat_t > gcs_timeout:
+            return False
+        v = inp.battery_v if inp.battery_v is not None else math.nan
+        if math.isfinite(v) and ((batt_min_v > 0 and v < self.batt_low.bound) or
+                                 (batt_crt_v > 0 and v < self.batt_crit.bound)):
+            return False
+        if inp.imu_t is not None and now - inp.imu_t > imu_tmo:
+            return False
+        if inp.servo_t is None or now - inp.servo_t > servo_tmo:
+            return False
+        bad, _ = self._servo_problem(inp, q_cmd)     # always, as _check_all (it rejects a wrong joint count)
+        if flying and bad:
+            return False
+        if fence_enable > 0 and home is not None:
+            d = inp.cog_position - home
+            if flying and (max(abs(float(d[0])), abs(float(d[1]))) > fence_xy or float(d[2]) > fence_alt):
+                return False
+        return True
+
+    def _quiet_params(self) -> tuple:
+        """The parameters _quiet reads, as one tuple rebuilt whenever the parameter cache is refilled."""
+        if self._quiet_version != self._p_version:
+            p = self._param
+            self._quiet_values = tuple(p(name) for name in (
+                "FS_TILT_MAX", "FS_RATE_MAX", "FS_VEL_MAX", "FS_THR_LOSS_N", "FS_GCS_ENABLE", "FS_GCS_TIMEOUT",
+                "FS_BATT_MIN_V", "FS_BATT_CRT_V", "FS_IMU_TMO", "FS_SERVO_TMO", "FENCE_ENABLE", "FENCE_XY_MAX",
+                "FENCE_ALT_MAX"))
+            self._quiet_version = self._p_version
+        return self._quiet_values
+
+    def _check_all(self, inp, mode_name: str, home, airborne: bool, q_cmd, motion) -> list[Trigger]:
         cache, get = self._p_cache, self._p
 
         def p(name):
@@ -313,13 +390,7 @@ class Failsafes:
         landing = mode_name == "LAND"
         flying = mode_name not in ("IDLE", "DISARMED")      # any airborne mode, also ones added later
         fired: list[Trigger] = []
-        height = float(inp.cog_position[2] - home[2]) if home is not None else 0.0
-        R = inp.cog_R
-        tilt = math.acos(max(-1.0, min(1.0, float(R[2, 2]))))
-        # sqrt(x . x): np.linalg.norm's own formula for a vector, bit for bit, without its dispatch
-        om, vel = np.asarray(inp.cog_omega, dtype=float), np.asarray(inp.cog_velocity, dtype=float)
-        rate = math.sqrt(float(om.dot(om)))
-        speed = math.sqrt(float(vel.dot(vel)))
+        height, tilt, rate, speed = motion
 
         def fire(name, cond, action_param, text, severity=SEVERITY_CRITICAL, state=MAV_STATE_CRITICAL,
                  action=None):
@@ -397,23 +468,21 @@ class Failsafes:
         p = self._p
         if inp.servo_fault:
             return True, "servo error flag"
-        # plain floats (the same differences and magnitudes; max() keeps argmax's first maximum): numpy's
-        # abs/argmax on a few values cost more than the test
+        # the largest joint error and torque by a compiled loop (failsafe_kernels: the plain floats' differences and
+        # magnitudes, the first of equal maxima as max() keeps it): numpy's abs/argmax cost more than the test
         q = inp.q_meas
         if q is not None and qc is not None and len(q):
-            qm, qt = np.asarray(q, dtype=float).tolist(), np.asarray(qc, dtype=float).tolist()
+            qm, qt = np.asarray(q, dtype=float), np.asarray(qc, dtype=float)
             if len(qm) != len(qt):
                 raise ValueError(f"servo check: {len(qm)} measured joints for {len(qt)} commanded")
-            err = [abs(a - b) for a, b in zip(qm, qt)]
-            j = max(range(len(err)), key=err.__getitem__)
-            if err[j] > p("FS_SERVO_ERR"):
-                return True, f"joint {j + 1} stuck ({err[j]:.2f} rad off)"
+            j, err = largest_abs_difference(qm, qt)
+            if err > p("FS_SERVO_ERR"):
+                return True, f"joint {j + 1} stuck ({err:.2f} rad off)"
         tq = inp.servo_torque
         if tq is not None and len(tq) and self.joint_max_torque > 0:
-            mag = [abs(x) for x in np.asarray(tq, dtype=float).tolist()]
-            j = max(range(len(mag)), key=mag.__getitem__)
-            if mag[j] > p("FS_SERVO_TQ") * self.joint_max_torque:
-                return True, f"joint {j + 1} overloaded ({mag[j]:.1f} Nm)"
+            j, mag = largest_abs(np.asarray(tq, dtype=float))
+            if mag > p("FS_SERVO_TQ") * self.joint_max_torque:
+                return True, f"joint {j + 1} overloaded ({mag:.1f} Nm)"
         return False, ""
 
     def _takeoff_stalled(self, mode_name: str, height: float, thrust_total: float, now: float) -> bool:

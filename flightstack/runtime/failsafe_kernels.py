@@ -89,4 +89,27 @@ def thrust_loss_sample(Q, lam_eff, R, v, w, inertia, M, st, dt, mass, gravity, t
     return k, d, explained, st[LAM + k]
 
 
-__all__ = ["thrust_loss_sample", "state_size"]
+@njit(cache=True)
+def largest_abs_difference(a, b):
+    """(j, |a_j - b_j|) of the largest difference, the first of equal ones (Python's max(range(n), key=...) over
+    the plain floats: a later value replaces only when greater, so a NaN never does); a and b of one length >= 1."""
+    best, best_v = 0, abs(a[0] - b[0])
+    for j in range(1, a.shape[0]):
+        v = abs(a[j] - b[j])
+        if v > best_v:
+            best, best_v = j, v
+    return best, best_v
+
+
+@njit(cache=True)
+def largest_abs(x):
+    """(j, |x_j|) of the largest magnitude, the first of equal ones (as largest_abs_difference)."""
+    best, best_v = 0, abs(x[0])
+    for j in range(1, x.shape[0]):
+        v = abs(x[j])
+        if v > best_v:
+            best, best_v = j, v
+    return best, best_v
+
+
+__all__ = ["thrust_loss_sample", "state_size", "largest_abs_difference", "largest_abs"]
