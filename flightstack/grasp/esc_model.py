@@ -125,13 +125,29 @@ class ProducedThrust:
         self._voltage, self._at_voltage = v, (i, vf, len(pairs))
         return self._at_voltage
 
+    def at_voltage(self, voltage) -> tuple[bool, int, float, int]:
+        """(the ESC model applies, nearest table, its voltage factor, tables interpolated) for a battery reading;
+        None or not a positive finite voltage: the command itself is the model (produced_module_thrust)."""
+        if voltage is None or not (math.isfinite(voltage) and voltage > 0):
+            return False, 0, 1.0, 0
+        near, vf, n_pairs = self._tables_at(float(voltage))
+        return True, near, vf, n_pairs
+
     def into(self, thrust, voltage, out: np.ndarray) -> np.ndarray:
         """produced_module_thrust(esc, fans, thrust, voltage) written into out (float64, one per module)."""
         lam = np.asarray(thrust, dtype=float)
-        if voltage is None or not (math.isfinite(voltage) and voltage > 0):
+        use, near, vf, n_pairs = self.at_voltage(voltage)
+        if not use:
             out[:] = lam
             return out
-        near, vf, n_pairs = self._tables_at(float(voltage))
         produced_thrust(lam, self.fans, self._polys, self._n_coef, self._max_thrust, near, vf, self._pair_ref,
                         self._pair_w, n_pairs, float(self.esc.duty_min), float(self.esc.duty_max), out)
         return out
+
+    def tick_args(self, voltage) -> tuple:
+        """grasp.kernels.observer_inputs' ESC arguments after the thrust, for a battery reading: (the model applies,
+        fans, polys, n_coef, max_thrust, nearest table, its factor, pair tables, pair weights, their number, duty_min,
+        duty_max)."""
+        use, near, vf, n_pairs = self.at_voltage(voltage)
+        return (use, self.fans, self._polys, self._n_coef, self._max_thrust, near, vf, self._pair_ref, self._pair_w,
+                n_pairs, float(self.esc.duty_min), float(self.esc.duty_max))

@@ -6,13 +6,16 @@ Each kernel does the plain form's float operations in the plain form's order, so
 tests/test_grasp_kernels.py, the plain forms as oracles): Python's min/max are written out with their own
 comparisons (max(a, b) is b only when b > a, min(a, b) b only when b < a: the same result for NaN), Python's sum()
 starts at 0.0, and no kernel calls a transcendental function or a matrix product. Those stay with numpy in the
-caller (np.exp of the low-pass coefficient, the voltage laws' ** 1.5, and the BLAS products R w, I omega, Q lambda,
-which sum in BLAS's own order with fused multiply-adds: a loop does not reproduce them); their results are passed in.
+caller (np.exp of the low-pass coefficient, the voltage laws' ** 1.5); the matrix products (R f, I omega, Q lambda),
+which numpy's BLAS sums in its own order with fused multiply-adds (a loop does not reproduce them), are numpy's own
+cblas_dgemv called from the kernel (grasp.numpy_gemv), or numpy's `@` in the caller, the result passed in.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
+
+from flightstack.grasp.numpy_gemv import matvec
 
 
 @njit(cache=True)
@@ -133,4 +136,42 @@ def observer_step(first, dt, mass, I_om, v, om, Rf_last, Rf_new, wrench_new, wei
     drive[5] = wrench_new[5] - g2
 
 
-__all__ = ["table_fan_thrust", "produced_thrust", "lag_and_filter", "observer_step"]
+@njit(cache=True)
+def observer_inputs(thrust, use_esc, fans, polys, n_coef, max_thrust, near, vf, pair_ref, pair_w, n_pairs, duty_min,
+                    duty_max, produced, lam, lag, lam_first, v_in, v_obs, om_in, om_obs, a_lp, lp_pass, Q, wrench):
+    """One tick of the observer's inputs in one call: produced_thrust (use_esc; else the command itself), then
+    lag_and_filter, then wrench = Q lambda (model.wrench: numpy's product, Q C-contiguous)."""
+    if use_esc:
+        produced_thrust(thrust, fans, polys, n_coef, max_thrust, near, vf, pair_ref, pair_w, n_pairs, duty_min,
+                        duty_max, produced)
+    else:
+        for i in range(thrust.shape[0]):
+            produced[i] = thrust[i]
+    lag_and_filter(produced, lam, lag, lam_first, v_in, v_obs, om_in, om_obs, a_lp, lp_pass)
+    matvec(Q, lam, wrench)
+
+
+@njit(cache=True)
+def observer_update(first, dt, mass, inertia, R, v, om, wrench_new, weight, K, P0, integral, w_hat, drive, wrench,
+                    last_inertia, last_v, last_om):
+    """WrenchObserver.step in one call: the products I omega, R f (this tick's wrench and, before it is replaced,
+    the last one) as numpy's (inertia and R C-contiguous), then observer_step, then the update's mass-independent
+    inputs kept for model_changed."""
+    I_om = np.empty(3)
+    matvec(inertia, om, I_om)
+    Rf_new = np.empty(3)
+    matvec(R, wrench_new[:3], Rf_new)
+    Rf_last = np.empty(3)
+    if first:
+        Rf_last[:] = Rf_new
+    else:
+        matvec(R, wrench[:3], Rf_last)
+    observer_step(first, dt, mass, I_om, v, om, Rf_last, Rf_new, wrench_new, weight, K, P0, integral, w_hat, drive,
+                  wrench)
+    last_inertia[:, :] = inertia
+    last_v[:] = v
+    last_om[:] = om
+
+
+__all__ = ["table_fan_thrust", "produced_thrust", "lag_and_filter", "observer_step", "observer_inputs",
+           "observer_update"]

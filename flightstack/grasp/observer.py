@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from flightstack.control.linalg import cross3
-from flightstack.grasp.kernels import observer_step
+from flightstack.grasp.kernels import observer_update as observer_update_kernel
 
 
 def generalized_momentum(mass: float, inertia, v_world, omega_cog) -> np.ndarray:
@@ -103,27 +103,19 @@ class WrenchObserver:
         return self.w_hat.copy()
 
     def step(self, dt: float, mass: float, inertia, v_world, omega_cog, R_world_cog, wrench_cog) -> None:
-        """One update of eq 104 in place (w_hat). The matrix products are numpy's (BLAS: I omega serves both P and
-        the gyroscopic term, R f both drives), the rest one compiled call (grasp.kernels.observer_step: the
-        arithmetic of generalized_momentum, _drive and observer_update in their order, tests/test_grasp_kernels.py)."""
-        om = np.asarray(omega_cog, dtype=float)
-        I = np.asarray(inertia, dtype=float)
-        R = np.asarray(R_world_cog, dtype=float)
-        v = np.asarray(v_world, dtype=float)
-        w = np.ascontiguousarray(wrench_cog, dtype=float)
-        I_om = I @ om
-        Rf_new = R @ w[:3]
+        """One update of eq 104 in place (w_hat), one compiled call (grasp.kernels.observer_update: the arithmetic
+        of generalized_momentum, _drive and observer_update in their order; I omega serves both P and the gyroscopic
+        term, R f both drives, as numpy's own BLAS products; tests/test_grasp_kernels.py). The arrays are taken
+        C-contiguous (the vehicle's are), the layout numpy's products had."""
         first = not self._based
-        # the wrench commanded last tick, at this tick's attitude and rate: the end of the interval it acted on
-        Rf_last = Rf_new if first else R @ self._wrench[:3]
         m = float(mass)
-        observer_step(first, float(dt), m, I_om, v, om, Rf_last, Rf_new, w, m * self.gravity, self.K, self._P0,
-                      self._integral, self.w_hat, self._drive, self._wrench)
+        c = np.ascontiguousarray
+        observer_update_kernel(first, float(dt), m, c(inertia, dtype=float), c(R_world_cog, dtype=float),
+                        c(v_world, dtype=float), c(omega_cog, dtype=float), c(wrench_cog, dtype=float),
+                        m * self.gravity, self.K, self._P0, self._integral, self.w_hat, self._drive, self._wrench,
+                        self._last_inertia, self._last_v, self._last_om)
         self._based = True
         self._last_mass = m
-        self._last_inertia[:] = I
-        self._last_v[:] = v
-        self._last_om[:] = om
 
     def model_changed(self, new_mass: float, new_inertia) -> None:
         """The model gained or lost a payload (Alg. 2, release): re-base the state so the estimate continues

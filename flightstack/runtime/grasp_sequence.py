@@ -27,7 +27,7 @@ import numpy as np
 
 from flightstack.grasp.config import GraspConfig, ObserverConfig
 from flightstack.grasp.esc_model import ProducedThrust
-from flightstack.grasp.kernels import lag_and_filter
+from flightstack.grasp.kernels import observer_inputs
 from flightstack.grasp.mass_estimation import MassEstimator
 from flightstack.grasp.observer import WrenchObserver
 from flightstack.grasp.payload import GRASPED_OBJECT, remove_object, set_object_mass
@@ -112,6 +112,7 @@ class GraspSequence:
         self._fans = desc.links[0].gimbal.fans.count
         self._esc_model = ProducedThrust(desc.esc, self._fans)   # the ESC model of the observer, compiled
         self._produced: np.ndarray | None = None
+        self._wrench_cmd: np.ndarray | None = None   # Q lambda of this tick (the observer's rotor wrench)
         self._lp_key: tuple | None = None       # (dt, cutoff) of the velocity low-pass coefficient _lp_a
         self._lp_a = 0.0
 
@@ -407,13 +408,12 @@ class GraspSequence:
         into the model)."""
         if out is None or cog is None:
             return
-        thrust = np.asarray(out.thrust, dtype=float)
+        thrust = np.ascontiguousarray(out.thrust, dtype=float)
         first = self._lam is None
         if first:
             n = thrust.shape[0]
-            self._lam, self._produced = np.empty(n), np.empty(n)
+            self._lam, self._produced, self._wrench_cmd = np.empty(n), np.empty(n), np.empty(6)
             self._v_obs, self._om_obs = np.empty(3), np.empty(3)
-        produced = self._esc_model.into(thrust, self._voltage, self._produced)
         tc = float(self.desc.rotor.time_constant)
         fc = self.obs_cfg.vel_lpf_hz
         lp_pass = first or fc <= 0.0
@@ -421,15 +421,18 @@ class GraspSequence:
         if not lp_pass and (dt, fc) != self._lp_key:
             self._lp_key = (dt, fc)
             self._lp_a = float(1.0 - np.exp(-2.0 * np.pi * float(fc) * max(float(dt), 0.0)))
-        lag_and_filter(produced, self._lam, (dt / (tc + dt) if tc > 0 else 1.0), first,
-                       np.asarray(cog.velocity, dtype=float), self._v_obs, np.asarray(cog.omega, dtype=float),
-                       self._om_obs, 0.0 if lp_pass else self._lp_a, lp_pass)
+        # the produced thrust, its lag, the velocity filter and Q lambda (model.wrench) in one compiled call
+        c = np.ascontiguousarray
+        observer_inputs(thrust, *self._esc_model.tick_args(self._voltage), self._produced, self._lam,
+                        (dt / (tc + dt) if tc > 0 else 1.0), first, c(cog.velocity, dtype=float), self._v_obs,
+                        c(cog.omega, dtype=float), self._om_obs, 0.0 if lp_pass else self._lp_a, lp_pass,
+                        c(model.Q, dtype=float), self._wrench_cmd)
         self._obs_dt += dt
         if self._obs_dt + 1e-9 < 1.0 / self.obs_cfg.rate_hz:
             return
         step_dt, self._obs_dt = self._obs_dt, 0.0
         w_hat = self.observer.update(step_dt, model.mass, model.inertia, self._v_obs, self._om_obs, cog.R,
-                                     model.wrench(self._lam))
+                                     self._wrench_cmd)
         if self.step_name in ("idle", "open"):    # free of the object: the pre-grasp offset of eq 105
             k = min(1.0, step_dt / PRE_GRASP_AVG_S)
             fz = float(w_hat[2])
