@@ -113,9 +113,9 @@ def test_check_with_its_quiet_fast_path_is_the_full_check(seed, fence_and_gcs):
     from types import SimpleNamespace
 
     from flightstack.parameters import ParameterRegistry
-    from params.robot_description import load_description
-    from params.frames import rot_from_rpy
     from flightstack.runtime.failsafe import Failsafes
+    from params.frames import rot_from_rpy
+    from params.robot_description import load_description
     rng = np.random.default_rng(seed)
     desc = load_description(None)
     regs, sets = [ParameterRegistry(), ParameterRegistry()], []

@@ -35,9 +35,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from flightstack.control.degraded import acceleration_weights
-from flightstack.runtime.failsafe_kernels import (LEARNT, largest_abs, largest_abs_difference, state_size,
-                                                  thrust_loss_sample)
 from flightstack.link.telemetry import MAV_STATE_CRITICAL
+from flightstack.runtime.failsafe_kernels import (
+    LEARNT,
+    largest_abs,
+    largest_abs_difference,
+    state_size,
+    thrust_loss_sample,
+)
 
 ACT_REPORT, ACT_HOLD, ACT_LAND, ACT_FORCE_LAND, ACT_DISARM = 0, 1, 2, 3, 4
 ACTION_NAMES = {ACT_REPORT: "reporting only", ACT_HOLD: "holding", ACT_LAND: "landing",
