@@ -18,9 +18,9 @@ from flightstack.model.controllability import (
     guaranteed_min_force,
     guaranteed_min_torque,
 )
-from flightstack.model.kinematics import cog_state_from_root
 from flightstack.model.momentum import joint_momentum_matrix, joint_reaction_torque
 from flightstack.model.robot_model import RobotModel
+from flightstack.model.snapshot_kernel import cog_state_into
 from params.frames import rot_from_rpy
 from params.robot_description import RobotDescription
 
@@ -314,8 +314,10 @@ class Controller:
                 self._rate_model = RobotModel(m.desc)
             self._rate_model.update(m.q + h * qd, m.phi + h * phid, m.theta + h * thetad)
             v_root = v_root + R @ ((self._rate_model.cog_root - m.cog_root) / h)
-        return CogState(*cog_state_from_root(np.asarray(root_position, float), v_root, R,
-                                             np.asarray(omega_root, float), m.cog_root, m.R_des))
+        out = CogState(np.empty(3), np.empty(3), np.empty((3, 3)), np.empty(3))
+        cog_state_into(np.asarray(root_position, float), v_root, R, np.asarray(omega_root, float), m.cog_root,
+                       m.R_des, out.position, out.velocity, out.R, out.omega)
+        return out
 
     # ------------------------------------------------------------------ control
     def step(self, state: CogState, targets: Targets, dt: float, integrate: bool = True,

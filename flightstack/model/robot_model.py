@@ -11,6 +11,7 @@ from params.frames import rot_from_rpy
 from params.robot_description import RobotDescription
 
 from . import kinematics as kin
+from .snapshot_kernel import model_snapshot
 from .arrays import ModelArrays, build_arrays
 
 
@@ -75,7 +76,7 @@ class RobotModel:
         self.desc = desc
         self.arrays = build_arrays(desc)
         self._bind()
-        kin.model_snapshot(*self._snap_args)
+        model_snapshot(*self._snap_args)
         return self
 
     # ------------------------------------------------------------------ update
@@ -86,13 +87,13 @@ class RobotModel:
         self.theta[:] = theta
         if R_des is not None:
             self.R_des[:, :] = R_des
-        kin.model_snapshot(*self._snap_args)
+        model_snapshot(*self._snap_args)
         return self
 
     def set_pose_attitude(self, rpy) -> None:
         """Use a pose's desired body attitude (roll, pitch, yaw of {L_1} relative to the level {CoG})."""
         self.R_des[:, :] = rot_from_rpy(*rpy)
-        kin.model_snapshot(*self._snap_args)
+        model_snapshot(*self._snap_args)
 
     # ------------------------------------------------------------------ derived quantities
     def roll_fixed_force_matrix(self, phi=None) -> np.ndarray:
