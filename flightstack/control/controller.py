@@ -1,7 +1,8 @@
 """Controller: the model snapshot, pose control and allocation of one tick, wired to the parameter registry.
 
 Per tick: `update_model` (measured joints and gimbal angles -> CoG state), `step` (pose control -> allocation).
-Three njit calls per tick (model, pose control, allocation); everything else is preallocated glue.
+Two njit calls per tick (the model; tick_kernel's observer, pose control and allocation); the rest is the Python of
+what changes (a mode, a payload, a degraded module).
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from flightstack.model.snapshot_kernel import cog_state_into
 from params.frames import rot_from_rpy
 from params.robot_description import RobotDescription
 
-from . import pose_control as pc, two_stage as ts
+from . import pose_control as pc, tick_kernel as tk, two_stage as ts
 from .allocation import apply_limits, wrench_residual
 from .cog_offset import CogOffsetTracker, offset_torque
 from .degraded import capped_allocation, kin_rot
@@ -41,7 +42,6 @@ from .two_stage import (
     METHOD_CONVENTIONAL,
     N_INFO,
     N_SING,
-    allocate,
 )
 
 JOINT_RESCALE_RAD = 0.02      # the attitude gains follow the pose when a joint has moved this far
@@ -209,6 +209,9 @@ class Controller:
         self.cog_tracker = CogOffsetTracker()    # the learned CoG offset carried by the links through a transform
         self.cog_offset_change = np.zeros(3)     # its predicted torque change ({CoG}), a modelled external torque
         self._moved_moment_root = np.zeros(3)    # M' (c' - c_free) of an Alg. 2 update not yet re-based
+        self._mass_moved = False                 # _moved_moment_root.any(), kept as a flag (every tick reads it)
+        self._no_delta = np.zeros(3)             # the tick kernel's zero vector (no cog-offset change, no h)
+        self._scale_q_arr = np.zeros(desc.n_joints)   # joints at which att_gain_scale was computed
         self._learned_since = np.zeros(3)        # the observer's estimate before the newly modelled torque began
         self._unmodelled_fraction = 0.0          # of the newly modelled torque, the share the model still lacks
         self._refresh_params()
@@ -252,6 +255,7 @@ class Controller:
         the observer's rate and raised the error peak (cylinder 0.134 -> 0.19 rad, box 0.047 -> 0.159 rad)."""
         m = self.model
         self._moved_moment_root[:] = m.mass * (m.cog_root - np.asarray(cog_root_free, float))
+        self._mass_moved = bool(self._moved_moment_root.any())
         self._learned_since = np.asarray(learned_since, float).copy()
         self._unmodelled_fraction = max(0.0, float(unmodelled_fraction))
 
@@ -267,6 +271,7 @@ class Controller:
                 obs.tau_hat -= excess * u
                 obs.hold(m.inertia, state.omega, k_obs, h)
         self._moved_moment_root[:] = 0.0
+        self._mass_moved = False
 
     # ------------------------------------------------------------------ external and internal wrenches
     def set_external_wrenches(self, wrenches) -> None:
@@ -344,53 +349,60 @@ class Controller:
         if h is not None:
             tau_ff = tau_ff + self.joint_reaction
         k_obs = self._obs_gain * self.att_gain_scale    # as much slower as the attitude loop (gain_scaling)
+        obs = self.torque_observer
+        obs_mode, delta, cog_torque = tk.OBS_NONE, self._no_delta, 0.0
         if k_obs > 0.0 and targets.in_air:
             # off the ground: learn the unmodelled torque and cancel it (torque_observer), also while the joints
             # move (the torque of a CoG offset turns with the links) on a chain stiff enough for the quasi-static
             # balance (attitude gains unscaled); on a compliant chain (scaled) the moving links' momentum
             # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged).
             # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
-            obs = self.torque_observer
-            if self._moved_moment_root.any():   # the model took over this torque (model_mass_moved)
+            if self._mass_moved:   # the model took over this torque (model_mass_moved)
                 self._rebase_torque_observer(obs, state, k_obs, h)
             delta = self._track_cog_offset(targets, state)
             if not integrate:
-                self.torque_observer.hold(m.inertia, state.omega, k_obs, h)
+                obs.hold(m.inertia, state.omega, k_obs, h)
+                tau_ff = tau_ff - obs.tau_hat - delta
             elif not targets.joints_still and self.att_gain_scale < 1.0:
-                self.torque_observer.forget(m.inertia, state.omega, k_obs, float(dt), h)
+                obs.forget(m.inertia, state.omega, k_obs, float(dt), h)
+                tau_ff = tau_ff - obs.tau_hat - delta
             else:
-                limit = self.gains[pc.I_MAX_ATT] * np.diag(m.inertia)
-                # a CoG offset d gives m g d about roll/pitch whatever the inertia (20 % heavier, 3 cm off: 2.7 Nm
-                # on the quad, above its 10 rad/s^2 I clamp of 2.74 Nm once the per-link spread adds to it)
-                cog_torque = self._obs_cog_max * m.mass * self.desc.gravity
-                limit[0], limit[1] = max(limit[0], cog_torque), max(limit[1], cog_torque)
-                # the modelled external torque (-tau_ff, eq 29) is known: the observer learns only what is not
+                # the observer's step runs in the tick kernel, clamped to I_MAX_ATT times the inertia's diagonal,
+                # roll and pitch at least the torque of a CoG offset: it gives m g d about roll/pitch whatever the
+                # inertia (20 % heavier, 3 cm off: 2.7 Nm on the quad, above its 10 rad/s^2 I clamp of 2.74 Nm once
+                # the per-link spread adds to it).
+                # The modelled external torque (-tau_ff, eq 29) is known: the observer learns only what is not
                 # modelled, else it learns the modelled torque too and the pair compensates it twice (issue 14:
-                # a plate's 3.5 N friction below the CoG tilted the robot 0.1 rad the wrong way)
-                # the predicted change of the CoG offset's torque (delta) is modelled too: learned is what it misses
-                obs.update(m.inertia, state.omega, self._tau_cmd - self.tau_ff + delta, float(dt), k_obs, limit, h)
-            tau_ff = tau_ff - obs.tau_hat - delta
+                # a plate's 3.5 N friction below the CoG tilted the robot 0.1 rad the wrong way); the predicted
+                # change of the CoG offset's torque (delta) is modelled too: learned is what it misses
+                obs_mode = tk.OBS_UPDATE
+                cog_torque = self._obs_cog_max * m.mass * self.desc.gravity
         else:
-            self.torque_observer.reset()
+            obs.reset()
             self._moved_moment_root[:] = 0.0
+            self._mass_moved = False
             self.cog_tracker.reset()
             self.cog_offset_change[:] = 0.0
-        pc.pose_control(self.gains, m.mass, m.inertia, self.desc.gravity, state.position, state.velocity, state.R,
-                        state.omega, targets.position, targets.velocity, targets.R, targets.omega, f_ff,
-                        tau_ff, self.int_pos, self.int_att, float(dt), bool(integrate), w_des, w_tr, err)
-        self._tau_cmd[:] = w_des[3:]
         n = self.n
         lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
         lam_tr, theta_tr = np.zeros(n), np.zeros(n)
         info = np.zeros(N_INFO)
-        allocate(self.method, w_des, w_tr, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root, m.s_fixed,
-                 a.total_mass, a.gimbal, m.R_des, self._phi_cmd if phi_guess is None else np.asarray(phi_guess, float),
-                 self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in, self.cfg,
-                 self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, self.sing_state, lam, phi, theta, lam_tr,
-                 theta_tr, info)
-        if min(self.module_cap.tolist(), default=math.inf) < self.cfg[ts.CFG_THRUST_MAX]:   # a degraded module
+        post = tk.control_tick(
+            obs_mode, k_obs, cog_torque, self._tau_cmd, self.tau_ff, delta, self._no_delta if h is None else h,
+            h is not None, obs.anchored, obs.tau_hat, obs._p, obs._l0, self.gains, m.mass, m.inertia,
+            self.desc.gravity, state.position, state.velocity, state.R, state.omega, targets.position,
+            targets.velocity, targets.R, targets.omega, f_ff, tau_ff, self.int_pos, self.int_att, float(dt),
+            bool(integrate), w_des, w_tr, err, self.method, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root,
+            m.s_fixed, a.total_mass, a.gimbal, m.R_des,
+            self._phi_cmd if phi_guess is None else np.asarray(phi_guess, float),
+            self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in, self.cfg,
+            self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, self.sing_state, self.module_cap, lam, phi,
+            theta, lam_tr, theta_tr, info)
+        if obs_mode == tk.OBS_UPDATE:
+            obs.anchored = True
+        if post == 1:       # a degraded module
             self._degraded(w_des, lam, phi, theta, info)
-        elif info[INFO_SATURATED] > 0.5 and float(lam.max()) >= self.cfg[ts.CFG_THRUST_MAX] - 1e-9:
+        elif post == 2:     # a healthy rotor clipped at thrust_max
             self._thrust_capped(w_des, lam, phi, theta, info)
         self._phi_cmd = phi
         self._theta_cmd = theta
@@ -535,13 +547,10 @@ class Controller:
         """Attitude gains for the current pose: the loop's natural frequency at most 1/ATT_MODE_RATIO of the
         slowest joint-compliance mode (gain_scaling). Recomputed when a joint has moved by JOINT_RESCALE_RAD."""
         q = self.model.q
-        if self._scale_q is not None:
-            # the largest joint change on Python floats (every tick; np.max(np.abs(q - q0)) took three numpy
-            # calls); a NaN rescales, as np.max's NaN did (the sum carries it whatever max returns)
-            change = [abs(a - b) for a, b in zip(q.tolist(), self._scale_q)]
-            if not change or (max(change) < JOINT_RESCALE_RAD and sum(change) == sum(change)):
-                return
+        if self._scale_q is not None and not tk.joints_moved(q, self._scale_q_arr, JOINT_RESCALE_RAD):
+            return    # (a NaN joint rescales, as np.max's NaN did)
         self._scale_q = q.tolist()
+        self._scale_q_arr[:] = q
         g0, g = self.gains_nominal, self.gains
         ratio = float(self.registry.get("ATT_MODE_RATIO"))
         modes = joint_mode_frequencies(self.model, self.desc.joint_servo.kp) if self.n > 1 else np.zeros(0)

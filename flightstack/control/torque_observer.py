@@ -23,12 +23,19 @@ class TorqueObserver:
     def __init__(self):
         self.tau_hat = np.zeros(3)
         self._p = np.zeros(3)
-        self._l0: np.ndarray | None = None
+        self._l0 = np.zeros(3)       # L_0, the momentum at the first step (valid once anchored)
+        self.anchored = False
 
     def reset(self) -> None:
         self.tau_hat[:] = 0.0
         self._p[:] = 0.0
-        self._l0 = None
+        self._l0[:] = 0.0
+        self.anchored = False
+
+    def _anchor(self, L) -> None:
+        if not self.anchored:
+            self._l0[:] = L
+            self.anchored = True
 
     @staticmethod
     def _momentum(inertia, omega, h):
@@ -39,8 +46,7 @@ class TorqueObserver:
         """Keep tau_hat (while the joints move: I changes and the internal motion's momentum is not in I omega,
         so the quasi-static balance would learn garbage), re-anchored so that `update` resumes from it."""
         L = self._momentum(inertia, omega, h)
-        if self._l0 is None:
-            self._l0 = L.copy()
+        self._anchor(L)
         if gain > 0.0:
             self._p[:] = L - self._l0 - self.tau_hat / gain
         return self.tau_hat
@@ -54,10 +60,10 @@ class TorqueObserver:
 
     def update(self, inertia, omega, tau_cmd, dt: float, gain: float, limit, h=None) -> np.ndarray:
         """One step: tau_hat = K (L - L_0 - P), then P += (tau_cmd - omega x L + tau_hat) dt, L = I omega + h (h:
-        the joint motion's momentum, None = still); each component of tau_hat clamped to +-limit (Nm)."""
+        the joint motion's momentum, None = still); each component of tau_hat clamped to +-limit (Nm). The
+        controller's tick runs the same step in numba (tick_kernel.observer_update, bit for bit this one)."""
         L = self._momentum(inertia, omega, h)
-        if self._l0 is None:
-            self._l0 = L.copy()
+        self._anchor(L)
         self.tau_hat[:] = np.clip(gain * (L - self._l0 - self._p), -limit, limit)
         self._p += (np.asarray(tau_cmd, float) - cross3(omega, L) + self.tau_hat) * dt
         return self.tau_hat
