@@ -2,6 +2,7 @@
 kinematics kernels it replaced (the oracle below, the previous kinematics.model_snapshot verbatim), bit for bit,
 on random joints, gimbal angles and pose attitudes of every robot description, with a payload too; and the CoG
 state against kinematics.cog_state_from_root."""
+import math
 from pathlib import Path
 
 import numpy as np
@@ -10,7 +11,7 @@ from hypothesis import given, settings, strategies as st
 
 from flightstack.model import kinematics as kin
 from flightstack.model.robot_model import RobotModel
-from flightstack.model.snapshot_kernel import cog_state_into, model_snapshot
+from flightstack.model.snapshot_kernel import cog_state_into, model_snapshot, snapshot_update
 from params.frames import rot_from_rpy
 from params.robot_description import MassBody, Payload, load_description
 
@@ -104,3 +105,74 @@ def test_cog_state_is_cog_state_from_root_bit_for_bit(seed):
     cog_state_into(root_p, root_v, R_world, omega, cog, R_des, *out)
     for a, b in zip(out, ref):
         assert np.array_equal(a.view(np.uint64), b.view(np.uint64))
+
+
+def _snapshot_bits(model):
+    return [b.copy().view(np.uint64) for b in model._snap_args[OUTPUTS]]
+
+
+def _fresh_composed(model):
+    """The composed oracle's snapshot at the model's current inputs, on a copy of the model's buffers."""
+    args = list(model._snap_args)
+    args[OUTPUTS] = [np.full_like(b, np.nan) for b in args[OUTPUTS]]
+    composed_snapshot(*args)
+    return [b.view(np.uint64) for b in args[OUTPUTS]]
+
+
+@pytest.mark.parametrize("path", ROBOTS)
+def test_update_skips_only_bit_identical_inputs_and_is_never_stale(path):
+    """RobotModel.update over a sequence of repeated, changed, sign-of-zero-changed and NaN inputs, a payload
+    attached and a pose attitude set in between: after every call the snapshot is the oracle's of the inputs given."""
+    desc = load_description(path)
+    model = RobotModel(desc)
+    rng = np.random.default_rng(3)
+    q, phi, theta, R = _random_pose(model, rng)
+    for k in range(120):
+        kind = k % 8
+        if kind in (1, 2):
+            pass                                  # the same inputs again (fresh arrays of the same bits)
+        elif kind == 3 and q.size:
+            q = q.copy(); q[0] = -0.0 if not (q[0] == 0.0 and math.copysign(1, q[0]) < 0) else 0.0
+        elif kind == 4:
+            phi = phi.copy(); phi[-1] = np.nextafter(phi[-1], 9.0)     # one ulp
+        elif kind == 5:
+            model.attach_payload(Payload(f"p{k}", 0, MassBody(0.1, (0.1, 0, 0), (1e-4,) * 3 + (0, 0, 0))))
+        elif kind == 6:
+            model.set_pose_attitude(rng.uniform(-0.5, 0.5, 3))
+        elif kind == 7:
+            theta = theta.copy(); theta[0] = np.nan if k % 16 == 7 else rng.uniform(-1, 1)
+        else:
+            q, phi, theta, R = _random_pose(model, rng)
+        model.update(q.copy(), phi.copy(), theta.copy(), R.copy())
+        for a, b in zip(_snapshot_bits(model), _fresh_composed(model)):
+            assert np.array_equal(a, b)
+
+
+def test_snapshot_update_recomputes_exactly_when_an_input_bit_changes():
+    model = RobotModel(load_description())
+    q, phi, theta, R = _random_pose(model, np.random.default_rng(5))
+    call = lambda: snapshot_update(q, phi, theta, R, model._last_in, model._last_valid, *model._snap_args)
+    assert call() == 1 and call() == 0
+    phi[1] = np.nextafter(phi[1], 9.0)
+    assert call() == 1 and call() == 0
+    q[2] = 0.0
+    call()
+    q[2] = -0.0                                   # the sign of a zero is an input bit too
+    assert call() == 1
+    R[0, 1] = np.nan                              # NaN never equals itself: always recomputed
+    assert call() == 1 and call() == 1
+    assert snapshot_update(q[:-1], phi, theta, R, model._last_in, model._last_valid, *model._snap_args) == -1
+
+
+def test_update_broadcasts_and_rejects_as_numpy_did():
+    model = RobotModel(load_description())
+    model.update(np.zeros(model.desc.n_joints), 0.0, [0.1] * model.n)        # a scalar and a list: numpy's path
+    assert np.all(model.phi == 0.0) and np.all(model.theta == 0.1)
+    with pytest.raises(ValueError):
+        model.update(np.zeros(model.desc.n_joints + 1), np.zeros(model.n), np.zeros(model.n))
+    ref = RobotModel(load_description())
+    ref.q[:], ref.phi[:], ref.theta[:] = 0.0, 0.0, 0.1
+    composed_snapshot(*ref._snap_args)
+    model.update(np.zeros(model.desc.n_joints), np.zeros(model.n), np.full(model.n, 0.1))
+    for a, b in zip(_snapshot_bits(model), _snapshot_bits(ref)):
+        assert np.array_equal(a, b)

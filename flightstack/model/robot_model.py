@@ -11,7 +11,9 @@ from params.frames import rot_from_rpy
 from params.robot_description import RobotDescription
 
 from . import kinematics as kin
-from .snapshot_kernel import model_snapshot
+from .snapshot_kernel import model_snapshot, snapshot_update
+
+_F64 = np.dtype(np.float64)
 from .arrays import ModelArrays, build_arrays
 
 
@@ -47,6 +49,8 @@ class RobotModel:
         self.phi = np.zeros(n)
         self.theta = np.zeros(n)
         self.R_des = np.eye(3)
+        self._last_in = np.zeros(desc.n_joints + 2 * n + 9)   # inputs of the last snapshot (snapshot_update)
+        self._last_valid = np.zeros(1, dtype=np.bool_)
         self._bind()
         self.update(self.q, self.phi, self.theta)
 
@@ -76,12 +80,21 @@ class RobotModel:
         self.desc = desc
         self.arrays = build_arrays(desc)
         self._bind()
+        self._last_valid[0] = False        # other arrays: the next update recomputes whatever its inputs
         model_snapshot(*self._snap_args)
         return self
 
     # ------------------------------------------------------------------ update
     def update(self, q, phi, theta, R_des=None) -> "RobotModel":
-        """New snapshot for measured joints q and gimbal angles (phi, theta); one numba call."""
+        """New snapshot for measured joints q and gimbal angles (phi, theta); one numba call (none when the inputs
+        are bit for bit the last snapshot's)."""
+        R = self.R_des if R_des is None else R_des
+        if (type(q) is np.ndarray and type(phi) is np.ndarray and type(theta) is np.ndarray and type(R) is np.ndarray
+                and q.dtype is _F64 and phi.dtype is _F64 and theta.dtype is _F64 and R.dtype is _F64
+                and q.ndim == 1 and phi.ndim == 1 and theta.ndim == 1 and R.shape == (3, 3)
+                and snapshot_update(q, phi, theta, R, self._last_in, self._last_valid, *self._snap_args) >= 0):
+            return self
+        self._last_valid[0] = False
         self.q[:] = q
         self.phi[:] = phi
         self.theta[:] = theta
@@ -93,6 +106,7 @@ class RobotModel:
     def set_pose_attitude(self, rpy) -> None:
         """Use a pose's desired body attitude (roll, pitch, yaw of {L_1} relative to the level {CoG})."""
         self.R_des[:, :] = rot_from_rpy(*rpy)
+        self._last_valid[0] = False
         model_snapshot(*self._snap_args)
 
     # ------------------------------------------------------------------ derived quantities

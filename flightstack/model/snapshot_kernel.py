@@ -9,6 +9,8 @@ the same bits).
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -181,3 +183,60 @@ def cog_state_into(root_p, root_v, R_world_root, omega_root, cog_root, R_des, p,
         for j in range(3):
             R_cog[r, j] = R[r, 0] * R_des[j, 0] + R[r, 1] * R_des[j, 1] + R[r, 2] * R_des[j, 2]
         omega[r] = R_des[r, 0] * w[0] + R_des[r, 1] * w[1] + R_des[r, 2] * w[2]
+
+
+@njit(cache=True)
+def _same_bits(a, b):
+    """a and b are the same float64 (NaN never is: it recomputes; +0 and -0 differ)."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
+@njit(cache=True)
+def snapshot_update(q_in, phi_in, theta_in, R_in, last, last_valid, link_length, joint_offset, link_mass, link_com,
+                    link_inertia, joint_mass, joint_com, joint_inertia, extra_link, extra_mass, extra_com,
+                    extra_inertia, gimbal, roll_inertia, pitch_inertia, total_mass, q, phi, theta, R_des,
+                    link_R, link_o, joint_R, joint_o, rotor_p, rotor_u, roll_c, pitch_c,
+                    link_R_cog, rotor_p_cog, rotor_u_cog, Q, Qt, inertia_cog, cog, s_fixed):
+    """RobotModel.update in one call: the inputs into the model's q, phi, theta, R_des, then model_snapshot,
+    unless they are bit for bit those of the last snapshot (last = [q, phi, theta, R_des row-major], valid when
+    last_valid[0]): then the snapshot is already theirs (a hover's quantised servo readings repeat on about a third of
+    the ticks). Returns -1 (nothing done) when a shape differs from the model's (the caller's numpy path then
+    broadcasts or raises as before), 0 when the snapshot was current, 1 when it was recomputed."""
+    nq, nl = q.shape[0], phi.shape[0]
+    if q_in.shape[0] != nq or phi_in.shape[0] != nl or theta_in.shape[0] != nl:
+        return -1
+    same = last_valid[0]
+    k = 0
+    for i in range(nq):
+        x = q_in[i]
+        same = same and _same_bits(x, last[k])
+        q[i] = x
+        last[k] = x
+        k += 1
+    for i in range(nl):
+        x = phi_in[i]
+        same = same and _same_bits(x, last[k])
+        phi[i] = x
+        last[k] = x
+        k += 1
+    for i in range(nl):
+        x = theta_in[i]
+        same = same and _same_bits(x, last[k])
+        theta[i] = x
+        last[k] = x
+        k += 1
+    for r in range(3):
+        for c in range(3):
+            x = R_in[r, c]
+            same = same and _same_bits(x, last[k])
+            R_des[r, c] = x
+            last[k] = x
+            k += 1
+    if same:
+        return 0
+    model_snapshot(link_length, joint_offset, link_mass, link_com, link_inertia, joint_mass, joint_com,
+                   joint_inertia, extra_link, extra_mass, extra_com, extra_inertia, gimbal, roll_inertia,
+                   pitch_inertia, total_mass, q, phi, theta, R_des, link_R, link_o, joint_R, joint_o, rotor_p, rotor_u,
+                   roll_c, pitch_c, link_R_cog, rotor_p_cog, rotor_u_cog, Q, Qt, inertia_cog, cog, s_fixed)
+    last_valid[0] = True
+    return 1
