@@ -11,10 +11,10 @@ from params.frames import rot_from_rpy
 from params.robot_description import RobotDescription
 
 from . import kinematics as kin
+from .arrays import ModelArrays, build_arrays
 from .snapshot_kernel import model_snapshot, snapshot_update
 
 _F64 = np.dtype(np.float64)
-from .arrays import ModelArrays, build_arrays
 
 
 class RobotModel:
