@@ -126,6 +126,7 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
     m = RobotModel(desc)
     lims = (np.array([l.gimbal.roll_limit[0] for l in desc.links]), np.array([l.gimbal.roll_limit[1] for l in desc.links]),
             np.array([l.gimbal.pitch_limit[0] for l in desc.links]), np.array([l.gimbal.pitch_limit[1] for l in desc.links]))
+    posts = set()
     for episode in range(12):
         cfg = allocation_config(reg, desc, 0.01)
         if episode % 3 == 2:       # a low thrust bound: saturation, the thrust-capped decision
@@ -169,6 +170,7 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
                 *lims, sing, module_cap, *out[3:])
             obs.anchored = obs.anchored or use_obs
             assert post == ref_post
+            posts.add(post)
             for x, y in zip(out, ref_out):
                 assert _same(x, y)
             for k in ref_state:
@@ -176,3 +178,4 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
             assert _same(sing, ref_sing)
             assert _same(obs.tau_hat, ref_obs.tau_hat) and _same(obs._p, ref_obs._p)
             ref_phi_g, ref_theta_g, phi_g, theta_g = ref_out[4], ref_out[5], out[4], out[5]
+    assert posts == {0, 1, 2}      # the nominal, the degraded and the thrust-capped decision all met
