@@ -89,6 +89,8 @@ class RobotModel:
         """New snapshot for measured joints q and gimbal angles (phi, theta); one numba call (none when the inputs
         are bit for bit the last snapshot's)."""
         R = self.R_des if R_des is None else R_des
+        # `is` _F64: numpy's float64 dtype, which every float array made in this process carries (== costs about a
+        # microsecond per array; an equal dtype from elsewhere, e.g. an unpickled array, takes the numpy path)
         if (type(q) is np.ndarray and type(phi) is np.ndarray and type(theta) is np.ndarray and type(R) is np.ndarray
                 and q.dtype is _F64 and phi.dtype is _F64 and theta.dtype is _F64 and R.dtype is _F64
                 and q.ndim == 1 and phi.ndim == 1 and theta.ndim == 1 and R.shape == (3, 3)
