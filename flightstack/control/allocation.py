@@ -222,6 +222,16 @@ def roll_fixed_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, thet
 
 
 @njit(cache=True)
+def roll_fixed_map_and_points(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta):
+    """(Q~' of eq 69, rotor positions in root coordinates) at the geometry (phi, theta)."""
+    n = link_R.shape[0]
+    rotor_p, cog = rotor_points_and_cog(link_R, link_o, s_fixed, total_mass, gimbal, phi, theta)
+    Qt2 = np.zeros((6, 2 * n))
+    kin.roll_fixed_force_matrix(R_des, link_R, rotor_p, cog, phi, Qt2)
+    return Qt2, rotor_p
+
+
+@njit(cache=True)
 def forces_from_increment(dF, lam_tr, theta_tr, lam, theta):
     """F~ = F~_tr + dF in the rolled frames (2D x, z per rotor) -> lambda (eq 66) and theta (eq 67)."""
     for i in range(lam_tr.shape[0]):
@@ -242,6 +252,18 @@ def refined_allocation(w, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tota
     w_des = w_tr (the ideal hover of sec. 3.2): the command stays continuous."""
     Qt2 = roll_fixed_map(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr)
     forces_from_increment(min_norm_solve(Qt2, w - w_tr), lam_tr, theta_tr, lam, theta)
+    roll_free = np.zeros(link_R.shape[0], dtype=np.bool_)
+    return gauss_newton(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta,
+                        roll_free, tol, iter_max)
+
+
+@njit(cache=True)
+def refine_from_increment(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, lam_tr,
+                          theta_tr, dF, tol, iter_max, lam, theta):
+    """Stage 2 (eqs 62-69) from a given initial increment dF of the rolled-frame forces (refined_allocation with
+    another solution of Q~' dF = w - w_tr than eq 65's minimum norm: joint_load.joint_aware_increment), then the
+    same Gauss-Newton steps on (lambda, theta), rolls fixed. Writes lam, theta; returns (steps, final ||eps||)."""
+    forces_from_increment(dF, lam_tr, theta_tr, lam, theta)
     roll_free = np.zeros(link_R.shape[0], dtype=np.bool_)
     return gauss_newton(w, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, lam, phi, theta,
                         roll_free, tol, iter_max)

@@ -30,6 +30,7 @@ from .cog_offset import CogOffsetTracker, offset_torque
 from .degraded import capped_allocation, kin_rot
 from .external import ExternalWrench, external_feedforward
 from .gain_scaling import attitude_bandwidth_scale, joint_mode_frequencies, scale_attitude_gains
+from .joint_load import tick_joint_rows
 from .torque_observer import TorqueObserver
 from .two_stage import (
     INFO_BRANCH,
@@ -69,6 +70,7 @@ def allocation_config(registry, desc: RobotDescription, dt: float) -> np.ndarray
     c[ts.CFG_THRUST_MAX] = desc.rotor.thrust_max
     c[ts.CFG_LOCK_ANGLE] = get("SING_LOCK_ANGLE")
     c[ts.CFG_S2_GAIN] = get("ALLOC_S2_GAIN")
+    c[ts.CFG_S2_JOINT] = get("ALLOC_S2_JOINT")
     return c
 
 
@@ -385,7 +387,7 @@ class Controller:
                  a.total_mass, a.gimbal, m.R_des, self._phi_cmd if phi_guess is None else np.asarray(phi_guess, float),
                  self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in, self.cfg,
                  self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, self.sing_state, lam, phi, theta, lam_tr,
-                 theta_tr, info)
+                 theta_tr, info, tick_joint_rows(m, self.cfg, ts.CFG_S2_JOINT))
         if min(self.module_cap.tolist(), default=math.inf) < self.cfg[ts.CFG_THRUST_MAX]:   # a degraded module
             self._degraded(w_des, lam, phi, theta, info)
         elif info[INFO_SATURATED] > 0.5 and float(lam.max()) >= self.cfg[ts.CFG_THRUST_MAX] - 1e-9:

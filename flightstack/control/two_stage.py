@@ -8,6 +8,8 @@ from numba import njit
 
 from .allocation import (
     apply_limits,
+    refine_from_increment,
+    roll_fixed_map_and_points,
     conditioned_stage2_wrench,
     fixed_roll_minima,
     locked_rotors,
@@ -17,6 +19,7 @@ from .allocation import (
     vertical_rolls,
     wrench_residual,
 )
+from .joint_load import N_JR, internal_joint_torque_map, joint_aware_increment
 
 METHOD_PROPOSED = 0
 METHOD_CONVENTIONAL = 1
@@ -37,7 +40,8 @@ CFG_SR_ENABLE, CFG_SR_DLAM, CFG_SR_DW, CFG_SR_EPS0, CFG_SR_ITER = 9, 10, 11, 12,
 CFG_THRUST_MIN, CFG_THRUST_MAX = 14, 15
 CFG_LOCK_ANGLE = 16                        # gimbal-lock threshold (rad from theta = +-pi/2), 0 = no lock handling
 CFG_S2_GAIN = 17                           # stage-2 force bound, times the free map's (0 = the paper's stage 2)
-N_CFG = 18
+CFG_S2_JOINT = 18                          # joint-load weight mu of the stage-2 increment, 1/m^2 (0 = eq 65's)
+N_CFG = 19
 
 # singularity-avoidance state carried across ticks
 SING_ACTIVE, SING_SIGN, SING_OFFSET, SING_COUNTER, SING_TARGET = 0, 1, 2, 3, 4
@@ -64,7 +68,8 @@ INFO_LOCKED = 16       # bitmask (as a float) of the gimbal-locked rotors whose 
 INFO_SING_ROTOR = 17   # index of the rotor the roll offset of eq 86 was applied to (-1: none could be)
 INFO_BOUND_UNMET = 18  # 1 when, with avoidance on, f'_min or tau'_min of the commanded rolls stays below its bound
 INFO_S2_WITHHELD = 19  # ||w_des - w_2||: the part of the D terms the bounded stage 2 (CFG_S2_GAIN) did not realise
-N_INFO = 20
+INFO_S2_JOINT_LOAD = 20  # ||J_int dF||, Nm: the stage-2 increment's joint torques beyond the rigid-body share (0: off)
+N_INFO = 21
 
 LOCK_ROLL_CANDIDATES = 12   # grid of locked-roll candidates over a half turn (phi and phi + pi span the same sets)
 
@@ -261,7 +266,7 @@ def _singularity_avoidance(w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, tot
 @njit(cache=True)
 def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi_guess,
              theta_guess, f_in, cfg, roll_lo, roll_hi, pitch_lo, pitch_hi, sing, lam, phi, theta, lam_tr, theta_tr,
-             info):
+             info, joint_rows=None):
     """Allocate (lambda, phi, theta) for the tick.
 
     proposed: stage 1 on w_tr gives phi (phi_des = phi_tr) and (lambda_tr, theta_tr); gimbal-locked rotors
@@ -270,12 +275,19 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
     refines (lambda, theta) against the full w_des with phi fixed (eqs 62-69), so the D terms never move the rolls;
     with CFG_S2_GAIN > 0 (beyond the paper) against w_2, the part of w_des it can realise with at most that multiple
     of the free map's force change (conditioned_stage2_wrench); Alg. 1 (sec. 3.6.1) bounds the thrust gap to
-    stage 1 (on w_2). INFO_RESIDUAL is always against w_des, the withheld part included.
+    stage 1 (on w_2). INFO_RESIDUAL is always against w_des, the withheld part included. With CFG_S2_JOINT = mu > 0
+    and the tick's joint rows (joint_load.joint_load_rows; beyond the paper) stage 2's initial increment is the one
+    of the 2N - 6 dimensional family realising w_2 - w_tr that also keeps the joint torques beyond the rigid-body
+    share small (joint_load.joint_aware_increment); omitted or empty rows, or mu = 0: eq 65's, bit for bit.
     conventional: all of (lambda, phi, theta) from w_des (eqs 31-32); lambda_tr/theta_tr = the same.
     Then the command is limited and the residual of what will actually be commanded is reported (info)."""
     tol, iters = cfg[CFG_TOL], int(cfg[CFG_ITER_MAX])
     info[:] = 0.0
     n = link_R.shape[0]
+    if joint_rows is None:      # (a plain `is None` on the argument: numba prunes the branch it does not take)
+        rows = np.zeros((0, N_JR))
+    else:
+        rows = joint_rows
     no_fixed = np.zeros(n, dtype=np.bool_)
     locked = no_fixed
     phi_lock = np.zeros(n)
@@ -322,8 +334,18 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
         w2 = conditioned_stage2_wrench(w_des, w_tr, link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
                                        theta_tr, cfg[CFG_S2_GAIN])
         info[INFO_S2_WITHHELD] = np.sqrt(np.sum((w_des - w2) ** 2))
-        steps2, err2 = refined_allocation(w2, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
-                                       R_des, phi, lam_tr, theta_tr, tol, iters, lam, theta)
+        if cfg[CFG_S2_JOINT] > 0.0 and rows.shape[0] > 0:
+            # the joint-load-aware increment of the same w_2 (beyond the paper; docs/gyro_bands.md sec. 7)
+            Qt2, rotor_p = roll_fixed_map_and_points(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
+                                                     theta_tr)
+            J_int = internal_joint_torque_map(rows, R_des, rotor_p, Qt2, 2)
+            dF = joint_aware_increment(Qt2, J_int, w2 - w_tr, cfg[CFG_S2_JOINT])
+            info[INFO_S2_JOINT_LOAD] = np.sqrt(np.sum((J_int @ dF) ** 2))
+            steps2, err2 = refine_from_increment(w2, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
+                                                 R_des, phi, lam_tr, theta_tr, dF, tol, iters, lam, theta)
+        else:
+            steps2, err2 = refined_allocation(w2, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass,
+                                              gimbal, R_des, phi, lam_tr, theta_tr, tol, iters, lam, theta)
         info[INFO_ITER_REFINED] = steps2
         info[INFO_RESIDUAL_REFINED] = err2
         if cfg[CFG_SR_ENABLE] > 0.5:

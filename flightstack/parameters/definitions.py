@@ -383,4 +383,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "a 10 Hz-cutoff filtered CoG velocity and omega for its observer (StateEstimation.yaml: imu sample 200, "
       "cutoff 10). P enters eq 104 unfiltered through K_w, so the velocity's white noise (mocap, quantised servo "
       "rates) reaches the force estimate at K_w m and Alg. 2's running maximum keeps its peaks. 0 = unfiltered."),
+    # ---- issue 12 (s2joint): a joint-load-aware stage-2 increment (beyond the paper), docs/gyro_bands.md sec. 7
+    P("ALLOC_S2_JOINT", 0.0, 0.0, 1.0e6, "1/m^2", "Beyond the paper: weight mu of the joint torques in stage 2's "
+      "increment. Of the (lambda, theta) changes with the rolls fixed that realise the D terms (the 2N - 6 "
+      "dimensional family of eq 69's map), stage 2 takes the one minimising ||dF||^2 + mu ||tau_int||^2, tau_int "
+      "the joint torques the rotor-force change induces beyond what the sub-chain past each joint needs to follow "
+      "the rigid-body acceleration (joint_load.joint_aware_increment): such torques deflect the compliant joint "
+      "servos. 0 = eq 65's minimum-norm increment, bit for bit."),
 )

@@ -1,0 +1,223 @@
+"""Joint loads of a stage-2 force increment, and the increment that keeps them small (issue 12; beyond the paper,
+docs/gyro_bands.md sec. 7).
+
+The paper's model is rigid and quasi-static (eqs 19-21): a wrench change dw accelerates the whole chain as one body,
+a = df / M, alpha = I^-1 dtau (about the CoG, the angular velocity's terms left out as eq 20 does). A rotor-force
+increment dF realising dw loads joint j by what its forces do to the sub-chain S_j beyond the joint minus what S_j
+needs to follow that rigid-body acceleration:
+
+    tau_int_j = a_j . [ sum_{rotors i in S_j} (p_i - o_j) x dF_i  -  sum_{segments s in S_j} M_s(a, alpha) ]
+    M_s = I_s alpha + (c_s - o_j) x m_s (a + alpha x (c_s - c))
+
+(a_j, o_j the joint's axis and a point on it; segment s of mass m_s, CoM c_s, inertia I_s about c_s). Forces that
+are internal (Q~' dF = 0) load the joints by their static moments alone (the J_r^T f of eq 90); a dF that gives
+every sub-chain exactly its share loads none. On the real robot tau_int deflects the compliant joint servos (the
+XH430 position loop through the 2:1 pulley: 62.6 Nm/rad in sim_bridge/profiles/realistic.yaml); the q2-yaw mode at
+2.0-2.5 Hz is the 1-3 Hz gyro excess of docs/gyro_bands.md.
+
+Stage 2's fixed-roll map Q~' (eq 69, 6 x 2N) leaves a null space of dimension 2N - 6 (2 for the quad, 6 for the
+hex, 0 for the tri). The paper's increment is its minimum-norm solution Q~'^# dw (eq 65). The joint-load-aware
+increment is the weighted minimum norm
+
+    dF = argmin ||dF||^2 + mu ||J_int dF||^2   s.t.  Q~' dF = dw,      J_int = J_rot - D Q~'
+
+(J_rot: the rotor forces' moments about the joint axes; D: the rigid-body share per unit wrench). With
+H = E + mu J_int^T J_int = L L^T (Cholesky), dF = L^-T (Q~' L^-T)^# dw: a 2N x 2N Cholesky and eq 65's 6 x 6 solve.
+mu = 0 is eq 65 exactly. mu has the unit 1/m^2 (N^2 of force against (N m)^2 of joint torque).
+
+Layout of the per-tick joint rows (joint_load_rows, root coordinates except the D row, which acts on the {CoG}
+wrench as Q~' gives it): [axis 3 | point 3 | D 6], joints in the order of q (pitch, yaw of joint 1, ...).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from flightstack.model import kinematics as kin
+from flightstack.model.arrays import G_PITCH_MASS, G_ROLL_MASS
+
+from .linalg import min_norm_solve
+
+JR_AXIS, JR_POINT, JR_RIGID = 0, 3, 6
+N_JR = 12
+
+
+@njit(cache=True)
+def _inv3(A):
+    """Inverse of a 3 x 3 (the composite inertia: symmetric positive definite)."""
+    a, b, c = A[0, 0], A[0, 1], A[0, 2]
+    d, e, f = A[1, 0], A[1, 1], A[1, 2]
+    g, h, k = A[2, 0], A[2, 1], A[2, 2]
+    det = a * (e * k - f * h) - b * (d * k - f * g) + c * (d * h - e * g)
+    out = np.empty((3, 3))
+    out[0, 0], out[0, 1], out[0, 2] = (e * k - f * h) / det, (c * h - b * k) / det, (b * f - c * e) / det
+    out[1, 0], out[1, 1], out[1, 2] = (f * g - d * k) / det, (a * k - c * g) / det, (c * d - a * f) / det
+    out[2, 0], out[2, 1], out[2, 2] = (d * h - e * g) / det, (b * g - a * h) / det, (a * e - b * d) / det
+    return out
+
+
+@njit(cache=True)
+def _add_segment(coef_a, coef_alpha, ax, o, cog, m, c, R, inertia):
+    """One segment's share of the moment about the axis ax through o that following (a, alpha) needs:
+    ax . M_s = a . (m h) + alpha . (I_s ax + m r x h), h = ax x (c - o), r = c - cog (root coordinates)."""
+    if m == 0.0:
+        return
+    h = kin.cross3(ax, c - o)
+    rh = kin.cross3(c - cog, h)
+    Iax = kin.mv(kin.mm(kin.mm(R, inertia), R.T.copy()), ax)
+    for r in range(3):
+        coef_a[r] += m * h[r]
+        coef_alpha[r] += Iax[r] + m * rh[r]
+
+
+@njit(cache=True)
+def joint_load_rows_kernel(joint_offset, link_mass, link_com, link_inertia, joint_mass, joint_com, joint_inertia,
+                           extra_link, extra_mass, extra_com, extra_inertia, gimbal, roll_inertia, pitch_inertia,
+                           total_mass, phi, theta, R_des, link_R, link_o, joint_R, joint_o, roll_c, pitch_c,
+                           inertia_cog, cog, rows):
+    """Per joint (rows [2(N-1), N_JR]): axis, axis point and the rigid-body share D (module docstring), from one
+    model snapshot (the segments as kinematics.inertia_about_cog lumps them; the gimbal modules at (phi, theta)).
+    The inter-joint segment j moves with joint j's pitch but not its yaw (jacobians.point_jacobian)."""
+    n = link_R.shape[0]
+    I_inv = _inv3(inertia_cog)
+    for jj in range(2 * (n - 1)):
+        j, is_yaw = jj // 2, jj % 2 == 1
+        Rj = joint_R[j]
+        if is_yaw:
+            ax = Rj[:, 2].copy()
+            o = joint_o[j] + Rj[:, 0] * joint_offset[j]
+        else:
+            ax = Rj[:, 1].copy()
+            o = joint_o[j].copy()
+        ca = np.zeros(3)
+        cw = np.zeros(3)
+        for i in range(j + 1, n):       # links beyond joint j (with their gimbal modules and extras)
+            _add_segment(ca, cw, ax, o, cog, link_mass[i], link_o[i] + kin.mv(link_R[i], link_com[i]), link_R[i],
+                         link_inertia[i])
+            RG = kin.mm(link_R[i], kin.rot_x(phi[i]))
+            _add_segment(ca, cw, ax, o, cog, gimbal[i, G_ROLL_MASS], roll_c[i], RG, roll_inertia[i])
+            _add_segment(ca, cw, ax, o, cog, gimbal[i, G_PITCH_MASS], pitch_c[i], kin.mm(RG, kin.rot_y(theta[i])),
+                         pitch_inertia[i])
+        for k in range(extra_mass.shape[0]):
+            li = extra_link[k]
+            if li > j:
+                _add_segment(ca, cw, ax, o, cog, extra_mass[k], link_o[li] + kin.mv(link_R[li], extra_com[k]),
+                             link_R[li], extra_inertia[k])
+        for k in range(joint_mass.shape[0]):
+            if k > j or (k == j and not is_yaw):
+                _add_segment(ca, cw, ax, o, cog, joint_mass[k], joint_o[k] + kin.mv(joint_R[k], joint_com[k]),
+                             joint_R[k], joint_inertia[k])
+        # a = R_des^T df / M, alpha = R_des^T I_cog^-1 dtau ({CoG} wrench, I_cog symmetric)
+        da = kin.mv(R_des, ca)
+        dw = kin.mv(I_inv, kin.mv(R_des, cw))
+        for r in range(3):
+            rows[jj, JR_AXIS + r] = ax[r]
+            rows[jj, JR_POINT + r] = o[r]
+            rows[jj, JR_RIGID + r] = da[r] / total_mass
+            rows[jj, JR_RIGID + 3 + r] = dw[r]
+
+
+def joint_load_rows(model, out=None) -> np.ndarray:
+    """joint_load_rows_kernel on a RobotModel snapshot (flightstack.model.robot_model): [2(N-1), N_JR]."""
+    a = model.arrays
+    rows = np.zeros((max(2 * (model.n - 1), 0), N_JR)) if out is None else out
+    joint_load_rows_kernel(a.joint_offset, a.link_mass, a.link_com, a.link_inertia, a.joint_mass, a.joint_com,
+                           a.joint_inertia, a.extra_link, a.extra_mass, a.extra_com, a.extra_inertia, a.gimbal,
+                           a.roll_inertia, a.pitch_inertia, a.total_mass, model.phi, model.theta, model.R_des,
+                           model.link_R_root, model.link_o_root, model.joint_R_root, model.joint_o_root,
+                           model.roll_c_root, model.pitch_c_root, model.inertia, model.cog_root, rows)
+    return rows
+
+
+NO_JOINT_ROWS = np.zeros((0, N_JR))
+
+
+def tick_joint_rows(model, cfg, cfg_index) -> np.ndarray:
+    """The joint rows for the tick's allocation when the joint-load-aware increment is on (cfg[cfg_index] > 0),
+    else an empty table (two_stage.allocate then takes the paper's increment without computing anything)."""
+    if cfg[cfg_index] <= 0.0 or model.n < 2:
+        return NO_JOINT_ROWS
+    return joint_load_rows(model)
+
+
+@njit(cache=True)
+def rotor_joint_moments(rows, R_des, rotor_p, Qmap, cols_per_rotor):
+    """J_rot [2(N-1), K N]: moment about joint j's axis of a unit force along column c of a force map Qmap
+    (Q~' of eq 69 with 2 columns per rotor, or Q~ of eq 49 with 3), applied at rotor c // cols_per_rotor, when that
+    rotor is beyond joint j. The column's direction is Qmap's force rows ({CoG}) rotated back to root
+    coordinates; rotor_p in root coordinates."""
+    nj = rows.shape[0]
+    nc = Qmap.shape[1]
+    J = np.zeros((nj, nc))
+    for jj in range(nj):
+        j = jj // 2
+        ax = rows[jj, JR_AXIS:JR_AXIS + 3].copy()
+        o = rows[jj, JR_POINT:JR_POINT + 3].copy()
+        for c in range(nc):
+            i = c // cols_per_rotor
+            if i <= j:
+                continue
+            d = kin.mtv(R_des, Qmap[0:3, c].copy())
+            h = kin.cross3(ax, rotor_p[i] - o)          # a . ((p - o) x d) = d . (a x (p - o))
+            J[jj, c] = d[0] * h[0] + d[1] * h[1] + d[2] * h[2]
+    return J
+
+
+@njit(cache=True)
+def internal_joint_torque_map(rows, R_des, rotor_p, Qmap, cols_per_rotor):
+    """J_int = J_rot - D Qmap [2(N-1), K N]: the joint torques beyond the rigid-body share per unit force along each
+    column of Qmap (module docstring)."""
+    J = rotor_joint_moments(rows, R_des, rotor_p, Qmap, cols_per_rotor)
+    nj, nc = J.shape
+    for jj in range(nj):
+        for c in range(nc):
+            s = 0.0
+            for r in range(6):
+                s += rows[jj, JR_RIGID + r] * Qmap[r, c]
+            J[jj, c] -= s
+    return J
+
+
+@njit(cache=True)
+def _cholesky(H):
+    """Lower L with L L^T = H (H = E + mu J^T J: symmetric, eigenvalues >= 1, so no pivoting or guard needed)."""
+    n = H.shape[0]
+    L = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            s = H[i, j]
+            for k in range(j):
+                s -= L[i, k] * L[j, k]
+            L[i, j] = np.sqrt(s) if i == j else s / L[j, j]
+    return L
+
+
+@njit(cache=True)
+def joint_aware_increment(Qmap, J_int, dw, mu):
+    """argmin ||dF||^2 + mu ||J_int dF||^2 s.t. Qmap dF = dw (module docstring). mu <= 0 or no joints: the
+    minimum-norm Qmap^# dw of eq 65, the same call as today's stage 2 (bit for bit). Else H = E + mu J_int^T J_int
+    = L L^T and dF = L^-T (Qmap L^-T)^# dw (the minimum norm in the metric H)."""
+    if mu <= 0.0 or J_int.shape[0] == 0:
+        return min_norm_solve(Qmap, dw)
+    nc = Qmap.shape[1]
+    H = mu * (J_int.T @ J_int)
+    for c in range(nc):
+        H[c, c] += 1.0
+    L = _cholesky(H)
+    # B = Qmap L^-T: solve L B^T = Qmap^T (forward substitution, column by column of Qmap^T)
+    Bt = np.zeros((nc, Qmap.shape[0]))
+    for r in range(Qmap.shape[0]):
+        for i in range(nc):
+            s = Qmap[r, i]
+            for k in range(i):
+                s -= L[i, k] * Bt[k, r]
+            Bt[i, r] = s / L[i, i]
+    y = min_norm_solve(Bt.T.copy(), dw)
+    # dF = L^-T y: back substitution
+    dF = np.zeros(nc)
+    for i in range(nc - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, nc):
+            s -= L[k, i] * dF[k]
+        dF[i] = s / L[i, i]
+    return dF
