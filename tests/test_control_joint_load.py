@@ -13,6 +13,7 @@ from flightstack.control.two_stage import N_INFO, N_SING, allocate
 from flightstack.control.joint_load import (
     N_JR,
     internal_joint_torque_map,
+    joint_aware_conditioned_increment,
     joint_aware_increment,
     joint_load_rows,
     rotor_joint_moments,
@@ -256,3 +257,85 @@ def test_tick_rows_shape_and_single_link():
     assert tick_joint_rows(MODELS[4], cfg, ts.CFG_S2_JOINT).shape == (6, N_JR)
     assert tick_joint_rows(MODELS[6], cfg, ts.CFG_S2_JOINT).shape == (10, N_JR)
     assert tick_joint_rows(MODELS[4], default_cfg(), ts.CFG_S2_JOINT).shape == (0, N_JR)
+
+
+def _free_maps(model, phi, theta):
+    a = model.arrays
+    return al.free_map_at(model.link_R_root, model.link_o_root, model.s_fixed, a.total_mass, a.gimbal, model.R_des,
+                          phi, theta)
+
+
+def _embedding(phi):
+    """B of Q~' = Q~ B: blockdiag(R_x(phi_i) [e_x e_z])."""
+    n = phi.shape[0]
+    B = np.zeros((3 * n, 2 * n))
+    for i in range(n):
+        B[3 * i:3 * i + 3, 2 * i:2 * i + 2] = _rx(phi[i])[:, [0, 2]]
+    return B
+
+
+def _bound_oracle(Qt, Qt2, Jf, J2, dw, gain, mu):
+    """numpy SVDs: whiten by the free map's least-cost metric, floor the singular values at 1/gain."""
+    Hf = np.eye(Qt.shape[1]) + mu * Jf.T @ Jf
+    G = Qt @ np.linalg.solve(Hf, Qt.T)
+    ev, U = np.linalg.eigh(G)
+    W = U @ np.diag(1.0 / np.sqrt(ev)) @ U.T
+    L = np.linalg.cholesky(np.eye(Qt2.shape[1]) + mu * J2.T @ J2)
+    A = W @ Qt2 @ np.linalg.inv(L).T
+    Ua, Sa, Vta = np.linalg.svd(A, full_matrices=False)
+    return np.linalg.inv(L).T @ (Vta.T @ ((Ua.T @ (W @ dw)) / np.maximum(Sa, 1.0 / gain)))
+
+
+@hyp
+@given(st.sampled_from([4, 6]), st.sampled_from([1.5, 3.0]), st.sampled_from([1.0, 100.0]), st.integers(0, 2 ** 31))
+def test_joint_aware_bound_against_the_oracle(n, gain, mu, seed):
+    model = MODELS[n]
+    rng = np.random.default_rng(seed)
+    phi, theta, Qt2, rotor_p = _random_pose(model, rng)
+    rows = joint_load_rows(model)
+    Qt = _free_maps(model, phi, theta)
+    J2 = internal_joint_torque_map(rows, model.R_des, rotor_p, Qt2, 2)
+    Jf = internal_joint_torque_map(rows, model.R_des, rotor_p, Qt, 3)
+    B = _embedding(phi)
+    np.testing.assert_allclose(Qt @ B, Qt2, atol=1e-12)          # the fixed-roll forces are free ones ...
+    np.testing.assert_allclose(Jf @ B, J2, atol=1e-12)           # ... with the same joint torques
+    dw = rng.normal(size=6) * np.r_[1.0, 1.0, 1.0, 0.1, 0.1, 0.1]
+    dF = joint_aware_conditioned_increment(Qt, Qt2, Jf, J2, dw, gain, mu)
+    np.testing.assert_allclose(dF, _bound_oracle(Qt, Qt2, Jf, J2, dw, gain, mu), atol=1e-8 * (1 + np.linalg.norm(dF)))
+    # the cost never exceeds gain^2 times the free map's least cost for the whole dw
+    cost = dF @ dF + mu * np.sum((J2 @ dF) ** 2)
+    free_cost = dw @ np.linalg.solve(Qt @ np.linalg.solve(np.eye(3 * n) + mu * Jf.T @ Jf, Qt.T), dw)
+    assert cost <= gain ** 2 * free_cost * (1 + 1e-8)
+    # and dF is the least-cost increment for the share it realises
+    np.testing.assert_allclose(dF, joint_aware_increment(Qt2, J2, Qt2 @ dF, mu), atol=1e-8 * (1 + np.linalg.norm(dF)))
+
+
+def test_joint_aware_bound_at_small_mu_is_the_force_bound():
+    model = MODELS[4]
+    rng = np.random.default_rng(2)
+    phi, theta, Qt2, rotor_p = _random_pose(model, rng)
+    rows = joint_load_rows(model)
+    Qt = _free_maps(model, phi, theta)
+    J2 = internal_joint_torque_map(rows, model.R_des, rotor_p, Qt2, 2)
+    Jf = internal_joint_torque_map(rows, model.R_des, rotor_p, Qt, 3)
+    dw = np.array([0.4, -0.3, 0.2, 0.05, -0.02, 0.04])
+    np.testing.assert_allclose(joint_aware_conditioned_increment(Qt, Qt2, Jf, J2, dw, 1.5, 1e-9),
+                               al.conditioned_increment(Qt, Qt2, dw, 1.5), atol=1e-7)
+
+
+def test_allocate_joint_bound_realises_its_share():
+    """ALLOC_S2_JBOUND = 1 in allocate: stage 2 converges on w_2 = w_tr + Q~' dF of the joint-aware bound, and
+    INFO_S2_WITHHELD is what the command misses of w_des."""
+    model = MODELS[4]
+    rng = np.random.default_rng(21)
+    for _ in range(4):
+        w_tr, w_des = _hover_case(model, rng)
+        kw = dict(SING_ENABLE=0, ALLOC_SR_ENABLE=0, ALLOC_S2_GAIN=1.5, ALLOC_TOL=1e-9, ALLOC_ITER_MAX=30,
+                  ALLOC_S2_JOINT=100.0)
+        lam0, phi0, th0, lam_tr, th_tr, _ = _run(model, w_des, w_tr, default_cfg(**kw))
+        model.update(model.q, phi0, th_tr, model.R_des)
+        rows = joint_load_rows(model)
+        lam, phi, th, _, _, info = _run(model, w_des, w_tr, default_cfg(ALLOC_S2_JBOUND=1, **kw), rows)
+        got = achieved(model, lam, phi, th)
+        assert info[ts.INFO_RESIDUAL_REFINED] <= 1e-9
+        np.testing.assert_allclose(np.linalg.norm(w_des - got), info[ts.INFO_S2_WITHHELD], atol=1e-6)

@@ -232,6 +232,16 @@ def roll_fixed_map_and_points(link_R, link_o, s_fixed, total_mass, gimbal, R_des
 
 
 @njit(cache=True)
+def free_map_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta):
+    """Q~ of eq 49 at the geometry (phi, theta)."""
+    n = link_R.shape[0]
+    rotor_p, cog = rotor_points_and_cog(link_R, link_o, s_fixed, total_mass, gimbal, phi, theta)
+    Qt = np.zeros((6, 3 * n))
+    kin.vectored_force_matrix(R_des, link_R, rotor_p, cog, Qt)
+    return Qt
+
+
+@njit(cache=True)
 def forces_from_increment(dF, lam_tr, theta_tr, lam, theta):
     """F~ = F~_tr + dF in the rolled frames (2D x, z per rotor) -> lambda (eq 66) and theta (eq 67)."""
     for i in range(lam_tr.shape[0]):

@@ -71,6 +71,7 @@ def allocation_config(registry, desc: RobotDescription, dt: float) -> np.ndarray
     c[ts.CFG_LOCK_ANGLE] = get("SING_LOCK_ANGLE")
     c[ts.CFG_S2_GAIN] = get("ALLOC_S2_GAIN")
     c[ts.CFG_S2_JOINT] = get("ALLOC_S2_JOINT")
+    c[ts.CFG_S2_JOINT_BOUND] = get("ALLOC_S2_JBOUND")
     return c
 
 

@@ -36,7 +36,7 @@ from numba import njit
 from flightstack.model import kinematics as kin
 from flightstack.model.arrays import G_PITCH_MASS, G_ROLL_MASS
 
-from .linalg import min_norm_solve
+from .linalg import min_norm_solve, symmetric_eigen
 
 JR_AXIS, JR_POINT, JR_RIGID = 0, 3, 6
 N_JR = 12
@@ -221,3 +221,74 @@ def joint_aware_increment(Qmap, J_int, dw, mu):
             s -= L[k, i] * dF[k]
         dF[i] = s / L[i, i]
     return dF
+
+
+@njit(cache=True)
+def _forward_solve(L, M):
+    """X with L X = M (L lower triangular, M n x k)."""
+    n, k = M.shape
+    X = np.zeros((n, k))
+    for c in range(k):
+        for i in range(n):
+            s = M[i, c]
+            for j in range(i):
+                s -= L[i, j] * X[j, c]
+            X[i, c] = s / L[i, i]
+    return X
+
+
+@njit(cache=True)
+def _back_solve_t(L, y):
+    """x with L^T x = y (L lower triangular)."""
+    n = y.shape[0]
+    x = np.zeros(n)
+    for i in range(n - 1, -1, -1):
+        s = y[i]
+        for k in range(i + 1, n):
+            s -= L[k, i] * x[k]
+        x[i] = s / L[i, i]
+    return x
+
+
+@njit(cache=True)
+def _metric_factor(J_int, mu, nc):
+    """L with L L^T = E + mu J_int^T J_int (nc x nc)."""
+    H = mu * (J_int.T @ J_int)
+    for c in range(nc):
+        H[c, c] += 1.0
+    return _cholesky(H)
+
+
+@njit(cache=True)
+def joint_aware_conditioned_increment(Qt, Qt2, J_free, J_fixed, dw, gain_max, mu):
+    """The bounded stage 2 (allocation.conditioned_increment) with the cost ||dF||^2 + mu ||tau_int||^2 in place of
+    ||dF||^2 (beyond the paper; ALLOC_S2_JBOUND = 1). The free map Q~ (eq 49, every gimbal angle free; J_free its
+    internal joint torques) realises dw at the least cost dw^T (Q~ H_f^-1 Q~^T)^-1 dw, H_f = E + mu J_free^T J_free;
+    with W = (Q~ H_f^-1 Q~^T)^-1/2 and H = E + mu J_fixed^T J_fixed = L L^T, the whitened fixed-roll map
+    A = W Q~' L^-T has singular values s_k in [0, 1] (Q~' = Q~ B and J_fixed = J_free B with B isometric: the
+    fixed-roll forces are free ones), 1/s_k the square root of how many times the free map's cost stage 2 needs
+    along direction k. As in conditioned_increment, directions with 1/s_k <= gain_max are realised in full and the
+    others by s_k gain_max; the increment is the least-cost one for the share it realises. mu = 0: the bound and
+    increment of conditioned_increment (the same numbers up to rounding; allocate calls that one then)."""
+    n3 = Qt.shape[1]
+    n2 = Qt2.shape[1]
+    Lf = _metric_factor(J_free, mu, n3)
+    C = _forward_solve(Lf, Qt.T.copy())             # Lf^-1 Q~^T: G = C^T C = Q~ H_f^-1 Q~^T
+    ev, U = symmetric_eigen(C.T @ C)
+    ev_max = max(np.max(ev), 1e-300)
+    W = np.zeros((6, 6))
+    for k in range(6):
+        g = 1.0 / np.sqrt(ev[k]) if ev[k] > 1e-12 * ev_max else 0.0
+        for r in range(6):
+            for c in range(6):
+                W[r, c] += g * U[r, k] * U[c, k]
+    L = _metric_factor(J_fixed, mu, n2)
+    Bt = _forward_solve(L, Qt2.T.copy())            # (Q~' L^-T)^T
+    A = W @ Bt.T
+    s2, V = symmetric_eigen(A @ A.T)
+    y = V.T @ (W @ dw)
+    floor = 1.0 / gain_max
+    for k in range(6):
+        s = np.sqrt(max(s2[k], 0.0))
+        y[k] = y[k] / (s * max(s, floor)) if s > 1e-12 else 0.0
+    return _back_solve_t(L, A.T @ (V @ y))

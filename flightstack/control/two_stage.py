@@ -8,6 +8,7 @@ from numba import njit
 
 from .allocation import (
     apply_limits,
+    free_map_at,
     refine_from_increment,
     roll_fixed_map_and_points,
     conditioned_stage2_wrench,
@@ -19,7 +20,7 @@ from .allocation import (
     vertical_rolls,
     wrench_residual,
 )
-from .joint_load import N_JR, internal_joint_torque_map, joint_aware_increment
+from .joint_load import N_JR, internal_joint_torque_map, joint_aware_conditioned_increment, joint_aware_increment
 
 METHOD_PROPOSED = 0
 METHOD_CONVENTIONAL = 1
@@ -41,7 +42,8 @@ CFG_THRUST_MIN, CFG_THRUST_MAX = 14, 15
 CFG_LOCK_ANGLE = 16                        # gimbal-lock threshold (rad from theta = +-pi/2), 0 = no lock handling
 CFG_S2_GAIN = 17                           # stage-2 force bound, times the free map's (0 = the paper's stage 2)
 CFG_S2_JOINT = 18                          # joint-load weight mu of the stage-2 increment, 1/m^2 (0 = eq 65's)
-N_CFG = 19
+CFG_S2_JOINT_BOUND = 19                    # 1: CFG_S2_GAIN's bound on the joint-aware cost, not the force alone
+N_CFG = 20
 
 # singularity-avoidance state carried across ticks
 SING_ACTIVE, SING_SIGN, SING_OFFSET, SING_COUNTER, SING_TARGET = 0, 1, 2, 3, 4
@@ -339,7 +341,16 @@ def allocate(method, w_des, w_tr, f_ex_cog, cog_ref, link_R, link_o, s_fixed, to
             Qt2, rotor_p = roll_fixed_map_and_points(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi,
                                                      theta_tr)
             J_int = internal_joint_torque_map(rows, R_des, rotor_p, Qt2, 2)
-            dF = joint_aware_increment(Qt2, J_int, w2 - w_tr, cfg[CFG_S2_JOINT])
+            if cfg[CFG_S2_JOINT_BOUND] > 0.5 and cfg[CFG_S2_GAIN] > 0.0:
+                # the bound itself measured on the joint-aware cost against the free map's (w_2 changes with it)
+                Qt = free_map_at(link_R, link_o, s_fixed, total_mass, gimbal, R_des, phi, theta_tr)
+                J_free = internal_joint_torque_map(rows, R_des, rotor_p, Qt, 3)
+                dF = joint_aware_conditioned_increment(Qt, Qt2, J_free, J_int, w_des - w_tr, cfg[CFG_S2_GAIN],
+                                                       cfg[CFG_S2_JOINT])
+                w2 = w_tr + Qt2 @ dF
+                info[INFO_S2_WITHHELD] = np.sqrt(np.sum((w_des - w2) ** 2))
+            else:
+                dF = joint_aware_increment(Qt2, J_int, w2 - w_tr, cfg[CFG_S2_JOINT])
             info[INFO_S2_JOINT_LOAD] = np.sqrt(np.sum((J_int @ dF) ** 2))
             steps2, err2 = refine_from_increment(w2, f_ex_cog, cog_ref, link_R, link_o, s_fixed, total_mass, gimbal,
                                                  R_des, phi, lam_tr, theta_tr, dF, tol, iters, lam, theta)

@@ -390,4 +390,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "the joint torques the rotor-force change induces beyond what the sub-chain past each joint needs to follow "
       "the rigid-body acceleration (joint_load.joint_aware_increment): such torques deflect the compliant joint "
       "servos. 0 = eq 65's minimum-norm increment, bit for bit."),
+    P("ALLOC_S2_JBOUND", 0, 0, 1, "", "Beyond the paper, with ALLOC_S2_JOINT > 0 and ALLOC_S2_GAIN > 0: 1 = "
+      "the bound of ALLOC_S2_GAIN compares the cost ||dF||^2 + mu ||tau_int||^2 stage 2 needs for the D terms "
+      "with the least cost of the free map of eq 49 (so D terms that the fixed rolls can only realise by loading "
+      "the joints are withheld too; joint_load.joint_aware_conditioned_increment); 0 = the bound on the force "
+      "alone (allocation.conditioned_increment), then the joint-aware increment of that share.", False, "int"),
 )
