@@ -57,14 +57,21 @@ def _inv3(A):
 
 
 @njit(cache=True)
-def _add_segment(coef_a, coef_alpha, ax, o, cog, m, c, R, inertia):
+def _rotated_inertia(R, inertia):
+    """R I R^T."""
+    return kin.mm(kin.mm(R, inertia), R.T.copy())
+
+
+@njit(cache=True)
+def _add_segment(coef_a, coef_alpha, ax, o, cog, m, c, I_root):
     """One segment's share of the moment about the axis ax through o that following (a, alpha) needs:
-    ax . M_s = a . (m h) + alpha . (I_s ax + m r x h), h = ax x (c - o), r = c - cog (root coordinates)."""
+    ax . M_s = a . (m h) + alpha . (I_s ax + m r x h), h = ax x (c - o), r = c - cog (root coordinates; I_root the
+    segment's inertia about its CoM in root coordinates)."""
     if m == 0.0:
         return
     h = kin.cross3(ax, c - o)
     rh = kin.cross3(c - cog, h)
-    Iax = kin.mv(kin.mm(kin.mm(R, inertia), R.T.copy()), ax)
+    Iax = kin.mv(I_root, ax)
     for r in range(3):
         coef_a[r] += m * h[r]
         coef_alpha[r] += Iax[r] + m * rh[r]
@@ -77,9 +84,28 @@ def joint_load_rows_kernel(joint_offset, link_mass, link_com, link_inertia, join
                            inertia_cog, cog, rows):
     """Per joint (rows [2(N-1), N_JR]): axis, axis point and the rigid-body share D (module docstring), from one
     model snapshot (the segments as kinematics.inertia_about_cog lumps them; the gimbal modules at (phi, theta)).
-    The inter-joint segment j moves with joint j's pitch but not its yaw (jacobians.point_jacobian)."""
+    The inter-joint segment j moves with joint j's pitch but not its yaw (jacobians.point_jacobian). Every
+    segment's CoM and rotated inertia are formed once, then summed per joint."""
     n = link_R.shape[0]
+    nx, nij = extra_mass.shape[0], joint_mass.shape[0]
     I_inv = _inv3(inertia_cog)
+    seg_c = np.zeros((3 * n + nx + nij, 3))
+    seg_I = np.zeros((3 * n + nx + nij, 3, 3))
+    for i in range(n):
+        seg_c[3 * i] = link_o[i] + kin.mv(link_R[i], link_com[i])
+        seg_I[3 * i] = _rotated_inertia(link_R[i], link_inertia[i])
+        RG = kin.mm(link_R[i], kin.rot_x(phi[i]))
+        seg_c[3 * i + 1] = roll_c[i]
+        seg_I[3 * i + 1] = _rotated_inertia(RG, roll_inertia[i])
+        seg_c[3 * i + 2] = pitch_c[i]
+        seg_I[3 * i + 2] = _rotated_inertia(kin.mm(RG, kin.rot_y(theta[i])), pitch_inertia[i])
+    for k in range(nx):
+        li = extra_link[k]
+        seg_c[3 * n + k] = link_o[li] + kin.mv(link_R[li], extra_com[k])
+        seg_I[3 * n + k] = _rotated_inertia(link_R[li], extra_inertia[k])
+    for k in range(nij):
+        seg_c[3 * n + nx + k] = joint_o[k] + kin.mv(joint_R[k], joint_com[k])
+        seg_I[3 * n + nx + k] = _rotated_inertia(joint_R[k], joint_inertia[k])
     for jj in range(2 * (n - 1)):
         j, is_yaw = jj // 2, jj % 2 == 1
         Rj = joint_R[j]
@@ -92,21 +118,15 @@ def joint_load_rows_kernel(joint_offset, link_mass, link_com, link_inertia, join
         ca = np.zeros(3)
         cw = np.zeros(3)
         for i in range(j + 1, n):       # links beyond joint j (with their gimbal modules and extras)
-            _add_segment(ca, cw, ax, o, cog, link_mass[i], link_o[i] + kin.mv(link_R[i], link_com[i]), link_R[i],
-                         link_inertia[i])
-            RG = kin.mm(link_R[i], kin.rot_x(phi[i]))
-            _add_segment(ca, cw, ax, o, cog, gimbal[i, G_ROLL_MASS], roll_c[i], RG, roll_inertia[i])
-            _add_segment(ca, cw, ax, o, cog, gimbal[i, G_PITCH_MASS], pitch_c[i], kin.mm(RG, kin.rot_y(theta[i])),
-                         pitch_inertia[i])
-        for k in range(extra_mass.shape[0]):
-            li = extra_link[k]
-            if li > j:
-                _add_segment(ca, cw, ax, o, cog, extra_mass[k], link_o[li] + kin.mv(link_R[li], extra_com[k]),
-                             link_R[li], extra_inertia[k])
-        for k in range(joint_mass.shape[0]):
+            _add_segment(ca, cw, ax, o, cog, link_mass[i], seg_c[3 * i], seg_I[3 * i])
+            _add_segment(ca, cw, ax, o, cog, gimbal[i, G_ROLL_MASS], seg_c[3 * i + 1], seg_I[3 * i + 1])
+            _add_segment(ca, cw, ax, o, cog, gimbal[i, G_PITCH_MASS], seg_c[3 * i + 2], seg_I[3 * i + 2])
+        for k in range(nx):
+            if extra_link[k] > j:
+                _add_segment(ca, cw, ax, o, cog, extra_mass[k], seg_c[3 * n + k], seg_I[3 * n + k])
+        for k in range(nij):
             if k > j or (k == j and not is_yaw):
-                _add_segment(ca, cw, ax, o, cog, joint_mass[k], joint_o[k] + kin.mv(joint_R[k], joint_com[k]),
-                             joint_R[k], joint_inertia[k])
+                _add_segment(ca, cw, ax, o, cog, joint_mass[k], seg_c[3 * n + nx + k], seg_I[3 * n + nx + k])
         # a = R_des^T df / M, alpha = R_des^T I_cog^-1 dtau ({CoG} wrench, I_cog symmetric)
         da = kin.mv(R_des, ca)
         dw = kin.mv(I_inv, kin.mv(R_des, cw))
