@@ -9,7 +9,6 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from flightstack.control import allocation as al, two_stage as ts
-from flightstack.control.two_stage import N_INFO, N_SING, allocate
 from flightstack.control.joint_load import (
     N_JR,
     internal_joint_torque_map,
@@ -19,6 +18,7 @@ from flightstack.control.joint_load import (
     rotor_joint_moments,
     tick_joint_rows,
 )
+from flightstack.control.two_stage import N_INFO, N_SING, allocate
 from flightstack.grasp.statics import link_point_jacobians, rotor_jacobian_stack
 from flightstack.model import jacobians as jac
 from flightstack.model.robot_model import RobotModel

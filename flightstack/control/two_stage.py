@@ -8,13 +8,13 @@ from numba import njit
 
 from .allocation import (
     apply_limits,
-    free_map_at,
-    refine_from_increment,
-    roll_fixed_map_and_points,
     conditioned_stage2_wrench,
     fixed_roll_minima,
+    free_map_at,
     locked_rotors,
+    refine_from_increment,
     refined_allocation,
+    roll_fixed_map_and_points,
     rough_allocation_fixed,
     sr_inverse_allocation,
     vertical_rolls,
