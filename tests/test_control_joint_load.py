@@ -252,7 +252,8 @@ def test_allocate_on_realises_the_same_wrench_with_lower_joint_torque(n, gain):
         assert info0[ts.INFO_S2_JOINT_LOAD] == 0.0
 
 
-def test_tick_rows_shape_and_single_link():
+def test_tick_rows_shapes():
+    """The rows of every joint when on (quad 6, hex 10), an empty table when off."""
     cfg = default_cfg(ALLOC_S2_JOINT=10.0)
     assert tick_joint_rows(MODELS[4], cfg, ts.CFG_S2_JOINT).shape == (6, N_JR)
     assert tick_joint_rows(MODELS[6], cfg, ts.CFG_S2_JOINT).shape == (10, N_JR)
