@@ -12,6 +12,7 @@ from hypothesis.extra.numpy import arrays
 
 from flightstack.control import pose_control as pc, tick_kernel as tk, two_stage as ts
 from flightstack.control.controller import allocation_config, pose_gains
+from flightstack.control.joint_load import tick_joint_rows
 from flightstack.control.torque_observer import TorqueObserver
 from flightstack.model.robot_model import RobotModel
 from flightstack.parameters import ParameterRegistry
@@ -91,7 +92,7 @@ def test_joints_moved_is_the_python_rule(q, q0, nan_at):
 
 def reference_tick(obs, k_obs, obs_cog_max, tau_cmd, tau_ext, delta, h, gains, m, gravity, state, targets, f_ff,
                    tau_ff, int_pos, int_att, dt, integrate, method, f_ex_cog, phi_guess, theta_guess, f_in, cfg,
-                   lims, sing, module_cap, out):
+                   lims, sing, module_cap, out, joint_rows):
     """The previous Controller.step from the observer's update to the post-allocation decision (numpy)."""
     r, v, R, omega = state
     r_des, v_des, R_des, omega_des = targets
@@ -108,7 +109,7 @@ def reference_tick(obs, k_obs, obs_cog_max, tau_cmd, tau_ext, delta, h, gains, m
     a = m.arrays
     ts.allocate(method, w_des, w_tr, f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root, m.s_fixed, a.total_mass,
                 a.gimbal, m.R_des, phi_guess, theta_guess, f_in, cfg, *lims, sing, lam, phi, theta, lam_tr, theta_tr,
-                info)
+                info, joint_rows)
     if min(module_cap.tolist(), default=math.inf) < cfg[ts.CFG_THRUST_MAX]:
         return 1
     if info[ts.INFO_SATURATED] > 0.5 and float(lam.max()) >= cfg[ts.CFG_THRUST_MAX] - 1e-9:
@@ -134,6 +135,8 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
         module_cap = np.full(n, cfg[ts.CFG_THRUST_MAX])
         if episode % 4 == 3:       # a degraded module
             module_cap[rng.integers(n)] *= 0.5
+        if episode % 2 == 1:       # stage 2's joint-load-aware increment (ALLOC_S2_JOINT, s2joint) on
+            cfg[ts.CFG_S2_JOINT] = 100.0
         m.update(rng.uniform(-1.2, 1.2, desc.n_joints), rng.uniform(-0.3, 0.3, n), rng.uniform(-0.3, 0.3, n),
                  rot_from_rpy(*rng.uniform(-0.3, 0.3, 3)))
         ref_obs, obs = TorqueObserver(), TorqueObserver()
@@ -159,15 +162,17 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
             ref_post = reference_tick(ref_obs if use_obs else None, k_obs, cog_max, ref_state["tau_cmd"], tau_ext,
                                       delta, h, gains, m, desc.gravity, st_, tg, f_ff, tau_ff, ref_state["int_pos"],
                                       ref_state["int_att"], 0.01, integrate, method, f_ex_cog, ref_phi_g,
-                                      ref_theta_g, f_in, cfg, lims, ref_sing, module_cap, ref_out)
+                                      ref_theta_g, f_in, cfg, lims, ref_sing, module_cap, ref_out,
+                                      tick_joint_rows(m, cfg, ts.CFG_S2_JOINT))
             a = m.arrays
+            joint_rows = tick_joint_rows(m, cfg, ts.CFG_S2_JOINT)
             post = tk.control_tick(
                 tk.OBS_UPDATE if use_obs else tk.OBS_NONE, k_obs, cog_max * m.mass * desc.gravity,
                 state_k["tau_cmd"], tau_ext, delta, np.zeros(3) if h is None else h, h is not None, obs.anchored,
                 obs.tau_hat, obs._p, obs._l0, gains, m.mass, m.inertia, desc.gravity, *st_, *tg, f_ff, tau_ff,
                 state_k["int_pos"], state_k["int_att"], 0.01, integrate, *out[:3], method, f_ex_cog, m.cog_root,
                 m.link_R_root, m.link_o_root, m.s_fixed, a.total_mass, a.gimbal, m.R_des, phi_g, theta_g, f_in, cfg,
-                *lims, sing, module_cap, *out[3:])
+                *lims, sing, module_cap, *out[3:], joint_rows)
             obs.anchored = obs.anchored or use_obs
             assert post == ref_post
             posts.add(post)

@@ -96,14 +96,15 @@ def control_tick(obs_mode, k_obs, cog_torque, tau_cmd_prev, tau_ext, delta, h, u
                  obs_l0, gains, mass, inertia, gravity, r, v, R, omega, r_des, v_des, R_des_target, omega_des, f_ff,
                  tau_ff, int_pos, int_att, dt, integrate, w_des, w_tr, err, method, f_ex_cog, cog_root, link_R_root,
                  link_o_root, s_fixed, total_mass, gimbal, R_des, phi_guess, theta_guess, f_in, cfg, roll_lo, roll_hi,
-                 pitch_lo, pitch_hi, sing_state, module_cap, lam, phi, theta, lam_tr, theta_tr, info):
+                 pitch_lo, pitch_hi, sing_state, module_cap, lam, phi, theta, lam_tr, theta_tr, info, joint_rows):
     """One tick of Controller.step's numeric chain; returns 1 when a module is degraded (module_cap below
     thrust_max: Python re-solves), 2 when a rotor was clipped at thrust_max (Python re-distributes), else 0.
 
     obs_mode OBS_UPDATE: the observer learns from the torque commanded on the previous tick less the modelled
     external torque plus the cog-offset change (tau_cmd_prev - tau_ext + delta), then its estimate is taken out of
     the feed-forward: tau_ff - tau_hat - delta. OBS_NONE: tau_ff as given. Then pose control (w_des, w_tr, err),
-    the torque command into tau_cmd_prev, and the allocation (lam, phi, theta, lam_tr, theta_tr, info)."""
+    the torque command into tau_cmd_prev, and the allocation (lam, phi, theta, lam_tr, theta_tr, info; joint_rows:
+    stage 2's joint rows, joint_load.tick_joint_rows, empty when ALLOC_S2_JOINT is off)."""
     tau = np.empty(3)
     if obs_mode == OBS_UPDATE:
         limit = np.empty(3)
@@ -123,7 +124,7 @@ def control_tick(obs_mode, k_obs, cog_torque, tau_cmd_prev, tau_ext, delta, h, u
         tau_cmd_prev[k] = w_des[3 + k]
     ts.allocate(method, w_des, w_tr, f_ex_cog, cog_root, link_R_root, link_o_root, s_fixed, total_mass, gimbal, R_des,
                 phi_guess, theta_guess, f_in, cfg, roll_lo, roll_hi, pitch_lo, pitch_hi, sing_state, lam, phi, theta,
-                lam_tr, theta_tr, info)
+                lam_tr, theta_tr, info, joint_rows)
     cap = cfg[ts.CFG_THRUST_MAX]
     for i in range(module_cap.shape[0]):
         if module_cap[i] < cap:
