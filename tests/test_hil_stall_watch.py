@@ -1,6 +1,9 @@
 """The HIL simulator's stall watchdog (sim_bridge/hil/stall_watch.py) tells a frame loop busy in Python from one
 stopped while holding nothing (a sleep: the GIL released) by the loop thread's CPU time, and names the stack.
-The stalls are 0.3 s against a 0.05 s threshold, so scheduling noise on a loaded machine cannot flip them."""
+The stalls are 0.3 s against a 0.05 s threshold, so scheduling noise on a loaded machine cannot flip them. The
+harness's own 5 ms waits before the frame can be stretched past the threshold on a machine loaded 2-3x over (seen
+once in CI: a second stall, in `_watched`); those are real stalls of the harness, not of the frame under test, so
+the frame's stall is picked by its stack and every other one must be the harness's."""
 from __future__ import annotations
 
 import time
@@ -33,10 +36,19 @@ def _watched(frame, seconds: float) -> dict:
     return watch.summary()
 
 
+def _the_frames_stall(s: dict, frame_name: str) -> dict:
+    """The one stall recorded inside the frame; any other stall was the harness's own wait (see above)."""
+    inside = [r for r in s["first"] if frame_name in r["stacks"]["MainThread"]]
+    assert len(inside) == 1
+    others = [r for r in s["first"] if r is not inside[0]]
+    assert all("_watched" in r["stacks"]["MainThread"] for r in others)
+    assert s["stalls"] == len(s["first"])          # all kept (keep > 2), none beyond them
+    return inside[0]
+
+
 def test_a_busy_frame_is_one_stall_with_the_loop_thread_on_cpu():
     s = _watched(_busy_frame, 0.3)
-    assert s["stalls"] == 1
-    rec = s["first"][0]
+    rec = _the_frames_stall(s, "_busy_frame")
     assert rec["length_s"] >= 0.3
     assert "_busy_frame" in rec["stacks"]["MainThread"]
     assert rec["cpu_during_s"]["MainThread"] >= 0.29      # the loop itself burned the time
@@ -44,8 +56,7 @@ def test_a_busy_frame_is_one_stall_with_the_loop_thread_on_cpu():
 
 def test_a_sleeping_frame_is_a_stall_with_the_loop_thread_off_cpu():
     s = _watched(_sleeping_frame, 0.3)
-    assert s["stalls"] == 1
-    rec = s["first"][0]
+    rec = _the_frames_stall(s, "_sleeping_frame")
     assert 0.3 <= rec["length_s"] < 5.0
     assert "_sleeping_frame" in rec["stacks"]["MainThread"]
     assert rec["cpu_during_s"]["MainThread"] < 0.05
