@@ -213,37 +213,6 @@ def _cholesky(H):
 
 
 @njit(cache=True)
-def joint_aware_increment(Qmap, J_int, dw, mu):
-    """argmin ||dF||^2 + mu ||J_int dF||^2 s.t. Qmap dF = dw (module docstring). mu <= 0 or no joints: the
-    minimum-norm Qmap^# dw of eq 65, the same call as today's stage 2 (bit for bit). Else H = E + mu J_int^T J_int
-    = L L^T and dF = L^-T (Qmap L^-T)^# dw (the minimum norm in the metric H)."""
-    if mu <= 0.0 or J_int.shape[0] == 0:
-        return min_norm_solve(Qmap, dw)
-    nc = Qmap.shape[1]
-    H = mu * (J_int.T @ J_int)
-    for c in range(nc):
-        H[c, c] += 1.0
-    L = _cholesky(H)
-    # B = Qmap L^-T: solve L B^T = Qmap^T (forward substitution, column by column of Qmap^T)
-    Bt = np.zeros((nc, Qmap.shape[0]))
-    for r in range(Qmap.shape[0]):
-        for i in range(nc):
-            s = Qmap[r, i]
-            for k in range(i):
-                s -= L[i, k] * Bt[k, r]
-            Bt[i, r] = s / L[i, i]
-    y = min_norm_solve(Bt.T.copy(), dw)
-    # dF = L^-T y: back substitution
-    dF = np.zeros(nc)
-    for i in range(nc - 1, -1, -1):
-        s = y[i]
-        for k in range(i + 1, nc):
-            s -= L[k, i] * dF[k]
-        dF[i] = s / L[i, i]
-    return dF
-
-
-@njit(cache=True)
 def _forward_solve(L, M):
     """X with L X = M (L lower triangular, M n x k)."""
     n, k = M.shape
@@ -277,6 +246,18 @@ def _metric_factor(J_int, mu, nc):
     for c in range(nc):
         H[c, c] += 1.0
     return _cholesky(H)
+
+
+@njit(cache=True)
+def joint_aware_increment(Qmap, J_int, dw, mu):
+    """argmin ||dF||^2 + mu ||J_int dF||^2 s.t. Qmap dF = dw (module docstring). mu <= 0 or no joints: the
+    minimum-norm Qmap^# dw of eq 65, the same call as today's stage 2 (bit for bit). Else H = E + mu J_int^T J_int
+    = L L^T and dF = L^-T (Qmap L^-T)^# dw (the minimum norm in the metric H)."""
+    if mu <= 0.0 or J_int.shape[0] == 0:
+        return min_norm_solve(Qmap, dw)
+    L = _metric_factor(J_int, mu, Qmap.shape[1])
+    Bt = _forward_solve(L, Qmap.T.copy())           # L^-1 Qmap^T: Qmap L^-T = Bt^T
+    return _back_solve_t(L, min_norm_solve(Bt.T.copy(), dw))
 
 
 @njit(cache=True)

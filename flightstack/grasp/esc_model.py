@@ -52,6 +52,19 @@ def table_fan_thrust(ref, duty: float, x0: float | None = None) -> float:
     return 10.0 * x
 
 
+def interpolation_tables(esc, v: float) -> list:
+    """The bench tables the produced thrust is read from at pack voltage v, with their weights: the two tables
+    around v linearly in voltage; below the lowest or above the highest, that table scaled by (v / V_ref)^1.5."""
+    refs = sorted(esc.references, key=lambda r: r.voltage)
+    if v <= refs[0].voltage:
+        return [(refs[0], (v / refs[0].voltage) ** 1.5)]
+    if v >= refs[-1].voltage:
+        return [(refs[-1], (v / refs[-1].voltage) ** 1.5)]
+    k = next(j for j in range(len(refs) - 1) if refs[j].voltage <= v <= refs[j + 1].voltage)
+    w = (v - refs[k].voltage) / (refs[k + 1].voltage - refs[k].voltage)
+    return [(refs[k], 1.0 - w), (refs[k + 1], w)]
+
+
 def produced_module_thrust(esc, fans_per_module: int, thrust, voltage) -> np.ndarray:
     """Per module: the thrust its fans produce for the duty the ESC driver computes from `thrust` (N per module)
     at battery `voltage` (V): the driver's duty (nearest table, clipped to [duty_min, duty_max]), then the bench
@@ -61,18 +74,10 @@ def produced_module_thrust(esc, fans_per_module: int, thrust, voltage) -> np.nda
     if voltage is None or not (math.isfinite(voltage) and voltage > 0):
         return lam.copy()
     v = float(voltage)
-    refs = sorted(esc.references, key=lambda r: r.voltage)
     i = nearest_reference(esc, v)
     near = esc.references[i]
     vf = voltage_factor(near.voltage, v)
-    if v <= refs[0].voltage:
-        pairs = [(refs[0], (v / refs[0].voltage) ** 1.5)]
-    elif v >= refs[-1].voltage:
-        pairs = [(refs[-1], (v / refs[-1].voltage) ** 1.5)]
-    else:
-        k = next(j for j in range(len(refs) - 1) if refs[j].voltage <= v <= refs[j + 1].voltage)
-        w = (v - refs[k].voltage) / (refs[k + 1].voltage - refs[k].voltage)
-        pairs = [(refs[k], 1.0 - w), (refs[k + 1], w)]
+    pairs = interpolation_tables(esc, v)
     out = np.empty_like(lam)
     for m, t in enumerate(lam.tolist()):
         f_e = min(max(t * vf / fans_per_module, 0.0), near.max_thrust)   # the driver's F_e and its clip
@@ -108,17 +113,9 @@ class ProducedThrust:
         if v == self._voltage:
             return self._at_voltage
         esc = self.esc
-        refs = sorted(esc.references, key=lambda r: r.voltage)
         i = nearest_reference(esc, v)
         vf = voltage_factor(esc.references[i].voltage, v)
-        if v <= refs[0].voltage:
-            pairs = [(refs[0], (v / refs[0].voltage) ** 1.5)]
-        elif v >= refs[-1].voltage:
-            pairs = [(refs[-1], (v / refs[-1].voltage) ** 1.5)]
-        else:
-            k = next(j for j in range(len(refs) - 1) if refs[j].voltage <= v <= refs[j + 1].voltage)
-            w = (v - refs[k].voltage) / (refs[k + 1].voltage - refs[k].voltage)
-            pairs = [(refs[k], 1.0 - w), (refs[k + 1], w)]
+        pairs = interpolation_tables(esc, v)
         for p, (r, wt) in enumerate(pairs):
             self._pair_ref[p] = next(j for j, ref in enumerate(esc.references) if ref is r)
             self._pair_w[p] = wt
