@@ -2,10 +2,12 @@
 DRAGON_ACTUATOR_COMMAND -> ActuatorCommand. Uses the private dialect module params/mavlink/dragon.py."""
 from __future__ import annotations
 
+import struct
+
 import numpy as np
 
 from params.mavlink import dragon as mavlink
-from params.mavlink.wire import Packer
+from params.mavlink.wire import Packer, crc_x25
 from sim_bridge.link_types import ActuatorCommand, WireSensorFrame
 
 BRIDGE_SYSID, BRIDGE_COMPID = 1, 220
@@ -28,33 +30,85 @@ _SERVO_ID, _BATTERY_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SERVO_STATE, mavlink.MAVL
 _OBJECT_ID, _TRUTH_ID = mavlink.MAVLINK_MSG_ID_DRAGON_OBJECT_POSE, mavlink.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH
 _FRAME_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME
 
+# The frame encoder's own packing (MAVLink 2 v2 framing, as params/mavlink/wire.py's Packer.frame): per length
+# the first four header bytes (STX, len, incompat 0, compat 0), per sequence number its byte, per message the
+# ids (sysid, compid, 3-byte msgid) and CRC_EXTRA byte; the payload structs are the dialect's wire layouts
+_STX_LEN_FLAGS = [bytes((mavlink.PROTOCOL_MARKER_V2, n, 0, 0)) for n in range(256)]
+_SEQ = [bytes((k,)) for k in range(256)]
+_CRC = struct.Struct("<H")
+
+
+def _head_and_crc(msg_id: int) -> tuple[bytes, bytes]:
+    return (struct.pack("<BBHB", BRIDGE_SYSID, BRIDGE_COMPID, msg_id & 0xFFFF, msg_id >> 16),
+            bytes((mavlink.mavlink_map[msg_id].crc_extra,)))
+
+
+(_IMU_HEAD, _IMU_CRC), (_ODOMETRY_HEAD, _ODOMETRY_CRC), (_SERVO_HEAD, _SERVO_CRC), (_TRUTH_HEAD, _TRUTH_CRC), \
+    (_FRAME_HEAD, _FRAME_CRC) = (_head_and_crc(i) for i in (_IMU_ID, _ODOMETRY_ID, _SERVO_ID, _TRUTH_ID, _FRAME_ID))
+_IMU_HEAD_S = struct.Struct("<Q6f")             # HIGHRES_IMU: time_usec, xacc..zacc, xgyro..zgyro
+_IMU_TAIL = bytes(28) + bytes((IMU_FIELDS,))    # xmag..temperature 0, fields_updated (its low byte; rest 0)
+_ODOMETRY_POSE_S = struct.Struct("<Q3f4f")      # ODOMETRY: time_usec, x, y, z, q
+_TRUTH_S = struct.Struct("<Q3f4f3f3f3f")        # DRAGON_GROUND_TRUTH, all fields
+_FRAME_S = struct.Struct("<QIIB")               # DRAGON_SIM_FRAME, all fields
+
 
 class FrameEncoder:
     """Encodes sensor frames as the bridge (sysid 1, compid 220) sends them: the bytes pymavlink's
-    `<name>_encode` + `send` would write, packed by the shared fast packer (params/mavlink/wire.py)."""
+    `<name>_encode` + `send` would write (tests/test_sim_codec.py against pymavlink, tests/test_frame_encoder.py
+    against the shared packer's form). The frame's every-period messages are packed here with one struct per
+    message and their constant parts packed once (the frame encode sits on the lockstep's critical path: the
+    flight stack waits for it); the rare ones (battery, object poses) and the replies through the shared fast
+    packer (params/mavlink/wire.py), whose running sequence number all of them share."""
 
     def __init__(self, position_sigma: float = 1e-3, attitude_sigma: float = 1e-3):
         self.packer = Packer(BRIDGE_SYSID, BRIDGE_COMPID)
         self.pose_cov = pose_covariance(position_sigma, attitude_sigma)
+        # ODOMETRY after the pose (wire order): the unknown velocities, both covariances, frame ids, reset
+        # counter, estimator type, quality; its last byte (quality 100) is not zero, so never truncated
+        self._odometry_tail = struct.pack("<6f21f21fBBBBb", *[NAN] * 6, *self.pose_cov, *_NAN_COV,
+                                          mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD, 0,
+                                          mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)
+        self._servo_structs: dict[int, struct.Struct] = {}
+
+    def _servo_struct(self, n: int) -> struct.Struct:
+        """DRAGON_SERVO_STATE's payload for n servos (wire order: time, velocity, position, load, n, error), the
+        unused array items as pad bytes (zeros, as the packed 0 and 0.0 are)."""
+        s = self._servo_structs.get(n)
+        if s is None:
+            if not 0 <= n <= MAX_SERVOS:
+                raise struct.error(f"{n} servos: the servo state carries at most {MAX_SERVOS}")
+            p = MAX_SERVOS - n
+            s = self._servo_structs[n] = struct.Struct(f"<Q{n}f{4 * p}x{n}h{2 * p}x{n}h{2 * p}xB{n}B{p}x")
+        return s
+
+    def _framed(self, head: bytes, crc_byte: bytes, payload: bytes) -> bytes:
+        """The v2 packet of a truncated payload: STX, len, flags, seq (the packer's, advanced), the ids in
+        `head`, payload, CRC-16/MCRF4XX over all after STX plus the message's CRC_EXTRA."""
+        seq = self.packer.seq
+        self.packer.seq = (seq + 1) & 0xFF
+        packet = b"".join((_STX_LEN_FLAGS[len(payload)], _SEQ[seq], head, payload))
+        return packet + _CRC.pack(crc_x25(packet[1:] + crc_byte, 0xFFFF))
 
     def encode(self, f: WireSensorFrame, lockstep: bool | None = None) -> bytes:
         """All messages of one frame; `lockstep` overrides the frame's flag (the server knows its mode)."""
-        pack = self.packer.pack
+        framed = self._framed
         out = []
         for s in f.imu:
             a, g = s.accel, s.gyro
-            out.append(pack(_IMU_ID, (_us(s.time_s), a[0], a[1], a[2], g[0], g[1], g[2], 0.0, 0.0, 0.0,
-                                      0.0, 0.0, 0.0, 0.0, IMU_FIELDS)))
+            # the payload's tail (7 unused zeros, fields_updated 0x3F, id 0) truncates to its 0x3F byte
+            out.append(framed(_IMU_HEAD, _IMU_CRC, _IMU_HEAD_S.pack(int(round(s.time_s * 1e6)), a[0], a[1], a[2],
+                                                                    g[0], g[1], g[2]) + _IMU_TAIL))
         for p in f.mocap:
-            pos = p.position
-            out.append(pack(_ODOMETRY_ID, (_us(p.time_s), mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_FRD,
-                                           pos[0], pos[1], pos[2], p.q, NAN, NAN, NAN, NAN, NAN, NAN,
-                                           self.pose_cov, _NAN_COV, 0, mavlink.MAV_ESTIMATOR_TYPE_MOCAP, 100)))
+            pos, q = p.position, p.q
+            out.append(framed(_ODOMETRY_HEAD, _ODOMETRY_CRC,
+                              _ODOMETRY_POSE_S.pack(int(round(p.time_s * 1e6)), pos[0], pos[1], pos[2], q[0], q[1],
+                                                    q[2], q[3]) + self._odometry_tail))
         sv = f.servo
         n = len(sv.position)
-        out.append(pack(_SERVO_ID, (_us(sv.time_s), n, _pad(sv.position.tolist(), MAX_SERVOS, 0),
-                                    _pad(sv.velocity.tolist(), MAX_SERVOS, 0.0), _pad(sv.load.tolist(), MAX_SERVOS, 0),
-                                    _pad(sv.error.tolist(), MAX_SERVOS, 0))))
+        payload = self._servo_struct(n).pack(int(round(sv.time_s * 1e6)), *sv.velocity.tolist(),
+                                             *sv.position.tolist(), *sv.load.tolist(), n, *sv.error.tolist())
+        out.append(framed(_SERVO_HEAD, _SERVO_CRC, payload.rstrip(b"\x00") or payload[:1]))
+        pack = self.packer.pack
         if f.battery is not None:
             b = f.battery
             mv = min(int(round(b.voltage * 1000.0)), 65534)
@@ -65,10 +119,14 @@ class FrameEncoder:
             p = o.pose
             out.append(pack(_OBJECT_ID, (_us(p.time_s), o.object_id, o.name.encode()[:16], p.position, p.q)))
         t = f.truth
-        out.append(pack(_TRUTH_ID, (f.time_usec, t.root_position, t.root_q, t.cog_position, t.cog_velocity,
-                                    t.root_rates)))
-        out.append(pack(_FRAME_ID, (f.time_usec, f.seq, int(round(f.period_s * 1e6)),
-                                    int(f.lockstep if lockstep is None else lockstep))))
+        x, q, c, v, w = t.root_position, t.root_q, t.cog_position, t.cog_velocity, t.root_rates
+        time_usec = int(round(f.time_s * 1e6))  # f.time_usec
+        payload = _TRUTH_S.pack(time_usec, x[0], x[1], x[2], q[0], q[1], q[2], q[3], c[0], c[1], c[2], v[0], v[1],
+                                v[2], w[0], w[1], w[2])
+        out.append(framed(_TRUTH_HEAD, _TRUTH_CRC, payload.rstrip(b"\x00") or payload[:1]))
+        payload = _FRAME_S.pack(time_usec, f.seq, int(round(f.period_s * 1e6)),
+                                int(f.lockstep if lockstep is None else lockstep))
+        out.append(framed(_FRAME_HEAD, _FRAME_CRC, payload.rstrip(b"\x00") or payload[:1]))
         return b"".join(out)
 
     def ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
