@@ -29,6 +29,9 @@ _IMU_ID, _ODOMETRY_ID = mavlink.MAVLINK_MSG_ID_HIGHRES_IMU, mavlink.MAVLINK_MSG_
 _SERVO_ID, _BATTERY_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SERVO_STATE, mavlink.MAVLINK_MSG_ID_BATTERY_STATUS
 _OBJECT_ID, _TRUTH_ID = mavlink.MAVLINK_MSG_ID_DRAGON_OBJECT_POSE, mavlink.MAVLINK_MSG_ID_DRAGON_GROUND_TRUTH
 _FRAME_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME
+_COMMAND_ID = mavlink.MAVLINK_MSG_ID_DRAGON_ACTUATOR_COMMAND
+_STX_V2 = mavlink.PROTOCOL_MARKER_V2
+_new_object, _set_attr = object.__new__, object.__setattr__
 
 # The frame encoder's own packing (MAVLink 2 v2 framing, as params/mavlink/wire.py's Packer.frame): per length
 # the first four header bytes (STX, len, incompat 0, compat 0), per sequence number its byte, per message the
@@ -147,17 +150,68 @@ def _pad(values: list, n: int, fill) -> list:
 
 def command_from_message(msg, n_fans: int, n_servos: int) -> ActuatorCommand:
     """DRAGON_ACTUATOR_COMMAND -> validated ActuatorCommand; ValueError says what is wrong."""
-    if msg.n_esc != n_fans or msg.n_servo != n_servos:
-        raise ValueError(f"actuator command has n_esc={msg.n_esc}, n_servo={msg.n_servo}; this robot needs "
+    return _command(msg.frame_seq, msg.time_usec, msg.armed, msg.n_esc, msg.n_servo, msg.esc_duty, msg.servo_target,
+                    msg.servo_torque_enable, n_fans, n_servos)
+
+
+_COMMAND_S = struct.Struct("<QII16f24hBBB")  # DRAGON_ACTUATOR_COMMAND's wire layout
+_COMMAND_ID_BYTES = struct.pack("<HB", _COMMAND_ID & 0xFFFF, _COMMAND_ID >> 16)
+_COMMAND_CRC = bytes((mavlink.mavlink_map[_COMMAND_ID].crc_extra,))
+
+
+def command_packet(data) -> tuple | None:
+    """The wire fields of `data` when it is exactly one valid unsigned MAVLink 2 DRAGON_ACTUATOR_COMMAND packet
+    (what a lockstep flight stack sends per frame: one TCP read), else None: anything else (several packets, a
+    piece of one, garbage, a bad CRC, a signed or v1 packet) is the stream decoder's (params/mavlink/wire.py),
+    which this reproduces for the one case (the same checks, the truncated payload's zeros restored)."""
+    n = len(data)
+    if n < 12 or data[0] != _STX_V2 or data[2] != 0 or data[7:10] != _COMMAND_ID_BYTES:
+        return None
+    mlen = data[1]
+    if n != 12 + mlen or mlen > _COMMAND_S.size:
+        return None
+    end = 10 + mlen
+    if crc_x25(data[1:end] + _COMMAND_CRC, 0xFFFF) != data[end] | (data[end + 1] << 8):
+        return None
+    payload = data[10:end]
+    return _COMMAND_S.unpack(payload if mlen == _COMMAND_S.size else payload + bytes(_COMMAND_S.size - mlen))
+
+
+def command_from_packet(fields: tuple, n_fans: int, n_servos: int) -> ActuatorCommand:
+    """`command_packet`'s fields -> validated ActuatorCommand, as `command_from_message` makes it."""
+    return _command(fields[1], fields[0], fields[45], fields[43], fields[44], fields[3:19], fields[19:43],
+                    fields[2], n_fans, n_servos)
+
+
+def _command(frame_seq, time_usec, armed, n_esc, n_servo, esc_duty, servo_target, torque_enable, n_fans: int,
+             n_servos: int) -> ActuatorCommand:
+    """The checks of ActuatorCommand.validate (in its order, on the wire's lists: cheaper than on arrays) and
+    the armed flag's; then the command built at once with its arrays read-only and marked validated for this
+    robot, as the constructor and a passing validate() leave it."""
+    if n_esc != n_fans or n_servo != n_servos:
+        raise ValueError(f"actuator command has n_esc={n_esc}, n_servo={n_servo}; this robot needs "
                          f"{n_fans} ESCs and {n_servos} servos")
-    duty = np.array(msg.esc_duty[:n_fans], dtype=float)
-    target = np.array(msg.servo_target[:n_servos], dtype=np.int64)
-    duty.flags.writeable = target.flags.writeable = False  # immutable: validated once (ActuatorCommand.validate)
-    cmd = ActuatorCommand(int(msg.frame_seq), int(msg.time_usec), bool(msg.armed), duty, target,
-                          int(msg.servo_torque_enable))
-    cmd.validate(n_fans, n_servos)
-    if msg.armed not in (0, 1):
-        raise ValueError(f"armed must be 0 or 1, got {msg.armed}")
+    duty, target = list(esc_duty[:n_fans]), list(servo_target[:n_servos])
+    if len(duty) != n_fans:
+        raise ValueError(f"expected {n_fans} ESC duties, got {len(duty)}")
+    if len(target) != n_servos:
+        raise ValueError(f"expected {n_servos} servo targets, got {len(target)}")
+    if not all(0.0 <= d <= 1.0 for d in duty):  # also false for NaN
+        raise ValueError("ESC duties must be finite and in [0, 1]")
+    if n_servos and not (min(target) >= -32768 and max(target) <= 32767):
+        raise ValueError("servo targets must be int16 counts")
+    frame_seq, time_usec = int(frame_seq), int(time_usec)
+    if frame_seq < 0 or time_usec < 0:
+        raise ValueError("frame_seq and time_usec must be non-negative")
+    if armed not in (0, 1):
+        raise ValueError(f"armed must be 0 or 1, got {armed}")
+    d, t = np.array(duty, dtype=float), np.array(target, dtype=np.int64)
+    d.setflags(write=False)  # immutable: validated once (ActuatorCommand.validate)
+    t.setflags(write=False)
+    cmd = _new_object(ActuatorCommand)
+    _set_attr(cmd, "__dict__", {"frame_seq": frame_seq, "time_usec": time_usec, "armed": bool(armed), "esc_duty": d,
+                                "servo_target": t, "servo_torque_enable": int(torque_enable), "extras": {},
+                                "_valid_for": (n_fans, n_servos)})
     return cmd
 
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 from params.mavlink import dragon as mavlink
 from params.mavlink.wire import StreamDecoder
-from sim_bridge.codec import BRIDGE_COMPID, FrameEncoder, command_from_message
+from sim_bridge.codec import BRIDGE_COMPID, FrameEncoder, command_from_message, command_from_packet, command_packet
 from sim_bridge.events import EventError, event_from_command
 from sim_bridge.simulator import Simulator
 
@@ -141,7 +141,13 @@ class BridgeServer:
                 if not data:
                     self._drop_client()
                     return
-                self._handle(self.decoder.feed(data), None)
+                # the lockstep's usual read: exactly one actuator command (nothing left over from the last read)
+                fields = None if self.decoder.buf else command_packet(data)
+                if fields is not None:
+                    self.decoder.stats.packets += 1
+                    self._actuator_command(fields[1], fields, command_from_packet)
+                else:
+                    self._handle(self.decoder.feed(data), None)
             elif key.data == "udp":
                 try:
                     data, addr = self.udp.recvfrom(65536)
@@ -150,26 +156,30 @@ class BridgeServer:
                 self._handle(self.udp_decoder.feed(data), addr)
 
     def _handle(self, msgs, udp_addr) -> None:
-        sim = self.sim
         for msg in msgs:
             mtype = msg.get_type()
             if mtype == "DRAGON_ACTUATOR_COMMAND" and udp_addr is None:
-                try:
-                    cmd = command_from_message(msg, sim.n_fans, sim.n_servos)
-                except ValueError as e:
-                    self.stats.rejected_commands += 1
-                    self._warn(f"rejected actuator command: {e}")
-                    if self.lockstep and msg.frame_seq == sim.frame_seq:
-                        self._answered = True  # answered, badly: hold the previous command
-                    continue
-                if self.lockstep and cmd.frame_seq != sim.frame_seq:
-                    self.stats.stale_commands += 1
-                    continue
-                self._command = cmd
-                self._answered = True
-                self.stats.commands += 1
+                self._actuator_command(msg.frame_seq, msg, command_from_message)
             elif mtype == "COMMAND_LONG":
                 self._command_long(msg, udp_addr)
+
+    def _actuator_command(self, frame_seq: int, msg, decode) -> None:
+        """An actuator command from the TCP link (`decode(msg, n_fans, n_servos)` validates it)."""
+        sim = self.sim
+        try:
+            cmd = decode(msg, sim.n_fans, sim.n_servos)
+        except ValueError as e:
+            self.stats.rejected_commands += 1
+            self._warn(f"rejected actuator command: {e}")
+            if self.lockstep and frame_seq == sim.frame_seq:
+                self._answered = True  # answered, badly: hold the previous command
+            return
+        if self.lockstep and cmd.frame_seq != sim.frame_seq:
+            self.stats.stale_commands += 1
+            return
+        self._command = cmd
+        self._answered = True
+        self.stats.commands += 1
 
     def _command_long(self, msg, udp_addr) -> None:
         if msg.target_component not in (0, BRIDGE_COMPID):
