@@ -11,12 +11,13 @@ import numba
 import numpy as np
 
 from sim_bridge import period_kernel as K
-from sim_bridge.link_types import PoseSample, WireImuSample, fast_constructor
+from sim_bridge.link_types import PoseSample, WireGroundTruth, WireImuSample, WireServoStates, fast_constructor
 from sim_bridge.mj_guard import guarded_call_address, last_error
 from sim_bridge.period_kernel import F_SECTIONS, I_SECTIONS, MOCAP_HEAD, N_SCALARS, esc_tables, mj_addresses, run_period
 from sim_bridge.sensors import _S
 
-_imu_sample, _pose_sample = fast_constructor(WireImuSample), fast_constructor(PoseSample)
+_imu_sample, _pose_sample, _new_truth, _new_servo_states = (
+    fast_constructor(c) for c in (WireImuSample, PoseSample, WireGroundTruth, WireServoStates))
 
 
 class PeriodKernel:
@@ -223,10 +224,17 @@ class PeriodKernel:
         if counts < 0:
             sim.step_count = s0 + int(I[K._H_ERROR])
             raise mujoco.FatalError(last_error())
-        sim._kernel_truth = self._truth
-        # the frame's arrays, its own (a frame is kept by its receiver)
-        sim._kernel_servo = (self._counts.astype(np.int16), self._velocity.copy(), self._error.astype(np.uint8))
-        sim.step_count = s0 + sim.n_sub
+        sim.step_count = s1 = s0 + sim.n_sub
+        # the next frame's ground truth and servo report, made here (Simulator._truth's and _servo_states' objects
+        # at the frame's time, the same expression as Simulator.time), and the sum of fan F^1.5 for the battery
+        t = s1 * sim.dt
+        x = self._truth.tolist()
+        report = self._counts.astype(np.int16)  # the frame's arrays, its own (a frame is kept by its receiver)
+        ns = self.ns
+        sim._kernel_frame = (x[16], _new_truth(t, (x[0], x[1], x[2]), (x[3], x[4], x[5], x[6]), (x[7], x[8], x[9]),
+                                               (x[10], x[11], x[12]), (x[13], x[14], x[15])),
+                             _new_servo_states(t, report[:ns], self._velocity.copy(), report[ns:],
+                                               self._error.astype(np.uint8)))
         n_imu, n_moc = counts & 0xFFFF, (counts >> 16) & 0xFFFF
         if n_imu:
             out = sim._pending_imu

@@ -38,8 +38,7 @@ from sim_bridge.wind import WindConfig, WindModel, link_drag_areas
 # then the realistic profile's manufacturing draws and the wind
 _STREAMS, _DRAW_STREAM, _WIND_STREAM = 5, 5, 6
 # the per-frame objects, built at once (the same instances as their dataclass constructors make)
-_new_frame, _new_truth, _new_servo_states, _new_object_pose = (
-    fast_constructor(c) for c in (WireSensorFrame, WireGroundTruth, WireServoStates, ObjectPoseSample))
+_new_frame, _new_object_pose = (fast_constructor(c) for c in (WireSensorFrame, ObjectPoseSample))
 
 
 @dataclass(frozen=True)
@@ -214,8 +213,8 @@ class Simulator:
         self._live: list[SimEvent] = []
         self.applied_events: list[SimEvent] = []
         self._pending_imu = []
-        self._kernel_truth = None  # the ground truth the period kernel computed for the next frame
-        self._kernel_servo = None  # and its servo report (counts, velocity, error)
+        # what the period kernel made for the next frame: (sum of fan F^1.5, ground truth, servo report)
+        self._kernel_frame = None
         self.imu_dropout_until = -math.inf
         self._world_rev += 1
         self._sample_sensors(imu=True, mocap=True)
@@ -332,8 +331,8 @@ class Simulator:
                 ev = SimEvent(self.time, "release_object", ())
                 self.applied_events.append(ev)
                 events = tuple(events) + (ev,)
-        if self._kernel_truth is not None:  # the kernel's sum of F^1.5 (BatteryModel.current_for's, same bits)
-            self.battery.draw(float(self.battery.spec.current_per_thrust * self._kernel_truth[16]), self.period)
+        if self._kernel_frame is not None:  # the kernel's sum of F^1.5 (BatteryModel.current_for's, same bits)
+            self.battery.draw(self.battery.spec.current_per_thrust * self._kernel_frame[0], self.period)
         else:
             self.battery.update(b.fan_thrust(), self.period)
         self.frame_seq += 1
@@ -454,8 +453,13 @@ class Simulator:
             v = self.battery.voltage + self.cfg.sensors.battery_voltage_noise * self.noise_scale \
                 * self.rng_battery.standard_normal()
             battery = WireBatteryState(t, float(v), self.battery.current, self.battery.remaining_percent)
-        return _new_frame(self.frame_seq, t, self.period, self.cfg.lockstep, imu, mocap, self._servo_states(t),
-                          battery, objects, self._truth(t), events)
+        if self._kernel_frame is not None:  # the period kernel's bus read and ground truth (the same numbers)
+            _, truth, servo = self._kernel_frame
+            self._kernel_frame = None
+        else:
+            servo, truth = self._servo_states(t), self._truth(t)
+        return _new_frame(self.frame_seq, t, self.period, self.cfg.lockstep, imu, mocap, servo, battery, objects,
+                          truth, events)
 
     def _servo_states(self, t: float) -> WireServoStates:
         """What the servos report: position and load in counts, velocity, error (1 stuck, 2 overloaded).
@@ -463,9 +467,6 @@ class Simulator:
         Positions and torques are converted as one vector (ServoScales.to_counts / to_load in fewer numpy calls).
         """
         b, n = self.backend, self.n_servos
-        if self._kernel_servo is not None:  # the period kernel's bus read (the same numbers)
-            (counts, velocity, error), self._kernel_servo = self._kernel_servo, None
-            return _new_servo_states(t, counts[:n], velocity, counts[n:], error)
         if self.profile is None:
             angles, torques, velocity = b.servo_angles(), b.servo_torques(), b.servo_velocities()
         else:  # the bus read: latency, encoder counts, the servo's own velocity estimate
@@ -482,10 +483,6 @@ class Simulator:
 
     def _truth(self, t: float) -> WireGroundTruth:
         """Ground truth in NED/FRD: root pose, CoG position and velocity, root body rates."""
-        if self._kernel_truth is not None:  # the period kernel computed it at the period's end (the same numbers)
-            x, self._kernel_truth = self._kernel_truth.tolist(), None
-            return _new_truth(t, (x[0], x[1], x[2]), (x[3], x[4], x[5], x[6]), (x[7], x[8], x[9]),
-                              (x[10], x[11], x[12]), (x[13], x[14], x[15]))
         b = self.backend
         (x, y, z), q = (v.tolist() for v in b.root_pose())
         wx, wy, wz = b.root_velocity()[1].tolist()
