@@ -8,7 +8,7 @@ answered with COMMAND_ACK (DENIED, with a STATUSTEXT saying why, when they canno
 from __future__ import annotations
 
 import os
-import selectors
+import select
 import socket
 import sys
 import time
@@ -61,8 +61,11 @@ class BridgeServer:
         self.stats = ServerStats()
         self.listener = self.udp = self.client = None
         # select(2), not epoll: its timeout has microsecond resolution, epoll's whole milliseconds (rounded up),
-        # which made a free-running 400 Hz bridge wake up to 1 ms late; the bridge watches three sockets at most
-        self.sel = selectors.SelectSelector()
+        # which made a free-running 400 Hz bridge wake up to 1 ms late; the bridge watches three sockets at most.
+        # Called directly on the watched sockets (what each one is: `_kinds`): selectors.SelectSelector doubled
+        # the cost of a lockstep poll (5.7 against 2.8 us), and the lockstep spins on it
+        self._watched: list = []
+        self._kinds: dict = {}
         self._answered = False
         self._warned = 0
         self._wall_first: float | None = None
@@ -79,13 +82,13 @@ class BridgeServer:
         self.listener.bind((self.host, self.port))
         self.listener.listen(1)
         self.port = self.listener.getsockname()[1]
-        self.sel.register(self.listener, selectors.EVENT_READ, "accept")
+        self._watch(self.listener, "accept")
         if self.control_port:
             try:
                 self.udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
                 self.udp.bind((self.host, self.control_port))
                 self.udp.setblocking(False)
-                self.sel.register(self.udp, selectors.EVENT_READ, "udp")
+                self._watch(self.udp, "udp")
             except OSError as e:
                 self.log(f"UDP control port {self.control_port} unavailable ({e.strerror}); events only via TCP")
                 self.udp = None
@@ -94,10 +97,7 @@ class BridgeServer:
     def close(self) -> None:
         for s in (self.client, self.listener, self.udp):
             if s is not None:
-                try:
-                    self.sel.unregister(s)
-                except (KeyError, ValueError):
-                    pass
+                self._unwatch(s)
                 s.close()
         self.client = self.listener = self.udp = None
 
@@ -109,16 +109,24 @@ class BridgeServer:
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)  # lockstep latency: no Nagle
         self.client = conn
         self.decoder.reset()  # a new stream: nothing of the last client's partial packet
-        self.sel.register(conn, selectors.EVENT_READ, "client")
+        self._watch(conn, "client")
         self.stats.clients += 1
         self.log("flight stack connected")
 
     def _drop_client(self) -> None:
         if self.client is not None:
-            self.sel.unregister(self.client)
+            self._unwatch(self.client)
             self.client.close()
             self.client = None
             self.log("flight stack disconnected")
+
+    def _watch(self, s: socket.socket, kind: str) -> None:
+        self._watched.append(s)
+        self._kinds[s] = kind
+
+    def _unwatch(self, s: socket.socket) -> None:
+        if self._kinds.pop(s, None) is not None:
+            self._watched.remove(s)
 
     def _send(self, data: bytes) -> None:
         if self.client is None:
@@ -130,10 +138,12 @@ class BridgeServer:
 
     # ------------------------------------------------------------------------------------------ input
     def _poll(self, timeout: float | None) -> None:
-        for key, _ in self.sel.select(timeout):
-            if key.data == "accept":
+        ready = select.select(self._watched, (), (), timeout if timeout is None or timeout > 0.0 else 0.0)[0]
+        for s in ready:
+            kind = self._kinds.get(s)
+            if kind == "accept":
                 self._accept()
-            elif key.data == "client":
+            elif kind == "client":
                 try:
                     data = self.client.recv(65536)
                 except OSError:
@@ -148,7 +158,7 @@ class BridgeServer:
                     self._actuator_command(fields[1], fields, command_from_packet)
                 else:
                     self._handle(self.decoder.feed(data), None)
-            elif key.data == "udp":
+            elif kind == "udp":
                 try:
                     data, addr = self.udp.recvfrom(65536)
                 except OSError:
@@ -219,11 +229,14 @@ class BridgeServer:
     def _emit(self, frame) -> None:
         if self._wall_first is None:
             self._wall_first = time.perf_counter()
+        # sent first: the flight stack waits for it; the hooks (a renderer) and the bookkeeping then run while it
+        # computes (the simulator's state is the frame's until the next step)
+        self._send(self.encoder.encode(frame, self.lockstep))
         self.stats.frames += 1
-        self.stats.events += [e.as_dict() for e in frame.events]
+        if frame.events:
+            self.stats.events += [e.as_dict() for e in frame.events]
         for hook in self.frame_hooks:
             hook(frame, self.sim)
-        self._send(self.encoder.encode(frame, self.lockstep))
 
     def _done(self) -> bool:
         return self.duration is not None and self.sim.time >= self.duration - 1e-9
