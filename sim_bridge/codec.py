@@ -53,6 +53,13 @@ _IMU_TAIL = bytes(28) + bytes((IMU_FIELDS,))    # xmag..temperature 0, fields_up
 _ODOMETRY_POSE_S = struct.Struct("<Q3f4f")      # ODOMETRY: time_usec, x, y, z, q
 _TRUTH_S = struct.Struct("<Q3f4f3f3f3f")        # DRAGON_GROUND_TRUTH, all fields
 _FRAME_S = struct.Struct("<QIIB")               # DRAGON_SIM_FRAME, all fields
+# the dialect's wire layouts the structs above (and _servo_struct, _COMMAND_S) are written for: a regenerated
+# dialect that changes one fails here, not on the wire
+_LAYOUTS = {_IMU_ID: "<QfffffffffffffHB", _ODOMETRY_ID: "<Qfff4fffffff21f21fBBBBb", _SERVO_ID: "<Q24f24h24hB24B",
+            _TRUTH_ID: "<Q3f4f3f3f3f", _FRAME_ID: "<QIIB", _COMMAND_ID: "<QII16f24hBBB"}
+for _id, _layout in _LAYOUTS.items():
+    if mavlink.mavlink_map[_id].unpacker.format != _layout:
+        raise RuntimeError(f"sim_bridge.codec: message {_id}'s wire layout is not {_layout}")
 
 
 class FrameEncoder:
