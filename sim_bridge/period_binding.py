@@ -57,8 +57,8 @@ class PeriodKernel:
                  "ring_a": cap * ns, "ring_q": cap * ns, "ring_times": 3, "prev_counts": ns, "prev_vel": ns,
                  "servo_const": 6 * ns, "imu_const": 38, "volts": volts.size, "sorted_volts": volts.size,
                  "pwm": pwm.size, "xs": xs.size, "rpoly": rpoly.size, "rdpoly": rdpoly.size, "c0": c0.size,
-                 "factor": nf, "fan_scale": nf, "stuck": ns, "thrust": nf, "counts": 2 * ns, "velocity": ns,
-                 "error": ns, "servo_cmd": ns, "enabled": ns, "servo_zero": ns, "servo_scale": ns, "range_lo": ns,
+                 "factor": nf, "fan_scale": nf, "stuck": ns, "thrust": nf, "counts": -(-2 * ns // 4), "velocity": ns,
+                 "error": -(-ns // 8), "servo_cmd": ns, "enabled": ns, "servo_zero": ns, "servo_scale": ns, "range_lo": ns,
                  "range_hi": ns, "stuck_angle": ns, "init_target": ns, "delay": ns, "slew": n_sub * ns,
                  "hist_t": hcap, "hist_v": hcap * ns, "setpoint": ns, "rows": n_sub * nu}
         isizes = {"layout": layout.size, "ring_state": 5, "hist_state": 2}
@@ -104,7 +104,10 @@ class PeriodKernel:
         f["rows"][:] = np.ravel(sim._rows)
         sim._rows = f["rows"].reshape(n_sub, nu)
         sim._row_views = list(sim._rows)
-        self._truth, self._counts, self._velocity, self._error = f["truth"], f["counts"], f["velocity"], f["error"]
+        # the servo report's counts (int16) and errors (uint8) as the kernel writes them: int16 / uint8 views of
+        # their F sections (sized in float64 words), copied per frame without a cast
+        self._truth, self._velocity = f["truth"], f["velocity"]
+        self._counts, self._error = f["counts"].view(np.int16)[:2 * ns], f["error"].view(np.uint8)[:ns]
         self.out_imu = f["out_imu"].reshape(max_imu, 7)
         self.out_mocap = f["out_mocap"].reshape(max_moc, MOCAP_HEAD + 7 * (1 + n_obj))
         self._imu = self._mocap = self._rng_thrust = None
@@ -229,12 +232,12 @@ class PeriodKernel:
         # at the frame's time, the same expression as Simulator.time), and the sum of fan F^1.5 for the battery
         t = s1 * sim.dt
         x = self._truth.tolist()
-        report = self._counts.astype(np.int16)  # the frame's arrays, its own (a frame is kept by its receiver)
+        report = self._counts.copy()  # the frame's arrays, its own (a frame is kept by its receiver)
         ns = self.ns
         sim._kernel_frame = (x[16], _new_truth(t, (x[0], x[1], x[2]), (x[3], x[4], x[5], x[6]), (x[7], x[8], x[9]),
                                                (x[10], x[11], x[12]), (x[13], x[14], x[15])),
                              _new_servo_states(t, report[:ns], self._velocity.copy(), report[ns:],
-                                               self._error.astype(np.uint8)))
+                                               self._error.copy()))
         n_imu, n_moc = counts & 0xFFFF, (counts >> 16) & 0xFFFF
         if n_imu:
             out = sim._pending_imu

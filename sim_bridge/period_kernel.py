@@ -403,7 +403,8 @@ def run_period(F, I):
                        _f(F, I, _F_TRUTH, 17), _f(F, I, _F_RT, cap), _f2(F, I, _F_RA, cap, ns),
                        _f2(F, I, _F_RQ, cap, ns), _i(I, _I_RSTATE, 5), _f(F, I, _F_RTIMES, 3), _f(F, I, _F_PC, ns),
                        _f(F, I, _F_PV, ns), _f2(F, I, _F_SC, 6, ns), _f(F, I, _F_STUCK, ns) != 0.0,
-                       _f(F, I, _F_COUNTS, 2 * ns), _f(F, I, _F_VEL, ns), _f(F, I, _F_ERR, ns),
+                       _f(F, I, _F_COUNTS, (2 * ns + 3) // 4).view(np.int16)[:2 * ns], _f(F, I, _F_VEL, ns),
+                       _f(F, I, _F_ERR, (ns + 7) // 8).view(np.uint8)[:ns],
                        _f2(F, I, _F_OMOC, max_moc, MOCAP_HEAD + 7 * (1 + n_obj)))
 
 

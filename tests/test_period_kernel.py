@@ -48,6 +48,7 @@ def _assert_same(fa, fb):
         assert a.battery == b.battery and a.events == b.events
         for name in ("position", "velocity", "load", "error"):
             assert np.array_equal(getattr(a.servo, name), getattr(b.servo, name)), name
+            assert getattr(a.servo, name).dtype == getattr(b.servo, name).dtype, name
         assert len(a.imu) == len(b.imu)
         for x, y in zip(a.imu, b.imu):
             assert x.time_s == y.time_s
