@@ -7,9 +7,9 @@
         .step(frame: hal.SensorFrame) -> RootState       one tick: the frame's IMU samples, then its mocap
         .predict(ImuSample) -> status, .update(MocapSample) -> status, .process(imu_list, mocap_list)
         .state(now=None) -> RootState, .reset(), .imu_counts / .mocap_counts (per status, STATUS_NAMES)
-    RootState(t, position ENU, velocity ENU, rotation 3x3 FLU->ENU, quaternion, angular_velocity FLU,
-              position_std, velocity_std, gyro_bias, accel_bias, initialized, imu_healthy, mocap_healthy,
-              healthy)
+    RootState(t, initialized, imu_healthy, mocap_healthy, healthy, out): immutable; .position ENU, .velocity ENU,
+              .rotation 3x3 FLU->ENU, .quaternion, .angular_velocity FLU, .position_std, .velocity_std,
+              .gyro_bias, .accel_bias are views of `out` (replay.state_output's layout)
 
 The state is that of the root link {L_1} origin; the CoG state follows from it by the model's forward
 kinematics (flightstack.model). Mocap samples are fused at their capture time (stamp - mocap_latency) by

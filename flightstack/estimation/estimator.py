@@ -3,12 +3,12 @@
 The algorithm is in `kernels` (complementary attitude filter with gyro bias, IMU-point Kalman filter with
 accelerometer bias) and `replay` (delayed mocap fused at its capture time with IMU replay). This class owns
 the preallocated buffers and the parameters, converts HAL samples to rows, and reports health. One njit call per
-tick (`step`), no IO, no allocation beyond the small row arrays and the returned RootState.
+tick (`step`), no IO, no allocation beyond the tick's row array and the returned RootState.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -18,23 +18,65 @@ from params.robot_description import RobotDescription, load_description
 from . import kernels as K, replay as Rp
 
 
-@dataclass(frozen=True, slots=True)
-class RootState:
-    """Estimated state of the root link {L_1} at time t (the newest IMU sample or mocap fusion)."""
+class RootState(NamedTuple):
+    """Estimated state of the root link {L_1} at time t (the newest IMU sample or mocap fusion). Immutable; the
+    vectors are views of `out`, the estimator's state output copied for this state alone (never one of the
+    estimator's own arrays), formed when read: a tick reads four of the nine, and each view costs as much as a
+    filter step's share of the kernel call."""
     t: float
-    position: np.ndarray          # m, root origin, ENU
-    velocity: np.ndarray          # m/s, root origin, ENU
-    rotation: np.ndarray          # 3 x 3, root FLU -> ENU
-    quaternion: np.ndarray        # (w, x, y, z), same rotation
-    angular_velocity: np.ndarray  # rad/s, root FLU (gyro minus estimated bias)
-    position_std: np.ndarray      # m, 1-sigma of the IMU-point position per ENU axis
-    velocity_std: np.ndarray      # m/s
-    gyro_bias: np.ndarray         # rad/s, FLU
-    accel_bias: np.ndarray        # m/s^2, FLU
     initialized: bool             # a mocap sample has set the state
     imu_healthy: bool             # an IMU sample within imu_timeout of `now`
     mocap_healthy: bool           # a mocap sample captured within mocap_timeout of `now` was fused
     healthy: bool                 # all three
+    out: np.ndarray               # replay.state_output's layout (N_OUT_STATE values)
+
+    @property
+    def position(self) -> np.ndarray:
+        """m, root origin, ENU"""
+        return self.out[Rp.OUT_P:Rp.OUT_P + 3]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """m/s, root origin, ENU"""
+        return self.out[Rp.OUT_V:Rp.OUT_V + 3]
+
+    @property
+    def rotation(self) -> np.ndarray:
+        """3 x 3, root FLU -> ENU"""
+        return self.out[Rp.OUT_R:Rp.OUT_R + 9].reshape(3, 3)
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """(w, x, y, z), same rotation"""
+        return self.out[Rp.OUT_Q:Rp.OUT_Q + 4]
+
+    @property
+    def angular_velocity(self) -> np.ndarray:
+        """rad/s, root FLU (gyro minus estimated bias)"""
+        return self.out[Rp.OUT_W:Rp.OUT_W + 3]
+
+    @property
+    def position_std(self) -> np.ndarray:
+        """m, 1-sigma of the IMU-point position per ENU axis"""
+        return self.out[Rp.OUT_PSTD:Rp.OUT_PSTD + 3]
+
+    @property
+    def velocity_std(self) -> np.ndarray:
+        """m/s"""
+        return self.out[Rp.OUT_VSTD:Rp.OUT_VSTD + 3]
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        """rad/s, FLU"""
+        return self.out[Rp.OUT_BG:Rp.OUT_BG + 3]
+
+    @property
+    def accel_bias(self) -> np.ndarray:
+        """m/s^2, FLU"""
+        return self.out[Rp.OUT_BA:Rp.OUT_BA + 3]
+
+
+_new_state = tuple.__new__   # RootState's own __new__ is a Python function of its six arguments: 3x the cost
 
 
 STATUS_NAMES = {
@@ -116,8 +158,11 @@ class RootStateEstimator:
         self.meta = np.zeros(K.N_META, dtype=np.int64)
         self.fmeta = np.zeros(K.N_FMETA)
         self._out = np.zeros(Rp.N_OUT_STATE)
-        self.imu_counts = np.zeros(len(STATUS_NAMES["imu"]), dtype=np.int64)
-        self.mocap_counts = np.zeros(len(STATUS_NAMES["mocap"]), dtype=np.int64)
+        # one array for the kernel (IMU statuses, then mocap ones), the two views the callers read
+        self._counts = np.zeros(len(STATUS_NAMES["imu"]) + len(STATUS_NAMES["mocap"]), dtype=np.int64)
+        assert len(STATUS_NAMES["imu"]) == Rp.N_IMU_STATUS
+        self.imu_counts = self._counts[:Rp.N_IMU_STATUS]
+        self.mocap_counts = self._counts[Rp.N_IMU_STATUS:]
         self.reset()
         # compile (or load from the cache) both kernel entry points now, not in a tick (changes nothing)
         self.process([], [])
@@ -160,8 +205,8 @@ class RootStateEstimator:
 
     def _step_kernel(self, imu: list, mocap: list) -> None:
         """The tick's one kernel call: filter steps, status counts, and the state output into self._out."""
-        Rp.step_batch(self.hist, self.snap, self.meta, self.fmeta, self.prm, _imu_rows(imu), _mocap_rows(mocap),
-                      self.imu_counts, self.mocap_counts, self._out)
+        rows = _sample_row(imu, mocap)
+        Rp.step_rows(self.hist, self.snap, self.meta, self.fmeta, self.prm, rows, len(imu), self._counts, self._out)
 
     @property
     def initialized(self) -> bool:
@@ -192,45 +237,39 @@ class RootStateEstimator:
             o[Rp.OUT_Q] = 1.0
             o[Rp.OUT_R:Rp.OUT_R + 9:4] = 1.0
         c = o.copy()  # one fresh buffer; the fields are views of it, never of the estimator's arrays
-        t = float(c[Rp.OUT_T])
+        t = c.item(Rp.OUT_T)
         now = t if now is None else now
-        imu_ok = now - float(c[Rp.OUT_T_IMU]) <= self.imu_timeout
-        mocap_ok = init and now - float(c[Rp.OUT_T_MOCAP]) <= self.mocap_timeout
-        return RootState(t, c[Rp.OUT_P:Rp.OUT_P + 3], c[Rp.OUT_V:Rp.OUT_V + 3],
-                         c[Rp.OUT_R:Rp.OUT_R + 9].reshape(3, 3), c[Rp.OUT_Q:Rp.OUT_Q + 4], c[Rp.OUT_W:Rp.OUT_W + 3],
-                         c[Rp.OUT_PSTD:Rp.OUT_PSTD + 3], c[Rp.OUT_VSTD:Rp.OUT_VSTD + 3],
-                         c[Rp.OUT_BG:Rp.OUT_BG + 3], c[Rp.OUT_BA:Rp.OUT_BA + 3], init, bool(imu_ok),
-                         bool(mocap_ok), bool(init and imu_ok and mocap_ok))
+        imu_ok = now - c.item(Rp.OUT_T_IMU) <= self.imu_timeout
+        mocap_ok = init and now - c.item(Rp.OUT_T_MOCAP) <= self.mocap_timeout
+        return _new_state(RootState, (t, init, bool(imu_ok), bool(mocap_ok), bool(init and imu_ok and mocap_ok), c))
 
 
-def _imu_rows(imu: list) -> np.ndarray:
-    """Kernel rows [t, gyro, accel] per ImuSample."""
-    if not imu:
-        return _NO_IMU_ROWS
+def _sample_row(imu: list, mocap: list) -> np.ndarray:
+    """The kernel's one flat row: [t, gyro, accel] per ImuSample (oldest first), then [t_taken, position,
+    quaternion] per MocapSample (replay.step_rows)."""
+    row: list = []
     try:  # tolist(): one call instead of a numpy scalar per element
-        rows = [[s.t, *s.gyro.tolist(), *s.accel.tolist()] for s in imu]
+        for s in imu:
+            g, a = s.gyro.tolist(), s.accel.tolist()
+            if len(g) != 3 or len(a) != 3:
+                _bad_sample("IMU", s)
+            row.append(s.t)
+            row += g
+            row += a
+        for s in mocap:
+            p, q = s.position.tolist(), s.quaternion.tolist()
+            if len(p) != 3 or len(q) != 4:
+                _bad_sample("mocap", s)
+            row.append(s.t_taken)
+            row += p
+            row += q
     except AttributeError:  # vectors given as sequences
-        rows = [[s.t, *s.gyro, *s.accel] for s in imu]
-    return _checked_rows(rows, K.IMU_ROW_W)
+        return _sample_row([ImuSample(s.t, np.asarray(s.gyro, float), np.asarray(s.accel, float)) for s in imu],
+                           [MocapSample(s.t_taken, np.asarray(s.position, float), np.asarray(s.quaternion, float))
+                            for s in mocap])
+    return np.array(row, dtype=float)
 
 
-def _mocap_rows(mocap: list) -> np.ndarray:
-    """Kernel rows [t_taken, position, quaternion] per MocapSample."""
-    if not mocap:
-        return _NO_MOCAP_ROWS
-    try:
-        rows = [[s.t_taken, *s.position.tolist(), *s.quaternion.tolist()] for s in mocap]
-    except AttributeError:
-        rows = [[s.t_taken, *s.position, *s.quaternion] for s in mocap]
-    return _checked_rows(rows, MOCAP_W)
-
-
-def _checked_rows(rows: list, width: int) -> np.ndarray:
-    a = np.array(rows, dtype=float)
-    if a.shape != (len(rows), width):  # the kernels read fixed columns
-        raise ValueError(f"RootStateEstimator: samples give rows of shape {a.shape}; allowed: (n, {width})")
-    return a
-
-
-MOCAP_W = 8  # mocap row: [t, position, quaternion]
-_NO_IMU_ROWS, _NO_MOCAP_ROWS = np.empty((0, K.IMU_ROW_W)), np.empty((0, MOCAP_W))
+def _bad_sample(kind: str, sample) -> None:
+    raise ValueError(f"RootStateEstimator: an {kind} sample of vectors of the wrong size ({sample!r}); allowed: "
+                     f"{'gyro and accel of 3 values' if kind == 'IMU' else 'a position of 3 and a quaternion of 4'}")

@@ -17,6 +17,7 @@ from numba import njit
 from .kernels import (
     F_LAST_MOCAP,
     IMU_NON_FINITE,
+    IMU_ROW_W,
     IMU_OK,
     IMU_OUT_OF_ORDER,
     M_COUNT,
@@ -281,6 +282,8 @@ def root_output(hist, snap, meta, prm, out):
 
 OUT_R, OUT_T_IMU, OUT_T_MOCAP = 26, 35, 36
 N_OUT_STATE = 37  # root_output's fields, the rotation (row-major), newest IMU time, last fused mocap capture time
+MOCAP_ROW_W = 8   # mocap input row: [t_taken, position, quaternion]
+N_IMU_STATUS = 3  # IMU_OK, IMU_OUT_OF_ORDER, IMU_NON_FINITE: step_rows' counts hold the mocap statuses after them
 
 
 @njit(cache=True)
@@ -308,4 +311,21 @@ def step_batch(hist, snap, meta, fmeta, prm, imu, mocap, imu_counts, mocap_count
         imu_counts[add_imu(hist, snap, meta, prm, imu[r, 0], imu[r, 1:4], imu[r, 4:7])] += 1
     for r in range(mocap.shape[0]):
         mocap_counts[fuse_mocap(hist, snap, meta, fmeta, prm, mocap[r, 0], mocap[r, 1:4], mocap[r, 4:8])] += 1
+    state_output(hist, snap, meta, fmeta, prm, out)
+
+
+@njit(cache=True)
+def step_rows(hist, snap, meta, fmeta, prm, rows, n_imu, counts, out):
+    """step_batch with the tick's samples in one flat row (n_imu IMU samples [t, gyro, accel] of IMU_ROW_W values,
+    then the mocap samples [t_taken, position, quaternion] of MOCAP_ROW_W) and the status counts in one array
+    (the IMU statuses, then the mocap ones at N_IMU_STATUS): the same filter steps on the same values in the same
+    order, two array arguments fewer and one row array built per tick instead of two."""
+    o = 0
+    for _ in range(n_imu):
+        counts[add_imu(hist, snap, meta, prm, rows[o], rows[o + 1:o + 4], rows[o + 4:o + 7])] += 1
+        o += IMU_ROW_W
+    while o < rows.shape[0]:
+        counts[N_IMU_STATUS + fuse_mocap(hist, snap, meta, fmeta, prm, rows[o], rows[o + 1:o + 4],
+                                         rows[o + 4:o + 8])] += 1
+        o += MOCAP_ROW_W
     state_output(hist, snap, meta, fmeta, prm, out)
