@@ -32,47 +32,47 @@ class RootState(NamedTuple):
 
     @property
     def position(self) -> np.ndarray:
-        """m, root origin, ENU"""
+        """m, root origin, ENU."""
         return self.out[Rp.OUT_P:Rp.OUT_P + 3]
 
     @property
     def velocity(self) -> np.ndarray:
-        """m/s, root origin, ENU"""
+        """m/s, root origin, ENU."""
         return self.out[Rp.OUT_V:Rp.OUT_V + 3]
 
     @property
     def rotation(self) -> np.ndarray:
-        """3 x 3, root FLU -> ENU"""
+        """3 x 3, root FLU -> ENU."""
         return self.out[Rp.OUT_R:Rp.OUT_R + 9].reshape(3, 3)
 
     @property
     def quaternion(self) -> np.ndarray:
-        """(w, x, y, z), same rotation"""
+        """(w, x, y, z), same rotation."""
         return self.out[Rp.OUT_Q:Rp.OUT_Q + 4]
 
     @property
     def angular_velocity(self) -> np.ndarray:
-        """rad/s, root FLU (gyro minus estimated bias)"""
+        """rad/s, root FLU (gyro minus estimated bias)."""
         return self.out[Rp.OUT_W:Rp.OUT_W + 3]
 
     @property
     def position_std(self) -> np.ndarray:
-        """m, 1-sigma of the IMU-point position per ENU axis"""
+        """m, 1-sigma of the IMU-point position per ENU axis."""
         return self.out[Rp.OUT_PSTD:Rp.OUT_PSTD + 3]
 
     @property
     def velocity_std(self) -> np.ndarray:
-        """m/s"""
+        """m/s."""
         return self.out[Rp.OUT_VSTD:Rp.OUT_VSTD + 3]
 
     @property
     def gyro_bias(self) -> np.ndarray:
-        """rad/s, FLU"""
+        """rad/s, FLU."""
         return self.out[Rp.OUT_BG:Rp.OUT_BG + 3]
 
     @property
     def accel_bias(self) -> np.ndarray:
-        """m/s^2, FLU"""
+        """m/s^2, FLU."""
         return self.out[Rp.OUT_BA:Rp.OUT_BA + 3]
 
 

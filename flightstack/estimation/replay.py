@@ -17,9 +17,9 @@ from numba import njit
 from .kernels import (
     F_LAST_MOCAP,
     IMU_NON_FINITE,
-    IMU_ROW_W,
     IMU_OK,
     IMU_OUT_OF_ORDER,
+    IMU_ROW_W,
     M_COUNT,
     M_HEAD,
     M_INIT,
