@@ -12,9 +12,23 @@ from params.robot_description import RobotDescription
 
 from . import kinematics as kin
 from .arrays import ModelArrays, build_arrays
-from .snapshot_kernel import model_snapshot, snapshot_update
+from .snapshot_kernel import BUF_ARRAYS, CONST_ARRAYS, LAYOUT_W, model_snapshot, snapshot_update_packed
 
 _F64 = np.dtype(np.float64)
+
+
+def _pack(shapes: list) -> tuple:
+    """One float64 buffer holding arrays of the given shapes back to back: (buffer, C-contiguous views of it,
+    layout rows [start, shape padded with 0] as snapshot_kernel's _v1/_v2/_v3 read them)."""
+    layout = np.zeros((len(shapes), LAYOUT_W), dtype=np.int64)
+    start = 0
+    for i, shape in enumerate(shapes):
+        layout[i, 0] = start
+        layout[i, 1:1 + len(shape)] = shape
+        start += int(np.prod(shape))
+    buf = np.zeros(start)
+    views = [buf[layout[i, 0]:layout[i, 0] + int(np.prod(shape))].reshape(shape) for i, shape in enumerate(shapes)]
+    return buf, views, layout
 
 
 class RobotModel:
@@ -29,27 +43,18 @@ class RobotModel:
         self.desc = desc
         self.arrays: ModelArrays = build_arrays(desc)
         n = self.n = desc.n_links
-        self.link_R_root = np.zeros((n, 3, 3))
-        self.link_o_root = np.zeros((n, 3))
-        self.joint_R_root = np.zeros((max(n - 1, 0), 3, 3))
-        self.joint_o_root = np.zeros((max(n - 1, 0), 3))
-        self.rotor_p_root = np.zeros((n, 3))
-        self.rotor_u_root = np.zeros((n, 3))
-        self.roll_c_root = np.zeros((n, 3))
-        self.pitch_c_root = np.zeros((n, 3))
-        self.Q = np.zeros((6, n))
-        self.Qt = np.zeros((6, 3 * n))
-        self.link_R = np.zeros((n, 3, 3))
-        self.rotor_p = np.zeros((n, 3))
-        self.rotor_u = np.zeros((n, 3))
-        self.inertia = np.zeros((3, 3))
-        self.cog_root = np.zeros(3)
-        self.s_fixed = np.zeros(3)
-        self.q = np.zeros(desc.n_joints)
-        self.phi = np.zeros(n)
-        self.theta = np.zeros(n)
-        self.R_des = np.eye(3)
-        self._last_in = np.zeros(desc.n_joints + 2 * n + 9)   # inputs of the last snapshot (snapshot_update)
+        nj = max(n - 1, 0)
+        shapes = {"q": (desc.n_joints,), "phi": (n,), "theta": (n,), "R_des": (3, 3), "link_R_root": (n, 3, 3),
+                  "link_o_root": (n, 3), "joint_R_root": (nj, 3, 3), "joint_o_root": (nj, 3), "rotor_p_root": (n, 3),
+                  "rotor_u_root": (n, 3), "roll_c_root": (n, 3), "pitch_c_root": (n, 3), "link_R": (n, 3, 3),
+                  "rotor_p": (n, 3), "rotor_u": (n, 3), "Q": (6, n), "Qt": (6, 3 * n), "inertia": (3, 3),
+                  "cog_root": (3,), "s_fixed": (3,),
+                  "_last_in": (desc.n_joints + 2 * n + 9,)}   # inputs of the last snapshot (snapshot_update)
+        # every input and result of the snapshot is a view of one buffer (snapshot_update_packed's `buf`)
+        self._buf, views, self._buf_layout = _pack([shapes[k] for k in BUF_ARRAYS])
+        for name, view in zip(BUF_ARRAYS, views):
+            setattr(self, name, view)
+        self.R_des[:, :] = np.eye(3)
         self._last_valid = np.zeros(1, dtype=np.bool_)
         self._bind()
         self.update(self.q, self.phi, self.theta)
@@ -57,6 +62,12 @@ class RobotModel:
     def _bind(self) -> None:
         self.mass = self.arrays.total_mass
         a = self.arrays
+        # the description's float arrays copied into one buffer for snapshot_update_packed (rebuilt with them)
+        self._const, consts, const_layout = _pack([getattr(a, k).shape for k in CONST_ARRAYS])
+        for name, view in zip(CONST_ARRAYS, consts):
+            view[...] = getattr(a, name)
+        self._layout = np.concatenate([const_layout, self._buf_layout])
+        self._extra_link = np.ascontiguousarray(a.extra_link, dtype=np.int64)
         # every buffer is preallocated and filled in place: one kernel call per update, arguments bound once
         self._snap_args = (a.link_length, a.joint_offset, a.link_mass, a.link_com, a.link_inertia, a.joint_mass,
                            a.joint_com, a.joint_inertia, a.extra_link, a.extra_mass, a.extra_com, a.extra_inertia,
@@ -94,7 +105,8 @@ class RobotModel:
         if (type(q) is np.ndarray and type(phi) is np.ndarray and type(theta) is np.ndarray and type(R) is np.ndarray
                 and q.dtype is _F64 and phi.dtype is _F64 and theta.dtype is _F64 and R.dtype is _F64
                 and q.ndim == 1 and phi.ndim == 1 and theta.ndim == 1 and R.shape == (3, 3)
-                and snapshot_update(q, phi, theta, R, self._last_in, self._last_valid, *self._snap_args) >= 0):
+                and snapshot_update_packed(q, phi, theta, R, self._last_valid, self._const, self._extra_link,
+                                           self.mass, self._buf, self._layout) >= 0):
             return self
         self._last_valid[0] = False
         self.q[:] = q

@@ -240,3 +240,52 @@ def snapshot_update(q_in, phi_in, theta_in, R_in, last, last_valid, link_length,
                    roll_c, pitch_c, link_R_cog, rotor_p_cog, rotor_u_cog, Q, Qt, inertia_cog, cog, s_fixed)
     last_valid[0] = True
     return 1
+
+
+# snapshot_update_packed: the description's float arrays in one buffer (const), the snapshot's inputs and results in
+# another (buf); `layout` holds, per array, its start in its buffer and its shape (LAYOUT_W ints a row, rows in
+# CONST_ARRAYS order, then BUF_ARRAYS order)
+CONST_ARRAYS = ("link_length", "joint_offset", "link_mass", "link_com", "link_inertia", "joint_mass", "joint_com",
+                "joint_inertia", "extra_mass", "extra_com", "extra_inertia", "gimbal", "roll_inertia",
+                "pitch_inertia")
+BUF_ARRAYS = ("q", "phi", "theta", "R_des", "link_R_root", "link_o_root", "joint_R_root", "joint_o_root",
+              "rotor_p_root", "rotor_u_root", "roll_c_root", "pitch_c_root", "link_R", "rotor_p", "rotor_u", "Q",
+              "Qt", "inertia", "cog_root", "s_fixed", "_last_in")
+LAYOUT_W = 4   # start, first dimension, second (0: 1-d), third (0: 1-d or 2-d)
+
+
+@njit(cache=True)
+def _v1(b, lay, i):
+    s = lay[i, 0]
+    return b[s:s + lay[i, 1]]
+
+
+@njit(cache=True)
+def _v2(b, lay, i):
+    s, d0, d1 = lay[i, 0], lay[i, 1], lay[i, 2]
+    return b[s:s + d0 * d1].reshape((d0, d1))
+
+
+@njit(cache=True)
+def _v3(b, lay, i):
+    s, d0, d1, d2 = lay[i, 0], lay[i, 1], lay[i, 2], lay[i, 3]
+    return b[s:s + d0 * d1 * d2].reshape((d0, d1, d2))
+
+
+@njit(cache=True)
+def snapshot_update_packed(q_in, phi_in, theta_in, R_in, last_valid, const, extra_link, total_mass, buf, layout):
+    """snapshot_update with its 36 array arguments as views of two buffers (RobotModel's arrays are the same views):
+    11 array arguments instead of 42 (each costs the call ~0.2 us); the same kernel on the same arrays, so the
+    same bits."""
+    c = 14   # the rows of BUF_ARRAYS in layout
+    return snapshot_update(
+        q_in, phi_in, theta_in, R_in, _v1(buf, layout, c + 20), last_valid,
+        _v1(const, layout, 0), _v1(const, layout, 1), _v1(const, layout, 2), _v2(const, layout, 3),
+        _v3(const, layout, 4), _v1(const, layout, 5), _v2(const, layout, 6), _v3(const, layout, 7), extra_link,
+        _v1(const, layout, 8), _v2(const, layout, 9), _v3(const, layout, 10), _v2(const, layout, 11),
+        _v3(const, layout, 12), _v3(const, layout, 13), total_mass,
+        _v1(buf, layout, c), _v1(buf, layout, c + 1), _v1(buf, layout, c + 2), _v2(buf, layout, c + 3),
+        _v3(buf, layout, c + 4), _v2(buf, layout, c + 5), _v3(buf, layout, c + 6), _v2(buf, layout, c + 7),
+        _v2(buf, layout, c + 8), _v2(buf, layout, c + 9), _v2(buf, layout, c + 10), _v2(buf, layout, c + 11),
+        _v3(buf, layout, c + 12), _v2(buf, layout, c + 13), _v2(buf, layout, c + 14), _v2(buf, layout, c + 15),
+        _v2(buf, layout, c + 16), _v2(buf, layout, c + 17), _v1(buf, layout, c + 18), _v1(buf, layout, c + 19))
