@@ -21,7 +21,7 @@ from flightstack.model.controllability import (
 )
 from flightstack.model.momentum import joint_momentum_matrix, joint_reaction_torque
 from flightstack.model.robot_model import RobotModel
-from flightstack.model.snapshot_kernel import cog_state_into
+from flightstack.model.snapshot_kernel import cog_state_into, cog_state_still
 from params.frames import rot_from_rpy
 from params.robot_description import RobotDescription
 
@@ -46,6 +46,7 @@ from .two_stage import (
 )
 
 JOINT_RESCALE_RAD = 0.02      # the attitude gains follow the pose when a joint has moved this far
+_NO_RATES = np.zeros(0)       # cog_state without joint rates: the joints are still
 
 
 def allocation_config(registry, desc: RobotDescription, dt: float) -> np.ndarray:
@@ -312,6 +313,15 @@ class Controller:
         m = self.model
         v_root = np.asarray(root_velocity, float)
         R = np.asarray(R_world_root, float)
+        p_root, w_root = np.asarray(root_position, float), np.asarray(omega_root, float)
+        qd = _NO_RATES if joint_rates is None else np.asarray(joint_rates[0], float)
+        if (type(qd) is np.ndarray and qd.ndim == 1 and type(v_root) is np.ndarray and type(R) is np.ndarray
+                and R.shape == (3, 3)):
+            # the common tick in one call: the state with the joints still, and the stillness test
+            buf = np.empty(18)
+            moving = cog_state_still(p_root, v_root, R, w_root, m.cog_root, m.R_des, qd, buf)
+            if not moving:
+                return CogState(buf[0:3], buf[3:6], buf[6:15].reshape(3, 3), buf[15:18])
         # plain floats for the stillness test: numpy's any/abs on six values costs more than the kinematics
         if joint_rates is not None and max(map(abs, np.asarray(joint_rates[0], float).tolist()), default=0.0) > 5e-3:
             qd, phid, thetad = (np.asarray(x, float) for x in joint_rates)
@@ -323,8 +333,7 @@ class Controller:
             self._rate_model.update(m.q + h * qd, m.phi + h * phid, m.theta + h * thetad)
             v_root = v_root + R @ ((self._rate_model.cog_root - m.cog_root) / h)
         out = CogState(np.empty(3), np.empty(3), np.empty((3, 3)), np.empty(3))
-        cog_state_into(np.asarray(root_position, float), v_root, R, np.asarray(omega_root, float), m.cog_root,
-                       m.R_des, out.position, out.velocity, out.R, out.omega)
+        cog_state_into(p_root, v_root, R, w_root, m.cog_root, m.R_des, out.position, out.velocity, out.R, out.omega)
         return out
 
     # ------------------------------------------------------------------ control

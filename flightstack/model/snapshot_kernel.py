@@ -289,3 +289,22 @@ def snapshot_update_packed(q_in, phi_in, theta_in, R_in, last_valid, const, extr
         _v2(buf, layout, c + 8), _v2(buf, layout, c + 9), _v2(buf, layout, c + 10), _v2(buf, layout, c + 11),
         _v3(buf, layout, c + 12), _v2(buf, layout, c + 13), _v2(buf, layout, c + 14), _v2(buf, layout, c + 15),
         _v2(buf, layout, c + 16), _v2(buf, layout, c + 17), _v1(buf, layout, c + 18), _v1(buf, layout, c + 19))
+
+
+@njit(cache=True)
+def cog_state_still(root_p, root_v, R_world_root, omega_root, cog_root, R_des, joint_rates, out):
+    """Controller.cog_state's common tick in one call: cog_state_into with the joints taken as still, into out
+    ([p, v, R_{W,CoG} row-major, omega], 18 values), and whether the joints move (the largest |q_dot| above
+    5e-3 rad/s, Python's max(map(abs, rates)) taken in its order: a NaN counts only in the first place; no rates,
+    none). When they move the caller adds the CoG's own motion and recomputes."""
+    cog_state_into(root_p, root_v, R_world_root, omega_root, cog_root, R_des, out[0:3], out[3:6],
+                   out[6:15].reshape((3, 3)), out[15:18])
+    n = joint_rates.shape[0]
+    if n == 0:
+        return False
+    m = abs(joint_rates[0])
+    for i in range(1, n):
+        x = abs(joint_rates[i])
+        if x > m:
+            m = x
+    return m > 5e-3
