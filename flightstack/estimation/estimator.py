@@ -210,16 +210,17 @@ class RootStateEstimator:
 
     @property
     def initialized(self) -> bool:
-        return bool(self.meta[K.M_INIT])
+        return bool(self.meta.item(K.M_INIT))
 
     @property
     def last_imu_time(self) -> float:
-        return float(self.hist[self.meta[K.M_HEAD], 0]) if self.meta[K.M_COUNT] else -math.inf
+        meta = self.meta   # item(): plain Python numbers, without a numpy scalar per index
+        return self.hist.item(meta.item(K.M_HEAD), 0) if meta.item(K.M_COUNT) else -math.inf
 
     @property
     def last_mocap_time(self) -> float:
         """Capture time of the newest fused mocap sample."""
-        return float(self.fmeta[K.F_LAST_MOCAP])
+        return self.fmeta.item(K.F_LAST_MOCAP)
 
     def state(self, now: float | None = None) -> RootState:
         """The current estimate; health judged at `now` (default: the estimate's own time)."""

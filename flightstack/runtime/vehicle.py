@@ -116,6 +116,7 @@ class Vehicle:
         self.state = None
         self.cog = None
         self.out = None
+        self._thrust_total = 0.0     # sum of self.out.thrust (0 before the first command)
         self.setpoint: ActuatorSetpoint | None = None   # the last actuator set the HAL accepted
         self.output_errors = 0
         self.hal_faults: dict[str, str] = {}            # device -> fault text already announced
@@ -213,12 +214,13 @@ class Vehicle:
         battery = frame.battery
         inp.battery_v = battery.voltage if battery is not None else None
         inp.cog_omega = cog.omega
-        inp.imu_t = est.last_imu_time if math.isfinite(est.last_imu_time) else None
+        t_imu = est.last_imu_time
+        inp.imu_t = t_imu if math.isfinite(t_imu) else None
         inp.servo_torque = servos.torque[:self.desc.n_joints] if servos is not None else None
         hb = self.link.last_gcs_heartbeat_s
         inp.gcs_heartbeat_t = hb + (self.loop_clock0 or 0.0) if hb is not None else None
         self._observe_thrust(cog)
-        inp.thrust_total = float(self.out.thrust.sum()) if self.out is not None else 0.0
+        inp.thrust_total = self._thrust_total        # the last command's (summed at the end of its tick)
         inp.objects = frame.objects
         sp = self.commander.update(inp)
         if self.commander.manip.external is not self._manip_external:   # eq 177 -> eqs 25, 29 (sec. 3.5.1)
@@ -252,6 +254,7 @@ class Vehicle:
         self.grasp.observe(ctl.model, cog, out, inp.dt)      # eq 104 on the commanded wrench, Alg. 2
         if self.sync is not None:
             self._sync_window(frame, bool(frames), out, rates, sp.targets)
+        self._thrust_total = float(out.thrust.sum())   # the next tick's inputs.thrust_total, off the critical path
 
     def _observe_thrust(self, cog) -> None:
         """The failsafe's thrust-loss monitor gets the last command and the measured motion; a module it found
