@@ -92,6 +92,13 @@ LAND_NO_INT_HEIGHT = 0.2      # no integration below this height above home whil
 FLYING = (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.LAND, FlightMode.AUTO,
           FlightMode.RTL, FlightMode.GRASP)
 NAV_MODES = (FlightMode.AUTO, FlightMode.RTL)     # the mission executor moves the targets (runtime/mission.py)
+# the modes of the per-tick tests (update, _outputs) as module constants: each FlightMode.X is a class attribute look-up
+# (~0.13 us) and each tuple below was rebuilt per tick (~1 us)
+_DISARMED, _IDLE, _TAKEOFF, _TRANSFORM, _LAND = (FlightMode.DISARMED, FlightMode.IDLE, FlightMode.TAKEOFF,
+                                                 FlightMode.TRANSFORM, FlightMode.LAND)
+_MOCAP_WATCHED = (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.GRASP) + NAV_MODES
+_INTEGRATING = (FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.GRASP) + NAV_MODES   # once airborne
+_ON_GROUND = (FlightMode.DISARMED, FlightMode.IDLE)
 _LANDED_STATE = {FlightMode.TAKEOFF: LANDED_TAKEOFF, FlightMode.HOVER: LANDED_IN_AIR,
                  FlightMode.TRANSFORM: LANDED_IN_AIR, FlightMode.LAND: LANDED_LANDING,
                  FlightMode.AUTO: LANDED_IN_AIR, FlightMode.RTL: LANDED_IN_AIR, FlightMode.GRASP: LANDED_IN_AIR}
@@ -321,39 +328,38 @@ class Commander:
         now = inp.now
         if not self.q_initialized and inp.q_meas is not None:
             self._init_joints(inp.q_meas)
-        if self.mode == FlightMode.DISARMED:       # only a disarmed vehicle reports (and arms on) pre-arm checks
+        if self.mode == _DISARMED:       # only a disarmed vehicle reports (and arms on) pre-arm checks
             self._reasons = self.prearm_reasons()
         mode = self.mode
-        if mode == FlightMode.DISARMED:
+        if mode == _DISARMED:
             self._hold_here()
-        elif mode == FlightMode.IDLE:
+        elif mode == _IDLE:
             self._hold_here()
         else:
-            if mode in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.GRASP) + NAV_MODES \
-                    and now - inp.last_mocap_t > self._p("FS_MOCAP_TMO"):
+            if mode in _MOCAP_WATCHED and now - inp.last_mocap_t > self._p("FS_MOCAP_TMO"):
                 self.failsafe = "mocap lost"
                 self._start_land(f"Failsafe: mocap lost for > {self._p('FS_MOCAP_TMO'):g} s, landing",
                                  SEVERITY_CRITICAL)
             height = inp.cog_position[2] - self.home[2]
             if self.failsafes is not None:
                 self._run_failsafes()
-                if self.mode == FlightMode.DISARMED:
+                if self.mode == _DISARMED:
                     return self._outputs()
             if not self.airborne and height > AIRBORNE_HEIGHT:
                 self.airborne = True
             mode = self.mode
-            if mode == FlightMode.TAKEOFF:
+            if mode == _TAKEOFF:
                 self._step_takeoff()
-            elif mode == FlightMode.TRANSFORM:
+            elif mode == _TRANSFORM:
                 self._step_transform()
-            elif mode == FlightMode.LAND:
+            elif mode == _LAND:
                 self._step_land()
             if self._move is not None:
                 self._step_move()
         if self.manip.active:        # also when a failsafe disarmed: the sequence ends and drops its wrench
             self.manip.step()
         self.mission.step()
-        if self.mode == FlightMode.IDLE and self.failsafes is not None:
+        if self.mode == _IDLE and self.failsafes is not None:
             self._run_failsafes()
         return self._outputs()
 
@@ -368,13 +374,13 @@ class Commander:
         else:
             self.targets.joint_rate = tr[0].rate(inp.now) * (tr[2] - tr[1])
             self.targets.joint_acc = tr[0].accel(inp.now) * (tr[2] - tr[1])
-        sp.armed = self.armed
-        sp.on_ground = self.mode in (FlightMode.DISARMED, FlightMode.IDLE)
+        mode = self.mode
+        sp.armed = mode != _DISARMED        # (the armed property's test)
+        sp.on_ground = mode in _ON_GROUND
         # integrators: from the start of the climb (they lift a robot heavier than its model), in the air, and not
         # near the ground when landing (the floor would wind them up), nor while force-landing
-        sp.integrate = self.mode == FlightMode.TAKEOFF or (
-            self.airborne and self.mode in (FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.GRASP) + NAV_MODES) or (
-            self.mode == FlightMode.LAND and self.airborne and inp.cog_position[2] - self.home[2] >= LAND_NO_INT_HEIGHT
+        sp.integrate = mode == _TAKEOFF or (self.airborne and mode in _INTEGRATING) or (
+            mode == _LAND and self.airborne and inp.cog_position[2] - self.home[2] >= LAND_NO_INT_HEIGHT
             and not self.force_landing)
         sp.reset_integrators = self._reset_pending
         self._reset_pending = False
