@@ -40,6 +40,7 @@ from flightstack.runtime.failsafe_kernels import (
     LEARNT,
     largest_abs,
     largest_abs_difference,
+    motion_figures,
     state_size,
     thrust_loss_sample,
 )
@@ -49,6 +50,7 @@ ACTION_NAMES = {ACT_REPORT: "reporting only", ACT_HOLD: "holding", ACT_LAND: "la
                 ACT_FORCE_LAND: "force-landing", ACT_DISARM: "disarming"}
 SEVERITY_EMERGENCY, SEVERITY_CRITICAL = 0, 2
 MAV_STATE_EMERGENCY = 6
+_F64 = np.dtype(np.float64)   # an `is` test (== on dtypes costs about a microsecond each: model/robot_model.py)
 LOST_FRACTION = 0.15          # a module with less than this fraction of its thrust left counts as lost
 THR_FILTER_S = 0.04           # low-pass of the commanded and measured wrenches of the thrust-loss monitor
 THR_BASELINE_S = 3.0          # slow low-pass of the unexplained wrench: model error (mass, CoG, thrust map) changes
@@ -325,7 +327,14 @@ class Failsafes:
 
     @staticmethod
     def _motion(inp, home) -> tuple[float, float, float, float]:
-        """(height above home, tilt of {CoG}, body rate, speed) of this tick."""
+        """(height above home, tilt of {CoG}, body rate, speed) of this tick: one compiled call on the vehicle's
+        float64 arrays (failsafe_kernels.motion_figures, the same operations), else the Python form below."""
+        p, R, om, vel = inp.cog_position, inp.cog_R, inp.cog_omega, inp.cog_velocity
+        if (type(p) is np.ndarray and type(R) is np.ndarray and type(om) is np.ndarray and type(vel) is np.ndarray
+                and p.dtype is _F64 and R.dtype is _F64 and om.dtype is _F64 and vel.dtype is _F64
+                and p.shape == om.shape == vel.shape == (3,) and R.shape == (3, 3)
+                and (home is None or (type(home) is np.ndarray and home.dtype is _F64 and home.shape == (3,)))):
+            return motion_figures(p, p if home is None else home, home is not None, R, om, vel)
         height = float(inp.cog_position[2] - home[2]) if home is not None else 0.0
         R = inp.cog_R
         tilt = math.acos(max(-1.0, min(1.0, float(R[2, 2]))))

@@ -10,6 +10,8 @@ rate, the filtered commanded and measured wrenches, the baseline, whether a prev
 filters have started, the baseline's learning time."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -112,4 +114,19 @@ def largest_abs(x):
     return best, best_v
 
 
-__all__ = ["thrust_loss_sample", "state_size", "largest_abs_difference", "largest_abs"]
+@njit(cache=True)
+def motion_figures(p, home, has_home, R, omega, velocity):
+    """Failsafes._motion in one call: (height above home, tilt of {CoG}, |omega|, |v|) with the Python form's
+    operations: the height a float64 difference (0 without a home), tilt = acos of R[2, 2] clamped by Python's
+    min/max (a NaN gives min's first argument, 1.0: tilt 0), and each norm sqrt(x . x) with numpy's 3-element dot
+    (OpenBLAS ddot: (x0 x0 + x1 x1) + x2 x2, no fused multiply-add; tests/test_failsafe_motion_kernel.py)."""
+    height = p[2] - home[2] if has_home else 0.0
+    c = R[2, 2]
+    c = c if c < 1.0 else 1.0
+    c = c if c > -1.0 else -1.0
+    ww = (omega[0] * omega[0] + omega[1] * omega[1]) + omega[2] * omega[2]
+    vv = (velocity[0] * velocity[0] + velocity[1] * velocity[1]) + velocity[2] * velocity[2]
+    return height, math.acos(c), math.sqrt(ww), math.sqrt(vv)
+
+
+__all__ = ["thrust_loss_sample", "state_size", "largest_abs_difference", "largest_abs", "motion_figures"]
