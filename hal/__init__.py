@@ -25,14 +25,17 @@ Drivers
         -> MocapSample; .health(now) -> MocapHealth(rate_hz, age_s, jump, healthy)
     ImuDriver(imu_id=0).decode(HIGHRES_IMU) -> ImuSample
     (each message decoder has a `*_fields` form taking the message's fields: decode_fields, decode_odometry,
-    decode_state_fields, hal.sitl.ground_truth_from_fields; the SITL link's fast path, hal/sitl_wire.py, calls them)
+    decode_state_fields, hal.sitl.ground_truth_from_fields; the SITL link's tuple path, hal/sitl_wire.py, calls them;
+    its frame kernel, hal/sitl_frame.py, does their checks and conversions, ImuDriver.accept / MocapDriver.accept
+    the stamp order and the mocap health)
     BatteryDriver(desc).decode(BATTERY_STATUS, t) -> BatteryState
 
 Transport (hal.sitl, imports the MAVLink dialect)
     SitlTransport(host='127.0.0.1', port=4560, desc=None): connect(timeout), next_frame(timeout) -> SensorFrame,
         send_command(frame_seq, time_usec, esc_duty, servo_counts, armed, torque_enable_mask), close(), stats.
         Raises SitlTimeout / SitlDisconnected; never raises on garbage input. The frame's fixed message set is
-        framed and decoded by hal/sitl_wire.py, DRAGON_ACTUATOR_COMMAND packed by hal/sitl_command.py.
+        framed and decoded by one kernel call (hal/sitl_frame.py; what it does not take, by hal/sitl_wire.py),
+        DRAGON_ACTUATOR_COMMAND packed by hal/sitl_command.py.
 """
 from params.kernel_cache import configure_numba_cache as _configure_numba_cache
 

@@ -49,11 +49,17 @@ class ImuDriver:
                 and -ar <= az <= ar):
             self._refuse((gx, gy, gz), (ax, ay, az))
         t = time_usec * 1e-6
+        self.accept(t)
+        # FRD -> FLU = diag(1, -1, -1) (params.frames.vec_frd_to_flu; the tests compare)
+        return ImuSample(t, np.array((gx, -gy, -gz)), np.array((ax, -ay, -az)))
+
+    def accept(self, t: float) -> None:
+        """The driver's state for a sample at `t` s that passed the value checks: SensorError (state unchanged)
+        unless the stamp is newer than the previous one (the SITL link's frame kernel checks the values,
+        hal/sitl_frame.py)."""
         if t <= self.last_t:
             raise SensorError(f"HIGHRES_IMU: stamp {t:.6f} s is not newer than the previous {self.last_t:.6f} s")
         self.last_t = t
-        # FRD -> FLU = diag(1, -1, -1) (params.frames.vec_frd_to_flu; the tests compare)
-        return ImuSample(t, np.array((gx, -gy, -gz)), np.array((ax, -ay, -az)))
 
     def _refuse(self, g: tuple, a: tuple) -> None:
         """Raise the SensorError for gyro / accel values (FRD) that are non-finite or out of range."""

@@ -131,11 +131,21 @@ class MocapDriver:
 
     def _decode_pose(self, kind: str, time_usec, p_ned, q) -> MocapSample:
         t = time_usec * 1e-6
-        if self._last is not None and t <= self._last[0]:
-            raise SensorError(f"{kind}: stamp {t:.6f} s is not newer than the previous {self._last[0]:.6f} s")
+        self._check_stamp(kind, t)
         pose = pose_floats(p_ned, q, kind)
         self._record(t, pose)
         return MocapSample(t, np.array(pose[:3]), np.array(pose[3:]))
+
+    def accept(self, t: float, pose: tuple) -> None:
+        """The driver's state for an ODOMETRY sample at `t` s whose frames and pose (`pose_floats`' 7 floats)
+        passed the checks: SensorError (state unchanged) unless its stamp is newer than the previous sample's;
+        else its health record (the SITL link's frame kernel checks and converts the pose, hal/sitl_frame.py)."""
+        self._check_stamp("ODOMETRY", t)
+        self._record(t, pose)
+
+    def _check_stamp(self, kind: str, t: float) -> None:
+        if self._last is not None and t <= self._last[0]:
+            raise SensorError(f"{kind}: stamp {t:.6f} s is not newer than the previous {self._last[0]:.6f} s")
 
     def _record(self, t: float, pose: tuple) -> None:
         """Jump detection and the rate window for a new sample (time, `pose_floats` result).

@@ -1,7 +1,7 @@
 """SITL transport: the flight stack's side of the bridge link (docs/sitl_protocol.md).
 
 TCP client of the bridge (MAVLink 2, sysid 1, compid 1). `next_frame` reads until DRAGON_SIM_FRAME and returns
-one SensorFrame decoded by the HAL drivers; `send_command` answers with DRAGON_ACTUATOR_COMMAND. Lockstep and
+one SensorFrame decoded by the HAL drivers (the frame's fixed message set by one kernel call, hal/sitl_frame.py); `send_command` answers with DRAGON_ACTUATOR_COMMAND. Lockstep and
 free-running bridges use the same path (the frame says which). Bad input never raises out of `next_frame`:
 bytes that are not a MAVLink packet are skipped until the next start marker, a packet failing its CRC costs
 one byte (so a false start cannot swallow the good packets behind it, see `split_packets`), and messages the
@@ -30,8 +30,9 @@ from .mavlink_framing import FramingStats
 from .mocap import MocapDriver, decode_object_pose, pose_floats
 from .servo import ServoDriver
 from .sitl_command import PACKET_MAX, pack_actuator_command
-from .sitl_wire import FastStreamDecoder, field_positions
-from .types import GroundTruth, SensorError, SensorFrame
+from .sitl_frame import IMU_ID, ODOMETRY_ID, SERVO_ID, DecodedRun, FrameDecoder
+from .sitl_wire import field_positions
+from .types import GroundTruth, ImuSample, MocapSample, SensorError, SensorFrame, ServoStates
 
 SYSID, COMPID = 1, 1
 MAX_ESC, MAX_SERVO = 16, 24
@@ -87,7 +88,8 @@ class SitlTransport:
         self.stats = LinkStats()
         self._sock: socket.socket | None = None
         self._packer = Packer(SYSID, COMPID)  # our packets, one running sequence number (as pymavlink's)
-        self._decoder = FastStreamDecoder(self.stats)   # the frame's messages as wire tuples (hal/sitl_wire.py)
+        # the frame's messages decoded by one kernel call (hal/sitl_frame.py)
+        self._decoder = FrameDecoder(lambda: (self.imu, self.servo), self.stats)
         self._pending: deque = deque()
         self._last_seq: int | None = None
         self._servos = None
@@ -201,11 +203,21 @@ class SitlTransport:
         next call. Raises SitlTimeout (partial data kept) or SitlDisconnected."""
         deadline = time.monotonic() + timeout
         pending, handlers = self._pending, self._handlers
-        fast = self._fast_handlers
+        fast, decoder = self._fast_handlers, self._decoder
         while True:
             while pending:
                 msg = pending.popleft()
-                if msg.__class__ is tuple:     # (msg_id, wire tuple) of the frame's fixed set (hal/sitl_wire.py)
+                cls = msg.__class__
+                if cls is DecodedRun:          # the frame's messages as the kernel's rows (hal/sitl_frame.py)
+                    if msg.prm is not decoder.params():    # a driver changed since: its checks, the tuple way
+                        pending.extendleft(reversed(msg.wire_tuples()))
+                        continue
+                    if msg.rows.shape[0]:
+                        self._take_rows(msg.rows)
+                    if msg.frame is not None:
+                        return self._finish_frame_fields(*msg.frame)
+                    continue
+                if cls is tuple:               # (msg_id, wire tuple) of the frame's fixed set (hal/sitl_wire.py)
                     msg_id, msg = msg
                     if msg_id == SIM_FRAME_ID:
                         return self._finish_frame_fields(*self._frame_fields(msg))
@@ -371,6 +383,30 @@ class SitlTransport:
         self._delivered = frame
         return frame
 
+    def _take_rows(self, rows: np.ndarray) -> None:
+        """A DecodedRun's rows (values checked and converted by the kernel) through the drivers' state: stamps
+        newer than the last, the mocap health record; the samples' arrays are views of the run's own rows."""
+        imu, mocap = self.imu, self.mocap
+        for j, (kind, t) in enumerate(rows[:, :2].tolist()):
+            try:
+                if kind == IMU_ID:
+                    imu.accept(t)
+                    self._frame_imu.append(ImuSample(t, rows[j, 2:5], rows[j, 5:8]))
+                elif kind == ODOMETRY_ID:
+                    mocap.accept(t, tuple(rows[j, 2:9].tolist()))
+                    self._frame_mocap.append(MocapSample(t, rows[j, 2:5], rows[j, 5:9]))
+                elif kind == SERVO_ID:
+                    n = self.servo.n_servo
+                    self._servos = ServoStates(t, rows[j, 2:2 + n], rows[j, 2 + n:2 + 2 * n],
+                                               rows[j, 2 + 2 * n:2 + 3 * n], rows[j, 2 + 3 * n:2 + 4 * n].astype(np.uint8))
+                else:                          # DRAGON_GROUND_TRUTH
+                    self._frame_gt = GroundTruth(t, rows[j, 2:5], rows[j, 5:9], rows[j, 9:12], rows[j, 12:15],
+                                                 rows[j, 15:18])
+            except SensorError as e:
+                self.stats.rejected += 1
+                self.stats.last_error = str(e)
+                self._frame_rejected += 1
+
     def _tuple_handlers(self) -> dict:
         """msg_id -> handler of the message's unpacked wire tuple (the same drivers as `_handlers`, given the
         fields at their wire positions, `field_positions`)."""
@@ -389,16 +425,16 @@ class SitlTransport:
                                                 "cog_velocity", "root_rates")))
         f = field_positions(SIM_FRAME_ID)
         self._frame_fields = itemgetter(*(f[k] for k in ("time_usec", "frame_seq", "period_us", "lockstep")))
-        imu, mocap, servo = self.imu, self.mocap, self.servo
+        # the drivers looked up at each call: they are attributes that may be replaced
 
         def on_imu(t) -> None:
-            self._frame_imu.append(imu.decode_fields(*imu_fields(t)))
+            self._frame_imu.append(self.imu.decode_fields(*imu_fields(t)))
 
         def on_odometry(t) -> None:
-            self._frame_mocap.append(mocap.decode_odometry(*odo_fields(t), odo_p(t), t[odo_q]))
+            self._frame_mocap.append(self.mocap.decode_odometry(*odo_fields(t), odo_p(t), t[odo_q]))
 
         def on_servo(t) -> None:
-            self._servos = servo.decode_state_fields(*servo_fields(t))
+            self._servos = self.servo.decode_state_fields(*servo_fields(t))
 
         def on_ground_truth(t) -> None:
             self._frame_gt = ground_truth_from_fields(*gt_fields(t))

@@ -2,7 +2,8 @@
 
 Times are seconds on the clock of the sensor source (in SITL: the bridge's simulation clock). Quaternions
 are (w, x, y, z), body -> world. Arrays are float64 numpy arrays owned by the sample (never buffers shared with a
-driver or another sample; one sample's fields may be views of one buffer of its own).
+driver; no two fields of any samples overlap: a sample's fields may be views of one buffer of its own, and the SITL
+link's samples of one frame non-overlapping views of that frame's decoded rows, hal/sitl_frame.py).
 """
 from __future__ import annotations
 

@@ -175,3 +175,117 @@ def test_a_rejected_fast_message_is_counted_like_the_shared_path():
     got, want = _frames(fast, stream, len(stream)), _frames(ref, stream, len(stream))
     assert fast.stats.rejected == ref.stats.rejected > 0 and fast.stats.last_error == ref.stats.last_error
     assert all(_equal_values(g, w) for g, w in zip(got, want)) and len(got) == len(want) == 3
+
+
+# ------------------------------------------------------------------ the frame kernel's path (hal/sitl_frame.py)
+def _message_variants(b, k: int, t_us: int) -> dict:
+    """Per message of a frame: a good packet and packets with valid CRCs that a driver refuses."""
+    nan = math.nan
+    imu = lambda ts, g=0.02, fields=0x3F, i=0: b.pack(mavlink.MAVLink_highres_imu_message(
+        ts, 0.1, 0.2, -9.8, 0.01, g, 0.03, 0, 0, 0, 0, 0, 0, 0, fields, i))
+    odo = lambda ts, q=(0.9, 0.1, -0.3, 0.2), frame=1, quality=100: b.pack(
+        mavlink.MAVLink_odometry_message(ts, frame, 12, 1.0 + 0.01 * k, 2.0, -3.0, list(q), nan, nan, nan, nan,
+                                         nan, nan, [nan] * 21, [nan] * 21, 0, 6, quality))
+    servo = lambda n=14, v=0.5: b.pack(mavlink.MAVLink_dragon_servo_state_message(
+        t_us, n, [2047 + 7 * j for j in range(24)], [v] + [0.01 * j for j in range(23)], [3 * j for j in range(24)],
+        [j % 3 for j in range(24)]))
+    gt = lambda q=(0.9, 0.1, -0.3, 0.2), r=0.01: b.pack(mavlink.MAVLink_dragon_ground_truth_message(
+        t_us, [0.1 * k, -0.2, -1.0], list(q), [0.11, -0.21, -1.01], [0.5, -0.25, 0.125], [r, 0.02, -0.03]))
+    return {
+        "imu": [imu(t_us - 2500), imu(t_us - 2500, g=nan), imu(t_us - 2500, g=99.0), imu(t_us - 2500, fields=0x1F),
+                imu(t_us - 2500, i=1), imu(t_us - 20_000), imu(2 ** 53 + t_us)],
+        "odometry": [odo(t_us - 5000 + k), odo(t_us - 5000 + k, q=(2.0, 0, 0, 0)), odo(t_us - 5000 + k, frame=8),
+                     odo(t_us - 5000 + k, quality=-1), odo(1), odo(t_us - 5000 + k, q=(nan, 0, 0, 1))],
+        "servo": [servo(), servo(n=13), servo(v=math.inf), servo(n=0)],
+        "truth": [gt(), gt(q=(0.0, 0.0, 0.0, 0.0)), gt(r=nan)],
+    }
+
+
+@st.composite
+def _varied_stream(draw) -> bytes:
+    """Frames whose messages are each good or refused by its driver (valid CRCs), in frame order with a battery,
+    an object pose and a STATUSTEXT here and there, sometimes a second IMU sample or a missing message."""
+    b = _bridge()
+    out = bytearray()
+    for k in range(5, 5 + draw(st.integers(1, 5))):
+        t_us = k * 10_000
+        v = _message_variants(b, k, t_us)
+        for name in ("imu", "imu2", "odometry", "servo", "battery", "object", "text", "truth"):
+            if name == "imu2":
+                if draw(st.booleans()):
+                    out += b.pack(mavlink.MAVLink_highres_imu_message(t_us, 0.1, 0.2, -9.8, 0.01, 0.02, 0.03, 0, 0,
+                                                                      0, 0, 0, 0, 0, 0x3F, 0))
+            elif name == "battery":
+                if draw(st.booleans()):
+                    out += b.pack(mavlink.MAVLink_battery_status_message(0, 0, 0, 0, [24500] + [65535] * 9, 2000, -1,
+                                                                         -1, draw(st.sampled_from([90, -1, 101]))))
+            elif name == "object":
+                if draw(st.booleans()):
+                    out += b.pack(mavlink.MAVLink_dragon_object_pose_message(t_us, 0, b"box", [1.0, 0.0, -0.1],
+                                                                             [1, 0, 0, 0]))
+            elif name == "text":
+                if draw(st.integers(0, 4)) == 0:
+                    out += b.pack(mavlink.MAVLink_statustext_message(4, b"bridge says hi"))
+            else:
+                choice = draw(st.integers(-1, len(v[name]) - 1))
+                if choice >= 0:
+                    out += v[name][0 if draw(st.booleans()) else choice]
+        out += b.pack(mavlink.MAVLink_dragon_sim_frame_message(t_us, k, 10_000, 1))
+    return bytes(out)
+
+
+@settings(max_examples=150, deadline=None)
+@given(_varied_stream(), st.lists(st.tuples(st.integers(0, 10_000), st.integers(1, 255)), max_size=3),
+       st.integers(1, 700))
+def test_the_frame_kernel_gives_the_frames_of_the_wire_message_path(stream, flips, chunk):
+    """The default transport (hal/sitl_frame.py) and the WireMessage path on streams of good and refused
+    messages (each refusal's reason and order: rejected counts, last_error), flipped bytes and any segmentation:
+    the same frames, every array bit for bit, and the same link statistics."""
+    s = bytearray(stream)
+    for pos, flip in flips:
+        s[pos % len(s)] ^= flip
+    fast, ref = _transport(True), _transport(False)
+    got, want = _frames(fast, bytes(s), chunk), _frames(ref, bytes(s), chunk)
+    assert len(got) == len(want)
+    for g, w in zip(got, want):
+        assert _equal_values(g, w)
+    assert vars(fast.stats) == vars(ref.stats)
+
+
+def test_the_frame_kernel_follows_the_drivers_settings():
+    """A driver setting changed or a driver replaced between frames counts from the next frame, as on the
+    WireMessage path (the kernel's parameters are rebuilt)."""
+    from hal.imu import ImuDriver
+    b = _bridge()
+    frames = [b.frame_bytes(k) for k in range(5, 9)]
+    fast, ref = _transport(True), _transport(False)
+    results = []
+    for t in (fast, ref):
+        out = []
+        for k, data in enumerate(frames):
+            if k == 1:
+                t.imu.gyro_range = 0.015     # the fake bridge's 0.02 / 0.03 rad/s are refused from here
+            if k == 2:
+                t.imu = ImuDriver(imu_id=1)  # another instance: every sample refused
+            if k == 3:
+                t.imu = ImuDriver()
+            out += _frames(t, data, len(data))
+        results.append(out)
+    assert [len(f.imu) for f in results[0]] == [4, 0, 0, 4]
+    assert all(_equal_values(g, w) for g, w in zip(*results)) and vars(fast.stats) == vars(ref.stats)
+
+
+def test_a_driver_changed_between_decoding_and_handling_counts_for_the_queued_frames():
+    """Two frames in one read (a free-running bridge): a setting changed after the first frame was delivered
+    applies to the second, already decoded one too, as on the WireMessage path (the run goes the tuple way)."""
+    b = _bridge()
+    data = b.frame_bytes(5) + b.frame_bytes(6)
+    results = []
+    for t in (_transport(True), _transport(False)):
+        t._pending.extend(t._decoder.feed(data))
+        first = t.next_frame(timeout=0.01)
+        t.imu.gyro_range = 0.015
+        results.append((first, t.next_frame(timeout=0.01), vars(t.stats)))
+    (f1, f2, s), (w1, w2, ws) = results
+    assert len(f1.imu) == 4 and len(f2.imu) == 0 and f2.rejected == 4
+    assert _equal_values(f1, w1) and _equal_values(f2, w2) and s == ws
