@@ -32,6 +32,7 @@ from .servo import ServoDriver
 from .sitl_command import PACKET_MAX, pack_actuator_command
 from .sitl_frame import IMU_ID, ODOMETRY_ID, SERVO_ID, DecodedRun, FrameDecoder
 from .sitl_wire import field_positions
+from .sitl_write import write_command
 from .types import GroundTruth, ImuSample, MocapSample, SensorError, SensorFrame, ServoStates
 
 SYSID, COMPID = 1, 1
@@ -39,6 +40,8 @@ MAX_ESC, MAX_SERVO = 16, 24
 ACTUATOR_COMMAND_ID = mavlink.MAVLINK_MSG_ID_DRAGON_ACTUATOR_COMMAND
 SIM_FRAME_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME
 
+
+_NDARRAY, _F64 = np.ndarray, np.dtype(np.float64)
 
 SHORT_WAIT_S = 0.002   # waits shorter than this are polled, not left to a blocking wait
 SEND_TIMEOUT_S = 1.0   # a send that finds no room in the socket buffer for this long: the link is lost
@@ -279,6 +282,51 @@ class SitlTransport:
         frame = self._delivered
         if frame is None:
             raise SitlDisconnected("no frame delivered yet: nothing to answer")
+        if not self._write_fast(sp, frame):
+            self._write_drivers(sp, frame)
+
+    def _write_fast(self, sp: ActuatorSetpoint, frame: SensorFrame) -> bool:
+        """`write` by one kernel call (hal/sitl_write.py) when the set is float64 arrays of the drivers' shapes
+        and every value is finite; False (nothing sent, nothing but the kernels' output buffers changed) for
+        anything else, which `_write_drivers` then refuses or sends."""
+        thrust, q, phi, theta = sp.thrust, sp.joints, sp.gimbal_roll, sp.gimbal_pitch
+        esc, servo, sock = self.esc, self.servo, self._sock
+        if not (thrust.__class__ is _NDARRAY and q.__class__ is _NDARRAY and phi.__class__ is _NDARRAY
+                and theta.__class__ is _NDARRAY and thrust.dtype is _F64 and q.dtype is _F64 and phi.dtype is _F64
+                and theta.dtype is _F64 and thrust.shape == (esc.n_modules,) and q.shape == (servo.n_joints,)
+                and phi.shape == (servo.n_gimbals,) and theta.shape == (servo.n_gimbals,) and sock is not None
+                and esc.n_fans <= MAX_ESC and servo.n_servo <= MAX_SERVO):
+            return False
+        battery = frame.battery
+        try:
+            i, v = esc.reference_for(battery.voltage if battery is not None else None)
+        except ValueError:
+            return False
+        time_usec = int(round(frame.t * 1e6))
+        if not 0 <= time_usec < 2 ** 63:
+            return False
+        try:
+            mask = servo.torque_enable_mask(sp.torque_joints, sp.torque_gimbals) \
+                if not (sp.torque_joints and sp.torque_gimbals) else servo.all_enabled_mask
+        except ValueError:                    # raised again by the drivers' path, after their conversions
+            return False
+        e, duty, packer = esc.esc, self._duty, self._packer
+        lead, rest, max_thrust = esc._kernel_maps[i]
+        n = write_command(thrust, sp.armed, sp.on_ground, v / esc.fans_per_module, lead, rest, max_thrust, e.duty_min,
+                          e.duty_max, esc.fans_per_module, e.duty_idle, duty, q, phi, theta, servo.lower, servo.upper,
+                          servo.count_zero, servo.count_scale, servo._counts, servo._clamped, self._command_buf,
+                          packer.seq, packer.sysid, packer.compid, time_usec, frame.frame_seq, mask)
+        if n < 0:
+            return False
+        servo.clamped = servo._clamped.copy()
+        packer.seq = (packer.seq + 1) & 0xFF
+        self._send_bytes(self._command_view[:n])
+        self.stats.commands_sent += 1
+        self.esc_duty = duty.copy()
+        return True
+
+    def _write_drivers(self, sp: ActuatorSetpoint, frame: SensorFrame) -> None:
+        """`write` through the drivers' calls, each with its checks (the path of anything `_write_fast` leaves)."""
         battery = frame.battery
         duty, servo = self._duty, self.servo
         # the drivers' kernels: duties into self._duty, counts into servo._counts (ValueError on a bad set)
