@@ -1,7 +1,7 @@
 """SITL transport: the flight stack's side of the bridge link (docs/sitl_protocol.md).
 
 TCP client of the bridge (MAVLink 2, sysid 1, compid 1). `next_frame` reads until DRAGON_SIM_FRAME and returns
-one SensorFrame decoded by the HAL drivers; `send_command` answers with DRAGON_ACTUATOR_COMMAND. Lockstep and
+one SensorFrame decoded by the HAL drivers (the frame's fixed message set by one kernel call, hal/sitl_frame.py); `send_command` answers with DRAGON_ACTUATOR_COMMAND. Lockstep and
 free-running bridges use the same path (the frame says which). Bad input never raises out of `next_frame`:
 bytes that are not a MAVLink packet are skipped until the next start marker, a packet failing its CRC costs
 one byte (so a false start cannot swallow the good packets behind it, see `split_packets`), and messages the
@@ -30,14 +30,18 @@ from .mavlink_framing import FramingStats
 from .mocap import MocapDriver, decode_object_pose, pose_floats
 from .servo import ServoDriver
 from .sitl_command import PACKET_MAX, pack_actuator_command
-from .sitl_wire import FastStreamDecoder, field_positions
-from .types import GroundTruth, SensorError, SensorFrame
+from .sitl_frame import IMU_ID, ODOMETRY_ID, SERVO_ID, DecodedRun, FrameDecoder
+from .sitl_wire import field_positions
+from .sitl_write import write_command
+from .types import GroundTruth, ImuSample, MocapSample, SensorError, SensorFrame, ServoStates
 
 SYSID, COMPID = 1, 1
 MAX_ESC, MAX_SERVO = 16, 24
 ACTUATOR_COMMAND_ID = mavlink.MAVLINK_MSG_ID_DRAGON_ACTUATOR_COMMAND
 SIM_FRAME_ID = mavlink.MAVLINK_MSG_ID_DRAGON_SIM_FRAME
 
+
+_NDARRAY, _F64 = np.ndarray, np.dtype(np.float64)
 
 SHORT_WAIT_S = 0.002   # waits shorter than this are polled, not left to a blocking wait
 SEND_TIMEOUT_S = 1.0   # a send that finds no room in the socket buffer for this long: the link is lost
@@ -87,7 +91,8 @@ class SitlTransport:
         self.stats = LinkStats()
         self._sock: socket.socket | None = None
         self._packer = Packer(SYSID, COMPID)  # our packets, one running sequence number (as pymavlink's)
-        self._decoder = FastStreamDecoder(self.stats)   # the frame's messages as wire tuples (hal/sitl_wire.py)
+        # the frame's messages decoded by one kernel call (hal/sitl_frame.py)
+        self._decoder = FrameDecoder(lambda: (self.imu, self.servo), self.stats)
         self._pending: deque = deque()
         self._last_seq: int | None = None
         self._servos = None
@@ -201,11 +206,21 @@ class SitlTransport:
         next call. Raises SitlTimeout (partial data kept) or SitlDisconnected."""
         deadline = time.monotonic() + timeout
         pending, handlers = self._pending, self._handlers
-        fast = self._fast_handlers
+        fast, decoder = self._fast_handlers, self._decoder
         while True:
             while pending:
                 msg = pending.popleft()
-                if msg.__class__ is tuple:     # (msg_id, wire tuple) of the frame's fixed set (hal/sitl_wire.py)
+                cls = msg.__class__
+                if cls is DecodedRun:          # the frame's messages as the kernel's rows (hal/sitl_frame.py)
+                    if msg.prm is not decoder.params():    # a driver changed since: its checks, the tuple way
+                        pending.extendleft(reversed(msg.wire_tuples()))
+                        continue
+                    if msg.rows.shape[0]:
+                        self._take_rows(msg.rows)
+                    if msg.frame is not None:
+                        return self._finish_frame_fields(*msg.frame)
+                    continue
+                if cls is tuple:               # (msg_id, wire tuple) of the frame's fixed set (hal/sitl_wire.py)
                     msg_id, msg = msg
                     if msg_id == SIM_FRAME_ID:
                         return self._finish_frame_fields(*self._frame_fields(msg))
@@ -267,6 +282,51 @@ class SitlTransport:
         frame = self._delivered
         if frame is None:
             raise SitlDisconnected("no frame delivered yet: nothing to answer")
+        if not self._write_fast(sp, frame):
+            self._write_drivers(sp, frame)
+
+    def _write_fast(self, sp: ActuatorSetpoint, frame: SensorFrame) -> bool:
+        """`write` by one kernel call (hal/sitl_write.py) when the set is float64 arrays of the drivers' shapes
+        and every value is finite; False (nothing sent, nothing but the kernels' output buffers changed) for
+        anything else, which `_write_drivers` then refuses or sends."""
+        thrust, q, phi, theta = sp.thrust, sp.joints, sp.gimbal_roll, sp.gimbal_pitch
+        esc, servo, sock = self.esc, self.servo, self._sock
+        if not (thrust.__class__ is _NDARRAY and q.__class__ is _NDARRAY and phi.__class__ is _NDARRAY
+                and theta.__class__ is _NDARRAY and thrust.dtype is _F64 and q.dtype is _F64 and phi.dtype is _F64
+                and theta.dtype is _F64 and thrust.shape == (esc.n_modules,) and q.shape == (servo.n_joints,)
+                and phi.shape == (servo.n_gimbals,) and theta.shape == (servo.n_gimbals,) and sock is not None
+                and esc.n_fans <= MAX_ESC and servo.n_servo <= MAX_SERVO):
+            return False
+        battery = frame.battery
+        try:
+            i, v = esc.reference_for(battery.voltage if battery is not None else None)
+        except ValueError:
+            return False
+        time_usec = int(round(frame.t * 1e6))
+        if not 0 <= time_usec < 2 ** 63:
+            return False
+        try:
+            mask = servo.torque_enable_mask(sp.torque_joints, sp.torque_gimbals) \
+                if not (sp.torque_joints and sp.torque_gimbals) else servo.all_enabled_mask
+        except ValueError:                    # raised again by the drivers' path, after their conversions
+            return False
+        e, duty, packer = esc.esc, self._duty, self._packer
+        lead, rest, max_thrust = esc._kernel_maps[i]
+        n = write_command(thrust, sp.armed, sp.on_ground, v / esc.fans_per_module, lead, rest, max_thrust, e.duty_min,
+                          e.duty_max, esc.fans_per_module, e.duty_idle, duty, q, phi, theta, servo.lower, servo.upper,
+                          servo.count_zero, servo.count_scale, servo._counts, servo._clamped, self._command_buf,
+                          packer.seq, packer.sysid, packer.compid, time_usec, frame.frame_seq, mask)
+        if n < 0:
+            return False
+        servo.clamped = servo._clamped.copy()
+        packer.seq = (packer.seq + 1) & 0xFF
+        self._send_bytes(self._command_view[:n])
+        self.stats.commands_sent += 1
+        self.esc_duty = duty.copy()
+        return True
+
+    def _write_drivers(self, sp: ActuatorSetpoint, frame: SensorFrame) -> None:
+        """`write` through the drivers' calls, each with its checks (the path of anything `_write_fast` leaves)."""
         battery = frame.battery
         duty, servo = self._duty, self.servo
         # the drivers' kernels: duties into self._duty, counts into servo._counts (ValueError on a bad set)
@@ -371,6 +431,30 @@ class SitlTransport:
         self._delivered = frame
         return frame
 
+    def _take_rows(self, rows: np.ndarray) -> None:
+        """A DecodedRun's rows (values checked and converted by the kernel) through the drivers' state: stamps
+        newer than the last, the mocap health record; the samples' arrays are views of the run's own rows."""
+        imu, mocap = self.imu, self.mocap
+        for j, (kind, t) in enumerate(rows[:, :2].tolist()):
+            try:
+                if kind == IMU_ID:
+                    imu.accept(t)
+                    self._frame_imu.append(ImuSample(t, rows[j, 2:5], rows[j, 5:8]))
+                elif kind == ODOMETRY_ID:
+                    mocap.accept(t, tuple(rows[j, 2:9].tolist()))
+                    self._frame_mocap.append(MocapSample(t, rows[j, 2:5], rows[j, 5:9]))
+                elif kind == SERVO_ID:
+                    n = self.servo.n_servo
+                    self._servos = ServoStates(t, rows[j, 2:2 + n], rows[j, 2 + n:2 + 2 * n],
+                                               rows[j, 2 + 2 * n:2 + 3 * n], rows[j, 2 + 3 * n:2 + 4 * n].astype(np.uint8))
+                else:                          # DRAGON_GROUND_TRUTH
+                    self._frame_gt = GroundTruth(t, rows[j, 2:5], rows[j, 5:9], rows[j, 9:12], rows[j, 12:15],
+                                                 rows[j, 15:18])
+            except SensorError as e:
+                self.stats.rejected += 1
+                self.stats.last_error = str(e)
+                self._frame_rejected += 1
+
     def _tuple_handlers(self) -> dict:
         """msg_id -> handler of the message's unpacked wire tuple (the same drivers as `_handlers`, given the
         fields at their wire positions, `field_positions`)."""
@@ -389,16 +473,16 @@ class SitlTransport:
                                                 "cog_velocity", "root_rates")))
         f = field_positions(SIM_FRAME_ID)
         self._frame_fields = itemgetter(*(f[k] for k in ("time_usec", "frame_seq", "period_us", "lockstep")))
-        imu, mocap, servo = self.imu, self.mocap, self.servo
+        # the drivers looked up at each call: they are attributes that may be replaced
 
         def on_imu(t) -> None:
-            self._frame_imu.append(imu.decode_fields(*imu_fields(t)))
+            self._frame_imu.append(self.imu.decode_fields(*imu_fields(t)))
 
         def on_odometry(t) -> None:
-            self._frame_mocap.append(mocap.decode_odometry(*odo_fields(t), odo_p(t), t[odo_q]))
+            self._frame_mocap.append(self.mocap.decode_odometry(*odo_fields(t), odo_p(t), t[odo_q]))
 
         def on_servo(t) -> None:
-            self._servos = servo.decode_state_fields(*servo_fields(t))
+            self._servos = self.servo.decode_state_fields(*servo_fields(t))
 
         def on_ground_truth(t) -> None:
             self._frame_gt = ground_truth_from_fields(*gt_fields(t))
