@@ -35,6 +35,9 @@ def record_flight() -> dict:
     registry.set("ATT_COG_TRACK", 0)
     # likewise stage 2's bounded force change (issue 12, cmp12; 0 = the paper's stage 2, which the fixture flew)
     registry.set("ALLOC_S2_GAIN", 0.0)
+    # and stage 2's joint-load-aware increment and the reaction in stage 2 (issue 12, 0 = eq 65 / in w_tr)
+    registry.set("ALLOC_S2_JOINT", 0.0)
+    registry.set("ATT_JOINT_FF_S2", 0)
     s = InProcessSitl(load_description(), registry, seed=SEED)
     commands, truth = hashlib.sha256(), hashlib.sha256()
     n = [0]

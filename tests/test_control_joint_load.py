@@ -257,7 +257,7 @@ def test_tick_rows_shapes():
     cfg = default_cfg(ALLOC_S2_JOINT=10.0)
     assert tick_joint_rows(MODELS[4], cfg, ts.CFG_S2_JOINT).shape == (6, N_JR)
     assert tick_joint_rows(MODELS[6], cfg, ts.CFG_S2_JOINT).shape == (10, N_JR)
-    assert tick_joint_rows(MODELS[4], default_cfg(), ts.CFG_S2_JOINT).shape == (0, N_JR)
+    assert tick_joint_rows(MODELS[4], default_cfg(ALLOC_S2_JOINT=0.0), ts.CFG_S2_JOINT).shape == (0, N_JR)
 
 
 def _free_maps(model, phi, theta):

@@ -92,7 +92,7 @@ def test_joints_moved_is_the_python_rule(q, q0, nan_at):
 
 def reference_tick(obs, k_obs, obs_cog_max, tau_cmd, tau_ext, delta, h, gains, m, gravity, state, targets, f_ff,
                    tau_ff, int_pos, int_att, dt, integrate, method, f_ex_cog, phi_guess, theta_guess, f_in, cfg,
-                   lims, sing, module_cap, out, joint_rows):
+                   lims, sing, module_cap, out, joint_rows, tau_s2=None):
     """The previous Controller.step from the observer's update to the post-allocation decision (numpy)."""
     r, v, R, omega = state
     r_des, v_des, R_des, omega_des = targets
@@ -105,6 +105,8 @@ def reference_tick(obs, k_obs, obs_cog_max, tau_cmd, tau_ext, delta, h, gains, m
         tau_ff = tau_ff - obs.tau_hat - delta
     pc.pose_control(gains, m.mass, m.inertia, gravity, r, v, R, omega, r_des, v_des, R_des, omega_des, f_ff, tau_ff,
                     int_pos, int_att, float(dt), bool(integrate), w_des, w_tr, err)
+    if tau_s2 is not None:     # ATT_JOINT_FF_S2: the joint reaction out of w_tr again, stage 2 realises it
+        w_tr[3:] = w_tr[3:] - tau_s2
     tau_cmd[:] = w_des[3:]
     a = m.arrays
     ts.allocate(method, w_des, w_tr, f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root, m.s_fixed, a.total_mass,
@@ -135,8 +137,8 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
         module_cap = np.full(n, cfg[ts.CFG_THRUST_MAX])
         if episode % 4 == 3:       # a degraded module
             module_cap[rng.integers(n)] *= 0.5
-        if episode % 2 == 1:       # stage 2's joint-load-aware increment (ALLOC_S2_JOINT, s2joint) on
-            cfg[ts.CFG_S2_JOINT] = 100.0
+        # stage 2's joint-load-aware increment (ALLOC_S2_JOINT, s2joint) on in half the episodes, off in the others
+        cfg[ts.CFG_S2_JOINT] = 100.0 if episode % 2 == 1 else 0.0
         m.update(rng.uniform(-1.2, 1.2, desc.n_joints), rng.uniform(-0.3, 0.3, n), rng.uniform(-0.3, 0.3, n),
                  rot_from_rpy(*rng.uniform(-0.3, 0.3, 3)))
         ref_obs, obs = TorqueObserver(), TorqueObserver()
@@ -156,6 +158,7 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
             f_in = rng.normal(0, 0.3, (n, 3)) if rng.random() < 0.2 else np.zeros((n, 3))
             f_ex_cog = rng.normal(0, 0.5, 3)
             integrate = bool(rng.random() < 0.8)
+            tau_s2 = rng.normal(0, 0.1, 3) if h is not None and rng.random() < 0.7 else None
             k_obs, cog_max = float(rng.uniform(0.5, 3.0)), float(rng.uniform(0.0, 0.05))
             ref_out = [np.zeros(6), np.zeros(6), np.zeros(6)] + [np.zeros(n) for _ in range(5)] + [np.zeros(ts.N_INFO)]
             out = [np.zeros(6), np.zeros(6), np.zeros(6)] + [np.zeros(n) for _ in range(5)] + [np.zeros(ts.N_INFO)]
@@ -163,7 +166,7 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
                                       delta, h, gains, m, desc.gravity, st_, tg, f_ff, tau_ff, ref_state["int_pos"],
                                       ref_state["int_att"], 0.01, integrate, method, f_ex_cog, ref_phi_g,
                                       ref_theta_g, f_in, cfg, lims, ref_sing, module_cap, ref_out,
-                                      tick_joint_rows(m, cfg, ts.CFG_S2_JOINT))
+                                      tick_joint_rows(m, cfg, ts.CFG_S2_JOINT), tau_s2)
             a = m.arrays
             joint_rows = tick_joint_rows(m, cfg, ts.CFG_S2_JOINT)
             post = tk.control_tick(
@@ -172,7 +175,8 @@ def test_control_tick_is_the_previous_step_chain_bit_for_bit(path, method):
                 obs.tau_hat, obs._p, obs._l0, gains, m.mass, m.inertia, desc.gravity, *st_, *tg, f_ff, tau_ff,
                 state_k["int_pos"], state_k["int_att"], 0.01, integrate, *out[:3], method, f_ex_cog, m.cog_root,
                 m.link_R_root, m.link_o_root, m.s_fixed, a.total_mass, a.gimbal, m.R_des, phi_g, theta_g, f_in, cfg,
-                *lims, sing, module_cap, *out[3:], joint_rows)
+                *lims, sing, module_cap, *out[3:], joint_rows, np.zeros(3) if tau_s2 is None else tau_s2,
+                tau_s2 is not None)
             obs.anchored = obs.anchored or use_obs
             assert post == ref_post
             posts.add(post)

@@ -234,6 +234,7 @@ class Controller:
         self._obs_gain = float(self.registry.get("ATT_TORQUE_OBS_K"))
         self._obs_cog_max = float(self.registry.get("ATT_OBS_COG_MAX"))
         self._joint_reaction_ff = bool(self.registry.get("ATT_JOINT_FF"))
+        self._reaction_in_stage2 = bool(self.registry.get("ATT_JOINT_FF_S2"))
         self._cog_track = bool(self.registry.get("ATT_COG_TRACK"))
 
     def reset_integrators(self) -> None:
@@ -400,7 +401,8 @@ class Controller:
             self._phi_cmd if phi_guess is None else np.asarray(phi_guess, float),
             self._theta_cmd if theta_guess is None else np.asarray(theta_guess, float), self.f_in, self.cfg,
             self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi, self.sing_state, self.module_cap, lam, phi,
-            theta, lam_tr, theta_tr, info, tick_joint_rows(m, self.cfg, ts.CFG_S2_JOINT))
+            theta, lam_tr, theta_tr, info, tick_joint_rows(m, self.cfg, ts.CFG_S2_JOINT), self.joint_reaction,
+            h is not None and self._reaction_in_stage2 and self.method == ts.METHOD_PROPOSED)
         if obs_mode == tk.OBS_UPDATE:
             obs.anchored = True
         if post == 1:       # a degraded module

@@ -96,7 +96,8 @@ def control_tick(obs_mode, k_obs, cog_torque, tau_cmd_prev, tau_ext, delta, h, u
                  obs_l0, gains, mass, inertia, gravity, r, v, R, omega, r_des, v_des, R_des_target, omega_des, f_ff,
                  tau_ff, int_pos, int_att, dt, integrate, w_des, w_tr, err, method, f_ex_cog, cog_root, link_R_root,
                  link_o_root, s_fixed, total_mass, gimbal, R_des, phi_guess, theta_guess, f_in, cfg, roll_lo, roll_hi,
-                 pitch_lo, pitch_hi, sing_state, module_cap, lam, phi, theta, lam_tr, theta_tr, info, joint_rows):
+                 pitch_lo, pitch_hi, sing_state, module_cap, lam, phi, theta, lam_tr, theta_tr, info, joint_rows,
+                 tau_s2, use_tau_s2):
     """One tick of Controller.step's numeric chain; returns 1 when a module is degraded (module_cap below
     thrust_max: Python re-solves), 2 when a rotor was clipped at thrust_max (Python re-distributes), else 0.
 
@@ -104,7 +105,10 @@ def control_tick(obs_mode, k_obs, cog_torque, tau_cmd_prev, tau_ext, delta, h, u
     external torque plus the cog-offset change (tau_cmd_prev - tau_ext + delta), then its estimate is taken out of
     the feed-forward: tau_ff - tau_hat - delta. OBS_NONE: tau_ff as given. Then pose control (w_des, w_tr, err),
     the torque command into tau_cmd_prev, and the allocation (lam, phi, theta, lam_tr, theta_tr, info; joint_rows:
-    stage 2's joint rows, joint_load.tick_joint_rows, empty when ALLOC_S2_JOINT is off)."""
+    stage 2's joint rows, joint_load.tick_joint_rows, empty when ALLOC_S2_JOINT is off).
+    use_tau_s2: tau_s2, a part of tau_ff (the joint-reaction feed-forward, ATT_JOINT_FF_S2), is taken out of w_tr
+    again, so that the proposed method's stage 2 realises it with the D terms (fast: pitch and thrust) and stage 1's
+    rolls do not; w_des keeps it."""
     tau = np.empty(3)
     if obs_mode == OBS_UPDATE:
         limit = np.empty(3)
@@ -120,6 +124,9 @@ def control_tick(obs_mode, k_obs, cog_torque, tau_cmd_prev, tau_ext, delta, h, u
             tau[k] = tau_ff[k]
     pc.pose_control(gains, mass, inertia, gravity, r, v, R, omega, r_des, v_des, R_des_target, omega_des, f_ff, tau,
                     int_pos, int_att, dt, integrate, w_des, w_tr, err)
+    if use_tau_s2:
+        for k in range(3):
+            w_tr[3 + k] = w_tr[3 + k] - tau_s2[k]
     for k in range(3):
         tau_cmd_prev[k] = w_des[3 + k]
     ts.allocate(method, w_des, w_tr, f_ex_cog, cog_root, link_R_root, link_o_root, s_fixed, total_mass, gimbal, R_des,

@@ -370,13 +370,15 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "observer unlearns its copy (Controller.model_mass_moved); 0 = the observer unlearns it at its own rate.",
       False, "int"),
     # ---- issue 12 (cmp12): stage 2 with a bounded force change (beyond the paper), docs/gyro_bands.md sec. 6
-    P("ALLOC_S2_GAIN", 1.5, 0.0, 100.0, "", "Beyond the paper: stage 2 (eqs 62-69, rolls fixed) realises the D "
+    P("ALLOC_S2_GAIN", 3.0, 0.0, 100.0, "", "Beyond the paper: stage 2 (eqs 62-69, rolls fixed) realises the D "
       "terms w_des - w_tr with at most this many times the rotor-force change the free map of eq 49 (every gimbal "
       "angle free) needs for them; along wrench directions where the fixed-roll map would need more (poorly "
       "conditioned poses: mid-transformation, the rhombus) only that share is realised "
-      "(allocation.conditioned_increment). 0 = the paper's stage 2 (all of w_des). 1.5: just above the sqrt 2 the "
-      "normal form needs, so there stage 2 stays the paper's; 2 left 3-11 % of the 1-3 Hz gyro excess "
-      "in transform (docs/gyro_bands.md sec. 6)."),
+      "(allocation.conditioned_increment). 0 = the paper's stage 2 (all of w_des). 3 (with ALLOC_S2_JOINT 300 and "
+      "ATT_JOINT_FF_S2): above the sqrt 2 the normal form needs, so there stage 2 stays the paper's; 1.5 withheld so "
+      "much in the rhombus that its slow motion was under-damped (0.1-1 Hz 3-4x the conventional's, its tail above "
+      "the conventional's 1-3 Hz power on 4 of 5 seeds); with 5 transform's seed 4 "
+      "was 6 % above it (docs/gyro_bands.md sec. 6, 8)."),
     # ---- issue 13 (lead): the velocity the wrench observer's momentum is made of, filtered as the lab's stack does
     P("OBS_VEL_LPF_HZ", 10.0, 0.0, 1000.0, "Hz", "Cutoff of the first-order low-pass applied to the CoG velocity "
       "and rate that make the wrench observer's momentum P = M v (eqs 103-104): the lab's Dragon IMU plugin exports "
@@ -384,15 +386,22 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "cutoff 10). P enters eq 104 unfiltered through K_w, so the velocity's white noise (mocap, quantised servo "
       "rates) reaches the force estimate at K_w m and Alg. 2's running maximum keeps its peaks. 0 = unfiltered."),
     # ---- issue 12 (s2joint): a joint-load-aware stage-2 increment (beyond the paper), docs/gyro_bands.md sec. 7
-    P("ALLOC_S2_JOINT", 0.0, 0.0, 1.0e6, "1/m^2", "Beyond the paper: weight mu of the joint torques in stage 2's "
+    P("ALLOC_S2_JOINT", 300.0, 0.0, 1.0e6, "1/m^2", "Beyond the paper: weight mu of the joint torques in stage 2's "
       "increment. Of the (lambda, theta) changes with the rolls fixed that realise the D terms (the 2N - 6 "
       "dimensional family of eq 69's map), stage 2 takes the one minimising ||dF||^2 + mu ||tau_int||^2, tau_int "
       "the joint torques the rotor-force change induces beyond what the sub-chain past each joint needs to follow "
       "the rigid-body acceleration (joint_load.joint_aware_increment): such torques deflect the compliant joint "
-      "servos. 0 = eq 65's minimum-norm increment, bit for bit."),
+      "servos. 0 = eq 65's minimum-norm increment, bit for bit. 300: with ALLOC_S2_GAIN 3 the rhombus's yaw-joint "
+      "mode (root z, 2.2 Hz) is excited as little as by the conventional method (docs/gyro_bands.md sec. 8)."),
     P("ALLOC_S2_JBOUND", 0, 0, 1, "", "Beyond the paper, with ALLOC_S2_JOINT > 0 and ALLOC_S2_GAIN > 0: 1 = "
       "the bound of ALLOC_S2_GAIN compares the cost ||dF||^2 + mu ||tau_int||^2 stage 2 needs for the D terms "
       "with the least cost of the free map of eq 49 (so D terms that the fixed rolls can only realise by loading "
       "the joints are withheld too; joint_load.joint_aware_conditioned_increment); 0 = the bound on the force "
       "alone (allocation.conditioned_increment), then the joint-aware increment of that share.", False, "int"),
+    # ---- issue 12 (lead): the joint-reaction feed-forward realised by stage 2, with the D terms (beyond the paper)
+    P("ATT_JOINT_FF_S2", 1, 0, 1, "", "With ATT_JOINT_FF and the proposed method: 1 = the joint-reaction torque "
+      "dh/dt enters w_des only, not the truncated wrench w_tr of eq 44, so stage 2 realises it with the D terms "
+      "(pitch and thrust, eqs 62-69) and stage 1's rolls do not: it follows the joint acceleration, as fast as the "
+      "D terms, and the roll servos would realise it late (the reason for the two stages, sec. 3.3); 0 = in w_tr "
+      "too, realised by stage 1 (docs/gyro_bands.md sec. 8).", False, "int"),
 )
