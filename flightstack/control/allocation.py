@@ -18,7 +18,7 @@ from numba import njit
 
 from flightstack.model import controllability as ctl, kinematics as kin
 
-from .linalg import damped_min_norm_solve, min_norm_solve, symmetric_eigen
+from .linalg import damped_min_norm_solve, floored_whitened_solve, inverse_sqrt_psd, min_norm_solve
 
 
 @njit(cache=True)
@@ -294,23 +294,8 @@ def conditioned_increment(Qt, Qt2, dw, gain_max):
     increment that is realised. gain_max <= 0: the paper's Q~'^# dw."""
     if gain_max <= 0.0:
         return min_norm_solve(Qt2, dw)
-    ev, U = symmetric_eigen(Qt @ Qt.T)
-    ev_max = max(np.max(ev), 1e-300)
-    W = np.zeros((6, 6))
-    for k in range(6):
-        # a wrench direction the free map cannot produce (rotors in a line: rank 5) no fixed-roll force can: withheld
-        g = 1.0 / np.sqrt(ev[k]) if ev[k] > 1e-12 * ev_max else 0.0
-        for r in range(6):
-            for c in range(6):
-                W[r, c] += g * U[r, k] * U[c, k]
-    A = W @ Qt2
-    s2, V = symmetric_eigen(A @ A.T)
-    y = V.T @ (W @ dw)
-    floor = 1.0 / gain_max
-    for k in range(6):
-        s = np.sqrt(max(s2[k], 0.0))
-        y[k] = y[k] / (s * max(s, floor)) if s > 1e-12 else 0.0
-    return A.T @ (V @ y)
+    W = inverse_sqrt_psd(Qt @ Qt.T)
+    return floored_whitened_solve(W @ Qt2, W, dw, gain_max)
 
 
 @njit(cache=True)

@@ -36,7 +36,7 @@ from numba import njit
 from flightstack.model import kinematics as kin
 from flightstack.model.arrays import G_PITCH_MASS, G_ROLL_MASS
 
-from .linalg import min_norm_solve, symmetric_eigen
+from .linalg import floored_whitened_solve, inverse_sqrt_psd, min_norm_solve
 
 JR_AXIS, JR_POINT, JR_RIGID = 0, 3, 6
 N_JR = 12
@@ -275,21 +275,7 @@ def joint_aware_conditioned_increment(Qt, Qt2, J_free, J_fixed, dw, gain_max, mu
     n2 = Qt2.shape[1]
     Lf = _metric_factor(J_free, mu, n3)
     C = _forward_solve(Lf, Qt.T.copy())             # Lf^-1 Q~^T: G = C^T C = Q~ H_f^-1 Q~^T
-    ev, U = symmetric_eigen(C.T @ C)
-    ev_max = max(np.max(ev), 1e-300)
-    W = np.zeros((6, 6))
-    for k in range(6):
-        g = 1.0 / np.sqrt(ev[k]) if ev[k] > 1e-12 * ev_max else 0.0
-        for r in range(6):
-            for c in range(6):
-                W[r, c] += g * U[r, k] * U[c, k]
+    W = inverse_sqrt_psd(C.T @ C)
     L = _metric_factor(J_fixed, mu, n2)
     Bt = _forward_solve(L, Qt2.T.copy())            # (Q~' L^-T)^T
-    A = W @ Bt.T
-    s2, V = symmetric_eigen(A @ A.T)
-    y = V.T @ (W @ dw)
-    floor = 1.0 / gain_max
-    for k in range(6):
-        s = np.sqrt(max(s2[k], 0.0))
-        y[k] = y[k] / (s * max(s, floor)) if s > 1e-12 else 0.0
-    return _back_solve_t(L, A.T @ (V @ y))
+    return _back_solve_t(L, floored_whitened_solve(W @ Bt.T, W, dw, gain_max))

@@ -130,3 +130,34 @@ def symmetric_eigen(A, sweeps=30):
     for i in range(n):
         ev[i] = a[i, i]
     return ev, V
+
+
+@njit(cache=True)
+def inverse_sqrt_psd(G):
+    """W = G^-1/2 of a symmetric positive semi-definite 6 x 6 G by its eigen-decomposition; a direction whose
+    eigenvalue is below 1e-12 of the largest gets 0 (for the bounded stage 2: a wrench direction the free map cannot
+    produce, rotors in a line, rank 5, no fixed-roll force can either, so it is withheld)."""
+    ev, U = symmetric_eigen(G)
+    ev_max = max(np.max(ev), 1e-300)
+    W = np.zeros((6, 6))
+    for k in range(6):
+        g = 1.0 / np.sqrt(ev[k]) if ev[k] > 1e-12 * ev_max else 0.0
+        for r in range(6):
+            for c in range(6):
+                W[r, c] += g * U[r, k] * U[c, k]
+    return W
+
+
+@njit(cache=True)
+def floored_whitened_solve(A, W, dw, gain_max):
+    """x = A^T V y with A A^T = V diag(s^2) V^T and y = diag(1 / (s max(s, 1/gain_max))) V^T W dw: the minimum-norm
+    solution of A x = W dw along directions with s >= 1/gain_max, and only s gain_max of the share along the others
+    (the pseudo-inverse's 1/s floored to gain_max; s = 0: nothing). The bounded stage 2's solve
+    (allocation.conditioned_increment, joint_load.joint_aware_conditioned_increment); gain_max > 0."""
+    s2, V = symmetric_eigen(A @ A.T)
+    y = V.T @ (W @ dw)
+    floor = 1.0 / gain_max
+    for k in range(6):
+        s = np.sqrt(max(s2[k], 0.0))
+        y[k] = y[k] / (s * max(s, floor)) if s > 1e-12 else 0.0
+    return A.T @ (V @ y)
