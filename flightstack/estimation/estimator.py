@@ -111,6 +111,9 @@ class RootStateEstimator:
         a sample (the lab's ICM-20948 DLPF, setAccelLpf(6): 5.7 Hz, parameter EST_ACC_LPF_HZ); each sample is
         taken back through that filter's inverse before it is integrated (kernels.accel_dlpf_inverse). 0: the
         samples are the specific force itself (an unfiltered sensor, the SITL ideal profile's).
+    rp_lpf_hz, yaw_lpf_hz: cutoffs of the second-order Butterworth low-pass of the gyro's x and y, and z, rates
+        in the output angular velocity (and the root velocity's lever-arm term), parameters EST_RP_LPF_HZ and
+        EST_YAW_LPF_HZ; the attitude filter integrates the raw rate. 0: unfiltered (kernels.rate_lowpass).
     """
 
     def __init__(self, desc: RobotDescription | None = None, *, mocap_latency: float = 0.0,
@@ -119,7 +122,8 @@ class RootStateEstimator:
                  attitude_gain: float = 3.0, gyro_bias_gain: float = 3.0, gate: float = 100.0,
                  attitude_gate: float = 0.35, max_rejects: int = 10, init_velocity_std: float = 0.5,
                  init_accel_bias_std: float = 0.2, mocap_timeout: float = 0.1, imu_timeout: float = 0.05,
-                 imu_position=None, mocap_position=None, accel_lpf_hz: float = 0.0):
+                 imu_position=None, mocap_position=None, accel_lpf_hz: float = 0.0,
+                 rp_lpf_hz: float = 0.0, yaw_lpf_hz: float = 0.0):
         desc = desc if desc is not None else load_description()
         for site, name in ((desc.flight_controller, "flight_controller"), (desc.mocap, "mocap")):
             if site.link != 0:
@@ -149,6 +153,8 @@ class RootStateEstimator:
         prm[K.P_COMPENSATE] = 1.0 if latency_compensation else 0.0
         prm[K.P_DELAY] = _positive("mocap_latency", mocap_latency, True)
         prm[K.P_ACC_LPF] = _positive("accel_lpf_hz", accel_lpf_hz, True)
+        prm[K.P_RP_LPF] = _positive("rp_lpf_hz", rp_lpf_hz, True)
+        prm[K.P_YAW_LPF] = _positive("yaw_lpf_hz", yaw_lpf_hz, True)
         self.mocap_timeout = _positive("mocap_timeout", mocap_timeout)
         self.imu_timeout = _positive("imu_timeout", imu_timeout)
         n = int(math.ceil(_positive("history", history) * _positive("max_imu_rate", max_imu_rate))) + 2

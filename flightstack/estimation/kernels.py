@@ -37,14 +37,16 @@ NX = 16
 X_Q, X_BG, X_P, X_V, X_BA = 0, 4, 7, 10, 13
 SNAP_W = 1 + NX + 81          # snapshot row: [t, x, P.ravel()]
 IMU_ROW_W = 7                 # IMU input row: [t, gyro, accel as the board reports it]
-HIST_W = 10                   # IMU history row: [t, gyro, accel through accel_dlpf_inverse, accel as reported]
+HIST_W = 13                   # IMU history row: [t, gyro, accel through accel_dlpf_inverse, accel as reported,
+H_RATE = 10                   #   gyro through the output rate's low-pass (rate_lowpass; = gyro when it is off)]
 
 # prm layout
 P_G, P_QA, P_QBA, P_RM, P_KP, P_KI, P_GATE, P_ATT_GATE, P_RIMU, P_RMOC, P_V0, P_BA0, P_MAXDT, P_MAXREJ = (
     0, 1, 2, 3, 4, 5, 6, 7, 8, 11, 14, 15, 16, 17)
 P_COMPENSATE, P_DELAY = 18, 19
 P_ACC_LPF = 20                # Hz, the board's accelerometer DLPF 3 dB cutoff (0: no filter)
-N_PRM = 21
+P_RP_LPF, P_YAW_LPF = 21, 22  # Hz, cutoffs of the output angular velocity's low-pass: x and y, z (0: none)
+N_PRM = 23
 # meta (int64) layout
 M_HEAD, M_COUNT, M_INIT, M_REJECT_RUN = 0, 1, 2, 3
 N_META = 4
@@ -120,6 +122,26 @@ def accel_dlpf_inverse(f, f_prev, dt, cutoff_hz, out):
         return
     for i in range(3):
         out[i] = f_prev[i] + (f[i] - f_prev[i]) / alpha
+
+
+@njit(cache=True)
+def rate_lowpass(x0, x1, x2, y1, y2, dt, cutoff_hz):
+    """One step of the second-order Butterworth low-pass (bilinear transform with the cutoff pre-warped) of one
+    gyro rate: y0 from the input x0 and the two inputs x1, x2 and outputs y1, y2 before it, at the sample
+    interval dt. With K = tan(pi f_c dt), n = 1 / (1 + sqrt 2 K + K^2): b0 = b2 = K^2 n, b1 = 2 b0,
+    a1 = 2 (K^2 - 1) n, a2 = (1 - sqrt 2 K + K^2) n, y0 = b0 x0 + b1 x1 + b2 x2 - a1 y1 - a2 y2 (unit gain at
+    0 Hz; scipy.signal.butter(2, f_c, fs=1/dt) is the same filter). The lab's Dragon IMU plugin low-passes the yaw
+    gyro the same way (a 2nd-order IIR, sample 200 Hz, cutoff 10 Hz) and keeps roll and pitch raw. A cutoff <= 0,
+    or at or past 0.45 / dt (the filter would pass everything, its tangent near the pole), returns x0."""
+    if not (cutoff_hz > 0.0 and dt > 0.0) or cutoff_hz * dt >= 0.45:
+        return x0
+    k = math.tan(math.pi * cutoff_hz * dt)
+    k2 = k * k
+    n = 1.0 / (1.0 + math.sqrt(2.0) * k + k2)
+    b0 = k2 * n
+    a1 = 2.0 * (k2 - 1.0) * n
+    a2 = (1.0 - math.sqrt(2.0) * k + k2) * n
+    return b0 * x0 + 2.0 * b0 * x1 + b0 * x2 - a1 * y1 - a2 * y2
 
 
 @njit(cache=True)

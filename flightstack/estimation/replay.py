@@ -1,7 +1,8 @@
 """njit ring buffer of IMU samples and estimator snapshots: IMU propagation, delayed mocap fusion with replay.
 
-hist[j] = [t_j, gyro_j, accel_j, reported_j]: accel_j is the specific force before the board's accelerometer DLPF
-(kernels.accel_dlpf_inverse of the reported sample and the one before it), what propagation and replay use;
+hist[j] = [t_j, gyro_j, accel_j, reported_j, rate_j]: accel_j is the specific force before the board's accelerometer
+DLPF (kernels.accel_dlpf_inverse of the reported sample and the one before it), what propagation and replay use;
+rate_j is gyro_j through the output rate's low-pass (kernels.rate_lowpass), used only for the output rate;
 snap[j] = [ts_j, x, P] is the state after sample j and any mocap update
 before the next sample, so ts_j is t_j or the time of that update (t_j <= ts_j < t_j+1). The newest snapshot
 (index meta[M_HEAD]) is the current estimate. Between samples the IMU is interpolated linearly; past the
@@ -16,6 +17,7 @@ from numba import njit
 
 from .kernels import (
     F_LAST_MOCAP,
+    H_RATE,
     IMU_NON_FINITE,
     IMU_OK,
     IMU_OUT_OF_ORDER,
@@ -46,7 +48,9 @@ from .kernels import (
     P_RIMU,
     P_RM,
     P_RMOC,
+    P_RP_LPF,
     P_V0,
+    P_YAW_LPF,
     X_BA,
     X_BG,
     X_P,
@@ -58,6 +62,7 @@ from .kernels import (
     position_update,
     propagate,
     quat_to_rot,
+    rate_lowpass,
 )
 
 
@@ -93,6 +98,24 @@ def _load(snap, j, x, P):
 
 
 @njit(cache=True)
+def _rate_filtered(hist, head, new, count, prm, t, w):
+    """The output rate's low-pass for a new sample w at t, into hist[new, H_RATE:H_RATE + 3], from the two samples
+    before it in the ring (head, and the one before): x and y with the cutoff P_RP_LPF, z with P_YAW_LPF. The
+    filter starts (output = input) on the first two samples and after a gap longer than P_MAXDT in either of the
+    two intervals it spans (a dropout: its state is not the signal's)."""
+    prev = (head - 1) % hist.shape[0]
+    restart = count < 2 or t - hist[head, 0] > prm[P_MAXDT] or hist[head, 0] - hist[prev, 0] > prm[P_MAXDT]
+    dt = t - hist[head, 0]
+    for i in range(3):
+        cutoff = prm[P_YAW_LPF] if i == 2 else prm[P_RP_LPF]
+        if restart or cutoff <= 0.0:
+            hist[new, H_RATE + i] = w[i]
+        else:
+            hist[new, H_RATE + i] = rate_lowpass(w[i], hist[head, 1 + i], hist[prev, 1 + i], hist[head, H_RATE + i],
+                                                 hist[prev, H_RATE + i], dt, cutoff)
+
+
+@njit(cache=True)
 def add_imu(hist, snap, meta, prm, t, w, f):
     """Append an IMU sample and propagate the newest state to it. Returns an IMU_* status."""
     if not math.isfinite(t):
@@ -112,6 +135,7 @@ def add_imu(hist, snap, meta, prm, t, w, f):
     else:
         hist[new, 4:7] = f
     hist[new, 7:10] = f
+    _rate_filtered(hist, head, new, count, prm, t, w)
     if meta[M_INIT] == 1 and count > 0:
         x = np.empty(NX)
         P = np.empty((9, 9))
@@ -256,13 +280,15 @@ N_OUT = 26
 def root_output(hist, snap, meta, prm, out):
     """Root-link state from the newest snapshot: out = [t, p_root, v_root, q, w, p_std, v_std, b_g, b_a].
 
-    p_root = p - R r_imu, v_root = v - R (w x r_imu), w = gyro - b_g (newest sample)."""
+    p_root = p - R r_imu, v_root = v - R (w x r_imu), w = gyro - b_g (newest sample; through the output rate's
+    low-pass where P_RP_LPF / P_YAW_LPF > 0: the lab's Dragon IMU plugin low-passes the yaw rate of its CoG rate
+    and velocity)."""
     h = meta[M_HEAD]
     R = np.empty((3, 3))
     quat_to_rot(snap[h, 1 + X_Q:1 + X_Q + 4], R)
     w = np.empty(3)
     for i in range(3):
-        w[i] = hist[h, 1 + i] - snap[h, 1 + X_BG + i]
+        w[i] = hist[h, H_RATE + i] - snap[h, 1 + X_BG + i]
     r = prm[P_RIMU:P_RIMU + 3]
     wxr = np.array([w[1] * r[2] - w[2] * r[1], w[2] * r[0] - w[0] * r[2], w[0] * r[1] - w[1] * r[0]])
     out[OUT_T] = snap[h, 0]

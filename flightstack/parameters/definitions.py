@@ -404,4 +404,16 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "(pitch and thrust, eqs 62-69) and stage 1's rolls do not: it follows the joint acceleration, as fast as the "
       "D terms, and the roll servos would realise it late (the reason for the two stages, sec. 3.3); 0 = in w_tr "
       "too, realised by stage 1 (docs/gyro_bands.md sec. 8).", False, "int"),
+    # ---- issue 12 (lead): the yaw rate the controller feeds back, low-passed as the lab's Dragon IMU plugin does
+    P("EST_YAW_LPF_HZ", 0.0, 0.0, 1000.0, "Hz", "Cutoff of the second-order Butterworth low-pass applied to the "
+      "gyro's z rate in the angular velocity the root estimator gives the controller (its D terms, the CoG rate and "
+      "velocity); roll and pitch stay raw, the attitude filter integrates the raw rate. The lab's Dragon IMU plugin "
+      "does the same (jsk robots/dragon/src/sensor/imu.cpp: a 2nd-order IIR on the gyro, only its yaw used, "
+      "StateEstimation.yaml sample 200 Hz, cutoff 10 Hz). 0 = unfiltered (default: in SITL, 10 Hz and 20 Hz put "
+      "the filter's lag into the rhombus's 2.2 Hz yaw-joint mode and lift the 1-3 Hz gyro band; docs/gyro_bands.md "
+      "sec. 9). Read when the flight stack starts.", True),
+    P("EST_RP_LPF_HZ", 0.0, 0.0, 1000.0, "Hz", "Cutoff of the same low-pass on the gyro's x and y rates in the "
+      "angular velocity the root estimator gives the controller (the roll and pitch D terms). 0 = unfiltered, as "
+      "the lab's stack keeps them (in SITL 30 Hz raised the 30-50 Hz gyro band: docs/gyro_bands.md sec. 9). Read "
+      "when the flight stack starts.", True),
 )

@@ -89,7 +89,9 @@ class Vehicle:
         self.rate_hz = float(registry.get("LOOP_RATE_HZ"))
         self.period = 1.0 / self.rate_hz
         self.estimator = RootStateEstimator(desc, mocap_latency=float(registry.get("EST_MOCAP_DELAY")),
-                                            accel_lpf_hz=float(registry.get("EST_ACC_LPF_HZ")))
+                                            accel_lpf_hz=float(registry.get("EST_ACC_LPF_HZ")),
+                                            rp_lpf_hz=float(registry.get("EST_RP_LPF_HZ")),
+                                            yaw_lpf_hz=float(registry.get("EST_YAW_LPF_HZ")))
         self.controller = Controller(desc, registry)
         self.stats = LoopStats(self.rate_hz)
         self.telemetry = VehicleTelemetry()
