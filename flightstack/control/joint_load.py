@@ -33,7 +33,6 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flightstack.model import kinematics as kin
 from flightstack.model.arrays import G_PITCH_MASS, G_ROLL_MASS
 
 from .linalg import floored_whitened_solve, inverse_sqrt_psd, min_norm_solve
@@ -57,24 +56,64 @@ def _inv3(A):
 
 
 @njit(cache=True)
-def _rotated_inertia(R, inertia):
-    """R I R^T."""
-    return kin.mm(kin.mm(R, inertia), R.T.copy())
+def _mm_into(A, B, out):
+    """out = A B (3 x 3), kinematics.mm's formula without its allocation."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
+
+
+@njit(cache=True)
+def _rotated_inertia_into(R, inertia, RI, out):
+    """out = R I R^T (kinematics.mm twice, R^T read in place; RI a 3 x 3 scratch)."""
+    _mm_into(R, inertia, RI)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = RI[i, 0] * R[j, 0] + RI[i, 1] * R[j, 1] + RI[i, 2] * R[j, 2]
+
+
+@njit(cache=True)
+def _rot_into(axis, a, out):
+    """kinematics.rot_x (axis 0) / rot_y (axis 1) of angle a into out."""
+    c, s = np.cos(a), np.sin(a)
+    if axis == 0:
+        out[0, 0], out[0, 1], out[0, 2] = 1.0, 0.0, 0.0
+        out[1, 0], out[1, 1], out[1, 2] = 0.0, c, -s
+        out[2, 0], out[2, 1], out[2, 2] = 0.0, s, c
+    else:
+        out[0, 0], out[0, 1], out[0, 2] = c, 0.0, s
+        out[1, 0], out[1, 1], out[1, 2] = 0.0, 1.0, 0.0
+        out[2, 0], out[2, 1], out[2, 2] = -s, 0.0, c
 
 
 @njit(cache=True)
 def _add_segment(coef_a, coef_alpha, ax, o, cog, m, c, I_root):
     """One segment's share of the moment about the axis ax through o that following (a, alpha) needs:
     ax . M_s = a . (m h) + alpha . (I_s ax + m r x h), h = ax x (c - o), r = c - cog (root coordinates; I_root the
-    segment's inertia about its CoM in root coordinates)."""
+    segment's inertia about its CoM in root coordinates). Scalars only (kinematics.cross3 / mv's formulas): this
+    runs ~60 times per tick on the quad."""
     if m == 0.0:
         return
-    h = kin.cross3(ax, c - o)
-    rh = kin.cross3(c - cog, h)
-    Iax = kin.mv(I_root, ax)
-    for r in range(3):
-        coef_a[r] += m * h[r]
-        coef_alpha[r] += Iax[r] + m * rh[r]
+    d0, d1, d2 = c[0] - o[0], c[1] - o[1], c[2] - o[2]
+    h0 = ax[1] * d2 - ax[2] * d1
+    h1 = ax[2] * d0 - ax[0] * d2
+    h2 = ax[0] * d1 - ax[1] * d0
+    r0, r1, r2 = c[0] - cog[0], c[1] - cog[1], c[2] - cog[2]
+    rh0 = r1 * h2 - r2 * h1
+    rh1 = r2 * h0 - r0 * h2
+    rh2 = r0 * h1 - r1 * h0
+    coef_a[0] += m * h0
+    coef_a[1] += m * h1
+    coef_a[2] += m * h2
+    coef_alpha[0] += (I_root[0, 0] * ax[0] + I_root[0, 1] * ax[1] + I_root[0, 2] * ax[2]) + m * rh0
+    coef_alpha[1] += (I_root[1, 0] * ax[0] + I_root[1, 1] * ax[1] + I_root[1, 2] * ax[2]) + m * rh1
+    coef_alpha[2] += (I_root[2, 0] * ax[0] + I_root[2, 1] * ax[1] + I_root[2, 2] * ax[2]) + m * rh2
+
+
+@njit(cache=True)
+def _mv_at(A, v0, v1, v2, r):
+    """Row r of A v (kinematics.mv's formula)."""
+    return A[r, 0] * v0 + A[r, 1] * v1 + A[r, 2] * v2
 
 
 @njit(cache=True)
@@ -85,38 +124,52 @@ def joint_load_rows_kernel(joint_offset, link_mass, link_com, link_inertia, join
     """Per joint (rows [2(N-1), N_JR]): axis, axis point and the rigid-body share D (module docstring), from one
     model snapshot (the segments as kinematics.inertia_about_cog lumps them; the gimbal modules at (phi, theta)).
     The inter-joint segment j moves with joint j's pitch but not its yaw (jacobians.point_jacobian). Every
-    segment's CoM and rotated inertia are formed once, then summed per joint."""
+    segment's CoM and rotated inertia are formed once, then summed per joint. The small products are written
+    into scratch buffers (kinematics' formulas, the same operations in the same order: bit for bit the
+    allocating form, tests/test_joint_load_rows_fast.py)."""
     n = link_R.shape[0]
     nx, nij = extra_mass.shape[0], joint_mass.shape[0]
     I_inv = _inv3(inertia_cog)
     seg_c = np.zeros((3 * n + nx + nij, 3))
     seg_I = np.zeros((3 * n + nx + nij, 3, 3))
+    scratch = np.empty((4, 3, 3))
+    RI, Rx, RG, RF = scratch[0], scratch[1], scratch[2], scratch[3]
     for i in range(n):
-        seg_c[3 * i] = link_o[i] + kin.mv(link_R[i], link_com[i])
-        seg_I[3 * i] = _rotated_inertia(link_R[i], link_inertia[i])
-        RG = kin.mm(link_R[i], kin.rot_x(phi[i]))
+        for r in range(3):
+            seg_c[3 * i, r] = link_o[i, r] + _mv_at(link_R[i], link_com[i, 0], link_com[i, 1], link_com[i, 2], r)
+        _rotated_inertia_into(link_R[i], link_inertia[i], RI, seg_I[3 * i])
+        _rot_into(0, phi[i], Rx)
+        _mm_into(link_R[i], Rx, RG)
         seg_c[3 * i + 1] = roll_c[i]
-        seg_I[3 * i + 1] = _rotated_inertia(RG, roll_inertia[i])
+        _rotated_inertia_into(RG, roll_inertia[i], RI, seg_I[3 * i + 1])
         seg_c[3 * i + 2] = pitch_c[i]
-        seg_I[3 * i + 2] = _rotated_inertia(kin.mm(RG, kin.rot_y(theta[i])), pitch_inertia[i])
+        _rot_into(1, theta[i], Rx)
+        _mm_into(RG, Rx, RF)
+        _rotated_inertia_into(RF, pitch_inertia[i], RI, seg_I[3 * i + 2])
     for k in range(nx):
         li = extra_link[k]
-        seg_c[3 * n + k] = link_o[li] + kin.mv(link_R[li], extra_com[k])
-        seg_I[3 * n + k] = _rotated_inertia(link_R[li], extra_inertia[k])
+        for r in range(3):
+            seg_c[3 * n + k, r] = link_o[li, r] + _mv_at(link_R[li], extra_com[k, 0], extra_com[k, 1],
+                                                          extra_com[k, 2], r)
+        _rotated_inertia_into(link_R[li], extra_inertia[k], RI, seg_I[3 * n + k])
     for k in range(nij):
-        seg_c[3 * n + nx + k] = joint_o[k] + kin.mv(joint_R[k], joint_com[k])
-        seg_I[3 * n + nx + k] = _rotated_inertia(joint_R[k], joint_inertia[k])
+        for r in range(3):
+            seg_c[3 * n + nx + k, r] = joint_o[k, r] + _mv_at(joint_R[k], joint_com[k, 0], joint_com[k, 1],
+                                                               joint_com[k, 2], r)
+        _rotated_inertia_into(joint_R[k], joint_inertia[k], RI, seg_I[3 * n + nx + k])
+    ax, o, ca, cw = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     for jj in range(2 * (n - 1)):
         j, is_yaw = jj // 2, jj % 2 == 1
         Rj = joint_R[j]
-        if is_yaw:
-            ax = Rj[:, 2].copy()
-            o = joint_o[j] + Rj[:, 0] * joint_offset[j]
-        else:
-            ax = Rj[:, 1].copy()
-            o = joint_o[j].copy()
-        ca = np.zeros(3)
-        cw = np.zeros(3)
+        for r in range(3):
+            if is_yaw:
+                ax[r] = Rj[r, 2]
+                o[r] = joint_o[j, r] + Rj[r, 0] * joint_offset[j]
+            else:
+                ax[r] = Rj[r, 1]
+                o[r] = joint_o[j, r]
+            ca[r] = 0.0
+            cw[r] = 0.0
         for i in range(j + 1, n):       # links beyond joint j (with their gimbal modules and extras)
             _add_segment(ca, cw, ax, o, cog, link_mass[i], seg_c[3 * i], seg_I[3 * i])
             _add_segment(ca, cw, ax, o, cog, gimbal[i, G_ROLL_MASS], seg_c[3 * i + 1], seg_I[3 * i + 1])
@@ -128,13 +181,13 @@ def joint_load_rows_kernel(joint_offset, link_mass, link_com, link_inertia, join
             if k > j or (k == j and not is_yaw):
                 _add_segment(ca, cw, ax, o, cog, joint_mass[k], seg_c[3 * n + nx + k], seg_I[3 * n + nx + k])
         # a = R_des^T df / M, alpha = R_des^T I_cog^-1 dtau ({CoG} wrench, I_cog symmetric)
-        da = kin.mv(R_des, ca)
-        dw = kin.mv(I_inv, kin.mv(R_des, cw))
+        w0, w1, w2 = _mv_at(R_des, cw[0], cw[1], cw[2], 0), _mv_at(R_des, cw[0], cw[1], cw[2], 1), \
+            _mv_at(R_des, cw[0], cw[1], cw[2], 2)
         for r in range(3):
             rows[jj, JR_AXIS + r] = ax[r]
             rows[jj, JR_POINT + r] = o[r]
-            rows[jj, JR_RIGID + r] = da[r] / total_mass
-            rows[jj, JR_RIGID + 3 + r] = dw[r]
+            rows[jj, JR_RIGID + r] = _mv_at(R_des, ca[0], ca[1], ca[2], r) / total_mass
+            rows[jj, JR_RIGID + 3 + r] = _mv_at(I_inv, w0, w1, w2, r)
 
 
 def joint_load_rows(model, out=None) -> np.ndarray:
@@ -169,17 +222,22 @@ def rotor_joint_moments(rows, R_des, rotor_p, Qmap, cols_per_rotor):
     nj = rows.shape[0]
     nc = Qmap.shape[1]
     J = np.zeros((nj, nc))
+    D = np.empty((nc, 3))       # each column's direction, once (kinematics.mtv's formula)
+    for c in range(nc):
+        for r in range(3):
+            D[c, r] = R_des[0, r] * Qmap[0, c] + R_des[1, r] * Qmap[1, c] + R_des[2, r] * Qmap[2, c]
     for jj in range(nj):
         j = jj // 2
-        ax = rows[jj, JR_AXIS:JR_AXIS + 3].copy()
-        o = rows[jj, JR_POINT:JR_POINT + 3].copy()
+        a0, a1, a2 = rows[jj, JR_AXIS], rows[jj, JR_AXIS + 1], rows[jj, JR_AXIS + 2]
+        o0, o1, o2 = rows[jj, JR_POINT], rows[jj, JR_POINT + 1], rows[jj, JR_POINT + 2]
         for c in range(nc):
             i = c // cols_per_rotor
             if i <= j:
                 continue
-            d = kin.mtv(R_des, Qmap[0:3, c].copy())
-            h = kin.cross3(ax, rotor_p[i] - o)          # a . ((p - o) x d) = d . (a x (p - o))
-            J[jj, c] = d[0] * h[0] + d[1] * h[1] + d[2] * h[2]
+            p0, p1, p2 = rotor_p[i, 0] - o0, rotor_p[i, 1] - o1, rotor_p[i, 2] - o2
+            # a . ((p - o) x d) = d . (a x (p - o)), kinematics.cross3's formula
+            h0, h1, h2 = a1 * p2 - a2 * p1, a2 * p0 - a0 * p2, a0 * p1 - a1 * p0
+            J[jj, c] = D[c, 0] * h0 + D[c, 1] * h1 + D[c, 2] * h2
     return J
 
 
