@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from params.lockstep_spin import LockstepSpin
 from params.mavlink import dragon as mavlink
 from params.mavlink.wire import Packer
 from params.robot_description import RobotDescription, load_description
@@ -116,6 +117,7 @@ class SitlTransport:
         # process blocks comes back with cold caches (this machine: ~40 % more work per frame), and the bridge
         # answers within ~0.5 ms; 0 = always block (the default; the runtime sets it for lockstep)
         self.spin_s = 0.0
+        self._spin: LockstepSpin | None = None
         self._esc_pad = [0.0] * MAX_ESC
         self._servo_pad = [0] * MAX_SERVO
 
@@ -172,8 +174,12 @@ class SitlTransport:
         try:
             # poll first: for `spin_s`, and always for waits shorter than SHORT_WAIT_S (a blocking wait can
             # come back late: a socket timeout is rounded up to whole milliseconds, a 0.2 ms poll of the
-            # real-time loop took 1.3 ms)
-            data = self._recv_polling(min(deadline, now + max(self.spin_s, SHORT_WAIT_S)))
+            # real-time loop took 1.3 ms); but a longer lockstep wait on a contended machine blocks at once
+            # (params/lockstep_spin.py: a poll there is preempted and delays the bridge)
+            if self._spin is not None and deadline - now > SHORT_WAIT_S and self._spin.spin_s() == 0.0:
+                data = None
+            else:
+                data = self._recv_polling(min(deadline, now + max(self.spin_s, SHORT_WAIT_S)))
             if data is None:
                 left = deadline - time.monotonic()
                 if left <= 0 or not self._wait_readable(left):
@@ -353,8 +359,10 @@ class SitlTransport:
         self.esc_duty = duty.copy()
 
     def use_lockstep(self, spin_s: float) -> None:
-        """A lockstep bridge: poll this long for its next frame before blocking (see `spin_s`)."""
+        """A lockstep bridge: poll this long for its next frame before blocking (see `spin_s`), while the machine's
+        CPUs are not contended (params/lockstep_spin.py)."""
         self.spin_s = float(spin_s)
+        self._spin = LockstepSpin(self.spin_s)
 
     def split_servo_angles(self, values) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return self.servo.split_angles(values)

@@ -14,6 +14,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 
+from params.lockstep_spin import LockstepSpin
 from params.mavlink import dragon as mavlink
 from params.mavlink.wire import StreamDecoder
 from sim_bridge.codec import BRIDGE_COMPID, FrameEncoder, command_from_message, command_from_packet, command_packet
@@ -73,6 +74,8 @@ class BridgeServer:
         # bridge waits comes back with cold caches (~40 % more work per frame on this kind of VM). Only with a
         # second CPU for the flight stack: on one CPU the poll would hold the CPU the answer needs.
         self.spin_s = (LOCKSTEP_SPIN_S if _cpus() >= 2 else 0.0) if spin is None else float(spin)
+        # ... and only while nobody else wants the CPUs (params/lockstep_spin.py)
+        self.spin = LockstepSpin(self.spin_s)
 
     # ------------------------------------------------------------------------------------------ sockets
     def bind(self) -> int:
@@ -273,7 +276,7 @@ class BridgeServer:
         while not self._done():
             self._answered = False
             now = time.monotonic()
-            deadline, spin_end = now + self.timeout, now + self.spin_s
+            deadline, spin_end = now + self.timeout, now + self.spin.spin_s()
             while not self._answered:
                 if self.client is None:
                     return "client disconnected"

@@ -73,7 +73,8 @@ LOCKSTEP_SPIN_S = 0.003      # lockstep: poll this long for the bridge's frame (
 def lockstep_spin_s() -> float:
     """How long the lockstep loop polls for the next frame before it blocks: LOCKSTEP_SPIN_S with a CPU to spare
     for the bridge, else 0. Blocking lets this vCPU halt, and on this kind of VM a halted vCPU comes back with
-    cold caches: ~40 % more work per frame, measured in-process with a 0.5 ms sleep against a 0.5 ms spin."""
+    cold caches: ~40 % more work per frame, measured in-process with a 0.5 ms sleep against a 0.5 ms spin. The
+    SITL transport polls only while no other task wants the CPUs (params/lockstep_spin.py)."""
     try:
         cpus = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
