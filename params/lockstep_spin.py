@@ -8,7 +8,8 @@ time per 10 ms tick with the bridge polling 10 ms and the flight stack 3 ms, aga
 blocking (load 3.3-5.7 on 2 CPUs, the same sitting; the hand-over from the sending to the waiting process was
 3.3 ms at the median: a scheduler slice). So the poll is given up while the machine is contended: the number of
 runnable tasks the kernel reports (/proc/loadavg, 4th field: running now, the reader itself included) is sampled
-every `every` waits, and its running mean above the CPU count means someone else wants a CPU.
+every `every` waits (7: not a divisor of the scenario driver's 10-tick sync cadence, which would otherwise be
+sampled at the same phase every time), and its running mean above the CPU count means someone else wants a CPU.
 """
 from __future__ import annotations
 
@@ -43,7 +44,7 @@ class LockstepSpin:
     (a kernel thread, the scenario driver waking at a sync marker) does not flip it. Without /proc/loadavg the
     poll is kept as configured."""
 
-    def __init__(self, spin_s: float, cpus: int | None = None, every: int = 10, alpha: float = 0.2,
+    def __init__(self, spin_s: float, cpus: int | None = None, every: int = 7, alpha: float = 0.2,
                  sample=runnable_tasks):
         self.spin = float(spin_s)
         self.cpus = cpu_count() if cpus is None else int(cpus)

@@ -26,6 +26,9 @@ def test_bench_sitl_json_contract(capsys):
     # the JSBSim backend's in-air run, referenced to the same bare MuJoCo step (issue 18)
     assert out["jsbsim_physics_rtf"] > 0 and out["jsbsim_bridge_vs_mj_step_runs"] == [out["jsbsim_bridge_vs_mj_step"]]
     assert out["hover_vs_bare_physics_runs"] == [out["hover_vs_bare_physics"]]
+    # the machine's state of the run: its load before it, its wall time per loop period (the flight's ticks)
+    assert len(out["hover_load_1min_runs"]) == 1 and out["hover_load_1min_runs"][0] >= 0
+    assert out["hover_wall_us_per_tick_runs"][0] > 0
     bare_s = out["hover_sim_s"] * 1000 * out["hover_mj_step_us_air"] * 1e-6
     assert abs(out["hover_vs_bare_physics"] - out["hover_wall_s"] / bare_s) <= 0.01 * out["hover_vs_bare_physics"]
 

@@ -41,7 +41,7 @@ def test_samples_only_every_nth_wait():
     s = LockstepSpin(0.003, cpus=2, every=10, sample=samples)
     for _ in range(35):
         s.spin_s()
-    assert samples.calls == 4                         # waits 1, 11, 21, 31
+    assert samples.calls == 4                         # waits 1, 11, 21, 31 (every=10 given)
 
 
 def test_no_poll_on_one_cpu_or_when_configured_off_and_kept_without_a_kernel_figure():

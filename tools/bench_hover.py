@@ -14,6 +14,7 @@ sensor frames of a hover flight): the onboard computer's view.
 """
 from __future__ import annotations
 
+import os
 import time
 
 
@@ -32,13 +33,14 @@ def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1, profile: s
     from tools.sitl.runner import physics_hz_for
     best, runs = None, []
     for _ in range(max(1, repeats)):
+        load = _load_1min()
         before = mj_step_us_air()
         r = _hover(seconds, seed, [], profile=profile)
         if not r["completed"]:
             raise RuntimeError(f"hover scenario failed: {r['error']}")
         mj = min(before, mj_step_us_air())
         bare_s = r["sim_time_s"] * physics_hz_for(100.0) * mj * 1e-6  # the hover flies at 100 Hz
-        run = {"r": r, "mj": mj, "ratio": r["wall_time_s"] / bare_s}
+        run = {"r": r, "mj": mj, "ratio": r["wall_time_s"] / bare_s, "load": load}
         runs.append(run)
         if best is None or run["ratio"] < best["ratio"]:
             best = run
@@ -48,8 +50,19 @@ def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1, profile: s
             "hover_mj_step_us_air_runs": [round(x["mj"], 2) for x in runs],
             "hover_vs_bare_physics": round(best["ratio"], 3),
             "hover_vs_bare_physics_runs": [round(x["ratio"], 3) for x in runs],
+            # the machine's state of each run: 1-min load average before it, wall time per loop period
+            "hover_load_1min_runs": [x["load"] for x in runs],
+            "hover_wall_us_per_tick_runs": [round(x["r"]["wall_time_s"] / max(1, x["r"]["loop"]["ticks"]) * 1e6)
+                                            for x in runs],
             "hover_sim_s": r["sim_time_s"], "hover_wall_s": r["wall_time_s"], "hover_startup_s": r["startup_s"],
             "hover_tick_us_p50": r["loop"]["tick_us_p50"], "hover_tick_us_p99": r["loop"]["tick_us_p99"]}
+
+
+def _load_1min() -> float | None:
+    try:
+        return round(os.getloadavg()[0], 2)
+    except OSError:
+        return None
 
 
 def loop_timing(rate_hz: float, seconds: float = 10.0, realtime: bool = False, seed: int = 0) -> dict:
