@@ -63,6 +63,7 @@ class LinkStats(FramingStats):
     rejected: int = 0           # decoded messages the drivers refused
     ignored: int = 0            # valid messages this link does not use (HEARTBEAT, COMMAND_ACK, ...)
     commands_sent: int = 0
+    lockstep_blocked: int = 0   # lockstep waits that blocked at once, the machine's CPUs contended (no poll)
     bridge_text: str = ""       # the bridge's last STATUSTEXT (e.g. why it rejected a command)
 
 
@@ -177,6 +178,7 @@ class SitlTransport:
             # real-time loop took 1.3 ms); but a longer lockstep wait on a contended machine blocks at once
             # (params/lockstep_spin.py: a poll there is preempted and delays the bridge)
             if self._spin is not None and deadline - now > SHORT_WAIT_S and self._spin.spin_s() == 0.0:
+                self.stats.lockstep_blocked += 1
                 data = None
             else:
                 data = self._recv_polling(min(deadline, now + max(self.spin_s, SHORT_WAIT_S)))

@@ -40,6 +40,7 @@ class ServerStats:
     rejected_commands: int = 0
     stale_commands: int = 0
     late_frames: int = 0  # free-running: frames that could not keep up with the wall clock
+    blocked_waits: int = 0  # lockstep: waits for a command that blocked at once (CPUs contended, no poll)
     reason: str = ""
     clients: int = 0
     events: list = field(default_factory=list)
@@ -266,7 +267,7 @@ class BridgeServer:
                 "realtime_factor": round(self.sim.time / wall, 3) if wall > 0 else None, "commands": s.commands,
                 "rejected_commands": s.rejected_commands, "stale_commands": s.stale_commands,
                 "late_frames": s.late_frames, "clients": s.clients, "reason": s.reason, "events": s.events,
-                "lockstep": self.lockstep, "port": self.port}
+                "lockstep": self.lockstep, "port": self.port, "blocked_waits": s.blocked_waits}
 
     def _serve_lockstep(self) -> str:
         self.log(f"lockstep: waiting for the flight stack on {self.host}:{self.port}")
@@ -276,7 +277,10 @@ class BridgeServer:
         while not self._done():
             self._answered = False
             now = time.monotonic()
-            deadline, spin_end = now + self.timeout, now + self.spin.spin_s()
+            spin = self.spin.spin_s()
+            if spin == 0.0:
+                self.stats.blocked_waits += 1
+            deadline, spin_end = now + self.timeout, now + spin
             while not self._answered:
                 if self.client is None:
                     return "client disconnected"

@@ -29,6 +29,7 @@ def test_bench_sitl_json_contract(capsys):
     # the machine's state of the run: its load before it, its wall time per loop period (the flight's ticks)
     assert len(out["hover_load_1min_runs"]) == 1 and out["hover_load_1min_runs"][0] >= 0
     assert out["hover_wall_us_per_tick_runs"][0] > 0
+    assert 0 <= out["hover_lockstep_blocked_waits_runs"][0] <= out["hover_sim_s"] * 100 + 10   # at most ~1 a tick
     bare_s = out["hover_sim_s"] * 1000 * out["hover_mj_step_us_air"] * 1e-6
     assert abs(out["hover_vs_bare_physics"] - out["hover_wall_s"] / bare_s) <= 0.01 * out["hover_vs_bare_physics"]
 

@@ -52,6 +52,7 @@ def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1, profile: s
             "hover_vs_bare_physics_runs": [round(x["ratio"], 3) for x in runs],
             # the machine's state of each run: 1-min load average before it, wall time per loop period
             "hover_load_1min_runs": [x["load"] for x in runs],
+            "hover_lockstep_blocked_waits_runs": [x["r"]["loop"].get("lockstep_blocked_waits") for x in runs],
             "hover_wall_us_per_tick_runs": [round(x["r"]["wall_time_s"] / max(1, x["r"]["loop"]["ticks"]) * 1e6)
                                             for x in runs],
             "hover_sim_s": r["sim_time_s"], "hover_wall_s": r["wall_time_s"], "hover_startup_s": r["startup_s"],

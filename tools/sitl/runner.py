@@ -503,7 +503,10 @@ def run_scenario(opt: SitlOptions) -> dict:
         "loop": {"rate_hz": loop.get("rate_hz", rate), "ticks": loop.get("ticks", 0),
                  "overruns": loop.get("overruns", 0), "long_loops": loop.get("long_loops", 0),
                  "tick_us_p50": loop.get("tick_us_p50"), "tick_us_p99": loop.get("tick_us_p99"),
-                 "tick_us_max": loop.get("tick_us_max")},
+                 "tick_us_max": loop.get("tick_us_max"),
+                 # lockstep waits for the bridge's frame that blocked at once: the machine's CPUs were contended
+                 # (params/lockstep_spin.py); 0 when the flight stack could poll throughout
+                 "lockstep_blocked_waits": fly_summary.get("transport", {}).get("lockstep_blocked")},
         "params": {k: v for k, v in registry.changed_from_default().items()},
         "events": events,
     }
