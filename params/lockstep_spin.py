@@ -16,7 +16,7 @@ from __future__ import annotations
 import os
 
 LOADAVG = "/proc/loadavg"
-SLACK = 0.5      # runnable tasks above the CPU count tolerated in the mean (kernel threads, the driver waking)
+SLACK = 0.75      # runnable tasks above the CPU count tolerated in the mean (kernel threads, the driver waking)
 
 
 def cpu_count() -> int:

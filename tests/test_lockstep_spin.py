@@ -32,8 +32,9 @@ def test_one_busy_moment_does_not_flip_it_a_sustained_one_does():
     s = LockstepSpin(0.01, cpus=2, every=1, sample=Samples([2, 2, 2, 4, 2, 2, 2, 2]))
     assert all(s.spin_s() == 0.01 for _ in range(8))  # mean 2.4 at the spike, within cpus + SLACK
     assert 2.0 < s.mean <= 2.0 + SLACK
-    s = LockstepSpin(0.01, cpus=2, every=1, sample=Samples([2, 3, 3, 3, 3]))
-    assert [s.spin_s() for _ in range(5)][-1] == 0.0  # a third task running for good
+    s = LockstepSpin(0.01, cpus=2, every=1, sample=Samples([2] + [3] * 12))
+    got = [s.spin_s() for _ in range(13)]
+    assert got[1] == 0.01 and got[-1] == 0.0          # a third task running for good: blocks within ~10 samples
 
 
 def test_samples_only_every_nth_wait():
