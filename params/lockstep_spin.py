@@ -40,9 +40,10 @@ class LockstepSpin:
     """`spin_s()`: the poll time for the next wait, `spin_s` while the CPUs are free, else 0 (block at once).
 
     Both partners poll when uncontended, so `cpus` runnable tasks (the two of them on two CPUs) is free; a mean
-    above `cpus + SLACK`, blocking. The mean is exponential over the samples (weight `alpha`, the last ~5), so one busy moment
-    (a kernel thread, the scenario driver waking at a sync marker) does not flip it. Without /proc/loadavg the
-    poll is kept as configured."""
+    above `cpus + SLACK` blocks. The mean is exponential over the samples (weight `alpha`, the last ~5), so one
+    busy moment (a kernel thread, the scenario driver waking at a sync marker) does not flip it. Even a nice-10
+    CPU hog counts: with one beside a hover, polling took 14-70x the bare physics, blocking 5.9-9.5x. Without
+    /proc/loadavg the poll is kept as configured."""
 
     def __init__(self, spin_s: float, cpus: int | None = None, every: int = 7, alpha: float = 0.2,
                  sample=runnable_tasks):
