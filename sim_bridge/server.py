@@ -14,6 +14,7 @@ import sys
 import time
 from dataclasses import dataclass, field
 
+from params.lockstep_spin import LockstepSpin
 from params.mavlink import dragon as mavlink
 from params.mavlink.wire import StreamDecoder
 from sim_bridge.codec import BRIDGE_COMPID, FrameEncoder, command_from_message, command_from_packet, command_packet
@@ -39,6 +40,7 @@ class ServerStats:
     rejected_commands: int = 0
     stale_commands: int = 0
     late_frames: int = 0  # free-running: frames that could not keep up with the wall clock
+    blocked_waits: int = 0  # lockstep: waits for a command that blocked at once (CPUs contended, no poll)
     reason: str = ""
     clients: int = 0
     events: list = field(default_factory=list)
@@ -73,6 +75,8 @@ class BridgeServer:
         # bridge waits comes back with cold caches (~40 % more work per frame on this kind of VM). Only with a
         # second CPU for the flight stack: on one CPU the poll would hold the CPU the answer needs.
         self.spin_s = (LOCKSTEP_SPIN_S if _cpus() >= 2 else 0.0) if spin is None else float(spin)
+        # ... and only while nobody else wants the CPUs (params/lockstep_spin.py)
+        self.spin = LockstepSpin(self.spin_s)
 
     # ------------------------------------------------------------------------------------------ sockets
     def bind(self) -> int:
@@ -263,7 +267,7 @@ class BridgeServer:
                 "realtime_factor": round(self.sim.time / wall, 3) if wall > 0 else None, "commands": s.commands,
                 "rejected_commands": s.rejected_commands, "stale_commands": s.stale_commands,
                 "late_frames": s.late_frames, "clients": s.clients, "reason": s.reason, "events": s.events,
-                "lockstep": self.lockstep, "port": self.port}
+                "lockstep": self.lockstep, "port": self.port, "blocked_waits": s.blocked_waits}
 
     def _serve_lockstep(self) -> str:
         self.log(f"lockstep: waiting for the flight stack on {self.host}:{self.port}")
@@ -273,7 +277,10 @@ class BridgeServer:
         while not self._done():
             self._answered = False
             now = time.monotonic()
-            deadline, spin_end = now + self.timeout, now + self.spin_s
+            spin = self.spin.spin_s()
+            if spin == 0.0:
+                self.stats.blocked_waits += 1
+            deadline, spin_end = now + self.timeout, now + spin
             while not self._answered:
                 if self.client is None:
                     return "client disconnected"
