@@ -117,7 +117,10 @@ def _run(scene: str, seconds: float) -> tuple[float, float]:
 def _air_run(seconds: float) -> dict:
     """One in-air bridge run, its 1 s blocks interleaved with blocks of MuJoCo's bare step over the same
     simulated time (on a loaded machine the load changes within seconds; a reference taken beside each block
-    follows it): the run's ratio is the median of its block ratios, its mj_step_us the median bare step."""
+    follows it): the run's ratio is the median of its block ratios, its mj_step_us the median bare step. Each
+    block's reference is the lower of a bare block just before and one just after it (as hover_rtf's): this VM's
+    step time is bimodal (11-12 against 19-21 us within a minute), and one bare block caught in the slow state
+    had put the bridge's CPU time per step at 0.96 of MuJoCo's own step, which the bridge contains."""
     sim, cmd = _hover_start()
     for _ in range(50):  # warm up
         sim.step(cmd)
@@ -126,14 +129,15 @@ def _air_run(seconds: float) -> dict:
     bridge_us, bare_us, cpu_ratios = [], [], []
     for _ in range(n_blocks):
         sim.reset()
+        wall_before, cpu_before = _mj_step_air(steps)
         t0, c0 = time.perf_counter(), time.thread_time()
         for _ in range(AIR_BLOCK_FRAMES):
             sim.step(cmd)
         bridge_us.append((time.perf_counter() - t0) / steps * 1e6)
         cpu_us = (time.thread_time() - c0) / steps * 1e6
         wall, cpu = _mj_step_air(steps)
-        bare_us.append(wall)
-        cpu_ratios.append(cpu_us / cpu)
+        bare_us.append(min(wall, wall_before))
+        cpu_ratios.append(cpu_us / min(cpu, cpu_before))
     ratios = [b / m for b, m in zip(bridge_us, bare_us)]
     step_us = float(np.median(bridge_us))  # wall time per 1 ms physics step
     return {"rtf": 1e3 / step_us, "mj_step_us": float(np.median(bare_us)), "step_us": step_us,
