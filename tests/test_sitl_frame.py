@@ -7,7 +7,6 @@ import math
 import struct
 
 import numpy as np
-import pytest
 from hypothesis import given, settings, strategies as st
 
 from hal.imu import ImuDriver
@@ -236,9 +235,14 @@ def test_frame_decoder_splits_as_split_fast(flips, garbage, chunk, cut):
 
 def test_the_random_messages_met_both_outcomes():
     """Each message test above saw packets the kernel took and packets it left to the Python path (the
-    strategies are not all refusals or all acceptances)."""
-    if len(ACCEPTED) < 4:
-        pytest.skip("runs after the four message tests of this file")
+    strategies are not all refusals or all acceptances). Run alone (or before them), it runs those four first."""
+    missing = {"imu": test_highres_imu_row_is_the_imu_drivers_sample,
+               "odometry": test_odometry_row_is_the_mocap_drivers_sample,
+               "servo": test_servo_state_row_is_the_servo_drivers_state,
+               "truth": test_ground_truth_row_is_ground_truth_from_fields}
+    for name, message_test in missing.items():
+        if name not in ACCEPTED:
+            message_test()
     for name in ("imu", "odometry", "servo", "truth"):
         took, left = ACCEPTED[name]
         assert took >= 10 and left >= 10, (name, took, left)
