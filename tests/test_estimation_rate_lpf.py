@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import assume, given, settings, strategies as st
 from scipy.signal import butter, freqz
 
 import flightstack  # noqa: F401  (sets NUMBA_CACHE_DIR)
@@ -38,8 +38,7 @@ def kernel_run(x, cutoff_hz, dt):
 @settings(max_examples=40, deadline=None)
 @given(st.floats(0.5, 80.0), st.sampled_from([0.005, 0.0025, 0.001, 0.01]), st.integers(0, 2 ** 31))
 def test_kernel_is_scipys_butterworth(cutoff, dt, seed):
-    if cutoff * dt >= 0.45:
-        return
+    assume(cutoff * dt < 0.45)      # past it the kernel passes the sample (tested below)
     x = np.random.default_rng(seed).normal(0.0, 1.0, 300)
     assert np.allclose(kernel_run(x, cutoff, dt), scipy_difference_equation(x, cutoff, dt), rtol=1e-9, atol=1e-9)  # poles near 1 at low cutoffs amplify rounding
 
