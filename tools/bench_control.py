@@ -3,8 +3,10 @@
 Flight-like sequences: each random joint configuration is flown for a few consecutive ticks with targets that drift
 around it, so every allocation starts from the previous tick's command as it does in the loop. After a warm-up that
 compiles (or loads) the numba kernels, every stage is timed separately: the model update from measured joints,
-pose control, the allocation (both stages), and the whole tick; the numpy reference allocation of the same
-algorithm is timed on the same cases as the baseline.
+pose control, the allocation as the loop flies it (both stages, Alg. 1, singularity avoidance, and the per-tick joint
+rows of the joint-load-aware stage 2 when ALLOC_S2_JOINT > 0, as Controller.step computes them), and the whole tick;
+the two stages alone (the paper's algorithm, no joint rows) and the numpy reference allocation of the same algorithm
+are timed on the same cases as the baseline.
 """
 from __future__ import annotations
 
@@ -33,10 +35,12 @@ def _flight_cases(desc, rng, n_configs):
 def bench_control(args) -> dict:
     from flightstack.control import pose_control as pc
     from flightstack.control.controller import Controller, Targets
+    from flightstack.control.joint_load import tick_joint_rows
     from flightstack.control.reference import ReferenceAllocator
     from flightstack.control.two_stage import (
         BRANCH_SINGULARITY,
         BRANCH_SR_INVERSE,
+        CFG_S2_JOINT,
         CFG_SING_ENABLE,
         CFG_SR_ENABLE,
         INFO_BRANCH,
@@ -68,7 +72,7 @@ def bench_control(args) -> dict:
             st = ctl.cog_state(np.zeros(3), np.zeros(3), rot_from_rpy(*rpy), np.zeros(3))
             ctl.step(st, Targets.hold(st.position), 0.01, integrate=False)
 
-    model_ns, pose_ns, alloc_ns, tick_ns, iters, plain_ns = [], [], [], [], [], []
+    model_ns, pose_ns, alloc_ns, tick_ns, iters, plain_ns, rows_ns = [], [], [], [], [], [], []
     plain_cfg = ctl.cfg.copy()
     plain_cfg[CFG_SING_ENABLE] = 0.0
     plain_cfg[CFG_SR_ENABLE] = 0.0
@@ -103,10 +107,14 @@ def bench_control(args) -> dict:
                             tg.position, tg.velocity, tg.R, tg.omega, ctl.f_ex_world, ctl.tau_ff, ctl.int_pos,
                             ctl.int_att, 0.01, False, w_des, w_tr, err)
             t2 = time.perf_counter_ns()
+            # the flown allocation: the joint rows are per-tick work of the default stage 2 (Controller.step)
+            rows = tick_joint_rows(m, ctl.cfg, CFG_S2_JOINT)
+            t2r = time.perf_counter_ns()
             allocate(0, w_des, w_tr, ctl.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root, m.s_fixed,
                      a.total_mass, a.gimbal, m.R_des, phi_m, theta_m, ctl.f_in, ctl.cfg, ctl.roll_lo, ctl.roll_hi,
-                     ctl.pitch_lo, ctl.pitch_hi, ctl.sing_state, lam, phi, theta, lam_tr, theta_tr, info)
+                     ctl.pitch_lo, ctl.pitch_hi, ctl.sing_state, lam, phi, theta, lam_tr, theta_tr, info, rows)
             t3 = time.perf_counter_ns()
+            rows_ns.append(t2r - t2)
             # the same tick with only the two stages (Alg. 1 and singularity avoidance off), for issue-3's figure
             allocate(0, w_des, w_tr, ctl.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root, m.s_fixed,
                      a.total_mass, a.gimbal, m.R_des, phi_m, theta_m, ctl.f_in, plain_cfg, ctl.roll_lo, ctl.roll_hi,
@@ -147,6 +155,8 @@ def bench_control(args) -> dict:
         "pose_control_us": _stats(pose_ns),
         "allocation_us": alloc,
         "allocation_with_strategies_us": _stats(alloc_ns),
+        "joint_rows_us": _stats(rows_ns),
+        "joint_aware_stage2": bool(ctl.cfg[CFG_S2_JOINT] > 0.0 and n >= 2),
         "tick_us": _stats(tick_ns),
         "reference_allocation_us": reference,
         "speedup_vs_reference": round(reference["p50"] / alloc["p50"], 2),
