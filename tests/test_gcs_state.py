@@ -39,6 +39,7 @@ def test_snapshot_gives_back_the_vehicles_enu_values():
         pos_error_enu=(-0.1, -0.2, -0.3), att_error_flu=(0.01, -0.02, 0.03), wrench_des=(1, 2, 70, 0.1, 0.2, 0.3),
         alloc_branch=d.DRAGON_ALLOC_BRANCH_TWO_STAGE | d.DRAGON_ALLOC_BRANCH_SINGULARITY, alloc_iterations=4,
         f_min=12.5, tau_min=3.25, f_min_fixed_roll=10.0, tau_min_fixed_roll=2.0, rotor_thrust=(18, 19, 20, 21),
+        s2_withheld=0.75, s2_joint_load=0.125, sing_offset=-0.5, sing_rotor=1,
         gimbal_phi=(0.1, -0.1, 0.2, -0.2), gimbal_theta=(0.01, 0.02, 0.03, 0.04), pose_name="normal",
         joint_q=(0, 1.57, 0, 1.57, 0, 1.57), joint_q_target=(0, 1.5, 0, 1.5, 0, 1.5),
         joint_torque=(0.5, -0.5, 0.25, 0, 0, 0), joint_torque_static=(0.4, -0.4, 0.2, 0, 0, 0),
@@ -64,6 +65,7 @@ def test_snapshot_gives_back_the_vehicles_enu_values():
     assert a["branch"] == "singularity_avoidance" and a["branch_flags"] == ["two_stage", "singularity_avoidance"]
     assert (a["f_min"], a["tau_min"], a["f_min_fixed_roll"], a["tau_min_fixed_roll"]) == (12.5, 3.25, 10.0, 2.0)
     assert a["wrench_des"] == approx([1, 2, 70, 0.1, 0.2, 0.3]) and a["iterations"] == 4
+    assert (a["s2_withheld"], a["s2_joint_load"], a["sing_offset"], a["sing_rotor"]) == (0.75, 0.125, -0.5, 1)
     j = s["joints"]
     assert j["pose"] == "normal" and j["names"] == ["q1_pitch", "q1_yaw", "q2_pitch", "q2_yaw", "q3_pitch", "q3_yaw"]
     assert j["q"] == approx([0, 1.57, 0, 1.57, 0, 1.57]) and j["torque_static"] == approx([0.4, -0.4, 0.2, 0, 0, 0])

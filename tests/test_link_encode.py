@@ -176,6 +176,18 @@ def test_control_status_frames_and_padding():
     assert c.cog_target == pytest.approx([5, 4, -6]) and c.yaw_target == pytest.approx(0.0)
     assert c.wrench_des == pytest.approx([1, -2, -3, 0.4, -0.5, -0.6])
     assert (c.iterations, c.branch, c.method, c.f_min) == (3, 9, 1, pytest.approx(5.5))
+    # the extensions' defaults: nothing withheld, no joint load, no offset, no rotor to offset
+    assert (c.s2_withheld, c.s2_joint_load, c.sing_offset, c.sing_rotor) == (0.0, 0.0, 0.0, -1)
+
+
+def test_control_status_extensions_carry_stage2_and_avoidance():
+    t = VehicleTelemetry(rotor_thrust=[10.0] * 4, s2_withheld=0.25, s2_joint_load=1.5, sing_offset=-2.36, sing_rotor=1)
+    c = wire(e.encode_control_status, t)
+    assert (c.s2_withheld, c.s2_joint_load, c.sing_rotor) == (0.25, 1.5, 1)
+    assert c.sing_offset == pytest.approx(-2.36, abs=1e-6)
+    # an out-of-range index is clamped to the int8 field, not wrapped into another rotor
+    assert wire(e.encode_control_status, VehicleTelemetry(sing_rotor=300)).sing_rotor == 127
+    assert wire(e.encode_control_status, VehicleTelemetry(sing_rotor=-7)).sing_rotor == -1
 
 
 def test_joint_wrench_grasp_manipulation_loop():

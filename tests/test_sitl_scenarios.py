@@ -130,9 +130,10 @@ def _check_flight_figures(report):
     assert 0 <= report["max_true_tilt_rad"] < 0.3
 
 
-def test_singular_scenario_proposed_method_hovers_the_rhombus():
+def test_singular_scenario_proposed_method_hovers_the_rhombus(tmp_path):
     """Paper 5.2.2: the rhombus is singular for the conventional method; the proposed one hovers it (Fig. 15)."""
-    report = run_scenario(SitlOptions("singular", duration=8.0, seed=2))
+    tlog = tmp_path / "singular.tlog"
+    report = run_scenario(SitlOptions("singular", duration=8.0, seed=2, log=str(tlog)))
     assert report["completed"] and not report["crashed"], report.get("error")
     assert report["passed"], report["criteria"]
     assert report["rms_phases"] == ["hover_rhombus"]
@@ -144,6 +145,25 @@ def test_singular_scenario_proposed_method_hovers_the_rhombus():
     _check_flight_figures(report)
     texts = [e["text"] for e in report["events"] if e["event"] == "text"]
     assert "Transform to 'rhombus' complete" in texts
+    _check_stage2_and_avoidance_telemetry(tlog)
+
+
+def _check_stage2_and_avoidance_telemetry(tlog):
+    """DRAGON_CONTROL_STATUS's extensions in the rhombus: the roll offset of eq 86 on a valid rotor, and the share
+    of the D terms the bounded stage 2 withholds there (ALLOC_S2_GAIN 3 against 1/s_min far above it)."""
+    from pymavlink import mavutil
+
+    from .test_link_support import dragon_dialect
+    with dragon_dialect():
+        conn = mavutil.mavlink_connection(str(tlog))
+    rows = []
+    while (msg := conn.recv_match(type="DRAGON_CONTROL_STATUS")) is not None:
+        rows.append((msg.sing_offset, msg.sing_rotor, msg.s2_withheld, msg.s2_joint_load, msg.n_rotors))
+    conn.close()
+    last = rows[-10:]                      # the hover in the rhombus (the scenario lands by descending in it)
+    assert len(rows) > 20 and all(0 <= r[1] < r[4] for r in last)
+    assert all(abs(r[0]) > 0.1 for r in last), last     # avoidance holds an offset throughout that hover
+    assert all(r[2] > 0.0 and r[3] > 0.0 for r in last), last
 
 
 def test_criteria_and_physics_rate_helpers():

@@ -281,7 +281,8 @@ def encode_control_status(mav, t: VehicleTelemetry):
         float(t.alloc_residual), float(t.f_min), float(t.tau_min), float(t.f_min_fixed_roll),
         float(t.tau_min_fixed_roll), padded(t.rotor_thrust, 8), padded(t.gimbal_phi, 8), padded(t.gimbal_theta, 8),
         ned(t.pos_error_enu), frd(t.att_error_flu), ned(t.cog_target_enu), heading_ned(t.yaw_target),
-        frd(wrench[:3]) + frd(wrench[3:]))
+        frd(wrench[:3]) + frd(wrench[3:]), float(t.s2_withheld), float(t.s2_joint_load), float(t.sing_offset),
+        clamp_int(t.sing_rotor, -1, 127))
 
 
 def encode_joint_status(mav, t: VehicleTelemetry):

@@ -74,6 +74,10 @@ class VehicleTelemetry:
     tau_min: float = 0.0
     f_min_fixed_roll: float = 0.0
     tau_min_fixed_roll: float = 0.0
+    s2_withheld: float = 0.0                   # ||w_des - w_2|| of the bounded stage 2 (INFO_S2_WITHHELD)
+    s2_joint_load: float = 0.0                 # Nm, the stage-2 increment's joint torques (INFO_S2_JOINT_LOAD)
+    sing_offset: float = 0.0                   # rad, eq 86's roll offset (INFO_SING_OFFSET)
+    sing_rotor: int = -1                       # the rotor avoidance offsets, -1: none (INFO_SING_ROTOR)
     rotor_thrust: Vec = ()                     # lambda per rotor module, N
     gimbal_phi: Vec = ()                       # gimbal roll command per rotor, rad
     gimbal_theta: Vec = ()                     # gimbal pitch command per rotor, rad

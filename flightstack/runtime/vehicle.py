@@ -27,7 +27,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightstack.control.controller import Controller
-from flightstack.control.two_stage import controllability_bound_text
+from flightstack.control.two_stage import (
+    INFO_S2_JOINT_LOAD,
+    INFO_S2_WITHHELD,
+    INFO_SING_OFFSET,
+    INFO_SING_ROTOR,
+    controllability_bound_text,
+)
 from flightstack.estimation import RootStateEstimator
 from flightstack.link import GcsLink, VehicleTelemetry
 from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
@@ -316,6 +322,11 @@ class Vehicle:
             tel.alloc_iterations_refined = out.iterations_refined
             tel.alloc_residual = out.residual
             tel.alloc_branch = out.branch        # DRAGON_ALLOC_BRANCH bits, incl. SATURATED / NOT_CONVERGED
+            info = out.info
+            tel.s2_withheld = info.item(INFO_S2_WITHHELD)
+            tel.s2_joint_load = info.item(INFO_S2_JOINT_LOAD)
+            tel.sing_offset = info.item(INFO_SING_OFFSET)
+            tel.sing_rotor = int(info.item(INFO_SING_ROTOR))
             tel.rotor_thrust = out.thrust
             tel.gimbal_phi = out.phi
             tel.gimbal_theta = out.theta

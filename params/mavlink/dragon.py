@@ -7006,22 +7006,22 @@ class MAVLink_dragon_control_status_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_DRAGON_CONTROL_STATUS
     msgname = "DRAGON_CONTROL_STATUS"
-    fieldnames = ["time_usec", "method", "branch", "n_rotors", "iterations", "iterations_refined", "residual", "f_min", "tau_min", "f_min_fixed_roll", "tau_min_fixed_roll", "thrust", "phi", "theta", "pos_error", "att_error", "cog_target", "yaw_target", "wrench_des"]
-    ordered_fieldnames = ["time_usec", "residual", "f_min", "tau_min", "f_min_fixed_roll", "tau_min_fixed_roll", "thrust", "phi", "theta", "pos_error", "att_error", "cog_target", "yaw_target", "wrench_des", "method", "branch", "n_rotors", "iterations", "iterations_refined"]
-    fieldtypes = ["uint64_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float"]
+    fieldnames = ["time_usec", "method", "branch", "n_rotors", "iterations", "iterations_refined", "residual", "f_min", "tau_min", "f_min_fixed_roll", "tau_min_fixed_roll", "thrust", "phi", "theta", "pos_error", "att_error", "cog_target", "yaw_target", "wrench_des", "s2_withheld", "s2_joint_load", "sing_offset", "sing_rotor"]
+    ordered_fieldnames = ["time_usec", "residual", "f_min", "tau_min", "f_min_fixed_roll", "tau_min_fixed_roll", "thrust", "phi", "theta", "pos_error", "att_error", "cog_target", "yaw_target", "wrench_des", "method", "branch", "n_rotors", "iterations", "iterations_refined", "s2_withheld", "s2_joint_load", "sing_offset", "sing_rotor"]
+    fieldtypes = ["uint64_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "uint8_t", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "float", "int8_t"]
     fielddisplays_by_name: Dict[str, str] = {"branch": "bitmask"}
     fieldenums_by_name: Dict[str, str] = {"branch": "DRAGON_ALLOC_BRANCH"}
-    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "tau_min": "N.m", "tau_min_fixed_roll": "N.m", "thrust": "N", "phi": "rad", "theta": "rad", "pos_error": "m", "att_error": "rad", "cog_target": "m", "yaw_target": "rad"}
-    native_format = bytearray(b"<QfffffffffffffBBBBB")
-    orders = [0, 14, 15, 16, 17, 18, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13]
-    lengths = [1, 1, 1, 1, 1, 1, 8, 8, 8, 3, 3, 3, 1, 6, 1, 1, 1, 1, 1]
-    array_lengths = [0, 0, 0, 0, 0, 0, 8, 8, 8, 3, 3, 3, 0, 6, 0, 0, 0, 0, 0]
+    fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "tau_min": "N.m", "tau_min_fixed_roll": "N.m", "thrust": "N", "phi": "rad", "theta": "rad", "pos_error": "m", "att_error": "rad", "cog_target": "m", "yaw_target": "rad", "s2_joint_load": "N.m", "sing_offset": "rad"}
+    native_format = bytearray(b"<QfffffffffffffBBBBBfffb")
+    orders = [0, 14, 15, 16, 17, 18, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 19, 20, 21, 22]
+    lengths = [1, 1, 1, 1, 1, 1, 8, 8, 8, 3, 3, 3, 1, 6, 1, 1, 1, 1, 1, 1, 1, 1, 1]
+    array_lengths = [0, 0, 0, 0, 0, 0, 8, 8, 8, 3, 3, 3, 0, 6, 0, 0, 0, 0, 0, 0, 0, 0, 0]
     crc_extra = 231
-    unpacker = struct.Struct("<Qfffff8f8f8f3f3f3ff6fBBBBB")
+    unpacker = struct.Struct("<Qfffff8f8f8f3f3f3ff6fBBBBBfffb")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, method: int, branch: int, n_rotors: int, iterations: int, iterations_refined: int, residual: float, f_min: float, tau_min: float, f_min_fixed_roll: float, tau_min_fixed_roll: float, thrust: Sequence[float], phi: Sequence[float], theta: Sequence[float], pos_error: Sequence[float], att_error: Sequence[float], cog_target: Sequence[float], yaw_target: float, wrench_des: Sequence[float]):
+    def __init__(self, time_usec: int, method: int, branch: int, n_rotors: int, iterations: int, iterations_refined: int, residual: float, f_min: float, tau_min: float, f_min_fixed_roll: float, tau_min_fixed_roll: float, thrust: Sequence[float], phi: Sequence[float], theta: Sequence[float], pos_error: Sequence[float], att_error: Sequence[float], cog_target: Sequence[float], yaw_target: float, wrench_des: Sequence[float], s2_withheld: float = 0, s2_joint_load: float = 0, sing_offset: float = 0, sing_rotor: int = 0):
         MAVLink_message.__init__(self, MAVLink_dragon_control_status_message.id, MAVLink_dragon_control_status_message.msgname)
         self._fieldnames = MAVLink_dragon_control_status_message.fieldnames
         self._instance_field = MAVLink_dragon_control_status_message.instance_field
@@ -7045,9 +7045,13 @@ class MAVLink_dragon_control_status_message(MAVLink_message):
         self.cog_target = cog_target
         self.yaw_target = yaw_target
         self.wrench_des = wrench_des
+        self.s2_withheld = s2_withheld
+        self.s2_joint_load = s2_joint_load
+        self.sing_offset = sing_offset
+        self.sing_rotor = sing_rotor
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.residual, self.f_min, self.tau_min, self.f_min_fixed_roll, self.tau_min_fixed_roll, self.thrust[0], self.thrust[1], self.thrust[2], self.thrust[3], self.thrust[4], self.thrust[5], self.thrust[6], self.thrust[7], self.phi[0], self.phi[1], self.phi[2], self.phi[3], self.phi[4], self.phi[5], self.phi[6], self.phi[7], self.theta[0], self.theta[1], self.theta[2], self.theta[3], self.theta[4], self.theta[5], self.theta[6], self.theta[7], self.pos_error[0], self.pos_error[1], self.pos_error[2], self.att_error[0], self.att_error[1], self.att_error[2], self.cog_target[0], self.cog_target[1], self.cog_target[2], self.yaw_target, self.wrench_des[0], self.wrench_des[1], self.wrench_des[2], self.wrench_des[3], self.wrench_des[4], self.wrench_des[5], self.method, self.branch, self.n_rotors, self.iterations, self.iterations_refined), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.residual, self.f_min, self.tau_min, self.f_min_fixed_roll, self.tau_min_fixed_roll, self.thrust[0], self.thrust[1], self.thrust[2], self.thrust[3], self.thrust[4], self.thrust[5], self.thrust[6], self.thrust[7], self.phi[0], self.phi[1], self.phi[2], self.phi[3], self.phi[4], self.phi[5], self.phi[6], self.phi[7], self.theta[0], self.theta[1], self.theta[2], self.theta[3], self.theta[4], self.theta[5], self.theta[6], self.theta[7], self.pos_error[0], self.pos_error[1], self.pos_error[2], self.att_error[0], self.att_error[1], self.att_error[2], self.cog_target[0], self.cog_target[1], self.cog_target[2], self.yaw_target, self.wrench_des[0], self.wrench_des[1], self.wrench_des[2], self.wrench_des[3], self.wrench_des[4], self.wrench_des[5], self.method, self.branch, self.n_rotors, self.iterations, self.iterations_refined, self.s2_withheld, self.s2_joint_load, self.sing_offset, self.sing_rotor), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -18257,7 +18261,7 @@ class MAVLink(object):
         """
         self.send(self.dragon_ground_truth_encode(time_usec, root_position, root_q, cog_position, cog_velocity, root_rates), force_mavlink1=force_mavlink1)
 
-    def dragon_control_status_encode(self, time_usec: int, method: int, branch: int, n_rotors: int, iterations: int, iterations_refined: int, residual: float, f_min: float, tau_min: float, f_min_fixed_roll: float, tau_min_fixed_roll: float, thrust: Sequence[float], phi: Sequence[float], theta: Sequence[float], pos_error: Sequence[float], att_error: Sequence[float], cog_target: Sequence[float], yaw_target: float, wrench_des: Sequence[float]) -> MAVLink_dragon_control_status_message:
+    def dragon_control_status_encode(self, time_usec: int, method: int, branch: int, n_rotors: int, iterations: int, iterations_refined: int, residual: float, f_min: float, tau_min: float, f_min_fixed_roll: float, tau_min_fixed_roll: float, thrust: Sequence[float], phi: Sequence[float], theta: Sequence[float], pos_error: Sequence[float], att_error: Sequence[float], cog_target: Sequence[float], yaw_target: float, wrench_des: Sequence[float], s2_withheld: float = 0, s2_joint_load: float = 0, sing_offset: float = 0, sing_rotor: int = 0) -> MAVLink_dragon_control_status_message:
         """
         Controller and allocation status of one tick.
 
@@ -18280,11 +18284,15 @@ class MAVLink(object):
         cog_target                : CoG position target, NED. [m] (type:float)
         yaw_target                : Yaw target (NED heading). [rad] (type:float)
         wrench_des                : Desired wrench w_des (force N, torque Nm), CoG frame FRD. (type:float)
+        s2_withheld               : Norm of w_des - w_2: the part of the D terms the bounded stage 2 (ALLOC_S2_GAIN) did not realise; 0 when the bound is off or with the conventional method. (type:float)
+        s2_joint_load             : Norm of the joint torques of the stage-2 increment beyond the rigid-body share (ALLOC_S2_JOINT); 0 when off. [N.m] (type:float)
+        sing_offset               : Roll offset of eq 86 applied by singularity avoidance (signed; 0 when none). [rad] (type:float)
+        sing_rotor                : Rotor (0-based) that singularity avoidance offsets (eq 86), also while no offset is needed (sing_offset 0); -1 when avoidance did not run or no rotor can be offset. (type:int8_t)
 
         """
-        return MAVLink_dragon_control_status_message(time_usec, method, branch, n_rotors, iterations, iterations_refined, residual, f_min, tau_min, f_min_fixed_roll, tau_min_fixed_roll, thrust, phi, theta, pos_error, att_error, cog_target, yaw_target, wrench_des)
+        return MAVLink_dragon_control_status_message(time_usec, method, branch, n_rotors, iterations, iterations_refined, residual, f_min, tau_min, f_min_fixed_roll, tau_min_fixed_roll, thrust, phi, theta, pos_error, att_error, cog_target, yaw_target, wrench_des, s2_withheld, s2_joint_load, sing_offset, sing_rotor)
 
-    def dragon_control_status_send(self, time_usec: int, method: int, branch: int, n_rotors: int, iterations: int, iterations_refined: int, residual: float, f_min: float, tau_min: float, f_min_fixed_roll: float, tau_min_fixed_roll: float, thrust: Sequence[float], phi: Sequence[float], theta: Sequence[float], pos_error: Sequence[float], att_error: Sequence[float], cog_target: Sequence[float], yaw_target: float, wrench_des: Sequence[float], force_mavlink1: bool = False) -> None:
+    def dragon_control_status_send(self, time_usec: int, method: int, branch: int, n_rotors: int, iterations: int, iterations_refined: int, residual: float, f_min: float, tau_min: float, f_min_fixed_roll: float, tau_min_fixed_roll: float, thrust: Sequence[float], phi: Sequence[float], theta: Sequence[float], pos_error: Sequence[float], att_error: Sequence[float], cog_target: Sequence[float], yaw_target: float, wrench_des: Sequence[float], s2_withheld: float = 0, s2_joint_load: float = 0, sing_offset: float = 0, sing_rotor: int = 0, force_mavlink1: bool = False) -> None:
         """
         Controller and allocation status of one tick.
 
@@ -18307,9 +18315,13 @@ class MAVLink(object):
         cog_target                : CoG position target, NED. [m] (type:float)
         yaw_target                : Yaw target (NED heading). [rad] (type:float)
         wrench_des                : Desired wrench w_des (force N, torque Nm), CoG frame FRD. (type:float)
+        s2_withheld               : Norm of w_des - w_2: the part of the D terms the bounded stage 2 (ALLOC_S2_GAIN) did not realise; 0 when the bound is off or with the conventional method. (type:float)
+        s2_joint_load             : Norm of the joint torques of the stage-2 increment beyond the rigid-body share (ALLOC_S2_JOINT); 0 when off. [N.m] (type:float)
+        sing_offset               : Roll offset of eq 86 applied by singularity avoidance (signed; 0 when none). [rad] (type:float)
+        sing_rotor                : Rotor (0-based) that singularity avoidance offsets (eq 86), also while no offset is needed (sing_offset 0); -1 when avoidance did not run or no rotor can be offset. (type:int8_t)
 
         """
-        self.send(self.dragon_control_status_encode(time_usec, method, branch, n_rotors, iterations, iterations_refined, residual, f_min, tau_min, f_min_fixed_roll, tau_min_fixed_roll, thrust, phi, theta, pos_error, att_error, cog_target, yaw_target, wrench_des), force_mavlink1=force_mavlink1)
+        self.send(self.dragon_control_status_encode(time_usec, method, branch, n_rotors, iterations, iterations_refined, residual, f_min, tau_min, f_min_fixed_roll, tau_min_fixed_roll, thrust, phi, theta, pos_error, att_error, cog_target, yaw_target, wrench_des, s2_withheld, s2_joint_load, sing_offset, sing_rotor), force_mavlink1=force_mavlink1)
 
     def dragon_joint_status_encode(self, time_usec: int, n_joints: int, pose: bytes, q: Sequence[float], q_target: Sequence[float], torque: Sequence[float], torque_static: Sequence[float]) -> MAVLink_dragon_joint_status_message:
         """

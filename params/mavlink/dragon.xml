@@ -150,6 +150,11 @@
       <field type="float[3]" name="cog_target" units="m">CoG position target, NED.</field>
       <field type="float" name="yaw_target" units="rad">Yaw target (NED heading).</field>
       <field type="float[6]" name="wrench_des">Desired wrench w_des (force N, torque Nm), CoG frame FRD.</field>
+      <extensions/>
+      <field type="float" name="s2_withheld">Norm of w_des - w_2: the part of the D terms the bounded stage 2 (ALLOC_S2_GAIN) did not realise; 0 when the bound is off or with the conventional method.</field>
+      <field type="float" name="s2_joint_load" units="N.m">Norm of the joint torques of the stage-2 increment beyond the rigid-body share (ALLOC_S2_JOINT); 0 when off.</field>
+      <field type="float" name="sing_offset" units="rad">Roll offset of eq 86 applied by singularity avoidance (signed; 0 when none).</field>
+      <field type="int8_t" name="sing_rotor">Rotor (0-based) that singularity avoidance offsets (eq 86), also while no offset is needed (sing_offset 0); -1 when avoidance did not run or no rotor can be offset.</field>
     </message>
     <message id="50011" name="DRAGON_JOINT_STATUS">
       <description>Joint angles, targets and torques, in joint order.</description>

@@ -221,6 +221,11 @@ def render(snap: dict, width: int | None = None, height: int | None = None) -> G
                   f"tau'_min {_num(alloc.get('tau_min_fixed_roll'), '{:.2f}')} Nm")
         al.append(f"\niter {alloc.get('iterations')}/{alloc.get('iterations_refined')}  "
                   f"residual {_num(alloc.get('residual'), '{:.2e}')}")
+        al.append(f"\nstage 2 withheld {_num(alloc.get('s2_withheld'), '{:.3f}')}  "
+                  f"joint load {_num(alloc.get('s2_joint_load'), '{:.3f}')} Nm")
+        k, off = alloc.get("sing_rotor"), alloc.get("sing_offset")
+        if isinstance(k, int) and k >= 0 and off:      # eq 86's offset, on the rotor it turns (1-based as above)
+            al.append(f"  offset rotor {k + 1} {_deg(off)} deg")
         w = alloc.get("wrench_des") or []
         al.append("\nw_des F " + " ".join(_num(x, "{:+.1f}") for x in w[:3]) + " N  tau "
                   + " ".join(_num(x, "{:+.2f}") for x in w[3:]) + " Nm")

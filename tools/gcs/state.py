@@ -300,7 +300,10 @@ class VehicleState:
                  "branch_flags": branch_flags(cs.branch), "f_min": _f(cs.f_min), "tau_min": _f(cs.tau_min),
                  "f_min_fixed_roll": _f(cs.f_min_fixed_roll), "tau_min_fixed_roll": _f(cs.tau_min_fixed_roll),
                  "iterations": int(cs.iterations), "iterations_refined": int(cs.iterations_refined),
-                 "residual": _f(cs.residual), "wrench_des": flu(w[:3]) + flu(w[3:6])}
+                 "residual": _f(cs.residual), "wrench_des": flu(w[:3]) + flu(w[3:6]),
+                 # MAVLink 2 extensions: a vehicle that predates them sends 0 for each
+                 "s2_withheld": _f(cs.s2_withheld), "s2_joint_load": _f(cs.s2_joint_load),
+                 "sing_offset": _f(cs.sing_offset), "sing_rotor": int(cs.sing_rotor)}
         return rotors, alloc
 
     def _joints(self) -> dict | None:
