@@ -50,6 +50,9 @@ def test_summary_of_a_sitl_flight(flight):
     hover = s["tracking"]["HOVER"]
     assert hover["samples"] > 0 and max(hover["rms_pos_err_m"]) < 0.2 and hover["max_att_err_rad"] < 0.1
     assert s["allocation"]["branch_fraction"].get("normal", 0) > 0.5
+    # the normal pose: stage 2 realises every D term (1/s_min sqrt 2 < ALLOC_S2_GAIN), no eq 86 offset is needed
+    assert s["allocation"]["s2_withheld_max"] < 1e-6
+    assert s["allocation"]["sing_offset_samples"] == 0 and s["allocation"]["sing_offset_max_abs_rad"] == 0.0
     assert s["message_counts"] == dict(sorted(pymavlink_counts(tlog).items()))
 
 
@@ -72,7 +75,8 @@ def test_plots_of_a_sitl_flight(flight):
         "joints.png": {f"{kind}: q{k}_{ax}": n_js for kind in ("angle", "torque") for k in (1, 2, 3)
                        for ax in ("pitch", "yaw")},
         "wrench.png": {"f_ex z": counts["DRAGON_WRENCH_ESTIMATE"], "m_obj": counts["DRAGON_WRENCH_ESTIMATE"]},
-        "allocation.png": {"f_min": n_cs, "tau_min": n_cs, "branch": n_cs},
+        "allocation.png": {"f_min": n_cs, "tau_min": n_cs, "branch": n_cs, "s2 withheld": n_cs,
+                           "eq 86 offset [rad]": n_cs},
         "loop.png": {"p99": counts["DRAGON_LOOP_STATUS"], "overruns": counts["DRAGON_LOOP_STATUS"]},
     }
     for p in paths:

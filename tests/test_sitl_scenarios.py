@@ -164,6 +164,12 @@ def _check_stage2_and_avoidance_telemetry(tlog):
     assert len(rows) > 20 and all(0 <= r[1] < r[4] for r in last)
     assert all(abs(r[0]) > 0.1 for r in last), last     # avoidance holds an offset throughout that hover
     assert all(r[2] > 0.0 and r[3] > 0.0 for r in last), last
+    # and `dragon log summary` of the same tlog reports them
+    from .test_gcs_support import run_json
+    rc, summary, _ = run_json("log", "summary", tlog, "--json")
+    a = summary["allocation"]
+    assert rc == 0 and a["sing_offset_samples"] >= 10 and a["sing_offset_max_abs_rad"] > 0.1
+    assert a["s2_withheld_max"] >= max(r[2] for r in last) * 0.999 and a["s2_withheld_mean"] > 0.0
 
 
 def test_criteria_and_physics_rate_helpers():

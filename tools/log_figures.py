@@ -315,7 +315,7 @@ def fig_allocation(log: Tlog, timeline) -> Figure | None:
     if not cs:
         return None
     from tools.gcs.state import branch_mode
-    fig, axes = _new("allocation", 3, "Allocation: guaranteed control force/torque and branch")
+    fig, axes = _new("allocation", 4, "Allocation: guaranteed control force/torque, branch, stage 2 and eq 86")
     t = np.array([e.t for e in cs])
     axes[0].set_ylabel("force [N]")
     axes[1].set_ylabel("torque [Nm]")
@@ -327,6 +327,9 @@ def fig_allocation(log: Tlog, timeline) -> Figure | None:
     _plot(axes[2], fig, t, np.array([levels[branch_mode(e.msg.branch)] for e in cs]), "branch", drawstyle="steps-post")
     axes[2].set_yticks([0, 1, 2], ["normal", "SR-inverse", "sing. avoid."])
     axes[2].set_ylim(-0.5, 2.5)
+    # the D terms the bounded stage 2 withheld (||w_des - w_2||) and singularity avoidance's roll offset (rad)
+    _plot(axes[3], fig, t, np.array([e.msg.s2_withheld for e in cs]), "s2 withheld")
+    _plot(axes[3], fig, t, np.array([e.msg.sing_offset for e in cs]), "eq 86 offset [rad]", ls="--")
     return _finish(fig, axes, timeline)
 
 

@@ -204,7 +204,12 @@ def summarize(log: Tlog) -> dict:
                  "not_converged_samples": sum(1 for m in ms if m.branch & dialect.DRAGON_ALLOC_BRANCH_NOT_CONVERGED),
                  "f_min_min": round(float(min(m.f_min for m in ms)), 4),
                  "tau_min_min": round(float(min(m.tau_min for m in ms)), 4),
-                 "residual_max": float(max(m.residual for m in ms))}
+                 "residual_max": float(max(m.residual for m in ms)),
+                 # MAVLink 2 extensions (0 from a vehicle that predates them): stage 2's withheld D terms and eq 86
+                 "s2_withheld_max": round(float(max(m.s2_withheld for m in ms)), 6),
+                 "s2_withheld_mean": round(float(np.mean([m.s2_withheld for m in ms])), 6),
+                 "sing_offset_samples": sum(1 for m in ms if m.sing_offset != 0.0),
+                 "sing_offset_max_abs_rad": round(float(max(abs(m.sing_offset) for m in ms)), 4)}
         modes = _mode_at(timeline, t)
         pos = np.array([frames.vec_ned_to_enu(m.pos_error) for m in ms])
         att = np.array([frames.vec_frd_to_flu(m.att_error) for m in ms])
@@ -288,7 +293,9 @@ def format_summary(s: dict) -> str:
         a = s["allocation"]
         lines.append("allocation: " + ", ".join(f"{k} {v * 100:.1f}%" for k, v in a["branch_fraction"].items())
                      + f"; saturated {a['saturated_samples']}, not converged {a['not_converged_samples']}; "
-                       f"min f_min {a['f_min_min']} N, min tau_min {a['tau_min_min']} Nm")
+                       f"min f_min {a['f_min_min']} N, min tau_min {a['tau_min_min']} Nm; stage 2 withheld max "
+                       f"{a['s2_withheld_max']}; eq 86 offset on {a['sing_offset_samples']} samples (max "
+                       f"{a['sing_offset_max_abs_rad']} rad)")
     if s["tracking"]:
         for mode, tr in s["tracking"].items():
             lines.append(f"tracking {mode}: rms e_r {tr['rms_pos_err_m']} m, rms e_R {tr['rms_att_err_rad']} rad, "
