@@ -65,3 +65,24 @@ def test_a_sleeping_frame_is_a_stall_with_the_loop_thread_off_cpu():
 def test_no_stall_below_the_threshold():
     s = _watched(_sleeping_frame, 0.005)
     assert s["stalls"] == 0 and s["first"] == []
+
+
+def test_a_watchdog_wake_while_the_closing_beat_reads_the_clocks_is_no_second_stall():
+    """beat() reads the threads' CPU clocks while it closes a stall (threading.enumerate waits on a lock, so the
+    watchdog thread can run in between). It used to mark the stall closed before storing the new beat time, so a
+    watchdog wake there saw no stall open and a beat 0.3 s old, and recorded a second stall whose stack was beat()
+    itself (a CI failure of the busy-frame test: two stalls "inside" one frame). The wake is forced here."""
+    watch = StallWatch(threshold_s=0.05, period_s=0.01)
+    watch._last_beat = time.perf_counter() - 0.3        # a frame 0.3 s overdue
+    watch._check(time.perf_counter())                     # the watchdog opens its stall
+    assert watch.count == 1 and watch._open is not None
+    cpu_since = watch._cpu_since
+
+    def woken_meanwhile(base):
+        watch._check(time.perf_counter())
+        return cpu_since(base)
+
+    watch._cpu_since = woken_meanwhile
+    watch.beat()
+    assert watch.count == 1 and watch._open is None
+    assert watch.stalls[0]["length_s"] >= 0.3 and "cpu_during_s" in watch.stalls[0]

@@ -63,16 +63,20 @@ class StallWatch:
             self._thread.join(1.0)
 
     def beat(self) -> None:
-        """The loop finished a frame (cheap: the clocks of a few threads)."""
+        """The loop finished a frame (cheap: the clocks of a few threads).
+
+        The new beat time is stored before the open stall is closed: the watchdog may wake while this method
+        reads the clocks (threading.enumerate waits on a lock, so another thread can run), and seeing no stall
+        open with the old beat time it recorded a second, spurious stall whose stack was this bookkeeping."""
         now = time.perf_counter()
-        rec = self._open
+        rec, last = self._open, self._last_beat
+        self._last_beat = now
         if rec is not None:
-            self._open = None
-            rec["length_s"] = round(now - self._last_beat, 4)
+            rec["length_s"] = round(now - last, 4)
             rec["cpu_during_s"] = {name: round(v, 4) for name, v in self._cpu_since(self._beat_cpu).items()}
             ru = resource.getrusage(resource.RUSAGE_SELF)
             rec["involuntary_switches"] = ru.ru_nivcsw - rec.pop("_nivcsw")
-        self._last_beat = now
+            self._open = None
         self._beat_cpu = self._thread_cpu()
 
     def _cpu_since(self, base: dict[int, float]) -> dict[str, float]:
@@ -85,21 +89,25 @@ class StallWatch:
         while not self._stop.wait(self.period_s):
             now = time.perf_counter()
             self._max_watch_late_s = max(self._max_watch_late_s, now - expect)
-            watch_late = now - expect
+            self._check(now, now - expect)
             expect = now + self.period_s
-            overdue = now - self._last_beat
-            if overdue < self.threshold_s or self._open is not None:
-                continue
-            self.count += 1
-            names = {t.ident: t.name for t in threading.enumerate()}
-            stacks = {names.get(i, str(i)): "".join(traceback.format_stack(f, limit=6))
-                      for i, f in sys._current_frames().items() if i != threading.get_ident()}
-            rec = {"at_overdue_s": round(overdue, 4), "watch_late_s": round(watch_late, 4),
-                   "cpu_so_far_s": {n: round(v, 4) for n, v in self._cpu_since(self._beat_cpu).items()},
-                   "stacks": stacks, "_nivcsw": resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw}
-            if len(self.stalls) < self.keep:
-                self.stalls.append(rec)
-            self._open = rec
+
+    def _check(self, now: float, watch_late: float = 0.0) -> None:
+        """One wake of the watchdog: open a stall record when the last beat is older than the threshold and no
+        stall is open."""
+        overdue = now - self._last_beat
+        if overdue < self.threshold_s or self._open is not None:
+            return
+        self.count += 1
+        names = {t.ident: t.name for t in threading.enumerate()}
+        stacks = {names.get(i, str(i)): "".join(traceback.format_stack(f, limit=6))
+                  for i, f in sys._current_frames().items() if i != threading.get_ident()}
+        rec = {"at_overdue_s": round(overdue, 4), "watch_late_s": round(watch_late, 4),
+               "cpu_so_far_s": {n: round(v, 4) for n, v in self._cpu_since(self._beat_cpu).items()},
+               "stacks": stacks, "_nivcsw": resource.getrusage(resource.RUSAGE_SELF).ru_nivcsw}
+        if len(self.stalls) < self.keep:
+            self.stalls.append(rec)
+        self._open = rec
 
     def summary(self) -> dict:
         return {"stalls": self.count, "max_watch_late_s": round(self._max_watch_late_s, 4),
