@@ -307,7 +307,7 @@ class SitlTransport:
             return False
         battery = frame.battery
         try:
-            i, v = esc.reference_for(battery.voltage if battery is not None else None)
+            i, vi, j, vj, w = esc.blend_for(battery.voltage if battery is not None else None)
         except ValueError:
             return False
         time_usec = int(round(frame.t * 1e6))
@@ -319,9 +319,9 @@ class SitlTransport:
         except ValueError:                    # raised again by the drivers' path, after their conversions
             return False
         e, duty, packer = esc.esc, self._duty, self._packer
-        lead, rest, max_thrust = esc._kernel_maps[i]
-        n = write_command(thrust, sp.armed, sp.on_ground, v / esc.fans_per_module, lead, rest, max_thrust, e.duty_min,
-                          e.duty_max, esc.fans_per_module, e.duty_idle, duty, q, phi, theta, servo.lower, servo.upper,
+        kf = esc.fans_per_module
+        n = write_command(thrust, sp.armed, sp.on_ground, vi / kf, *esc._kernel_maps[i], vj / kf, *esc._kernel_maps[j], w,
+                          e.duty_min, e.duty_max, kf, e.duty_idle, duty, q, phi, theta, servo.lower, servo.upper,
                           servo.count_zero, servo.count_scale, servo._counts, servo._clamped, self._command_buf,
                           packer.seq, packer.sysid, packer.compid, time_usec, frame.frame_seq, mask)
         if n < 0:

@@ -14,11 +14,13 @@ from .sitl_command import pack_actuator_command
 
 
 @njit(cache=True)
-def write_command(thrust, armed, on_ground, esc_scale, lead, rest, max_thrust, lo, hi, k, idle, duty, q, phi, theta,
-                  lower, upper, zero, scale, counts, clamped, buf, seq, sysid, compid, time_usec, frame_seq, mask):
+def write_command(thrust, armed, on_ground, esc_scale, lead, rest, max_thrust, scale_j, lead_j, rest_j, max_j, w, lo, hi,
+                  k, idle, duty, q, phi, theta, lower, upper, zero, scale, counts, clamped, buf, seq, sysid, compid,
+                  time_usec, frame_seq, mask):
     """Duties into `duty`, counts into `counts` / `clamped`, the packet into buf; its length, or -1 (a thrust)
     / -2 (an angle) not finite."""
-    if not _duty_kernel(thrust, armed, on_ground, esc_scale, lead, rest, max_thrust, lo, hi, k, idle, duty):
+    if not _duty_kernel(thrust, armed, on_ground, esc_scale, lead, rest, max_thrust, scale_j, lead_j, rest_j, max_j, w,
+                        lo, hi, k, idle, duty):
         return -1
     if not _counts_kernel(q, phi, theta, lower, upper, zero, scale, counts, clamped):
         return -2

@@ -51,8 +51,11 @@ class EscThrustMap:
     voltages, inverse tables, polynomial coefficients in Horner order): the simulator inverts every fan's duty
     in every frame, so the per-call work is plain float arithmetic on a few fans."""
 
-    def __init__(self, esc: Esc):
+    def __init__(self, esc: Esc, voltage_blend: bool = True):
         self.esc = esc
+        # the flight stack's ESC_V_BLEND: its driver blends the nearest table's duty with the other table's around
+        # the voltage (hal/esc.py blend_references); False = the nearest table alone
+        self.voltage_blend = bool(voltage_blend)
         self.voltages = tuple(r.voltage for r in esc.references)
         # per reference: (pwm table, x table, poly reversed, derivative reversed, constant term)
         self.tables = []
@@ -69,11 +72,26 @@ class EscThrustMap:
                 best, best_err = k, err
         return best
 
+    def blend(self, voltage: float) -> tuple[int, int, float]:
+        """(i, j, w) of the flight stack's driver at this voltage (hal.esc.blend_references, the same rule; the
+        nearest alone, w = 0, when voltage_blend is off)."""
+        i = self.nearest(voltage)
+        vi = self.voltages[i]
+        j, gap = i, math.inf
+        if self.voltage_blend:
+            for k, vk in enumerate(self.voltages):
+                d = vk - vi
+                if d * (voltage - vi) > 0.0 and abs(d) < gap:
+                    j, gap = k, abs(d)
+        return (i, i, 0.0) if j == i else (i, j, abs(voltage - vi) / gap)
+
     def thrust(self, duties: list, voltage: float) -> list:
         """Thrust per fan [N] for a list of duties at battery voltage `voltage` (see `duty_to_thrust`)."""
         if not math.isfinite(voltage) or voltage <= 0:
             raise ValueError(f"battery voltage must be positive and finite, got {voltage!r}")
-        k_ref = self.nearest(voltage)
+        k_ref, k_far, w = self.blend(voltage)
+        if w != 0.0:
+            return self._blended_thrust(duties, voltage, k_ref, k_far, w)
         pwm_table, x_table, rpoly, rdpoly, c0 = self.tables[k_ref]
         scale = 10.0 * (voltage / self.voltages[k_ref]) ** 1.5
         idle, dmax = self.esc.duty_idle, self.esc.duty_max
@@ -106,6 +124,42 @@ class EscThrustMap:
             out.append(prev_f)
         return out
 
+    def _blended_thrust(self, duties: list, voltage: float, i: int, j: int, w: float) -> list:
+        """The inverse of the blended duty (1 - w) D_i(F) + w D_j(F), D_k(F) = p_k(0.1 v_k F) / 100 with v_k =
+        (V_k / V)^1.5: Newton in F from the blend of the two tables' own inverses (their error is second order in
+        the tables' difference), three steps to round-off. As the single-table inverse, the driver's clips are not
+        inverted: a duty at duty_min or from a thrust beyond a table's max_thrust maps back to the root of the
+        unclipped polynomials."""
+        ti, tj = self.thrust(duties, self.voltages[i]), self.thrust(duties, self.voltages[j])   # w = 0 there
+        si, sj = (voltage / self.voltages[i]) ** 1.5, (voltage / self.voltages[j]) ** 1.5
+        vi, vj = 0.1 / si, 0.1 / sj        # x_k = 0.1 v_k F
+        _, _, rpi, rdpi, c0i = self.tables[i]
+        _, _, rpj, rdpj, c0j = self.tables[j]
+        idle, dmax = self.esc.duty_idle, self.esc.duty_max
+        c0 = c0i + w * (c0j - c0i)
+        out = []
+        for d, fi, fj in zip(duties, ti, tj):
+            target = 100.0 * (dmax if dmax < d else d)
+            if d <= idle or target <= c0:
+                out.append(0.0)
+                continue
+            fi, fj = fi * si, fj * sj      # each table's inverse at V (the tables' thrusts were at their V_k)
+            f = fi + w * (fj - fi)
+            for _ in range(3):
+                xi, xj = vi * f, vj * f
+                hi = hj = gi = gj = 0.0
+                for c in rpi:
+                    hi = hi * xi + c
+                for c in rpj:
+                    hj = hj * xj + c
+                for c in rdpi:
+                    gi = gi * xi + c
+                for c in rdpj:
+                    gj = gj * xj + c
+                f -= (hi + w * (hj - hi) - target) / (vi * gi + w * (vj * gj - vi * gi))
+            out.append(0.0 if f < 0.0 else f)
+        return out
+
 
 _THRUST_MAPS: dict = {}
 
@@ -132,11 +186,18 @@ def duty_to_thrust(duty, voltage: float, esc: Esc) -> np.ndarray:
 
 
 def thrust_to_duty(thrust, voltage: float, esc: Esc) -> np.ndarray:
-    """Forward map (what the flight stack's ESC driver computes), per fan: used by the bridge's benchmark and
-    tools to produce realistic duties. duty = clamp(sum_j c_j (0.1 (V_ref/V)^1.5 F)^j / 100, duty_min, duty_max)."""
-    ref = nearest_reference(esc, voltage)
-    x = 0.1 * (ref.voltage / voltage) ** 1.5 * np.asarray(thrust, dtype=float)
-    return np.clip(_pwm_percent(x, np.asarray(ref.poly, dtype=float)) / 100.0, esc.duty_min, esc.duty_max)
+    """Forward map (what the flight stack's ESC driver computes, ESC_V_BLEND 1), per fan: used by the bridge's
+    benchmark and tools to produce realistic duties. Per reference k, duty_k = clamp(sum_j c_j (0.1 (V_k/V)^1.5
+    F)^j / 100; the duty is the nearest reference's blended with the other's around V (EscThrustMap.blend) as
+    duty_i + w (duty_j - duty_i), then clamped to [duty_min, duty_max]."""
+    i, j, w = thrust_map(esc).blend(voltage)
+
+    def duty(k):
+        ref = esc.references[k]
+        x = 0.1 * (ref.voltage / voltage) ** 1.5 * np.asarray(thrust, dtype=float)
+        return _pwm_percent(x, np.asarray(ref.poly, dtype=float)) / 100.0
+    d = duty(i)
+    return np.clip(d + w * (duty(j) - d) if w else d, esc.duty_min, esc.duty_max)
 
 
 # ------------------------------------------------------------------------------------------------ servos

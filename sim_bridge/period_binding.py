@@ -73,7 +73,7 @@ class PeriodKernel:
         I[K._H_M], I[K._H_D], I[K._H_GUARD] = b.m._address, d._address, guarded_call_address()
         I[K._H_ARR:K._H_ARR + 7] = [a.ctypes.data for a in self._arrays]
         I[K._H_NU], I[K._H_NQ], I[K._H_NV], I[K._H_NBODY] = nu, b.m.nq, b.m.nv, b.m.nbody
-        for h, v in ((K._H_INTERP, esc.interpolate), (K._H_NF, nf), (K._H_NS, ns), (K._H_NOBJ, n_obj),
+        for h, v in ((K._H_INTERP, esc.kernel_mode), (K._H_NF, nf), (K._H_NS, ns), (K._H_NOBJ, n_obj),
                      (K._H_CAP, cap), (K._H_NTAB, pwm.shape[0]), (K._H_WIDTH, pwm.shape[1]),
                      (K._H_PP, rpoly.shape[1]), (K._H_HCAP, hcap), (K._H_IMU_STEPS, sim.imu_steps),
                      (K._H_MOCAP_STEPS, sim.mocap_steps), (K._H_NSUB, n_sub), (K._H_MAX_IMU, max_imu),

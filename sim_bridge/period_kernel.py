@@ -151,12 +151,54 @@ def _nearest(volts, voltage):
 
 
 @njit(cache=True)
-def _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax):
-    """`EscThrustMap.thrust` (nearest table, scaled by (V/V_ref)^1.5) for every duty, into out."""
-    k_ref = _nearest(volts, voltage)
-    scale = 10.0 * (voltage / volts[k_ref]) ** 1.5
-    for i in range(duties.shape[0]):
-        out[i] = _table_thrust(duties[i], k_ref, scale, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+def _blend(volts, voltage, blend):
+    """`EscThrustMap.blend`: (nearest, the other reference around the voltage, its weight); (i, i, 0) unblended."""
+    i = _nearest(volts, voltage)
+    vi = volts[i]
+    j, gap = i, np.inf
+    if blend:
+        for k in range(volts.shape[0]):
+            d = volts[k] - vi
+            if d * (voltage - vi) > 0.0 and abs(d) < gap:
+                j, gap = k, abs(d)
+    return (i, i, 0.0) if j == i else (i, j, abs(voltage - vi) / gap)
+
+
+@njit(cache=True)
+def _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax, blend=False):
+    """`EscThrustMap.thrust` (nearest table, scaled by (V/V_ref)^1.5; blended with the other table around V
+    when `blend`, as `EscThrustMap._blended_thrust`) for every duty, into out."""
+    k_ref, k_far, w = _blend(volts, voltage, blend)
+    if w == 0.0:
+        scale = 10.0 * (voltage / volts[k_ref]) ** 1.5
+        for i in range(duties.shape[0]):
+            out[i] = _table_thrust(duties[i], k_ref, scale, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+        return
+    si, sj = (voltage / volts[k_ref]) ** 1.5, (voltage / volts[k_far]) ** 1.5
+    vi, vj = 0.1 / si, 0.1 / sj
+    c0b = c0[k_ref] + w * (c0[k_far] - c0[k_ref])
+    for n in range(duties.shape[0]):
+        d = duties[n]
+        target = 100.0 * (dmax if dmax < d else d)
+        if d <= idle or target <= c0b:
+            out[n] = 0.0
+            continue
+        fi = _table_thrust(d, k_ref, 10.0, pwm, xs, rpoly, rdpoly, c0, idle, dmax) * si
+        fj = _table_thrust(d, k_far, 10.0, pwm, xs, rpoly, rdpoly, c0, idle, dmax) * sj
+        f = fi + w * (fj - fi)
+        for _ in range(3):
+            xi, xj = vi * f, vj * f
+            hi = hj = gi = gj = 0.0
+            for c in rpoly[k_ref]:
+                hi = hi * xi + c
+            for c in rpoly[k_far]:
+                hj = hj * xj + c
+            for c in rdpoly[k_ref]:
+                gi = gi * xi + c
+            for c in rdpoly[k_far]:
+                gj = gj * xj + c
+            f -= (hi + w * (hj - hi) - target) / (vi * gi + w * (vj * gj - vi * gi))
+        out[n] = 0.0 if f < 0.0 else f
 
 
 @njit(cache=True)
@@ -166,8 +208,8 @@ def fan_targets(duties, voltage, interpolate, factor, fan_scale, density, volts,
     nf = duties.shape[0]
     v = sorted_volts
     nv = v.shape[0]
-    if not interpolate:
-        _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax)
+    if interpolate != 1:   # 0: the flight stack's map with the nearest table, 2: blended (EscCurve.mode)
+        _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, dmax, interpolate == 2)
         for i in range(nf):
             out[i] = out[i] * factor[i]
     elif voltage <= v[0] or voltage >= v[nv - 1]:
@@ -382,7 +424,7 @@ def run_period(F, I):
                 _f2(F, I, _F_HV, hcap, ns), _i(I, _I_HIST, 2), _f(F, I, _F_SETPOINT, ns), rows[:, nf:])
     thrust = _f(F, I, _F_THRUST, nf)
     if I[_H_ARMED]:
-        fan_targets(_f(F, I, _F_DUTY, nf), sc[_S_VOLT], I[_H_INTERP] != 0, _f(F, I, _F_FACTOR, nf),
+        fan_targets(_f(F, I, _F_DUTY, nf), sc[_S_VOLT], I[_H_INTERP], _f(F, I, _F_FACTOR, nf),
                     _f(F, I, _F_FSCALE, nf), sc[_S_DENS], _f(F, I, _F_VOLTS, nt), _f(F, I, _F_SVOLTS, nt),
                     _f2(F, I, _F_PWM, nt, width), _f2(F, I, _F_XS, nt, width), _f2(F, I, _F_RP, nt, pp),
                     _f2(F, I, _F_RDP, nt, pp - 1), _f(F, I, _F_C0, nt), sc[_S_IDLE], sc[_S_DMAX], thrust)

@@ -17,15 +17,23 @@ from sim_bridge.profiles import Profile, RobotDraws, ServoPhysics, servo_physics
 class EscCurve:
     """The thrust a fan really gives for a duty: the description's bench tables (one per reference voltage,
     jsk_dragon.md 2.4) interpolated linearly in battery voltage, beyond the end tables scaled by (V/V_ref)^1.5,
-    times the fan's own thrust coefficient. The flight stack instead picks the nearest table and scales it by
-    (V_ref/V)^1.5: the two agree only at the reference voltages and for a nominal fan. `interpolate` False keeps
-    the flight stack's own map (then only the per-fan coefficient differs)."""
+    times the fan's own thrust coefficient. The lab's firmware instead picks the nearest table and scales it by
+    (V_ref/V)^1.5: the two agree only at the reference voltages (up to ~2 % apart between them). The flight
+    stack's driver with ESC_V_BLEND 1 blends the duties of the two tables around V, which comes within 0.003-0.08 %
+    of this curve. `interpolate` False keeps the flight stack's own map, `esc_map` (then only the per-fan
+    coefficient differs)."""
 
     def __init__(self, esc_map: EscThrustMap, thrust_factor: np.ndarray, interpolate: bool = True):
         self.map, self.interpolate = esc_map, bool(interpolate)
         order = np.argsort(esc_map.voltages)
         self.volts = [float(esc_map.voltages[k]) for k in order]
         self.factor = np.asarray(thrust_factor, float)
+
+    @property
+    def kernel_mode(self) -> int:
+        """period_kernel.fan_targets' `interpolate`: 1 the bench tables interpolated; else the flight stack's map,
+        0 with the nearest table, 2 blended around the voltage (EscThrustMap.voltage_blend)."""
+        return 1 if self.interpolate else (2 if self.map.voltage_blend else 0)
 
     def thrust(self, duties: list, voltage: float) -> np.ndarray:
         v = self.volts

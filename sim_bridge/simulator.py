@@ -61,6 +61,8 @@ class SimConfig:
     wind: WindConfig | None = None  # None: still air
     physics: str = "mujoco"  # mujoco (the physics of record) | jsbsim (lumped cross-check: sim_bridge/jsbsim_backend.py)
     atmosphere: AtmosphereConfig | None = None  # None: ISA sea level (the ESC tables' air)
+    # the ideal world's ESC map is the inverse of the flight stack's driver: with ESC_V_BLEND 1 (its default) or 0
+    esc_voltage_blend: bool = True
 
     def __post_init__(self):
         if not (math.isfinite(self.rate_hz) and 1.0 <= self.rate_hz <= self.model.physics_hz):
@@ -122,7 +124,7 @@ class Simulator:
         self.n_sub = int(round(self.cfg.model.physics_hz / self.cfg.rate_hz))
         self.period = self.n_sub * self.dt
         self.servos = ServoTrajectory(self.servo_delay, self.speed_limit, self.dt, self.n_sub)
-        self.thrust_map = EscThrustMap(self.desc.esc)
+        self.thrust_map = EscThrustMap(self.desc.esc, voltage_blend=self.cfg.esc_voltage_blend)
         if self.profile is not None:  # the servos' datasheet limits and bus latency, the ESC's real curve
             sm = self.servo_models
             self.max_torque = np.array([m.max_torque for m in sm])

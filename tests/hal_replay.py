@@ -38,6 +38,9 @@ def record_flight() -> dict:
     # and stage 2's joint-load-aware increment and the reaction in stage 2 (issue 12, 0 = eq 65 / in w_tr)
     registry.set("ALLOC_S2_JOINT", 0.0)
     registry.set("ATT_JOINT_FF_S2", 0)
+    # and the ESC driver's voltage blend (0 = the firmware's nearest table, which the fixture's driver used; the
+    # in-process ideal world then inverts that map, as it did)
+    registry.set("ESC_V_BLEND", 0)
     s = InProcessSitl(load_description(), registry, seed=SEED)
     commands, truth = hashlib.sha256(), hashlib.sha256()
     n = [0]

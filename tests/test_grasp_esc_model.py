@@ -14,29 +14,41 @@ from sim_bridge.realism import EscCurve
 DESC = load_description(None)
 ESC = DESC.esc
 FANS = DESC.links[0].gimbal.fans.count
-DRIVER = EscDriver(DESC)
+DRIVERS = {True: EscDriver(DESC), False: EscDriver(DESC, voltage_blend=False)}   # ESC_V_BLEND 1 / 0
 CURVE = EscCurve(thrust_map(ESC), np.ones(DESC.n_rotors * FANS), interpolate=True)
 
 
-def _simulated(thrust, voltage):
-    duty = DRIVER.duty_from_thrust(np.asarray(thrust, float), voltage, armed=True, on_ground=False)
+def _simulated(thrust, voltage, blend=True):
+    duty = DRIVERS[blend].duty_from_thrust(np.asarray(thrust, float), voltage, armed=True, on_ground=False)
     return np.asarray(CURVE.thrust(list(duty), voltage)).reshape(-1, FANS).sum(axis=1)
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.lists(st.floats(4.0, 29.0), min_size=DESC.n_rotors, max_size=DESC.n_rotors), st.floats(21.0, 26.0))
-def test_produced_thrust_equals_the_simulators_esc_curve(thrust, voltage):
-    assert np.allclose(produced_module_thrust(ESC, FANS, thrust, voltage), _simulated(thrust, voltage), atol=1e-9)
+@given(st.lists(st.floats(4.0, 29.0), min_size=DESC.n_rotors, max_size=DESC.n_rotors), st.floats(21.0, 26.0),
+       st.booleans())
+def test_produced_thrust_equals_the_simulators_esc_curve(thrust, voltage, blend):
+    assert np.allclose(produced_module_thrust(ESC, FANS, thrust, voltage, blend), _simulated(thrust, voltage, blend),
+                       atol=1e-9)
 
 
-def test_exact_at_the_reference_voltages_and_a_sawtooth_between():
+@pytest.mark.parametrize("blend", [True, False])
+def test_exact_at_the_reference_voltages(blend):
     lam = np.array([19.0, 21.4, 18.2, 25.0])
     for ref in ESC.references:          # the nearest table is the fan's own: the command is what it gets
-        assert np.allclose(produced_module_thrust(ESC, FANS, lam, ref.voltage), lam, rtol=1e-12)
-    # between two tables the nearest one's scaled curve is off by ~2 %, of opposite sign across the midpoint
-    above = produced_module_thrust(ESC, FANS, lam, 23.71) / lam
-    below = produced_module_thrust(ESC, FANS, lam, 23.69) / lam
+        assert np.allclose(produced_module_thrust(ESC, FANS, lam, ref.voltage, blend), lam, rtol=1e-12)
+
+
+def test_the_firmwares_sawtooth_and_the_blend_without_it():
+    lam = np.array([19.0, 21.4, 18.2, 25.0])
+    # the firmware's nearest table (ESC_V_BLEND 0): between two tables its scaled curve is off by ~2 %, of
+    # opposite sign across the midpoint
+    above = produced_module_thrust(ESC, FANS, lam, 23.71, False) / lam
+    below = produced_module_thrust(ESC, FANS, lam, 23.69, False) / lam
     assert np.all(above > 1.015) and np.all(below < 0.985)
+    # the blended duty: the fans give the command within 0.01 % at every voltage between the tables
+    worst = max(np.max(np.abs(produced_module_thrust(ESC, FANS, lam, v) / lam - 1.0))
+                for v in np.linspace(22.2, 25.2, 301))
+    assert worst < 1e-4
 
 
 def test_unknown_voltage_and_saturation():

@@ -118,25 +118,28 @@ def test_ideal_world_and_jsbsim_keep_the_python_path():
 
 # ------------------------------------------------------------------------------------------------ ESC
 _MAP = EscThrustMap(load_description().esc)
+_MAP_NEAREST = EscThrustMap(load_description().esc, voltage_blend=False)
 
 
 @settings(max_examples=60, deadline=None)
 @given(st.lists(st.one_of(st.floats(0.0, 1.0), st.sampled_from([0.0, 1.0, 0.05, 0.5])), min_size=1, max_size=16),
-       st.floats(14.0, 30.0), st.booleans(), st.integers(0, 2 ** 32 - 1), st.sampled_from([1.0, 0.93]))
-def test_fan_targets_are_the_esc_curve_bit_for_bit(duties, voltage, interpolate, seed, density):
+       st.floats(14.0, 30.0), st.booleans(), st.integers(0, 2 ** 32 - 1), st.sampled_from([1.0, 0.93]),
+       st.booleans())
+def test_fan_targets_are_the_esc_curve_bit_for_bit(duties, voltage, interpolate, seed, density, blend):
     """`fan_targets` against `EscCurve.thrust` x fan scale (x density) over duties from off to saturated and
-    battery voltages below, between and above the bench tables'."""
+    battery voltages below, between and above the bench tables', with the flight stack's map blended around the
+    voltage (ESC_V_BLEND 1) or not."""
     from sim_bridge.period_kernel import esc_tables, fan_targets
     rng = np.random.default_rng(seed)
     n = len(duties)
     factor, scale = rng.normal(1.0, 0.03, n), np.where(rng.random(n) < 0.2, 0.5, 1.0)
-    curve = EscCurve(_MAP, factor, interpolate=interpolate)
+    curve = EscCurve(_MAP if blend else _MAP_NEAREST, factor, interpolate=interpolate)
     want = np.multiply(curve.thrust(list(duties), voltage), scale)
     if density != 1.0:
         want = want * density
     volts, pwm, xs, rpoly, rdpoly, c0 = esc_tables(_MAP)
     out = np.empty(n)
-    fan_targets(np.array(duties), voltage, interpolate, factor, scale, density, volts, np.array(curve.volts), pwm,
+    fan_targets(np.array(duties), voltage, curve.kernel_mode, factor, scale, density, volts, np.array(curve.volts), pwm,
                 xs, rpoly, rdpoly, c0, float(_MAP.esc.duty_idle), float(_MAP.esc.duty_max), out)
     assert np.array_equal(out, want)
 

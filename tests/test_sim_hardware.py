@@ -4,19 +4,36 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from params.robot_description import load_description
-from sim_bridge.hardware import BatteryModel, ServoScales, duty_to_thrust, nearest_reference, thrust_to_duty
+from sim_bridge.hardware import (
+    BatteryModel,
+    EscThrustMap,
+    ServoScales,
+    duty_to_thrust,
+    nearest_reference,
+    thrust_to_duty,
+)
 
 DESC = load_description()
 ESC = DESC.esc
+NEAREST = EscThrustMap(ESC, voltage_blend=False)
 
 
-def oracle_duty(thrust_per_fan, voltage):
-    """The description's forward map written independently (jsk_dragon.md 2.4, YAML esc: comment):
-    nearest reference, F_e = (V_ref/V)^1.5 F, x = 0.1 F_e, pwm% = sum c_j x^j, duty = pwm%/100 clamped."""
+def oracle_duty(thrust_per_fan, voltage, blend=True):
+    """The description's forward map written independently (jsk_dragon.md 2.4, YAML esc: comment): per
+    reference F_e = (V_ref/V)^1.5 F, x = 0.1 F_e, pwm% = sum c_j x^j; the nearest reference's pwm%, blended
+    (ESC_V_BLEND 1) linearly in V with that of the closest reference on V's other side, then duty = pwm%/100
+    clamped."""
+    def pwm(ref):
+        x = 0.1 * (ref.voltage / voltage) ** 1.5 * np.asarray(thrust_per_fan, dtype=float)
+        return np.polynomial.polynomial.polyval(x, ref.poly)
     ref = sorted(ESC.references, key=lambda r: (abs(r.voltage - voltage), ESC.references.index(r)))[0]
-    x = 0.1 * (ref.voltage / voltage) ** 1.5 * np.asarray(thrust_per_fan, dtype=float)
-    pwm = np.polynomial.polynomial.polyval(x, ref.poly)
-    return np.clip(pwm / 100.0, ESC.duty_min, ESC.duty_max)
+    side = [r for r in ESC.references if (r.voltage - ref.voltage) * (voltage - ref.voltage) > 0]
+    p = pwm(ref)
+    if blend and side:
+        other = min(side, key=lambda r: abs(r.voltage - ref.voltage))
+        w = abs(voltage - ref.voltage) / abs(other.voltage - ref.voltage)
+        p = (1.0 - w) * p + w * pwm(other)
+    return np.clip(p / 100.0, ESC.duty_min, ESC.duty_max)
 
 
 @pytest.mark.parametrize("ref", ESC.references, ids=lambda r: f"{r.voltage}V")
@@ -35,15 +52,22 @@ def test_thrust_duty_thrust_round_trip_any_voltage(voltage, thrust):
     duty = float(oracle_duty(thrust, voltage))
     if ESC.duty_min < duty < ESC.duty_max:  # inside the clamp the map is invertible
         assert float(duty_to_thrust(duty, voltage, ESC)) == pytest.approx(thrust, rel=1e-9, abs=1e-9)
+        # and the firmware's nearest table alone (ESC_V_BLEND 0)
+        duty0 = float(oracle_duty(thrust, voltage, blend=False))
+        if ESC.duty_min < duty0 < ESC.duty_max:
+            assert NEAREST.thrust([duty0], voltage)[0] == pytest.approx(thrust, rel=1e-9, abs=1e-9)
     np.testing.assert_allclose(thrust_to_duty(thrust, voltage, ESC), duty, atol=1e-12)
 
 
 def test_voltage_compensation_direction():
-    """Same duty on a sagging battery gives less thrust: F = F_e (V/V_ref)^1.5 within one reference."""
+    """Same duty on a sagging battery gives less thrust: F = F_e (V/V_ref)^1.5 within one reference (the nearest
+    table alone); blended, the thrust still falls with the voltage."""
     ref = nearest_reference(ESC, 24.2)
-    hi, lo = duty_to_thrust(0.75, 24.4, ESC), duty_to_thrust(0.75, 24.0, ESC)
+    hi, lo = NEAREST.thrust([0.75], 24.4)[0], NEAREST.thrust([0.75], 24.0)[0]
     assert nearest_reference(ESC, 24.4) is ref and nearest_reference(ESC, 24.0) is ref
     assert float(hi / lo) == pytest.approx((24.4 / 24.0) ** 1.5, rel=1e-12)
+    volts = np.linspace(21.0, 26.0, 501)
+    assert np.all(np.diff([float(duty_to_thrust(0.75, v, ESC)) for v in volts]) > 0)
 
 
 def test_stopped_and_saturated_fans():

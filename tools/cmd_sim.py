@@ -45,6 +45,9 @@ def register(sub) -> None:
     p.add_argument("--duration", type=float, default=None, help="stop after S simulated seconds")
     p.add_argument("--timeout", type=float, default=30.0, help="lockstep: give up after S s without a command")
     p.add_argument("--initial-pose", default="normal", help="named pose of the joints at start (default normal)")
+    p.add_argument("--esc-nearest", action="store_true",
+                   help="the flight stack's ESC map that the ideal world inverts (and a profile's esc_curve 0) is the "
+                        "nearest reference table alone, as with ESC_V_BLEND 0 (default: blended, ESC_V_BLEND 1)")
     p.add_argument("--object-pos", default=None, metavar="X,Y,Z", help="plate centre / held object position, ENU m")
     f = p.add_argument_group("faults")
     f.add_argument("--mocap-latency", type=float, default=0.0, help="motion-capture latency, s")
@@ -133,7 +136,8 @@ def build_simulator(args):
                         thrust_noise=thrust_noise, initial_pose=args.initial_pose, lockstep=args.lockstep,
                         rotor_loss=_parse_rotor_loss(args.rotor_loss), stuck_servos=tuple(args.servo_stuck),
                         noise_scale=args.noise_scale, profile=profile, wind=wind,
-                        physics=getattr(args, "physics", "mujoco"), atmosphere=atmosphere)
+                        physics=getattr(args, "physics", "mujoco"), atmosphere=atmosphere,
+                        esc_voltage_blend=not getattr(args, "esc_nearest", False))
         n_servos = desc.n_joints + 2 * desc.n_links
         events = tuple(parse_event(e, desc.n_rotors, n_servos, args.scene) for e in args.event)
         return Simulator(desc, args.scene, cfg, seed=args.seed, events=events)

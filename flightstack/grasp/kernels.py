@@ -65,19 +65,23 @@ def table_fan_thrust(c, n, max_thrust, duty, x0):
 
 
 @njit(cache=True)
-def produced_thrust(thrust, fans, polys, n_coef, max_thrust, near, vf, pair_ref, pair_w, n_pairs, duty_min, duty_max,
-                    out):
+def produced_thrust(thrust, fans, polys, n_coef, max_thrust, near, vf, far, vf_far, w_far, pair_ref, pair_w, n_pairs,
+                    duty_min, duty_max, out):
     """esc_model.produced_module_thrust for a known voltage, into out: per module the driver's clipped F_e and duty
-    from the nearest table `near` (scaled by vf = (V_near / V)^1.5), then the thrust of the n_pairs tables
-    pair_ref weighted by pair_w at that duty (linear in voltage; one table scaled beyond the end ones)."""
+    from the nearest table `near` (scaled by vf = (V_near / V)^1.5), blended by w_far with table `far`'s (scaled by
+    vf_far; hal.esc.blend_references), then the thrust of the n_pairs tables pair_ref weighted by pair_w at that
+    duty (linear in voltage; one table scaled beyond the end ones)."""
     for m in range(thrust.shape[0]):
         f_e = _py_min(_py_max(thrust[m] * vf / fans, 0.0), max_thrust[near])
         raw = 0.01 * _poly(polys[near], n_coef[near], 0.1 * f_e)
+        if w_far != 0.0:
+            f_far = _py_min(_py_max(thrust[m] * vf_far / fans, 0.0), max_thrust[far])
+            raw = raw + w_far * (0.01 * _poly(polys[far], n_coef[far], 0.1 * f_far) - raw)
         duty = _py_min(_py_max(raw, duty_min), duty_max)
         total = 0.0
         for p in range(n_pairs):
             r = pair_ref[p]
-            if r == near and duty == raw:
+            if r == near and duty == raw and w_far == 0.0:
                 fan = f_e
             else:
                 fan = table_fan_thrust(polys[r], n_coef[r], max_thrust[r], duty, 0.1 * f_e)
@@ -137,13 +141,13 @@ def observer_step(first, dt, mass, I_om, v, om, Rf_last, Rf_new, wrench_new, wei
 
 
 @njit(cache=True)
-def observer_inputs(thrust, use_esc, fans, polys, n_coef, max_thrust, near, vf, pair_ref, pair_w, n_pairs, duty_min,
-                    duty_max, produced, lam, lag, lam_first, v_in, v_obs, om_in, om_obs, a_lp, lp_pass, Q, wrench):
+def observer_inputs(thrust, use_esc, fans, polys, n_coef, max_thrust, near, vf, far, vf_far, w_far, pair_ref, pair_w,
+                    n_pairs, duty_min, duty_max, produced, lam, lag, lam_first, v_in, v_obs, om_in, om_obs, a_lp, lp_pass, Q, wrench):
     """One tick of the observer's inputs in one call: produced_thrust (use_esc; else the command itself), then
     lag_and_filter, then wrench = Q lambda (model.wrench: numpy's product, Q C-contiguous)."""
     if use_esc:
-        produced_thrust(thrust, fans, polys, n_coef, max_thrust, near, vf, pair_ref, pair_w, n_pairs, duty_min,
-                        duty_max, produced)
+        produced_thrust(thrust, fans, polys, n_coef, max_thrust, near, vf, far, vf_far, w_far, pair_ref, pair_w,
+                        n_pairs, duty_min, duty_max, produced)
     else:
         for i in range(thrust.shape[0]):
             produced[i] = thrust[i]

@@ -33,6 +33,7 @@ GROUPS: dict[str, str] = {
     "TELEM": "Telemetry streams to the ground station",
     "SYSID": "Ground station identity: who may command the vehicle (ArduPilot's SYSID_MYGCS / SYSID_ENFORCE)",
     "LINK": "GCS link security: MAVLink 2 signing",
+    "ESC": "ESC driver: module thrust to duty (hal/esc.py, the lab's pwmConversion)",
 }
 
 _PID_NOTE = "(lab range P [0, 50], I [0, 20], D [0, 50])"
@@ -416,4 +417,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "angular velocity the root estimator gives the controller (the roll and pitch D terms). 0 = unfiltered, as "
       "the lab's stack keeps them (in SITL 30 Hz raised the 30-50 Hz gyro band: docs/gyro_bands.md sec. 9). Read "
       "when the flight stack starts.", True),
+    # ---- lead: the ESC map's battery-voltage compensation without the firmware's table switch
+    P("ESC_V_BLEND", 1, 0, 1, "", "1 = the ESC driver blends, linearly in battery voltage, the duty of the reference "
+      "table nearest the voltage with that of the table on the voltage's other side (hal/esc.py "
+      "blend_references; at a reference voltage the table alone). 0 = the nearest table alone, as the lab's spinal "
+      "firmware does (jsk_dragon.md 2.4): its duty jumps where the voltage crosses the midpoint of two reference "
+      "voltages (24.7 V: ~2 % of the thrust, a 5.5 cm sag in a SITL hover). Read when the flight stack starts.",
+      True, "int"),
 )

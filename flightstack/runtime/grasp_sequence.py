@@ -110,7 +110,8 @@ class GraspSequence:
         self._now = 0.0
         self._voltage: float | None = None      # battery voltage of this tick (the ESC model of the observer)
         self._fans = desc.links[0].gimbal.fans.count
-        self._esc_model = ProducedThrust(desc.esc, self._fans)   # the ESC model of the observer, compiled
+        # the ESC model of the observer, compiled: the driver's map (ESC_V_BLEND, read at start as the driver does)
+        self._esc_model = ProducedThrust(desc.esc, self._fans, bool(registry.get("ESC_V_BLEND")))
         self._produced: np.ndarray | None = None
         self._wrench_cmd: np.ndarray | None = None   # Q lambda of this tick (the observer's rotor wrench)
         self._lp_key: tuple | None = None       # (dt, cutoff) of the velocity low-pass coefficient _lp_a

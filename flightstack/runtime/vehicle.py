@@ -40,6 +40,7 @@ from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
 from flightstack.link.tlog import TlogWriter
 from flightstack.link.transport import open_transport
 from flightstack.parameters import ParameterRegistry
+from hal.esc import EscDriver
 from hal.interface import ActuatorSetpoint, Hal
 from hal.types import SensorFrame
 from params.robot_description import RobotDescription
@@ -92,6 +93,9 @@ class Vehicle:
         self.desc, self.registry, self.hal, self.cfg = desc, registry, hal, config
         self.log = log or (lambda text: None)
         registry.mark_booted()
+        esc = getattr(hal, "esc", None)
+        if isinstance(esc, EscDriver):   # the HAL's ESC driver (SITL, hardware) follows ESC_V_BLEND, read at start
+            esc.voltage_blend = bool(registry.get("ESC_V_BLEND"))
         self.rate_hz = float(registry.get("LOOP_RATE_HZ"))
         self.period = 1.0 / self.rate_hz
         self.estimator = RootStateEstimator(desc, mocap_latency=float(registry.get("EST_MOCAP_DELAY")),

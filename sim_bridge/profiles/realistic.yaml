@@ -33,7 +33,7 @@ rotor:
     source: "2100 Kv EDF motor (jsk_dragon.md 5.2, #497) at 22.8 V (paper section 5.1, LiHV pack) and 0.8 of no-load speed under load (assumed): 38300 rpm"
   esc_curve:
     value: 1.0
-    source: "1 (0 = off) = the ESC's thrust follows the description's bench tables interpolated in battery voltage, not the flight stack's nearest-table (V_ref/V)^1.5 fit (jsk_dragon.md 2.4)"
+    source: "1 (0 = off) = the ESC's thrust follows the description's bench tables interpolated in battery voltage, not the firmware's nearest-table (V_ref/V)^1.5 fit (jsk_dragon.md 2.4; up to ~2 % apart between the tables; the flight stack's default ESC_V_BLEND 1 blend of the tables' duties comes within 0.08 %)"
   force_noise_n:
     value: 0.1
     source: "jsk_dragon.md 1.7: Simulation.yaml rotor_force_noise 0.1 N"

@@ -9,6 +9,7 @@ call the commander directly (the link's CommandHandler) and read the vehicle's s
 from __future__ import annotations
 
 import socket
+from dataclasses import replace
 
 from flightstack.runtime.vehicle import Vehicle, VehicleConfig
 from hal.sitl import SitlTransport
@@ -27,6 +28,8 @@ class InProcessSitl:
                  gcs_urls=None, warm_up: bool = True, sim_desc=None):
         rate = float(registry.get("LOOP_RATE_HZ"))
         cfg = sim_config or SimConfig(rate_hz=rate)
+        # the ideal world inverts the flight stack's ESC map as its driver will compute it (ESC_V_BLEND)
+        cfg = replace(cfg, esc_voltage_blend=bool(registry.get("ESC_V_BLEND")))
         self.sim = Simulator(sim_desc if sim_desc is not None else desc, scene, cfg, seed=seed)
         for setting in board_sets(cfg.profile):  # the simulated board's, as dragon sitl (unless the caller chose)
             name, value = setting.split("=")

@@ -382,6 +382,8 @@ def run_scenario(opt: SitlOptions) -> dict:
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
+        # the world's copy of the flight stack's ESC map follows its driver (hal/esc.py, ESC_V_BLEND)
+        bridge += [] if int(registry.get("ESC_V_BLEND")) else ["--esc-nearest"]
         bridge += list(scenario.bridge_args)
         if opt.hal == "hardware":
             from . import hil
