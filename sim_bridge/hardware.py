@@ -185,12 +185,12 @@ def duty_to_thrust(duty, voltage: float, esc: Esc) -> np.ndarray:
     return np.array(thrust_map(esc).thrust(arr.ravel().tolist(), voltage)).reshape(arr.shape)
 
 
-def thrust_to_duty(thrust, voltage: float, esc: Esc) -> np.ndarray:
-    """Forward map (what the flight stack's ESC driver computes, ESC_V_BLEND 1), per fan: used by the bridge's
-    benchmark and tools to produce realistic duties. Per reference k, duty_k = clamp(sum_j c_j (0.1 (V_k/V)^1.5
-    F)^j / 100; the duty is the nearest reference's blended with the other's around V (EscThrustMap.blend) as
-    duty_i + w (duty_j - duty_i), then clamped to [duty_min, duty_max]."""
-    i, j, w = thrust_map(esc).blend(voltage)
+def thrust_to_duty(thrust, voltage: float, esc: Esc, voltage_blend: bool = True) -> np.ndarray:
+    """Forward map (what the flight stack's ESC driver computes, with ESC_V_BLEND = voltage_blend), per fan: used
+    by the bridge's benchmark and tools to produce realistic duties. Per reference k, duty_k = sum_j c_j (0.1
+    (V_k/V)^1.5 F)^j / 100; the duty is the nearest reference's, blended with the other's around V
+    (EscThrustMap.blend) as duty_i + w (duty_j - duty_i), then clamped to [duty_min, duty_max]."""
+    i, j, w = thrust_map(esc).blend(voltage) if voltage_blend else (thrust_map(esc).nearest(voltage), 0, 0.0)
 
     def duty(k):
         ref = esc.references[k]

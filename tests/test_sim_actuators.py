@@ -5,9 +5,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from params.robot_description import load_description
-from sim_bridge.hardware import EscThrustMap, duty_to_thrust
+from sim_bridge.hardware import EscThrustMap, duty_to_thrust, thrust_to_duty
 from sim_bridge.servos import ServoTrajectory
 
 ESC = load_description().esc
@@ -39,18 +40,66 @@ def reference_thrust(duty, voltage):
     return np.where((d <= ESC.duty_idle) | (target <= poly[0]), 0.0, thrust)
 
 
+def _horner(x, c):  # from the highest coefficient, starting from 0 (the same rounding order)
+    acc = np.zeros_like(x)
+    for cj in c[::-1]:
+        acc = acc * x + cj
+    return acc
+
+
+def reference_blended_thrust(duty, voltage):
+    """The inverse of the driver's blended duty (ESC_V_BLEND 1), vectorised: the nearest reference i and the closest
+    one j on the voltage's other side, w = |V - V_i| / |V_j - V_i|; each table's own inverse (reference_thrust at
+    its voltage) scaled to V, blended as the guess, then three Newton steps on (1 - w) p_i(0.1 v_i F) + w p_j(0.1 v_j
+    F) = 100 duty, v_k = (V_k / V)^1.5; 0 N at or below idle or below the blended zero-thrust value."""
+    refs = ESC.references
+    i = min(range(len(refs)), key=lambda k: abs(refs[k].voltage - voltage))
+    vi = refs[i].voltage
+    side = [k for k in range(len(refs)) if (refs[k].voltage - vi) * (voltage - vi) > 0]
+    if not side:
+        return reference_thrust(duty, voltage)
+    j = min(side, key=lambda k: abs(refs[k].voltage - vi))
+    w = abs(voltage - vi) / abs(refs[j].voltage - vi)
+    si, sj = (voltage / vi) ** 1.5, (voltage / refs[j].voltage) ** 1.5
+    ci, cj = np.asarray(refs[i].poly, dtype=float), np.asarray(refs[j].poly, dtype=float)
+    di, dj = ci[1:] * np.arange(1, len(ci)), cj[1:] * np.arange(1, len(cj))
+    d = np.asarray(duty, dtype=float)
+    target = 100.0 * np.minimum(d, ESC.duty_max)
+    fi, fj = reference_thrust(d, vi) * si, reference_thrust(d, refs[j].voltage) * sj
+    f = fi + w * (fj - fi)
+    ki, kj = 0.1 / si, 0.1 / sj
+    for _ in range(3):
+        hi, hj = _horner(ki * f, ci), _horner(kj * f, cj)
+        gi, gj = _horner(ki * f, di), _horner(kj * f, dj)
+        f = f - (hi + w * (hj - hi) - target) / (ki * gi + w * (kj * gj - ki * gi))
+    c0 = ci[0] + w * (cj[0] - ci[0])
+    return np.where((d <= ESC.duty_idle) | (target <= c0), 0.0, np.maximum(f, 0.0))
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_esc_inversion_matches_the_vectorised_reference_bit_for_bit(seed):
     rng = np.random.default_rng(seed)
-    m = EscThrustMap(ESC)
+    nearest, blended = EscThrustMap(ESC, voltage_blend=False), EscThrustMap(ESC)
     for _ in range(50):
         duty = rng.uniform(0.4, 1.0, 8)
         duty[1::2] = np.where(rng.random(4) < 0.7, duty[::2], duty[1::2])  # pairs of equal duties, as flown
         duty[rng.random(8) < 0.1] = ESC.duty_idle
         voltage = float(rng.uniform(20.0, 26.5))
         expected = reference_thrust(duty, voltage)
-        assert m.thrust(duty.tolist(), voltage) == expected.tolist()
+        assert nearest.thrust(duty.tolist(), voltage) == expected.tolist()
+        expected = reference_blended_thrust(duty, voltage)
+        assert blended.thrust(duty.tolist(), voltage) == expected.tolist()
         assert np.array_equal(duty_to_thrust(duty, voltage, ESC), expected)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.floats(21.0, 26.0), st.lists(st.floats(3.0, 15.0), min_size=1, max_size=8))
+def test_the_blended_inverse_round_trips_the_driver(voltage, fan_thrust):
+    """duty_to_thrust inverts the driver's blended duty (thrust_to_duty) wherever the duty is inside its clamp."""
+    duty = thrust_to_duty(np.array(fan_thrust), voltage, ESC)
+    back = duty_to_thrust(duty, voltage, ESC)
+    inside = (duty > ESC.duty_min) & (duty < ESC.duty_max)
+    assert np.allclose(back[inside], np.array(fan_thrust)[inside], rtol=1e-12, atol=1e-12)
 
 
 def reference_servo_period(history, delay, speed, dt, n_sub, t0, setpoint, enabled, angles):

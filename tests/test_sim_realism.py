@@ -55,7 +55,7 @@ def frames_digest(sim, n=60) -> str:
     q = sim.backend.servo_angles()
     h.update(enc.encode(sim.last_frame))
     for k in range(n):
-        duty = thrust_to_duty(np.full(sim.n_fans, 9.0 + 0.02 * k), 22.8, sim.desc.esc)
+        duty = thrust_to_duty(np.full(sim.n_fans, 9.0 + 0.02 * k), 22.8, sim.desc.esc, sim.thrust_map.voltage_blend)
         f = sim.step(sim.command_from_physical(duty, q + 0.01 * np.sin(0.1 * k)))
         h.update(enc.encode(f))
         h.update(np.asarray(f.servo.velocity, dtype=float).tobytes())
@@ -71,6 +71,8 @@ def old_description():
 def test_ideal_profile_is_bit_identical_to_the_bridge_before_profiles(case):
     ref = json.loads(FIXTURE.read_text())[case]
     cfg = SimConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in ref["config"].items()})
+    # the bridge then inverted the firmware's nearest-table ESC map (ESC_V_BLEND 0; the blend came later)
+    cfg = replace(cfg, esc_voltage_blend=False)
     if ref["scene"] in ("box", "cylinder"):  # the grasp scenes' contact solver settings came later (issue 13)
         cfg = replace(cfg, scene=replace(cfg.scene, grasp_elliptic_cone=False))
     sim = Simulator(old_description(), ref["scene"], cfg, seed=ref["seed"])
@@ -84,7 +86,8 @@ def test_cli_profile_ideal_builds_the_same_world(tmp_path):
     raw["gimbal_servo"].update(OLD_GIMBAL)
     robot = tmp_path / "old.yaml"
     robot.write_text(yaml.safe_dump(raw))
-    args = build_parser().parse_args(["sim", "--profile", "ideal", "--lockstep", "--robot", str(robot), "--seed", "0"])
+    args = build_parser().parse_args(["sim", "--profile", "ideal", "--lockstep", "--robot", str(robot), "--seed", "0",
+                                      "--esc-nearest"])
     ref = json.loads(FIXTURE.read_text())["empty_seed0"]
     assert frames_digest(build_simulator(args)) == ref["sha256"]
 
@@ -206,10 +209,13 @@ def test_esc_curve_matches_the_bench_tables_at_their_voltages_and_interpolates_b
     w = (v - v0) / (v1 - v0)
     expect = (1 - w) * duty_to_thrust(duties, v0, esc) + w * duty_to_thrust(duties, v1, esc)
     assert np.allclose(curve.thrust(duties, v), expect)
-    # ... which is not what the flight stack's calibration (nearest table, (V_ref/V)^1.5) assumes
+    # ... which is not what the firmware's calibration (nearest table, (V_ref/V)^1.5) assumes; the flight stack's
+    # blend of the two tables' duties (ESC_V_BLEND 1) comes within 0.1 %
     target = np.array([8.0, 8.0, 8.0])
-    real = curve.thrust(thrust_to_duty(target, v, esc).tolist(), v)
+    real = curve.thrust(thrust_to_duty(target, v, esc, voltage_blend=False).tolist(), v)
     assert np.all(np.abs(real - target) > 0.01)
+    real = curve.thrust(thrust_to_duty(target, v, esc).tolist(), v)
+    assert np.all(np.abs(real - target) < 0.001 * target)
     spread = EscCurve(EscThrustMap(esc), np.array([0.97, 1.0, 1.03]))
     assert np.allclose(spread.thrust(duties, v), expect * [0.97, 1.0, 1.03])
     nominal = EscCurve(EscThrustMap(esc), np.array([0.97, 1.0, 1.03]), interpolate=False)  # esc_curve: 0
