@@ -500,6 +500,8 @@ class Simulator:
             out["physics_ignores"] = self.backend.limitations()
         if self.cfg.atmosphere is not None:
             out["atmosphere"] = self.cfg.atmosphere.summary()
+        if not self.cfg.esc_voltage_blend:   # non-default: the flight stack's ESC map inverted is the nearest table's
+            out["esc_map"] = "nearest"
         if self.profile is not None:
             out["profile_origin"] = self.profile.origin
             out["draws"] = self.draws.summary()

@@ -79,6 +79,16 @@ def test_hover_with_the_robot_20_percent_heavier_announces_the_stalled_climb():
 
 
 @pytest.mark.sitl
+def test_the_firmwares_esc_map_reaches_the_ideal_world():
+    # ESC_V_BLEND 0: the flight stack's driver uses the nearest table alone, and the ideal world must invert that
+    # map (dragon sim --esc-nearest), else it is no longer the controller's model exactly
+    r = run_scenario(SitlOptions(scenario="hover", duration=2.0, seed=0, profile="ideal", sets=["ESC_V_BLEND=0"]))
+    _flown(r, ["hover"])
+    assert r["passed"], r["criteria"]
+    assert r["bridge_world"]["esc_map"] == "nearest"
+
+
+@pytest.mark.sitl
 def test_hover_with_a_3_cm_cog_offset(cog3):
     r = run_scenario(SitlOptions(scenario="hover", duration=5.0, seed=3, profile="ideal", sim_robot=cog3))
     _flown(r, ["hover"])

@@ -383,12 +383,13 @@ def run_scenario(opt: SitlOptions) -> dict:
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
         # the world's copy of the flight stack's ESC map follows its driver (hal/esc.py, ESC_V_BLEND)
-        bridge += [] if int(registry.get("ESC_V_BLEND")) else ["--esc-nearest"]
+        esc_map = [] if int(registry.get("ESC_V_BLEND")) else ["--esc-nearest"]
+        bridge += esc_map
         bridge += list(scenario.bridge_args)
         if opt.hal == "hardware":
             from . import hil
             mocap_port = hil.free_udp_port()
-            children.start("bridge", hil.bridge_argv(world_argv(opt), opt.seed, rate, physics_hz,
+            children.start("bridge", hil.bridge_argv(world_argv(opt) + esc_map, opt.seed, rate, physics_hz,
                                                      duration + SIM_MARGIN_S, mocap_port) + list(scenario.bridge_args))
             fly = hil.fly_argv(*children.wait_for("bridge", hil.devices, 60.0))
         else:
