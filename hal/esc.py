@@ -48,6 +48,15 @@ def blend_references(esc: Esc, voltage: float) -> tuple[int, int, float]:
     return (i, i, 0.0) if j == i else (i, j, abs(voltage - vi) / gap)
 
 
+def driver_references(esc: Esc, voltage: float, voltage_blend: bool = True) -> tuple[int, int, float]:
+    """The driver's (i, j, w) at `voltage`: `blend_references`, or with voltage_blend off (ESC_V_BLEND 0) the
+    nearest reference alone, (i, i, 0.0)."""
+    if voltage_blend:
+        return blend_references(esc, voltage)
+    i = nearest_reference(esc, voltage)
+    return i, i, 0.0
+
+
 def voltage_factor(reference_voltage: float, voltage: float) -> float:
     """v = (V_ref / V)^1.5 (polynomial conversion mode): a weaker battery needs more duty per newton."""
     return (reference_voltage / voltage) ** 1.5
@@ -98,11 +107,7 @@ class EscDriver:
             raise ValueError(f"EscDriver: battery voltage {voltage!r} is invalid; allowed: a positive finite "
                              f"number of volts, or None when unknown")
         v = float(voltage)
-        if self.voltage_blend:
-            i, j, w = blend_references(self.esc, v)
-        else:
-            i = j = nearest_reference(self.esc, v)
-            w = 0.0
+        i, j, w = driver_references(self.esc, v, self.voltage_blend)
         refs = self.esc.references
         result = i, voltage_factor(refs[i].voltage, v), j, voltage_factor(refs[j].voltage, v), w
         self._last_voltage, self._last_blend, self._last_blend_on = voltage, result, self.voltage_blend

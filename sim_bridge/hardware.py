@@ -29,6 +29,45 @@ def _pwm_percent(x, poly):
     return acc
 
 
+def blend_indices(volts, voltage: float, blend: bool) -> tuple[int, int, float]:
+    """(i, j, w) of the flight stack's ESC driver at `voltage` (hal.esc.blend_references, the same rule, over the
+    reference voltages `volts` in description order): i the nearest (ties -> first), j the closest reference on the
+    voltage's other side of V_i, w = |V - V_i| / |V_j - V_i|; (i, i, 0.0) unblended, at a reference voltage or beyond
+    the end ones. Plain arithmetic: period_kernel compiles this same function."""
+    i, best = 0, abs(volts[0] - voltage)
+    for k in range(1, len(volts)):
+        err = abs(volts[k] - voltage)
+        if err < best:
+            i, best = k, err
+    vi = volts[i]
+    j, gap = i, math.inf
+    if blend:
+        for k in range(len(volts)):
+            d = volts[k] - vi
+            if d * (voltage - vi) > 0.0 and abs(d) < gap:
+                j, gap = k, abs(d)
+    return (i, i, 0.0) if j == i else (i, j, abs(voltage - vi) / gap)
+
+
+def blended_newton(f, target, w, vi, vj, rpi, rpj, rdpi, rdpj):
+    """Three Newton steps in the fan thrust F on (1 - w) p_i(v_i F) + w p_j(v_j F) = target (pwm %), from f; rp* the
+    polynomials and rd* their derivatives in Horner order (leading zeros change no bit). Plain arithmetic:
+    period_kernel compiles this same function."""
+    for _ in range(3):
+        xi, xj = vi * f, vj * f
+        hi = hj = gi = gj = 0.0
+        for c in rpi:
+            hi = hi * xi + c
+        for c in rpj:
+            hj = hj * xj + c
+        for c in rdpi:
+            gi = gi * xi + c
+        for c in rdpj:
+            gj = gj * xj + c
+        f -= (hi + w * (hj - hi) - target) / (vi * gi + w * (vj * gj - vi * gi))
+    return f
+
+
 _INVERSE_TABLES: dict = {}
 
 
@@ -73,17 +112,9 @@ class EscThrustMap:
         return best
 
     def blend(self, voltage: float) -> tuple[int, int, float]:
-        """(i, j, w) of the flight stack's driver at this voltage (hal.esc.blend_references, the same rule; the
-        nearest alone, w = 0, when voltage_blend is off)."""
-        i = self.nearest(voltage)
-        vi = self.voltages[i]
-        j, gap = i, math.inf
-        if self.voltage_blend:
-            for k, vk in enumerate(self.voltages):
-                d = vk - vi
-                if d * (voltage - vi) > 0.0 and abs(d) < gap:
-                    j, gap = k, abs(d)
-        return (i, i, 0.0) if j == i else (i, j, abs(voltage - vi) / gap)
+        """(i, j, w) of the flight stack's driver at this voltage (`blend_indices`; the nearest alone, w = 0, when
+        voltage_blend is off)."""
+        return blend_indices(self.voltages, voltage, self.voltage_blend)
 
     def thrust(self, duties: list, voltage: float) -> list:
         """Thrust per fan [N] for a list of duties at battery voltage `voltage` (see `duty_to_thrust`)."""
@@ -144,19 +175,7 @@ class EscThrustMap:
                 out.append(0.0)
                 continue
             fi, fj = fi * si, fj * sj      # each table's inverse at V (the tables' thrusts were at their V_k)
-            f = fi + w * (fj - fi)
-            for _ in range(3):
-                xi, xj = vi * f, vj * f
-                hi = hj = gi = gj = 0.0
-                for c in rpi:
-                    hi = hi * xi + c
-                for c in rpj:
-                    hj = hj * xj + c
-                for c in rdpi:
-                    gi = gi * xi + c
-                for c in rdpj:
-                    gj = gj * xj + c
-                f -= (hi + w * (hj - hi) - target) / (vi * gi + w * (vj * gj - vi * gi))
+            f = blended_newton(fi + w * (fj - fi), target, w, vi, vj, rpi, rpj, rdpi, rdpj)
             out.append(0.0 if f < 0.0 else f)
         return out
 
@@ -190,7 +209,7 @@ def thrust_to_duty(thrust, voltage: float, esc: Esc, voltage_blend: bool = True)
     by the bridge's benchmark and tools to produce realistic duties. Per reference k, duty_k = sum_j c_j (0.1
     (V_k/V)^1.5 F)^j / 100; the duty is the nearest reference's, blended with the other's around V
     (EscThrustMap.blend) as duty_i + w (duty_j - duty_i), then clamped to [duty_min, duty_max]."""
-    i, j, w = thrust_map(esc).blend(voltage) if voltage_blend else (thrust_map(esc).nearest(voltage), 0, 0.0)
+    i, j, w = blend_indices(thrust_map(esc).voltages, voltage, voltage_blend)
 
     def duty(k):
         ref = esc.references[k]

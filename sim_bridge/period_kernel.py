@@ -41,6 +41,8 @@ from numba import carray, njit, types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from sim_bridge.hardware import blend_indices, blended_newton
+
 _MJ_FNS = []
 # MuJoCo functions the kernel calls, each `void f(const mjModel*, mjData*)`: the step, then what
 # `MujocoBackend.cog` refreshes after it for the ground truth
@@ -140,28 +142,9 @@ def _table_thrust(duty, k_ref, scale, pwm, xs, rpoly, rdpoly, c0, idle, dmax):
     return scale * (0.0 if x < 0.0 else x)
 
 
-@njit(cache=True)
-def _nearest(volts, voltage):
-    best, best_err = 0, abs(volts[0] - voltage)
-    for k in range(1, volts.shape[0]):
-        err = abs(volts[k] - voltage)
-        if err < best_err:
-            best, best_err = k, err
-    return best
-
-
-@njit(cache=True)
-def _blend(volts, voltage, blend):
-    """`EscThrustMap.blend`: (nearest, the other reference around the voltage, its weight); (i, i, 0) unblended."""
-    i = _nearest(volts, voltage)
-    vi = volts[i]
-    j, gap = i, np.inf
-    if blend:
-        for k in range(volts.shape[0]):
-            d = volts[k] - vi
-            if d * (voltage - vi) > 0.0 and abs(d) < gap:
-                j, gap = k, abs(d)
-    return (i, i, 0.0) if j == i else (i, j, abs(voltage - vi) / gap)
+# the flight stack's table choice and the blended inverse's Newton steps: hardware.py's plain functions, compiled
+_blend = njit(cache=True)(blend_indices)
+_blended_newton = njit(cache=True)(blended_newton)
 
 
 @njit(cache=True)
@@ -185,19 +168,8 @@ def _map_thrust(duties, voltage, out, volts, pwm, xs, rpoly, rdpoly, c0, idle, d
             continue
         fi = _table_thrust(d, k_ref, 10.0, pwm, xs, rpoly, rdpoly, c0, idle, dmax) * si
         fj = _table_thrust(d, k_far, 10.0, pwm, xs, rpoly, rdpoly, c0, idle, dmax) * sj
-        f = fi + w * (fj - fi)
-        for _ in range(3):
-            xi, xj = vi * f, vj * f
-            hi = hj = gi = gj = 0.0
-            for c in rpoly[k_ref]:
-                hi = hi * xi + c
-            for c in rpoly[k_far]:
-                hj = hj * xj + c
-            for c in rdpoly[k_ref]:
-                gi = gi * xi + c
-            for c in rdpoly[k_far]:
-                gj = gj * xj + c
-            f -= (hi + w * (hj - hi) - target) / (vi * gi + w * (vj * gj - vi * gi))
+        f = _blended_newton(fi + w * (fj - fi), target, w, vi, vj, rpoly[k_ref], rpoly[k_far], rdpoly[k_ref],
+                            rdpoly[k_far])
         out[n] = 0.0 if f < 0.0 else f
 
 

@@ -20,7 +20,7 @@ import math
 import numpy as np
 
 from flightstack.grasp.kernels import produced_thrust
-from hal.esc import blend_references, nearest_reference, voltage_factor
+from hal.esc import driver_references, voltage_factor
 
 
 def _poly(c, x: float) -> float:
@@ -69,15 +69,6 @@ def interpolation_tables(esc, v: float) -> list:
     return [(refs[k], 1.0 - w), (refs[k + 1], w)]
 
 
-def driver_blend(esc, v: float, voltage_blend: bool = True) -> tuple[int, int, float]:
-    """The ESC driver's tables at pack voltage v (hal.esc.EscDriver.blend_for): (nearest, other, weight of the
-    other); voltage_blend off (ESC_V_BLEND 0), the nearest alone."""
-    if voltage_blend:
-        return blend_references(esc, v)
-    i = nearest_reference(esc, v)
-    return i, i, 0.0
-
-
 def produced_module_thrust(esc, fans_per_module: int, thrust, voltage, voltage_blend: bool = True) -> np.ndarray:
     """Per module: the thrust its fans produce for the duty the ESC driver computes from `thrust` (N per module)
     at battery `voltage` (V): the driver's duty (nearest table, clipped to [duty_min, duty_max], blended with the
@@ -88,7 +79,7 @@ def produced_module_thrust(esc, fans_per_module: int, thrust, voltage, voltage_b
     if voltage is None or not (math.isfinite(voltage) and voltage > 0):
         return lam.copy()
     v = float(voltage)
-    i, j, w = driver_blend(esc, v, voltage_blend)
+    i, j, w = driver_references(esc, v, voltage_blend)
     near, far = esc.references[i], esc.references[j]
     vf, vf_far = voltage_factor(near.voltage, v), voltage_factor(far.voltage, v)
     pairs = interpolation_tables(esc, v)
@@ -133,7 +124,7 @@ class ProducedThrust:
         if v == self._voltage:
             return self._at_voltage
         esc = self.esc
-        i, j, w = driver_blend(esc, v, self.voltage_blend)
+        i, j, w = driver_references(esc, v, self.voltage_blend)
         vf = voltage_factor(esc.references[i].voltage, v)
         vf_far = voltage_factor(esc.references[j].voltage, v)
         pairs = interpolation_tables(esc, v)
