@@ -1,6 +1,6 @@
 """The momentum-based torque observer (flightstack.control.torque_observer) against a simulated rigid body with a
 constant unmodelled torque: the estimate follows the closed-form first-order response 1 - exp(-K t), with a
-tumbling body (the omega x I omega term) and with the commanded torque cancelling it; hold/forget/reset."""
+tumbling body (the omega x I omega term) and with the commanded torque cancelling it; hold/reset."""
 import math
 
 import numpy as np
@@ -35,7 +35,7 @@ def test_estimate_converges_to_the_external_torque_as_a_first_order_lag(omega0):
     assert obs.tau_hat == pytest.approx(tau_ext, abs=0.01)
 
 
-def test_limit_hold_forget_and_reset():
+def test_limit_hold_and_reset():
     I = np.diag([0.5, 0.5, 0.8])
     obs = TorqueObserver()
     omega, dt = np.zeros(3), 1e-3
@@ -48,9 +48,6 @@ def test_limit_hold_forget_and_reset():
     assert np.array_equal(obs.tau_hat, held)
     obs.update(I, omega * 3.0, np.zeros(3), dt, 2.5, np.full(3, 5.0))
     assert obs.tau_hat == pytest.approx(held, abs=1e-12)        # resumes from the held value
-    for _ in range(1000):
-        obs.forget(I, omega, 2.5, dt)
-    assert np.abs(obs.tau_hat).max() < 0.1 * np.abs(held).max()  # exp(-2.5) of it after 1 s
     obs.reset()
     assert not obs.tau_hat.any()
 
@@ -149,14 +146,19 @@ def test_the_controller_feeds_the_planned_joint_motions_reaction_forward():
     np.testing.assert_array_equal(still, off)
 
 
-def test_no_joint_reaction_feed_forward_on_a_compliant_chain():
-    """The six-link chain's attitude gains are scaled below its joint modes (gain_scaling): its joints do not
-    follow the plan rigidly, and the planned reaction is not fed forward there (measured worse in SITL)."""
+def test_the_joint_reaction_is_fed_forward_on_a_compliant_chain_too():
+    """The six-link chain's attitude gains are scaled below its joint modes (gain_scaling); its planned joint
+    motion's reaction dh/dt is fed forward as on a stiff chain, and h enters the observer's balance (without them
+    the realistic six-link transform's roll RMS was 0.026-0.136 rad, seeds 0-3; docs/six_link.md). ATT_JOINT_FF 0
+    keeps the quasi-static model: no reaction."""
     from flightstack.control.controller import Controller, Targets
+    from flightstack.model.momentum import joint_momentum_matrix, joint_reaction_torque
+    from flightstack.model.robot_model import RobotModel
     from flightstack.parameters import ParameterRegistry
     from params.robot_description import load_description
     desc = load_description("params/robots/dragon_hex.yaml")
     q = np.array(desc.pose("normal").q, float)
+    rate, acc = np.full(desc.n_joints, 0.1), np.full(desc.n_joints, 0.2)
     out = []
     for ff in (0, 1):
         reg = ParameterRegistry()
@@ -164,12 +166,19 @@ def test_no_joint_reaction_feed_forward_on_a_compliant_chain():
         c = Controller(desc, reg)
         c.update_model(q, np.zeros(desc.n_links), np.zeros(desc.n_links))
         tg = Targets.hold(np.zeros(3))
-        tg.joints_still, tg.joint_rate, tg.joint_acc = False, np.full(desc.n_joints, 0.1), np.full(desc.n_joints, 0.2)
+        tg.joints_still, tg.joint_rate, tg.joint_acc = False, rate, acc
         cs = c.cog_state(np.zeros(3), np.zeros(3), np.eye(3), np.zeros(3))
         out.append(c.step(cs, tg, 0.01).w_des.copy())
-        assert c.att_gain_scale < 1.0 and not c.joint_reaction.any()
-    np.testing.assert_array_equal(out[0], out[1])
-
+        assert c.att_gain_scale < 1.0
+        if ff:
+            m = c.model
+            A = joint_momentum_matrix(m)
+            expect = m.R_des @ joint_reaction_torque(m, RobotModel(desc), rate, acc, A=A)
+            np.testing.assert_allclose(c.joint_reaction, expect, rtol=1e-12, atol=1e-15)
+            assert np.abs(c.joint_reaction).max() > 1e-3
+        else:
+            assert not c.joint_reaction.any()
+    assert not np.array_equal(out[0], out[1])
 
 
 def _torque_about(out, shift_cog):

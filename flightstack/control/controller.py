@@ -242,18 +242,16 @@ class Controller:
         obs_mode, delta, cog_torque = tk.OBS_NONE, self._no_delta, 0.0
         if k_obs > 0.0 and targets.in_air:
             # off the ground: learn the unmodelled torque and cancel it (torque_observer), also while the joints
-            # move (the torque of a CoG offset turns with the links) on a chain stiff enough for the quasi-static
-            # balance (attitude gains unscaled); on a compliant chain (scaled) the moving links' momentum
-            # exchange is no disturbance to learn: forgotten while they move (a six-link transform back diverged).
+            # move (the torque of a CoG offset turns with the links; the links' own momentum h is in the balance),
+            # on every chain: on a compliant one (attitude gains scaled, gain_scaling) forgetting it while the
+            # joints moved left the CoG offset's torque to the slowed P term for the whole transform (six-link,
+            # realistic seeds 0-3: roll RMS 0.026-0.136 rad; learning: 0.009-0.017, docs/six_link.md).
             # Held while the integrators are frozen (allocation saturated); reset on the ground (the floor)
             if self._mass_moved:   # the model took over this torque (model_mass_moved)
                 self._rebase_torque_observer(obs, state, k_obs, h)
             delta = self._track_cog_offset(targets, state)
             if not integrate:
                 obs.hold(m.inertia, state.omega, k_obs, h)
-                tau_ff = tau_ff - obs.tau_hat - delta
-            elif not targets.joints_still and self.att_gain_scale < 1.0:
-                obs.forget(m.inertia, state.omega, k_obs, float(dt), h)
                 tau_ff = tau_ff - obs.tau_hat - delta
             else:
                 # the observer's step runs in the tick kernel, clamped to I_MAX_ATT times the inertia's diagonal,
@@ -306,12 +304,11 @@ class Controller:
         disturbance and cancels the feed-forward, one observer time constant late)."""
         rate, acc = targets.joint_rate, targets.joint_acc
         m = self.model
-        # only on a chain stiff enough to follow its joint trajectory as planned (attitude gains unscaled, as for
-        # the observer's learning below): on a compliant one (gain_scaling) the joints swing on their servos'
-        # compliance, and the planned reaction is not the one that happens (six-link transform, seed 5: with it
-        # the hover after the way back 0.059 rad RMS instead of 0.049, and alone it crashed at landing)
+        # on every chain: on a compliant one (gain_scaling) the joints swing on their servos' compliance about the
+        # plan, but without the planned reaction (and h in the observer's balance) the observer learns -dh/dt
+        # (six-link, realistic seeds 0-3, with the observer learning: roll RMS 0.009-0.017 rad with it, docs/six_link.md)
         if (not self._joint_reaction_ff or rate is None or acc is None or targets.joints_still
-                or len(rate) != m.q.size or m.q.size == 0 or self.att_gain_scale < 1.0):
+                or len(rate) != m.q.size or m.q.size == 0):
             self.joint_momentum[:] = 0.0
             self.joint_reaction[:] = 0.0
             return None
@@ -328,10 +325,7 @@ class Controller:
         (cog_offset.py), anchored at the trajectory's first tick; at its end the change is folded into the
         observer's estimate (the offset at the new pose is then the observer's constant again). {CoG}."""
         tracker, m, g = self.cog_tracker, self.model, self.desc.gravity
-        # on a compliant chain the observer forgets during joint motion (no estimate to carry); there the tracker
-        # with the observer holding made the six-link transform's hover after worse (0.059 vs 0.049 rad)
-        moving = (self._cog_track and targets.joint_rate is not None and not targets.joints_still
-                  and self.att_gain_scale >= 1.0)
+        moving = self._cog_track and targets.joint_rate is not None and not targets.joints_still
         if moving and not tracker.active:
             tracker.anchor(m, self.torque_observer.tau_hat, state.R, g)
         elif not moving and tracker.active:

@@ -51,13 +51,6 @@ class TorqueObserver:
             self._p[:] = L - self._l0 - self.tau_hat / gain
         return self.tau_hat
 
-    def forget(self, inertia, omega, gain: float, dt: float, h=None) -> np.ndarray:
-        """While the joints move: tau_hat relaxes to zero at the observer's rate (a CoG offset's torque turns with
-        the links, so the learned value goes stale, and the moving links' own momentum is not in I omega, so
-        learning would take it for a disturbance: a six-link chain's transform back diverged), re-anchored."""
-        self.tau_hat *= max(0.0, 1.0 - gain * dt)
-        return self.hold(inertia, omega, gain, h)
-
     def update(self, inertia, omega, tau_cmd, dt: float, gain: float, limit, h=None) -> np.ndarray:
         """One step: tau_hat = K (L - L_0 - P), then P += (tau_cmd - omega x L + tau_hat) dt, L = I omega + h (h:
         the joint motion's momentum, None = still); each component of tau_hat clamped to +-limit (Nm). The

@@ -342,13 +342,12 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "the plate's bottom face (a linear bound of eq 174), the end effector's link excepted: the body stays "
       "clear of the frames the plate rests on (the hatch scene's 0.05 m rails, a 0.03 m rod radius and 0.02 m)."),
     # ---- issue 11 item 3 (cogxf): the joint motion's own momentum (flightstack/model/momentum.py)
-    P("ATT_JOINT_FF", 1, 0, 1, "", "1 = while a joint trajectory runs (transform) on a chain stiff enough for "
-      "Table 2's attitude gains (ATT_MODE_RATIO does not scale them), feed forward the torque "
+    P("ATT_JOINT_FF", 1, 0, 1, "", "1 = while a joint trajectory runs (transform), on any chain (also one whose "
+      "attitude gains ATT_MODE_RATIO scales), feed forward the torque "
       "dh/dt that holds the root still against the links' own angular momentum h about the CoG (from the model and "
       "the trajectory's planned joint rates and accelerations), and count h in the torque observer's momentum "
       "balance; 0 = the quasi-static model alone (eqs 19-21).", False, "int"),
-    P("ATT_COG_TRACK", 1, 0, 1, "", "1 = during a transform (on a chain whose attitude gains are unscaled, as "
-      "ATT_JOINT_FF), the roll/pitch torque the observer has learned is read "
+    P("ATT_COG_TRACK", 1, 0, 1, "", "1 = during a transform (on any chain, as ATT_JOINT_FF), the roll/pitch torque the observer has learned is read "
       "as a CoG offset spread over the links by mass, each share fixed in its own link frame, and the torque change "
       "that offset makes as the links turn is fed forward (control/cog_offset.py); 0 = the learned torque stays a "
       "constant of the {CoG} frame and the observer relearns it at its own rate.", False, "int"),
