@@ -41,6 +41,8 @@ def record_flight() -> dict:
     # and the ESC driver's voltage blend (0 = the firmware's nearest table, which the fixture's driver used; the
     # in-process ideal world then inverts that map, as it did)
     registry.set("ESC_V_BLEND", 0)
+    # and the torque observer from a pivot at lift-off (0 = from AIRBORNE_HEIGHT only, as the fixture flew)
+    registry.set("TKOFF_PIVOT_TILT", 0.0)
     s = InProcessSitl(load_description(), registry, seed=SEED)
     commands, truth = hashlib.sha256(), hashlib.sha256()
     n = [0]

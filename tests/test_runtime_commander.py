@@ -186,6 +186,48 @@ def test_takeoff_stall_is_announced_after_tkoff_stall_s_and_the_leash_resets_onc
     assert p.c.targets.position[2] == pytest.approx(p.c.home[2] + 1.0)
 
 
+@pytest.mark.parametrize("limit", [0.03, 0.0])
+def test_a_pivot_on_the_floor_starts_the_torque_observer_before_the_robot_is_airborne(limit):
+    """TAKEOFF on a robot whose CoG is off its model: the light side lifts while the heavy side's contact holds,
+    the {CoG} frame tilts from its resting attitude before the CoG has risen AIRBORNE_HEIGHT. Beyond
+    TKOFF_PIVOT_TILT from rest (not from level: the robot may rest tilted) the targets say in_air, so the
+    controller's torque observer learns the tipping torque; 0 = only once airborne. Latched for the takeoff."""
+    reg = ParameterRegistry()
+    reg.set("TKOFF_PIVOT_TILT", limit)
+    p = Plant(reg)
+    p.R = rot_from_rpy(0.04, 0.0, 0.3)          # resting 0.04 rad off level: not a pivot by itself
+    p.tick(5)
+    p.c.arm(False)
+    p.tick()
+    assert not p.c.targets.in_air
+    p.c.takeoff(1.0)
+    p.stuck = True
+    p.tick(20)
+    assert p.c.mode == FlightMode.TAKEOFF and not p.c.airborne and not p.c.targets.in_air
+    p.R = rot_from_rpy(0.04, 0.025, 0.3)        # 0.025 rad from rest
+    p.tick(5)
+    assert not p.c.targets.in_air
+    p.R = rot_from_rpy(0.04, 0.035, 0.3)        # 0.035 rad from rest: pivoting
+    p.tick()
+    assert p.c.targets.in_air == (limit > 0.0) and p.c.pivoting == (limit > 0.0)
+    assert not p.c.airborne
+    p.R = rot_from_rpy(0.04, 0.0, 0.3)          # back on both contacts: the observer keeps learning
+    p.tick(5)
+    assert p.c.targets.in_air == (limit > 0.0)
+    p.stuck = False
+    assert p.run_until(lambda: p.c.mode == FlightMode.HOVER, 20.0)
+    assert p.c.airborne and p.c.targets.in_air
+    p.c.land()
+    assert p.run_until(lambda: p.c.mode == FlightMode.DISARMED, 30.0)
+    assert not p.c.targets.in_air
+    p.c.arm(False)
+    p.tick()
+    p.c.takeoff(1.0)                            # a new takeoff starts unpivoted, at the attitude it rests in now
+    p.stuck = True
+    p.tick()
+    assert not p.c.pivoting and not p.c.targets.in_air
+
+
 def test_transform_moves_joints_within_joint_speed_and_returns_to_hover():
     p = Plant()
     fly_to_hover(p)

@@ -95,6 +95,9 @@ def test_hover_with_a_3_cm_cog_offset(cog3):
     assert r["passed"], r["criteria"]
     assert r["world"]["sim_robot"] == cog3
     assert max(r["rms_att_err_rad"]) < 0.02           # the CoG offset's torque is observed, not left as a tilt
+    # at lift-off the light side rises first: the observer learns the tipping torque from the pivot on
+    # (TKOFF_PIVOT_TILT), not from AIRBORNE_HEIGHT; max true tilt 0.285 rad (0.399 without)
+    assert r["max_true_tilt_rad"] < 0.33
 
 
 @pytest.mark.sitl
@@ -119,6 +122,20 @@ def test_transform_with_a_3_cm_cog_offset_meets_the_papers_attitude_rms_with_the
     _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back", "hover_normal"])
     assert r["passed"], r["criteria"]
     assert max(r["rms_att_err_rad"]) < 0.02
+
+
+@pytest.mark.sitl
+def test_six_link_transform_in_the_realistic_world_meets_the_papers_rms():
+    # the realistic hex, seed 0: its per-link mass spread puts the CoG off the description. At lift-off it pivoted
+    # to 0.39 rad before the observer started (airborne), and the thrust-loss monitor took the transient for a
+    # lost module (failsafe landing at 4.6 s); the torque observer now starts at the pivot (TKOFF_PIVOT_TILT).
+    # In the transform the observer forgot the offset's torque while the joints moved on this compliant chain
+    # (scaled attitude gains): roll RMS 0.136 rad; learning as on a stiff chain: 0.009 (docs/six_link.md)
+    r = run_scenario(SitlOptions(scenario="transform", duration=3.0, seed=0, robot=HEX))
+    _flown(r, ["hover_start", "transform", "hover_transformed", "transform_back", "hover_normal"])
+    assert r["passed"], r["criteria"]
+    assert not [e for e in r["events"] if e.get("event") == "text" and e["text"].startswith("Failsafe")]
+    assert max(r["rms_att_err_rad"]) < 0.02 and r["max_true_tilt_rad"] < 0.3
 
 
 @pytest.mark.sitl

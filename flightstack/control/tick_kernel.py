@@ -23,7 +23,7 @@ from numba.core.extending import intrinsic
 
 from . import pose_control as pc, two_stage as ts
 
-OBS_NONE = 0      # the observer is not updated this tick (Python has held, forgotten or reset it)
+OBS_NONE = 0      # the observer is not updated this tick (Python has held or reset it)
 OBS_UPDATE = 1    # the observer's momentum update runs in the kernel
 
 

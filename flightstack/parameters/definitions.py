@@ -423,4 +423,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "firmware does (jsk_dragon.md 2.4): its duty jumps where the voltage crosses the midpoint of two reference "
       "voltages (24.7 V: ~2 % of the thrust, a 5.5 cm sag in a SITL hover). Read when the flight stack starts.",
       True, "int"),
+    # ---- lead: the torque observer from the lift-off pivot (issue 11 item 3)
+    P("TKOFF_PIVOT_TILT", 0.03, 0.0, 0.5, "rad", "In TAKEOFF, before the CoG is AIRBORNE_HEIGHT (5 cm) up: a tilt "
+      "of the {CoG} frame beyond this from its resting attitude is the robot pivoting on the floor (a CoG offset "
+      "lifts the light side first), and the torque observer (ATT_TORQUE_OBS_K) starts learning the tipping torque "
+      "then rather than at AIRBORNE_HEIGHT. 0 = the observer starts airborne only. 0.03 rad is ~15x the motion capture's "
+      "attitude noise (1.9 mrad in the realistic SITL profile) and ~1/10 of the lift-off tilt it removes "
+      "(docs/six_link.md)."),
 )

@@ -15,7 +15,12 @@ Modes (flightstack.link.modes.FlightMode, the HEARTBEAT custom_mode):
   is small and cancels between the ramps). While the profile waits the leash lengthens (LEASH up to LEASH_MAX at
   LEASH_GROW), so the P term helps the integrator; a climb that has waited TKOFF_STALL_S is announced once
   ("Takeoff: climb stalled ..."). They also run in HOVER and TRANSFORM, and while landing down to
-  LAND_NO_INT_HEIGHT above home.
+  LAND_NO_INT_HEIGHT above home. The torque observer (control/torque_observer.py) runs once airborne, or earlier
+  from the moment the robot pivots on the floor: a CoG offset lifts the light side first while the heavy side's
+  contact holds, so the {CoG} frame tilts away from its resting attitude before the CoG has risen
+  AIRBORNE_HEIGHT; beyond TKOFF_PIVOT_TILT the observer learns that tipping torque instead of leaving it to the
+  attitude P term (a quad 3 cm off: 0.40 rad of tilt at lift-off, the six-link 0.39 rad and a false thrust-loss
+  failsafe, docs/six_link.md).
 - HOVER: holds the CoG at the target position with the {CoG} frame level at the target yaw (MAV_CMD_DO_REPOSITION
   and SET_POSITION_TARGET_LOCAL_NED move the target). A new target is never a step: the reference moves to it
   along a straight bounded-speed, bounded-acceleration profile (HOLD_SPEED, HOLD_ACC; flightstack.control.
@@ -217,6 +222,8 @@ class Commander:
         self.setpoints = Setpoints(self.targets, self.q_cmd)
         self.inputs = TickInputs()
         self.airborne = False
+        self._rest_z = None           # {CoG} z axis (world) when the takeoff began: its tilt from there is a pivot
+        self.pivoting = False         # TAKEOFF, not yet airborne, tilted beyond TKOFF_PIVOT_TILT from rest
         self._reasons: list[str] = ["estimator not initialised"]
         self._reset_pending = False
         self._alt_final = 0.0
@@ -348,6 +355,8 @@ class Commander:
             if not self.airborne and height > AIRBORNE_HEIGHT:
                 self.airborne = True
             mode = self.mode
+            if mode == _TAKEOFF and not self.airborne and not self.pivoting:
+                self.pivoting = self._pivoted(inp.cog_R)
             if mode == _TAKEOFF:
                 self._step_takeoff()
             elif mode == _TRANSFORM:
@@ -366,7 +375,7 @@ class Commander:
     def _outputs(self) -> Setpoints:
         inp = self.inputs
         sp = self.setpoints
-        self.targets.in_air = self.airborne and self.mode in FLYING
+        self.targets.in_air = (self.airborne and self.mode in FLYING) or (self.mode == _TAKEOFF and self.pivoting)
         self.targets.joints_still = self._transform is None and not self.manip.active
         tr = self._transform          # the planned joint rates and accelerations (joint reaction feed-forward)
         if tr is None:
@@ -423,6 +432,15 @@ class Commander:
             tg.velocity[2] = 0.0
             tg.acceleration[2] = 0.0
             self._set_mode(FlightMode.HOVER, f"Takeoff complete, hovering at {self._alt_final - self.home[2]:.2f} m")
+
+    def _pivoted(self, R) -> bool:
+        """The {CoG} frame (R: its attitude, world) has tilted more than TKOFF_PIVOT_TILT from where it rested
+        when the takeoff began (the angle between the two z axes); TKOFF_PIVOT_TILT 0 = never."""
+        limit = self._p("TKOFF_PIVOT_TILT")
+        if limit <= 0.0 or self._rest_z is None:
+            return False
+        c = float(self._rest_z[0] * R[0, 2] + self._rest_z[1] * R[1, 2] + self._rest_z[2] * R[2, 2])
+        return math.acos(max(-1.0, min(1.0, c))) > limit
 
     def _step_move(self) -> None:
         """The reference along its move to the hold target (position, velocity, acceleration feed-forward)."""
@@ -613,6 +631,8 @@ class Commander:
         self._climb_wait_s = 0.0
         self._stall_said = False
         self.airborne = False
+        self.pivoting = False
+        self._rest_z = np.array(self.inputs.cog_R[:, 2], dtype=float)
         self._set_mode(FlightMode.TAKEOFF, f"Takeoff to {altitude_m:.2f} m")
         return CommandResult.accepted()
 
