@@ -23,7 +23,7 @@ name: join-test
 scenarios: [hover]
 methods: [proposed]
 seeds: [0, 1]
-duration: 1
+duration: 3
 profile: realistic
 timeout_s: 400
 """
@@ -60,7 +60,9 @@ def test_join_kill_a_worker_and_resume(tmp_path):
                 victim = next((p for p in pids.values() if _flying(p)), None)
                 time.sleep(0.5)
             assert victim is not None, "no flight started"
-            time.sleep(3.0)                          # mid-flight
+            # mid-flight: the flight stack is up (so the run has its whole flight, ~1.7 s of wall time, still to
+            # go); 3 s after it was seen could already be past the run's end, and then no run was retried
+            time.sleep(1.0)
             os.kill(victim, signal.SIGKILL)
             stdout, stderr = proc.communicate(timeout=600)
         finally:
