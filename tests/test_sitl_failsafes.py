@@ -41,6 +41,25 @@ def test_takeoff_that_cannot_climb_is_aborted_and_disarms_on_the_ground(tmp_path
     assert f["max_excursion_m"] < 0.5
 
 
+@pytest.mark.parametrize("robot", ["dragon_quad", "dragon_tri", "dragon_hex"])
+def test_the_weak_takeoff_weakens_every_module_of_any_robot_below_its_weight(robot):
+    """fs-weak-takeoff's events are sized to the robot: one per module (it named modules 0-3, so the tri's bridge
+    refused to start and the hex kept two modules at full thrust), each parsed as the bridge does, together
+    lifting less than the weight."""
+    from params.robot_description import load_description
+    from sim_bridge.events import parse_event
+    from tools.sitl.fault_scenarios import WEAK_LIFT_MAX, weak_takeoff_events
+    from tools.sitl.scenario_core import SCENARIOS
+    desc = load_description(f"params/robots/{robot}.yaml")
+    args = SCENARIOS["fs-weak-takeoff"].bridge_args_for(desc)
+    assert args[0::2] == ("--event",) * desc.n_links and args[1::2] == weak_takeoff_events(desc)
+    events = [parse_event(e, desc.n_links, desc.n_joints + 2 * desc.n_links, "empty") for e in args[1::2]]
+    assert sorted(int(e.args[0]) for e in events) == list(range(desc.n_links))
+    lift = sum(e.args[1] for e in events) * desc.rotor.thrust_max
+    assert lift <= WEAK_LIFT_MAX * desc.total_mass * desc.gravity * (1 + 1e-6)
+    assert all(e.time == 0.0 and 0.5 < e.args[1] <= 0.6 for e in events)
+
+
 def test_bridge_killed_in_flight_is_announced_and_the_flight_stack_exits_nonzero(tmp_path):
     r = _fly("fs-bridge-kill", tmp_path)
     assert r["completed"] and r["passed"], r.get("error")

@@ -40,6 +40,21 @@ class Fault:
     before_takeoff: bool = False      # the fault is there from the start (weak takeoff)
     land_after_s: float | None = None  # no failsafe expected: the scenario lands this long after the fault
     bridge_killed: bool = False
+    events_for: object = None         # desc -> more bridge events sized to the robot (absolute "T:NAME[:ARGS]")
+
+
+WEAK_FRACTION = 0.6      # fs-weak-takeoff: every module at this fraction of its rated thrust ...
+WEAK_LIFT_MAX = 0.97     # ... or less, so that together they lift at most this share of the robot's weight
+
+
+def weak_takeoff_events(desc) -> tuple[str, ...]:
+    """Every module of the robot from the start at WEAK_FRACTION of its rated thrust, lowered where that would
+    still lift more than WEAK_LIFT_MAX of the weight (the quad: 0.6, 72 N for 74.5 N; the tri: 0.596 of 90 N for
+    55.3 N; the hex: 0.6, 108 N for 114 N): a takeoff that cannot climb, whatever the robot."""
+    weight = desc.total_mass * desc.gravity
+    lift = desc.n_links * desc.rotor.thrust_max
+    fraction = min(WEAK_FRACTION, WEAK_LIFT_MAX * weight / lift)
+    return tuple(f"0:rotor_loss:{i}:{fraction:.6g}" for i in range(desc.n_links))
 
 
 class FaultWatch:
@@ -207,10 +222,10 @@ FAULTS = (
           "force-land on mocap alone"),
     Fault("fs-servo-stuck", (_at(0, "servo_stuck:0"),), "servo", "joint servo 1 sticks, then a transform is "
           "commanded: servo failsafe, land", action="transform"),
-    Fault("fs-weak-takeoff", ("0:rotor_loss:0:0.6", "0:rotor_loss:1:0.6", "0:rotor_loss:2:0.6",
-                              "0:rotor_loss:3:0.6"), "takeoff without progress",
-          "every module at 60 % (72 N of thrust for 74.5 N of weight): takeoff abort after FS_TKOFF_TMO, disarm "
-          "on the ground", before_takeoff=True),
+    Fault("fs-weak-takeoff", (), "takeoff without progress",
+          "every module at 60 % of its rated thrust, less if that would lift more than 97 % of the weight (the quad: "
+          "72 N of thrust for 74.5 N of weight): takeoff abort after FS_TKOFF_TMO, disarm on the ground",
+          before_takeoff=True, events_for=weak_takeoff_events),
     Fault("fs-fence", (), "fence", "FENCE_XY_MAX 0.5 m and a reposition 1.5 m away: fence failsafe, land",
           sets=("FENCE_ENABLE=1", "FENCE_XY_MAX=0.5"), action="fence"),
 )
@@ -220,8 +235,11 @@ def _register() -> None:
     for f in FAULTS:
         run = _fault_run(f)
         args: tuple[str, ...] = tuple(a for e in f.events for a in ("--event", e))
+        args_for = None if f.events_for is None else (
+            lambda desc, f=f: tuple(a for e in f.events_for(desc) for a in ("--event", e)))
         SCENARIOS[f.name] = Scenario(f.name, run, 0.0, (), (0, 0, 0), (0, 0, 0), f.note, bridge_args=args,
-                                     sets=f.sets, fault_criteria=fault_criteria, abort_on_crash=False)
+                                     bridge_args_for=args_for, sets=f.sets, fault_criteria=fault_criteria,
+                                     abort_on_crash=False)
     kill = Fault("fs-bridge-kill", (), "sensor link lost", "the bridge (the robot's sensors and actuators) "
                  "stops at the fault time: the flight stack says so and exits non-zero", bridge_killed=True)
     SCENARIOS[kill.name] = Scenario(kill.name, _bridge_kill_run(kill), 0.0, (), (0, 0, 0), (0, 0, 0), kill.note,

@@ -385,12 +385,14 @@ def run_scenario(opt: SitlOptions) -> dict:
         # the world's copy of the flight stack's ESC map follows its driver (hal/esc.py, ESC_V_BLEND)
         esc_map = [] if int(registry.get("ESC_V_BLEND")) else ["--esc-nearest"]
         bridge += esc_map
-        bridge += list(scenario.bridge_args)
+        robot_args = list(scenario.bridge_args) + (
+            list(scenario.bridge_args_for(desc)) if scenario.bridge_args_for is not None else [])
+        bridge += robot_args
         if opt.hal == "hardware":
             from . import hil
             mocap_port = hil.free_udp_port()
             children.start("bridge", hil.bridge_argv(world_argv(opt) + esc_map, opt.seed, rate, physics_hz,
-                                                     duration + SIM_MARGIN_S, mocap_port) + list(scenario.bridge_args))
+                                                     duration + SIM_MARGIN_S, mocap_port) + robot_args)
             fly = hil.fly_argv(*children.wait_for("bridge", hil.devices, 60.0))
         else:
             children.start("bridge", bridge)

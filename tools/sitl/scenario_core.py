@@ -350,6 +350,7 @@ class Scenario:
     att_limit: tuple[float, float, float]
     note: str
     bridge_args: tuple[str, ...] = ()      # extra `dragon sim` arguments (fault events; later ones win)
+    bridge_args_for: object = None         # desc -> more of them that depend on the robot (after bridge_args)
     sets: tuple[str, ...] = ()             # parameter sets of the scenario (the user's --set win)
     fault_criteria: object = None          # ctx -> [Criterion] instead of the RMS criteria (fault scenarios)
     ends_with_exit: bool = False           # the flight stack exiting is the scenario's end (bridge kill)
