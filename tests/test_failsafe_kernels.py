@@ -1,7 +1,8 @@
 """The thrust-loss monitor's compiled sample (flightstack/runtime/failsafe_kernels.py) against the monitor as first
 written (LowPass objects, control.degraded.measured_wrench and identify_thrust_loss in numpy), bit for bit, over
 random flights: 3 to 8 modules, dt jitter and dt 0 ticks, resets, a growing deficit on one module so that the fit
-finds suspects, the inertia array changing under the monitor (the vehicle passes the model's own)."""
+finds suspects, the inertia array changing under the monitor (the vehicle passes the model's own: the measured
+torque and the fit's metric follow it)."""
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -20,6 +21,7 @@ class FirstFormMonitor:
         self.W = acceleration_weights(mass, inertia)
         self.M = self.W.T @ self.W
         self.inertia = np.asarray(inertia, dtype=float)
+        self._metric_inertia = self.inertia.copy()
         self.w_cmd, self.w_meas = LowPass(THR_FILTER_S), LowPass(THR_FILTER_S)
         self._v_prev = self._w_prev = None
         self.suspect = (-1, 0.0, 0.0)
@@ -46,6 +48,10 @@ class FirstFormMonitor:
         base = self.baseline.y.copy() if self.baseline.y is not None else unexplained
         self.baseline.update(unexplained, dt)
         self.learnt_s += dt
+        if not np.array_equal(self.inertia, self._metric_inertia):   # the fit's metric follows the inertia
+            self._metric_inertia = self.inertia.copy()
+            self.W = acceleration_weights(self.mass, self.inertia)
+            self.M = self.W.T @ self.W
         if self.learnt_s < THR_BASELINE_S:
             self.suspect = (-1, 0.0, 0.0)
         else:

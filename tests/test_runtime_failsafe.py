@@ -472,3 +472,42 @@ def test_parameter_cache_follows_every_change():
         assert fs._p("FS_TILT_MAX") == float(reg.get("FS_TILT_MAX"))
     reg.set_many({"FS_TILT_MAX": 0.8, "FS_RATE_MAX": 3.0})
     assert (fs._p("FS_TILT_MAX"), fs._p("FS_RATE_MAX")) == (float(reg.get("FS_TILT_MAX")), float(reg.get("FS_RATE_MAX")))
+
+
+def test_the_thrust_fit_metric_follows_the_inertia_the_model_refills():
+    """The vehicle builds the monitor with the model's own inertia array (the straight pose at start) and the model
+    refills it in place as the joints move: the fit's acceleration weights W and metric M = W^T W are the pose's
+    of each sample, not the construction's (the quad's straight-pose roll inertia is 1/7 of the flying pose's)."""
+    from flightstack.control.degraded import acceleration_weights
+    from flightstack.runtime.failsafe import ThrustLossMonitor
+    desc = load_description()
+    m = RobotModel(desc)
+    mon = ThrustLossMonitor(m.mass, m.inertia, desc.gravity)
+    straight = m.inertia.copy()
+    np.testing.assert_array_equal(mon.M, acceleration_weights(m.mass, straight).T @ acceleration_weights(m.mass, straight))
+    m.update(np.array(desc.pose("normal").q), np.zeros(4), np.zeros(4))
+    assert not np.allclose(m.inertia, straight, rtol=0.5)
+    for _ in range(2):
+        mon.sample(m.Q, np.full(4, 18.6), np.eye(3), np.zeros(3), np.zeros(3), 0.01)
+    W = acceleration_weights(m.mass, m.inertia)
+    np.testing.assert_array_equal(mon.W, W)
+    np.testing.assert_array_equal(mon.M, W.T @ W)
+
+
+def test_the_module_named_lost_is_the_one_the_fit_named_most_while_the_condition_held():
+    """In a violent transient the single-tick fit drifts: the failsafe names the module the fit named on most ticks
+    of the FS_THR_LOSS_T window (its last deficit for the fraction left), not the one of the last tick. A window
+    with one suspect throughout names it, with that tick's deficit (as before)."""
+    for sequence, named, left in (([0] * 10 + [2] * 6, 1, 100 * (1 - 9.0 / 20.0)),
+                                  ([3] * 16, 4, 100 * (1 - 9.0 / 20.0))):
+        p = Plant()
+        p.hover()
+        mon = p.fs.thrust
+        mon.sample = lambda *a, **k: mon.suspect        # the fit's output is scripted below
+        mon.expected_of = lambda k: 20.0
+        for k in sequence:
+            mon.suspect = (k, 9.0, 0.95)
+            p.tick()
+        texts = p.failsafe_texts()
+        assert texts and texts[0].startswith(f"Failsafe: thrust loss on module {named} ({left:.0f} % left)"), texts
+        assert p.fs.effectiveness[named - 1] == pytest.approx(left / 100)

@@ -33,6 +33,22 @@ def test_half_thrust_loss_of_one_module_in_hover_is_detected_degraded_and_landed
     assert [c["ok"] for c in r["criteria"]] == [True] * len(r["criteria"])
 
 
+def test_the_six_link_zig_zag_names_the_module_it_lost(tmp_path):
+    # the hex's normal pose puts every module on one line through the CoG: only the vertical force and one torque
+    # tell them apart, so the fit needs the flying pose's metric (it had the straight pose's, fixed at start) and
+    # the vote over the debounce window; before, this flight named module 1 (57 % left), tilted 0.83 rad and
+    # raised a servo error
+    r = run_scenario(SitlOptions(scenario="fs-rotor-50", seed=1, profile="ideal", robot="params/robots/dragon_hex.yaml",
+                                 report=str(tmp_path / "hex.json")))
+    assert r["completed"] and r["passed"] and not r["crashed"], r.get("error")
+    f = r["fault"]
+    assert "thrust loss on module 2" in f["text"]
+    left = float(f["text"].split("(")[1].split(" %")[0])
+    assert 30 <= left <= 70
+    assert [t for _, t in f["failsafe_texts"]] == [f["text"]]          # nothing else fired
+    assert r["max_true_tilt_rad"] < 0.5
+
+
 def test_takeoff_that_cannot_climb_is_aborted_and_disarms_on_the_ground(tmp_path):
     r = _fly("fs-weak-takeoff", tmp_path)
     assert r["completed"] and r["passed"], r.get("error")

@@ -37,6 +37,7 @@ import numpy as np
 from flightstack.control.degraded import acceleration_weights
 from flightstack.link.telemetry import MAV_STATE_CRITICAL
 from flightstack.runtime.failsafe_kernels import (
+    LAM,
     LEARNT,
     largest_abs,
     largest_abs_difference,
@@ -138,9 +139,13 @@ class ThrustLossMonitor:
 
     def __init__(self, mass: float, inertia, gravity: float):
         self.mass, self.gravity = float(mass), float(gravity)
-        self.W = acceleration_weights(mass, inertia)
-        self.M = self.W.T @ self.W          # identify_thrust_loss's metric, fixed with the weights
+        # the vehicle passes the model's own inertia array, which the model refills in place as the joints move:
+        # the measured torque (I alpha) follows it, and so must the fit's metric (refreshed in sample). Fixed at
+        # construction it was the straight pose's: the quad's roll weighted 7x and its pitch 1/7.5 of the flying
+        # pose's, the six-link zig-zag's fit named a neighbour of the lost module (docs/six_link.md)
         self.inertia = np.asarray(inertia, dtype=float)
+        self._metric_of = b""
+        self._refresh_metric()
         self._state: np.ndarray | None = None     # failsafe_kernels' layout, sized at the first sample
         self.suspect = (-1, 0.0, 0.0)       # (module, deficit N, explained fraction)
         self.expected = 0.0                 # the suspect module's filtered effective thrust (N)
@@ -149,6 +154,18 @@ class ThrustLossMonitor:
         if self._state is not None:
             self._state[:] = 0.0
         self.suspect = (-1, 0.0, 0.0)
+
+    def _refresh_metric(self) -> None:
+        """W (acceleration weights) and M = W^T W of the inertia as it is now, if it changed since the last time."""
+        key = self.inertia.tobytes()
+        if key != self._metric_of:
+            self._metric_of = key
+            self.W = acceleration_weights(self.mass, self.inertia)
+            self.M = self.W.T @ self.W          # identify_thrust_loss's metric, with the weights
+
+    def expected_of(self, k: int) -> float:
+        """Module k's filtered effective thrust (N): what it should give now."""
+        return float(self._state[LAM + k]) if self._state is not None else 0.0
 
     @property
     def learnt_s(self) -> float:
@@ -165,6 +182,7 @@ class ThrustLossMonitor:
         the baseline has learnt for THR_BASELINE_S (it starts during the climb). Inputs are taken C-contiguous
         (the vehicle's are), the layout numpy's products had."""
         lam = np.ascontiguousarray(lam_effective, dtype=float)
+        self._refresh_metric()
         if self._state is None or self._state.shape[0] != state_size(lam.shape[0]):
             self._state = np.zeros(state_size(lam.shape[0]))
         k, deficit, explained, expected = thrust_loss_sample(
@@ -228,6 +246,7 @@ class Failsafes:
         self.loc = Debounce(p("FS_LOC_T"), 0.5)
         self.crash = Debounce(p("FS_CRASH_T"))
         self.thr = Debounce(p("FS_THR_LOSS_T"))
+        self._thr_votes: dict[int, list] = {}   # module -> [ticks it was the suspect, its last deficit] while pending
         self.batt_low = Threshold(p("FS_BATT_MIN_V"), p("FS_BATT_T"), latch=True)
         self.batt_crit = Threshold(p("FS_BATT_CRT_V"), p("FS_BATT_T"), latch=True)
         self.servo = Debounce(p("FS_SERVO_T"), 0.5)
@@ -430,12 +449,24 @@ class Failsafes:
              lambda: f"crash check (tilt {tilt:.2f} rad, speed {speed:.1f} m/s)", SEVERITY_EMERGENCY,
              MAV_STATE_EMERGENCY,
              action=ACT_DISARM)
-        # rotor thrust loss
+        # rotor thrust loss: the module named is the one the fit named most often while the condition held (in a
+        # violent transient the single-tick fit drifts to a neighbour: a six-link zig-zag's lost end module was
+        # named as module 3 on the tick the debounce ended, after 12 of 18 ticks naming it right)
         k, deficit, explained = self.thrust.suspect
-        thr = self.thr.update(flying and k >= 0 and deficit > p("FS_THR_LOSS_N") and explained >= THR_EXPLAINED_MIN,
-                              now)
+        suspected = flying and k >= 0 and deficit > p("FS_THR_LOSS_N") and explained >= THR_EXPLAINED_MIN
+        votes = self._thr_votes
+        if suspected:
+            vote = votes.setdefault(k, [0, 0.0])
+            vote[0] += 1
+            vote[1] = deficit
+        else:
+            votes.clear()
+        thr = self.thr.update(suspected, now)
         if thr and "thrust loss" not in self.active:
-            expected = max(self.thrust.expected, 1e-6)
+            if votes:
+                k = max(votes, key=lambda j: (votes[j][0], j == self.thrust.suspect[0]))
+                deficit = votes[k][1]
+            expected = max(self.thrust.expected_of(k), 1e-6)
             left = max(0.0, min(1.0, 1.0 - deficit / expected)) * self.effectiveness[k]
             self.effectiveness[k] = 0.0 if left < LOST_FRACTION else left
             fire("thrust loss", True, "FS_THR_LOSS_ACT",
