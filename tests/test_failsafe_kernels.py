@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from flightstack.control.degraded import acceleration_weights, identify_thrust_loss, measured_wrench
-from flightstack.runtime.failsafe import THR_BASELINE_S, THR_FILTER_S, LowPass, ThrustLossMonitor
+from flightstack.runtime.failsafe import METRIC_RTOL, THR_BASELINE_S, THR_FILTER_S, LowPass, ThrustLossMonitor
 from flightstack.runtime.failsafe_kernels import BASE, LAM, W_CMD, W_MEAS
 from params.rotation import quat_to_rot
 
@@ -48,7 +48,8 @@ class FirstFormMonitor:
         base = self.baseline.y.copy() if self.baseline.y is not None else unexplained
         self.baseline.update(unexplained, dt)
         self.learnt_s += dt
-        if not np.array_equal(self.inertia, self._metric_inertia):   # the fit's metric follows the inertia
+        moved = np.max(np.abs(self.inertia - self._metric_inertia)) > METRIC_RTOL * np.max(np.abs(self._metric_inertia))
+        if moved:                      # the fit's metric follows the inertia, once it has moved by METRIC_RTOL
             self._metric_inertia = self.inertia.copy()
             self.W = acceleration_weights(self.mass, self.inertia)
             self.M = self.W.T @ self.W
@@ -81,7 +82,9 @@ def test_compiled_sample_is_the_first_form_monitor_bit_for_bit(seed, n):
         if tick % 7 == 0:
             Q = Q + rng.normal(0, 0.01, (6, n))
         if tick == 100:
-            inertia *= 1.01                   # the model's inertia moved (same array object under both)
+            inertia *= 1.005                  # the model's inertia moved (same array object under both): within
+        if tick == 150:                       # METRIC_RTOL the metric stays, beyond it it is rebuilt
+            inertia *= 1.05
         R = quat_to_rot(rng.normal(size=4) * 0.1 + np.array([1.0, 0, 0, 0]))
         v, w = v + rng.normal(0, 0.05, 3), w + rng.normal(0, 0.05, 3)
         lam_eff = lam * (1.0 + 0.05 * rng.normal(size=n))

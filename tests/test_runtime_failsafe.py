@@ -492,6 +492,14 @@ def test_the_thrust_fit_metric_follows_the_inertia_the_model_refills():
     W = acceleration_weights(m.mass, m.inertia)
     np.testing.assert_array_equal(mon.W, W)
     np.testing.assert_array_equal(mon.M, W.T @ W)
+    # an encoder count of jitter moves the inertia by far less than METRIC_RTOL: the metric stays as built
+    built = m.inertia.copy()
+    m.inertia[0, 0] *= 1.001
+    mon.sample(m.Q, np.full(4, 18.6), np.eye(3), np.zeros(3), np.zeros(3), 0.01)
+    np.testing.assert_array_equal(mon.W, acceleration_weights(m.mass, built))
+    m.inertia[0, 0] *= 1.05
+    mon.sample(m.Q, np.full(4, 18.6), np.eye(3), np.zeros(3), np.zeros(3), 0.01)
+    np.testing.assert_array_equal(mon.W, acceleration_weights(m.mass, m.inertia))
 
 
 def test_the_module_named_lost_is_the_one_the_fit_named_most_while_the_condition_held():

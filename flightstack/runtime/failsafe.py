@@ -42,6 +42,7 @@ from flightstack.runtime.failsafe_kernels import (
     largest_abs,
     largest_abs_difference,
     motion_figures,
+    moved_beyond,
     state_size,
     thrust_loss_sample,
 )
@@ -58,6 +59,7 @@ THR_BASELINE_S = 3.0          # slow low-pass of the unexplained wrench: model e
                               # slowly or with the joints, a lost rotor at once; only the departure from it counts
 THR_EXPLAINED_MIN = 0.6       # the suspect module must explain this much of the unexplained wrench
 TAKEOFF_THRUST_STEP = 0.02    # a rise of the commanded total thrust by this fraction of the weight is takeoff progress
+METRIC_RTOL = 0.01            # the thrust-loss fit's metric is rebuilt when the inertia has moved by this much
 THR_MIN_HEIGHT = 0.15         # m above home before the thrust-loss monitor runs (ground contact is unexplained)
 
 
@@ -144,7 +146,7 @@ class ThrustLossMonitor:
         # construction it was the straight pose's: the quad's roll weighted 7x and its pitch 1/7.5 of the flying
         # pose's, the six-link zig-zag's fit named a neighbour of the lost module (docs/six_link.md)
         self.inertia = np.asarray(inertia, dtype=float)
-        self._metric_of = b""
+        self._metric_of = None              # the inertia the metric was built from (a copy)
         self._refresh_metric()
         self._state: np.ndarray | None = None     # failsafe_kernels' layout, sized at the first sample
         self.suspect = (-1, 0.0, 0.0)       # (module, deficit N, explained fraction)
@@ -156,16 +158,22 @@ class ThrustLossMonitor:
         self.suspect = (-1, 0.0, 0.0)
 
     def _refresh_metric(self) -> None:
-        """W (acceleration weights) and M = W^T W of the inertia as it is now, if it changed since the last time."""
-        key = self.inertia.tobytes()
-        if key != self._metric_of:
-            self._metric_of = key
-            self.W = acceleration_weights(self.mass, self.inertia)
+        """W (acceleration weights) and M = W^T W rebuilt from the inertia as it is now once it has moved by more
+        than METRIC_RTOL of its largest element since they were built. The measured joint angles jitter by an
+        encoder count, which moved the inertia's bytes on 82 of 500 realistic hover ticks, and a rebuild costs
+        ~34 us on the tick's critical path; a 1 % weighting error does not change which module the fit names."""
+        I = self.inertia
+        if self._metric_of is None or self._metric_of.shape != I.shape or moved_beyond(I, self._metric_of,
+                                                                                        METRIC_RTOL):
+            self._metric_of = I.copy()
+            self.W = acceleration_weights(self.mass, I)
             self.M = self.W.T @ self.W          # identify_thrust_loss's metric, with the weights
 
     def expected_of(self, k: int) -> float:
-        """Module k's filtered effective thrust (N): what it should give now."""
-        return float(self._state[LAM + k]) if self._state is not None else 0.0
+        """Module k's filtered effective thrust (N): what it should give now (the suspect's is `expected`)."""
+        if k == self.suspect[0] or self._state is None:
+            return self.expected
+        return float(self._state[LAM + k])
 
     @property
     def learnt_s(self) -> float:

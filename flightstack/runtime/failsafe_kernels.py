@@ -92,6 +92,20 @@ def thrust_loss_sample(Q, lam_eff, R, v, w, inertia, M, st, dt, mass, gravity, t
 
 
 @njit(cache=True)
+def moved_beyond(a, b, rtol):
+    """True when some |a_ij - b_ij| exceeds rtol times the largest |b_ij| (two arrays of one shape): the inertia
+    has moved enough for the thrust-loss fit's metric to be rebuilt (encoder jitter does not)."""
+    x, y = a.ravel(), b.ravel()
+    scale = 0.0
+    for i in range(y.size):
+        scale = max(scale, abs(y[i]))
+    for i in range(x.size):
+        if abs(x[i] - y[i]) > rtol * scale:
+            return True
+    return False
+
+
+@njit(cache=True)
 def largest_abs_difference(a, b):
     """(j, |a_j - b_j|) of the largest difference, the first of equal ones (Python's max(range(n), key=...) over
     the plain floats: a later value replaces only when greater, so a NaN never does); a and b of one length >= 1."""
