@@ -357,9 +357,18 @@ def test_realistic_servo_velocity_is_what_the_servo_reports():
     assert not np.allclose(f.servo.velocity, true_v)
 
 
-def test_identified_gimbal_gains_are_the_descriptions():
-    got = identify_gimbal_gains(DESC, REAL)
-    g = DESC.gimbal_servo
+ROBOTS = Path(__file__).parents[1] / "params" / "robots"
+
+
+@pytest.mark.parametrize("name", [None] + sorted(p.name for p in ROBOTS.glob("*.yaml")))
+def test_identified_gimbal_gains_are_the_descriptions(name):
+    """Every robot description in the repository carries its gimbal servo's identified eqs 13-14 gains (the ideal
+    world simulates them and `dragon analyze stability` reads them): the six- and three-link descriptions kept
+    the invented 225 / 21 (w_n 15 rad/s against the identified 40), whose lag alone made the six-link zig-zag's
+    long axis (0.093 kg m^2) oscillate and diverge after a 0.09 Nms kick (docs/six_link.md sec. 6)."""
+    desc = load_description(ROBOTS / name) if name else DESC
+    got = identify_gimbal_gains(desc, REAL)
+    g = desc.gimbal_servo
     for name in ("kp_roll", "kd_roll", "kp_pitch", "kd_pitch"):
         assert getattr(g, name) == pytest.approx(got[name], rel=1e-3), name
     assert got["roll_fit_rms"] < 2e-3 and got["pitch_fit_rms"] < 2e-3

@@ -87,10 +87,14 @@ joint_servo:
   torque_scale: 0.0106       # Nm per load unit
 
 gimbal_servo:
-  kp_roll: 225.0             # k_phi,p of eq 13 (1/s^2)
-  kd_roll: 21.0              # k_phi,d of eq 13 (1/s)
-  kp_pitch: 400.0            # k_theta,p of eq 14
-  kd_pitch: 28.0             # k_theta,d of eq 14
+  # eqs 13-14 gains (per unit inertia), identified by a step-response fit of the realistic profile's gimbal servo
+  # (Dynamixel XM430-W210: 3.0 Nm stall, 77 rpm, Position P Gain 800; sim_bridge/profiles/realistic.yaml) on this
+  # file's nominal gimbal inertias: sim_bridge.servo_id.identify_gimbal_gains (roll w_n 40.0 rad/s, zeta 0.54;
+  # pitch w_n 128 rad/s, zeta 1.72). tests/test_sim_realism.py checks that these equal what it returns.
+  kp_roll: 1602.8            # k_phi,p of eq 13 (1/s^2)
+  kd_roll: 43.15             # k_phi,d of eq 13 (1/s)
+  kp_pitch: 16442.0          # k_theta,p of eq 14
+  kd_pitch: 442.35           # k_theta,d of eq 14
   delay: 0.01                # s
   max_torque: 3.0            # Nm
   max_speed: 12.5            # rad/s
