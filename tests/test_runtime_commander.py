@@ -186,6 +186,58 @@ def test_takeoff_stall_is_announced_after_tkoff_stall_s_and_the_leash_resets_onc
     assert p.c.targets.position[2] == pytest.approx(p.c.home[2] + 1.0)
 
 
+@pytest.mark.parametrize("limit", [0.7, 0.0])
+def test_a_pivot_that_keeps_tilting_past_tkoff_tip_tilt_aborts_the_takeoff_by_disarming(limit):
+    """A pivot that began on the floor and never came back within TKOFF_PIVOT_TILT is the robot rolling over the
+    edge it stands on: beyond TKOFF_TIP_TILT from rest the takeoff ends with a disarm and an EMERGENCY text
+    (0 = off: it keeps trying). The same tilt after the pivot was arrested is the loss-of-control failsafe's."""
+    reg = ParameterRegistry()
+    reg.set("TKOFF_TIP_TILT", limit)
+    p = Plant(reg)
+    p.R = rot_from_rpy(0.04, 0.0, 0.3)          # resting 0.04 rad off level
+    p.tick(5)
+    p.c.arm(False)
+    p.tick()
+    p.c.takeoff(1.0)
+    p.stuck = True
+    p.tick(10)
+    p.R = rot_from_rpy(0.04, 0.05, 0.3)         # pivoting
+    p.tick()
+    assert p.c.pivoting and p.c.mode == FlightMode.TAKEOFF
+    p.R = rot_from_rpy(0.04, 0.69, 0.3)         # 0.69 rad from rest (0.69x from level): still trying
+    p.tick()
+    assert p.c.mode == FlightMode.TAKEOFF and p.c.armed
+    p.R = rot_from_rpy(0.04, 0.72, 0.3)         # 0.72 rad from rest
+    p.tick()
+    if limit > 0.0:
+        assert p.c.mode == FlightMode.DISARMED and not p.c.armed and p.c.failsafe == "takeoff tipping"
+        assert p.texts[-1] == (0, "Failsafe: takeoff tipping over (0.72 rad from rest, pivoting on the floor), "
+                                  "disarming")
+        assert p.c.arm(False).ok                # a new try is the operator's (nothing latched)
+    else:
+        assert p.c.mode == FlightMode.TAKEOFF and p.c.armed
+
+
+def test_a_pivot_once_arrested_no_longer_aborts_the_takeoff():
+    """Back within TKOFF_PIVOT_TILT of rest the pivot is over (the observer has the torque, or the robot is back
+    on its contacts): a later tilt, in the air, is left to the loss-of-control failsafe, not ended by a disarm."""
+    p = Plant()
+    p.tick(5)
+    p.c.arm(False)
+    p.tick()
+    p.c.takeoff(1.0)
+    p.stuck = True
+    p.tick(5)
+    p.R = rot_from_rpy(0.3, 0.0, 0.3)
+    p.tick()
+    assert p.c.pivoting
+    p.R = rot_from_rpy(0.02, 0.0, 0.3)          # arrested
+    p.tick()
+    p.R = rot_from_rpy(0.8, 0.0, 0.3)
+    p.tick()
+    assert p.c.mode == FlightMode.TAKEOFF and p.c.armed and p.c.failsafe is None
+
+
 @pytest.mark.parametrize("limit", [0.03, 0.0])
 def test_a_pivot_on_the_floor_starts_the_torque_observer_before_the_robot_is_airborne(limit):
     """TAKEOFF on a robot whose CoG is off its model: the light side lifts while the heavy side's contact holds,

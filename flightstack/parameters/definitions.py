@@ -430,4 +430,11 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "then rather than at AIRBORNE_HEIGHT. 0 = the observer starts airborne only. 0.03 rad is ~15x the motion capture's "
       "attitude noise (1.9 mrad in the realistic SITL profile) and ~1/10 of the lift-off tilt it removes "
       "(docs/six_link.md)."),
+    # ---- lead: a takeoff that rolls the robot over the edge it stands on
+    P("TKOFF_TIP_TILT", 0.7, 0.0, 1.5, "rad", "In TAKEOFF, once the robot pivots on the floor (TKOFF_PIVOT_TILT) "
+      "and until that tilt has come back within TKOFF_PIVOT_TILT: a tilt from its resting attitude beyond this "
+      "aborts the takeoff by disarming (STATUSTEXT EMERGENCY 'Failsafe: takeoff tipping over ...'), so that the "
+      "robot falls back onto the floor instead of rolling over with its rotors on. 0 = off. 0.7 rad is above the "
+      "largest pivot measured to recover (0.56 rad: the three-link robot with its CoG 3 cm off) and below "
+      "FS_TILT_MAX (docs/six_link.md sec. 6)."),
 )

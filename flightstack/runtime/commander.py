@@ -79,7 +79,7 @@ from .failsafe import ACT_DISARM, ACT_FORCE_LAND, ACT_HOLD, ACT_LAND, ACT_REPORT
 from .manipulate_sequence import ManipulateSequence
 from .mission import MissionExecutor
 
-SEVERITY_CRITICAL = 2
+SEVERITY_EMERGENCY, SEVERITY_CRITICAL = 0, 2
 AIRBORNE_HEIGHT = 0.05        # m above home before the integrators run
 SERVO_STALE_S = 0.1           # servo states older than this are stale
 RAMP_TIME_S = 0.5             # acceleration phase of the joint / attitude profiles
@@ -224,6 +224,7 @@ class Commander:
         self.airborne = False
         self._rest_z = None           # {CoG} z axis (world) when the takeoff began: its tilt from there is a pivot
         self.pivoting = False         # TAKEOFF, not yet airborne, tilted beyond TKOFF_PIVOT_TILT from rest
+        self._pivot_arrested = False  # that tilt has come back within TKOFF_PIVOT_TILT since (the pivot is over)
         self._reasons: list[str] = ["estimator not initialised"]
         self._reset_pending = False
         self._alt_final = 0.0
@@ -357,6 +358,9 @@ class Commander:
             mode = self.mode
             if mode == _TAKEOFF and not self.airborne and not self.pivoting:
                 self.pivoting = self._pivoted(inp.cog_R)
+            if mode == _TAKEOFF and self.pivoting and not self._pivot_arrested:
+                self._check_tipping(inp.cog_R)
+                mode = self.mode
             if mode == _TAKEOFF:
                 self._step_takeoff()
             elif mode == _TRANSFORM:
@@ -433,14 +437,36 @@ class Commander:
             tg.acceleration[2] = 0.0
             self._set_mode(FlightMode.HOVER, f"Takeoff complete, hovering at {self._alt_final - self.home[2]:.2f} m")
 
+    def _tilt_from_rest(self, R) -> float:
+        """The angle between the {CoG} z axis now (R: its attitude, world) and where it rested when the takeoff
+        began."""
+        c = float(self._rest_z[0] * R[0, 2] + self._rest_z[1] * R[1, 2] + self._rest_z[2] * R[2, 2])
+        return math.acos(max(-1.0, min(1.0, c)))
+
     def _pivoted(self, R) -> bool:
-        """The {CoG} frame (R: its attitude, world) has tilted more than TKOFF_PIVOT_TILT from where it rested
-        when the takeoff began (the angle between the two z axes); TKOFF_PIVOT_TILT 0 = never."""
+        """The {CoG} frame has tilted more than TKOFF_PIVOT_TILT from where it rested when the takeoff began;
+        TKOFF_PIVOT_TILT 0 = never."""
         limit = self._p("TKOFF_PIVOT_TILT")
         if limit <= 0.0 or self._rest_z is None:
             return False
-        c = float(self._rest_z[0] * R[0, 2] + self._rest_z[1] * R[1, 2] + self._rest_z[2] * R[2, 2])
-        return math.acos(max(-1.0, min(1.0, c))) > limit
+        return self._tilt_from_rest(R) > limit
+
+    def _check_tipping(self, R) -> None:
+        """A pivot that began on the floor and has not come back within TKOFF_PIVOT_TILT is the robot rolling
+        over the edge it stands on: beyond TKOFF_TIP_TILT from rest the takeoff is aborted by disarming (the
+        robot falls back onto the floor; with its rotors on it would go over: a six-link zig-zag whose CoG is
+        1 cm off its description, docs/six_link.md). The loss-of-control failsafe (FS_TILT_MAX) judges a robot
+        in the air; here part of it is still on the floor and the tilt grows faster than its debounce."""
+        tilt = self._tilt_from_rest(R)
+        if tilt <= self._p("TKOFF_PIVOT_TILT"):
+            self._pivot_arrested = True
+            return
+        limit = self._p("TKOFF_TIP_TILT")
+        if limit > 0.0 and tilt > limit:
+            self.failsafe = "takeoff tipping"
+            self.events.append((self.inputs.now, "FAILSAFE takeoff tipping"))
+            self._failsafe_action(ACT_DISARM, f"Failsafe: takeoff tipping over ({tilt:.2f} rad from rest, "
+                                              "pivoting on the floor), disarming", SEVERITY_EMERGENCY)
 
     def _step_move(self) -> None:
         """The reference along its move to the hold target (position, velocity, acceleration feed-forward)."""
@@ -632,6 +658,7 @@ class Commander:
         self._stall_said = False
         self.airborne = False
         self.pivoting = False
+        self._pivot_arrested = False
         self._rest_z = np.array(self.inputs.cog_R[:, 2], dtype=float)
         self._set_mode(FlightMode.TAKEOFF, f"Takeoff to {altitude_m:.2f} m")
         return CommandResult.accepted()

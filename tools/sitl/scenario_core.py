@@ -191,11 +191,15 @@ class ScenarioContext:
         while self.now < t_end - 1e-9:
             yield
 
-    def wait_until(self, predicate, timeout: float, what: str):
+    def wait_until(self, predicate, timeout: float, what: str, disarm_ends: bool = False):
+        """Until predicate() holds: a crash, the timeout, or (disarm_ends) the vehicle disarming fails it."""
         t_end = self.now + timeout
         while not predicate():
             if self.crashed:
                 raise ScenarioFailed(f"crashed while waiting for {what}")
+            if disarm_ends and self.mode == "DISARMED":
+                texts = [text for _, sev, text in self.gcs.view.texts if sev <= 2]
+                raise ScenarioFailed(f"disarmed while waiting for {what}" + (f" ({texts[-1]})" if texts else ""))
             if self.now >= t_end - 1e-9:
                 raise ScenarioFailed(f"timed out after {timeout:g} s waiting for {what} (mode {self.mode})")
             yield
@@ -244,7 +248,8 @@ def _ready_and_takeoff(ctx: ScenarioContext, altitude: float):
     yield from ctx.arm()
     t0 = ctx.now
     yield from ctx.takeoff(altitude)
-    yield from ctx.wait_until(lambda: ctx.mode == "HOVER", altitude / 0.05 + 10.0, "the takeoff to complete")
+    yield from ctx.wait_until(lambda: ctx.mode == "HOVER", altitude / 0.05 + 10.0, "the takeoff to complete",
+                              disarm_ends=True)
     ctx.figures["takeoff_time_s"] = round(ctx.now - t0, 2)
 
 
