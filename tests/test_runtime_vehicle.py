@@ -75,3 +75,27 @@ def test_mocap_dropout_in_flight_lands_and_disarms(sitl):
     assert sitl.run_for(20.0, until=lambda: c.mode == FlightMode.DISARMED)
     assert sitl.frame.ground_truth.cog_position[2] < c.home[2] + 0.05   # on the floor
     assert c.events[-2:][0][1] == "LAND" and c.events[-1][1] == "DISARMED"
+
+
+def test_lift_the_allocation_gives_up_is_said_once_and_its_return_once(sitl):
+    """Two modules believed at 15 % of their thrust (the thrust-loss estimate the vehicle hands the allocation):
+    the allocation keeps the torque and gives up lift (collective_fraction < 1), so the robot cannot hold its
+    height whatever the position loop asks. The vehicle says so once (CRITICAL), and once when the full lift is
+    back; before, nothing said why the robot sank (the tri's fs-rotor-50 came down at 2.5 m/s in silence)."""
+    v = sitl.vehicle
+    take_off(sitl)
+    said = []
+    statustext = v._statustext
+    v._statustext = lambda sev, text: (said.append((sev, text)), statustext(sev, text))
+    v.failsafes.effectiveness[:] = [0.15, 0.15, 1.0, 1.0]
+    sitl.run_for(1.0)
+    assert v.controller.collective_fraction < 0.98
+    lift = [(sev, t) for sev, t in said if t.startswith("Thrust:")]
+    assert len(lift) == 1 and lift[0][0] == 2
+    assert lift[0][1].endswith("% of the lift asked, the robot cannot hold its height")
+    assert 0 <= int(lift[0][1].split()[4]) < 98           # "Thrust: the rotors give NN % ..."
+    v.failsafes.effectiveness[:] = 1.0
+    sitl.run_for(1.0)
+    assert v.controller.collective_fraction == 1.0
+    lift = [t for _, t in said if t.startswith("Thrust:")]
+    assert lift[1:] == ["Thrust: the full lift asked again"]

@@ -288,6 +288,7 @@ class Controller:
             h is not None and self._reaction_in_stage2 and self.method == ts.METHOD_PROPOSED)
         if obs_mode == tk.OBS_UPDATE:
             obs.anchored = True
+        self.collective_fraction = 1.0     # this tick's: lower only where _attitude_first gives up lift
         if post == 1:       # a degraded module
             self._degraded(w_des, lam, phi, theta, info)
         elif post == 2:     # a healthy rotor clipped at thrust_max
@@ -391,8 +392,6 @@ class Controller:
         exact = capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta, hold, F0)
         if not exact:
             self._attitude_first(w_des, lam, phi, theta, hold, F0)
-        else:
-            self.collective_fraction = 1.0
         cap = self.cfg[ts.CFG_THRUST_MAX]
         for i in range(self.n):       # a rotor fixed at the bound comes back as |f| = cap (1 + 1e-16): not a clip
             if cap < lam[i] <= cap * (1.0 + 1e-9):
