@@ -52,6 +52,18 @@ def test_a_scenario_names_the_pose_the_description_lacks(files, scenario, pose):
             str(path))
 
 
+@pytest.mark.parametrize("scenario, pose", [("singular", "rhombus"), ("fs-servo-stuck", "transformed")])
+def test_every_pose_a_scenario_commands_is_checked_before_the_flight(tmp_path, scenario, pose):
+    """The six-link description has no `rhombus`: `singular` used to start both processes and die in the driver
+    with a Python traceback (ValueError: 'rhombus' is not in list); fs-servo-stuck commands `transformed`."""
+    data = yaml.safe_load(open("params/robots/dragon_hex.yaml"))
+    data["poses"].pop(pose, None)
+    path = tmp_path / f"hex_no_{pose}.yaml"
+    path.write_text(yaml.safe_dump(data))
+    refused(["sitl", "--scenario", scenario, "--robot", path], f"scenario '{scenario}' needs the pose '{pose}'",
+            str(path))
+
+
 @pytest.mark.parametrize("argv", [["sitl", "--scenario", "hover"], ["sim"], ["fly"]], ids=["sitl", "sim", "fly"])
 def test_a_robot_the_sitl_link_cannot_carry_is_refused(files, argv):
     refused(argv + ["--robot", files / "eight.yaml"], "8 links need 16 ESC and 30 servo outputs",

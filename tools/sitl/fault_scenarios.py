@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from flightstack.runtime import sync as S
 from params.mavlink import dragon as mavlink
 
-from .scenario_core import SCENARIOS, Criterion, Scenario, ScenarioFailed, _ready_and_takeoff
+from .scenario_core import SCENARIO_POSES, SCENARIOS, Criterion, Scenario, ScenarioFailed, _ready_and_takeoff
 
 FAULT_T = 8.0            # s: the takeoff completes at ~5.8 s (hover scenario's report), 2 s of hover before
 TOUCH_DZ = 0.03          # m: the true CoG this close to its starting height = on the ground
@@ -240,6 +240,8 @@ def _register() -> None:
         SCENARIOS[f.name] = Scenario(f.name, run, 0.0, (), (0, 0, 0), (0, 0, 0), f.note, bridge_args=args,
                                      bridge_args_for=args_for, sets=f.sets, fault_criteria=fault_criteria,
                                      abort_on_crash=False)
+        if f.action == "transform":
+            SCENARIO_POSES[f.name] = ("normal", "transformed")
     kill = Fault("fs-bridge-kill", (), "sensor link lost", "the bridge (the robot's sensors and actuators) "
                  "stops at the fault time: the flight stack says so and exits non-zero", bridge_killed=True)
     SCENARIOS[kill.name] = Scenario(kill.name, _bridge_kill_run(kill), 0.0, (), (0, 0, 0), (0, 0, 0), kill.note,

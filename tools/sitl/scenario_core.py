@@ -393,4 +393,5 @@ def criteria(scenario: Scenario, acc: Accumulator) -> list[Criterion]:
 SCENARIO_POSES: dict[str, tuple[str, ...]] = {
     "hover": ("normal", "transformed"),          # a transform to `transformed` is commanded (and DENIED) on the ground
     "transform": ("normal", "transformed"),
+    "singular": ("normal", "rhombus"),
 }
