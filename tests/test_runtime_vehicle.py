@@ -95,7 +95,9 @@ def test_lift_the_allocation_gives_up_is_said_once_and_its_return_once(sitl):
     assert lift[0][1].endswith("% of the lift asked, the robot cannot hold its height")
     assert 0 <= int(lift[0][1].split()[4]) < 98           # "Thrust: the rotors give NN % ..."
     v.failsafes.effectiveness[:] = 1.0
-    sitl.run_for(1.0)
+    sitl.run_for(1.5)
     assert v.controller.collective_fraction == 1.0
+    assert len([t for _, t in said if t.startswith("Thrust:")]) == 1     # not before the full lift has held 2 s
+    sitl.run_for(1.0)
     lift = [t for _, t in said if t.startswith("Thrust:")]
     assert lift[1:] == ["Thrust: the full lift asked again"]

@@ -70,7 +70,8 @@ POLL_TIMEOUT_S = 2e-4           # real-time pacer: how long one non-blocking fra
 LINK_SERVICE_HZ = 100.0         # the GCS link is serviced every tick up to this rate, every k-th tick above it
 HAL_HEALTH_HZ = 10.0            # how often the HAL's device health is read (a new fault: one STATUSTEXT)
 LIFT_SHORT_SAY = 0.98           # the allocation gave up lift (Controller.collective_fraction): said below this share
-LIFT_SHORT_CLEAR = 0.995        # and again ("full lift") once the share is back above this one
+LIFT_SHORT_CLEAR = 0.995        # and again ("full lift") once the share has stayed above this one
+LIFT_CLEAR_S = 2.0              # for this long (a saturating takeoff gives and takes lift from tick to tick)
 _ZERO3, _EYE3 = np.zeros(3), np.eye(3)   # window_tick's arguments when a tick has none
 
 
@@ -143,6 +144,7 @@ class Vehicle:
         self._next_status = 0.0
         self._bound_unmet = False      # eqs 82-83 unmet after singularity avoidance (announced by STATUSTEXT)
         self._lift_short = False       # the allocation is giving up lift (announced by STATUSTEXT)
+        self._lift_full_since = None   # loop time since which the full lift has been given again
         self._link_every = max(1, int(round(self.rate_hz / LINK_SERVICE_HZ)))
         self._link_countdown = 0
         self._health_every = max(1, int(round(self.rate_hz / HAL_HEALTH_HZ)))
@@ -372,18 +374,23 @@ class Vehicle:
     def _announce_lift(self) -> None:
         """The rotors cannot give the lift asked (a lost module, a robot too heavy for them): the allocation keeps
         the torque and gives up collective thrust (Controller._attitude_first), so the robot sinks whatever the
-        position loop asks. Said once when it begins, and once when the full lift is back in the air (a disarm ends
-        it silently)."""
+        position loop asks. Said once when it begins, and once when the full lift has been back for LIFT_CLEAR_S
+        in the air (a disarm ends it silently)."""
         if not self.commander.armed:
-            self._lift_short = False
+            self._lift_short, self._lift_full_since = False, None
             return
         frac = self.controller.collective_fraction
-        if not self._lift_short and frac < LIFT_SHORT_SAY:
-            self._lift_short = True
-            self._statustext(SEVERITY_CRITICAL, f"Thrust: the rotors give {frac * 100:.0f} % of the lift asked, "
-                                                "the robot cannot hold its height")
-        elif self._lift_short and frac >= LIFT_SHORT_CLEAR:
-            self._lift_short = False
+        if not self._lift_short:
+            if frac < LIFT_SHORT_SAY:
+                self._lift_short, self._lift_full_since = True, None
+                self._statustext(SEVERITY_CRITICAL, f"Thrust: the rotors give {frac * 100:.0f} % of the lift "
+                                                    "asked, the robot cannot hold its height")
+        elif frac < LIFT_SHORT_CLEAR:
+            self._lift_full_since = None
+        elif self._lift_full_since is None:
+            self._lift_full_since = self._loop_now()
+        elif self._loop_now() - self._lift_full_since >= LIFT_CLEAR_S:
+            self._lift_short, self._lift_full_since = False, None
             self._statustext(SEVERITY_INFO, "Thrust: the full lift asked again")
 
     def between(self, now: float) -> None:
