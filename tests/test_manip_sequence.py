@@ -218,3 +218,44 @@ def test_a_plate_fallen_off_its_support_is_contact_lost_even_if_the_ball_touches
     m.phase, m._obj_z0, m._lost_since = MOVE, fallen.z, None
     c.inputs.now += 1.0
     assert not m._contact_lost(fallen) and m.phase == MOVE
+
+
+def test_a_plan_tilting_the_robot_beyond_manip_tilt_max_aborts_to_hover():
+    """The whole-body QP bounds the root's rate, not its tilt: a three-link robot stretching after the plate was
+    planned past 1 rad, into the loss-of-control failsafe. A plan tilting {CoG} beyond MANIP_TILT_MAX is not
+    flown: the sequence aborts with the tilt in its text and the robot hovers level (here the quad, whose
+    plate-side push needs 0.6 rad, with the bound at 0.3: in lockstep, ideal world, plate scene)."""
+    from sim_bridge.scenes import SceneOptions
+    from sim_bridge.simulator import SimConfig
+    from tools.sitl.inprocess import InProcessSitl
+    reg = ParameterRegistry()
+    reg.set("MANIP_TILT_MAX", 0.3)
+    cfg = SimConfig(rate_hz=float(reg.get("LOOP_RATE_HZ")), scene=SceneOptions(object_position=(0.0, -0.75, -0.05)))
+    s = InProcessSitl(QUAD, reg, cfg, scene="plate")
+    try:
+        c = s.vehicle.commander
+        texts = []
+        say = c._say
+        c._say = lambda sev, text: (texts.append(text), say(sev, text))
+        s.run_for(3.0)
+        assert c.arm(False).result == MAV_RESULT_ACCEPTED and c.takeoff(1.0).result == MAV_RESULT_ACCEPTED
+        assert s.run_for(20.0, until=lambda: c.mode == FlightMode.HOVER)
+        s.run_for(3.0)
+        plate0 = c.inputs.objects["plate"].position.copy()
+        assert c.manipulate(True, (plate0[0], plate0[1] - 1.15), 0.0, 0).result == MAV_RESULT_ACCEPTED
+        tilts = []
+
+        def watch():
+            R = s.vehicle.cog.R
+            tilts.append(math.acos(max(-1.0, min(1.0, float(R[2, 2])))))
+            return c.manip.phase == IDLE
+        assert s.run_for(60.0, until=watch)
+        aborted = [t for t in texts if t.startswith("Manipulate: aborted, the plan would tilt the robot")]
+        assert len(aborted) == 1 and aborted[0].endswith("beyond MANIP_TILT_MAX 0.3; hovering"), texts
+        assert float(aborted[0].split("robot ")[1].split(" rad")[0]) >= 0.3         # (two decimals)
+        assert max(tilts) < 0.35 and c.mode == FlightMode.HOVER and c.manip.external == []
+        s.run_for(3.0)
+        R = s.vehicle.cog.R
+        assert math.acos(float(R[2, 2])) < 0.05                  # level again
+    finally:
+        s.close()

@@ -437,4 +437,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "robot falls back onto the floor instead of rolling over with its rotors on. 0 = off. 0.7 rad is above the "
       "largest pivot measured to recover (0.56 rad: the three-link robot with its CoG 3 cm off) and below "
       "FS_TILT_MAX (docs/six_link.md sec. 6)."),
+    # ---- lead: a whole-body plan that tilts the robot into the loss-of-control failsafe
+    P("MANIP_TILT_MAX", 0.8, 0.0, 1.5, "rad", "A manipulation whose whole-body plan would tilt the {CoG} frame "
+      "beyond this aborts (STATUSTEXT 'Manipulate: aborted, the plan would tilt the robot ...'; the robot hovers "
+      "where it is). 0 = no bound. The quad's plate-side push tilts it 0.60 rad; a three-link robot stretching "
+      "after the plate rolled past 1 rad into FS_TILT_MAX. 0.8 rad lies between the two."),
 )

@@ -374,9 +374,18 @@ class ManipulateSequence:
         z = float(self._plan.contact[2])
         return z + self._p("MANIP_LIFT") if self.style == "bottom" else z
 
-    def _apply(self, xi: Configuration) -> None:
-        """xi^des to the flight controller's targets: CoG position by forward kinematics, {CoG} attitude, joints."""
+    def _apply(self, xi: Configuration) -> bool:
+        """xi^des to the flight controller's targets: CoG position by forward kinematics, {CoG} attitude, joints.
+        A plan that would tilt the {CoG} frame beyond MANIP_TILT_MAX is not flown: the manipulation aborts (the
+        whole-body QP bounds the root's rate, not its tilt; a three-link robot pushing the plate rolled itself
+        past 1 rad, into the loss-of-control failsafe, as it stretched its short chain after the plate)."""
         cmd, wb = self.cmd, self._wb
+        R_cog = xi.R_root @ cmd.body_R.T
+        tilt = math.acos(max(-1.0, min(1.0, float(R_cog[2, 2]))))
+        limit = self._p("MANIP_TILT_MAX")
+        if limit > 0.0 and tilt > limit:
+            self.abort(f"the plan would tilt the robot {tilt:.2f} rad, beyond MANIP_TILT_MAX {limit:g}")
+            return False
         m = wb._at(xi.q)
         tg = cmd.targets
         # the CoG reference runs from where it is to the new target over one planning step, its velocity fed
@@ -389,10 +398,11 @@ class ManipulateSequence:
         self._ref_t1 = cmd.inputs.now + dt
         tg.velocity[:] = self._ref_v
         tg.acceleration[:] = 0.0
-        tg.R[:] = xi.R_root @ cmd.body_R.T
+        tg.R[:] = R_cog
         cmd.yaw_target = math.atan2(tg.R[1, 0], tg.R[0, 0])
         cmd.q_cmd[:] = xi.q
         self._xi = xi
+        return True
 
     def _timed(self, fn, *args, **kw):
         t0 = time.perf_counter()
@@ -420,8 +430,8 @@ class ManipulateSequence:
         step = self._timed(plan_step, self._wb, self._xi, ask, np.zeros(3), cfg)
         if not step.ok:
             self.qp_failures += 1
-        else:
-            self._apply(step.xi)
+        elif not self._apply(step.xi):
+            return
         reached = float(np.linalg.norm(target - self._wb.ee_position(self._xi))) < REACHED_M
         if not (reached and now - self._phase_t >= SETTLE_S):
             return
@@ -456,8 +466,8 @@ class ManipulateSequence:
         self.ee_target = self._wb.ee_position(self._xi) + out.delta_r
         if not out.step.ok:
             self.qp_failures += 1
-        else:
-            self._apply(out.xi)
+        elif not self._apply(out.xi):
+            return
         # eq 177 ramps in over WRENCH_RAMP_S from the contact: fed forward at once, before the contact force has
         # built up, its moment about the CoG lifts the end effector off the edge
         ramp = min(1.0, (now - self._phase_t) / WRENCH_RAMP_S)
