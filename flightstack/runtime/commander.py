@@ -455,7 +455,7 @@ class Commander:
         """A pivot that began on the floor and has not come back within TKOFF_PIVOT_TILT is the robot rolling
         over the edge it stands on: beyond TKOFF_TIP_TILT from rest the takeoff is aborted by disarming (the
         robot falls back onto the floor; with its rotors on it would go over: a six-link zig-zag whose CoG is
-        1 cm off its description, docs/six_link.md). The loss-of-control failsafe (FS_TILT_MAX) judges a robot
+        2-3 cm off its description, docs/six_link.md sec. 6). The loss-of-control failsafe (FS_TILT_MAX) judges a robot
         in the air; here part of it is still on the floor and the tilt grows faster than its debounce."""
         tilt = self._tilt_from_rest(R)
         if tilt <= self._p("TKOFF_PIVOT_TILT"):
