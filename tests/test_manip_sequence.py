@@ -89,14 +89,12 @@ def test_distance_to_plate_matches_a_brute_force_oracle(x, y, z, yaw):
     assert distance_to_plate(p, obj, PLATE) == pytest.approx(brute, abs=0.008)
 
 
-@pytest.fixture(scope="module")
-def plate_flight():
-    """Take off in the plate scene (the plate flush with the floor, 0.75 m along -y of the robot), manipulate
-    towards 1.15 m further along -y for 2.5 s of the move (the 2 s ramp of eq 177 done), then stop."""
+def _hovering_in_the_plate_scene(reg):
+    """The in-process SITL of the plate scene (the plate flush with the floor, 0.75 m along -y of the robot), the
+    quad armed, taken off and hovering 3 s; returns (sitl, commander, the texts it says, the plate's position)."""
     from sim_bridge.scenes import SceneOptions
     from sim_bridge.simulator import SimConfig
     from tools.sitl.inprocess import InProcessSitl
-    reg = ParameterRegistry()
     cfg = SimConfig(rate_hz=float(reg.get("LOOP_RATE_HZ")), scene=SceneOptions(object_position=(0.0, -0.75, -0.05)))
     s = InProcessSitl(QUAD, reg, cfg, scene="plate")
     c = s.vehicle.commander
@@ -107,7 +105,14 @@ def plate_flight():
     assert c.arm(False).result == MAV_RESULT_ACCEPTED and c.takeoff(1.0).result == MAV_RESULT_ACCEPTED
     assert s.run_for(20.0, until=lambda: c.mode == FlightMode.HOVER)
     s.run_for(3.0)
-    plate0 = c.inputs.objects["plate"].position.copy()
+    return s, c, texts, c.inputs.objects["plate"].position.copy()
+
+
+@pytest.fixture(scope="module")
+def plate_flight():
+    """Take off in the plate scene (the plate flush with the floor, 0.75 m along -y of the robot), manipulate
+    towards 1.15 m further along -y for 2.5 s of the move (the 2 s ramp of eq 177 done), then stop."""
+    s, c, texts, plate0 = _hovering_in_the_plate_scene(ParameterRegistry())
     assert c.manipulate(True, (plate0[0], plate0[1] - 1.15), 0.0, 0).result == MAV_RESULT_ACCEPTED
     phases = []
     wrenches = []
@@ -225,23 +230,10 @@ def test_a_plan_tilting_the_robot_beyond_manip_tilt_max_aborts_to_hover():
     planned past 1 rad, into the loss-of-control failsafe. A plan tilting {CoG} beyond MANIP_TILT_MAX is not
     flown: the sequence aborts with the tilt in its text and the robot hovers level (here the quad, whose
     plate-side push needs 0.6 rad, with the bound at 0.3: in lockstep, ideal world, plate scene)."""
-    from sim_bridge.scenes import SceneOptions
-    from sim_bridge.simulator import SimConfig
-    from tools.sitl.inprocess import InProcessSitl
     reg = ParameterRegistry()
     reg.set("MANIP_TILT_MAX", 0.3)
-    cfg = SimConfig(rate_hz=float(reg.get("LOOP_RATE_HZ")), scene=SceneOptions(object_position=(0.0, -0.75, -0.05)))
-    s = InProcessSitl(QUAD, reg, cfg, scene="plate")
+    s, c, texts, plate0 = _hovering_in_the_plate_scene(reg)
     try:
-        c = s.vehicle.commander
-        texts = []
-        say = c._say
-        c._say = lambda sev, text: (texts.append(text), say(sev, text))
-        s.run_for(3.0)
-        assert c.arm(False).result == MAV_RESULT_ACCEPTED and c.takeoff(1.0).result == MAV_RESULT_ACCEPTED
-        assert s.run_for(20.0, until=lambda: c.mode == FlightMode.HOVER)
-        s.run_for(3.0)
-        plate0 = c.inputs.objects["plate"].position.copy()
         assert c.manipulate(True, (plate0[0], plate0[1] - 1.15), 0.0, 0).result == MAV_RESULT_ACCEPTED
         tilts = []
 

@@ -65,6 +65,14 @@ class Plant:
             self.t += DT
         return self.sp
 
+    def take_off_stuck(self):
+        """Armed and taking off, the robot held on the floor (`stuck`)."""
+        self.tick(5)
+        self.c.arm(False)
+        self.tick()
+        self.c.takeoff(1.0)
+        self.stuck = True
+
     def run_until(self, predicate, seconds):
         for _ in range(int(round(seconds / DT))):
             self.tick()
@@ -153,11 +161,7 @@ def test_takeoff_climbs_within_tkoff_speed_integrating_then_hovers():
 
 def test_takeoff_target_waits_on_a_vehicle_that_does_not_rise():
     p = Plant()
-    p.tick(5)
-    p.c.arm(False)
-    p.tick()
-    p.c.takeoff(1.0)
-    p.stuck = True
+    p.take_off_stuck()
     p.tick(100)
     assert p.c.mode == FlightMode.TAKEOFF
     assert p.c.targets.position[2] <= p.pos[2] + LEASH + 0.1 + 1e-9       # the leash grows at 0.1 m/s ...
@@ -172,11 +176,7 @@ def test_takeoff_target_waits_on_a_vehicle_that_does_not_rise():
 
 def test_takeoff_stall_is_announced_after_tkoff_stall_s_and_the_leash_resets_once_airborne():
     p = Plant()
-    p.tick(5)
-    p.c.arm(False)
-    p.tick()
-    p.c.takeoff(1.0)
-    p.stuck = True
+    p.take_off_stuck()
     p.tick(int(round(1.5 / DT)))
     assert not any(t.startswith("Takeoff: climb stalled") for _, t in p.texts)
     assert p.run_until(lambda: any(t.startswith("Takeoff: climb stalled") for _, t in p.texts), TKOFF_STALL_S)
@@ -195,16 +195,12 @@ def test_a_pivot_that_keeps_tilting_past_tkoff_tip_tilt_aborts_the_takeoff_by_di
     reg.set("TKOFF_TIP_TILT", limit)
     p = Plant(reg)
     p.R = rot_from_rpy(0.04, 0.0, 0.3)          # resting 0.04 rad off level
-    p.tick(5)
-    p.c.arm(False)
-    p.tick()
-    p.c.takeoff(1.0)
-    p.stuck = True
+    p.take_off_stuck()
     p.tick(10)
     p.R = rot_from_rpy(0.04, 0.05, 0.3)         # pivoting
     p.tick()
     assert p.c.pivoting and p.c.mode == FlightMode.TAKEOFF
-    p.R = rot_from_rpy(0.04, 0.69, 0.3)         # 0.69 rad from rest (0.69x from level): still trying
+    p.R = rot_from_rpy(0.04, 0.69, 0.3)         # 0.689 rad from rest, below the limit: still trying
     p.tick()
     assert p.c.mode == FlightMode.TAKEOFF and p.c.armed
     p.R = rot_from_rpy(0.04, 0.72, 0.3)         # 0.72 rad from rest
@@ -222,11 +218,7 @@ def test_a_pivot_once_arrested_no_longer_aborts_the_takeoff():
     """Back within TKOFF_PIVOT_TILT of rest the pivot is over (the observer has the torque, or the robot is back
     on its contacts): a later tilt, in the air, is left to the loss-of-control failsafe, not ended by a disarm."""
     p = Plant()
-    p.tick(5)
-    p.c.arm(False)
-    p.tick()
-    p.c.takeoff(1.0)
-    p.stuck = True
+    p.take_off_stuck()
     p.tick(5)
     p.R = rot_from_rpy(0.3, 0.0, 0.3)
     p.tick()
