@@ -110,6 +110,21 @@ def test_prearm_reasons_refuse_arming_with_a_prearm_text_and_change_nothing():
         res = q.c.arm(False)
         assert res.result == MAV_RESULT_DENIED and res.text == f"PreArm: {reason}"
         assert state_of(q.c) == before and q.c.prearm_reasons() == [reason]
+    # a pose below the controllability bounds (Vehicle._judge_pose_for_arming); ARM_CTRL_CHECK 0 lets it arm
+    for check in (1, 0):
+        reg = ParameterRegistry()
+        reg.set("ARM_CTRL_CHECK", check)
+        q = Plant(reg)
+        q.tick(3)
+        weak = q.inputs()
+        weak.weak_pose = True
+        q.c.update(weak)
+        if check:
+            assert q.c.prearm_reasons() == ["pose below the controllability bounds (SING_TAU_MIN, SING_F_MIN)"]
+            assert q.c.arm(False).text == "PreArm: pose below the controllability bounds (SING_TAU_MIN, SING_F_MIN)"
+            assert not q.c.armed
+        else:
+            assert q.c.prearm_reasons() == [] and q.c.arm(False).ok
     # joints away from the commanded pose, servo states stale
     q = Plant()
     q.tick(3)
@@ -214,9 +229,10 @@ def test_a_pivot_that_keeps_tilting_past_tkoff_tip_tilt_aborts_the_takeoff_by_di
         assert p.c.mode == FlightMode.TAKEOFF and p.c.armed
 
 
-def test_a_pivot_once_arrested_no_longer_aborts_the_takeoff():
+def test_a_pivot_once_arrested_leaves_a_tilt_above_tkoff_tip_alt_to_the_loss_of_control_failsafe():
     """Back within TKOFF_PIVOT_TILT of rest the pivot is over (the observer has the torque, or the robot is back
-    on its contacts): a later tilt, in the air, is left to the loss-of-control failsafe, not ended by a disarm."""
+    on its contacts): a later tilt higher than TKOFF_TIP_ALT is the loss-of-control failsafe's, not ended by a
+    disarm."""
     p = Plant()
     p.take_off_stuck()
     p.tick(5)
@@ -225,9 +241,40 @@ def test_a_pivot_once_arrested_no_longer_aborts_the_takeoff():
     assert p.c.pivoting
     p.R = rot_from_rpy(0.02, 0.0, 0.3)          # arrested
     p.tick()
+    p.stuck = False                             # climbs with the target
+    assert p.run_until(lambda: p.pos[2] - p.c.home[2] > p.registry.get("TKOFF_TIP_ALT") + 0.01, 10.0)
     p.R = rot_from_rpy(0.8, 0.0, 0.3)
     p.tick()
     assert p.c.mode == FlightMode.TAKEOFF and p.c.armed and p.c.failsafe is None
+
+
+@pytest.mark.parametrize("alt", [0.3, 0.0])
+def test_a_takeoff_tilting_past_tkoff_tip_tilt_below_tkoff_tip_alt_is_aborted_by_disarming(alt):
+    """A climb that stalls near the floor while the tilt grows (the pivot came back, the robot is off the floor):
+    below TKOFF_TIP_ALT a tilt beyond TKOFF_TIP_TILT from rest disarms, the text saying how high it was; 0 = only
+    a pivot still on the floor is aborted."""
+    reg = ParameterRegistry()
+    reg.set("TKOFF_TIP_ALT", alt)
+    p = Plant(reg)
+    p.take_off_stuck()
+    p.tick(5)
+    p.R = rot_from_rpy(0.3, 0.0, 0.3)
+    p.tick()
+    p.R = rot_from_rpy(0.02, 0.0, 0.3)          # arrested
+    p.tick()
+    p.pos[2] = p.c.home[2] + 0.15               # 0.15 m up, airborne, the climb stalled there
+    p.tick()
+    assert p.c.airborne and p.c.mode == FlightMode.TAKEOFF
+    p.R = rot_from_rpy(0.69, 0.0, 0.3)          # below TKOFF_TIP_TILT: still trying
+    p.tick()
+    assert p.c.mode == FlightMode.TAKEOFF and p.c.armed
+    p.R = rot_from_rpy(0.72, 0.0, 0.3)
+    p.tick()
+    if alt > 0.0:
+        assert p.c.mode == FlightMode.DISARMED and p.c.failsafe == "takeoff tipping"
+        assert p.texts[-1] == (0, "Failsafe: takeoff tipping over (0.72 rad from rest, 0.15 m up), disarming")
+    else:
+        assert p.c.mode == FlightMode.TAKEOFF and p.c.armed and p.c.failsafe is None
 
 
 @pytest.mark.parametrize("limit", [0.03, 0.0])

@@ -132,6 +132,16 @@ def test_module_loss_hover_square_closed_form():
     assert not module_loss_hover(p, 0, 70.0, f_max)["can_hover"]
 
 
+def test_module_loss_of_a_robot_left_with_one_module_reports_no_lift_and_no_distribution():
+    """Two modules, one lost: the one left cannot hover without a torque about the CoG, so nothing lifts (0 N,
+    not -0 N), no weight-carrying distribution exists (None), 'no hover'."""
+    p = np.array([[0.2, 0.0, 0.03], [-0.2, 0.0, 0.03]])
+    r = module_loss_hover(p, 0, 35.0, 30.0)
+    assert r["hover_max_module_thrust_n"] is None and r["verdict"] == "no hover" and not r["can_hover"]
+    for key in ("max_vertical_thrust_n", "vectored_lift_inner_n", "vectored_lift_outer_n"):
+        assert r[key] == 0.0 and math.copysign(1.0, r[key]) == 1.0, key
+
+
 def test_module_loss_analysis_of_the_quad():
     """The analysis the failsafe docs quote: in the normal pose no module can be lost (the two neighbours of the
     lost one would need ~37 N each of their 30 N); in the straight line an inner module can."""

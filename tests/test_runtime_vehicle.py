@@ -7,7 +7,7 @@ import pytest
 
 from flightstack.link.modes import FlightMode
 from flightstack.parameters import ParameterRegistry
-from params.robot_description import load_description
+from params.robot_description import description_from_dict, description_to_dict, load_description
 from tools.sitl.inprocess import InProcessSitl
 
 
@@ -101,3 +101,45 @@ def test_lift_the_allocation_gives_up_is_said_once_and_its_return_once(sitl):
     sitl.run_for(1.0)
     lift = [t for _, t in said if t.startswith("Thrust:")]
     assert lift[1:] == ["Thrust: the full lift asked again"]
+
+
+def two_link_chain():
+    """The quad's first and last links joined by one joint: every rotor force passes near the line through the two
+    gimbals, so the torque about that line is almost out of reach (tau_min 0.085 Nm with free rolls)."""
+    data = description_to_dict(load_description())
+    data["links"] = [data["links"][0], data["links"][-1]]
+    data["joints"] = data["joints"][:1]
+    for effector in data.get("end_effectors", []):
+        effector["link"] = min(effector["link"], 1)
+    data["payloads"] = []
+    data["poses"] = {"straight": {"q": [0.0, 0.0]}, "normal": {"q": [0.0, 1.5707963]}}
+    return description_from_dict(data, "<two-link chain>")
+
+
+@pytest.mark.parametrize("check", [1, 0])
+def test_a_pose_below_the_controllability_bounds_is_refused_at_arming(check):
+    """A robot the loader accepts but whose rotors cannot hold its attitude in the pose it stands in: arming is
+    refused with a pre-arm reason (ARM_CTRL_CHECK 1), instead of a takeoff into a crash; the quad arms."""
+    desc = two_link_chain()
+    reg = ParameterRegistry()
+    reg.set("ARM_CTRL_CHECK", check)
+    s = InProcessSitl(desc, reg, seed=0)
+    try:
+        c = s.vehicle.commander
+        s.run_for(0.5)
+        _, tau_free = s.vehicle.controller.free_minima()
+        assert tau_free < reg.get("SING_TAU_MIN")
+        if check:
+            assert c.prearm_reasons() == ["pose below the controllability bounds (SING_TAU_MIN, SING_F_MIN)"]
+            assert c.arm(False).text == "PreArm: pose below the controllability bounds (SING_TAU_MIN, SING_F_MIN)"
+            assert c.mode == FlightMode.DISARMED
+        else:
+            assert c.prearm_reasons() == [] and c.arm(False).ok
+    finally:
+        s.close()
+    quad = InProcessSitl(load_description(), ParameterRegistry(), seed=0)
+    try:
+        quad.run_for(0.5)
+        assert not quad.vehicle._weak_pose and quad.vehicle.commander.prearm_reasons() == []
+    finally:
+        quad.close()

@@ -68,7 +68,7 @@ def run_module_loss(args) -> int:
     for r in rows:
         worst = r["hover_max_module_thrust_n"]
         print(f"{r['pose']:12s} {r['lost'] + 1:4d} {r['max_vertical_thrust_n']:12.1f} "
-              f"{worst if worst is not None else float('nan'):12.1f} "
+              f"{f'{worst:.1f}' if worst is not None else 'none':>12s} "
               f"{r['vectored_lift_inner_n']:10.1f} .. {r['vectored_lift_outer_n']:8.1f} {r['weight_n']:8.1f} "
               f"{r['tau_min_per_n']:9.3f}  {r['verdict']}")
     return 0

@@ -52,6 +52,7 @@ class Controller:
         self.registry = registry
         self.model = RobotModel(desc)
         n = self.n = desc.n_links
+        self._free_minima_key, self._free_minima = None, (math.inf, math.inf)
         self.int_pos = np.zeros(3)
         self.int_att = np.zeros(3)
         self.f_ex_world = np.zeros(3)      # sum of the modelled external forces (world), eq 25
@@ -450,6 +451,16 @@ class Controller:
         self._ki_last = g[pc.KI_ATT:pc.KI_ATT + 3].copy()
 
     # ------------------------------------------------------------------ status
+    def free_minima(self) -> tuple[float, float]:
+        """(f_min, tau_min) of the pose with free gimbal angles (eqs 77-81), cached per pose (the model's version)."""
+        m = self.model
+        key = m.rotor_p.tobytes()
+        if self._free_minima_key != key:
+            self._free_minima_key = key
+            self._free_minima = (float(guaranteed_min_force(free_force_generators(m.n))),
+                                 float(guaranteed_min_torque(free_torque_generators(m.rotor_p))))
+        return self._free_minima
+
     def controllability(self, phi=None, theta=None) -> tuple[float, float, float, float]:
         """(f_min, tau_min) with free angles and (f'_min, tau'_min) with the rolls at phi (default: last command)."""
         m = self.model

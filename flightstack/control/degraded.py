@@ -204,10 +204,11 @@ def module_loss_hover(rotor_p_cog, lost: int, weight: float, thrust_max: float) 
     inner = inner_lift(p[keep], thrust_max)
     outer = vectored_lift(p[keep], thrust_max)
     verdict = "hover" if inner >= weight or t_max >= weight else "no hover" if outer < weight else "undecided"
-    return {"lost": lost, "max_vertical_thrust_n": round(t_max, 2), "weight_n": round(weight, 2),
+    # + 0.0 after rounding: a lift of -1e-12 N (nothing lifts) is reported 0.0, not -0.0
+    return {"lost": lost, "max_vertical_thrust_n": round(t_max, 2) + 0.0, "weight_n": round(weight, 2),
             "thrust_margin": round(t_max / weight, 3) if weight > 0 else None,
             "hover_max_module_thrust_n": round(worst, 2) if np.isfinite(worst) else None,
-            "vectored_lift_inner_n": round(inner, 2), "vectored_lift_outer_n": round(outer, 2),
+            "vectored_lift_inner_n": round(inner, 2) + 0.0, "vectored_lift_outer_n": round(outer, 2) + 0.0,
             "tau_min_per_n": round(tau, 4), "can_hover": t_max >= weight, "verdict": verdict}
 
 

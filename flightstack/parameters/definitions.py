@@ -442,4 +442,21 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "beyond this aborts (STATUSTEXT 'Manipulate: aborted, the plan would tilt the robot ...'; the robot hovers "
       "where it is). 0 = no bound. The quad's plate-side push tilts it 0.60 rad; a three-link robot stretching "
       "after the plate rolled past 1 rad into FS_TILT_MAX. 0.8 rad lies between the two."),
+    # ---- lead: a takeoff that stalls near the floor and tips over
+    P("TKOFF_TIP_ALT", 0.3, 0.0, 2.0, "m", "In TAKEOFF, while the CoG is less than this above home: a tilt from the "
+      "resting attitude beyond TKOFF_TIP_TILT aborts the takeoff by disarming, as for a pivot on the floor "
+      "(STATUSTEXT EMERGENCY 'Failsafe: takeoff tipping over (.. rad from rest, .. m up), disarming'). Down here a "
+      "disarm is a drop of at most this height (2.4 m/s at 0.3 m), and a robot going over with its rotors on "
+      "strikes the floor with them; higher up the loss-of-control failsafe force-lands (FS_TILT_MAX). PX4 disarms "
+      "on an attitude failure in its takeoff window (COM_LKDOWN_TKO) the same way. 0 = the floor pivot only. A "
+      "five-link robot 20 % heavier than its description, CoG 3 cm off, stalls at 0.1-0.2 m and its tilt grows "
+      "to 1 rad (docs/six_link.md sec. 7)."),
+    # ---- lead: a pose the rotors cannot hold, refused before takeoff
+    P("ARM_CTRL_CHECK", 1, 0, 1, "", "1 = arming is refused (PreArm 'pose below the controllability bounds') while "
+      "the pose on the ground guarantees less than SING_TAU_MIN / SING_F_MIN (eqs 82-83), with the gimbal rolls "
+      "free (eqs 77-81) or as the allocation commands them after singularity avoidance. Such a robot cannot hold "
+      "its attitude against a CoG error of millimetres: a two-link chain (tau_min 0.085 Nm, every rotor force "
+      "near the line through both gimbals) crashed in every SITL flight, ideal world included. The robots of "
+      "params/robots guarantee 0.19-0.55 Nm in their normal pose. 0 = the in-flight ALLOC warning only.",
+      False, "int"),
 )

@@ -124,6 +124,7 @@ class TickInputs:
     q_meas: np.ndarray | None = None
     servo_t: float | None = None
     servo_fault: bool = False
+    weak_pose: bool = False        # the pose below the controllability bounds (Vehicle._judge_pose_for_arming)
     battery_v: float | None = None
     cog_omega: np.ndarray = field(default_factory=lambda: np.zeros(3))   # {CoG} body rate
     imu_t: float | None = None               # time of the newest IMU sample
@@ -325,6 +326,8 @@ class Commander:
         if inp.q_meas is not None and self.q_initialized:
             if self.n_joints and float(np.max(np.abs(inp.q_meas - self.q_cmd))) > self._p("ARM_JOINT_TOL"):
                 reasons.append("joints not at the commanded pose")
+        if inp.weak_pose and self._p("ARM_CTRL_CHECK"):
+            reasons.append("pose below the controllability bounds (SING_TAU_MIN, SING_F_MIN)")
         if self.failsafes is not None:
             reasons += self.failsafes.prearm_reasons(inp)
         return reasons
@@ -358,8 +361,9 @@ class Commander:
             mode = self.mode
             if mode == _TAKEOFF and not self.airborne and not self.pivoting:
                 self.pivoting = self._pivoted(inp.cog_R)
-            if mode == _TAKEOFF and self.pivoting and not self._pivot_arrested:
-                self._check_tipping(inp.cog_R)
+            if mode == _TAKEOFF and ((self.pivoting and not self._pivot_arrested)
+                                     or height < self._p("TKOFF_TIP_ALT")):
+                self._check_tipping(inp.cog_R, height)
                 mode = self.mode
             if mode == _TAKEOFF:
                 self._step_takeoff()
@@ -451,22 +455,30 @@ class Commander:
             return False
         return self._tilt_from_rest(R) > limit
 
-    def _check_tipping(self, R) -> None:
-        """A pivot that began on the floor and has not come back within TKOFF_PIVOT_TILT is the robot rolling
-        over the edge it stands on: beyond TKOFF_TIP_TILT from rest the takeoff is aborted by disarming (the
-        robot falls back onto the floor; with its rotors on it would go over: a six-link zig-zag whose CoG is
-        2-3 cm off its description, docs/six_link.md sec. 6). The loss-of-control failsafe (FS_TILT_MAX) judges a robot
-        in the air; here part of it is still on the floor and the tilt grows faster than its debounce."""
+    def _check_tipping(self, R, height: float) -> None:
+        """A takeoff that tips the robot over is aborted by disarming beyond TKOFF_TIP_TILT from rest: the robot
+        falls back onto the floor, where with its rotors on it would go over.
+        - A pivot that began on the floor and has not come back within TKOFF_PIVOT_TILT is the robot rolling over
+          the edge it stands on (a six-link zig-zag whose CoG is 2-3 cm off its description, docs/six_link.md
+          sec. 6): part of it is still on the floor and the tilt grows faster than the loss-of-control failsafe's
+          debounce.
+        - Below TKOFF_TIP_ALT above home the robot is low enough for the disarm to be a drop (a climb that stalls
+          near the floor while an attitude the rotors cannot hold grows: a five-link robot 20 % heavier with its
+          CoG 3 cm off). Higher up the tilt is the loss-of-control failsafe's (FS_TILT_MAX): it force-lands."""
         tilt = self._tilt_from_rest(R)
-        if tilt <= self._p("TKOFF_PIVOT_TILT"):
+        on_floor = self.pivoting and not self._pivot_arrested
+        if on_floor and tilt <= self._p("TKOFF_PIVOT_TILT"):
             self._pivot_arrested = True
+            on_floor = False
+        if not on_floor and height >= self._p("TKOFF_TIP_ALT"):
             return
         limit = self._p("TKOFF_TIP_TILT")
         if limit > 0.0 and tilt > limit:
+            where = "pivoting on the floor" if on_floor else f"{max(height, 0.0):.2f} m up"
             self.failsafe = "takeoff tipping"
             self.events.append((self.inputs.now, "FAILSAFE takeoff tipping"))
             self._failsafe_action(ACT_DISARM, f"Failsafe: takeoff tipping over ({tilt:.2f} rad from rest, "
-                                              "pivoting on the floor), disarming", SEVERITY_EMERGENCY)
+                                              f"{where}), disarming", SEVERITY_EMERGENCY)
 
     def _step_move(self) -> None:
         """The reference along its move to the hold target (position, velocity, acceleration feed-forward)."""

@@ -28,6 +28,7 @@ import numpy as np
 
 from flightstack.control.controller import Controller
 from flightstack.control.two_stage import (
+    INFO_BOUND_UNMET,
     INFO_S2_JOINT_LOAD,
     INFO_S2_WITHHELD,
     INFO_SING_OFFSET,
@@ -144,6 +145,7 @@ class Vehicle:
         self._next_status = 0.0
         self._bound_unmet = False      # eqs 82-83 unmet after singularity avoidance (announced by STATUSTEXT)
         self._lift_short = False       # the allocation is giving up lift (announced by STATUSTEXT)
+        self._weak_pose = False        # disarmed: the pose below the controllability bounds (a pre-arm reason)
         self._lift_full_since = None   # loop time since which the full lift has been given again
         self._link_every = max(1, int(round(self.rate_hz / LINK_SERVICE_HZ)))
         self._link_countdown = 0
@@ -239,6 +241,7 @@ class Vehicle:
         self._observe_thrust(cog)
         inp.thrust_total = self._thrust_total        # the last command's (summed at the end of its tick)
         inp.objects = frame.objects
+        inp.weak_pose = self._weak_pose
         sp = self.commander.update(inp)
         if self.commander.manip.external is not self._manip_external:   # eq 177 -> eqs 25, 29 (sec. 3.5.1)
             self._manip_external = self.commander.manip.external
@@ -371,6 +374,19 @@ class Vehicle:
         tel = self.telemetry
         tel.f_min, tel.tau_min, tel.f_min_fixed_roll, tel.tau_min_fixed_roll = self.controller.controllability()
 
+    def _judge_pose_for_arming(self) -> None:
+        """Disarmed: is the pose on the ground below the controllability bounds of eqs 82-83 (SING_F_MIN,
+        SING_TAU_MIN), with the gimbal rolls free (eqs 77-81, the best any allocation has) or as the allocation
+        commands them after singularity avoidance? Then the rotors cannot hold the robot's attitude against a CoG
+        error of a few millimetres (a two-link chain: every rotor force passes near the line through both gimbals,
+        tau_min 0.085 Nm; it crashed in every SITL flight), and arming is refused (ARM_CTRL_CHECK)."""
+        if self.commander.armed or self.out is None:
+            return
+        reg = self.registry
+        f_free, tau_free = self.controller.free_minima()
+        self._weak_pose = (f_free < reg.get("SING_F_MIN") or tau_free < reg.get("SING_TAU_MIN")
+                           or self.out.info[INFO_BOUND_UNMET] > 0.5)
+
     def _announce_lift(self) -> None:
         """The rotors cannot give the lift asked (a lost module, a robot too heavy for them): the allocation keeps
         the torque and gives up collective thrust (Controller._attitude_first), so the robot sinks whatever the
@@ -409,6 +425,7 @@ class Vehicle:
             self._health_countdown = self._health_every
             self._announce_hal_health()
             self._announce_lift()
+            self._judge_pose_for_arming()
         w = self.stats.roll(now)
         if w is not None:
             tel = self.telemetry

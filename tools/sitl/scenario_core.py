@@ -201,7 +201,11 @@ class ScenarioContext:
                 texts = [text for _, sev, text in self.gcs.view.texts if sev <= 2]
                 raise ScenarioFailed(f"disarmed while waiting for {what}" + (f" ({texts[-1]})" if texts else ""))
             if self.now >= t_end - 1e-9:
-                raise ScenarioFailed(f"timed out after {timeout:g} s waiting for {what} (mode {self.mode})")
+                # disarmed, the vehicle's last pre-arm text says what holds it (a refused arming's reason)
+                prearm = [text for _, _, text in self.gcs.view.texts
+                          if text.startswith("PreArm: ")] if self.mode == "DISARMED" else []
+                raise ScenarioFailed(f"timed out after {timeout:g} s waiting for {what} (mode {self.mode})"
+                                     + (f" ({prearm[-1]})" if prearm else ""))
             yield
 
     def command(self, name: str, command: int, *params: float, expect: int | None = mavlink.MAV_RESULT_ACCEPTED,
