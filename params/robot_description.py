@@ -471,6 +471,19 @@ def description_from_dict(data: Any, source: str = "<dict>") -> RobotDescription
     esc = Esc(r.number("duty_min", 0, 1), r.number("duty_max", 0, 1), r.number("duty_idle", 0, 1), tuple(refs))
     if not esc.duty_idle <= esc.duty_min < esc.duty_max:
         raise r._err("duty_min", esc.duty_min, "duty_idle <= duty_min < duty_max")
+    # one fan count for every module: the ESC driver splits a module's thrust over its fans, the same for all
+    counts = [link.gimbal.fans.count for link in links]
+    for i, count in enumerate(counts):
+        if count != counts[0]:
+            raise _Reader(source, {}, f"links[{i}].gimbal.fans")._err(
+                "count", count, f"the same fan count in every link ({counts[0]}, as links[0]): a module's thrust is "
+                                "split over its fans by one ESC map")
+    # thrust_max a module's fans can give: at the best reference (full duty), count x max_thrust per fan
+    best = max(ref.max_thrust for ref in esc.references)
+    if rotor.thrust_max > counts[0] * best + 1e-9:
+        raise top.sub("rotor")._err("thrust_max", rotor.thrust_max,
+                                    f"at most what a module's {counts[0]} fan(s) give at full duty, "
+                                    f"{counts[0] * best:g} N ({counts[0]} x esc.references max_thrust {best:g} N)")
 
     r = top.sub("battery")
     r.check_keys({"cells", "cell_full_v", "cell_empty_v", "capacity_ah", "internal_resistance", "current_per_thrust"})

@@ -78,3 +78,21 @@ def test_below_the_bound_nothing_changes():
     out = _load(c, desc, 0.2, (0.0, 0.0, 0.0))
     assert not out.saturated and not out.branch & 16 and out.residual < 1e-6
     assert float(out.thrust.max()) < desc.rotor.thrust_max
+
+
+@pytest.mark.parametrize("torque", [9.0, 12.0, 20.0])
+def test_the_lift_fraction_reported_is_the_final_commands_own(torque):
+    """collective_fraction (the vehicle's 'Thrust: the rotors give NN % of the lift asked') is the {CoG} z force
+    of the final command per the z force asked. Oracle: the command's thrust directions on the model,
+    R_des R_{L_i} R_x(phi_i) R_y(theta_i) e_z. At 12 and 20 Nm no lift fraction fits the torque (the command is
+    the unsolved one, which still lifts 67-98 %): the bisection's 0 was reported before."""
+    from params.frames import rot_from_rpy
+    desc, c = _controller()
+    out = _load(c, desc, 0.2, (0.0, -torque, 0.0))
+    m = c.model
+    ez = np.array([0.0, 0.0, 1.0])
+    lift = sum(out.thrust[i] * (m.R_des @ m.link_R_root[i] @ rot_from_rpy(out.phi[i], 0.0, 0.0)
+                                @ rot_from_rpy(0.0, out.theta[i], 0.0) @ ez)[2] for i in range(m.n))
+    assert out.saturated
+    assert c.collective_fraction == pytest.approx(min(1.0, lift / out.w_des[2]), abs=1e-9)
+    assert c.collective_fraction > 0.5

@@ -87,6 +87,10 @@ BAD_CASES = [
     ("too few links", lambda d: d.update(links=d["links"][:1]), r"at least 2 links"),
     ("bad expression", lambda d: d["poses"]["normal"].update(q=[0, "pi/", 0, 0, 0, 0]), r"poses.normal.q"),
     ("bad esc", lambda d: d["esc"].update(references=[]), r"esc.references"),
+    ("thrust beyond the fans", lambda d: d["rotor"].update(thrust_max=40),
+     r"'rotor.thrust_max': value 40.*2 fan\(s\) give at full duty, 32.8 N"),
+    ("mixed fan counts", lambda d: d["links"][1].update(gimbal={"fans": {"count": 1}}),
+     r"'links\[1\].gimbal.fans.count': value 1.*same fan count in every link \(2"),
 ]
 
 

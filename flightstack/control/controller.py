@@ -359,7 +359,8 @@ class Controller:
         # the degraded modules cannot give
         F0 = self._F_prev if self._F_prev is not None else self._forces(
             np.minimum(lam * self.effectiveness, self.module_cap), phi, theta)
-        if not capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta, hold, F0):
+        lift_short = not capped_allocation(self._Qt, w_des, self.module_cap, lam, phi, theta, hold, F0)
+        if lift_short:
             self._attitude_first(w_des, lam, phi, theta, hold, F0)
         real = lam.copy()
         r = self.effectiveness
@@ -374,6 +375,8 @@ class Controller:
         info[ts.INFO_SATURATED] = 1.0 if clipped else info[ts.INFO_SATURATED]
         # the real link-frame forces of this command: the next tick's solve changes them as little as it can
         self._F_prev = self._forces(real, phi, theta)
+        if lift_short:
+            self._report_lift(w_des, self._F_prev)
         a = m.arrays
         info[ts.INFO_RESIDUAL] = wrench_residual(w_des, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root,
                                                  m.s_fixed, a.total_mass, a.gimbal, m.R_des, real, phi, theta)
@@ -399,11 +402,20 @@ class Controller:
                 lam[i] = cap
         clipped = apply_limits(lam, phi, theta, self.cfg[ts.CFG_THRUST_MIN], self.cfg[ts.CFG_THRUST_MAX],
                                self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi)
+        if not exact:
+            self._report_lift(w_des, self._forces(lam, phi, theta))
         a = m.arrays
         info[ts.INFO_RESIDUAL] = wrench_residual(w_des, self.f_ex_cog, m.cog_root, m.link_R_root, m.link_o_root,
                                                  m.s_fixed, a.total_mass, a.gimbal, m.R_des, lam, phi, theta)
         # BRANCH_SATURATED keeps the record that the two-stage command hit the bound; INFO_SATURATED is the final one
         info[INFO_SATURATED] = 1.0 if (clipped or not exact) else 0.0
+
+    def _report_lift(self, w_des, forces) -> None:
+        """collective_fraction: the {CoG} z force the final command gives (link-frame forces through Q~, eqs 48-49)
+        per the z force asked, in [0, 1]. The bisection's own fraction is not it when no fraction fit (the torque
+        asked is beyond the rotors even without lift: the command is then the unsolved one, whose lift is not 0)."""
+        if w_des[2] > 1e-9:
+            self.collective_fraction = min(1.0, max(0.0, float(self._Qt[2] @ forces) / float(w_des[2])))
 
     def _forces(self, lam, phi, theta) -> np.ndarray:
         """Link-frame vectored forces lambda R_x(phi) R_y(theta) e_z of every rotor (eq 51), stacked (3N)."""
@@ -425,8 +437,8 @@ class Controller:
                 lo, best = s, t
             else:
                 hi = s
-        lam[:], phi[:], theta[:] = best if best is not None else trial
-        self.collective_fraction = lo
+        lam[:], phi[:], theta[:] = best if best is not None else trial   # (the callers report the lift: _report_lift)
+
     def _rescale_attitude_gains(self) -> None:
         """Attitude gains for the current pose: the loop's natural frequency at most 1/ATT_MODE_RATIO of the
         slowest joint-compliance mode (gain_scaling). Recomputed when a joint has moved by JOINT_RESCALE_RAD."""
