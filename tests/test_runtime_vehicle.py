@@ -80,8 +80,9 @@ def test_mocap_dropout_in_flight_lands_and_disarms(sitl):
 def test_lift_the_allocation_gives_up_is_said_once_and_its_return_once(sitl):
     """Two modules believed at 15 % of their thrust (the thrust-loss estimate the vehicle hands the allocation):
     the allocation keeps the torque and gives up lift (collective_fraction < 1), so the robot cannot hold its
-    height whatever the position loop asks. The vehicle says so once (CRITICAL), and once when the full lift is
-    back; before, nothing said why the robot sank (the tri's fs-rotor-50 came down at 2.5 m/s in silence)."""
+    height whatever the position loop asks; on most ticks not even without lift does the torque fit
+    (torque_short). The vehicle says so once (CRITICAL), and once when the full lift is back; before, nothing said
+    why the robot sank (the tri's fs-rotor-50 came down at 2.5 m/s in silence)."""
     v = sitl.vehicle
     take_off(sitl)
     said = []
@@ -89,7 +90,7 @@ def test_lift_the_allocation_gives_up_is_said_once_and_its_return_once(sitl):
     v._statustext = lambda sev, text: (said.append((sev, text)), statustext(sev, text))
     v.failsafes.effectiveness[:] = [0.15, 0.15, 1.0, 1.0]
     sitl.run_for(1.0)
-    assert v.controller.collective_fraction < 0.98
+    assert v.controller.collective_fraction < 0.98 or v.controller.torque_short
     lift = [(sev, t) for sev, t in said if t.startswith("Thrust:")]
     assert len(lift) == 1 and lift[0][0] == 2
     assert lift[0][1].endswith("% of the lift asked, the robot cannot hold its height")
@@ -101,6 +102,23 @@ def test_lift_the_allocation_gives_up_is_said_once_and_its_return_once(sitl):
     sitl.run_for(1.0)
     lift = [t for _, t in said if t.startswith("Thrust:")]
     assert lift[1:] == ["Thrust: the full lift asked again"]
+
+
+def test_a_torque_beyond_the_rotors_even_without_lift_is_said_as_such(sitl):
+    """No lift fraction fits the torque (Controller.torque_short: the unsolved command goes out): the text says the
+    attitude cannot be held, not a lift percentage (the bisection's 0 % was said before, while the command lifted
+    67-98 %); the return is said once the full wrench has held LIFT_CLEAR_S."""
+    v = sitl.vehicle
+    take_off(sitl)
+    said = []
+    statustext = v._statustext
+    v._statustext = lambda sev, text: (said.append((sev, text)), statustext(sev, text))
+    v.controller.torque_short, v.controller.collective_fraction = True, 1.0
+    v._announce_lift()
+    assert said == [(2, "Thrust: the rotors cannot give the torque asked even without lift, the robot cannot hold "
+                        "its attitude")]
+    sitl.run_for(2.5)                               # every tick: the full wrench again
+    assert [t for _, t in said][1:] == ["Thrust: the full lift asked again"]
 
 
 def two_link_chain():

@@ -76,6 +76,7 @@ class Controller:
         self.module_cap = np.full(n, float(desc.rotor.thrust_max))
         self.effectiveness = np.ones(n)
         self.collective_fraction = 1.0     # < 1: the degraded allocation gave up this much of the lift
+        self.torque_short = False          # the torque asked was beyond the rotors even without lift
         self._F_prev = None                # last degraded command's link-frame forces (None: not degraded)
         self._Qt = np.zeros((6, 3 * n))
         self.att_gain_scale = 1.0            # attitude-loop frequency factor of the current pose (gain_scaling)
@@ -290,6 +291,7 @@ class Controller:
         if obs_mode == tk.OBS_UPDATE:
             obs.anchored = True
         self.collective_fraction = 1.0     # this tick's: lower only where _attitude_first gives up lift
+        self.torque_short = False          # this tick's: no lift fraction fitted the torque (_attitude_first)
         if post == 1:       # a degraded module
             self._degraded(w_des, lam, phi, theta, info)
         elif post == 2:     # a healthy rotor clipped at thrust_max
@@ -437,7 +439,10 @@ class Controller:
                 lo, best = s, t
             else:
                 hi = s
-        lam[:], phi[:], theta[:] = best if best is not None else trial   # (the callers report the lift: _report_lift)
+        # (the callers report the lift: _report_lift); none fitted: the torque asked is beyond the rotors even
+        # without lift, and the unsolved command goes out
+        lam[:], phi[:], theta[:] = best if best is not None else trial
+        self.torque_short = best is None
 
     def _rescale_attitude_gains(self) -> None:
         """Attitude gains for the current pose: the loop's natural frequency at most 1/ATT_MODE_RATIO of the

@@ -388,20 +388,26 @@ class Vehicle:
                            or self.out.info[INFO_BOUND_UNMET] > 0.5)
 
     def _announce_lift(self) -> None:
-        """The rotors cannot give the lift asked (a lost module, a robot too heavy for them): the allocation keeps
+        """The rotors cannot give the wrench asked (a lost module, a robot too heavy for them): the allocation keeps
         the torque and gives up collective thrust (Controller._attitude_first), so the robot sinks whatever the
-        position loop asks. Said once when it begins, and once when the full lift has been back for LIFT_CLEAR_S
-        in the air (a disarm ends it silently)."""
+        position loop asks; or not even without lift does the torque fit (Controller.torque_short: the unsolved
+        command goes out, the attitude is not held). Said once when it begins, and once when the full wrench has
+        been back for LIFT_CLEAR_S in the air (a disarm ends it silently)."""
         if not self.commander.armed:
             self._lift_short, self._lift_full_since = False, None
             return
-        frac = self.controller.collective_fraction
+        ctl = self.controller
+        frac, torque_short = ctl.collective_fraction, ctl.torque_short
         if not self._lift_short:
-            if frac < LIFT_SHORT_SAY:
+            if torque_short:
+                self._lift_short, self._lift_full_since = True, None
+                self._statustext(SEVERITY_CRITICAL, "Thrust: the rotors cannot give the torque asked even without "
+                                                    "lift, the robot cannot hold its attitude")
+            elif frac < LIFT_SHORT_SAY:
                 self._lift_short, self._lift_full_since = True, None
                 self._statustext(SEVERITY_CRITICAL, f"Thrust: the rotors give {frac * 100:.0f} % of the lift "
                                                     "asked, the robot cannot hold its height")
-        elif frac < LIFT_SHORT_CLEAR:
+        elif frac < LIFT_SHORT_CLEAR or torque_short:
             self._lift_full_since = None
         elif self._lift_full_since is None:
             self._lift_full_since = self._loop_now()
