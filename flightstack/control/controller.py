@@ -469,7 +469,8 @@ class Controller:
 
     # ------------------------------------------------------------------ status
     def free_minima(self) -> tuple[float, float]:
-        """(f_min, tau_min) of the pose with free gimbal angles (eqs 77-81), cached per pose (the model's version)."""
+        """(f_min, tau_min) of the pose with free gimbal angles (eqs 77-81); recomputed only when the rotor
+        positions ({CoG}) have changed since the last call."""
         m = self.model
         key = m.rotor_p.tobytes()
         if self._free_minima_key != key:
@@ -483,8 +484,7 @@ class Controller:
         m = self.model
         phi = self._phi_cmd if phi is None else phi
         theta = self._theta_cmd if theta is None else theta
-        return (float(guaranteed_min_force(free_force_generators(m.n))),
-                float(guaranteed_min_torque(free_torque_generators(m.rotor_p))),
+        return (*self.free_minima(),
                 float(guaranteed_min_force(fixed_roll_force_generators(m.link_R, phi, theta))),
                 float(guaranteed_min_torque(fixed_roll_torque_generators(m.link_R, m.rotor_p, phi))))
 

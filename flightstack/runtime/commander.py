@@ -75,11 +75,19 @@ from params.frames import rot_from_rpy, rpy_from_rot
 from params.robot_description import RobotDescription
 from params.rotation import so3_exp, so3_log, yaw_of
 
-from .failsafe import ACT_DISARM, ACT_FORCE_LAND, ACT_HOLD, ACT_LAND, ACT_REPORT, Failsafes
+from .failsafe import (
+    ACT_DISARM,
+    ACT_FORCE_LAND,
+    ACT_HOLD,
+    ACT_LAND,
+    ACT_REPORT,
+    SEVERITY_CRITICAL,
+    SEVERITY_EMERGENCY,
+    Failsafes,
+)
 from .manipulate_sequence import ManipulateSequence
 from .mission import MissionExecutor
 
-SEVERITY_EMERGENCY, SEVERITY_CRITICAL = 0, 2
 AIRBORNE_HEIGHT = 0.05        # m above home before the integrators run
 SERVO_STALE_S = 0.1           # servo states older than this are stale
 RAMP_TIME_S = 0.5             # acceleration phase of the joint / attitude profiles
