@@ -1,6 +1,7 @@
 """The scenario-driver sync: per-tick error sums of a window (vehicle side), shipped as float32 in the SYNC marker,
 accumulated per phase by the driver, give the same RMS / max figures as the raw per-tick errors (numpy oracle);
-the sync transport notices acks (and the stop request) without hiding any message from the GCS link."""
+the sync transport notices acks (and the stop request) without hiding any message from the GCS link, and in
+lockstep hands the driver's answer to a marker on at the next marker, never before."""
 import numpy as np
 import pytest
 
@@ -138,7 +139,66 @@ def test_real_time_sync_sends_the_marker_without_waiting_for_the_driver():
     assert msg.get_type() == "DEBUG_FLOAT_ARRAY" and msg.name == S.MARKER_NAME and msg.time_usec == 500_000
     assert msg.data[S.W_TICKS] == 1.0 and point.window.data[S.W_TICKS] == 0.0 and link.serviced == 0
     assert not point.due(0.55) and point.due(0.6)
-    point.blocking = True                        # lockstep: the same marker waits for its ack
-    with pytest.raises(S.SyncLost):
-        point.sync(0.6, link, None)
-    assert link.serviced >= 1
+    point.blocking = True                        # lockstep: the marker goes out at once too ...
+    point.sync(0.6, link, None)
+    assert len(inner.sent) == 2
+    with pytest.raises(S.SyncLost):              # ... and its answer is waited for at the next marker
+        point.take_answer(0.7, link, None)
+    assert link.serviced == 0                    # nothing handed to the link without the ack
+
+
+class ServicingLink(MarkerLink):
+    """A GcsLink's use of the transport: each service() receives what the transport hands on."""
+
+    def __init__(self, transport):
+        super().__init__()
+        self.transport, self.handled = transport, []
+
+    def service(self, now, telemetry):
+        self.serviced += 1
+        self.handled += [(now, msg) for _, msg in self.transport.receive()]
+
+
+def _ack(t_usec, stop=False):
+    return FakeMsg("DEBUG_FLOAT_ARRAY", S.ACK_NAME.encode(), t_usec, [1.0 if stop else 0.0] + [0.0] * 57)
+
+
+def test_lockstep_holds_the_drivers_answer_until_the_next_marker_takes_it():
+    """What the driver sends after marker k (commands, then the ack) reaches the link at marker k + 1, however
+    the datagrams fall between the ticks; what follows the ack waits for the marker after."""
+    cmd, hb, late = FakeMsg("COMMAND_LONG"), FakeMsg("HEARTBEAT"), FakeMsg("COMMAND_LONG")
+    ack1, ack2 = _ack(100_000), _ack(200_000, stop=True)
+    inner = RecordingInner()
+    # what each inner.receive() finds: the three ticks' services, then the wait at the next marker
+    inner.batches = [[(None, cmd)], [], [], [(None, hb), (None, ack1), (None, late)]]
+    transport = SyncTransport(inner)
+    point = S.SyncPoint(transport, period=0.1, timeout=1.0)
+    link = ServicingLink(transport)
+    point.take_answer(0.1, link, None)           # before the first marker: nothing to take, no wait
+    assert link.serviced == 0
+    point.sync(0.1, link, None)
+    for now in (0.11, 0.12, 0.13):               # the ticks' link service: nothing of the driver's handed on
+        link.service(now, None)
+    assert link.handled == [] and transport.acked_usec == -1
+    point.take_answer(0.2, link, None)
+    assert link.handled == [(0.2, cmd), (0.2, hb), (0.2, ack1)]
+    assert transport.acked_usec == 100_000 and not transport.stop_requested
+    point.sync(0.2, link, None)
+    inner.batches = [[(None, ack2)]]
+    link.service(0.21, None)
+    assert len(link.handled) == 3                # `late` and the next ack are held
+    point.take_answer(0.3, link, None)
+    assert link.handled[3:] == [(0.3, late), (0.3, ack2)] and transport.stop_requested
+
+
+def test_lockstep_without_the_drivers_ack_is_sync_lost_and_hands_nothing_on():
+    cmd = FakeMsg("COMMAND_LONG")
+    inner = RecordingInner()
+    inner.batches = [[(None, cmd), (None, _ack(50_000))]]       # an ack of an older marker is not this one's
+    transport = SyncTransport(inner)
+    point = S.SyncPoint(transport, period=0.1, timeout=0.05)
+    link = ServicingLink(transport)
+    point.sync(0.1, link, None)
+    with pytest.raises(S.SyncLost, match="t=0.100 s"):
+        point.take_answer(0.2, link, None)
+    assert link.serviced == 0 and link.handled == []

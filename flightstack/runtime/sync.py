@@ -4,19 +4,25 @@ The bridge makes the flight stack deterministic, but a GCS command arriving over
 depends on OS scheduling. So the driver joins the lockstep: every `period` of simulation time (default 0.1 s),
 between two ticks, the vehicle
 
-1. services its GCS link as usual (the telemetry due at this time goes out),
-2. sends a sync marker on the sync link: DEBUG_FLOAT_ARRAY name "SYNC", time_usec = the loop time, array_id = the
+1. takes the driver's answer to the previous marker: it waits (normally not at all) until that marker's ack, a
+   DEBUG_FLOAT_ARRAY "SYNC_ACK" with its time_usec, has arrived, and hands everything the driver sent up to it
+   (its commands and heartbeat) to the GcsLink now; an ack whose data[0] = 1 asks the vehicle to stop here;
+2. services its GCS link as usual (the telemetry due at this time goes out),
+3. sends a sync marker on the sync link: DEBUG_FLOAT_ARRAY name "SYNC", time_usec = the loop time, array_id = the
    marker's index, data = the statistics of the window since the previous marker (layout below),
-3. waits, servicing the link, until the driver's DEBUG_FLOAT_ARRAY "SYNC_ACK" with the same time_usec arrives
-   (its data[0] = 1 asks the vehicle to stop after this marker: the scenario is over).
+4. flies on. What the driver sends is held by SyncTransport (not handed to the link) until step 1 of the next
+   marker releases it.
 
 The driver reads everything up to the marker (UDP between two loopback sockets keeps its order), decides, sends
-its commands and heartbeat, then the ack, and nothing else until the next marker. What the vehicle sends the
-driver between two markers is held and goes out with the marker, packed into as few datagrams as fit: the driver
-then wakes once per marker instead of once per telemetry packet (a woken driver takes CPU from the lockstep pair
-on a 2-core machine) and can simply block until the marker comes. Every driver command is
-therefore handled at the tick of a marker, whatever the scheduling, and its COMMAND_ACK reaches the driver before
-the next marker. Same seed -> same flight -> same report. The wait is not loop work (not in the tick time).
+its commands and heartbeat, then the ack, and nothing else until the next marker. Its answer is handled one
+marker later (0.1 s of simulated time: a ground station's commands reach a real robot later than that), and in
+exchange the lockstep pair never waits for the driver's turnaround (0.5-1 ms of Python per marker, measured on
+a 2-core machine: 11-12 % of a hover's wall time when the vehicle waited for it at every marker). What the
+vehicle sends the driver between two markers is held and goes out with the marker, packed into as few datagrams
+as fit: the driver then wakes once per marker instead of once per telemetry packet (a woken driver takes CPU
+from the lockstep pair on a 2-core machine) and can simply block until the marker comes. Every driver command is
+therefore handled at the tick of a marker, whatever the scheduling, and its COMMAND_ACK reaches the driver with
+that marker. Same seed -> same flight -> same report. The wait is not loop work (not in the tick time).
 
 The window statistics are sums over every tick of the window, so the driver's RMS figures use every tick (the
 paper's e_r, e_R of eqs 23/26 from the controller, and the same errors against the simulator's ground truth when
@@ -177,24 +183,49 @@ BATCH_MAX_BYTES = 48 * 1024   # one held datagram to the driver stays well below
 class SyncTransport(Transport):
     """A GCS transport (the driver's link) that notices the driver's sync acks as messages pass through it to
     the GcsLink, and holds what is sent to the driver until `flush()` (at each marker), packets in order, in
-    datagrams of at most BATCH_MAX_BYTES; everything else is the wrapped transport's."""
+    datagrams of at most BATCH_MAX_BYTES; everything else is the wrapped transport's. With `hold_input` (the
+    lockstep) what the driver sends is also held, and reaches the link only once `release_through_ack` let it."""
 
     def __init__(self, inner: Transport) -> None:
         super().__init__(inner.endpoint)
         self.inner = inner
         self.acked_usec = -1
         self.stop_requested = False
+        self.hold_input = False
+        self._inbox: list = []          # (peer, msg) arrived, held
+        self._released: list = []       # (peer, msg) the next receive() hands on
         self._held: list[tuple[object, list[bytes]]] = []   # (peer, its run of packets) in send order
         self._held_bytes = 0
 
     def receive(self):
         msgs = self.inner.receive()
+        if self.hold_input:
+            if msgs:
+                self._inbox.extend(msgs)
+            msgs, self._released = self._released, []
         for _, msg in msgs:
-            if msg.get_type() == "DEBUG_FLOAT_ARRAY" and _name(msg.name) == ACK_NAME:
+            if _is_ack(msg):
                 self.acked_usec = max(self.acked_usec, int(msg.time_usec))
                 if msg.data and msg.data[0] == 1.0:
                     self.stop_requested = True
         return msgs
+
+    def pump(self) -> None:
+        """Read what has arrived into the held input (a wait for an ack)."""
+        msgs = self.inner.receive()
+        if msgs:
+            self._inbox.extend(msgs)
+
+    def release_through_ack(self, t_usec: int) -> bool:
+        """Move everything held up to and including the first ack of a marker at or after t_usec to what the next
+        receive() hands on; False (nothing moved) while no such ack is held."""
+        inbox = self._inbox
+        for i, (_, msg) in enumerate(inbox):
+            if _is_ack(msg) and int(msg.time_usec) >= t_usec:
+                self._released.extend(inbox[:i + 1])
+                del inbox[:i + 1]
+                return True
+        return False
 
     def wait_readable(self, timeout: float) -> None:
         sock = getattr(self.inner, "sock", None)
@@ -244,6 +275,10 @@ class SyncTransport(Transport):
         pass
 
 
+def _is_ack(msg) -> bool:
+    return msg.get_type() == "DEBUG_FLOAT_ARRAY" and _name(msg.name) == ACK_NAME
+
+
 def _name(raw) -> str:
     if isinstance(raw, bytes):
         raw = raw.decode("ascii", "replace")
@@ -265,6 +300,7 @@ class SyncPoint:
         self.index = 0
         self._next = None
         self.wait_s = 0.0            # wall time spent waiting for the driver, in total
+        self._awaited_usec: int | None = None   # the marker whose ack the next take_answer waits for
         # False in real time: the marker goes out but the loop keeps its deadlines (no determinism to keep
         # there, and a wait for the driver would make the loop miss them); the driver's commands and acks are
         # then handled whenever they arrive
@@ -273,8 +309,29 @@ class SyncPoint:
     def due(self, now: float) -> bool:
         return self._next is None or now >= self._next - 1e-9
 
+    def take_answer(self, now: float, link, telemetry) -> None:
+        """Lockstep: wait until the driver's ack of the previous marker has arrived and hand everything it sent up
+        to it to the link now (its commands are handled at this tick, whatever the scheduling); SyncLost after
+        `timeout`. Nothing to take in real time or before the first marker."""
+        t_usec = self._awaited_usec
+        if t_usec is None:
+            return
+        self._awaited_usec = None
+        transport = self.transport
+        t0 = time.monotonic()
+        deadline = t0 + self.timeout
+        while not transport.release_through_ack(t_usec):
+            left = deadline - time.monotonic()
+            if left <= 0:
+                raise SyncLost(f"the scenario driver did not acknowledge sync marker t={t_usec * 1e-6:.3f} s within "
+                               f"{self.timeout:g} s")
+            transport.wait_readable(min(left, 0.5))
+            transport.pump()
+        self.wait_s += time.monotonic() - t0
+        link.service(now, telemetry)
+
     def sync(self, now: float, link, telemetry) -> None:
-        """Send the marker with the window's statistics, then service the link until the driver acks it."""
+        """Send the marker with the window's statistics; in lockstep its answer is taken at the next marker."""
         t_us = int(round(now * 1e6))
         w = self.window
         for k in range(0, w.n_gyro, GYRO_PER_MSG):
@@ -293,15 +350,6 @@ class SyncPoint:
         if self._next <= now:
             self._next = now + self.period
         self.window.reset()
-        if not self.blocking:
-            return
-        t0 = time.monotonic()
-        deadline = t0 + self.timeout
-        while self.transport.acked_usec < t_us:
-            left = deadline - time.monotonic()
-            if left <= 0:
-                raise SyncLost(f"the scenario driver did not acknowledge sync marker t={now:.3f} s within "
-                               f"{self.timeout:g} s")
-            self.transport.wait_readable(min(left, 0.5))
-            link.service(now, telemetry)
-        self.wait_s += time.monotonic() - t0
+        if self.blocking:
+            self.transport.hold_input = True
+            self._awaited_usec = t_us

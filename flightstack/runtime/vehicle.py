@@ -463,6 +463,11 @@ class Vehicle:
         if sync is None or not sync.due(self._loop_now()):
             return
         self.fill_telemetry()            # the driver's commands see this tick's state
+        sync.take_answer(self._loop_now(), self.link, self.telemetry)   # the previous marker's, handled now
+        if sync.transport.stop_requested:
+            self._stop = True
+            self.exit_reason = "driver done"
+            return
         d = sync.window.data
         cmd = self.commander
         d[W_MODE] = int(cmd.mode)
@@ -478,9 +483,6 @@ class Vehicle:
             d[W_Q:W_Q + n] = q[:n]
             d[W_Q_ERR_MAX] = float(np.max(np.abs(q - cmd.q_cmd))) if len(q) else 0.0
         sync.sync(self._loop_now(), self.link, self.telemetry)
-        if sync.transport.stop_requested:
-            self._stop = True
-            self.exit_reason = "driver done"
 
     # ------------------------------------------------------------------ running
     def running(self) -> bool:

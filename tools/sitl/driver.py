@@ -2,8 +2,9 @@
 
 It acts as an ordinary GCS (HEARTBEAT as MAV_TYPE_GCS, COMMAND_LONG, reads HEARTBEAT / SYS_STATUS / STATUSTEXT /
 COMMAND_ACK) and joins the lockstep of flightstack/runtime/sync.py: `next_marker()` reads until the vehicle's next
-"SYNC" marker, updating the vehicle view from everything before it; commands sent afterwards are handled by the
-vehicle at that marker's tick; `ack()` releases the vehicle. All times here are simulation times.
+"SYNC" marker, updating the vehicle view from everything before it; commands sent afterwards, and `ack()`, which
+closes the answer, are handled by the vehicle at the next marker's tick (it flies on meanwhile; their
+COMMAND_ACKs come with that marker). All times here are simulation times.
 """
 from __future__ import annotations
 
@@ -211,7 +212,7 @@ class SitlGcs:
 
     # ------------------------------------------------------------------ output
     def _send(self, msg) -> None:
-        """Held until the marker's ack: the vehicle waits for the ack, and one datagram wakes it once."""
+        """Held until the marker's ack: the whole answer goes out as one datagram."""
         if self.peer is None:
             raise DriverError("no vehicle heard yet")
         self._outbox.append(self.signing.sign(msg.pack(self.mav)))
