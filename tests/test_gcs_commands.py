@@ -48,6 +48,10 @@ def test_arm_takeoff_hold_transform_land_disarm(vehicle):
     assert rc == 0 and h.calls[-1] == ("grasp", 3.5)
     rc, _, _ = run_cli("gcs", "release", "--link", link)
     assert rc == 0 and h.calls[-1] == ("release",)
+    rc, _, _ = run_cli("gcs", "servo-torque", "off", "--servos", "joints", "--link", link)
+    assert rc == 0 and h.calls[-1] == ("servo_torque", False, True, False)
+    rc, _, _ = run_cli("gcs", "servo-torque", "on", "--link", link)
+    assert rc == 0 and h.calls[-1] == ("servo_torque", True, True, True)
     assert vehicle.link.handler_errors == 0
 
 

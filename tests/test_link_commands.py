@@ -90,6 +90,8 @@ def test_other_p2_values_do_not_force(vg):
     (d.MAV_CMD_DRAGON_TRANSFORM, (1.5,), "Transform: pose index 1.5"),
     (d.MAV_CMD_DRAGON_GRASP, (-3,), "Grasp: contact force"),
     (d.MAV_CMD_DRAGON_MANIPULATE, (2,), "Manipulate: param1"),
+    (d.MAV_CMD_DRAGON_SERVO_TORQUE, (0.5,), "Servo torque: param1"),
+    (d.MAV_CMD_DRAGON_SERVO_TORQUE, (1, 3), "Servo torque: param2"),
 ])
 def test_invalid_parameters_are_denied_by_the_link_without_calling_the_commander(vg, command, params, text):
     vehicle, gcs = vg
@@ -237,6 +239,14 @@ def test_grasp_release_manipulate(vg):
     for params in ((1, math.nan, 0.0), (1, 0.0, math.inf), (1, 1.0, 0.0, 0.0, 2)):
         assert gcs.command(vehicle, d.MAV_CMD_DRAGON_MANIPULATE, *params)[0].result == MAV_RESULT_DENIED
     assert len(vehicle.handler.calls) == n
+
+
+def test_servo_torque_reaches_the_commander_with_which_servos(vg):
+    vehicle, gcs = vg
+    for params in ((0,), (0, 1), (1, 2), (1, math.nan)):
+        assert gcs.command(vehicle, d.MAV_CMD_DRAGON_SERVO_TORQUE, *params)[0].result == MAV_RESULT_ACCEPTED
+    assert vehicle.handler.calls == [("servo_torque", False, True, True), ("servo_torque", False, True, False),
+                                     ("servo_torque", True, False, True), ("servo_torque", True, True, True)]
 
 
 def test_position_target_and_reposition_arrive_in_enu(vg):

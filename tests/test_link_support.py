@@ -106,6 +106,10 @@ class SimpleCommander:
         self._record("release")
         return CommandResult.accepted()
 
+    def servo_torque(self, enable, joints, gimbals):
+        self._record("servo_torque", enable, joints, gimbals)
+        return CommandResult.accepted()
+
     def manipulate(self, start, goal_xy=None, goal_yaw=None, contact=0):
         if start:
             self._record("manipulate", start, goal_xy, goal_yaw, contact)

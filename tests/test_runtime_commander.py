@@ -416,6 +416,54 @@ def test_commands_in_the_wrong_state_are_denied_and_change_nothing():
     assert p.c.set_mode(1, int(FlightMode.TRANSFORM)).result == MAV_RESULT_DENIED and state_of(p.c) == before
 
 
+def test_servo_torque_off_only_disarmed_refuses_arming_and_on_again_holds_the_joints_where_they_are():
+    """A robot powered up in a pose it cannot fly from is placed by hand: joints limp (torque off, disarmed
+    only), the joint command follows the measured angles, arming (even forced) is refused; torque on again holds
+    the joints where they are, and at a named pose within ARM_JOINT_TOL takes that pose (its body attitude)."""
+    p = Plant()
+    p.q = np.array(p.desc.pose("straight").q)
+    p.tick(5)
+    res = p.c.servo_torque(False, True, False)
+    assert res.result == MAV_RESULT_ACCEPTED and p.texts[-1][1].startswith("Servo torque off (the joints)")
+    p.tick()
+    assert not p.sp.torque_joints and p.sp.torque_gimbals and p.c.pose_name == ""
+    assert p.c.prearm_reasons() == ["servo torque off"]
+    assert p.c.arm(False).text == "PreArm: servo torque off"
+    assert p.c.arm(True).text == "Arm: servo torque off (turn it on first)" and not p.c.armed
+    # a hand moves the limp joints: the command follows them (Plant's joints follow the command, so set both)
+    moved = np.array(p.desc.pose("normal").q) + 0.01
+    for _ in range(3):
+        p.q = moved.copy()
+        p.sp = p.c.update(p.inputs())
+        p.t += DT
+    assert np.allclose(p.c.q_cmd, moved)
+    assert p.c.servo_torque(True, True, True).result == MAV_RESULT_ACCEPTED
+    assert p.texts[-1][1] == "Servo torque on (all servos): the joints held at 'normal'"
+    assert p.c.pose_name == "normal" and np.allclose(p.c.q_cmd, p.desc.pose("normal").q)
+    assert p.c.body_rpy == pytest.approx(tuple(p.desc.pose("normal").body_rpy), abs=1e-9)
+    p.tick()
+    assert p.sp.torque_joints and p.sp.torque_gimbals and p.c.prearm_reasons() == []
+    # off the named poses: held at the measured angles
+    p.c.servo_torque(False, True, True)
+    p.q = np.array(p.desc.pose("normal").q) + 0.3
+    p.tick()
+    p.c.servo_torque(True, True, False)
+    assert p.c.pose_name == "" and np.allclose(p.c.q_cmd, p.q) and "held where they are" in p.texts[-1][1]
+    assert p.c.prearm_reasons() == ["servo torque off"]          # the gimbals' still off
+    p.c.servo_torque(True, False, True)
+    p.q = np.array(p.desc.pose("normal").q)
+    p.c.servo_torque(False, True, False)
+    p.tick()
+    p.c.servo_torque(True, True, False)
+    p.tick()
+    assert p.c.arm(False).result == MAV_RESULT_ACCEPTED
+    # armed: refused, nothing changes
+    before = state_of(p.c)
+    res = p.c.servo_torque(False, True, True)
+    assert res.result == MAV_RESULT_DENIED and res.text == "Servo torque: only while disarmed (mode IDLE)"
+    assert state_of(p.c) == before and p.c.setpoints.torque_joints and p.c.setpoints.torque_gimbals
+
+
 def test_set_mode_maps_to_the_commands():
     p = Plant()
     p.tick(5)

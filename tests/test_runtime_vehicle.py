@@ -161,3 +161,41 @@ def test_a_pose_below_the_controllability_bounds_is_refused_at_arming(check):
         assert not quad.vehicle._weak_pose and quad.vehicle.commander.prearm_reasons() == []
     finally:
         quad.close()
+
+
+def test_servo_torque_off_leaves_the_joints_limp_for_a_hand_and_on_again_holds_them_where_they_are(sitl):
+    """MAV_CMD_DRAGON_SERVO_TORQUE through the HAL's torque-enable mask to the simulated servos: a hand lifting
+    the end link (25 N up at its CoM for 0.3 s) bends the limp pitch joints several times as far as the torqued
+    ones; torque on again, the joints are held at the measured angles (no jump back to the named pose)."""
+    v, c = sitl.vehicle, sitl.vehicle.commander
+    desc = v.desc
+    sitl.run_for(0.5)
+    b = sitl.sim.backend
+    links = b.link_bodies()
+
+    def q():
+        return np.asarray(sitl.frame.servos.angle[:desc.n_joints], float).copy()
+
+    def lifted():
+        q0, f = q(), np.zeros((len(links), 3))
+        f[-1] = [0.0, 0.0, 25.0]
+        b.set_body_forces(links, f)
+        sitl.run_for(0.3)
+        dq = q() - q0
+        b.set_body_forces(links, np.zeros((len(links), 3)))
+        return float(np.max(np.abs(dq)))
+
+    held = lifted()
+    sitl.run_for(0.5)
+    assert c.servo_torque(False, True, False).ok
+    sitl.run_for(0.3)
+    assert not sitl.sim.enabled[:desc.n_joints].any() and sitl.sim.enabled[desc.n_joints:].all()
+    limp = lifted()
+    assert held < 0.04 and limp > 0.08 and limp > 4 * held
+    assert np.allclose(c.q_cmd, q()) and c.prearm_reasons() == ["servo torque off"]
+    assert c.arm(True).text == "Arm: servo torque off (turn it on first)" and not c.armed
+    q_on = q()
+    assert c.servo_torque(True, True, True).ok
+    assert c.pose_name == "" and np.allclose(c.q_cmd, q_on)
+    sitl.run_for(1.0)
+    assert sitl.sim.enabled.all() and float(np.max(np.abs(q() - q_on))) < 0.1

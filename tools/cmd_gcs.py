@@ -3,6 +3,7 @@
     dragon gcs monitor [--once] [--json] [--duration S] [--param NAME ...] [--rate HZ]
     dragon gcs arm [--force] | disarm [--force] | takeoff ALT | land | transform POSE [--duration S]
     dragon gcs hold X Y Z [YAW] [--tolerance M] | mode NAME | grasp [FORCE] | release
+    dragon gcs servo-torque on|off [--servos all|joints|gimbals]   (disarmed: limp joints to place by hand)
     dragon gcs manipulate --goal X,Y [--yaw DEG] [--contact side|bottom] | manipulate --stop
 Every command waits for its COMMAND_ACK (re-sent on silence), prints the result and the vehicle's reason for a refusal;
 `--wait` also waits until the effect shows in the telemetry. Exit status: 0 accepted (and done, with --wait),
@@ -191,6 +192,8 @@ def _command(args) -> int:
             call = lambda c: C.land(c, **kw)
         elif action == "release":
             call = lambda c: C.release(c, **kw)
+        elif action == "servo-torque":
+            call = lambda c: C.servo_torque(c, args.state == "on", args.servos, **kw)
         elif action == "manipulate":
             goal = None
             if not args.stop:
@@ -307,6 +310,11 @@ def register(subparsers) -> None:
     p.add_argument("force", type=float, nargs="?", default=0.0, metavar="FORCE", help="contact force N (0 = default)")
     _add_command_options(p, wait=False)
     p = sub.add_parser("release", help="release the object (MAV_CMD_DRAGON_RELEASE)")
+    _add_command_options(p, wait=False)
+    p = sub.add_parser("servo-torque", help="disarmed: servo torque off (limp, the links placed by hand) or on again "
+                                            "(MAV_CMD_DRAGON_SERVO_TORQUE)")
+    p.add_argument("state", choices=("on", "off"))
+    p.add_argument("--servos", choices=("all", "joints", "gimbals"), default="all", help="which servos (default all)")
     _add_command_options(p, wait=False)
     p = sub.add_parser("manipulate", help="move the plate to a goal pose (MAV_CMD_DRAGON_MANIPULATE); progress in "
                                           "the monitor")

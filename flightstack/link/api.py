@@ -89,6 +89,9 @@ class CommandHandler(Protocol):
     def hold(self, x: float, y: float, z: float, yaw: float | None) -> CommandResult:
         """Hold the CoG at ENU (x, y, z) m with ENU yaw (None = keep the current yaw target)."""
 
+    def servo_torque(self, enable: bool, joints: bool, gimbals: bool) -> CommandResult:
+        """Disarmed only: the torque of the joint and/or gimbal servos off (limp, placed by hand) or on again."""
+
     def grasp(self, contact_force: float) -> CommandResult:
         """Grasp with `contact_force` N (0 = parameter default)."""
 

@@ -113,6 +113,7 @@ class CommandDispatcher:
             m.MAV_CMD_DRAGON_GRASP: self._grasp,
             m.MAV_CMD_DRAGON_RELEASE: lambda c: Outcome(self.handler.release()),
             m.MAV_CMD_DRAGON_MANIPULATE: self._manipulate,
+            m.MAV_CMD_DRAGON_SERVO_TORQUE: self._servo_torque,
             # land anywhere: DO_LAND_START (what MAVProxy's `land` sends) has no landing sequence to jump to here
             m.MAV_CMD_DO_LAND_START: lambda c: Outcome(self.handler.land()),
             m.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c: self._optional("return_to_launch"),
@@ -125,6 +126,7 @@ class CommandDispatcher:
         self._stateful = {m.MAV_CMD_COMPONENT_ARM_DISARM, m.MAV_CMD_NAV_TAKEOFF, m.MAV_CMD_NAV_LAND,
                           m.MAV_CMD_DO_SET_MODE, m.MAV_CMD_DO_REPOSITION, m.MAV_CMD_DRAGON_TRANSFORM,
                           m.MAV_CMD_DRAGON_GRASP, m.MAV_CMD_DRAGON_RELEASE, m.MAV_CMD_DRAGON_MANIPULATE,
+                          m.MAV_CMD_DRAGON_SERVO_TORQUE,
                           m.MAV_CMD_DO_LAND_START, m.MAV_CMD_NAV_RETURN_TO_LAUNCH, m.MAV_CMD_MISSION_START,
                           m.MAV_CMD_DO_PAUSE_CONTINUE, m.MAV_CMD_DO_SET_MISSION_CURRENT,
                           m.MAV_CMD_DO_SET_STANDARD_MODE}
@@ -270,6 +272,14 @@ class CommandDispatcher:
         if not (math.isfinite(force) and force >= 0):
             return _denied(f"Grasp: contact force {force:g} N must be >= 0", 1)
         return Outcome(self.handler.grasp(float(force)))
+
+    def _servo_torque(self, cmd: Command) -> Outcome:
+        enable, which = cmd.p(1), (0.0 if math.isnan(cmd.p(2)) else cmd.p(2))
+        if enable not in (0.0, 1.0):
+            return _denied(f"Servo torque: param1 {enable:g} must be 1 (on) or 0 (off)", 1)
+        if which not in (0.0, 1.0, 2.0):
+            return _denied(f"Servo torque: param2 {which:g} must be 0 (all), 1 (joints) or 2 (gimbals)", 2)
+        return self._optional("servo_torque", enable == 1.0, which in (0.0, 1.0), which in (0.0, 2.0))
 
     def _manipulate(self, cmd: Command) -> Outcome:
         if cmd.p(1) not in (0.0, 1.0):

@@ -151,6 +151,8 @@ class Setpoints:
     on_ground: bool = True               # ESC idle duty when armed on the ground
     integrate: bool = False
     reset_integrators: bool = False
+    torque_joints: bool = True           # servo torque enable (off only while disarmed: servo_torque)
+    torque_gimbals: bool = True
 
 
 class Profile:
@@ -334,6 +336,8 @@ class Commander:
         if inp.q_meas is not None and self.q_initialized:
             if self.n_joints and float(np.max(np.abs(inp.q_meas - self.q_cmd))) > self._p("ARM_JOINT_TOL"):
                 reasons.append("joints not at the commanded pose")
+        if not (self.setpoints.torque_joints and self.setpoints.torque_gimbals):
+            reasons.append("servo torque off")
         if inp.weak_pose and self._p("ARM_CTRL_CHECK"):
             reasons.append("pose below the controllability bounds (SING_TAU_MIN, SING_F_MIN)")
         if self.failsafes is not None:
@@ -352,6 +356,8 @@ class Commander:
         mode = self.mode
         if mode == _DISARMED:
             self._hold_here()
+            if not self.setpoints.torque_joints and inp.q_meas is not None:   # limp: wherever a hand puts them
+                self.q_cmd[:] = inp.q_meas
         elif mode == _IDLE:
             self._hold_here()
         else:
@@ -634,6 +640,8 @@ class Commander:
             return CommandResult.denied(f"PreArm: {self._reasons[0]}")
         if not self.inputs.estimator_initialized:
             return CommandResult.denied("Arm: no state estimate")   # even forced: nothing to control with
+        if not (self.setpoints.torque_joints and self.setpoints.torque_gimbals):    # even forced: limp links
+            return CommandResult.denied("Arm: servo torque off (turn it on first)")
         self._hold_here()
         self.home = self.targets.position.copy()
         self.airborne = False
@@ -729,6 +737,35 @@ class Commander:
         self._transform = (Profile(self.inputs.now, T), q0, q1, R0, w if angle > 1e-9 else None, pose)
         self.pose_name = ""
         self._set_mode(FlightMode.TRANSFORM, f"Transform to '{pose}' ({T:.1f} s)")
+        return CommandResult.accepted()
+
+    def servo_torque(self, enable: bool, joints: bool, gimbals: bool) -> CommandResult:
+        """Disarmed only: the joint and/or gimbal servos' torque off (limp: the links can be placed by hand, e.g.
+        a robot powered up lying straight, a pose ARM_CTRL_CHECK refuses and the joints cannot leave on the
+        floor: a transform there stalled the quad's middle yaw joint, docs/failsafes.md) or on again, the joints
+        then held where they are (the named pose within ARM_JOINT_TOL, else the measured angles: no jump)."""
+        if self.mode != FlightMode.DISARMED:
+            return CommandResult.denied(f"Servo torque: only while disarmed (mode {self.mode.name})")
+        which = "all servos" if joints and gimbals else "the joints" if joints else "the gimbals"
+        sp = self.setpoints
+        if not enable:
+            if joints:
+                sp.torque_joints = False
+                self.pose_name = ""
+            if gimbals:
+                sp.torque_gimbals = False
+            self._say(SEVERITY_INFO, f"Servo torque off ({which}): limp, arming refused until it is on")
+            return CommandResult.accepted()
+        if joints and not sp.torque_joints:
+            q = self.inputs.q_meas if self.inputs is not None else None
+            if q is None:
+                return CommandResult.denied("Servo torque: the joint angles are not known (servo states missing)")
+            self._init_joints(q)
+            sp.torque_joints = True
+        if gimbals:
+            sp.torque_gimbals = True
+        held = f" at '{self.pose_name}'" if joints and self.pose_name else " where they are" if joints else ""
+        self._say(SEVERITY_INFO, f"Servo torque on ({which})" + (f": the joints held{held}" if joints else ""))
         return CommandResult.accepted()
 
     def set_mode(self, base_mode: int, custom_mode: int) -> CommandResult:

@@ -254,7 +254,8 @@ class Vehicle:
         out = self.out = ctl.step(cog, sp.targets, inp.dt, sp.integrate and not saturated)
         if self.commander.manip.hold_z_integral:     # pressing from below (ManipulateSequence.hold_z_integral)
             ctl.int_pos[2] = z_integral
-        setpoint = ActuatorSetpoint(out.thrust, out.phi, out.theta, sp.q_cmd, sp.armed, sp.on_ground)
+        setpoint = ActuatorSetpoint(out.thrust, out.phi, out.theta, sp.q_cmd, sp.armed, sp.on_ground,
+                                    sp.torque_joints, sp.torque_gimbals)
         try:
             self.hal.write(setpoint)
             self.setpoint = setpoint
@@ -265,6 +266,7 @@ class Vehicle:
                 self.setpoint = ActuatorSetpoint(np.zeros(self.desc.n_rotors), np.zeros(n), np.zeros(n),
                                                  np.asarray(sp.q_cmd, dtype=float), sp.armed, sp.on_ground)
             self.setpoint.armed = sp.armed
+            self.setpoint.torque_joints, self.setpoint.torque_gimbals = sp.torque_joints, sp.torque_gimbals
             try:
                 self.hal.write(self.setpoint)
             except ValueError:         # refused again: nothing goes out this tick (counted), the loop goes on

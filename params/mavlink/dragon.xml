@@ -55,6 +55,11 @@
         <param index="4" label="Goal yaw" units="rad">Object goal yaw, NED heading (start only; NaN: its present yaw).</param>
         <param index="5" label="Contact">0 side of the plate (push), 1 bottom (drag with f_eta = MANIP_F_ETA).</param>
       </entry>
+      <entry value="50104" name="MAV_CMD_DRAGON_SERVO_TORQUE" hasLocation="false" isDestination="false">
+        <description>Servo torque off or on, only while disarmed (not a mission item). With the joints' torque off they are limp and can be placed by hand: a robot powered up in a pose it cannot fly from (a straight chain lying on the floor) is set into one it can. Turned on again, the joints hold where they are (the named pose within ARM_JOINT_TOL, else the measured angles). Arming, forced or not, is refused while any servo's torque is off.</description>
+        <param index="1" label="Enable">1 torque on, 0 torque off.</param>
+        <param index="2" label="Servos">0 all, 1 the joints, 2 the gimbals.</param>
+      </entry>
       <entry value="50110" name="MAV_CMD_DRAGON_SIM_EVENT" hasLocation="false" isDestination="false">
         <description>SITL bridge only: trigger a scene event or fault (DRAGON_SIM_EVENT in param1).</description>
         <param index="1" label="Event" enum="DRAGON_SIM_EVENT">Event.</param>

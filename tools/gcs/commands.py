@@ -114,6 +114,17 @@ def manipulate(client: GcsClient, goal_xy=None, yaw: float | None = None, contac
                                0 if contact == "side" else 1, reason_prefixes=("Manipulate",), **kw)
 
 
+SERVO_GROUPS = {"all": 0, "joints": 1, "gimbals": 2}
+
+
+def servo_torque(client: GcsClient, enable: bool, servos: str = "all", **kw) -> CommandOutcome:
+    """MAV_CMD_DRAGON_SERVO_TORQUE (disarmed only): the `servos` ("all", "joints", "gimbals") limp or held."""
+    if servos not in SERVO_GROUPS:
+        raise GcsError(f"servo torque: servos {servos!r}; allowed: {', '.join(SERVO_GROUPS)}")
+    return client.command_long(dialect.MAV_CMD_DRAGON_SERVO_TORQUE, 1 if enable else 0, SERVO_GROUPS[servos],
+                               reason_prefixes=("Servo torque",), **kw)
+
+
 def release(client: GcsClient, **kw) -> CommandOutcome:
     return client.command_long(dialect.MAV_CMD_DRAGON_RELEASE, reason_prefixes=("Release",), **kw)
 
