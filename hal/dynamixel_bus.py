@@ -1,9 +1,9 @@
 """Dynamixel Protocol 2.0 servo bus driver (joints and gimbals) through the vendor's dynamixel-sdk over pyserial.
 
-One bus cycle (`cycle`): a SYNC WRITE of the goal positions of every servo (no status), then a SYNC READ of
-Present Current, Present Velocity and Present Position (X-series addresses 126..135, one status packet per servo,
-read one by one so that a servo that stays silent or sends a corrupted packet costs only its own slot), then the
-torque-enable bytes when they changed (SYNC WRITE of address 64). A status packet's alert bit (error bit 7) says
+One bus cycle (`cycle`): a SYNC WRITE of the goal positions of every servo (no status), then the torque-enable
+bytes when they changed (SYNC WRITE of address 64), then a SYNC READ of Present Current, Present Velocity and
+Present Position (X-series addresses 126..135, one status packet per servo, read one by one so that a servo that
+stays silent or sends a corrupted packet costs only its own slot). A status packet's alert bit (error bit 7) says
 the servo's Hardware Error Status is non-zero; that servo's address 70 is then read (one READ) to report it.
 
 Units: counts as the robot description defines them (count = count_zero + angle / count_scale, the servo's
@@ -120,17 +120,19 @@ class DynamixelBus:
         """Sync write of the goals, torque enable when it changed, sync read of the states (see module doc)."""
         st = self.stats
         st.cycles += 1
+        if goal_counts is not None:
+            params = []
+            for sid, c in zip(self.ids, goal_counts):
+                params += [sid, *struct.pack("<i", int(c))]
+            self._sync_write(ADDR_GOAL_POSITION, 4, params)
+        # after the goals: a servo whose torque comes on holds the goal just written (the commander's, which
+        # follows the measured angle while the servo is limp), not an older one
         if torque_mask is not None and torque_mask != self._torque_sent:
             params = []
             for k, sid in enumerate(self.ids):
                 params += [sid, (torque_mask >> k) & 1]
             if self._sync_write(ADDR_TORQUE_ENABLE, 1, params):
                 self._torque_sent = torque_mask
-        if goal_counts is not None:
-            params = []
-            for sid, c in zip(self.ids, goal_counts):
-                params += [sid, *struct.pack("<i", int(c))]
-            self._sync_write(ADDR_GOAL_POSITION, 4, params)
         self._sync_read()
 
     def _sync_write(self, address: int, size: int, params: list) -> bool:

@@ -152,6 +152,23 @@ def test_driver_writes_goals_and_torque_and_reads_the_states(bus):
     assert b.servos[11].writes == 3                        # torque once (unchanged the second time), goals twice
 
 
+def test_a_servo_whose_torque_comes_on_gets_its_goal_first(bus):
+    """Torque on again after a limp spell (MAV_CMD_DRAGON_SERVO_TORQUE): the goal of the same cycle (the present
+    angle the commander followed) is written before the torque byte, so the servo never drives to an older goal."""
+    b, d = bus
+    order = []
+    for s in b.servos.values():
+        write = s.write
+        s.write = lambda address, data, write=write, sid=s.servo_id: (order.append((sid, address)), write(address, data))[1]
+    d.cycle([100] * N, 0)                                  # limp
+    d.cycle([2000 + k for k in range(N)], 0b111111)        # on again, at the present angles
+    assert [s.torque_enabled() for s in b.servos.values()] == [True] * N
+    assert [s.goal_position() for s in b.servos.values()] == [2000 + k for k in range(N)]
+    for sid in b.servos:
+        mine = [a for i, a in order if i == sid]
+        assert mine == [emu.ADDR_GOAL_POSITION, emu.ADDR_TORQUE_ENABLE] * 2
+
+
 def test_a_silent_servo_is_a_fault_after_three_reads_and_the_others_still_read(bus):
     b, d = bus
     d.cycle([2047] * N, None)
