@@ -275,6 +275,11 @@ class Commander:
     def armed(self) -> bool:
         return self.mode != FlightMode.DISARMED
 
+    @property
+    def servos_limp(self) -> bool:
+        """Some servo's torque is off (servo_torque, disarmed only)."""
+        return not (self.setpoints.torque_joints and self.setpoints.torque_gimbals)
+
     def _hold_here(self) -> None:
         """Target = the current CoG position, level at the current yaw, no velocity."""
         inp = self.inputs
@@ -336,7 +341,7 @@ class Commander:
         if inp.q_meas is not None and self.q_initialized:
             if self.n_joints and float(np.max(np.abs(inp.q_meas - self.q_cmd))) > self._p("ARM_JOINT_TOL"):
                 reasons.append("joints not at the commanded pose")
-        if not (self.setpoints.torque_joints and self.setpoints.torque_gimbals):
+        if self.servos_limp:
             reasons.append("servo torque off")
         if inp.weak_pose and self._p("ARM_CTRL_CHECK"):
             reasons.append("pose below the controllability bounds (SING_TAU_MIN, SING_F_MIN)")
@@ -640,7 +645,7 @@ class Commander:
             return CommandResult.denied(f"PreArm: {self._reasons[0]}")
         if not self.inputs.estimator_initialized:
             return CommandResult.denied("Arm: no state estimate")   # even forced: nothing to control with
-        if not (self.setpoints.torque_joints and self.setpoints.torque_gimbals):    # even forced: limp links
+        if self.servos_limp:                                        # even forced: limp links cannot fly
             return CommandResult.denied("Arm: servo torque off (turn it on first)")
         self._hold_here()
         self.home = self.targets.position.copy()

@@ -16,8 +16,9 @@ between two ticks, the vehicle
 The driver reads everything up to the marker (UDP between two loopback sockets keeps its order), decides, sends
 its commands and heartbeat, then the ack, and nothing else until the next marker. Its answer is handled one
 marker later (0.1 s of simulated time: a ground station's commands reach a real robot later than that), and in
-exchange the lockstep pair never waits for the driver's turnaround (0.5-1 ms of Python per marker, measured on
-a 2-core machine: 11-12 % of a hover's wall time when the vehicle waited for it at every marker). What the
+exchange the lockstep pair never waits for the driver's turnaround (its wake-up and its Python: the bridge's
+frame sat 0.45-0.78 ms on the markers' ticks, 67-72 us per tick on average, when the vehicle waited for each ack;
+docs/sitl_protocol.md). What the
 vehicle sends the driver between two markers is held and goes out with the marker, packed into as few datagrams
 as fit: the driver then wakes once per marker instead of once per telemetry packet (a woken driver takes CPU
 from the lockstep pair on a 2-core machine) and can simply block until the marker comes. Every driver command is
