@@ -53,7 +53,7 @@ def test_dashboard_shows_the_vehicle_state():
         vehicle.extra = {"rotor_thrust": (18.5, 19.5, 20.5, 21.5), "gimbal_phi": (0.1, 0, 0, 0),
                          "gimbal_theta": (0, 0, 0, 0), "joint_q": (0, 1.5707963, 0, 1.5707963, 0, 1.5707963),
                          "pose_name": "normal", "alloc_branch": 1 | 4, "f_min": 12.25, "s2_withheld": 0.375,
-                         "sing_offset": -0.5, "sing_rotor": 1}
+                         "sing_offset": -0.5, "sing_rotor": 1, "servo_torque_off": 1}
         vehicle.handler.armed, vehicle.handler.mode = True, FlightMode.TRANSFORM
         with GcsClient(link_of(vehicle)) as client:
             client.connect(3.0)
@@ -67,7 +67,7 @@ def test_dashboard_shows_the_vehicle_state():
         text = console.file.getvalue()
         for needle in ("TRANSFORM", "ARMED", "q3_yaw", "+90.0", "21.50", "sr_inverse", "f_min 12.25 N",
                        "Transform to 'straight' (3.0 s)", "CoG pose (ENU)", "pre-arm: ready",
-                       "stage 2 withheld 0.375", "offset rotor 2 -28.6 deg"):
+                       "stage 2 withheld 0.375", "offset rotor 2 -28.6 deg", "TORQUE OFF: joints"):
             assert needle in text, f"{needle!r} missing from\n{text}"
         texts = [(t["severity"], t["text"]) for t in snap["status_texts"]]
         assert ("WARNING", "Transform to 'straight' (3.0 s)") in texts and ("CRITICAL", "a critical test message") in texts

@@ -69,11 +69,23 @@ def test_snapshot_gives_back_the_vehicles_enu_values():
     j = s["joints"]
     assert j["pose"] == "normal" and j["names"] == ["q1_pitch", "q1_yaw", "q2_pitch", "q2_yaw", "q3_pitch", "q3_yaw"]
     assert j["q"] == approx([0, 1.57, 0, 1.57, 0, 1.57]) and j["torque_static"] == approx([0.4, -0.4, 0.2, 0, 0, 0])
+    assert j["torque_off"] == []
     assert s["loop"]["overruns"] == 2 and s["loop"]["ticks_total"] == 1250 and s["loop"]["tick_us_p99"] == 2000
     assert s["wrench_estimate"]["force"] == approx([0.5, -1.0, -9.0])
     assert s["wrench_estimate"]["torque"] == approx([0.1, 0.2, 0.3])
     assert s["prearm"] == {"ok": True, "problems": []}
     assert s["health"]["sensors"]["imu"] == "ok"
+
+
+@pytest.mark.parametrize("bits, limp", [(0, []), (1, ["joints"]), (2, ["gimbals"]), (3, ["joints", "gimbals"])])
+def test_the_joints_say_which_servos_have_their_torque_off(bits, limp):
+    """DRAGON_JOINT_STATUS.torque_off (a MAVLink 2 extension) names the limp servos; 0 is truncated off the wire,
+    as an older vehicle's packet without the field, and reads as every servo holding."""
+    state = VehicleState()
+    enc = PacketEncoder(1, 1)
+    msg = e.encode_joint_status(enc.mav, VehicleTelemetry(joint_q=(0.0,) * 6, servo_torque_off=bits))
+    state.feed(wire(enc, msg))
+    assert state.snapshot()["joints"]["torque_off"] == limp
 
 
 unit_quats = st.lists(st.floats(-1, 1), min_size=4, max_size=4).filter(lambda v: np.linalg.norm(v) > 0.1)

@@ -8,6 +8,7 @@ import pytest
 
 from flightstack.link.api import MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED
 from flightstack.link.modes import FlightMode
+from flightstack.link.telemetry import SERVO_TORQUE_OFF_GIMBALS, SERVO_TORQUE_OFF_JOINTS, VehicleTelemetry
 from flightstack.parameters import ParameterRegistry
 from flightstack.runtime.commander import (
     LEASH,
@@ -428,6 +429,9 @@ def test_servo_torque_off_only_disarmed_refuses_arming_and_on_again_holds_the_jo
     p.tick()
     assert not p.sp.torque_joints and p.sp.torque_gimbals and p.c.pose_name == ""
     assert p.c.prearm_reasons() == ["servo torque off"]
+    tel = VehicleTelemetry()
+    p.c.fill_telemetry(tel)
+    assert tel.servo_torque_off == SERVO_TORQUE_OFF_JOINTS      # the GCS sees which servos are limp
     assert p.c.arm(False).text == "PreArm: servo torque off"
     assert p.c.arm(True).text == "Arm: servo torque off (turn it on first)" and not p.c.armed
     # a hand moves the limp joints: the command follows them (Plant's joints follow the command, so set both)
@@ -443,6 +447,8 @@ def test_servo_torque_off_only_disarmed_refuses_arming_and_on_again_holds_the_jo
     assert p.c.body_rpy == pytest.approx(tuple(p.desc.pose("normal").body_rpy), abs=1e-9)
     p.tick()
     assert p.sp.torque_joints and p.sp.torque_gimbals and p.c.prearm_reasons() == []
+    p.c.fill_telemetry(tel)
+    assert tel.servo_torque_off == 0
     # off the named poses: held at the measured angles
     p.c.servo_torque(False, True, True)
     p.q = np.array(p.desc.pose("normal").q) + 0.3
@@ -450,6 +456,8 @@ def test_servo_torque_off_only_disarmed_refuses_arming_and_on_again_holds_the_jo
     p.c.servo_torque(True, True, False)
     assert p.c.pose_name == "" and np.allclose(p.c.q_cmd, p.q) and "held where they are" in p.texts[-1][1]
     assert p.c.prearm_reasons() == ["servo torque off"]          # the gimbals' still off
+    p.c.fill_telemetry(tel)
+    assert tel.servo_torque_off == SERVO_TORQUE_OFF_GIMBALS
     p.c.servo_torque(True, False, True)
     p.q = np.array(p.desc.pose("normal").q)
     p.c.servo_torque(False, True, False)

@@ -288,7 +288,8 @@ def encode_control_status(mav, t: VehicleTelemetry):
 def encode_joint_status(mav, t: VehicleTelemetry):
     return mav.dragon_joint_status_encode(
         time_usec(t), min(len(t.joint_q), 12), name_bytes(t.pose_name, 16), padded(t.joint_q, 12),
-        padded(t.joint_q_target, 12), padded(t.joint_torque, 12), padded(t.joint_torque_static, 12))
+        padded(t.joint_q_target, 12), padded(t.joint_torque, 12), padded(t.joint_torque_static, 12),
+        clamp_int(t.servo_torque_off, 0, 3))
 
 
 def encode_loop_status(mav, t: VehicleTelemetry):

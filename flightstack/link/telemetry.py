@@ -18,6 +18,8 @@ Vec = Sequence[float]
 # MAV_LANDED_STATE and MAV_STATE (common.xml)
 LANDED_UNDEFINED, LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 0, 1, 2, 3, 4
 MAV_STATE_BOOT, MAV_STATE_STANDBY, MAV_STATE_ACTIVE, MAV_STATE_CRITICAL, MAV_STATE_EMERGENCY = 1, 3, 4, 5, 6
+# DRAGON_SERVO_TORQUE_OFF (dragon.xml): which servos are limp
+SERVO_TORQUE_OFF_JOINTS, SERVO_TORQUE_OFF_GIMBALS = 1, 2
 
 _NAN = float("nan")
 
@@ -89,6 +91,7 @@ class VehicleTelemetry:
     joint_q_target: Vec = ()
     joint_torque: Vec = ()
     joint_torque_static: Vec = ()
+    servo_torque_off: int = 0                  # DRAGON_SERVO_TORQUE_OFF bits: servos made limp while disarmed
 
     # --- loop statistics over the last window (DRAGON_LOOP_STATUS)
     loop_rate_hz: float = 0.0

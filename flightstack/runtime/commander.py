@@ -70,6 +70,8 @@ from flightstack.link.telemetry import (
     MAV_STATE_ACTIVE,
     MAV_STATE_CRITICAL,
     MAV_STATE_STANDBY,
+    SERVO_TORQUE_OFF_GIMBALS,
+    SERVO_TORQUE_OFF_JOINTS,
 )
 from params.frames import rot_from_rpy, rpy_from_rot
 from params.robot_description import RobotDescription
@@ -629,6 +631,9 @@ class Commander:
         tel.yaw_target = self.yaw_target
         tel.pose_name = self.pose_name
         tel.joint_q_target = self.q_cmd
+        sp = self.setpoints
+        tel.servo_torque_off = (0 if sp.torque_joints else SERVO_TORQUE_OFF_JOINTS) | (
+            0 if sp.torque_gimbals else SERVO_TORQUE_OFF_GIMBALS)
         if self.home is not None:
             tel.home_position_enu = self.home
         self.mission.fill_telemetry(tel)

@@ -376,6 +376,16 @@ enums["DRAGON_ALLOC_BRANCH"][32] = EnumEntry("DRAGON_ALLOC_BRANCH_NOT_CONVERGED"
 DRAGON_ALLOC_BRANCH_ENUM_END = 33
 enums["DRAGON_ALLOC_BRANCH"][33] = EnumEntry("DRAGON_ALLOC_BRANCH_ENUM_END", """""")
 
+# DRAGON_SERVO_TORQUE_OFF
+enums["DRAGON_SERVO_TORQUE_OFF"] = Enum()
+enums["DRAGON_SERVO_TORQUE_OFF"].bitmask = True
+DRAGON_SERVO_TORQUE_OFF_JOINTS = 1
+enums["DRAGON_SERVO_TORQUE_OFF"][1] = EnumEntry("DRAGON_SERVO_TORQUE_OFF_JOINTS", """The joint servos are limp.""")
+DRAGON_SERVO_TORQUE_OFF_GIMBALS = 2
+enums["DRAGON_SERVO_TORQUE_OFF"][2] = EnumEntry("DRAGON_SERVO_TORQUE_OFF_GIMBALS", """The gimbal servos are limp.""")
+DRAGON_SERVO_TORQUE_OFF_ENUM_END = 3
+enums["DRAGON_SERVO_TORQUE_OFF"][3] = EnumEntry("DRAGON_SERVO_TORQUE_OFF_ENUM_END", """""")
+
 # DRAGON_SIM_EVENT
 enums["DRAGON_SIM_EVENT"] = Enum()
 enums["DRAGON_SIM_EVENT"].bitmask = False
@@ -7077,22 +7087,22 @@ class MAVLink_dragon_joint_status_message(MAVLink_message):
 
     id = MAVLINK_MSG_ID_DRAGON_JOINT_STATUS
     msgname = "DRAGON_JOINT_STATUS"
-    fieldnames = ["time_usec", "n_joints", "pose", "q", "q_target", "torque", "torque_static"]
-    ordered_fieldnames = ["time_usec", "q", "q_target", "torque", "torque_static", "n_joints", "pose"]
-    fieldtypes = ["uint64_t", "uint8_t", "char", "float", "float", "float", "float"]
-    fielddisplays_by_name: Dict[str, str] = {}
-    fieldenums_by_name: Dict[str, str] = {}
+    fieldnames = ["time_usec", "n_joints", "pose", "q", "q_target", "torque", "torque_static", "torque_off"]
+    ordered_fieldnames = ["time_usec", "q", "q_target", "torque", "torque_static", "n_joints", "pose", "torque_off"]
+    fieldtypes = ["uint64_t", "uint8_t", "char", "float", "float", "float", "float", "uint8_t"]
+    fielddisplays_by_name: Dict[str, str] = {"torque_off": "bitmask"}
+    fieldenums_by_name: Dict[str, str] = {"torque_off": "DRAGON_SERVO_TORQUE_OFF"}
     fieldunits_by_name: Dict[str, str] = {"time_usec": "us", "q": "rad", "q_target": "rad", "torque": "N.m", "torque_static": "N.m"}
-    native_format = bytearray(b"<QffffBc")
-    orders = [0, 5, 6, 1, 2, 3, 4]
-    lengths = [1, 12, 12, 12, 12, 1, 1]
-    array_lengths = [0, 12, 12, 12, 12, 0, 16]
+    native_format = bytearray(b"<QffffBcB")
+    orders = [0, 5, 6, 1, 2, 3, 4, 7]
+    lengths = [1, 12, 12, 12, 12, 1, 1, 1]
+    array_lengths = [0, 12, 12, 12, 12, 0, 16, 0]
     crc_extra = 142
-    unpacker = struct.Struct("<Q12f12f12f12fB16s")
+    unpacker = struct.Struct("<Q12f12f12f12fB16sB")
     instance_field = None
     instance_offset = -1
 
-    def __init__(self, time_usec: int, n_joints: int, pose: bytes, q: Sequence[float], q_target: Sequence[float], torque: Sequence[float], torque_static: Sequence[float]):
+    def __init__(self, time_usec: int, n_joints: int, pose: bytes, q: Sequence[float], q_target: Sequence[float], torque: Sequence[float], torque_static: Sequence[float], torque_off: int = 0):
         MAVLink_message.__init__(self, MAVLink_dragon_joint_status_message.id, MAVLink_dragon_joint_status_message.msgname)
         self._fieldnames = MAVLink_dragon_joint_status_message.fieldnames
         self._instance_field = MAVLink_dragon_joint_status_message.instance_field
@@ -7105,9 +7115,10 @@ class MAVLink_dragon_joint_status_message(MAVLink_message):
         self.q_target = q_target
         self.torque = torque
         self.torque_static = torque_static
+        self.torque_off = torque_off
 
     def pack(self, mav: "MAVLink", force_mavlink1: bool = False) -> bytes:
-        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.q[0], self.q[1], self.q[2], self.q[3], self.q[4], self.q[5], self.q[6], self.q[7], self.q[8], self.q[9], self.q[10], self.q[11], self.q_target[0], self.q_target[1], self.q_target[2], self.q_target[3], self.q_target[4], self.q_target[5], self.q_target[6], self.q_target[7], self.q_target[8], self.q_target[9], self.q_target[10], self.q_target[11], self.torque[0], self.torque[1], self.torque[2], self.torque[3], self.torque[4], self.torque[5], self.torque[6], self.torque[7], self.torque[8], self.torque[9], self.torque[10], self.torque[11], self.torque_static[0], self.torque_static[1], self.torque_static[2], self.torque_static[3], self.torque_static[4], self.torque_static[5], self.torque_static[6], self.torque_static[7], self.torque_static[8], self.torque_static[9], self.torque_static[10], self.torque_static[11], self.n_joints, self._pose_raw), force_mavlink1=force_mavlink1)
+        return self._pack(mav, self.crc_extra, self.unpacker.pack(self.time_usec, self.q[0], self.q[1], self.q[2], self.q[3], self.q[4], self.q[5], self.q[6], self.q[7], self.q[8], self.q[9], self.q[10], self.q[11], self.q_target[0], self.q_target[1], self.q_target[2], self.q_target[3], self.q_target[4], self.q_target[5], self.q_target[6], self.q_target[7], self.q_target[8], self.q_target[9], self.q_target[10], self.q_target[11], self.torque[0], self.torque[1], self.torque[2], self.torque[3], self.torque[4], self.torque[5], self.torque[6], self.torque[7], self.torque[8], self.torque[9], self.torque[10], self.torque[11], self.torque_static[0], self.torque_static[1], self.torque_static[2], self.torque_static[3], self.torque_static[4], self.torque_static[5], self.torque_static[6], self.torque_static[7], self.torque_static[8], self.torque_static[9], self.torque_static[10], self.torque_static[11], self.n_joints, self._pose_raw, self.torque_off), force_mavlink1=force_mavlink1)
 
 
 # Define name on the class for backwards compatibility (it is now msgname).
@@ -18334,7 +18345,7 @@ class MAVLink(object):
         """
         self.send(self.dragon_control_status_encode(time_usec, method, branch, n_rotors, iterations, iterations_refined, residual, f_min, tau_min, f_min_fixed_roll, tau_min_fixed_roll, thrust, phi, theta, pos_error, att_error, cog_target, yaw_target, wrench_des, s2_withheld, s2_joint_load, sing_offset, sing_rotor), force_mavlink1=force_mavlink1)
 
-    def dragon_joint_status_encode(self, time_usec: int, n_joints: int, pose: bytes, q: Sequence[float], q_target: Sequence[float], torque: Sequence[float], torque_static: Sequence[float]) -> MAVLink_dragon_joint_status_message:
+    def dragon_joint_status_encode(self, time_usec: int, n_joints: int, pose: bytes, q: Sequence[float], q_target: Sequence[float], torque: Sequence[float], torque_static: Sequence[float], torque_off: int = 0) -> MAVLink_dragon_joint_status_message:
         """
         Joint angles, targets and torques, in joint order.
 
@@ -18345,11 +18356,12 @@ class MAVLink(object):
         q_target                  : Commanded joint angles. [rad] (type:float)
         torque                    : Measured joint torque. [N.m] (type:float)
         torque_static             : Static joint torque predicted by eq 21. [N.m] (type:float)
+        torque_off                : Servos whose torque is off (MAV_CMD_DRAGON_SERVO_TORQUE); 0 when every servo holds. (type:uint8_t, values:DRAGON_SERVO_TORQUE_OFF)
 
         """
-        return MAVLink_dragon_joint_status_message(time_usec, n_joints, pose, q, q_target, torque, torque_static)
+        return MAVLink_dragon_joint_status_message(time_usec, n_joints, pose, q, q_target, torque, torque_static, torque_off)
 
-    def dragon_joint_status_send(self, time_usec: int, n_joints: int, pose: bytes, q: Sequence[float], q_target: Sequence[float], torque: Sequence[float], torque_static: Sequence[float], force_mavlink1: bool = False) -> None:
+    def dragon_joint_status_send(self, time_usec: int, n_joints: int, pose: bytes, q: Sequence[float], q_target: Sequence[float], torque: Sequence[float], torque_static: Sequence[float], torque_off: int = 0, force_mavlink1: bool = False) -> None:
         """
         Joint angles, targets and torques, in joint order.
 
@@ -18360,9 +18372,10 @@ class MAVLink(object):
         q_target                  : Commanded joint angles. [rad] (type:float)
         torque                    : Measured joint torque. [N.m] (type:float)
         torque_static             : Static joint torque predicted by eq 21. [N.m] (type:float)
+        torque_off                : Servos whose torque is off (MAV_CMD_DRAGON_SERVO_TORQUE); 0 when every servo holds. (type:uint8_t, values:DRAGON_SERVO_TORQUE_OFF)
 
         """
-        self.send(self.dragon_joint_status_encode(time_usec, n_joints, pose, q, q_target, torque, torque_static), force_mavlink1=force_mavlink1)
+        self.send(self.dragon_joint_status_encode(time_usec, n_joints, pose, q, q_target, torque, torque_static, torque_off), force_mavlink1=force_mavlink1)
 
     def dragon_loop_status_encode(self, time_usec: int, rate_hz: float, ticks: int, long_loops: int, overruns: int, tick_us_p50: float, tick_us_p99: float, tick_us_max: float, ticks_total: int, overruns_total: int) -> MAVLink_dragon_loop_status_message:
         """

@@ -18,6 +18,11 @@
       <entry value="16" name="DRAGON_ALLOC_BRANCH_SATURATED"><description>An actuator limit was hit; residual reported.</description></entry>
       <entry value="32" name="DRAGON_ALLOC_BRANCH_NOT_CONVERGED"><description>Stage-1 iteration hit its cap.</description></entry>
     </enum>
+    <enum name="DRAGON_SERVO_TORQUE_OFF" bitmask="true">
+      <description>Which servos have their torque off (MAV_CMD_DRAGON_SERVO_TORQUE; bitmask, 0: all on).</description>
+      <entry value="1" name="DRAGON_SERVO_TORQUE_OFF_JOINTS"><description>The joint servos are limp.</description></entry>
+      <entry value="2" name="DRAGON_SERVO_TORQUE_OFF_GIMBALS"><description>The gimbal servos are limp.</description></entry>
+    </enum>
     <enum name="DRAGON_SIM_EVENT">
       <description>Scripted scene events and fault injections sent to the SITL bridge.</description>
       <entry value="1" name="DRAGON_SIM_EVENT_RELEASE_OBJECT"><description>The scripted hand releases the held object.</description></entry>
@@ -170,6 +175,8 @@
       <field type="float[12]" name="q_target" units="rad">Commanded joint angles.</field>
       <field type="float[12]" name="torque" units="N.m">Measured joint torque.</field>
       <field type="float[12]" name="torque_static" units="N.m">Static joint torque predicted by eq 21.</field>
+      <extensions/>
+      <field type="uint8_t" name="torque_off" enum="DRAGON_SERVO_TORQUE_OFF" display="bitmask">Servos whose torque is off (MAV_CMD_DRAGON_SERVO_TORQUE); 0 when every servo holds.</field>
     </message>
     <message id="50012" name="DRAGON_LOOP_STATUS">
       <description>Fixed-rate loop statistics over the last second (like ArduPilot's PM).</description>

@@ -141,6 +141,12 @@ def _deg(v, fmt="{:+.1f}") -> str:
     return _num(None if v is None else math.degrees(v), fmt)
 
 
+def _limp(joints: dict) -> str:
+    """A panel title's note of the servos whose torque is off (MAV_CMD_DRAGON_SERVO_TORQUE), else ''."""
+    limp = joints.get("torque_off") or []
+    return f" [b red]TORQUE OFF: {', '.join(limp)}[/]" if limp else ""
+
+
 def _table(title: str, columns: list[str], *, box=None) -> Table:
     t = Table(title=None, show_edge=False, box=box, pad_edge=False, expand=False, show_header=True,
               header_style="bold")
@@ -284,7 +290,7 @@ def render(snap: dict, width: int | None = None, height: int | None = None) -> G
     grid.add_column(ratio=1)
     grid.add_row(Panel(pose, title="CoG pose (ENU)"), Panel(hl, title="health"))
     grid.add_row(Panel(rotors, title="rotors"), Panel(al, title="allocation"))
-    grid.add_row(Panel(joints, title="joints"), Panel(lp, title="loop / params"))
+    grid.add_row(Panel(joints, title="joints" + _limp(js)), Panel(lp, title="loop / params"))
     return Group(head, grid, Panel(texts, title="status texts"))
 
 
@@ -336,7 +342,7 @@ def _render_compact(snap: dict, head: Text) -> Group:
     grid.add_column(ratio=1)
     grid.add_row(Panel(pose, title="CoG pose (ENU)", **frame), Panel(hl, title="health", **frame))
     grid.add_row(Panel(rotors, title="rotors", **frame),
-                 Panel(joints, title=f"joints ({js.get('pose') or '-'})", **frame))
+                 Panel(joints, title=f"joints ({js.get('pose') or '-'})" + _limp(js), **frame))
     grid.add_row(Panel(al, title="allocation / loop", **frame), Panel(texts, title="status texts", **frame))
     return Group(head, grid)
 

@@ -79,6 +79,12 @@ def branch_flags(bits: int) -> list[str]:
     return [name for bit, name in BRANCH_FLAGS if int(bits) & bit]
 
 
+def servo_torque_off(bits: int) -> list[str]:
+    """The servo groups a DRAGON_JOINT_STATUS.torque_off bitmask names as limp: [], ["joints"], ["gimbals"] or both."""
+    return [name for bit, name in ((dialect.DRAGON_SERVO_TORQUE_OFF_JOINTS, "joints"),
+                                   (dialect.DRAGON_SERVO_TORQUE_OFF_GIMBALS, "gimbals")) if int(bits) & bit]
+
+
 def branch_mode(bits: int) -> str:
     """The allocation branch an operator cares about: singularity avoidance, SR-inverse or normal."""
     if int(bits) & dialect.DRAGON_ALLOC_BRANCH_SINGULARITY:
@@ -315,7 +321,9 @@ class VehicleState:
         if isinstance(pose, (bytes, bytearray)):
             pose = bytes(pose).split(b"\0", 1)[0].decode("ascii", "replace")
         return {"pose": str(pose), "names": joint_names(n), "q": _fl(js.q[:n]), "q_target": _fl(js.q_target[:n]),
-                "torque": _fl(js.torque[:n]), "torque_static": _fl(js.torque_static[:n])}
+                "torque": _fl(js.torque[:n]), "torque_static": _fl(js.torque_static[:n]),
+                # a MAVLink 2 extension: a vehicle that predates it sends 0 (every servo holds)
+                "torque_off": servo_torque_off(int(getattr(js, "torque_off", 0)))}
 
     def _loop(self) -> dict | None:
         ls = self.last.get("DRAGON_LOOP_STATUS")
