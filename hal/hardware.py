@@ -27,6 +27,7 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from params.robot_description import RobotDescription
+from params.yaml_load import safe_load as yaml_safe_load
 
 from .dynamixel_bus import DynamixelBus
 from .esc import EscDriver
@@ -60,7 +61,7 @@ class HardwareConfig:
         import yaml
         try:
             with open(path) as f:
-                data = yaml.safe_load(f) or {}
+                data = yaml_safe_load(f) or {}
         except OSError as e:
             raise ValueError(f"HAL config {path}: {e.strerror or e}") from None
         except yaml.YAMLError as e:

@@ -17,6 +17,8 @@ from typing import Any
 
 import yaml
 
+from params.yaml_load import safe_load as yaml_safe_load
+
 ROBOTS_DIR = Path(__file__).resolve().parent / "robots"
 DEFAULT_ROBOT = ROBOTS_DIR / "dragon_quad.yaml"
 
@@ -529,7 +531,7 @@ def load_description(path: str | Path | None = None) -> RobotDescription:
     except UnicodeDecodeError as e:
         raise DescriptionError(f"{p}: not a text (YAML) robot description ({e.reason} at byte {e.start})") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml_safe_load(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         line = f" line {mark.line + 1}" if mark is not None else ""
@@ -539,7 +541,7 @@ def load_description(path: str | Path | None = None) -> RobotDescription:
 
 def raw_description(path: str | Path | None = None) -> dict:
     """The parsed YAML mapping (for tools that derive variants, e.g. an N-link chain in tests)."""
-    return yaml.safe_load(Path(path or DEFAULT_ROBOT).read_text())
+    return yaml_safe_load(Path(path or DEFAULT_ROBOT).read_text())
 
 
 def chain_description(n_links: int, base: str | Path | None = None) -> RobotDescription:

@@ -13,6 +13,7 @@ import numpy as np
 import yaml
 
 from params.robot_description import RobotDescription
+from params.yaml_load import safe_load as yaml_safe_load
 
 PROFILE_DIR = Path(__file__).with_name("profiles")
 PROFILE_NAMES = ("ideal", "realistic")
@@ -73,7 +74,7 @@ def load_profile(name_or_path: str) -> Profile | None:
         if not path.is_file():
             raise ProfileError(f"profile file {name_or_path}: no such file")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml_safe_load(path.read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as e:
         raise ProfileError(f"profile file {path}: cannot read it as YAML ({e.__class__.__name__})") from None
     return parse_profile(raw, str(path) if name_or_path not in PROFILE_NAMES else name_or_path)

@@ -9,7 +9,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from flightstack.parameters import ParameterRegistry
-from tools.campaign.spec import SpecError, load_spec, parse_spec
+from tools.campaign.spec import WORLD_LISTS, WORLD_SCALARS, SpecError, load_spec, parse_spec
+from tools.sitl.runner import BRIDGE_FAULTS
 
 ROOT = Path(__file__).resolve().parents[1]
 V = "test-version"
@@ -86,6 +87,37 @@ def test_draws_are_a_function_of_seed_and_name_only():
     db = {r.seed: dict(r.world)["mass-error"] for r in b.runs}
     assert da[1] == db[1] and da[2] == db[2]
     assert len(set(da.values())) == 3 and all(-0.1 <= v <= 0.1 for v in da.values())
+
+
+@pytest.mark.parametrize("raw, message", [
+    ({"world": {"wind": "fast"}}, "--wind 'fast': expected SPEED[:DIR_DEG]"),
+    ({"world": {"turbulence": "light"}}, "turbulence needs a steady wind"),
+    ({"world": {"wind": "3", "turbulence": "gale"}}, "invalid choice: 'gale'"),
+    ({"profile": "nosuch"}, "unknown profile 'nosuch'"),
+    ({"grid": {"rotor-loss": [["1:0.5"], ["7:0.5"]]}}, "rotor must be an integer in [0, 3]"),
+    ({"world": {"event": ["3:nosuch"]}}, "unknown event 'nosuch'"),
+    # a draw out of range on some seed only: that run is named
+    ({"seeds": [0, 1, 2, 3], "distributions": {"mocap-dropout": {"uniform": [0.5, 1.5]}}},
+     "--mocap-dropout 1."),
+    ({"scenarios": ["grasp-box"], "robot": "params/robots/dragon_tri.yaml"}, "does not define"),
+])
+def test_a_run_that_dragon_sitl_would_refuse_is_refused_before_any_flight(raw, message):
+    """Each world of the spec is checked as `dragon sitl` checks it before starting a process: otherwise every
+    run of the campaign flies nothing and is recorded as an error."""
+    with pytest.raises(SpecError) as e:
+        parse_spec({"scenarios": ["hover"], **raw}, "bad.yaml", V)
+    assert message in str(e.value) and "bad.yaml" in str(e.value) and "would be refused" in str(e.value)
+
+
+def test_the_worlds_of_every_bridge_option_expand():
+    spec = parse_spec({"scenarios": ["hover"], "world": {"wind": "3:90", "turbulence": "moderate",
+                                                         "turbulence-model": "tustin", "altitude": 1500,
+                                                         "temperature": 5, "physics": "mujoco"}}, "t", V)
+    argv = spec.runs[0].sitl_argv("r.json")
+    for opt, value in (("--turbulence", "moderate"), ("--turbulence-model", "tustin"), ("--altitude", "1500"),
+                       ("--temperature", "5"), ("--wind", "3:90")):
+        assert argv[argv.index(opt) + 1] == value
+    assert set(BRIDGE_FAULTS) <= WORLD_SCALARS | WORLD_LISTS     # nothing dragon sitl passes is refused here
 
 
 @pytest.mark.parametrize("raw, message", [

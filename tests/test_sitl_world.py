@@ -45,6 +45,15 @@ def test_world_options_become_bridge_options_and_report_entries():
     (dict(faults={"rotor-loss": ["7:0.5"]}), "rotor must be an integer in [0, 3]"),
     (dict(faults={"mass-error": 30.0}), "mass_scale=31.0 is invalid"),
     (dict(scene="moon"), "unknown scene 'moon'"),
+    # the options the bridge used to refuse only once it had started (its log tail in the report)
+    (dict(wind="fast"), "--wind 'fast': expected SPEED[:DIR_DEG]"),
+    (dict(wind="45"), "wind speed 45.0 m/s is invalid; allowed: [0, 30]"),
+    (dict(profile="nosuch"), "unknown profile 'nosuch'"),
+    (dict(faults={"turbulence": "light"}), "turbulence needs a steady wind"),
+    (dict(faults={"altitude": 12000.0}), "altitude 12000.0 m is invalid"),
+    (dict(faults={"mocap-dropout": 1.5}), "--mocap-dropout 1.5: must be a probability in [0, 1]"),
+    (dict(faults={"mocap-latency": -0.01}), "--mocap-latency -0.01: must be in [0, 1] s"),
+    (dict(faults={"mass-error": "heavy"}), "argument --mass-error: invalid float value: 'heavy'"),
 ])
 def test_a_bad_world_is_refused_with_one_message_before_any_process(opt, message, monkeypatch):
     import tools.sitl.runner as runner

@@ -94,13 +94,29 @@ def _parse_rotor_loss(items):
 
 def build_simulator(args):
     """Simulator from the parsed options (shared with `dragon sitl`); raises CommandError on bad options."""
+    from params.robot_description import DescriptionError
+    from sim_bridge.events import EventError
+    from sim_bridge.profiles import ProfileError
+    from sim_bridge.simulator import Simulator
+    from tools.errors import CommandError
+    setup = simulator_setup(args)
+    try:
+        return Simulator(**setup)
+    except (DescriptionError, EventError, ProfileError, ValueError) as e:
+        raise CommandError(str(e)) from None
+
+
+def simulator_setup(args) -> dict:
+    """The Simulator's arguments from the parsed options, every option checked but the ones only a built world
+    can judge (no MuJoCo model: cheap enough for a campaign spec to check each of its worlds); CommandError on
+    bad options."""
     from params.robot_description import DescriptionError, load_description
     from sim_bridge.events import EventError, parse_event
     from sim_bridge.model import ModelOptions
     from sim_bridge.profiles import ProfileError, load_profile
     from sim_bridge.scenes import SCENES, SceneOptions
     from sim_bridge.sensors import SensorConfig
-    from sim_bridge.simulator import SimConfig, Simulator
+    from sim_bridge.simulator import SimConfig
     from sim_bridge.wind import WindConfig, parse_wind
     from tools.errors import CommandError
     from tools.sitl.runner import check_seed, sitl_capacity_problem
@@ -140,14 +156,20 @@ def build_simulator(args):
                         esc_voltage_blend=not getattr(args, "esc_nearest", False))
         n_servos = desc.n_joints + 2 * desc.n_links
         events = tuple(parse_event(e, desc.n_rotors, n_servos, args.scene) for e in args.event)
-        return Simulator(desc, args.scene, cfg, seed=args.seed, events=events)
+        return {"desc": desc, "scene": args.scene, "config": cfg, "seed": args.seed, "events": events}
     except (DescriptionError, EventError, ProfileError, ValueError) as e:
         raise CommandError(str(e)) from None
 
 
 def _sensor_config(args, profile, sensor_config):
     """Sensor options: the ideal world's defaults, or the profile's figures (IMU and mocap rates, mocap noise,
-    latency and dropout); the fault options add to them. Returns (SensorConfig, thrust noise)."""
+    latency and dropout); the fault options add to them. Returns (SensorConfig, thrust noise). The fault options
+    are checked as given (the sum with the profile's figures is the sensor model's to check)."""
+    from tools.errors import CommandError
+    if not 0.0 <= args.mocap_dropout <= 1.0:
+        raise CommandError(f"--mocap-dropout {args.mocap_dropout:g}: must be a probability in [0, 1]")
+    if not 0.0 <= args.mocap_latency <= 1.0:
+        raise CommandError(f"--mocap-latency {args.mocap_latency:g}: must be in [0, 1] s")
     if profile is None:
         return (sensor_config(imu_hz=200.0 if args.imu_hz is None else args.imu_hz,
                               mocap_latency=args.mocap_latency, mocap_dropout_prob=args.mocap_dropout),

@@ -46,7 +46,8 @@ def register(sub) -> None:
     w.add_argument("--scene", default="empty", help="empty | plate | box | cylinder (default empty)")
     w.add_argument("--profile", default="realistic", metavar="ideal|realistic|FILE.yaml",
                    help="simulation profile (dragon sim --profile; default realistic)")
-    w.add_argument("--wind", default=None, metavar="SPEED[:DIR]", help="steady wind plus gusts (the bridge validates)")
+    w.add_argument("--wind", default=None, metavar="SPEED[:DIR]",
+                   help="steady wind, m/s, blowing towards DIR degrees clockwise from north (dragon sim --wind)")
     w.add_argument("--turbulence", default=None, choices=("light", "moderate", "severe"),
                    help="turbulence on top of --wind (MIL-F-8785C intensities)")
     w.add_argument("--turbulence-model", default=None, choices=("dryden", "milspec", "tustin"),

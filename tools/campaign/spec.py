@@ -35,13 +35,16 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from params.yaml_load import safe_load as yaml_safe_load
+from tools.sitl.runner import BRIDGE_FAULTS
+
 SPEC_KEYS = {"name", "scenarios", "methods", "seeds", "duration", "robot", "sim_robot", "params", "profile",
              "world", "set", "grid", "distributions", "group_by", "timeout_s", "retries", "description"}
 METHODS = ("proposed", "conventional")
-# world options a spec may set (dragon sitl's names); the bridge validates their values
-WORLD_SCALARS = {"wind", "scene", "mass-error", "inertia-error", "mocap-latency", "mocap-dropout", "noise-scale",
-                 "thrust-noise"}
-WORLD_LISTS = {"rotor-loss", "servo-stuck", "event"}
+# world options a spec may set: dragon sitl's (the bridge's fault options, as the runner passes them through);
+# each distinct world of a spec is checked as `dragon sitl` checks it before any process starts (check_runs)
+WORLD_SCALARS = {"wind", "scene"} | {name for name, repeatable in BRIDGE_FAULTS.items() if not repeatable}
+WORLD_LISTS = {name for name, repeatable in BRIDGE_FAULTS.items() if repeatable}
 DISTRIBUTIONS = ("uniform", "normal", "choice")
 DEFAULT_TIMEOUT_S = 900.0
 DEFAULT_RETRIES = 2
@@ -320,8 +323,56 @@ def parse_spec(raw: dict, source: str = "<spec>", version: str | None = None) ->
                   world=tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in run_world.items())),
                   variables=tuple(variables.items()), group=group or "all")
         runs.append(Run(**{**run.__dict__, "key": run_key(run, version)}))
+    check_runs(runs, where)
     return Spec(name=name, runs=runs, timeout_s=float(timeout_s), retries=retries, grid_keys=grid_keys,
                 source=source, raw=raw)
+
+
+def sitl_options(run: Run):
+    """The `dragon sitl` options of a run (tools.sitl.runner.SitlOptions), as the command line builds them."""
+    from tools.sitl.runner import METHOD_SETS, SitlOptions
+    if run.method not in METHOD_SETS:
+        raise SpecError(f"method '{run.method}' is not one of {', '.join(METHOD_SETS)}")
+    world = dict(run.world)
+    # as the command line gives them: only the options set
+    faults = {name: list(world[name]) if repeatable else world[name]
+              for name, repeatable in BRIDGE_FAULTS.items() if world.get(name) not in (None, [], ())}
+    return SitlOptions(scenario=run.scenario, duration=run.duration, method=run.method, robot=run.robot,
+                       params=run.params, sets=[f"{k}={v!r}" for k, v in run.sets], seed=run.seed,
+                       scene=str(world.get("scene", "empty")), profile=run.profile,
+                       wind=None if world.get("wind") is None else str(world["wind"]), sim_robot=run.sim_robot,
+                       faults=faults)
+
+
+def check_runs(runs: list[Run], where: str) -> None:
+    """Refuse, before any flight, a run that `dragon sitl` would refuse before starting its processes (a world
+    option's value: a wind that does not parse, a turbulence without wind, a fault out of range, an event the
+    scene cannot take; the parameter file and settings): SpecError naming the run's settings. Without this every
+    run of the campaign would fly nothing and be recorded as an error. Each distinct world is checked whole once
+    (it may cost a MuJoCo model), each further combination of parameter file and settings by its registry."""
+    from tools.cmd_fly import build_registry
+    from tools.errors import CommandError
+    from tools.sitl.runner import METHOD_SETS, SitlError, check_flight
+    from tools.sitl.scenarios import SCENARIOS
+    worlds: set = set()
+    settings: set = set()
+    for run in runs:
+        world = (run.scenario, run.robot, run.sim_robot, run.profile, run.world)
+        setting = (run.scenario, run.method, run.params, run.sets)
+        if world in worlds and setting in settings:
+            continue
+        try:
+            opt = sitl_options(run)
+            if world not in worlds:
+                check_flight(opt)
+            else:
+                build_registry(opt.params, list(SCENARIOS[opt.scenario].sets) + opt.sets + list(METHOD_SETS[opt.method]))
+            worlds.add(world)
+            settings.add(setting)
+        except (CommandError, SitlError, ValueError) as e:
+            shown = ", ".join(f"{k}={list(v) if isinstance(v, tuple) else v}" for k, v in run.world) or "none"
+            raise SpecError(f"{where}: the run {run.scenario}/{run.method}/seed {run.seed} (world: {shown}; "
+                            f"profile {run.profile}) would be refused: {e}") from None
 
 
 def load_spec(path: str | Path, version: str | None = None) -> Spec:
@@ -333,7 +384,7 @@ def load_spec(path: str | Path, version: str | None = None) -> Spec:
 def read_yaml(path: Path):
     """A spec file's YAML; SpecError naming the file when it cannot be read or parsed."""
     try:
-        return yaml.safe_load(path.read_text())
+        return yaml_safe_load(path.read_text())
     except OSError as e:
         raise SpecError(f"{path}: cannot read: {e.strerror}") from None
     except yaml.YAMLError as e:

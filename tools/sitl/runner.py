@@ -170,13 +170,19 @@ def bridge_world_summary(log: str) -> dict | None:
 
 def validate_world(opt: SitlOptions, desc) -> None:
     """Refuse a world the bridge would refuse, before any process starts (one CommandError): the simulated robot
-    must load and match the flight stack's (links, joints); scene, faults and events are checked by building the
-    bridge's simulator from the same options (only when any is set: it costs a MuJoCo model). --profile and --wind
-    are the bridge's to validate (it refuses them with its own message, which the report's log tail shows)."""
+    must load and match the flight stack's (links, joints); every world option the bridge takes is parsed by the
+    bridge's own parser and checked by its simulator set-up (profile, wind, turbulence, atmosphere, the ranges of
+    the fault options: no MuJoCo model), and a scene, the faults that name a rotor or a servo, events and the JSBSim
+    backend also by building the bridge's simulator from the same options (only when any is set: it costs a
+    MuJoCo model; the other options' checks are all in the set-up)."""
     import argparse
 
     from params.robot_description import DescriptionError, load_description
     from tools.errors import CommandError
+
+    class _Parser(argparse.ArgumentParser):
+        def error(self, message):     # the option's own message, not argparse's usage and exit
+            raise CommandError(f"world option: {message}")
     if opt.sim_robot:
         try:
             sim_desc = load_description(opt.sim_robot)
@@ -186,13 +192,14 @@ def validate_world(opt: SitlOptions, desc) -> None:
             raise CommandError(f"--sim-robot {opt.sim_robot}: {sim_desc.n_links} links / {sim_desc.n_joints} "
                                f"joint axes, but the flight stack's robot ({desc.name}) has {desc.n_links} links / "
                                f"{desc.n_joints} joint axes; the simulated robot must have the same")
-    if opt.scene == "empty" and not any(v not in (None, [], ()) for v in opt.faults.values()):
-        return
-    from tools.cmd_sim import build_simulator, register
-    parser = argparse.ArgumentParser(prog="dragon", add_help=False)
-    register(parser.add_subparsers())
-    args, _ = parser.parse_known_args(["sim", *world_argv(opt)])   # options this bridge does not know: its own
-    build_simulator(args)
+    from tools.cmd_sim import build_simulator, register, simulator_setup
+    parser = _Parser(prog="dragon", add_help=False)
+    register(parser.add_subparsers(parser_class=_Parser))
+    args, _ = parser.parse_known_args(["sim", "--seed", str(opt.seed), *world_argv(opt)])   # unknown: not the bridge's
+    simulator_setup(args)
+    if opt.scene != "empty" or opt.faults.get("physics") == "jsbsim" or any(
+            opt.faults.get(name) not in (None, [], ()) for name, repeatable in BRIDGE_FAULTS.items() if repeatable):
+        build_simulator(args)
 
 
 def _child_env() -> dict:
@@ -301,15 +308,17 @@ def scenario_step(ctx, gen, markers: list) -> bool:
     return False
 
 
-def run_scenario(opt: SitlOptions) -> dict:
-    """Fly the scenario; returns the report (and writes it and the tlog where asked)."""
+def check_flight(opt: SitlOptions):
+    """Everything `run_scenario` refuses before any process starts (one CommandError naming what is wrong): the
+    scenario, duration, seed, GCS URLs, the robot and the poses the scenario needs, the world (validate_world),
+    the parameter file and settings. Sets opt.scene to the scenario's scene when none was given; returns
+    (scenario, description, the flight's parameter registry)."""
     from flightstack.link.transport import parse_url
     from params.robot_description import load_description
-    from tools.cmd_fly import build_registry, load_key
+    from tools.cmd_fly import build_registry
     from tools.errors import CommandError
 
-    from .driver import DriverError, SitlGcs
-    from .scenarios import SCENARIO_POSES, SCENARIOS, ScenarioContext, ScenarioFailed, criteria
+    from .scenarios import SCENARIO_POSES, SCENARIOS
     if opt.scenario not in SCENARIOS:
         raise CommandError(f"unknown scenario '{opt.scenario}'; known scenarios: {', '.join(SCENARIOS)}")
     scenario = SCENARIOS[opt.scenario]
@@ -333,6 +342,17 @@ def run_scenario(opt: SitlOptions) -> dict:
     if scenario.scene and opt.scene == "empty":
         opt.scene = scenario.scene
     validate_world(opt, desc)
+    registry = build_registry(opt.params, list(scenario.sets) + list(opt.sets) + list(METHOD_SETS[opt.method]))
+    return scenario, desc, registry
+
+
+def run_scenario(opt: SitlOptions) -> dict:
+    """Fly the scenario; returns the report (and writes it and the tlog where asked)."""
+    from tools.cmd_fly import build_registry, load_key
+
+    from .driver import DriverError, SitlGcs
+    from .scenarios import ScenarioContext, ScenarioFailed, criteria
+    scenario, desc, registry = check_flight(opt)     # validates everything before any process starts
     if opt.faults.get("physics") == "jsbsim":  # said before the flight, not only in the report
         from sim_bridge.jsbsim_backend import LIMITATIONS
         print(f"dragon sitl: {LIMITATIONS}", file=sys.stderr, flush=True)
@@ -346,7 +366,6 @@ def run_scenario(opt: SitlOptions) -> dict:
     except ProfileError as e:
         raise SitlError(str(e)) from None
     sets = list(scenario.sets) + list(opt.sets) + list(METHOD_SETS[opt.method])
-    registry = build_registry(opt.params, sets)   # validates everything before any process starts
     board = [s for s in board_sets(profile) if s.split("=")[0] not in registry.changed_from_default()]
     if board:   # the simulated board's settings, unless --params or --set chose them
         sets = board + sets
