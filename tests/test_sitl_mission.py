@@ -59,3 +59,32 @@ def test_mission_uploaded_by_dragon_gcs_is_flown_in_auto(tmp_path):
     assert report["cross_track_rms_m"]["all"] is not None
     texts = [e["text"] for e in report["events"] if e["event"] == "text"]
     assert "Transform to 'transformed' complete" in texts and texts[-1] == "Landed, disarmed"
+
+
+def test_the_plans_pose_items_name_the_same_poses_on_another_robot():
+    """The plan's DRAGON transform items carry pose indices of the quad's sorted pose names (4 'transformed',
+    1 'normal'); flown on another robot they are given that robot's indices of the same names (the hex and the
+    tri sort as normal, straight, transformed), and a robot without one of the poses is refused by name."""
+    from params.robot_description import load_description
+    from tools.sitl.scenario_core import ScenarioFailed
+    from tools.sitl.scenario_mission import PLAN_ROBOT, poses_for_robot
+    items = read_mission(PLAN)
+    quad = load_description(PLAN_ROBOT).poses
+    poses = lambda its: [int(it.param1) for it in its if it.command == d.MAV_CMD_DRAGON_TRANSFORM]
+    assert poses(items) == [4, 1] and poses(poses_for_robot(items, quad, quad)) == [4, 1]
+    hex_poses = load_description("params/robots/dragon_hex.yaml").poses
+    moved = poses_for_robot(items, quad, hex_poses)
+    assert poses(moved) == [2, 0]
+    assert [it for it in moved if it.command != d.MAV_CMD_DRAGON_TRANSFORM] == \
+        [it for it in items if it.command != d.MAV_CMD_DRAGON_TRANSFORM]
+    with pytest.raises(ScenarioFailed, match="transforms to 'transformed', which the robot does not define"):
+        poses_for_robot(items, quad, ["normal", "straight"])
+
+
+def test_the_mission_scenario_flies_the_named_poses_on_the_six_link_robot():
+    # before, the quad's index 4 was sent to a robot with three poses: the whole mission was refused
+    from tools.sitl.runner import SitlOptions, run_scenario
+    r = run_scenario(SitlOptions(scenario="mission", seed=7, robot="params/robots/dragon_hex.yaml"))
+    assert r["completed"] and r["passed"] and not r["crashed"], r.get("error")
+    texts = [e["text"] for e in r["events"] if e["event"] == "text"]
+    assert "Transform to 'transformed' complete" in texts and "Transform to 'normal' complete" in texts

@@ -398,4 +398,6 @@ SCENARIO_POSES: dict[str, tuple[str, ...]] = {
     "hover": ("normal", "transformed"),          # a transform to `transformed` is commanded (and DENIED) on the ground
     "transform": ("normal", "transformed"),
     "singular": ("normal", "rhombus"),
+    "mission": ("normal", "transformed"),        # the plan's transform items (scenario_mission.poses_for_robot)
+    "mission_gcs": ("normal", "transformed"),
 }

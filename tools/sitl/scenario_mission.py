@@ -27,6 +27,9 @@ from params.mavlink import dragon as mavlink
 from .scenario_core import SCENARIOS, Scenario, ScenarioContext, ScenarioFailed
 
 PLAN = Path(__file__).resolve().parent / "missions" / "square.plan"
+# the robot the plan was written for: a DRAGON transform item's param1 is an index into the vehicle's sorted pose
+# names, so the plan's indices are this robot's (4 'transformed', 1 'normal')
+PLAN_ROBOT = Path(__file__).resolve().parents[2] / "params" / "robots" / "dragon_quad.yaml"
 UPLOAD_TIMEOUT_S = 10.0
 GCS_UPLOAD_TIMEOUT_S = 600.0      # simulated; the ground station's upload runs on the wall clock
 
@@ -90,9 +93,32 @@ class MissionLink:
         return self.count
 
 
+def poses_for_robot(items: list[MissionItem], plan_poses, robot_poses) -> list[MissionItem]:
+    """The plan's DRAGON transform items for another robot: each pose index of the plan's robot (its pose names
+    `plan_poses`) becomes the index of the same name among `robot_poses` (both sorted, as the vehicle sorts
+    them), so that the mission flies the poses it names and not whatever another robot keeps at those indices;
+    ScenarioFailed when the robot lacks one."""
+    plan_sorted, robot_sorted = sorted(plan_poses), sorted(robot_poses)
+    out = []
+    for it in items:
+        if it.command == mavlink.MAV_CMD_DRAGON_TRANSFORM:
+            k = int(it.param1)
+            if not (0 <= k < len(plan_sorted) and float(k) == it.param1):
+                raise ScenarioFailed(f"{PLAN.name}: item {it.seq}: pose index {it.param1:g} is not one of "
+                                     f"{PLAN_ROBOT.name}'s {len(plan_sorted)} poses")
+            name = plan_sorted[k]
+            if name not in robot_sorted:
+                raise ScenarioFailed(f"{PLAN.name}: item {it.seq} transforms to '{name}', which the robot does not "
+                                     f"define (it defines: {', '.join(robot_sorted)})")
+            it = replace(it, param1=float(robot_sorted.index(name)))
+        out.append(it)
+    return out
+
+
 def mission(ctx: ScenarioContext, opt: dict, from_gcs: bool = False):
+    from params.robot_description import load_description
     from tools.gcs.mission_files import read_mission
-    items = read_mission(PLAN)
+    items = poses_for_robot(read_mission(PLAN), load_description(PLAN_ROBOT).poses, ctx.pose_names)
     link = MissionLink(ctx)
     expected = 0
     if from_gcs:     # another ground station uploads the plan (dragon gcs mission upload on a --gcs link)
