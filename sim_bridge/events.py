@@ -38,9 +38,9 @@ EVENT_SPECS = {
     "servo_stuck": EventSpec(mavlink.DRAGON_SIM_EVENT_SERVO_STUCK, ("servo", "stuck"), 1,
                              "servo SERVO (wire order) freezes where it is; STUCK=0 frees it"),
     "noise_scale": EventSpec(mavlink.DRAGON_SIM_EVENT_NOISE_SCALE, ("scale",), 1, "sensor noise scale factor"),
-    "battery_soc": EventSpec(None, ("soc",), 1, "the pack's state of charge drops to SOC (0..1): a sagging or "
+    "battery_soc": EventSpec(mavlink.DRAGON_SIM_EVENT_BATTERY_SOC, ("soc",), 1, "the pack's state of charge drops to SOC (0..1): a sagging or "
                              "failing pack"),
-    "imu_dropout": EventSpec(None, ("duration",), 1, "no IMU samples for DURATION s"),
+    "imu_dropout": EventSpec(mavlink.DRAGON_SIM_EVENT_IMU_DROPOUT, ("duration",), 1, "no IMU samples for DURATION s"),
 }
 EVENT_BY_ID = {s.mav_id: name for name, s in EVENT_SPECS.items() if s.mav_id is not None}
 

@@ -7,6 +7,7 @@ answered with COMMAND_ACK (DENIED, with a STATUSTEXT saying why, when they canno
 """
 from __future__ import annotations
 
+import math
 import os
 import select
 import socket
@@ -203,12 +204,15 @@ class BridgeServer:
                                          msg.get_srcComponent()), udp_addr)
             return
         sim = self.sim
+        # param4: the simulation time to apply it at (0 or NaN: the next step; a past time is refused)
+        at = msg.param4 if msg.param4 != 0.0 and not math.isnan(msg.param4) else None
         try:
             ev = event_from_command(msg.param1, msg.param2, msg.param3, sim.desc.n_rotors, sim.n_servos,
-                                    sim.scene_name, sim.time)
-            sim.queue_event(ev.name, ev.args)
+                                    sim.scene_name, sim.time if at is None else at)
+            sim.queue_event(ev.name, ev.args, at)
             result = mavlink.MAV_RESULT_ACCEPTED
-            self.log(f"event {ev.name} {list(ev.args)} queued at t={sim.time:.3f}")
+            when = "" if at is None else f" for t={at:.3f}"
+            self.log(f"event {ev.name} {list(ev.args)} queued at t={sim.time:.3f}{when}")
         except EventError as e:
             result = mavlink.MAV_RESULT_DENIED
             self._reply(self.encoder.statustext(mavlink.MAV_SEVERITY_WARNING, f"sim event: {e}"), udp_addr)

@@ -228,11 +228,21 @@ class Simulator:
         return self.step_count * self.dt
 
     # ------------------------------------------------------------------------------------------ events
-    def queue_event(self, name: str, args=()) -> SimEvent:
-        """Validate a live event now (raises EventError) and apply it at the next step."""
-        ev = self.check_event(name, args, self.time)
-        self._state_check(ev)
-        self._live.append(ev)
+    def queue_event(self, name: str, args=(), at: float | None = None) -> SimEvent:
+        """Validate a live event now (raises EventError) and apply it at the next step, or, with `at`, at that
+        simulation time, as a scheduled event (after the ones already due then; EventError when it is past)."""
+        if at is None:
+            ev = self.check_event(name, args, self.time)
+            self._state_check(ev)
+            self._live.append(ev)
+            return ev
+        if not (math.isfinite(at) and at >= self.time - 1e-9):
+            raise EventError(f"{name}: t={at:g} s is past (now {self.time:.2f})")    # fits a STATUSTEXT
+        ev = self.check_event(name, args, at)
+        k = len(self._due)
+        while k > 0 and self._due[k - 1].time > ev.time:
+            k -= 1
+        self._due.insert(k, ev)
         return ev
 
     def _state_check(self, ev: SimEvent) -> None:

@@ -3,7 +3,7 @@ stops), validated like every event (a bad one is refused with a message and chan
 import pytest
 
 from params.robot_description import load_description
-from sim_bridge.events import EVENT_BY_ID, EventError, parse_event
+from sim_bridge.events import EVENT_BY_ID, EventError, event_from_command, parse_event
 from sim_bridge.simulator import SimConfig, Simulator
 
 DESC = load_description()
@@ -19,8 +19,13 @@ def test_fault_events_are_validated():
     for bad in ("2:battery_soc:1.5", "2:battery_soc:-0.1", "2:imu_dropout:0", "2:imu_dropout:-1", "2:battery_soc"):
         with pytest.raises(EventError):
             _parse(bad)
-    # scheduled-only events: no MAVLink id, so a live command can never name them
-    assert "battery_soc" not in EVENT_BY_ID.values() and "imu_dropout" not in EVENT_BY_ID.values()
+    # live too (the scenario driver places the fault scenarios' events at a simulation time), validated alike
+    assert {"battery_soc", "imu_dropout"} <= set(EVENT_BY_ID.values())
+    by_name = {name: k for k, name in EVENT_BY_ID.items()}
+    assert event_from_command(by_name["battery_soc"], 0.25, 0, DESC.n_rotors, 12, "empty", 2.0).args == (0.25,)
+    for name, arg in (("battery_soc", 1.5), ("imu_dropout", 0.0)):
+        with pytest.raises(EventError):
+            event_from_command(by_name[name], arg, 0, DESC.n_rotors, 12, "empty", 2.0)
 
 
 def test_battery_soc_and_imu_dropout_act_on_the_frames():
@@ -37,3 +42,23 @@ def test_battery_soc_and_imu_dropout_act_on_the_frames():
     gap = [t for t, n in imu_counts if 0.11 <= t <= 0.3]
     assert gap and all(n == 0 for t, n in imu_counts if 0.11 <= t <= 0.3)
     assert all(n > 0 for t, n in imu_counts if t >= 0.32 or t <= 0.1)
+
+
+def _frames(sim, n):
+    return [(f.time_s, len(f.imu), round(sim.battery.soc, 9)) for f in (sim.step() for _ in range(n))]
+
+
+def test_an_event_queued_for_a_time_is_applied_as_one_scheduled_at_the_start():
+    """Simulator.queue_event(..., at=T): the same frames as the event given to the simulator when it was built;
+    a time already past, or not a number, is refused and changes nothing."""
+    built = Simulator(DESC, "empty", SimConfig(), seed=3,
+                      events=(_parse("0.15:imu_dropout:0.1"), _parse("0.2:battery_soc:0.3")))
+    live = Simulator(DESC, "empty", SimConfig(), seed=3)
+    head = _frames(live, 5)
+    live.queue_event("battery_soc", (0.3,), at=0.2)     # queued out of time order: applied in it
+    live.queue_event("imu_dropout", (0.1,), at=0.15)
+    assert head + _frames(live, 35) == _frames(built, 40)
+    for at in (0.3, float("nan")):                      # now t = 0.4
+        with pytest.raises(EventError, match="past"):
+            live.queue_event("battery_soc", (0.5,), at=at)
+    assert live.battery.soc == built.battery.soc and live._due == []

@@ -103,6 +103,47 @@ def test_udp_control_port_events():
     assert [e["name"] for e in result["events"]] == ["release_object"]
 
 
+def test_udp_events_at_a_simulation_time_and_a_past_one_refused():
+    """param4 places the event at that simulation time (the scenario driver's faults); a time already past is
+    DENIED with the bridge's reason in a STATUSTEXT, and nothing is queued."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        control = probe.getsockname()[1]
+    sim, server, client, thread, result = _start(duration=0.5, control_port=control)
+    udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    udp.settimeout(5)
+    gcs = mavlink.MAVLink(None, 255, 190)
+    replies = []
+
+    def event(kind, arg, at):
+        udp.sendto(gcs.command_long_encode(1, 220, mavlink.MAV_CMD_DRAGON_SIM_EVENT, 0, kind, arg, 0, at, 0, 0, 0)
+                   .pack(gcs), ("127.0.0.1", control))
+
+    f = client.read_frame()[-1]
+    event(mavlink.DRAGON_SIM_EVENT_MOCAP_DROPOUT, 0.1, 0.3)
+    client.send_command(_hold(sim, f))
+    while (msgs := client.read_frame()) is not None:
+        f = msgs[-1]
+        if f.frame_seq == 20:                          # t = 0.2: a time already past
+            event(mavlink.DRAGON_SIM_EVENT_NOISE_SCALE, 2.0, 0.1)
+        client.send_command(_hold(sim, f))
+    thread.join(10)
+    parser = mavlink.MAVLink(None)
+    while True:
+        try:
+            replies += parser.parse_buffer(udp.recvfrom(1024)[0]) or []
+        except socket.timeout:
+            break
+        if sum(m.get_type() == "COMMAND_ACK" for m in replies) == 2:
+            break
+    udp.close()
+    acks = [m.result for m in replies if m.get_type() == "COMMAND_ACK"]
+    assert acks == [mavlink.MAV_RESULT_ACCEPTED, mavlink.MAV_RESULT_DENIED]
+    assert [m.text for m in replies if m.get_type() == "STATUSTEXT"] == ["sim event: noise_scale: t=0.1 s is past (now 0.20)"]
+    assert [(e["name"], e["time"]) for e in result["events"]] == [("mocap_dropout", pytest.approx(0.3))]
+    assert sim.noise_scale == 0.0
+
+
 def test_client_disconnect_ends_a_lockstep_run():
     sim, server, client, thread, result = _start(control_port=None)
     for _ in range(3):

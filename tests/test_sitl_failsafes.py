@@ -1,6 +1,6 @@
-"""Fault scenarios in lockstep SITL (tools/sitl/fault_scenarios.py): the fault is injected by the bridge at a fixed
-simulation time and the vehicle's failsafe must announce it, act, and end disarmed on the ground without a
-fly-away. Three short flights (the others run with `dragon sitl --scenario fs-...`; docs/failsafes.md has their
+"""Fault scenarios in lockstep SITL (tools/sitl/fault_scenarios.py): the fault is injected by the bridge at an exact
+simulation time (FAULT_T, or 2 s after a slower takeoff has completed) and the vehicle's failsafe must announce it,
+act, and end disarmed on the ground without a fly-away. Three short flights (the others run with `dragon sitl --scenario fs-...`; docs/failsafes.md has their
 measured figures): 50 % thrust loss of one module in hover, a takeoff with rotors too weak to climb, and the bridge
 killed in flight (the flight stack must say so and exit non-zero)."""
 import pytest
@@ -47,6 +47,19 @@ def test_the_six_link_zig_zag_names_the_module_it_lost(tmp_path):
     assert 30 <= left <= 70
     assert [t for _, t in f["failsafe_texts"]] == [f["text"]]          # nothing else fired
     assert r["max_true_tilt_rad"] < 0.5
+
+
+def test_a_fault_waits_for_a_slow_takeoff_of_a_robot_heavier_than_its_description(tmp_path):
+    """20 % heavier: the climb stalls until the integrators carry the weight and the takeoff completes after
+    FAULT_T. The 0.5 s mocap dropout comes 2 s after the takeoff (it came during the climb, and the scenario
+    failed with the vehicle's landing)."""
+    opt = dict(scenario="fs-mocap-0.5", seed=3, faults={"mass-error": 0.2})
+    r = run_scenario(SitlOptions(**opt, report=str(tmp_path / "heavy.json")))
+    assert r["completed"] and r["passed"] and not r["crashed"], r.get("error")
+    texts = [(e["t"], e["text"]) for e in r["events"] if e["event"] == "text"]
+    done = [t for t, text in texts if text.startswith("Takeoff complete")]
+    assert done and done[0] > FAULT_T and r["fault"]["t"] == pytest.approx(round(done[0] + 2.0, 1), abs=0.11)
+    assert not [text for t, text in texts if text.startswith("Failsafe")]     # the estimate bridged the dropout
 
 
 def test_takeoff_that_cannot_climb_is_aborted_and_disarms_on_the_ground(tmp_path):

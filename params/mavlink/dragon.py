@@ -405,8 +405,12 @@ DRAGON_SIM_EVENT_NOISE_SCALE = 7
 enums["DRAGON_SIM_EVENT"][7] = EnumEntry("DRAGON_SIM_EVENT_NOISE_SCALE", """param2: sensor noise scale factor.""")
 DRAGON_SIM_EVENT_GRAB_OBJECT = 8
 enums["DRAGON_SIM_EVENT"][8] = EnumEntry("DRAGON_SIM_EVENT_GRAB_OBJECT", """The scripted hand holds the object again.""")
-DRAGON_SIM_EVENT_ENUM_END = 9
-enums["DRAGON_SIM_EVENT"][9] = EnumEntry("DRAGON_SIM_EVENT_ENUM_END", """""")
+DRAGON_SIM_EVENT_BATTERY_SOC = 9
+enums["DRAGON_SIM_EVENT"][9] = EnumEntry("DRAGON_SIM_EVENT_BATTERY_SOC", """param2: the pack's state of charge drops to this (0..1).""")
+DRAGON_SIM_EVENT_IMU_DROPOUT = 10
+enums["DRAGON_SIM_EVENT"][10] = EnumEntry("DRAGON_SIM_EVENT_IMU_DROPOUT", """param2: no IMU samples for this long, s.""")
+DRAGON_SIM_EVENT_ENUM_END = 11
+enums["DRAGON_SIM_EVENT"][11] = EnumEntry("DRAGON_SIM_EVENT_ENUM_END", """""")
 
 # MAV_MODE_PROPERTY
 enums["MAV_MODE_PROPERTY"] = Enum()
@@ -2751,7 +2755,8 @@ enums["MAV_CMD"][50110].param[2] = """Event argument."""
 enums["MAV_CMD"][50110].label[2] = """Arg 1"""
 enums["MAV_CMD"][50110].param[3] = """Event argument."""
 enums["MAV_CMD"][50110].label[3] = """Arg 2"""
-enums["MAV_CMD"][50110].param[4] = """Reserved (default:0)"""
+enums["MAV_CMD"][50110].param[4] = """Simulation time at which to apply it (0 or NaN: at the next step); refused (DENIED) when already past. Lets a lockstep client place an event at an exact simulation time."""
+enums["MAV_CMD"][50110].label[4] = """Time"""
 enums["MAV_CMD"][50110].param[5] = """Reserved (default:0)"""
 enums["MAV_CMD"][50110].param[6] = """Reserved (default:0)"""
 enums["MAV_CMD"][50110].param[7] = """Reserved (default:0)"""

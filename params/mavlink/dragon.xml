@@ -33,6 +33,8 @@
       <entry value="6" name="DRAGON_SIM_EVENT_SERVO_STUCK"><description>param2: servo index.</description></entry>
       <entry value="7" name="DRAGON_SIM_EVENT_NOISE_SCALE"><description>param2: sensor noise scale factor.</description></entry>
       <entry value="8" name="DRAGON_SIM_EVENT_GRAB_OBJECT"><description>The scripted hand holds the object again.</description></entry>
+      <entry value="9" name="DRAGON_SIM_EVENT_BATTERY_SOC"><description>param2: the pack's state of charge drops to this (0..1).</description></entry>
+      <entry value="10" name="DRAGON_SIM_EVENT_IMU_DROPOUT"><description>param2: no IMU samples for this long, s.</description></entry>
     </enum>
     <enum name="MAV_MODE_PROPERTY" bitmask="true">
       <description>Mode properties (as development.xml defines them; the pinned pymavlink's common.xml lacks them).</description>
@@ -70,6 +72,7 @@
         <param index="1" label="Event" enum="DRAGON_SIM_EVENT">Event.</param>
         <param index="2" label="Arg 1">Event argument.</param>
         <param index="3" label="Arg 2">Event argument.</param>
+        <param index="4" label="Time" units="s">Simulation time at which to apply it (0 or NaN: at the next step); refused (DENIED) when already past. Lets a lockstep client place an event at an exact simulation time.</param>
       </entry>
     </enum>
   </enums>

@@ -1,7 +1,10 @@
 """Fault scenarios (`dragon sitl --scenario fs-...`): one failsafe each, with the fault injected in flight.
 
-Each takes off to TKOFF_ALT, hovers, and at FAULT_T (simulation time, a scheduled bridge event: same seed, same
-flight) the fault happens. The scenario then watches, at every sync marker (0.1 s), the simulator's truth until
+Each takes off to TKOFF_ALT, hovers, and at the fault time the fault happens: FAULT_T, or HOVER_BEFORE_FAULT_S
+after the takeoff completed where that is later (a robot heavier than its description, thin air: the climb is
+slower). The driver places the fault's bridge events at that simulation time on the bridge's control port
+(bridge_events.py: same seed, same flight); through the hardware HAL, which has no control port, they are
+scheduled at FAULT_T when the bridge starts. The scenario then watches, at every sync marker (0.1 s), the simulator's truth until
 the vehicle is disarmed and still on the ground (or, for the bridge kill, until the flight stack exits). Report
 figures (`fault`):
 - reaction_s: from the fault to the failsafe's STATUSTEXT (its text must contain `expect`);
@@ -20,9 +23,11 @@ from dataclasses import dataclass
 from flightstack.runtime import sync as S
 from params.mavlink import dragon as mavlink
 
+from .bridge_events import BridgeEventError
 from .scenario_core import SCENARIO_POSES, SCENARIOS, Criterion, Scenario, ScenarioFailed, _ready_and_takeoff
 
-FAULT_T = 8.0            # s: the takeoff completes at ~5.8 s (hover scenario's report), 2 s of hover before
+FAULT_T = 8.0            # s: the earliest fault time; the takeoff completes at ~5.8 s (hover scenario's report)
+HOVER_BEFORE_FAULT_S = 2.0   # s of hover after "Takeoff complete" before the fault, where the takeoff is slower
 TOUCH_DZ = 0.03          # m: the true CoG this close to its starting height = on the ground
 EXCURSION_MAX_M = 3.0
 IMPACT_MAX_MPS = 1.5
@@ -32,7 +37,7 @@ END_TIMEOUT_S = 40.0     # from the fault to disarmed on the ground
 @dataclass(frozen=True)
 class Fault:
     name: str
-    events: tuple[str, ...]           # bridge events "DT:NAME[:ARGS]", DT relative to FAULT_T
+    events: tuple[str, ...]           # bridge events "DT:NAME[:ARGS]", DT relative to the fault time
     expect: str | None                # substring of the failsafe's STATUSTEXT (None: no failsafe expected)
     note: str
     sets: tuple[str, ...] = ()
@@ -98,6 +103,29 @@ def _watch(ctx, watch: FaultWatch, seconds: float):
         watch.observe()
 
 
+def _place_fault(ctx, fault: Fault) -> float:
+    """The fault time (the takeoff has just completed, at ctx.now): FAULT_T, or HOVER_BEFORE_FAULT_S from now
+    where that is later; in lockstep its events are sent to the bridge for that time now. Without a control
+    link (the hardware HAL) the events were scheduled at FAULT_T when the bridge started."""
+    events = ctx.bridge_events
+    if events is None:
+        return FAULT_T
+    t_at = max(FAULT_T, round(ctx.now + HOVER_BEFORE_FAULT_S, 6))
+    if events.exact:
+        _send_fault(events, fault, t_at)
+    return t_at
+
+
+def _send_fault(events, fault: Fault, t_at: float | None) -> None:
+    """The fault's events at t_at (+ each one's DT), or at the bridge's next step (None: real time, when due)."""
+    for text in fault.events:
+        dt, name, *args = text.split(":")
+        try:
+            events.schedule(None if t_at is None else t_at + float(dt), name, [float(a) for a in args])
+        except BridgeEventError as e:
+            raise ScenarioFailed(str(e)) from None
+
+
 def _fault_run(fault: Fault):
     def run(ctx, opt: dict):
         watch = FaultWatch(ctx)
@@ -111,11 +139,14 @@ def _fault_run(fault: Fault):
             yield from ctx.takeoff(opt["altitude"])
         else:
             yield from _ready_and_takeoff(ctx, opt["altitude"])
-            yield from ctx.wait_until(lambda: ctx.now >= FAULT_T - 0.1 - 1e-9, FAULT_T + 1.0, "the fault time")
+            t_at = _place_fault(ctx, fault)
+            yield from ctx.wait_until(lambda: ctx.now >= t_at - 0.1 - 1e-9, t_at + 1.0, "the fault time")
             if ctx.mode != "HOVER":
                 raise ScenarioFailed(f"not hovering at the fault time (mode {ctx.mode})")
             watch.hover = list(ctx.marker.data[S.W_GT_COG:S.W_GT_COG + 3])
-            yield from ctx.wait_until(lambda: ctx.now >= FAULT_T - 1e-9, 1.0, "the fault time")
+            yield from ctx.wait_until(lambda: ctx.now >= t_at - 1e-9, 1.0, "the fault time")
+            if ctx.bridge_events is not None and not ctx.bridge_events.exact:
+                _send_fault(ctx.bridge_events, fault, None)     # real time: now (every FAULTS event has DT 0)
             ctx.phase("fault")
             if fault.action == "gcs_silent":
                 ctx.gcs.heartbeats = False
@@ -127,7 +158,7 @@ def _fault_run(fault: Fault):
                                               -1, 0, 0, math.nan, int(round(hy * 1e4)), int(round((hx + 1.5) * 1e4)),
                                               -hz)
                 yield from ctx.wait_until(lambda: pending.result is not None, 2.0, "the reposition's ACK")
-        t_fault = FAULT_T if not fault.before_takeoff else ctx.now
+        t_fault = t_at if not fault.before_takeoff else ctx.now
         fig["t"] = round(t_fault, 3)
 
         def text_seen():
@@ -198,7 +229,17 @@ def fault_criteria(ctx) -> list[Criterion]:
 
 
 def _at(dt: float, rest: str) -> str:
-    return f"{FAULT_T + dt:g}:{rest}"
+    """An event DT after the fault time (Fault.events)."""
+    return f"{dt:g}:{rest}"
+
+
+def _absolute(events: tuple[str, ...]) -> tuple[str, ...]:
+    """Fault.events at FAULT_T, as `dragon sim --event` arguments (the hardware HAL's bridge)."""
+    out = []
+    for text in events:
+        dt, rest = text.split(":", 1)
+        out += ["--event", f"{FAULT_T + float(dt):g}:{rest}"]
+    return tuple(out)
 
 
 FAULTS = (
@@ -234,12 +275,11 @@ FAULTS = (
 def _register() -> None:
     for f in FAULTS:
         run = _fault_run(f)
-        args: tuple[str, ...] = tuple(a for e in f.events for a in ("--event", e))
         args_for = None if f.events_for is None else (
             lambda desc, f=f: tuple(a for e in f.events_for(desc) for a in ("--event", e)))
-        SCENARIOS[f.name] = Scenario(f.name, run, 0.0, (), (0, 0, 0), (0, 0, 0), f.note, bridge_args=args,
-                                     bridge_args_for=args_for, sets=f.sets, fault_criteria=fault_criteria,
-                                     abort_on_crash=False)
+        SCENARIOS[f.name] = Scenario(f.name, run, 0.0, (), (0, 0, 0), (0, 0, 0), f.note,
+                                     bridge_args_for=args_for, hil_bridge_args=_absolute(f.events), sets=f.sets,
+                                     fault_criteria=fault_criteria, abort_on_crash=False)
         if f.action == "transform":
             SCENARIO_POSES[f.name] = ("normal", "transformed")
     kill = Fault("fs-bridge-kill", (), "sensor link lost", "the bridge (the robot's sensors and actuators) "

@@ -397,7 +397,10 @@ def run_scenario(opt: SitlOptions) -> dict:
     wall = 0.0
     interrupted = None
     try:
-        bridge = ["sim", *world_argv(opt), "--port", "0", "--control-port", "0", "--seed", str(opt.seed),
+        from . import hil
+        from .bridge_events import BridgeEvents
+        control_port = hil.free_udp_port()      # the driver's events at a simulation time (bridge_events.py)
+        bridge = ["sim", *world_argv(opt), "--port", "0", "--control-port", str(control_port), "--seed", str(opt.seed),
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
@@ -408,14 +411,15 @@ def run_scenario(opt: SitlOptions) -> dict:
             list(scenario.bridge_args_for(desc)) if scenario.bridge_args_for is not None else [])
         bridge += robot_args
         if opt.hal == "hardware":
-            from . import hil
             mocap_port = hil.free_udp_port()
             children.start("bridge", hil.bridge_argv(world_argv(opt) + esc_map, opt.seed, rate, physics_hz,
-                                                     duration + SIM_MARGIN_S, mocap_port) + robot_args)
+                                                     duration + SIM_MARGIN_S, mocap_port) + robot_args
+                           + list(scenario.hil_bridge_args))
             fly = hil.fly_argv(*children.wait_for("bridge", hil.devices, 60.0))
         else:
             children.start("bridge", bridge)
             port = children.wait_port("bridge", STARTUP_TIMEOUT_S)   # the kernel compiles before it listens
+            ctx.bridge_events = BridgeEvents(control_port, exact=not opt.realtime)
             fly = ["fly", "--hal", "sitl", "--sim-port", str(port)]
         fly += ["--sync", f"udpout:127.0.0.1:{gcs.address[1]}",
                 "--summary", str(summary_path), "--connect-timeout", f"{CONNECT_TIMEOUT_S:g}", "--sync-timeout", f"{MARKER_TIMEOUT_S:g}"]
@@ -478,6 +482,8 @@ def run_scenario(opt: SitlOptions) -> dict:
     finally:
         children.close()
         gcs.close()
+        if ctx.bridge_events is not None:
+            ctx.bridge_events.close()
 
     fly_summary = {}
     try:

@@ -145,6 +145,7 @@ class ScenarioContext:
     gyro: dict[str, list] = field(default_factory=dict)         # phase -> IMU gyro samples (rad/s, body FLU)
     gyro_time: dict[str, float] = field(default_factory=dict)   # phase -> duration of the windows holding them
     bridge_log: str = ""            # the bridge's log, set once it has ended (its closing summary: the events it applied)
+    bridge_events: object = None    # events at a simulation time on the bridge's control port (bridge_events.py)
 
     @property
     def now(self) -> float:
@@ -360,6 +361,7 @@ class Scenario:
     note: str
     bridge_args: tuple[str, ...] = ()      # extra `dragon sim` arguments (fault events; later ones win)
     bridge_args_for: object = None         # desc -> more of them that depend on the robot (after bridge_args)
+    hil_bridge_args: tuple[str, ...] = ()  # through the hardware HAL (no control port): events at fixed times
     sets: tuple[str, ...] = ()             # parameter sets of the scenario (the user's --set win)
     fault_criteria: object = None          # ctx -> [Criterion] instead of the RMS criteria (fault scenarios)
     ends_with_exit: bool = False           # the flight stack exiting is the scenario's end (bridge kill)
