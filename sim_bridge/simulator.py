@@ -7,6 +7,7 @@ then frame k+1 is produced. Events due by t_k (scheduled or received live) are a
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 
@@ -39,6 +40,10 @@ from sim_bridge.wind import WindConfig, WindModel, link_drag_areas
 _STREAMS, _DRAW_STREAM, _WIND_STREAM = 5, 5, 6
 # the per-frame objects, built at once (the same instances as their dataclass constructors make)
 _new_frame, _new_object_pose = (fast_constructor(c) for c in (WireSensorFrame, ObjectPoseSample))
+
+
+def _event_time(ev: SimEvent) -> float:
+    return ev.time
 
 
 @dataclass(frozen=True)
@@ -239,10 +244,7 @@ class Simulator:
         if not (math.isfinite(at) and at >= self.time - 1e-9):
             raise EventError(f"{name}: t={at:g} s is past (now {self.time:.2f})")    # fits a STATUSTEXT
         ev = self.check_event(name, args, at)
-        k = len(self._due)
-        while k > 0 and self._due[k - 1].time > ev.time:
-            k -= 1
-        self._due.insert(k, ev)
+        bisect.insort_right(self._due, ev, key=_event_time)      # after the events already due at that time
         return ev
 
     def _state_check(self, ev: SimEvent) -> None:

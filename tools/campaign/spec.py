@@ -352,7 +352,7 @@ def check_runs(runs: list[Run], where: str) -> None:
     (it may cost a MuJoCo model), each further combination of parameter file and settings by its registry."""
     from tools.cmd_fly import build_registry
     from tools.errors import CommandError
-    from tools.sitl.runner import METHOD_SETS, SitlError, check_flight
+    from tools.sitl.runner import SitlError, check_flight, flight_sets
     from tools.sitl.scenarios import SCENARIOS
     worlds: set = set()
     settings: set = set()
@@ -366,7 +366,7 @@ def check_runs(runs: list[Run], where: str) -> None:
             if world not in worlds:
                 check_flight(opt)
             else:
-                build_registry(opt.params, list(SCENARIOS[opt.scenario].sets) + opt.sets + list(METHOD_SETS[opt.method]))
+                build_registry(opt.params, flight_sets(SCENARIOS[opt.scenario], opt))
             worlds.add(world)
             settings.add(setting)
         except (CommandError, SitlError, ValueError) as e:

@@ -14,9 +14,9 @@ import time
 
 from params.mavlink import dragon as mavlink
 from params.mavlink.wire import FramingStats, split_packets
+from sim_bridge.codec import BRIDGE_COMPID, BRIDGE_SYSID
 from sim_bridge.events import EVENT_SPECS
 
-BRIDGE_SYSID, BRIDGE_COMPID = 1, 220
 DRIVER_SYSID, DRIVER_COMPID = 255, 191
 ACK_TIMEOUT_S = 10.0
 
@@ -39,7 +39,6 @@ class BridgeEvents:
         self.sock.bind(("127.0.0.1", 0))
         self.mav = mavlink.MAVLink(None, DRIVER_SYSID, DRIVER_COMPID)
         self.framing = FramingStats()
-        self.scheduled: list[tuple[float, str, tuple]] = []
 
     def close(self) -> None:
         self.sock.close()
@@ -72,5 +71,4 @@ class BridgeEvents:
                     if m.result != mavlink.MAV_RESULT_ACCEPTED:
                         raise BridgeEventError(f"the bridge refused the event {name} {args} at t={at:g} s"
                                                + (f": {reason}" if reason else f" (result {m.result})"))
-                    self.scheduled.append((at, name, tuple(args)))
                     return

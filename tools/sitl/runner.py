@@ -308,6 +308,11 @@ def scenario_step(ctx, gen, markers: list) -> bool:
     return False
 
 
+def flight_sets(scenario, opt: SitlOptions) -> list[str]:
+    """The flight's parameter settings, later ones winning: the scenario's, the user's --set, the method's."""
+    return list(scenario.sets) + list(opt.sets) + list(METHOD_SETS[opt.method])
+
+
 def check_flight(opt: SitlOptions):
     """Everything `run_scenario` refuses before any process starts (one CommandError naming what is wrong): the
     scenario, duration, seed, GCS URLs, the robot and the poses the scenario needs, the world (validate_world),
@@ -342,7 +347,7 @@ def check_flight(opt: SitlOptions):
     if scenario.scene and opt.scene == "empty":
         opt.scene = scenario.scene
     validate_world(opt, desc)
-    registry = build_registry(opt.params, list(scenario.sets) + list(opt.sets) + list(METHOD_SETS[opt.method]))
+    registry = build_registry(opt.params, flight_sets(scenario, opt))
     return scenario, desc, registry
 
 
@@ -365,7 +370,7 @@ def run_scenario(opt: SitlOptions) -> dict:
         profile = load_profile(opt.profile)
     except ProfileError as e:
         raise SitlError(str(e)) from None
-    sets = list(scenario.sets) + list(opt.sets) + list(METHOD_SETS[opt.method])
+    sets = flight_sets(scenario, opt)
     board = [s for s in board_sets(profile) if s.split("=")[0] not in registry.changed_from_default()]
     if board:   # the simulated board's settings, unless --params or --set chose them
         sets = board + sets
