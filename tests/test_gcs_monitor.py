@@ -92,6 +92,11 @@ def test_live_dashboard_keeps_up_with_full_rate_telemetry():
             snap = run_live(monitor, console, duration=2.5, refresh_hz=10.0)
             backlog_t = vehicle.now - (monitor.state.vehicle_time_s or 0.0)
             sent = vehicle.link.transports[0].tx_packets - sent0
+            # what was sent by then and is still in the socket (a loaded machine delays the reader by a few ms:
+            # 34 packets once) is read before counting; the dashboard's own lag is backlog_t's, measured above
+            deadline = time.monotonic() + 1.0
+            while client.stats.received - received0 < sent - 30 and time.monotonic() < deadline:
+                client.poll(0.01)
             received = client.stats.received - received0
         rates = snap["link"]["rates_hz"]
         assert rates["ATTITUDE"] > 60 and rates["DRAGON_CONTROL_STATUS"] > 60, rates
