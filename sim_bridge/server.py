@@ -7,7 +7,6 @@ answered with COMMAND_ACK (DENIED, with a STATUSTEXT saying why, when they canno
 """
 from __future__ import annotations
 
-import math
 import os
 import select
 import socket
@@ -18,8 +17,8 @@ from dataclasses import dataclass, field
 from params.lockstep_spin import LockstepSpin
 from params.mavlink import dragon as mavlink
 from params.mavlink.wire import StreamDecoder
-from sim_bridge.codec import BRIDGE_COMPID, FrameEncoder, command_from_message, command_from_packet, command_packet
-from sim_bridge.events import EventError, event_from_command
+from sim_bridge.codec import FrameEncoder, command_from_message, command_from_packet, command_packet
+from sim_bridge.control_port import answer_command_long
 from sim_bridge.simulator import Simulator
 
 # The flight stack answers a frame within ~0.5 ms, but every 0.1 s it first waits ~1 ms for the scenario
@@ -197,26 +196,8 @@ class BridgeServer:
         self.stats.commands += 1
 
     def _command_long(self, msg, udp_addr) -> None:
-        if msg.target_component not in (0, BRIDGE_COMPID):
-            return
-        if msg.command != mavlink.MAV_CMD_DRAGON_SIM_EVENT:
-            self._reply(self.encoder.ack(msg.command, mavlink.MAV_RESULT_UNSUPPORTED, msg.get_srcSystem(),
-                                         msg.get_srcComponent()), udp_addr)
-            return
-        sim = self.sim
-        # param4: the simulation time to apply it at (0 or NaN: the next step; a past time is refused)
-        at = msg.param4 if msg.param4 != 0.0 and not math.isnan(msg.param4) else None
-        try:
-            ev = event_from_command(msg.param1, msg.param2, msg.param3, sim.desc.n_rotors, sim.n_servos,
-                                    sim.scene_name, sim.time if at is None else at)
-            sim.queue_event(ev.name, ev.args, at)
-            result = mavlink.MAV_RESULT_ACCEPTED
-            when = "" if at is None else f" for t={at:.3f}"
-            self.log(f"event {ev.name} {list(ev.args)} queued at t={sim.time:.3f}{when}")
-        except EventError as e:
-            result = mavlink.MAV_RESULT_DENIED
-            self._reply(self.encoder.statustext(mavlink.MAV_SEVERITY_WARNING, f"sim event: {e}"), udp_addr)
-        self._reply(self.encoder.ack(msg.command, result, msg.get_srcSystem(), msg.get_srcComponent()), udp_addr)
+        for reply in answer_command_long(self.sim, msg, self.encoder.packer, self.log):
+            self._reply(reply, udp_addr)
 
     def _reply(self, data: bytes, udp_addr) -> None:
         if udp_addr is not None:

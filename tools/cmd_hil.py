@@ -43,7 +43,8 @@ def run_sim(args, sim) -> int:
         faults = [parse_fault(f) for f in args.hil_fault]
         server = HilServer(sim, args.mocap_out, args.servo_baud, args.board_baud,
                            return_delay_s=args.return_delay_us * 1e-6, duration=args.duration, speed=args.speed,
-                           faults=faults, nice=args.hil_nice, log=lambda t: print(f"dragon sim: {t}", file=sys.stderr, flush=True))
+                           faults=faults, nice=args.hil_nice, control_port=args.control_port or None,
+                           log=lambda t: print(f"dragon sim: {t}", file=sys.stderr, flush=True))
     except ValueError as e:
         raise CommandError(str(e)) from None
     print(f"dragon sim: {server.device_text()}", file=sys.stderr, flush=True)

@@ -6,7 +6,8 @@ devices report it (servo control tables updated, HIGHRES_IMU / BATTERY_STATUS on
 UDP datagram). The flight stack's side is `dragon fly --hal hardware` on the printed device paths.
 
 Device faults at scheduled times (`--hil-fault T:KIND[:ARG]`): servo_silent:K, servo_corrupt:K (K: servo index in
-servo order), board_silent, mocap_stop.
+servo order), board_silent, mocap_stop. Scene events (faults of the world: a rotor, the battery, the mocap) as the
+`--event` list and live on the UDP control port (sim_bridge/control_port.py), read once per period before the step.
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import time
 
 import numpy as np
 
+from sim_bridge.control_port import UdpControlPort
 from sim_bridge.hil.board import EmulatedBoard
 from sim_bridge.hil.dynamixel import COUNTS_PER_REV_X, VELOCITY_UNIT_RPM_X, EmulatedBus
 from sim_bridge.hil.mocap_relay import MocapRelay
@@ -66,7 +68,7 @@ def set_niceness(nice: int) -> str:
 class HilServer:
     def __init__(self, sim, mocap_url: str, servo_baud: int = 1_000_000, board_baud: int = 921600,
                  servo_ids=None, return_delay_s: float = 0.0, duration: float | None = None, speed: float = 1.0,
-                 faults=(), log=None, nice: int | None = None):
+                 faults=(), log=None, nice: int | None = None, control_port: int | None = None):
         self.sim, self.duration, self.speed = sim, duration, float(speed)
         self.log = log or (lambda text: None)
         n = sim.n_servos
@@ -95,10 +97,17 @@ class HilServer:
                 s.write(116, int(first.position[k]).to_bytes(4, "little", signed=True))
                 s.writes = 0
         self._publish(sim.last_frame)
+        self.control = None
+        if control_port:
+            try:
+                self.control = UdpControlPort(sim, control_port, self.log)
+            except OSError as e:
+                self.log(f"UDP control port {control_port} unavailable ({e.strerror}); no live events")
 
     def device_text(self) -> str:
+        control = f", control port {self.control.port}" if self.control is not None else ""
         return (f"HIL servo bus {self.bus.path} ({self.bus.baud} baud, ids {self.ids[0]}..{self.ids[-1]}), "
-                f"board {self.board.path} ({self.board.baud} baud), mocap {self.relay.url}")
+                f"board {self.board.path} ({self.board.baud} baud), mocap {self.relay.url}{control}")
 
     def _command(self) -> ActuatorCommand:
         duty, armed = self.board.outputs()
@@ -158,6 +167,8 @@ class HilServer:
         try:
             while self.duration is None or sim.time < self.duration - 1e-9:
                 t_work = time.perf_counter()
+                if self.control is not None:
+                    self.control.poll()
                 self._apply_faults(sim.time)
                 cmd = self._command()
                 try:
@@ -198,6 +209,8 @@ class HilServer:
                                           "mocap": dict(self.relay.stats)}}
 
     def close(self) -> None:
+        if self.control is not None:
+            self.control.close()
         self.watch.stop()
         self.bus.close()
         self.board.close()

@@ -3,10 +3,10 @@
 Each takes off to TKOFF_ALT, hovers, and at the fault time the fault happens: FAULT_T, or HOVER_BEFORE_FAULT_S
 after the takeoff completed where that is later (a robot heavier than its description, thin air: the climb is
 slower). The driver places the fault's bridge events at that simulation time on the bridge's control port
-(bridge_events.py: same seed, same flight); through the hardware HAL, which has no control port, they are
-scheduled at FAULT_T when the bridge starts. The scenario then watches, at every sync marker (0.1 s), the simulator's truth until
-the vehicle is disarmed and still on the ground (or, for the bridge kill, until the flight stack exits). Report
-figures (`fault`):
+(bridge_events.py: same seed, same flight); in real time, and through the hardware HAL against the HIL bridge,
+whose clocks started before the vehicle's, they are sent when due. The scenario then watches, at every sync
+marker (0.1 s), the simulator's truth until the vehicle is disarmed and still on the ground (or, for the bridge
+kill, until the flight stack exits). Report figures (`fault`):
 - reaction_s: from the fault to the failsafe's STATUSTEXT (its text must contain `expect`);
 - impact_mps: the largest true downward CoG speed in the window in which the true CoG first came within
   TOUCH_DZ of its height at the start (the robot resting on its feet) and the window before;
@@ -105,8 +105,8 @@ def _watch(ctx, watch: FaultWatch, seconds: float):
 
 def _place_fault(ctx, fault: Fault) -> float:
     """The fault time (the takeoff has just completed, at ctx.now): FAULT_T, or HOVER_BEFORE_FAULT_S from now
-    where that is later; in lockstep its events are sent to the bridge for that time now. Without a control
-    link (the hardware HAL) the events were scheduled at FAULT_T when the bridge started."""
+    where that is later; in lockstep its events are sent to the bridge for that time now (in real time, when due:
+    `_fault_run`). Without a control link (an in-process driver) the fault time is FAULT_T."""
     events = ctx.bridge_events
     if events is None:
         return FAULT_T
@@ -233,15 +233,6 @@ def _at(dt: float, rest: str) -> str:
     return f"{dt:g}:{rest}"
 
 
-def _absolute(events: tuple[str, ...]) -> tuple[str, ...]:
-    """Fault.events at FAULT_T, as `dragon sim --event` arguments (the hardware HAL's bridge)."""
-    out = []
-    for text in events:
-        dt, rest = text.split(":", 1)
-        out += ["--event", f"{FAULT_T + float(dt):g}:{rest}"]
-    return tuple(out)
-
-
 FAULTS = (
     Fault("fs-rotor-50", (_at(0, "rotor_loss:1:0.5"),), "thrust loss",
           "module 2 keeps 50 % of its thrust in hover: thrust-loss failsafe, degraded allocation, land"),
@@ -278,7 +269,7 @@ def _register() -> None:
         args_for = None if f.events_for is None else (
             lambda desc, f=f: tuple(a for e in f.events_for(desc) for a in ("--event", e)))
         SCENARIOS[f.name] = Scenario(f.name, run, 0.0, (), (0, 0, 0), (0, 0, 0), f.note,
-                                     bridge_args_for=args_for, hil_bridge_args=_absolute(f.events), sets=f.sets,
+                                     bridge_args_for=args_for, sets=f.sets,
                                      fault_criteria=fault_criteria, abort_on_crash=False)
         if f.action == "transform":
             SCENARIO_POSES[f.name] = ("normal", "transformed")

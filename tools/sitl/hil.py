@@ -19,9 +19,12 @@ def free_udp_port() -> int:
 
 
 def bridge_argv(world: list[str], seed: int, rate: float, physics_hz: float, duration: float,
-                mocap_port: int) -> list[str]:
+                mocap_port: int, control_port: int) -> list[str]:
+    """`dragon sim --hil`'s arguments; the scenario driver sends its events to `control_port` when they are due
+    (bridge_events.py: the bridge's clock started before the vehicle's)."""
     return ["sim", "--hil", *world, "--seed", str(seed), "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
-            "--duration", f"{duration:g}", "--mocap-out", f"udpout:127.0.0.1:{mocap_port}", "--control-port", "0"]
+            "--duration", f"{duration:g}", "--mocap-out", f"udpout:127.0.0.1:{mocap_port}",
+            "--control-port", str(control_port)]
 
 
 def devices(log_text: str) -> tuple[str, str, int] | None:

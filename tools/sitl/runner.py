@@ -418,9 +418,9 @@ def run_scenario(opt: SitlOptions) -> dict:
         if opt.hal == "hardware":
             mocap_port = hil.free_udp_port()
             children.start("bridge", hil.bridge_argv(world_argv(opt) + esc_map, opt.seed, rate, physics_hz,
-                                                     duration + SIM_MARGIN_S, mocap_port) + robot_args
-                           + list(scenario.hil_bridge_args))
+                                                     duration + SIM_MARGIN_S, mocap_port, control_port) + robot_args)
             fly = hil.fly_argv(*children.wait_for("bridge", hil.devices, 60.0))
+            ctx.bridge_events = BridgeEvents(control_port, exact=False)    # real time: sent when due
         else:
             children.start("bridge", bridge)
             port = children.wait_port("bridge", STARTUP_TIMEOUT_S)   # the kernel compiles before it listens

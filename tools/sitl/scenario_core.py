@@ -361,7 +361,6 @@ class Scenario:
     note: str
     bridge_args: tuple[str, ...] = ()      # extra `dragon sim` arguments (fault events; later ones win)
     bridge_args_for: object = None         # desc -> more of them that depend on the robot (after bridge_args)
-    hil_bridge_args: tuple[str, ...] = ()  # through the hardware HAL (no control port): events at fixed times
     sets: tuple[str, ...] = ()             # parameter sets of the scenario (the user's --set win)
     fault_criteria: object = None          # ctx -> [Criterion] instead of the RMS criteria (fault scenarios)
     ends_with_exit: bool = False           # the flight stack exiting is the scenario's end (bridge kill)

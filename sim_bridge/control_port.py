@@ -1,0 +1,80 @@
+"""Scene events by MAVLink (COMMAND_LONG MAV_CMD_DRAGON_SIM_EVENT, docs/sitl_protocol.md): the one answer of every
+bridge, and the UDP control port of the bridges that have no other way in (the HIL bridge: its flight stack talks to
+emulated devices, not to the bridge).
+
+param1 is the DRAGON_SIM_EVENT id, param2/param3 its arguments, param4 the simulation time to apply it at (0 or NaN:
+the next step; a past time is refused). A command for another component is ignored; another command is
+UNSUPPORTED; an event the simulator cannot apply is DENIED after a STATUSTEXT saying why."""
+from __future__ import annotations
+
+import math
+import socket
+
+from params.mavlink import dragon as mavlink
+from params.mavlink.wire import Packer, StreamDecoder
+from sim_bridge.codec import BRIDGE_COMPID, BRIDGE_SYSID
+from sim_bridge.events import EventError, event_from_command
+
+
+def answer_command_long(sim, msg, packer: Packer, log) -> list[bytes]:
+    """The replies (packed with `packer`) to one COMMAND_LONG; the event queued on `sim` when it is accepted.
+    Nothing (an empty list) for a command addressed to another component."""
+    if msg.target_component not in (0, BRIDGE_COMPID):
+        return []
+    source = (msg.get_srcSystem(), msg.get_srcComponent())
+    if msg.command != mavlink.MAV_CMD_DRAGON_SIM_EVENT:
+        return [_ack(packer, msg.command, mavlink.MAV_RESULT_UNSUPPORTED, source)]
+    at = msg.param4 if msg.param4 != 0.0 and not math.isnan(msg.param4) else None
+    try:
+        ev = event_from_command(msg.param1, msg.param2, msg.param3, sim.desc.n_rotors, sim.n_servos,
+                                sim.scene_name, sim.time if at is None else at)
+        sim.queue_event(ev.name, ev.args, at)
+    except EventError as e:
+        text = packer.pack(mavlink.MAVLINK_MSG_ID_STATUSTEXT,
+                           (mavlink.MAV_SEVERITY_WARNING, f"sim event: {e}".encode()[:50]))
+        return [text, _ack(packer, msg.command, mavlink.MAV_RESULT_DENIED, source)]
+    when = "" if at is None else f" for t={at:.3f}"
+    log(f"event {ev.name} {list(ev.args)} queued at t={sim.time:.3f}{when}")
+    return [_ack(packer, msg.command, mavlink.MAV_RESULT_ACCEPTED, source)]
+
+
+def _ack(packer: Packer, command: int, result: int, source: tuple[int, int]) -> bytes:
+    return packer.pack(mavlink.MAVLINK_MSG_ID_COMMAND_ACK, (command, result, 0, 0, *source))
+
+
+class UdpControlPort:
+    """A UDP socket on loopback answering scene events for `sim`; `poll()` handles every datagram waiting, without
+    blocking, and replies to its sender. Port 0 binds a free one (`port` says which); OSError if it is taken."""
+
+    def __init__(self, sim, port: int, log, host: str = "127.0.0.1", packer: Packer | None = None):
+        self.sim, self.log = sim, log
+        self.packer = packer if packer is not None else Packer(BRIDGE_SYSID, BRIDGE_COMPID)
+        self.decoder = StreamDecoder()
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((host, int(port)))
+        except OSError:
+            self.sock.close()
+            raise
+        self.sock.setblocking(False)
+        self.port = self.sock.getsockname()[1]
+        self.events = 0            # COMMAND_LONGs answered
+
+    def poll(self) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except OSError:        # nothing waiting (or an earlier reply's ICMP error): the next poll reads on
+                return
+            for msg in self.decoder.feed(data):
+                if msg.get_type() != "COMMAND_LONG":
+                    continue
+                self.events += 1
+                for reply in answer_command_long(self.sim, msg, self.packer, self.log):
+                    try:
+                        self.sock.sendto(reply, addr)
+                    except OSError:
+                        pass
+
+    def close(self) -> None:
+        self.sock.close()
