@@ -20,6 +20,7 @@ import numpy as np
 
 from params.lockstep_spin import LockstepSpin
 from params.mavlink import dragon as mavlink
+from params.mavlink.statustext import TextAssembler
 from params.mavlink.wire import Packer
 from params.robot_description import RobotDescription, load_description
 
@@ -101,6 +102,7 @@ class SitlTransport:
         self._battery = None
         self._objects: dict = {}
         self._frame_t = 0.0  # time of the last completed frame (the battery message carries no stamp)
+        self._texts = TextAssembler()
         self._new_frame()
         M = mavlink
         self._handlers = {
@@ -522,8 +524,9 @@ class SitlTransport:
         self._frame_gt = decode_ground_truth(msg)
 
     def _on_statustext(self, msg) -> None:
-        text = msg.text if isinstance(msg.text, str) else bytes(msg.text).decode("ascii", errors="replace")
-        self.stats.bridge_text = text.rstrip("\x00")
+        text = self._texts.join(msg)          # chunked past 50 characters: the whole text with its last chunk
+        if text is not None:
+            self.stats.bridge_text = text
 
 
 def decode_ground_truth(msg) -> GroundTruth:

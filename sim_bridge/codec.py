@@ -7,6 +7,7 @@ import struct
 import numpy as np
 
 from params.mavlink import dragon as mavlink
+from params.mavlink.statustext import TEXT_LEN, pack_statustext
 from params.mavlink.wire import Packer, crc_x25
 from sim_bridge.link_types import ActuatorCommand, WireSensorFrame
 
@@ -72,6 +73,7 @@ class FrameEncoder:
 
     def __init__(self, position_sigma: float = 1e-3, attitude_sigma: float = 1e-3):
         self.packer = Packer(BRIDGE_SYSID, BRIDGE_COMPID)
+        self.replies = ReplyPacker(self.packer)
         self.pose_cov = pose_covariance(position_sigma, attitude_sigma)
         # ODOMETRY after the pose (wire order): the unknown velocities, both covariances, frame ids, reset
         # counter, estimator type, quality; its last byte (quality 100) is not zero, so never truncated
@@ -140,11 +142,29 @@ class FrameEncoder:
         return b"".join(out)
 
     def ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
+        return self.replies.ack(command, result, target_system, target_component)
+
+    def statustext(self, severity: int, text: str) -> bytes:
+        return self.replies.statustext(severity, text)
+
+
+class ReplyPacker:
+    """The bridge's replies, packed by `packer`: COMMAND_ACK, and STATUSTEXT chunked past 50 characters (one id per
+    long message, params/mavlink/statustext.py)."""
+
+    def __init__(self, packer: Packer):
+        self.packer = packer
+        self._next_id = 1
+
+    def ack(self, command: int, result: int, target_system: int, target_component: int) -> bytes:
         return self.packer.pack(mavlink.MAVLINK_MSG_ID_COMMAND_ACK,
                                 (command, result, 0, 0, target_system, target_component))
 
     def statustext(self, severity: int, text: str) -> bytes:
-        return self.packer.pack(mavlink.MAVLINK_MSG_ID_STATUSTEXT, (severity, text.encode()[:50]))
+        data = pack_statustext(self.packer, severity, text, self._next_id)
+        if len(text.encode("ascii", "replace")) > TEXT_LEN:
+            self._next_id = self._next_id % 65535 + 1
+        return data
 
 
 def _us(t: float) -> int:

@@ -12,43 +12,38 @@ import socket
 
 from params.mavlink import dragon as mavlink
 from params.mavlink.wire import Packer, StreamDecoder
-from sim_bridge.codec import BRIDGE_COMPID, BRIDGE_SYSID
+from sim_bridge.codec import BRIDGE_COMPID, BRIDGE_SYSID, ReplyPacker
 from sim_bridge.events import EventError, event_from_command
 
 
-def answer_command_long(sim, msg, packer: Packer, log) -> list[bytes]:
-    """The replies (packed with `packer`) to one COMMAND_LONG; the event queued on `sim` when it is accepted.
+def answer_command_long(sim, msg, replies: ReplyPacker, log) -> list[bytes]:
+    """The replies (packed by `replies`) to one COMMAND_LONG; the event queued on `sim` when it is accepted.
     Nothing (an empty list) for a command addressed to another component."""
     if msg.target_component not in (0, BRIDGE_COMPID):
         return []
     source = (msg.get_srcSystem(), msg.get_srcComponent())
     if msg.command != mavlink.MAV_CMD_DRAGON_SIM_EVENT:
-        return [_ack(packer, msg.command, mavlink.MAV_RESULT_UNSUPPORTED, source)]
+        return [replies.ack(msg.command, mavlink.MAV_RESULT_UNSUPPORTED, *source)]
     at = msg.param4 if msg.param4 != 0.0 and not math.isnan(msg.param4) else None
     try:
         ev = event_from_command(msg.param1, msg.param2, msg.param3, sim.desc.n_rotors, sim.n_servos,
                                 sim.scene_name, sim.time if at is None else at)
         sim.queue_event(ev.name, ev.args, at)
     except EventError as e:
-        text = packer.pack(mavlink.MAVLINK_MSG_ID_STATUSTEXT,
-                           (mavlink.MAV_SEVERITY_WARNING, f"sim event: {e}".encode()[:50]))
-        return [text, _ack(packer, msg.command, mavlink.MAV_RESULT_DENIED, source)]
+        return [replies.statustext(mavlink.MAV_SEVERITY_WARNING, f"sim event: {e}"),
+                replies.ack(msg.command, mavlink.MAV_RESULT_DENIED, *source)]
     when = "" if at is None else f" for t={at:.3f}"
     log(f"event {ev.name} {list(ev.args)} queued at t={sim.time:.3f}{when}")
-    return [_ack(packer, msg.command, mavlink.MAV_RESULT_ACCEPTED, source)]
-
-
-def _ack(packer: Packer, command: int, result: int, source: tuple[int, int]) -> bytes:
-    return packer.pack(mavlink.MAVLINK_MSG_ID_COMMAND_ACK, (command, result, 0, 0, *source))
+    return [replies.ack(msg.command, mavlink.MAV_RESULT_ACCEPTED, *source)]
 
 
 class UdpControlPort:
     """A UDP socket on loopback answering scene events for `sim`; `poll()` handles every datagram waiting, without
     blocking, and replies to its sender. Port 0 binds a free one (`port` says which); OSError if it is taken."""
 
-    def __init__(self, sim, port: int, log, host: str = "127.0.0.1", packer: Packer | None = None):
+    def __init__(self, sim, port: int, log, host: str = "127.0.0.1"):
         self.sim, self.log = sim, log
-        self.packer = packer if packer is not None else Packer(BRIDGE_SYSID, BRIDGE_COMPID)
+        self.replies = ReplyPacker(Packer(BRIDGE_SYSID, BRIDGE_COMPID))
         self.decoder = StreamDecoder()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -70,7 +65,7 @@ class UdpControlPort:
                 if msg.get_type() != "COMMAND_LONG":
                     continue
                 self.events += 1
-                for reply in answer_command_long(self.sim, msg, self.packer, self.log):
+                for reply in answer_command_long(self.sim, msg, self.replies, self.log):
                     try:
                         self.sock.sendto(reply, addr)
                     except OSError:

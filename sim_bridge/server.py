@@ -196,7 +196,7 @@ class BridgeServer:
         self.stats.commands += 1
 
     def _command_long(self, msg, udp_addr) -> None:
-        for reply in answer_command_long(self.sim, msg, self.encoder.packer, self.log):
+        for reply in answer_command_long(self.sim, msg, self.encoder.replies, self.log):
             self._reply(reply, udp_addr)
 
     def _reply(self, data: bytes, udp_addr) -> None:
@@ -212,7 +212,7 @@ class BridgeServer:
         self._warned += 1
         if self._warned <= 10 or self._warned % 1000 == 0:
             self.log(text)
-        self._send(self.encoder.statustext(mavlink.MAV_SEVERITY_WARNING, text[:50]))
+        self._send(self.encoder.statustext(mavlink.MAV_SEVERITY_WARNING, text))
 
     # ------------------------------------------------------------------------------------------ loops
     def _emit(self, frame) -> None:

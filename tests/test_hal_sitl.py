@@ -180,6 +180,20 @@ def test_rejected_sensor_messages_are_counted_and_dropped(link):
     assert hal.stats.bridge_text == "command rejected: n_esc 7"
 
 
+def test_a_long_bridge_text_arrives_whole(link):
+    """The bridge chunks STATUSTEXT past 50 characters (params/mavlink/statustext.py); the link joins them."""
+    bridge, hal = link
+    text = "rejected actuator command: servo_target 40000 outside int16 for servo 3 of 12"
+    chunks = [bridge.pack(mavlink.MAVLink_statustext_message(4, text[i:i + 50].encode(), 7, i // 50))
+              for i in range(0, len(text), 50)]
+    bridge.send(bridge.frame_bytes(10, extra=chunks[0]))
+    hal.next_frame(2.0)
+    assert hal.stats.bridge_text == ""                   # half a message: nothing said yet
+    bridge.send(bridge.frame_bytes(11, extra=chunks[1]))
+    hal.next_frame(2.0)
+    assert hal.stats.bridge_text == text
+
+
 def test_send_command_reaches_the_bridge(link):
     bridge, hal = link
     duty = np.linspace(0.55, 0.9, 8)

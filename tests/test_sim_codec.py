@@ -75,12 +75,17 @@ def test_frames_and_replies_are_byte_identical_to_pymavlink():
     ours, ref = FrameEncoder(2e-3, 1e-3), PymavlinkFrameEncoder(2e-3, 1e-3)
     rng = np.random.default_rng(0)
     frame = sim.last_frame
+    long_id = 0
     for k in range(60):  # > 256 packets: the sequence number wraps
         assert ours.encode(frame) == ref.encode(frame), k
         if k % 20 == 7:
             assert ours.ack(31010, 4, 255, 190) == ref.send(ref.mav.command_ack_encode(31010, 4, 0, 0, 255, 190))
-            text = "sim event: nothing to release " * 3  # cut to the field's 50 characters
-            assert ours.statustext(4, text) == ref.send(ref.mav.statustext_encode(4, text.encode()[:50]))
+            text = "sim event: nothing to release"
+            assert ours.statustext(4, text) == ref.send(ref.mav.statustext_encode(4, text.encode()))
+            text = "sim event: nothing to release " * 3   # 90 characters: chunks of 50 under one id, in order
+            long_id += 1
+            assert ours.statustext(4, text) == b"".join(
+                ref.send(ref.mav.statustext_encode(4, text[i:i + 50].encode(), long_id, i // 50)) for i in (0, 50))
         q = sim.backend.servo_angles() + rng.normal(0, 0.05, sim.n_servos)
         frame = sim.step(sim.command_from_physical(rng.uniform(0.55, 0.7, sim.n_fans), q))
     assert ours.packer.seq == ref.mav.seq

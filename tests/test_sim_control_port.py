@@ -10,6 +10,7 @@ import time
 import pytest
 
 from params.mavlink import dragon as mavlink
+from params.mavlink.statustext import TextAssembler
 from sim_bridge.control_port import UdpControlPort
 from sim_bridge.hil.server import HilServer
 from sim_bridge.simulator import SimConfig, Simulator
@@ -55,8 +56,12 @@ def test_bad_commands_are_refused_and_change_nothing(sim):
     port = UdpControlPort(sim, 0, log=lambda t: None)
     try:
         replies = _exchange(port, mavlink.MAV_CMD_DRAGON_SIM_EVENT, mavlink.DRAGON_SIM_EVENT_BATTERY_SOC, 1.5)
-        assert [m.get_type() for m in replies] == ["STATUSTEXT", "COMMAND_ACK"]
-        assert "battery_soc': soc must be in" in replies[0].text and replies[1].result == mavlink.MAV_RESULT_DENIED
+        asm = TextAssembler()
+        joined = [asm.join(m) for m in replies if m.get_type() == "STATUSTEXT"]
+        assert joined[-1] == "sim event: event 'battery_soc': soc must be in [0, 1], got 1.5"
+        assert replies[-1].result == mavlink.MAV_RESULT_DENIED
+        assert replies[0].id != 0 and (replies[0].chunk_seq, replies[1].chunk_seq) == (0, 1)   # one message, chunked
+        assert [m.get_type() for m in replies] == ["STATUSTEXT", "STATUSTEXT", "COMMAND_ACK"]
         replies = _exchange(port, mavlink.MAV_CMD_DRAGON_SIM_EVENT, mavlink.DRAGON_SIM_EVENT_NOISE_SCALE, 2.0, 0.0,
                             sim.time - 1.0 if sim.time > 1.0 else -1.0)
         assert replies[-1].result == mavlink.MAV_RESULT_DENIED
@@ -98,7 +103,7 @@ def test_the_hil_bridge_applies_live_events_from_the_scenario_driver():
     try:
         time.sleep(0.5)                 # the bridge's clock runs on: the event comes when the driver says so
         events.schedule(None, "battery_soc", [0.25])
-        with pytest.raises(BridgeEventError, match="soc must be in"):
+        with pytest.raises(BridgeEventError, match=r"soc must be in \[0, 1\], got 2.0$"):   # the whole reason
             events.schedule(None, "battery_soc", [2.0])
     finally:
         events.close()

@@ -7,33 +7,13 @@ spec suggests; when more than `maxlen` messages wait, the oldest are dropped and
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 
-TEXT_LEN = 50          # STATUSTEXT.text is char[50]
+from params.mavlink.statustext import TEXT_LEN, TextChunk, chunk_text  # noqa: F401 (this module's names too)
+
 SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO", "DEBUG")
 SEVERITY_WARNING = 4
 SEVERITY_NOTICE = 5
 SEVERITY_INFO = 6
-
-
-@dataclass(frozen=True)
-class TextChunk:
-    severity: int
-    text: bytes      # at most 50 bytes; shorter means NUL-terminated on the wire
-    id: int          # 0 for a single-chunk message, else shared by all chunks of one message
-    chunk_seq: int
-
-
-def chunk_text(severity: int, text: str, message_id: int) -> list[TextChunk]:
-    """Split `text` into STATUSTEXT chunks. Longer than 50 chars: chunks of 50 under `message_id`, and an empty
-    final chunk when the length is a multiple of 50, so that a NUL always ends the last chunk."""
-    raw = text.encode("ascii", "replace")
-    if len(raw) <= TEXT_LEN:
-        return [TextChunk(severity, raw, 0, 0)]
-    pieces = [raw[i:i + TEXT_LEN] for i in range(0, len(raw), TEXT_LEN)]
-    if len(pieces[-1]) == TEXT_LEN:
-        pieces.append(b"")
-    return [TextChunk(severity, p, message_id, seq) for seq, p in enumerate(pieces)]
 
 
 def check_severity(severity: int) -> int:

@@ -28,6 +28,7 @@ from pymavlink import mavutil
 
 from flightstack.link.api import RESULT_NAMES
 from flightstack.link.dialect import mavlink as dialect
+from params.mavlink.statustext import TextAssembler, statustext_text
 
 GCS_SYSID = 255
 # what a signing client still reads unsigned (MAVProxy's allow-list, plus the HEARTBEAT that names the vehicle)
@@ -72,13 +73,6 @@ def command_name(command: int) -> str:
 
 def result_name(result: int | None) -> str:
     return "NO_ANSWER" if result is None else RESULT_NAMES.get(int(result), f"MAV_RESULT({result})")
-
-
-def statustext_text(msg) -> str:
-    text = msg.text
-    if isinstance(text, (bytes, bytearray)):
-        text = bytes(text).split(b"\0", 1)[0].decode("ascii", "replace")
-    return str(text).split("\0", 1)[0]
 
 
 def check_url(url: str) -> str:
@@ -186,41 +180,6 @@ class LinkStats:
             "heartbeat_age_s": None if age is None else round(age, 3),
             "rates_hz": {k: round(v / span, 2) for k, v in sorted(counts.items())},
         }
-
-
-class TextAssembler:
-    """Joins chunked STATUSTEXT (MAVLink 2 `id` != 0, 50-character chunks, the last one shorter) into one message:
-    `feed(msg)` returns the message to pass on (the final chunk, its `text` replaced by the whole text) or None
-    while chunks are still missing. Single-chunk messages pass unchanged. Incomplete sets are dropped after
-    `max_pending` other ids."""
-
-    def __init__(self, max_pending: int = 16) -> None:
-        self._parts: dict[tuple, dict[int, str]] = {}
-        self.max_pending = max_pending
-
-    def join(self, msg) -> str | None:
-        """The whole text once `msg` completes it, None while chunks are missing (`msg` is not changed)."""
-        text = statustext_text(msg)
-        sid = int(getattr(msg, "id", 0) or 0)
-        if not sid:
-            return text
-        key = (msg.get_srcSystem(), msg.get_srcComponent(), sid)
-        parts = self._parts.setdefault(key, {})
-        parts[int(msg.chunk_seq)] = text
-        if len(text) >= 50:
-            while len(self._parts) > self.max_pending:
-                self._parts.pop(next(iter(self._parts)))
-            return None
-        del self._parts[key]
-        return "".join(parts[i] for i in sorted(parts))
-
-    def feed(self, msg):
-        """`msg` with its `text` replaced by the whole text when it completes one, else None."""
-        text = self.join(msg)
-        if text is None:
-            return None
-        msg.text = text
-        return msg
 
 
 class GcsClient:

@@ -13,6 +13,7 @@ import socket
 import time
 
 from params.mavlink import dragon as mavlink
+from params.mavlink.statustext import TextAssembler
 from params.mavlink.wire import FramingStats, split_packets
 from sim_bridge.codec import BRIDGE_COMPID, BRIDGE_SYSID
 from sim_bridge.events import EVENT_SPECS
@@ -39,6 +40,7 @@ class BridgeEvents:
         self.sock.bind(("127.0.0.1", 0))
         self.mav = mavlink.MAVLink(None, DRIVER_SYSID, DRIVER_COMPID)
         self.framing = FramingStats()
+        self.texts = TextAssembler()
 
     def close(self) -> None:
         self.sock.close()
@@ -66,7 +68,7 @@ class BridgeEvents:
             for m in split_packets(bytearray(data), self.framing):
                 kind = m.get_type()
                 if kind == "STATUSTEXT":
-                    reason = m.text if isinstance(m.text, str) else bytes(m.text).split(b"\0")[0].decode()
+                    reason = self.texts.join(m) or reason       # chunked past 50 characters
                 elif kind == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DRAGON_SIM_EVENT:
                     if m.result != mavlink.MAV_RESULT_ACCEPTED:
                         raise BridgeEventError(f"the bridge refused the event {name} {args} at t={at:g} s"
