@@ -416,7 +416,7 @@ def run_period(F, I):
                        _f2(F, I, _F_OIMU, max_imu, 7), _f2(F, I, _F_OSERVO, max_imu, 2 * ns),
                        _f(F, I, _F_TRUTH, 17), _f(F, I, _F_RT, cap), _f2(F, I, _F_RA, cap, ns),
                        _f2(F, I, _F_RQ, cap, ns), _i(I, _I_RSTATE, 5), _f(F, I, _F_RTIMES, 3), _f(F, I, _F_PC, ns),
-                       _f(F, I, _F_PV, ns), _f2(F, I, _F_SC, 6, ns), _f(F, I, _F_STUCK, ns) != 0.0,
+                       _f(F, I, _F_PV, ns), _f2(F, I, _F_SC, 6, ns),
                        _f(F, I, _F_COUNTS, (2 * ns + 3) // 4).view(np.int16)[:2 * ns], _f(F, I, _F_VEL, ns),
                        _f(F, I, _F_ERR, (ns + 7) // 8).view(np.uint8)[:ns],
                        _f2(F, I, _F_OMOC, max_moc, MOCAP_HEAD + 7 * (1 + n_obj)))
@@ -425,7 +425,7 @@ def run_period(F, I):
 @njit(cache=True)
 def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, rows, thrust, sc, rng_thrust,
                 rng_imu, rng_mocap, layout, imu_const, filtered, bias, phase, vib_dir, out_imu, out_servo, out_truth,
-                ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel, servo_const, stuck,
+                ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel, servo_const,
                 out_counts, out_vel, out_err, out_mocap):
     """One period of `Simulator.step` (realistic profile, MuJoCo).
 
@@ -565,7 +565,7 @@ def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, r
         acc[i] = F * math.sqrt(F)
     out_truth[16] = _pairwise_sum(acc)
     _servo_read((s0 + rows.shape[0]) * dt, ring_t, ring_a, ring_q, ring_state, ring_times, prev_counts, prev_vel,
-                servo_const, stuck, out_counts, out_vel, out_err)
+                servo_const, out_counts, out_vel, out_err)
     return k | (i_mocap << 16) | (dropped << 32)
 
 
@@ -663,11 +663,11 @@ def _ring_capture(t, angles, torques, ring_t, ring_a, ring_q, st, max_latency):
 
 
 @njit(cache=True)
-def _servo_read(t, ring_t, ring_a, ring_q, st, times, prev_counts, prev_vel, sc, stuck, out_counts, out_vel,
-                out_err):
+def _servo_read(t, ring_t, ring_a, ring_q, st, times, prev_counts, prev_vel, sc, out_counts, out_vel, out_err):
     """`ServoReadout.read` then `Simulator._servo_states`: the newest sample at least the read latency old (the
     oldest kept if none is), its encoder counts, the velocity from the count difference since the previous read
-    in the servo's LSB; positions and loads in counts (int16), errors (2 overloaded, 1 stuck)."""
+    in the servo's LSB; positions and loads in counts (int16), errors (2 overloaded; a Dynamixel has no stuck
+    flag: Simulator.reports_stuck)."""
     cap = ring_t.shape[0]
     ns = out_vel.shape[0]
     due = t - times[1] + 1e-9
@@ -688,7 +688,7 @@ def _servo_read(t, ring_t, ring_a, ring_q, st, times, prev_counts, prev_vel, sc,
             prev_vel[i] = 0.0
         prev_counts[i] = counts
         out_vel[i] = prev_vel[i]
-        out_err[i] = 1 if st[4] != 0 and stuck[i] else (2 if abs(q) >= sc[5, i] else 0)
+        out_err[i] = 2 if abs(q) >= sc[5, i] else 0    # no stuck flag (1) in a profile's world: reports_stuck
         p = np.rint(a / sc[2, i]) + sc[4, i]
         out_counts[i] = np.int16(min(max(p, -32768.0), 32767.0))
         p = np.rint(q / sc[3, i]) + 0.0

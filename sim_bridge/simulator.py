@@ -100,6 +100,10 @@ class Simulator:
         if self.desc.n_links > 8 or 4 * self.desc.n_links - 2 > 24:
             raise ValueError("the SITL link carries at most 16 ESCs and 24 servos (6 links)")
         self.profile = self.cfg.profile
+        # DRAGON_SERVO_STATE.error 1 (stuck) is a flag of the ideal world only, for unit-like tests: a Dynamixel has
+        # no such bit (its Hardware Error Status says overload, overheating, ...), so a frozen servo of the realistic
+        # world shows as the real one does, in its position against its goal (the HIL bridge has no flag either)
+        self.reports_stuck = self.profile is None
         model_opts = self.cfg.model
         if self.profile is not None:
             rng_draw = np.random.default_rng(np.random.SeedSequence(self.seed).spawn(_DRAW_STREAM + 1)[_DRAW_STREAM])
@@ -476,7 +480,8 @@ class Simulator:
                           truth, events)
 
     def _servo_states(self, t: float) -> WireServoStates:
-        """What the servos report: position and load in counts, velocity, error (1 stuck, 2 overloaded).
+        """What the servos report: position and load in counts, velocity, error (1 stuck: `reports_stuck`, 2
+        overloaded).
 
         Positions and torques are converted as one vector (ServoScales.to_counts / to_load in fewer numpy calls).
         """
@@ -487,7 +492,7 @@ class Simulator:
             angles, torques, velocity = self.readout.read(t)
         error = (np.abs(torques) >= self._overload_torque).astype(np.uint8)
         error += error  # 2 where the load is at the torque limit
-        if self._any_stuck:
+        if self._any_stuck and self.reports_stuck:
             error[self.stuck] = 1
         v = np.concatenate((angles, torques))
         np.rint(np.divide(v, self._report_scale, out=v), out=v)

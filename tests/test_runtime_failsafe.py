@@ -320,7 +320,7 @@ def test_stuck_joint_is_a_tracking_error_beyond_fs_servo_err():
     p.hover()
     p.q = p.q + np.array([0.25] + [0.0] * (len(p.q) - 1))   # measured joint 1 off its command
     p.tick(int(p.registry.get("FS_SERVO_T") / DT) + 2)
-    assert p.c.mode == FlightMode.LAND and "joint 1 stuck" in p.failsafe_texts()[0]
+    assert p.c.mode == FlightMode.LAND and "servo of joint 1 stuck" in p.failsafe_texts()[0]
 
 
 def test_takeoff_without_progress_aborts_after_the_timeout():

@@ -164,3 +164,27 @@ def test_servo_reports_and_targets_match_the_scales():
         target = np.clip(sc.to_angle(cmd.servo_target), b.servo_range[:, 0], b.servo_range[:, 1])
         assert np.array_equal(np.where(sim.stuck, sim.stuck_angle, target), sim.servos.targets[-1])
     assert sim.stuck[3] and 1 in f.servo.error
+
+
+@pytest.mark.parametrize("kernel", [True, False])
+def test_a_realistic_stuck_servo_shows_only_in_its_position(kernel):
+    """The stuck flag (error 1) is the ideal world's: a Dynamixel's status has no such bit, so in a profile's world
+    a frozen servo reports its frozen position and an overload only at the torque limit, through the period kernel
+    and through the Python path alike (the HIL bridge, which reports through the servo's control table, agrees)."""
+    from sim_bridge.events import SimEvent
+    from sim_bridge.profiles import load_profile
+    from sim_bridge.simulator import SimConfig, Simulator
+    sim = Simulator(load_description(), "empty", SimConfig(profile=load_profile("realistic")), seed=1,
+                    events=(SimEvent(0.05, "servo_stuck", (0,)),), compiled=kernel)
+    assert not sim.reports_stuck
+    b = sim.backend
+    q = b.servo_angles()
+    for k in range(60):
+        q[0] = -0.01 * k                                   # joint 1 commanded away from where it froze
+        f = sim.step(sim.command_from_physical(np.full(sim.n_fans, 0.3), q))
+        assert 1 not in f.servo.error.tolist()
+        overload = np.abs(b.servo_torques()) >= 0.999 * sim.max_torque
+        assert np.array_equal(f.servo.error != 0, overload)
+    assert sim.stuck[0]
+    assert abs(sim.scales.to_angle(f.servo.position)[0] - sim.stuck_angle[0]) < 0.01   # it stayed where it froze
+    assert abs(q[0] - sim.stuck_angle[0]) > 0.5

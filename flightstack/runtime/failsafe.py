@@ -530,12 +530,12 @@ class Failsafes:
                 raise ValueError(f"servo check: {len(qm)} measured joints for {len(qt)} commanded")
             j, err = largest_abs_difference(qm, qt)
             if err > p("FS_SERVO_ERR"):
-                return True, f"joint {j + 1} stuck ({err:.2f} rad off)"
+                return True, f"servo of joint {j + 1} stuck ({err:.2f} rad off)"
         tq = inp.servo_torque
         if tq is not None and len(tq) and self.joint_max_torque > 0:
             j, mag = largest_abs(np.asarray(tq, dtype=float))
             if mag > p("FS_SERVO_TQ") * self.joint_max_torque:
-                return True, f"joint {j + 1} overloaded ({mag:.1f} Nm)"
+                return True, f"servo of joint {j + 1} overloaded ({mag:.1f} Nm)"
         return False, ""
 
     def _takeoff_stalled(self, mode_name: str, height: float, thrust_total: float, now: float) -> bool:

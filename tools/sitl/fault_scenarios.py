@@ -7,7 +7,7 @@ slower). The driver places the fault's bridge events at that simulation time on 
 whose clocks started before the vehicle's, they are sent when due. The scenario then watches, at every sync
 marker (0.1 s), the simulator's truth until the vehicle is disarmed and still on the ground (or, for the bridge
 kill, until the flight stack exits). Report figures (`fault`):
-- reaction_s: from the fault to the failsafe's STATUSTEXT (its text must contain `expect`);
+- reaction_s: from the fault to the failsafe's STATUSTEXT (`failsafe_says`: a failsafe's text containing `expect`);
 - impact_mps: the largest true downward CoG speed in the window in which the true CoG first came within
   TOUCH_DZ of its height at the start (the robot resting on its feet) and the window before;
 - max_excursion_m: the largest distance of the true CoG from the hover point (its position at the fault; the
@@ -96,6 +96,12 @@ class FaultWatch:
         return math.isfinite(z) and z <= self.z0 + TOUCH_DZ
 
 
+def failsafe_says(expect: str, text: str) -> bool:
+    """`text` is a failsafe's STATUSTEXT ("Failsafe: ...") naming `expect`: a pre-arm reason or a HAL fault text
+    after the fault (e.g. "PreArm: servo overloaded" once landed) is not the failsafe's reaction."""
+    return text.startswith("Failsafe") and expect in text
+
+
 def _watch(ctx, watch: FaultWatch, seconds: float):
     t_end = ctx.now + seconds
     while ctx.now < t_end - 1e-9:
@@ -165,7 +171,7 @@ def _fault_run(fault: Fault):
             if fault.expect is None:
                 return None
             for t, _sev, text in ctx.gcs.view.texts:
-                if t >= t_fault - 1e-9 and fault.expect in text:
+                if t >= t_fault - 1e-9 and failsafe_says(fault.expect, text):
                     return t, text
             return None
 

@@ -474,7 +474,8 @@ def run_scenario(opt: SitlOptions) -> dict:
         ctx.figures["fly_exit_code"] = children.wait("fly", 30.0)
         if scenario.ends_with_exit and "fault" in ctx.figures:
             fault = ctx.figures["fault"]
-            seen = [t for t, _s, text in gcs.view.texts if fault["expect"] in text]
+            from .fault_scenarios import failsafe_says
+            seen = [t for t, _s, text in gcs.view.texts if failsafe_says(fault["expect"], text)]
             fault["reaction_s"] = round(max(seen[0] - fault["t"], 0.0), 3) if seen else None
         # a lockstep bridge stops when its client leaves; a free-running one keeps going (close() ends it)
         children.wait("bridge", 1.0 if opt.realtime or opt.hal == "hardware" else 30.0)
