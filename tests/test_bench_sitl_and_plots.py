@@ -30,6 +30,8 @@ def test_bench_sitl_json_contract(capsys):
     assert len(out["hover_load_1min_runs"]) == 1 and out["hover_load_1min_runs"][0] >= 0
     assert out["hover_wall_us_per_tick_runs"][0] > 0
     assert 0 <= out["hover_lockstep_blocked_waits_runs"][0] <= out["hover_sim_s"] * 100 + 10   # at most ~1 a tick
+    # every hover run is referenced to the least disturbed bare step of the sitting (around the flights, the air runs)
+    assert out["hover_mj_step_us_air"] == min(out["hover_mj_step_us_air_runs"] + [out["mj_step_us_air"]])
     bare_s = out["hover_sim_s"] * 1000 * out["hover_mj_step_us_air"] * 1e-6
     assert abs(out["hover_vs_bare_physics"] - out["hover_wall_s"] / bare_s) <= 0.01 * out["hover_vs_bare_physics"]
 

@@ -24,11 +24,15 @@ def _hover(seconds: float, seed: int, sets: list[str], realtime: bool = False, p
                                     profile=profile))
 
 
-def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1, profile: str = "realistic") -> dict:
-    """Best of `repeats` hover flights (the machine is shared; the best run is the least disturbed one), each
-    referenced to MuJoCo's bare step for the robot in the air measured before and after it (the lower of the
-    two): hover_vs_bare_physics = wall time / (simulated time at 1 kHz x mj_step_us_air), i.e. how many times
-    the bare physics of the same simulated time the whole lockstep SITL costs."""
+def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1, profile: str = "realistic",
+              mj_floor: float | None = None) -> dict:
+    """Best of `repeats` hover flights (the machine is shared; the best run is the least disturbed one), all
+    referenced to the least disturbed measurement of MuJoCo's bare step for the robot in the air in this sitting:
+    the lowest of those taken before and after each flight and `mj_floor` (the bench's own air runs).
+    hover_vs_bare_physics = wall time / (simulated time at 1 kHz x that step), i.e. how many times the bare
+    physics of the same simulated time the whole lockstep SITL costs. A per-flight reference let a flight whose
+    two reference steps a neighbour had slowed score low (this VM, one sitting: 3.38 against 4.85-7.66, its
+    reference 36 us against 20 us); noise only ever slows a measurement, so the lowest is the honest one."""
     from tools.bench_sitl import mj_step_us_air
     from tools.sitl.runner import physics_hz_for
     best, runs = None, []
@@ -38,16 +42,17 @@ def hover_rtf(seconds: float = 10.0, seed: int = 0, repeats: int = 1, profile: s
         r = _hover(seconds, seed, [], profile=profile)
         if not r["completed"]:
             raise RuntimeError(f"hover scenario failed: {r['error']}")
-        mj = min(before, mj_step_us_air())
-        bare_s = r["sim_time_s"] * physics_hz_for(100.0) * mj * 1e-6  # the hover flies at 100 Hz
-        run = {"r": r, "mj": mj, "ratio": r["wall_time_s"] / bare_s, "load": load}
-        runs.append(run)
+        runs.append({"r": r, "mj": min(before, mj_step_us_air()), "load": load})
+    mj_ref = min([x["mj"] for x in runs] + ([mj_floor] if mj_floor else []))
+    for run in runs:
+        bare_s = run["r"]["sim_time_s"] * physics_hz_for(100.0) * mj_ref * 1e-6  # the hover flies at 100 Hz
+        run["ratio"] = run["r"]["wall_time_s"] / bare_s
         if best is None or run["ratio"] < best["ratio"]:
             best = run
     r = best["r"]
     return {"hover_rtf": max(x["r"]["realtime_factor"] for x in runs), "hover_rtf_runs": [x["r"]["realtime_factor"] for x in runs],
-            "hover_mj_step_us_air": round(best["mj"], 2),
-            "hover_mj_step_us_air_runs": [round(x["mj"], 2) for x in runs],
+            "hover_mj_step_us_air": round(mj_ref, 2),   # the reference of every run's ratio
+            "hover_mj_step_us_air_runs": [round(x["mj"], 2) for x in runs],   # measured around each flight
             "hover_vs_bare_physics": round(best["ratio"], 3),
             "hover_vs_bare_physics_runs": [round(x["ratio"], 3) for x in runs],
             # the machine's state of each run: 1-min load average before it, wall time per loop period

@@ -226,5 +226,5 @@ def bench_sitl(args) -> dict:
         # the whole SITL: bridge and flight stack processes plus the scenario driver, lockstep (tools.bench_hover)
         from tools.bench_hover import hover_rtf
         out.update(hover_rtf(seconds=float(getattr(args, "hover_seconds", 10.0)), repeats=repeats,
-                             profile=PROFILE[0]))
+                             profile=PROFILE[0], mj_floor=out["mj_step_us_air"]))
     return out
