@@ -44,6 +44,14 @@ def test_sitl_refuses_a_bogus_gcs_url_at_once():
     refused(["sitl", "--scenario", "hover", "--gcs", "udpout:127.0.0.1:99999"], "--gcs", "out of range")
 
 
+def test_the_bridge_kill_is_refused_through_the_hardware_hal():
+    """fs-bridge-kill ends the SITL bridge's link; the hardware HAL has none (its devices fail one by one, and the
+    HIL bridge's earlier clock would stop it during the takeoff): refused before any process, naming the faults
+    that exist there."""
+    refused(["sitl", "--scenario", "fs-bridge-kill", "--hal", "hardware"], "'fs-bridge-kill' ends the SITL bridge's",
+            "--hil-fault")
+
+
 @pytest.mark.parametrize("scenario", ["hover", "transform"])
 @pytest.mark.parametrize("pose", ["normal", "transformed"])
 def test_a_scenario_names_the_pose_the_description_lacks(files, scenario, pose):

@@ -283,7 +283,7 @@ def _register() -> None:
                  "stops at the fault time: the flight stack says so and exits non-zero", bridge_killed=True)
     SCENARIOS[kill.name] = Scenario(kill.name, _bridge_kill_run(kill), 0.0, (), (0, 0, 0), (0, 0, 0), kill.note,
                                     bridge_args=("--duration", f"{FAULT_T:g}"), fault_criteria=fault_criteria,
-                                    ends_with_exit=True)
+                                    ends_with_exit=True, sitl_link_only=True)
 
 
 _register()

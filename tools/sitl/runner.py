@@ -329,6 +329,12 @@ def check_flight(opt: SitlOptions):
     scenario = SCENARIOS[opt.scenario]
     if opt.duration is not None and not opt.duration > 0:
         raise CommandError("--duration must be positive")
+    if scenario.sitl_link_only and opt.hal == "hardware":
+        # the HIL bridge stops at its own time, and its clock starts before the vehicle's: the kill would come
+        # during the takeoff; and the hardware HAL has no such link to lose (its devices fail one by one)
+        raise CommandError(f"scenario '{opt.scenario}' ends the SITL bridge's link, which the hardware HAL does not "
+                           f"use; its device faults are dragon sim --hil --hil-fault T:KIND (servo_silent, "
+                           f"servo_corrupt, board_silent, mocap_stop)")
     check_seed(opt.seed)
     for url in opt.gcs:
         try:

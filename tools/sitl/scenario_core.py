@@ -366,6 +366,7 @@ class Scenario:
     ends_with_exit: bool = False           # the flight stack exiting is the scenario's end (bridge kill)
     abort_on_crash: bool = True            # False: a crash is reported but the scenario goes on (fault figures)
     scene: str | None = None               # the bridge's scene when the user chose none (--scene)
+    sitl_link_only: bool = False           # needs the SITL bridge's own link (refused with --hal hardware)
 
 
 SCENARIOS = {
