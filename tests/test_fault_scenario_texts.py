@@ -19,3 +19,24 @@ def test_texts_that_are_not_the_failsafes_reaction_do_not_count():
     assert failsafe_says("sensor link lost", "Failsafe: sensor link lost (the SITL bridge closed the link), "
                                              "stopping armed")
 
+
+
+def test_the_stuck_servo_is_one_the_transformation_moves():
+    """fs-servo-stuck freezes a servo the transformation moves by enough for the tracking check to see it, whatever
+    the robot: joint 1 on the robots of the repository; on a chain whose first joint does not move, another."""
+    from params.robot_description import load_description
+    from tools.sitl.fault_scenarios import STUCK_TRAVEL_MIN, stuck_joint, stuck_servo_events
+    for robot in ("dragon_quad", "dragon_hex", "dragon_tri"):
+        desc = load_description(f"params/robots/{robot}.yaml")
+        assert stuck_joint(desc) == 0, robot
+        assert stuck_servo_events(desc) == ("0:servo_stuck:0",)
+
+    class Pose:
+        def __init__(self, q):
+            self.q = q
+
+    class Desc:
+        poses = {"normal": Pose([0.0, 1.0, 0.0, 0.0]), "transformed": Pose([0.0, 1.1, 0.0, -0.5])}
+    assert stuck_joint(Desc()) == 3                        # the first that travels STUCK_TRAVEL_MIN or more
+    Desc.poses["transformed"] = Pose([0.0, 1.3, 0.0, 0.1])
+    assert stuck_joint(Desc()) == 1 and 0.3 < STUCK_TRAVEL_MIN   # none does: the one that travels most

@@ -46,6 +46,7 @@ class Fault:
     land_after_s: float | None = None  # no failsafe expected: the scenario lands this long after the fault
     bridge_killed: bool = False
     events_for: object = None         # desc -> more bridge events sized to the robot (absolute "T:NAME[:ARGS]")
+    fault_events_for: object = None   # desc -> the fault's events sized to the robot (as `events`, replacing them)
 
 
 WEAK_FRACTION = 0.6      # fs-weak-takeoff: every module at this fraction of its rated thrust ...
@@ -109,7 +110,28 @@ def _watch(ctx, watch: FaultWatch, seconds: float):
         watch.observe()
 
 
-def _place_fault(ctx, fault: Fault) -> float:
+def _fault_events(fault: Fault, desc) -> tuple[str, ...]:
+    return fault.events if fault.fault_events_for is None else fault.fault_events_for(desc)
+
+
+STUCK_TRAVEL_MIN = 0.4   # rad: twice FS_SERVO_ERR's default, an error the tracking check sees half-way through
+
+
+def stuck_joint(desc, start: str = "normal", end: str = "transformed") -> int:
+    """The joint whose servo fs-servo-stuck freezes (its index = its servo's: joints first in servo order): the
+    first one the transformation moves by STUCK_TRAVEL_MIN or more (joint 1 of the quad, hex and tri), else the one
+    it moves most. A frozen servo that is not asked to move is no fault anything could see."""
+    a, b = desc.poses[start].q, desc.poses[end].q
+    travel = [abs(y - x) for x, y in zip(a, b)]
+    return next((j for j, d in enumerate(travel) if d >= STUCK_TRAVEL_MIN),
+                max(range(len(travel)), key=lambda j: (travel[j], -j)))
+
+
+def stuck_servo_events(desc) -> tuple[str, ...]:
+    return (_at(0, f"servo_stuck:{stuck_joint(desc)}"),)
+
+
+def _place_fault(ctx, fault: Fault, desc) -> float:
     """The fault time (the takeoff has just completed, at ctx.now): FAULT_T, or HOVER_BEFORE_FAULT_S from now
     where that is later; in lockstep its events are sent to the bridge for that time now (in real time, when due:
     `_fault_run`). Without a control link (an in-process driver) the fault time is FAULT_T."""
@@ -118,13 +140,13 @@ def _place_fault(ctx, fault: Fault) -> float:
         return FAULT_T
     t_at = max(FAULT_T, round(ctx.now + HOVER_BEFORE_FAULT_S, 6))
     if events.exact:
-        _send_fault(events, fault, t_at)
+        _send_fault(events, _fault_events(fault, desc), t_at)
     return t_at
 
 
-def _send_fault(events, fault: Fault, t_at: float | None) -> None:
+def _send_fault(events, texts: tuple[str, ...], t_at: float | None) -> None:
     """The fault's events at t_at (+ each one's DT), or at the bridge's next step (None: real time, when due)."""
-    for text in fault.events:
+    for text in texts:
         dt, name, *args = text.split(":")
         try:
             events.schedule(None if t_at is None else t_at + float(dt), name, [float(a) for a in args])
@@ -145,14 +167,14 @@ def _fault_run(fault: Fault):
             yield from ctx.takeoff(opt["altitude"])
         else:
             yield from _ready_and_takeoff(ctx, opt["altitude"])
-            t_at = _place_fault(ctx, fault)
+            t_at = _place_fault(ctx, fault, opt["desc"])
             yield from ctx.wait_until(lambda: ctx.now >= t_at - 0.1 - 1e-9, t_at + 1.0, "the fault time")
             if ctx.mode != "HOVER":
                 raise ScenarioFailed(f"not hovering at the fault time (mode {ctx.mode})")
             watch.hover = list(ctx.marker.data[S.W_GT_COG:S.W_GT_COG + 3])
             yield from ctx.wait_until(lambda: ctx.now >= t_at - 1e-9, 1.0, "the fault time")
             if ctx.bridge_events is not None and not ctx.bridge_events.exact:
-                _send_fault(ctx.bridge_events, fault, None)     # real time: now (every FAULTS event has DT 0)
+                _send_fault(ctx.bridge_events, _fault_events(fault, opt["desc"]), None)   # real time: now (DT 0)
             ctx.phase("fault")
             if fault.action == "gcs_silent":
                 ctx.gcs.heartbeats = False
@@ -258,8 +280,9 @@ FAULTS = (
           "the pack sags below FS_BATT_CRT_V: critical battery failsafe, force-land"),
     Fault("fs-imu-loss", (_at(0, "imu_dropout:60"),), "IMU silent", "the IMU stops: sensor-loss failsafe, "
           "force-land on mocap alone"),
-    Fault("fs-servo-stuck", (_at(0, "servo_stuck:0"),), "servo", "joint servo 1 sticks, then a transform is "
-          "commanded: servo failsafe, land", action="transform"),
+    Fault("fs-servo-stuck", (), "servo", "the servo of a joint the transformation moves sticks (stuck_joint: joint 1 "
+          "on the quad), then a transform is commanded: servo failsafe, land", action="transform",
+          fault_events_for=stuck_servo_events),
     Fault("fs-weak-takeoff", (), "takeoff without progress",
           "every module at 60 % of its rated thrust, less if that would lift more than 97 % of the weight (the quad: "
           "72 N of thrust for 74.5 N of weight): takeoff abort after FS_TKOFF_TMO, disarm on the ground",
