@@ -44,6 +44,15 @@ def test_sitl_refuses_a_bogus_gcs_url_at_once():
     refused(["sitl", "--scenario", "hover", "--gcs", "udpout:127.0.0.1:99999"], "--gcs", "out of range")
 
 
+def test_a_control_port_the_bridge_cannot_bind_is_refused():
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as taken:
+        taken.bind(("127.0.0.1", 0))
+        port = taken.getsockname()[1]
+        refused(["sitl", "--scenario", "hover", "--control-port", str(port)], f"--control-port {port}: taken")
+    refused(["sitl", "--scenario", "hover", "--control-port", "70000"], "--control-port 70000: allowed 1..65535")
+
+
 def test_the_bridge_kill_is_refused_through_the_hardware_hal():
     """fs-bridge-kill ends the SITL bridge's link; the hardware HAL has none (its devices fail one by one, and the
     HIL bridge's earlier clock would stop it during the takeoff): refused before any process, naming the faults

@@ -326,3 +326,5 @@ def register(subparsers) -> None:
     _add_command_options(p, wait=False)
     from tools.gcs.mission_cli import register as register_mission
     register_mission(sub, add_link_options)
+    from tools.gcs.sim_event_cli import register as register_sim_event
+    register_sim_event(sub)

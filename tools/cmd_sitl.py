@@ -40,6 +40,9 @@ def register(sub) -> None:
     p.add_argument("--plots", default=None, metavar="DIR",
                    help="after the flight, write the log plots (dragon log plot) of its tlog into DIR")
     p.add_argument("--keep-logs", default=None, metavar="DIR", help="keep the child processes' logs in DIR")
+    p.add_argument("--control-port", type=int, default=None, metavar="PORT",
+                   help="the bridge's UDP control port (default: a free one): live faults by hand with dragon gcs "
+                        "sim-event NAME ARG.. --control-port PORT")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.add_argument("--json", action="store_true", help="compare: print one JSON object (both reports)")
     w = p.add_argument_group("simulated world (passed to the bridge, dragon sim; the report records what is set)")

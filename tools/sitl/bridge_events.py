@@ -23,7 +23,11 @@ ACK_TIMEOUT_S = 10.0
 
 
 class BridgeEventError(RuntimeError):
-    """The bridge refused an event (its reason) or did not answer."""
+    """The bridge refused an event (its reason) or did not answer (BridgeNoAnswer)."""
+
+
+class BridgeNoAnswer(BridgeEventError):
+    """No COMMAND_ACK from the bridge within the timeout (no bridge there, or not its control port)."""
 
 
 class BridgeEvents:
@@ -32,9 +36,9 @@ class BridgeEvents:
     time is the bridge's; in real time the bridge's clock started before the vehicle's, and an event is sent
     when it is due (t None)."""
 
-    def __init__(self, port: int, exact: bool = True, timeout_s: float = ACK_TIMEOUT_S):
+    def __init__(self, port: int, exact: bool = True, timeout_s: float = ACK_TIMEOUT_S, host: str = "127.0.0.1"):
         self.exact = bool(exact)
-        self.address = ("127.0.0.1", int(port))
+        self.address = (host, int(port))
         self.timeout_s = float(timeout_s)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
@@ -53,6 +57,7 @@ class BridgeEvents:
         if len(args) > 2 or not (t is None or (math.isfinite(t) and t > 0.0)):
             raise BridgeEventError(f"event '{name}' {args} at t={t!r}: at most two arguments, at a time > 0")
         at = 0.0 if t is None else float(t)      # param4 0: at the next step
+        when = "now" if t is None else f"at t={at:g} s"
         p2, p3 = (args + [0.0, 0.0])[:2]
         msg = self.mav.command_long_encode(BRIDGE_SYSID, BRIDGE_COMPID, mavlink.MAV_CMD_DRAGON_SIM_EVENT, 0,
                                            float(spec.mav_id), p2, p3, at, 0.0, 0.0, 0.0)
@@ -62,8 +67,8 @@ class BridgeEvents:
         while True:
             left = deadline - time.monotonic()
             if left <= 0 or not select.select([self.sock], [], [], left)[0]:
-                raise BridgeEventError(f"the bridge did not answer the event {name} at t={at:g} s within "
-                                       f"{self.timeout_s:g} s")
+                raise BridgeNoAnswer(f"the bridge did not answer the event {name} {when} within "
+                                     f"{self.timeout_s:g} s")
             data, _ = self.sock.recvfrom(65535)
             for m in split_packets(bytearray(data), self.framing):
                 kind = m.get_type()
@@ -71,6 +76,6 @@ class BridgeEvents:
                     reason = self.texts.join(m) or reason       # chunked past 50 characters
                 elif kind == "COMMAND_ACK" and m.command == mavlink.MAV_CMD_DRAGON_SIM_EVENT:
                     if m.result != mavlink.MAV_RESULT_ACCEPTED:
-                        raise BridgeEventError(f"the bridge refused the event {name} {args} at t={at:g} s"
+                        raise BridgeEventError(f"the bridge refused the event {name} {args} {when}"
                                                + (f": {reason}" if reason else f" (result {m.result})"))
                     return

@@ -61,6 +61,7 @@ class SitlOptions:
     keep_logs: str | None = None
     progress: bool = False
     key: str | None = None
+    control_port: int | None = None   # the bridge's UDP control port (None: a free one); dragon gcs sim-event's
     # the simulated world, passed through to the bridge (dragon sim)
     scene: str = "empty"
     profile: str = "realistic"
@@ -313,6 +314,21 @@ def flight_sets(scenario, opt: SitlOptions) -> list[str]:
     return list(scenario.sets) + list(opt.sets) + list(METHOD_SETS[opt.method])
 
 
+def check_control_port(port: int) -> None:
+    """CommandError unless `port` is a UDP port on 127.0.0.1 the bridge can bind now (a taken one would leave
+    the bridge without it, and the scenario's own events with nowhere to go)."""
+    import socket
+
+    from tools.errors import CommandError
+    if not 0 < port < 65536:
+        raise CommandError(f"--control-port {port}: allowed 1..65535")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError as e:
+            raise CommandError(f"--control-port {port}: taken on 127.0.0.1 ({e.strerror})") from None
+
+
 def check_flight(opt: SitlOptions):
     """Everything `run_scenario` refuses before any process starts (one CommandError naming what is wrong): the
     scenario, duration, seed, GCS URLs, the robot and the poses the scenario needs, the world (validate_world),
@@ -336,6 +352,8 @@ def check_flight(opt: SitlOptions):
                            f"use; its device faults are dragon sim --hil --hil-fault T:KIND (servo_silent, "
                            f"servo_corrupt, board_silent, mocap_stop)")
     check_seed(opt.seed)
+    if opt.control_port is not None:
+        check_control_port(opt.control_port)
     for url in opt.gcs:
         try:
             parse_url(url)
@@ -410,7 +428,8 @@ def run_scenario(opt: SitlOptions) -> dict:
     try:
         from . import hil
         from .bridge_events import BridgeEvents
-        control_port = hil.free_udp_port()      # the driver's events at a simulation time (bridge_events.py)
+        # the driver's events at a simulation time (bridge_events.py), and the user's (dragon gcs sim-event)
+        control_port = opt.control_port or hil.free_udp_port()
         bridge = ["sim", *world_argv(opt), "--port", "0", "--control-port", str(control_port), "--seed", str(opt.seed),
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
@@ -582,6 +601,7 @@ def run_from_args(args) -> int:
                       hal=getattr(args, "hal", "sitl"),
                       gcs=list(args.gcs), report=args.report, log=args.log, keep_logs=args.keep_logs,
                       progress=sys.stderr.isatty() and not args.quiet, key=getattr(args, "key", None),
+                      control_port=getattr(args, "control_port", None),
                       scene=args.scene, profile=args.profile, wind=args.wind, sim_robot=args.sim_robot,
                       faults={name: getattr(args, name.replace("-", "_")) for name in BRIDGE_FAULTS
                               if getattr(args, name.replace("-", "_")) not in (None, [])})
