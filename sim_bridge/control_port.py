@@ -33,7 +33,8 @@ def answer_command_long(sim, msg, replies: ReplyPacker, log) -> list[bytes]:
         return [replies.statustext(mavlink.MAV_SEVERITY_WARNING, f"sim event: {e}"),
                 replies.ack(msg.command, mavlink.MAV_RESULT_DENIED, *source)]
     when = "" if at is None else f" for t={at:.3f}"
-    log(f"event {ev.name} {list(ev.args)} queued at t={sim.time:.3f}{when}")
+    args = ", ".join(f"{a:.7g}" for a in ev.args)      # float32 on the wire: 0.3, not 0.30000001192092896
+    log(f"event {ev.name} [{args}] queued at t={sim.time:.3f}{when}")
     return [replies.ack(msg.command, mavlink.MAV_RESULT_ACCEPTED, *source)]
 
 
