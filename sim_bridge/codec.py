@@ -7,7 +7,7 @@ import struct
 import numpy as np
 
 from params.mavlink import dragon as mavlink
-from params.mavlink.statustext import TEXT_LEN, pack_statustext
+from params.mavlink.statustext import chunk_text
 from params.mavlink.wire import Packer, crc_x25
 from sim_bridge.link_types import ActuatorCommand, WireSensorFrame
 
@@ -161,10 +161,11 @@ class ReplyPacker:
                                 (command, result, 0, 0, target_system, target_component))
 
     def statustext(self, severity: int, text: str) -> bytes:
-        data = pack_statustext(self.packer, severity, text, self._next_id)
-        if len(text.encode("ascii", "replace")) > TEXT_LEN:
+        chunks = chunk_text(severity, text, self._next_id)
+        if chunks[0].id:                      # a long message took this id (StatusTextQueue's rule)
             self._next_id = self._next_id % 65535 + 1
-        return data
+        return b"".join(self.packer.pack(mavlink.MAVLINK_MSG_ID_STATUSTEXT, (c.severity, c.text, c.id, c.chunk_seq))
+                        for c in chunks)
 
 
 def _us(t: float) -> int:

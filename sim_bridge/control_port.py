@@ -42,19 +42,18 @@ class UdpControlPort:
     """A UDP socket on loopback answering scene events for `sim`; `poll()` handles every datagram waiting, without
     blocking, and replies to its sender. Port 0 binds a free one (`port` says which); OSError if it is taken."""
 
-    def __init__(self, sim, port: int, log, host: str = "127.0.0.1"):
+    def __init__(self, sim, port: int, log):
         self.sim, self.log = sim, log
         self.replies = ReplyPacker(Packer(BRIDGE_SYSID, BRIDGE_COMPID))
         self.decoder = StreamDecoder()
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            self.sock.bind((host, int(port)))
+            self.sock.bind(("127.0.0.1", int(port)))
         except OSError:
             self.sock.close()
             raise
         self.sock.setblocking(False)
         self.port = self.sock.getsockname()[1]
-        self.events = 0            # COMMAND_LONGs answered
 
     def poll(self) -> None:
         while True:
@@ -65,7 +64,6 @@ class UdpControlPort:
             for msg in self.decoder.feed(data):
                 if msg.get_type() != "COMMAND_LONG":
                     continue
-                self.events += 1
                 for reply in answer_command_long(self.sim, msg, self.replies, self.log):
                     try:
                         self.sock.sendto(reply, addr)

@@ -119,13 +119,20 @@ def parse_event(text: str, n_rotors: int, n_servos: int, scene: str) -> SimEvent
     return check_event(parts[1].strip().lower(), args, n_rotors, n_servos, scene, t)
 
 
+# the arguments a live event carries where it differs from its spec: the wire has two argument slots; a live
+# push_plate is a marker and a live servo_stuck always sticks
+LIVE_ARG_COUNT = {"push_plate": 0, "servo_stuck": 1}
+
+
+def live_arg_count(name: str) -> int:
+    """How many of the event's arguments COMMAND_LONG(MAV_CMD_DRAGON_SIM_EVENT) carries (param2, param3)."""
+    return LIVE_ARG_COUNT.get(name, len(EVENT_SPECS[name].args))
+
+
 def event_from_command(param1: float, param2: float, param3: float, n_rotors: int, n_servos: int, scene: str,
                        time: float) -> SimEvent:
     """COMMAND_LONG(MAV_CMD_DRAGON_SIM_EVENT) -> event; param2, param3 are its first arguments."""
     if not math.isfinite(param1) or int(param1) not in EVENT_BY_ID or param1 != int(param1):
         raise EventError(f"unknown DRAGON_SIM_EVENT id {param1!r}")
     name = EVENT_BY_ID[int(param1)]
-    spec = EVENT_SPECS[name]
-    # the wire has two argument slots; a live push_plate is a marker and a live servo_stuck always sticks
-    n_args = {"push_plate": 0, "servo_stuck": 1}.get(name, len(spec.args))
-    return check_event(name, [param2, param3][:n_args], n_rotors, n_servos, scene, time)
+    return check_event(name, [param2, param3][:live_arg_count(name)], n_rotors, n_servos, scene, time)

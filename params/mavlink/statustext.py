@@ -5,8 +5,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from params.mavlink import dragon as mavlink
-
 TEXT_LEN = 50          # STATUSTEXT.text is char[50]
 
 
@@ -28,12 +26,6 @@ def chunk_text(severity: int, text: str, message_id: int) -> list[TextChunk]:
     if len(pieces[-1]) == TEXT_LEN:
         pieces.append(b"")
     return [TextChunk(severity, p, message_id, seq) for seq, p in enumerate(pieces)]
-
-
-def pack_statustext(packer, severity: int, text: str, message_id: int) -> bytes:
-    """The packets of one message (`chunk_text`), packed by a params.mavlink.wire.Packer."""
-    return b"".join(packer.pack(mavlink.MAVLINK_MSG_ID_STATUSTEXT, (c.severity, c.text, c.id, c.chunk_seq))
-                    for c in chunk_text(severity, text, message_id))
 
 
 def statustext_text(msg) -> str:

@@ -13,7 +13,6 @@ import math
 import sys
 
 EXIT_REFUSED, EXIT_NO_ANSWER = 1, 3
-LIVE_ARGS = {"push_plate": 0, "servo_stuck": 1}   # what the wire's two slots carry (sim_bridge.events)
 
 
 def live_event_names() -> list[str]:
@@ -23,7 +22,7 @@ def live_event_names() -> list[str]:
 
 def check_live_event(name: str, args: list[float], at: float | None) -> None:
     """What can be sent at all (the bridge checks the rest against its robot and scene); CommandError else."""
-    from sim_bridge.events import EVENT_SPECS
+    from sim_bridge.events import EVENT_SPECS, live_arg_count
     from tools.errors import CommandError
     spec = EVENT_SPECS.get(name)
     if spec is None:
@@ -32,7 +31,7 @@ def check_live_event(name: str, args: list[float], at: float | None) -> None:
         want = ":".join(a.upper() for a in spec.args)
         raise CommandError(f"event '{name}' cannot be sent live; schedule it when the bridge starts: "
                            f"dragon sim --event T:{name}:{want}")
-    n_max = LIVE_ARGS.get(name, len(spec.args))
+    n_max = live_arg_count(name)
     if not spec.n_required <= len(args) <= n_max:
         names = " ".join(a.upper() for a in spec.args[:n_max]) or "no arguments"
         raise CommandError(f"event '{name}' takes {names} ({spec.n_required} required), got {len(args)}")
@@ -71,11 +70,11 @@ def _run(args) -> int:
 
 
 def _events_text() -> str:
-    from sim_bridge.events import EVENT_SPECS
+    from sim_bridge.events import EVENT_SPECS, live_arg_count
     lines = ["events:"]
     for name in live_event_names():
         spec = EVENT_SPECS[name]
-        args = " ".join(a.upper() for a in spec.args[:LIVE_ARGS.get(name, len(spec.args))])
+        args = " ".join(a.upper() for a in spec.args[:live_arg_count(name)])
         lines.append(f"  {name} {args}".rstrip() + f": {spec.help}")
     return "\n".join(lines)
 

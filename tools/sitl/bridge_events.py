@@ -36,9 +36,9 @@ class BridgeEvents:
     time is the bridge's; in real time the bridge's clock started before the vehicle's, and an event is sent
     when it is due (t None)."""
 
-    def __init__(self, port: int, exact: bool = True, timeout_s: float = ACK_TIMEOUT_S, host: str = "127.0.0.1"):
+    def __init__(self, port: int, exact: bool = True, timeout_s: float = ACK_TIMEOUT_S):
         self.exact = bool(exact)
-        self.address = (host, int(port))
+        self.address = ("127.0.0.1", int(port))
         self.timeout_s = float(timeout_s)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
