@@ -114,6 +114,9 @@ def run_volume(args) -> int:
     registry = ParameterRegistry()
     if args.params:
         registry.load_file(args.params)
+    if args.plot:
+        from tools.out_paths import check_output_file
+        check_output_file(args.plot, "--plot")
     rep = volume_report(desc, args.pose, rolls, registry)
     if args.plot:
         from tools.analyze_volume import plot_volume

@@ -3,6 +3,9 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
+
+from tools.errors import CommandError
 
 
 def register(sub) -> None:
@@ -18,7 +21,7 @@ def register(sub) -> None:
     s = bsub.add_parser("sitl", help="SITL bridge physics: physics_rtf, physics_contacts_rtf")
     s.add_argument("--json", action="store_true", help="print one JSON object")
     s.add_argument("--seconds", type=float, default=5.0, help="simulated seconds per case (default 5)")
-    s.add_argument("--repeats", type=int, default=2, help="best of N (default 2)")
+    s.add_argument("--repeats", type=int, default=2, help="best of N (default 2, at least 1)")
     s.add_argument("--no-link", action="store_true", help="skip the lockstep TCP loopback case")
     s.add_argument("--no-hover", action="store_true", help="skip hover_rtf (the whole lockstep SITL hover flight)")
     s.add_argument("--no-jsbsim", action="store_true", help="skip the JSBSim backend's in-air run (jsbsim_*)")
@@ -42,14 +45,56 @@ def register(sub) -> None:
     mp = bsub.add_parser("manip", help="QP solvers of the whole-body manipulation planning step (Appendix E) and "
                                        "the planning step's cost (tools.bench_manip)")
     mp.add_argument("--json", action="store_true", help="print one JSON object")
-    mp.add_argument("--cases", type=int, default=50, help="planning QPs per case family (default 50)")
+    mp.add_argument("--cases", type=int, default=50, help="planning QPs per case family (default 50, at least 5)")
     mp.add_argument("--seed", type=int, default=0, help="seed of the random poses and goals")
     mp.add_argument("--robot", default=None, help="robot description YAML (default: the quad)")
     mp.set_defaults(handler=_runner("tools.bench_manip", "bench_manip"))
 
 
+def _positive(option: str, value: float) -> None:
+    if not (math.isfinite(value) and value > 0):       # NaN too
+        raise CommandError(f"{option} {value:g}: must be a positive number of seconds")
+
+
+def _at_least(option: str, value: int, lo: int) -> None:
+    if value < lo:
+        raise CommandError(f"{option} {value}: must be at least {lo}")
+
+
+def check_bench_args(args) -> None:
+    """The bench's arguments refused before anything is measured (CommandError naming the option), not clipped
+    to a figure of another run than the one asked for."""
+    what = args.bench
+    if what in ("sitl", "loop"):
+        _positive("--seconds", args.seconds)
+    if what == "sitl":
+        _at_least("--repeats", args.repeats, 1)
+        _positive("--hover-seconds", args.hover_seconds)
+    if what == "loop":
+        try:
+            rates = [float(r) for r in args.rates.split(",")]
+        except ValueError:
+            raise CommandError(f"--rates {args.rates!r}: expected loop rates in Hz, comma-separated, e.g. 100,400") from None
+        if not rates or not all(math.isfinite(r) for r in rates):
+            raise CommandError(f"--rates {args.rates!r}: expected finite loop rates in Hz, comma-separated")
+    if what == "control":
+        _at_least("--ticks", args.ticks, 10000)
+    if what == "tick":
+        _at_least("--ticks", args.ticks, 100)
+    if what == "manip":
+        _at_least("--cases", args.cases, 5)
+    profile = getattr(args, "profile", None)
+    if profile is not None:
+        from sim_bridge.profiles import ProfileError, load_profile
+        try:
+            load_profile(profile)
+        except ProfileError as e:
+            raise CommandError(str(e)) from None
+
+
 def _runner(module: str, func: str):
     def run(args) -> int:
+        check_bench_args(args)
         result = getattr(importlib.import_module(module), func)(args)  # lazy: heavy imports only when asked
         if args.json:
             print(json.dumps(result))

@@ -115,6 +115,10 @@ def run(args) -> int:
     if not 0 <= args.rt_priority <= 99:
         raise CommandError("--rt-priority must be 0..99")
     key = load_key(args.key)
+    from tools.out_paths import check_output_file
+    for option, path in (("--log", args.log), ("--summary", args.summary)):
+        if path:   # checked before the vehicle starts: a summary written only at the end is not lost then
+            check_output_file(path, option)
     desc = load_description(args.robot)
     from tools.sitl.runner import sitl_capacity_problem
     problem = sitl_capacity_problem(desc, args.robot or "the default robot description")

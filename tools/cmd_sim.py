@@ -205,6 +205,8 @@ def run(args) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")  # read when mujoco is first imported (below)
         if not args.render.lower().endswith((".mp4", ".png")):
             raise CommandError(f"--render {args.render}: the file must end in .mp4 or .png")
+        from tools.out_paths import check_output_file
+        check_output_file(args.render, "--render")
     if args.render and args.physics != "mujoco":
         raise CommandError("--render draws the MuJoCo model: it needs --physics mujoco")
     sim = build_simulator(args)

@@ -17,8 +17,9 @@ def options_for(args, method: str) -> SitlOptions:
     opt = SitlOptions(scenario=args.scenario, duration=args.duration, method=method, robot=args.robot,
                       params=args.params, sets=list(args.set), seed=args.seed, realtime=args.realtime,
                       progress=sys.stderr.isatty() and not args.quiet)
+    # --report is both flights' (run_compare writes it); --log and --keep-logs are refused (check_compare_args)
     explicit = {"scenario", "duration", "method", "robot", "params", "sets", "seed", "realtime", "progress",
-                "report", "log", "gcs", "keep_logs"}
+                "report", "log", "keep_logs"}
     for f in dataclasses.fields(SitlOptions):
         if f.name not in explicit and hasattr(args, f.name):
             setattr(opt, f.name, getattr(args, f.name))
@@ -63,12 +64,39 @@ def compare_table(scenario: str, seed: int, reports: dict) -> str:
     return "\n".join(lines)
 
 
+# one file per flight would need a name per method: these are refused, with the form that gives them
+PER_FLIGHT_OUTPUTS = (("log", "--log"), ("keep_logs", "--keep-logs"), ("plots", "--plots"))
+
+
+def check_compare_args(args) -> None:
+    """What `compare` cannot do is refused before either flight (CommandError), and --report is checked
+    writable: the two reports are written there together (the --json object)."""
+    from tools.errors import CommandError
+    from tools.out_paths import check_output_file
+    for name, option in PER_FLIGHT_OUTPUTS:
+        if getattr(args, name, None):
+            raise CommandError(f"{option} is one flight's; compare flies two: fly each method with dragon sitl "
+                               f"--scenario {args.scenario} --method METHOD {option} ...")
+    if getattr(args, "report", None):
+        check_output_file(args.report, "--report")
+
+
 def run_compare(args) -> int:
     """Both methods, one after the other; exit 0 when both flights ran to their end without a crash (the
-    conventional method failing the paper's criteria in a singular pose is a result, not an error)."""
+    conventional method failing the paper's criteria in a singular pose is a result, not an error). --report:
+    the --json object, both reports in it."""
+    check_compare_args(args)
     reports = {m: run_scenario(options_for(args, m)) for m in METHODS}
+    both = {"scenario": args.scenario, "seed": args.seed, **reports}
+    if getattr(args, "report", None):
+        try:
+            with open(args.report, "w") as f:
+                f.write(json.dumps(both, indent=2) + "\n")
+        except OSError as e:     # checked before the flights; gone since: said, and the reports still printed
+            print(f"dragon sitl: --report {args.report!r}: {e.strerror or e}; the reports are on stdout only",
+                  file=sys.stderr, flush=True)
     if args.json:
-        print(json.dumps({"scenario": args.scenario, "seed": args.seed, **reports}))
+        print(json.dumps(both))
     else:
         print(compare_table(args.scenario, args.seed, reports))
     return 0 if all(r["completed"] and not r["crashed"] for r in reports.values()) else 1

@@ -354,6 +354,12 @@ def check_flight(opt: SitlOptions):
     check_seed(opt.seed)
     if opt.control_port is not None:
         check_control_port(opt.control_port)
+    from tools.out_paths import check_output_dir, check_output_file
+    for option, path in (("--report", opt.report), ("--log", opt.log)):
+        if path:       # before the flight: its report or tlog is not lost to a path that cannot be written
+            check_output_file(path, option)
+    if opt.keep_logs:
+        check_output_dir(opt.keep_logs, "--keep-logs")
     for url in opt.gcs:
         try:
             parse_url(url)
@@ -589,8 +595,12 @@ def run_scenario(opt: SitlOptions) -> dict:
     else:
         shutil.rmtree(log_dir, ignore_errors=True)
     if opt.report:
-        Path(opt.report).parent.mkdir(parents=True, exist_ok=True)
-        Path(opt.report).write_text(json.dumps(report, indent=2) + "\n")
+        try:
+            Path(opt.report).parent.mkdir(parents=True, exist_ok=True)
+            Path(opt.report).write_text(json.dumps(report, indent=2) + "\n")
+        except OSError as e:    # checked before the flight; gone since (disk full, folder removed): said, not lost
+            report["report_error"] = f"--report {opt.report!r}: {e.strerror or e}"
+            print(f"dragon sitl: {report['report_error']}; the report is on stdout only", file=sys.stderr, flush=True)
     return report
 
 
@@ -608,8 +618,10 @@ def run_from_args(args) -> int:
     from tools.errors import CommandError
     plots_dir = getattr(args, "plots", None)
     tmp_log = None
+    if plots_dir:
+        from tools.out_paths import check_output_dir
+        check_output_dir(plots_dir, "--plots")
     if plots_dir and not opt.log:   # the plots need the flight's tlog: record one next to them
-        Path(plots_dir).mkdir(parents=True, exist_ok=True)
         opt.log = tmp_log = str(Path(plots_dir) / "flight.tlog")
     lifecycle.raise_on_termination()
     try:
