@@ -133,3 +133,14 @@ def test_an_unknown_name_in_a_parameter_file_changes_nothing(files):
 ])
 def test_out_of_range_options(argv, needle):
     refused(argv, needle)
+
+
+@pytest.mark.parametrize("argv,needle", [
+    (["hold", "0", "0", "1", "--tolerance", "-1"], "hold: --tolerance -1 m must be a positive number"),
+    (["hold", "0", "0", "1", "--tolerance", "nan"], "--tolerance nan"),
+    (["manipulate", "--goal", "1,2", "--yaw", "nan"], "yaw nan is not a finite number"),
+    (["takeoff", "1", "--wait", "--wait-timeout", "-1"], "--wait-timeout -1: must be a positive number of seconds"),
+])
+def test_gcs_options_are_refused_before_the_link(argv, needle):
+    """Refused before any connection: the link here has no vehicle, and the message is not 'no HEARTBEAT'."""
+    refused(["gcs", *argv, "--link", "udpout:127.0.0.1:9", "--connect-timeout", "0.2"], needle)

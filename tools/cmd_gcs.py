@@ -154,6 +154,9 @@ def _command(args) -> int:
     from tools.gcs.client import GcsError
     if args.attempts < 1 or not args.ack_timeout > 0:
         raise CommandError("--attempts must be >= 1 and --ack-timeout positive")
+    wait_timeout = getattr(args, "wait_timeout", None)
+    if getattr(args, "wait", False) and not (math.isfinite(wait_timeout) and wait_timeout > 0):
+        raise CommandError(f"--wait-timeout {wait_timeout:g}: must be a positive number of seconds")
     action = args.gcs_action
     kw = {"timeout": args.ack_timeout, "attempts": args.attempts}
     try:
@@ -165,6 +168,8 @@ def _command(args) -> int:
                 C._finite(label, getattr(args, label))
             if args.yaw is not None:
                 C._finite("yaw", args.yaw)
+            if not (math.isfinite(args.tolerance) and args.tolerance > 0):
+                raise GcsError(f"hold: --tolerance {args.tolerance:g} m must be a positive number")
         elif action == "takeoff":
             if not (math.isfinite(args.altitude) and args.altitude > 0):
                 raise GcsError(f"takeoff altitude {args.altitude:g} m must be a positive number")
@@ -203,6 +208,8 @@ def _command(args) -> int:
                     goal = ()
                 if len(goal) != 2 or not all(math.isfinite(v) for v in goal):
                     raise GcsError(f"manipulate: --goal {args.goal!r} must be X,Y (ENU m)")
+            if args.yaw is not None:
+                C._finite("yaw", args.yaw)      # before the link, as hold's
             yaw = None if args.yaw is None else (math.radians(args.yaw) if args.yaw_deg else args.yaw)
             call = lambda c: C.manipulate(c, goal, yaw, args.contact, args.stop, **kw)
         else:
