@@ -459,4 +459,7 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "near the line through both gimbals) crashed in every SITL flight, ideal world included. The robots of "
       "params/robots guarantee 0.19-0.55 Nm in their normal pose. 0 = the in-flight ALLOC warning only.",
       False, "int"),
+    P("DISARM_DELAY", 10.0, 0.0, 127.0, "s", "Armed on the ground (IDLE, rotors at idle) this long without a "
+      "takeoff, mission or other command that leaves IDLE: the vehicle disarms itself and says so (PX4 "
+      "COM_DISARM_PRFLT and ArduPilot DISARM_DELAY, both 10 s: a forgotten armed robot is a hazard). 0 = never."),
 )

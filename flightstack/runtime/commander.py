@@ -249,6 +249,7 @@ class Commander:
         self._move: LinearMove | None = None     # the reference's move to a hold target
         self._land_t0 = 0.0
         self._land_still_since: float | None = None
+        self._armed_at = 0.0                      # inputs.now of the last arming (DISARM_DELAY)
         self._transform = None                    # (Profile, q0, q1, R0, log(R0^T R1), pose name)
         self.events: list[tuple[float, str]] = []  # (time, text) of mode changes, for logs and tests
         self.mission = MissionExecutor(self)
@@ -367,6 +368,9 @@ class Commander:
                 self.q_cmd[:] = inp.q_meas
         elif mode == _IDLE:
             self._hold_here()
+            delay = self._p("DISARM_DELAY")
+            if delay > 0 and now - self._armed_at >= delay:
+                self._disarm(f"Disarmed: no takeoff within {delay:g} s of arming (DISARM_DELAY)", SEVERITY_WARNING)
         else:
             if mode in _MOCAP_WATCHED and now - inp.last_mocap_t > self._p("FS_MOCAP_TMO"):
                 self.failsafe = "mocap lost"
@@ -660,6 +664,7 @@ class Commander:
         self.force_landing = False
         if self.failsafes is not None:
             self.failsafes.reset()
+        self._armed_at = self.inputs.now        # DISARM_DELAY counts from here
         self._set_mode(FlightMode.IDLE, "Armed" + (" (forced)" if force else ""))
         return CommandResult.accepted()
 
@@ -668,13 +673,16 @@ class Commander:
             return CommandResult.denied("Disarm: already disarmed")
         if self.mode != FlightMode.IDLE and not force:
             return CommandResult.denied(f"Disarm: flying ({self.mode.name}); land first or force")
+        self._disarm("Disarmed" + (" (forced)" if force else ""),
+                     SEVERITY_WARNING if force and self.mode != FlightMode.IDLE else SEVERITY_INFO)
+        return CommandResult.accepted()
+
+    def _disarm(self, text: str, severity: int) -> None:
         self.airborne = False
         self._transform = None
         self._reset_pending = True
         self.force_landing = False
-        self._set_mode(FlightMode.DISARMED, "Disarmed" + (" (forced)" if force else ""),
-                       SEVERITY_WARNING if force and self.mode != FlightMode.IDLE else SEVERITY_INFO)
-        return CommandResult.accepted()
+        self._set_mode(FlightMode.DISARMED, text, severity)
 
     def takeoff(self, altitude_m: float) -> CommandResult:
         if self.mode == FlightMode.DISARMED:
