@@ -17,11 +17,10 @@ from flightstack.runtime.commander import (
     Commander,
     Profile,
     TickInputs,
-    so3_exp,
-    so3_log,
 )
 from params.frames import rot_from_rpy
 from params.robot_description import load_description
+from params.rotation import so3_exp, so3_log
 
 DT = 0.01
 

@@ -6,7 +6,8 @@ Modes (flightstack.link.modes.FlightMode, the HEARTBEAT custom_mode):
         ^               |                  |                       |  \\--land--> LAND --(touchdown)--> DISARMED
         +----disarm-----+                  +--------land-----------+
 
-- IDLE: armed on the ground, fans at the ESC idle duty, integrators off.
+- IDLE: armed on the ground, fans at the ESC idle duty, integrators off; no takeoff within DISARM_DELAY
+  disarms.
 - TAKEOFF: the CoG altitude target climbs from the ground to home + the requested altitude along a trapezoidal
   profile (TKOFF_SPEED at most, CLIMB_RAMP_S to accelerate and to brake, its rate as velocity feed-forward); it
   never runs more than a leash ahead of the CoG (the profile waits, e.g. while the robot is still unsticking from the
@@ -46,20 +47,19 @@ longer than FS_MOCAP_TMO -> LAND; the others (runtime/failsafe.py, docs/failsafe
 act by parameter: report, hold, land, force-land (LAND at FS_FLAND_SPEED without horizontal position feedback or
 integrators), disarm.
 
-The commander implements the GCS link's CommandHandler: commands arrive between ticks and act from the next tick;
-a refused command changes nothing. Per tick, `update(inputs)` advances the mode machine and returns the setpoints
+The commander implements the GCS link's CommandHandler (its methods: runtime/commander_commands.py; its data types
+and shared margins: runtime/commander_types.py): commands arrive between ticks and act from the next tick; a refused
+command changes nothing. Per tick, `update(inputs)` advances the mode machine and returns the setpoints
 (reused objects; nothing here does IO).
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 
 import numpy as np
 
 from flightstack.control.controller import Targets
 from flightstack.control.trajectory import LinearMove
-from flightstack.link.api import MAV_RESULT_UNSUPPORTED, CommandResult
 from flightstack.link.modes import FlightMode
 from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
 from flightstack.link.telemetry import (
@@ -75,8 +75,28 @@ from flightstack.link.telemetry import (
 )
 from params.frames import rot_from_rpy, rpy_from_rot
 from params.robot_description import RobotDescription
-from params.rotation import so3_exp, so3_log, yaw_of
+from params.rotation import so3_exp, yaw_of
 
+from .commander_commands import CommandHandlerMixin
+from .commander_types import (
+    AIRBORNE_HEIGHT,
+    CLIMB_RAMP_S,
+    FLYING,
+    LAND_BELOW_S,
+    LAND_NO_INT_HEIGHT,
+    LAND_STILL_S,
+    LAND_STILL_VZ,
+    LEASH,
+    LEASH_GROW,
+    LEASH_LAND,
+    LEASH_MAX,
+    NAV_MODES,
+    SERVO_STALE_S,
+    TKOFF_STALL_S,
+    Profile,
+    Setpoints,
+    TickInputs,
+)
 from .failsafe import (
     ACT_DISARM,
     ACT_FORCE_LAND,
@@ -90,23 +110,6 @@ from .failsafe import (
 from .manipulate_sequence import ManipulateSequence
 from .mission import MissionExecutor
 
-AIRBORNE_HEIGHT = 0.05        # m above home before the integrators run
-SERVO_STALE_S = 0.1           # servo states older than this are stale
-RAMP_TIME_S = 0.5             # acceleration phase of the joint / attitude profiles
-LAND_BELOW_S = 0.1            # touchdown: target this far below the CoG ...
-LAND_STILL_VZ = 0.1           # ... while |v_z| stays below this (m/s) ...
-LAND_STILL_S = 0.5            # ... for this long
-CLIMB_RAMP_S = 2.0            # acceleration (and braking) time of the takeoff and landing ramps (see _step_takeoff)
-LEASH = 0.05                  # m: the climbing target waits when it is this far ahead of the CoG ...
-LEASH_MAX = 0.3               # m: ... a leash that grows up to this while the profile waits (a heavy robot) ...
-LEASH_GROW = 0.1              # m/s: ... at this rate
-TKOFF_STALL_S = 3.0           # s: a climb that has waited this long is announced as stalled
-LEASH_LAND = 0.2              # m: the descending target stays within this below the CoG (touchdown needs > 0.1)
-LAND_NO_INT_HEIGHT = 0.2      # no integration below this height above home while landing
-
-FLYING = (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.LAND, FlightMode.AUTO,
-          FlightMode.RTL, FlightMode.GRASP)
-NAV_MODES = (FlightMode.AUTO, FlightMode.RTL)     # the mission executor moves the targets (runtime/mission.py)
 # the modes of the per-tick tests (update, _outputs) as module constants: each FlightMode.X is a class attribute look-up
 # (~0.13 us) and each tuple below was rebuilt per tick (~1 us)
 _DISARMED, _IDLE, _TAKEOFF, _TRANSFORM, _LAND = (FlightMode.DISARMED, FlightMode.IDLE, FlightMode.TAKEOFF,
@@ -119,100 +122,7 @@ _LANDED_STATE = {FlightMode.TAKEOFF: LANDED_TAKEOFF, FlightMode.HOVER: LANDED_IN
                  FlightMode.AUTO: LANDED_IN_AIR, FlightMode.RTL: LANDED_IN_AIR, FlightMode.GRASP: LANDED_IN_AIR}
 
 
-@dataclass
-class TickInputs:
-    """What the commander reads each tick (filled by the vehicle; internal frames, SI)."""
-    now: float = 0.0
-    dt: float = 0.01                         # s, this tick's period
-    cog_position: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    cog_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    cog_R: np.ndarray = field(default_factory=lambda: np.eye(3))          # R_{W,CoG}
-    estimator_initialized: bool = False
-    imu_healthy: bool = False
-    mocap_healthy: bool = False
-    last_mocap_t: float = -math.inf          # capture time of the newest fused mocap sample
-    q_meas: np.ndarray | None = None
-    servo_t: float | None = None
-    servo_fault: bool = False
-    weak_pose: bool = False        # the pose below the controllability bounds (Vehicle._judge_pose_for_arming)
-    battery_v: float | None = None
-    cog_omega: np.ndarray = field(default_factory=lambda: np.zeros(3))   # {CoG} body rate
-    imu_t: float | None = None               # time of the newest IMU sample
-    servo_torque: np.ndarray | None = None   # measured joint torques
-    gcs_heartbeat_t: float | None = None     # loop time of the last GCS HEARTBEAT (None: none heard yet)
-    thrust_total: float = 0.0                # N, the previous tick's commanded thrust summed over the modules
-    objects: dict = field(default_factory=dict)   # scene object name -> hal.types.ObjectPose (motion capture)
-
-
-@dataclass
-class Setpoints:
-    """The commander's output for one tick."""
-    targets: Targets
-    q_cmd: np.ndarray
-    armed: bool = False
-    on_ground: bool = True               # ESC idle duty when armed on the ground
-    integrate: bool = False
-    reset_integrators: bool = False
-    torque_joints: bool = True           # servo torque enable (off only while disarmed: servo_torque)
-    torque_gimbals: bool = True
-
-
-class Profile:
-    """Normalised trapezoidal profile s(t): 0 -> 1 over `duration` with acceleration phases of `ramp` s; the
-    normalised rate peaks at 1 / (duration - ramp)."""
-
-    def __init__(self, t0: float, duration: float, ramp: float = RAMP_TIME_S):
-        self.t0 = t0
-        self.T = max(duration, 1e-6)
-        self.tr = min(ramp, 0.5 * self.T)
-        self.rate_max = 1.0 / (self.T - self.tr)
-        self.acc = self.rate_max / self.tr if self.tr > 0 else 0.0
-
-    @staticmethod
-    def duration_for(distance: float, speed: float, ramp: float = RAMP_TIME_S) -> float:
-        """Shortest duration whose peak rate keeps `distance` within `speed`."""
-        return distance / speed + ramp if distance > 0 else 0.0
-
-    def s(self, t: float) -> float:
-        x = t - self.t0
-        if x <= 0.0:
-            return 0.0
-        if x >= self.T:
-            return 1.0
-        if x < self.tr:
-            return 0.5 * self.acc * x * x
-        if x < self.T - self.tr:
-            return 0.5 * self.acc * self.tr * self.tr + self.rate_max * (x - self.tr)
-        y = self.T - x
-        return 1.0 - 0.5 * self.acc * y * y
-
-    def rate(self, t: float) -> float:
-        """ds/dt at t."""
-        x = t - self.t0
-        if x <= 0.0 or x >= self.T:
-            return 0.0
-        if x < self.tr:
-            return self.acc * x
-        if x < self.T - self.tr:
-            return self.rate_max
-        return self.acc * (self.T - x)
-
-    def accel(self, t: float) -> float:
-        """d2s/dt2 at t."""
-        x = t - self.t0
-        if x <= 0.0 or x >= self.T:
-            return 0.0
-        if x < self.tr:
-            return self.acc
-        if x < self.T - self.tr:
-            return 0.0
-        return -self.acc
-
-    def done(self, t: float) -> bool:
-        return t - self.t0 >= self.T
-
-
-class Commander:
+class Commander(CommandHandlerMixin):
     """Mode machine and setpoints (see the module docstring). `statustext(severity, text)` reports to the GCS."""
 
     def __init__(self, desc: RobotDescription, registry, statustext=None, failsafes: Failsafes | None = None):
@@ -642,219 +552,5 @@ class Commander:
             tel.home_position_enu = self.home
         self.mission.fill_telemetry(tel)
         self.manip.fill_telemetry(tel)
-
-    # ------------------------------------------------------------------ CommandHandler
-    def pose_names(self) -> list[str]:
-        return list(self.desc.poses)
-
-    def arm(self, force: bool) -> CommandResult:
-        if self.mode != FlightMode.DISARMED:
-            return CommandResult.denied("Arm: already armed")
-        if not force and self._reasons:
-            return CommandResult.denied(f"PreArm: {self._reasons[0]}")
-        if not self.inputs.estimator_initialized:
-            return CommandResult.denied("Arm: no state estimate")   # even forced: nothing to control with
-        if self.servos_limp:                                        # even forced: limp links cannot fly
-            return CommandResult.denied("Arm: servo torque off (turn it on first)")
-        self._hold_here()
-        self.home = self.targets.position.copy()
-        self.airborne = False
-        self._reset_pending = True
-        self.failsafe = None
-        self.force_landing = False
-        if self.failsafes is not None:
-            self.failsafes.reset()
-        self._armed_at = self.inputs.now        # DISARM_DELAY counts from here
-        self._set_mode(FlightMode.IDLE, "Armed" + (" (forced)" if force else ""))
-        return CommandResult.accepted()
-
-    def disarm(self, force: bool) -> CommandResult:
-        if self.mode == FlightMode.DISARMED:
-            return CommandResult.denied("Disarm: already disarmed")
-        if self.mode != FlightMode.IDLE and not force:
-            return CommandResult.denied(f"Disarm: flying ({self.mode.name}); land first or force")
-        self._disarm("Disarmed" + (" (forced)" if force else ""),
-                     SEVERITY_WARNING if force and self.mode != FlightMode.IDLE else SEVERITY_INFO)
-        return CommandResult.accepted()
-
-    def _disarm(self, text: str, severity: int) -> None:
-        self.airborne = False
-        self._transform = None
-        self._reset_pending = True
-        self.force_landing = False
-        self._set_mode(FlightMode.DISARMED, text, severity)
-
-    def takeoff(self, altitude_m: float) -> CommandResult:
-        if self.mode == FlightMode.DISARMED:
-            return CommandResult.denied("Takeoff: not armed")
-        if self.mode != FlightMode.IDLE:
-            return CommandResult.denied(f"Takeoff: already flying ({self.mode.name})")
-        if not self.inputs.mocap_healthy:
-            return CommandResult.denied("Takeoff: mocap unhealthy")
-        self._hold_here()
-        self.targets.position[:2] = self.home[:2]
-        z0 = float(self.targets.position[2])
-        self._alt_final = self.home[2] + float(altitude_m)
-        height = max(self._alt_final - z0, 0.0)
-        self._climb = (z0, height, Profile(0.0, Profile.duration_for(height, self._p("TKOFF_SPEED"), CLIMB_RAMP_S),
-                                           CLIMB_RAMP_S))
-        self._climb_t = 0.0
-        self._leash = LEASH
-        self._climb_wait_s = 0.0
-        self._stall_said = False
-        self.airborne = False
-        self.pivoting = False
-        self._pivot_arrested = False
-        self._rest_z = np.array(self.inputs.cog_R[:, 2], dtype=float)
-        self._set_mode(FlightMode.TAKEOFF, f"Takeoff to {altitude_m:.2f} m")
-        return CommandResult.accepted()
-
-    def land(self) -> CommandResult:
-        if self.mode == FlightMode.GRASP:
-            return CommandResult.denied("Land: grasping; release the object first")
-        if self.mode not in (FlightMode.TAKEOFF, FlightMode.HOVER, FlightMode.TRANSFORM) + NAV_MODES:
-            return CommandResult.denied("Land: not flying" if self.mode != FlightMode.LAND else
-                                        "Land: already landing")
-        self._start_land("Landing")
-        return CommandResult.accepted()
-
-    def hold(self, x: float, y: float, z: float, yaw: float | None) -> CommandResult:
-        if self.manip.active:
-            return CommandResult.denied("Hold: manipulating (stop it first)")
-        if self.mode not in (FlightMode.HOVER, FlightMode.TRANSFORM, FlightMode.GRASP):
-            return CommandResult.denied(f"Hold: only while hovering (mode {self.mode.name})")
-        if self.home is not None and z < self.home[2] + AIRBORNE_HEIGHT:
-            return CommandResult.denied("Hold: target below the takeoff height; use land")
-        # from where the reference is now, at rest (a hold during a move restarts the move from its current point)
-        self._move = LinearMove(self.targets.position, (x, y, z), self.inputs.now, self._p("HOLD_SPEED"),
-                                self._p("HOLD_ACC"))
-        self._step_move()
-        if yaw is not None:
-            self.yaw_target = float(yaw)
-            self.targets.R[:] = rot_from_rpy(0.0, 0.0, self.yaw_target)
-        return CommandResult.accepted()
-
-    def transform(self, pose: str, duration_s: float) -> CommandResult:
-        if self.mode == FlightMode.TRANSFORM:
-            return CommandResult.rejected("Transform: already transforming")
-        if self.manip.active:
-            return CommandResult.denied("Transform: manipulating (stop it first)")
-        if self.mode not in (FlightMode.HOVER, FlightMode.AUTO):
-            return CommandResult.denied(f"Transform: only while hovering (mode {self.mode.name})")
-        target = self.desc.pose(pose)
-        q0, q1 = self.q_cmd.copy(), np.asarray(target.q, dtype=float)
-        R0, R1 = self.body_R.copy(), rot_from_rpy(*target.body_rpy)
-        w = so3_log(R0.T @ R1)
-        angle = float(np.linalg.norm(w))
-        dq = float(np.max(np.abs(q1 - q0))) if self.n_joints else 0.0
-        T = max(Profile.duration_for(dq, self._p("JOINT_SPEED_MAX")),
-                Profile.duration_for(angle, self._p("ATT_SLEW_RATE")), float(duration_s))
-        if T <= 0.0:
-            self.pose_name = pose
-            return CommandResult.accepted(f"Transform: already at '{pose}'")
-        self._transform = (Profile(self.inputs.now, T), q0, q1, R0, w if angle > 1e-9 else None, pose)
-        self.pose_name = ""
-        self._set_mode(FlightMode.TRANSFORM, f"Transform to '{pose}' ({T:.1f} s)")
-        return CommandResult.accepted()
-
-    def servo_torque(self, enable: bool, joints: bool, gimbals: bool) -> CommandResult:
-        """Disarmed only: the joint and/or gimbal servos' torque off (limp: the links can be placed by hand, e.g.
-        a robot powered up lying straight, a pose ARM_CTRL_CHECK refuses and the joints cannot leave on the
-        floor: a transform there stalled the quad's middle yaw joint, docs/failsafes.md) or on again, the joints
-        then held where they are (the named pose within ARM_JOINT_TOL, else the measured angles: no jump)."""
-        if self.mode != FlightMode.DISARMED:
-            return CommandResult.denied(f"Servo torque: only while disarmed (mode {self.mode.name})")
-        which = "all servos" if joints and gimbals else "the joints" if joints else "the gimbals"
-        sp = self.setpoints
-        if not enable:
-            if joints:
-                sp.torque_joints = False
-                self.pose_name = ""
-            if gimbals:
-                sp.torque_gimbals = False
-            self._say(SEVERITY_INFO, f"Servo torque off ({which}): limp, arming refused until it is on")
-            return CommandResult.accepted()
-        if joints and not sp.torque_joints:
-            q = self.inputs.q_meas if self.inputs is not None else None
-            if q is None:
-                return CommandResult.denied("Servo torque: the joint angles are not known (servo states missing)")
-            self._init_joints(q)
-            sp.torque_joints = True
-        if gimbals:
-            sp.torque_gimbals = True
-        held = f" at '{self.pose_name}'" if joints and self.pose_name else " where they are" if joints else ""
-        self._say(SEVERITY_INFO, f"Servo torque on ({which})" + (f": the joints held{held}" if joints else ""))
-        return CommandResult.accepted()
-
-    def set_mode(self, base_mode: int, custom_mode: int) -> CommandResult:
-        target = FlightMode(custom_mode)
-        if target == self.mode:
-            return CommandResult.accepted()
-        if target == FlightMode.DISARMED:
-            return self.disarm(False)
-        if target == FlightMode.IDLE:
-            return self.arm(False) if self.mode == FlightMode.DISARMED else CommandResult.denied(
-                f"Mode: IDLE only from DISARMED (mode {self.mode.name})")
-        if target == FlightMode.TAKEOFF:
-            return self.takeoff(self._p("TKOFF_ALT"))
-        if target == FlightMode.LAND:
-            return self.land()
-        if target == FlightMode.HOVER:
-            if self.mode == FlightMode.TAKEOFF:
-                self._hold_here()
-                self.targets.position[:2] = self.home[:2]
-                self._set_mode(FlightMode.HOVER, "Takeoff stopped, hovering")
-                return CommandResult.accepted()
-            if self.mode in NAV_MODES:          # the mission (or RTL) stops where it is; MISSION_START resumes
-                self._hold_here()
-                self._set_mode(FlightMode.HOVER, f"{self.mode.name} stopped, hovering")
-                return CommandResult.accepted()
-            return CommandResult.denied(f"Mode: HOVER only from TAKEOFF, AUTO or RTL (mode {self.mode.name})")
-        if target == FlightMode.TRANSFORM:
-            return CommandResult.denied("Mode: use MAV_CMD_DRAGON_TRANSFORM to transform")
-        if target == FlightMode.AUTO:
-            return self.mission.start()
-        if target == FlightMode.RTL:
-            return self.mission.return_to_launch()
-        return CommandResult(MAV_RESULT_UNSUPPORTED, f"Mode: {target.name} is not available yet")
-
-    # missions and RTL (runtime/mission.py)
-    def mission_replace(self, items) -> CommandResult:
-        return self.mission.replace(items)
-
-    def mission_clear(self) -> CommandResult:
-        return self.mission.clear()
-
-    def mission_set_current(self, seq: int) -> CommandResult:
-        return self.mission.set_current(seq)
-
-    def mission_start(self, first: int) -> CommandResult:
-        return self.mission.start(first)
-
-    def mission_pause(self, pause: bool) -> CommandResult:
-        return self.mission.pause(pause)
-
-    def return_to_launch(self) -> CommandResult:
-        return self.mission.return_to_launch()
-
-    def grasp(self, contact_force: float) -> CommandResult:
-        if self.grasp_sequence is None:
-            return CommandResult(MAV_RESULT_UNSUPPORTED, "Grasp: not available in this build")
-        if self.manip.active:
-            return CommandResult.denied("Grasp: manipulating (stop it first)")
-        return self.grasp_sequence.request_grasp(self, contact_force)
-
-    def release(self) -> CommandResult:
-        if self.grasp_sequence is None:
-            return CommandResult(MAV_RESULT_UNSUPPORTED, "Release: not available in this build")
-        return self.grasp_sequence.request_release(self)
-
-    def manipulate(self, start: bool, goal_xy=None, goal_yaw: float | None = None, contact: int = 0) -> CommandResult:
-        if not start:
-            return self.manip.stop()
-        if goal_xy is None:
-            return CommandResult.denied("Manipulate: a goal position is needed")
-        return self.manip.start(goal_xy, goal_yaw, contact)
-
 
 __all__ = ["Commander", "Setpoints", "TickInputs", "Profile", "FLYING"]

@@ -36,6 +36,8 @@ from flightstack.link.api import CommandResult
 from flightstack.link.modes import FlightMode
 from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
 
+from .commander_types import Profile
+
 OPEN_POSE = "grasp_open"          # the open form q = [0, pi/4, 0, pi/2, 0, pi/4] of the quad's description
 PHASE_IDLE, PHASE_APPROACH, PHASE_CONTACT, PHASE_HOLD, PHASE_RELEASE = 0, 1, 2, 3, 4
 _PHASE_OF = {"idle": PHASE_IDLE, "open": PHASE_APPROACH, "close": PHASE_APPROACH, "contact": PHASE_CONTACT,
@@ -176,7 +178,6 @@ class GraspSequence:
         self.ctl.model_mass_moved(self._cog_free, self._tau_obs_contact, rate / kw / mass)
 
     def _start_joint_move(self, cmd, q1) -> None:
-        from .commander import Profile
         q0 = cmd.q_cmd.copy()
         q1 = np.asarray(q1, dtype=float)
         dq = float(np.max(np.abs(q1 - q0))) if len(q0) else 0.0

@@ -33,6 +33,8 @@ from flightstack.link.modes import FlightMode
 from flightstack.link.statustext import SEVERITY_INFO
 from params.frames import rot_from_rpy
 
+from .commander_types import CLIMB_RAMP_S, Profile
+
 MISSION_STATE_NO_MISSION, MISSION_STATE_NOT_STARTED, MISSION_STATE_ACTIVE = 1, 2, 3
 MISSION_STATE_PAUSED, MISSION_STATE_COMPLETE = 4, 5
 MISSION_MODE_UNKNOWN, MISSION_MODE_AUTO, MISSION_MODE_SUSPENDED = 0, 1, 2
@@ -116,7 +118,6 @@ class MissionExecutor:
         cmd = self.cmd
         start = cmd.targets.position.copy()
         yaw0 = cmd.yaw_target
-        from .commander import CLIMB_RAMP_S, Profile  # the commander's profile (no import cycle at load time)
         h, up, down = self._speeds()
         self.leg = Leg(cmd.inputs.now, start, end, yaw0, yaw0 if yaw1 is None else yaw1, h, up, down, CLIMB_RAMP_S,
                        Profile)
