@@ -10,7 +10,7 @@ PACKAGES = ("flightstack", "hal", "sim_bridge", "params", "tools")
 GENERATED = {"params.mavlink.dragon"}  # mavgen's output (24k lines): imports pymavlink only
 # cycles that were there before this test; remove an entry when its cycle is broken, never add one
 KNOWN_CYCLES = {
-    frozenset({"tools.cmd_fly", "tools.cmd_sim", "tools.sitl.runner"}),
+    frozenset({"tools.cmd_fly", "tools.cmd_sim", "tools.sitl.options"}),
     frozenset({"tools.bench_hover", "tools.bench_sitl"}),
     frozenset({"tools.cmd_gcs", "tools.gcs.mission_cli"}),
 }
@@ -112,7 +112,7 @@ def test_the_graph_sees_deferred_and_table_imports():
     graph = import_graph()
     assert "tools.cmd_log" in graph["tools.cli"]                       # the subcommand table
     assert "tools.log_read" in graph["tools.logs"]                     # a relative import
-    assert "tools.sitl.runner" in graph["tools.cmd_fly"]                 # one inside a function
+    assert "tools.sitl.options" in graph["tools.cmd_fly"]                # one inside a function
 
 
 def test_layering():

@@ -120,7 +120,7 @@ def run(args) -> int:
         if path:   # checked before the vehicle starts: a summary written only at the end is not lost then
             check_output_file(path, option)
     desc = load_description(args.robot)
-    from tools.sitl.runner import sitl_capacity_problem
+    from tools.sitl.options import sitl_capacity_problem
     problem = sitl_capacity_problem(desc, args.robot or "the default robot description")
     if problem:
         raise CommandError(problem)

@@ -119,7 +119,7 @@ def simulator_setup(args) -> dict:
     from sim_bridge.simulator import SimConfig
     from sim_bridge.wind import WindConfig, parse_wind
     from tools.errors import CommandError
-    from tools.sitl.runner import check_seed, sitl_capacity_problem
+    from tools.sitl.options import check_seed, sitl_capacity_problem
     check_seed(args.seed)
     if args.scene not in SCENES:
         raise CommandError(f"unknown scene '{args.scene}'; known scenes: {', '.join(SCENES)}")
