@@ -110,7 +110,7 @@ def _read_text(path: str | Path) -> str:
                                  "(a full table is a few kB)")
         if b"\0" in data:
             raise ParameterError(f"{path}: not a text parameter file (NUL byte at byte {data.index(0)})")
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")     # a BOM (Windows editors write one) is not part of the first name
     except UnicodeDecodeError as e:
         raise ParameterError(f"{path}: not a text parameter file ({e.reason} at byte {e.start})") from None
     except OSError as e:

@@ -51,9 +51,22 @@ def _renumber(path, items: list[MissionItem]) -> list[MissionItem]:
     return [replace(it, seq=k) for k, it in enumerate(items)]
 
 
+MAX_FILE_BYTES = 16 << 20    # a .plan of 10 000 waypoints is ~5 MB; past this it is not a mission file
+
+
+def _read_text(path) -> str:
+    """The file's text (a UTF-8 BOM dropped: Windows editors write one); MissionFileError if it is larger than
+    MAX_FILE_BYTES; OSError / UnicodeDecodeError as Path.read_text raises them."""
+    with open(path, "rb") as f:
+        data = f.read(MAX_FILE_BYTES + 1)
+    if len(data) > MAX_FILE_BYTES:
+        raise MissionFileError(f"{path}: larger than {MAX_FILE_BYTES >> 20} MiB; not a mission file")
+    return data.decode("utf-8-sig")
+
+
 def read_plan(path) -> list[MissionItem]:
     try:
-        data = json.loads(Path(path).read_text())
+        data = json.loads(_read_text(path))
     except OSError as e:
         raise MissionFileError(f"{path}: {e.strerror or e}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as e:
@@ -83,7 +96,7 @@ def read_plan(path) -> list[MissionItem]:
 
 def read_wpl(path) -> list[MissionItem]:
     try:
-        lines = Path(path).read_text().splitlines()
+        lines = _read_text(path).splitlines()
     except OSError as e:
         raise MissionFileError(f"{path}: {e.strerror or e}") from None
     except UnicodeDecodeError:
@@ -116,7 +129,7 @@ def read_wpl(path) -> list[MissionItem]:
 def read_mission(path) -> list[MissionItem]:
     """Items of a `.plan` or `QGC WPL 110` file (recognised by content)."""
     try:
-        head = Path(path).read_text()[:64].lstrip()
+        head = _read_text(path)[:64].lstrip()
     except OSError as e:
         raise MissionFileError(f"{path}: {e.strerror or e}") from None
     except UnicodeDecodeError:
