@@ -193,7 +193,8 @@ class ScenarioContext:
             yield
 
     def wait_until(self, predicate, timeout: float, what: str, disarm_ends: bool = False):
-        """Until predicate() holds: a crash, the timeout, or (disarm_ends) the vehicle disarming fails it."""
+        """Until predicate() holds: a crash, the timeout, or (disarm_ends) the vehicle disarming fails it (a flight
+        phase: a failsafe that landed the robot ends the wait at once, its text in the error)."""
         t_end = self.now + timeout
         while not predicate():
             if self.crashed:
@@ -292,7 +293,8 @@ def transform(ctx: ScenarioContext, opt: dict):
         t0 = ctx.now
         ctx.phase(name)
         yield from ctx.transform(pose)
-        yield from ctx.wait_until(lambda: ctx.mode == "HOVER", 120.0, f"the transformation to '{pose}'")
+        yield from ctx.wait_until(lambda: ctx.mode == "HOVER", 120.0, f"the transformation to '{pose}'",
+                                  disarm_ends=True)
         ctx.figures[f"{name}_time_s"] = round(ctx.now - t0, 2)
         ctx.phase(f"hover_{pose}")
         yield from ctx.wait(hover_s)
@@ -340,7 +342,8 @@ def singular(ctx: ScenarioContext, opt: dict):
     t0 = ctx.now
     ctx.phase("transform_rhombus")
     yield from ctx.transform("rhombus")
-    yield from ctx.wait_until(lambda: ctx.mode == "HOVER", 120.0, "the transformation to 'rhombus'")
+    yield from ctx.wait_until(lambda: ctx.mode == "HOVER", 120.0, "the transformation to 'rhombus'",
+                              disarm_ends=True)
     ctx.figures["transform_time_s"] = round(ctx.now - t0, 2)
     yield from ctx.wait(3.0)          # the roll offset of eq 86 ramps in (SING_PHI_RATE) before the measurement
     ctx.phase("hover_rhombus")

@@ -122,7 +122,8 @@ def _wait(ctx, watch: GraspWatch, seconds: float):
 
 
 def _wait_until(ctx, watch: GraspWatch, predicate, timeout: float, what: str):
-    for _ in ctx.wait_until(predicate, timeout, what):
+    # every wait of a grasp is in flight: a vehicle that disarmed (a failsafe landed it) ends it
+    for _ in ctx.wait_until(predicate, timeout, what, disarm_ends=True):
         watch.observe()
         yield
 

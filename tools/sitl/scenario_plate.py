@@ -103,7 +103,7 @@ def plate(style: str, feedback: bool):
                                heading_ned(psi_des), 0 if style == "side" else 1)
         yield from ctx.wait(0.5)
         yield from ctx.wait_until(lambda: log.last["phase"] in (PHASE_DONE, PHASE_IDLE), opt["duration"],
-                                  "the manipulation to end")
+                                  "the manipulation to end", disarm_ends=True)
         ctx.phase(None)
         ctx.figures["manipulation_time_s"] = round(ctx.now - t0, 2)
         aborted = log.last["phase"] == PHASE_IDLE
