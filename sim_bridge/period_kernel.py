@@ -477,7 +477,8 @@ def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, r
             return -1
         step = s0 + j + 1
         t = step * dt  # Simulator.time
-        if step % imu_steps == 0 and t >= sc[_S_IMU_OFF]:
+        imu_on = t >= sc[_S_IMU_OFF]
+        if step % imu_steps == 0 and imu_on:
             # MujocoBackend.imu_truth: w, f = R^T (a_0 - g) + alpha x r + w x (w x r)
             w0, w1, w2 = qvel[va + 3], qvel[va + 4], qvel[va + 5]
             vx, vy, vz = qacc[va] - c[_C_GRAV], qacc[va + 1] - c[_C_GRAV + 1], qacc[va + 2] - c[_C_GRAV + 2]
@@ -518,12 +519,16 @@ def step_period(I, ctrl, qpos, qvel, qacc, force, subtree_com, subtree_linvel, r
                 f = filtered[3 + a] + s * ((bias[3 + a] + c[_C_SIGMA + 3 + a] * n[3 + a]) + sa)
                 out_imu[k, 1 + a] = g if a == 0 else -g  # FLU -> FRD
                 out_imu[k, 4 + a] = f if a == 0 else -f
+        if step % imu_steps == 0:
+            # the servo bus capture (ServoReadout.capture) at the IMU's instants, also while the IMU is silent: an
+            # IMU dropout does not freeze the servo states (row k is scratch until an IMU sample takes it)
             for i in range(ns):
                 out_servo[k, i] = qpos[servo_qadr[i]]
                 out_servo[k, ns + i] = force[servo_act[i]]
             _ring_capture(t, out_servo[k, :ns], out_servo[k, ns:], ring_t, ring_a, ring_q, ring_state,
                           ring_times[1])
-            k += 1
+            if imu_on:
+                k += 1
         if step % mocap_steps == 0:  # MocapModel.draw, then its poses
             row = out_mocap[i_mocap]
             row[0] = 0.0

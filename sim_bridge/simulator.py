@@ -453,7 +453,10 @@ class Simulator:
                 self._pending_imu.append(self.imu.sample(t, gyro, acc, self.noise_scale))
             else:
                 self._pending_imu.append(self.imu.sample(t, gyro, acc, b.fan_thrust(), self.noise_scale))
-                self.readout.capture(t, b.servo_angles(), b.servo_torques())
+        if imu and self.profile is not None:
+            # the servo bus capture at the IMU's instants, also while the IMU is silent (an IMU dropout froze the
+            # servo states); the period kernel does the same
+            self.readout.capture(t, b.servo_angles(), b.servo_torques())
         if mocap:
             self.mocap.sample(t, b.mocap_marker_pose(), b.object_poses(), self.noise_scale)
 

@@ -69,7 +69,8 @@ def test_a_scenario_names_the_pose_the_description_lacks(files, scenario, pose):
             str(path))
 
 
-@pytest.mark.parametrize("scenario, pose", [("singular", "rhombus"), ("fs-servo-stuck", "transformed")])
+@pytest.mark.parametrize("scenario, pose", [("singular", "rhombus"), ("fs-servo-stuck", "transformed"),
+                                            ("fs-gimbal-stuck", "transformed")])
 def test_every_pose_a_scenario_commands_is_checked_before_the_flight(tmp_path, scenario, pose):
     """The six-link description has no `rhombus`: `singular` used to start both processes and die in the driver
     with a Python traceback (ValueError: 'rhombus' is not in list); fs-servo-stuck commands `transformed`."""

@@ -116,7 +116,8 @@ def _detector_state(fs):
 @pytest.mark.parametrize("seed", range(12))
 def test_check_with_its_quiet_fast_path_is_the_full_check(seed, fence_and_gcs):
     """Random ticks around every detector's bound (mode changes, tilt, rate, speed, a thrust-loss suspect, GCS,
-    battery, IMU and servo timing, stuck and overloaded servos, fence, NaN voltage, parameter changes): the
+    battery, IMU and servo timing, stuck and overloaded servos, a stuck or lagging gimbal, fence, NaN voltage,
+    parameter changes): the
     Failsafes whose check may take the quiet path fire the same triggers with the same texts and end every tick
     with every detector's state equal to one that always runs every detector."""
     from types import SimpleNamespace
@@ -151,11 +152,13 @@ def test_check_with_its_quiet_fast_path_is_the_full_check(seed, fence_and_gcs):
             for reg in regs:
                 reg.set("FS_TILT_MAX", tilt_max)
         # one disturbance at a time on a tenth of the ticks (each detector's bound crossed), else a calm hover
-        ev = int(rng.integers(14)) if rng.random() < 0.1 else -1
+        ev = int(rng.integers(16)) if rng.random() < 0.1 else -1
         tilt = float(rng.uniform(0.9, 1.3)) if ev == 0 else float(rng.uniform(0.0, 0.2))
         suspect = (int(rng.integers(4)), float(rng.uniform(3.0, 6.0)), float(rng.uniform(0.5, 0.9))) \
             if ev == 1 else (-1, 0.0, 0.0)
         q_cmd = rng.normal(0, 0.5, nj)
+        n = desc.n_links
+        g_cmd = (rng.normal(0, 0.5, n), rng.normal(0, 0.5, n))
         inp = SimpleNamespace(
             now=t, cog_position=np.array([rng.normal(0, 2.0 if ev == 2 else 0.1), 0.1, 1.0 + rng.normal(0, 1)]),
             cog_R=rot_from_rpy(tilt, 0.0, 0.1), cog_omega=rng.normal(0, 5.0 if ev == 3 else 0.1, 3),
@@ -166,7 +169,10 @@ def test_check_with_its_quiet_fast_path_is_the_full_check(seed, fence_and_gcs):
             imu_t=t - (0.2 if ev == 9 else 0.0), servo_t=None if ev == 10 else t - (0.4 if ev == 11 else 0.0),
             servo_fault=ev == 12, q_meas=q_cmd + (0.3 if ev == 13 else 0.0),
             servo_torque=rng.normal(0, 1.0, nj) * (10.0 if ev == 13 and rng.random() < 0.5 else 1.0),
-            thrust_total=float(rng.uniform(30, 50)))
+            thrust_total=float(rng.uniform(30, 50)), gimbal_roll_cmd=g_cmd[0], gimbal_pitch_cmd=g_cmd[1],
+            # ev 14: a gimbal off its command and still (stuck), ev 15: off and moving (catching up)
+            gimbal_roll=g_cmd[0] + (0.4 if ev in (14, 15) else 0.0), gimbal_pitch=g_cmd[1] + rng.normal(0, 0.02, n),
+            gimbal_roll_rate=np.full(n, 3.0 if ev == 15 else 0.0), gimbal_pitch_rate=rng.normal(0, 0.1, n))
         airborne = mode not in ("IDLE", "DISARMED") and rng.random() > 0.02
         for fs in (fast, full):
             fs.thrust.suspect, fs.thrust.expected = suspect, 10.0

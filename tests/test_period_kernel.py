@@ -321,3 +321,22 @@ def test_mj_guard_returns_from_an_error_with_its_message(monkeypatch, tmp_path):
         msg = ctypes.create_string_buffer(text)
         assert call(mju_error, ctypes.addressof(msg), 0) == 1
         assert last_error() == text.decode()
+
+
+def test_an_imu_dropout_does_not_freeze_the_servo_states():
+    """The servo bus capture runs at the IMU's instants; while the IMU is silent it must go on (it stopped, and a
+    flight stack force-landing on mocap flew on servo states frozen at the dropout: a gimbal looked stuck). The
+    commands wiggle the servos: their reported positions keep changing through a 0.3 s dropout, in the kernel as
+    in the Python path, and equal to a flight without the dropout's servo reports."""
+    desc = load_description()
+    events = (SimEvent(0.1, "imu_dropout", (0.3,)),)
+    sim_a, fa = _fly(True, desc, events=events, n=50)
+    sim_b, fb = _fly(False, desc, events=events, n=50)
+    _assert_same(fa, fb)
+    silent = [f for f in fa if not f.imu]
+    assert len(silent) >= 25
+    positions = np.array([f.servo.position for f in silent])
+    assert np.all(np.any(np.diff(positions, axis=0) != 0, axis=1)), "servo states frozen during the IMU dropout"
+    _, fc = _fly(True, desc, n=50)      # the same flight, the IMU on throughout: the same servo reports
+    for a, c in zip(fa, fc):
+        assert np.array_equal(a.servo.position, c.servo.position) and np.array_equal(a.servo.velocity, c.servo.velocity)

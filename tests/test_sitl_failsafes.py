@@ -1,8 +1,9 @@
 """Fault scenarios in lockstep SITL (tools/sitl/fault_scenarios.py): the fault is injected by the bridge at an exact
 simulation time (FAULT_T, or 2 s after a slower takeoff has completed) and the vehicle's failsafe must announce it,
-act, and end disarmed on the ground without a fly-away. Three short flights (the others run with `dragon sitl --scenario fs-...`; docs/failsafes.md has their
-measured figures): 50 % thrust loss of one module in hover, a takeoff with rotors too weak to climb, and the bridge
-killed in flight (the flight stack must say so and exit non-zero)."""
+act, and end disarmed on the ground without a fly-away. A few short flights (the others run with `dragon sitl
+--scenario fs-...`; docs/failsafes.md has their measured figures): 50 % thrust loss of one module in hover, a
+takeoff with rotors too weak to climb, a gimbal servo stuck during a transform, and the bridge killed in flight
+(the flight stack must say so and exit non-zero)."""
 import pytest
 
 from tools.sitl.fault_scenarios import FAULT_T, IMPACT_MAX_MPS
@@ -96,3 +97,17 @@ def test_bridge_killed_in_flight_is_announced_and_the_flight_stack_exits_nonzero
     texts = [e["text"] for e in r["events"] if e["event"] == "text"]
     assert any(t.startswith("Failsafe: sensor link lost") for t in texts)
     assert r["sim_time_s"] <= FAULT_T + 0.2
+
+
+def test_a_gimbal_servo_stuck_during_a_transform_is_found_and_landed(tmp_path):
+    """The gimbal whose hover angle the transformation changes most (the quad's link 3 roll) freezes at the fault;
+    a transform follows. The servo failsafe names the gimbal (FS_GIMBAL_ERR; before, nothing saw it and the robot
+    tilted 0.26 rad) and lands."""
+    r = _fly("fs-gimbal-stuck", tmp_path)
+    assert r["completed"] and r["passed"] and not r["crashed"], r.get("error")
+    f = r["fault"]
+    assert f["text"].startswith("Failsafe: servo of gimbal 3 roll stuck (") and f["text"].endswith("rad off), landing")
+    assert f["reaction_s"] is not None and f["reaction_s"] < 5.0
+    assert f["disarmed_on_ground"] and f["impact_mps"] < IMPACT_MAX_MPS and f["max_excursion_m"] < 3.0
+    assert not any("gimbal" in t for _, t in f["failsafe_texts"][1:])     # said once
+

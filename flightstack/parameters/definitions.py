@@ -462,4 +462,10 @@ DEFINITIONS: tuple[ParamDef, ...] = (
     P("DISARM_DELAY", 10.0, 0.0, 127.0, "s", "Armed on the ground (IDLE, rotors at idle) this long without a "
       "takeoff, mission or other command that leaves IDLE: the vehicle disarms itself and says so (PX4 "
       "COM_DISARM_PRFLT and ArduPilot DISARM_DELAY, both 10 s: a forgotten armed robot is a hazard). 0 = never."),
+    P("FS_GIMBAL_ERR", 0.2, 0.0, 3.2, "rad", "Stuck gimbal servo: in flight, a gimbal roll or pitch that is still (its "
+      "reported rate below 0.5 rad/s) yet further than this from the angle commanded on the tick before, for "
+      "FS_SERVO_T, is the servo failsafe (FS_SERVO_ACT, "
+      "'servo of gimbal N roll stuck'). Healthy realistic SITL flights stay within 0.17 rad, never beyond 0.1 rad "
+      "for more than 0.02 s (quad, hex, tri transform; the rhombus with either method); a gimbal servo frozen "
+      "during the quad's transform is 0.7-1.1 rad off for 1.5-18 s, and the robot tilts 0.26 rad. 0 = off."),
 )

@@ -51,6 +51,12 @@ class TickInputs:
     cog_omega: np.ndarray = field(default_factory=lambda: np.zeros(3))   # {CoG} body rate
     imu_t: float | None = None               # time of the newest IMU sample
     servo_torque: np.ndarray | None = None   # measured joint torques
+    gimbal_roll: np.ndarray | None = None    # measured gimbal roll, pitch per link (servo states)
+    gimbal_pitch: np.ndarray | None = None
+    gimbal_roll_cmd: np.ndarray | None = None   # the gimbal angles commanded on the tick before (None: none yet)
+    gimbal_pitch_cmd: np.ndarray | None = None
+    gimbal_roll_rate: np.ndarray | None = None  # measured gimbal rates (servo states; None: not reported)
+    gimbal_pitch_rate: np.ndarray | None = None
     gcs_heartbeat_t: float | None = None     # loop time of the last GCS HEARTBEAT (None: none heard yet)
     thrust_total: float = 0.0                # N, the previous tick's commanded thrust summed over the modules
     objects: dict = field(default_factory=dict)   # scene object name -> hal.types.ObjectPose (motion capture)

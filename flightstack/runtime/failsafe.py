@@ -20,8 +20,9 @@ Detectors (pure, time in the loop clock, per tick):
 - battery low / critical: voltage below FS_BATT_MIN_V / FS_BATT_CRT_V for FS_BATT_T, latched until disarm;
 - sensor loss: IMU silent for FS_IMU_TMO, servo bus silent for FS_SERVO_TMO (bridge silence ends the process:
   runtime/vehicle.py);
-- stuck or overloaded servo: |q_meas - q_cmd| beyond FS_SERVO_ERR, a servo error flag, or torque beyond
-  FS_SERVO_TQ of max_torque, for FS_SERVO_T;
+- stuck or overloaded servo: |q_meas - q_cmd| beyond FS_SERVO_ERR, a gimbal roll or pitch beyond FS_GIMBAL_ERR
+  from the angle commanded the tick before, a servo error flag, or torque beyond FS_SERVO_TQ of max_torque, for
+  FS_SERVO_T;
 - takeoff without progress: in TAKEOFF, for FS_TKOFF_TMO neither the CoG FS_TKOFF_DZ above its best height nor
   the commanded total thrust TAKEOFF_THRUST_STEP of the weight above its best (the climb's integrators still
   lifting a robot heavier than its model is progress; a command that has stopped rising, saturated, is not);
@@ -41,6 +42,7 @@ from flightstack.runtime.failsafe_kernels import (
     LEARNT,
     largest_abs,
     largest_abs_difference,
+    largest_still_gap,
     motion_figures,
     moved_beyond,
     state_size,
@@ -58,6 +60,9 @@ THR_FILTER_S = 0.04           # low-pass of the commanded and measured wrenches 
 THR_BASELINE_S = 3.0          # slow low-pass of the unexplained wrench: model error (mass, CoG, thrust map) changes
                               # slowly or with the joints, a lost rotor at once; only the departure from it counts
 THR_EXPLAINED_MIN = 0.6       # the suspect module must explain this much of the unexplained wrench
+# rad/s: a gimbal servo reading less than this is not moving (a stuck one reads 0; the realistic servo's velocity
+# comes in encoder counts, one count per 10 ms is 0.15 rad/s; one catching up with a commanded jump moves at rad/s)
+GIMBAL_STILL_RATE = 0.5
 TAKEOFF_THRUST_STEP = 0.02    # a rise of the commanded total thrust by this fraction of the weight is takeoff progress
 METRIC_RTOL = 0.01            # the thrust-loss fit's metric is rebuilt when the inertia has moved by this much
 THR_MIN_HEIGHT = 0.15         # m above home before the thrust-loss monitor runs (ground contact is unexplained)
@@ -531,6 +536,18 @@ class Failsafes:
             j, err = largest_abs_difference(qm, qt)
             if err > p("FS_SERVO_ERR"):
                 return True, f"servo of joint {j + 1} stuck ({err:.2f} rad off)"
+        gimbal_err = p("FS_GIMBAL_ERR")
+        if gimbal_err > 0 and inp.gimbal_roll_cmd is not None and inp.gimbal_roll is not None:
+            for kind, meas, cmd, rate in (("roll", inp.gimbal_roll, inp.gimbal_roll_cmd, inp.gimbal_roll_rate),
+                                          ("pitch", inp.gimbal_pitch, inp.gimbal_pitch_cmd, inp.gimbal_pitch_rate)):
+                if len(meas) and len(meas) == len(cmd):
+                    meas = np.asarray(meas, dtype=float)
+                    # a gimbal still although its command is away: stuck (one catching up with a jump moves)
+                    rate = np.zeros(len(meas)) if rate is None or len(rate) != len(meas) else \
+                        np.asarray(rate, dtype=float)
+                    j, err = largest_still_gap(meas, np.asarray(cmd, dtype=float), rate, GIMBAL_STILL_RATE)
+                    if j >= 0 and err > gimbal_err:
+                        return True, f"servo of gimbal {j + 1} {kind} stuck ({err:.2f} rad off)"
         tq = inp.servo_torque
         if tq is not None and len(tq) and self.joint_max_torque > 0:
             j, mag = largest_abs(np.asarray(tq, dtype=float))

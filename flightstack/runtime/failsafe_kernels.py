@@ -118,6 +118,20 @@ def largest_abs_difference(a, b):
 
 
 @njit(cache=True)
+def largest_still_gap(meas, cmd, rate, still):
+    """(j, |meas_j - cmd_j|) of the largest gap between a servo's measured and commanded angle among the servos
+    not moving (|rate_j| < still: a stuck one reads 0; a lagging one moves toward its command), the first of
+    equal ones; (-1, 0.0) when none is still. All three of one length."""
+    best, best_v = -1, 0.0
+    for j in range(meas.shape[0]):
+        if abs(rate[j]) < still:
+            v = abs(meas[j] - cmd[j])
+            if best < 0 or v > best_v:
+                best, best_v = j, v
+    return best, best_v
+
+
+@njit(cache=True)
 def largest_abs(x):
     """(j, |x_j|) of the largest magnitude, the first of equal ones (as largest_abs_difference)."""
     best, best_v = 0, abs(x[0])

@@ -236,6 +236,11 @@ class Vehicle:
         t_imu = est.last_imu_time
         inp.imu_t = t_imu if math.isfinite(t_imu) else None
         inp.servo_torque = servos.torque[:self.desc.n_joints] if servos is not None else None
+        prev = self.setpoint
+        inp.gimbal_roll, inp.gimbal_pitch = (phi, theta) if servos is not None else (None, None)
+        inp.gimbal_roll_cmd, inp.gimbal_pitch_cmd = ((prev.gimbal_roll, prev.gimbal_pitch) if prev is not None
+                                                     else (None, None))
+        inp.gimbal_roll_rate, inp.gimbal_pitch_rate = (rates[1], rates[2]) if rates is not None else (None, None)
         hb = self.link.last_gcs_heartbeat_s
         inp.gcs_heartbeat_t = hb + (self.loop_clock0 or 0.0) if hb is not None else None
         self._observe_thrust(cog)

@@ -131,6 +131,38 @@ def stuck_servo_events(desc) -> tuple[str, ...]:
     return (_at(0, f"servo_stuck:{stuck_joint(desc)}"),)
 
 
+def stuck_gimbal(desc, start: str = "normal", end: str = "transformed") -> tuple[int, int, str, float]:
+    """The gimbal servo fs-gimbal-stuck freezes: of the hover allocation's rolls and pitches (the flight stack's
+    stage 1, singularity avoidance off: tools/analyze_volume.hover_allocation) at the start and the end pose, the
+    one that changes most. (servo index in wire order: joints, then roll and pitch per link; link index; "roll" or
+    "pitch"; its change, rad)."""
+    import numpy as np
+
+    from flightstack.control import two_stage as ts
+    from flightstack.control.controller import allocation_config
+    from flightstack.model.robot_model import RobotModel
+    from flightstack.parameters import ParameterRegistry
+    from tools.analyze_volume import hover_allocation
+    cfg = allocation_config(ParameterRegistry(), desc, 0.01)
+    cfg[ts.CFG_SING_ENABLE] = 0.0
+    angles = []
+    for name in (start, end):
+        pose = desc.pose(name)
+        model = RobotModel(desc).update(pose.q, np.zeros(desc.n_links), np.zeros(desc.n_links))
+        model.set_pose_attitude(pose.body_rpy)
+        _, phi, theta, _ = hover_allocation(model, cfg)
+        angles.append((phi, theta))
+    (phi0, th0), (phi1, th1) = angles
+    change = [(abs(float(phi1[i] - phi0[i])), i, 0) for i in range(desc.n_links)]
+    change += [(abs(float(th1[i] - th0[i])), i, 1) for i in range(desc.n_links)]
+    d, i, k = max(change, key=lambda c: (c[0], -c[1], -c[2]))      # the first of equal changes
+    return desc.n_joints + 2 * i + k, i, ("roll", "pitch")[k], d
+
+
+def stuck_gimbal_events(desc) -> tuple[str, ...]:
+    return (_at(0, f"servo_stuck:{stuck_gimbal(desc)[0]}"),)
+
+
 def _place_fault(ctx, fault: Fault, desc) -> float:
     """The fault time (the takeoff has just completed, at ctx.now): FAULT_T, or HOVER_BEFORE_FAULT_S from now
     where that is later; in lockstep its events are sent to the bridge for that time now (in real time, when due:
@@ -283,6 +315,9 @@ FAULTS = (
     Fault("fs-servo-stuck", (), "servo", "the servo of a joint the transformation moves sticks (stuck_joint: joint 1 "
           "on the quad), then a transform is commanded: servo failsafe, land", action="transform",
           fault_events_for=stuck_servo_events),
+    Fault("fs-gimbal-stuck", (), "servo of gimbal", "the gimbal servo whose hover angle the transformation changes "
+          "most sticks (stuck_gimbal: the roll of the quad's link 3), then a transform is commanded: servo failsafe "
+          "(FS_GIMBAL_ERR), land", action="transform", fault_events_for=stuck_gimbal_events),
     Fault("fs-weak-takeoff", (), "takeoff without progress",
           "every module at 60 % of its rated thrust, less if that would lift more than 97 % of the weight (the quad: "
           "72 N of thrust for 74.5 N of weight): takeoff abort after FS_TKOFF_TMO, disarm on the ground",
