@@ -14,9 +14,11 @@ def register(sub) -> None:
     p.add_argument("form", nargs="?", choices=("compare",), default=None,
                    help="compare: fly the scenario with both methods (same seed) and print them side by side")
     p.add_argument("--scenario", required=True,
-                   help="hover | transform | singular | mission | a fault scenario fs-rotor-50, fs-rotor-100, "
-                        "fs-mocap-0.5, fs-mocap-5, fs-gcs-loss, fs-battery, fs-battery-crit, fs-imu-loss, "
-                        "fs-servo-stuck, fs-weak-takeoff, fs-fence, fs-bridge-kill (docs/failsafes.md)")
+                   help="hover | transform | singular | mission | mission_gcs | grasp-box | grasp-cylinder | "
+                        "grasp-slip | plate-side | plate-side-prev | plate-bottom | plate-bottom-prev | a fault "
+                        "scenario fs-rotor-50, fs-rotor-100, fs-mocap-0.5, fs-mocap-5, fs-gcs-loss, fs-battery, "
+                        "fs-battery-crit, fs-imu-loss, fs-servo-stuck, fs-gimbal-stuck, fs-weak-takeoff, fs-fence, "
+                        "fs-bridge-kill (docs/failsafes.md)")
     p.add_argument("--duration", type=float, default=None,
                    help="hover time of the scenario's measured hover phase, s (scenario default otherwise)")
     p.add_argument("--method", choices=("proposed", "conventional", "joint-only"), default="proposed",
