@@ -6,32 +6,9 @@ import numpy as np
 
 from flightstack.control import two_stage as ts
 from flightstack.control.controller import allocation_config
+from flightstack.control.pose_feasibility import hover_allocation
 from flightstack.model import controllability as ctl
 from flightstack.model.robot_model import RobotModel
-
-
-def hover_allocation(model, cfg, settle_ticks: int = 1):
-    """Allocate w_tr = w_des = [0, 0, m g, 0, 0, 0] for the model's pose; returns (lam, phi, theta, info).
-
-    With singularity avoidance enabled, run enough ticks for the hysteresis and the ramp to settle."""
-    n = model.n
-    a = model.arrays
-    w = np.array([0.0, 0.0, model.mass * model.desc.gravity, 0.0, 0.0, 0.0])
-    lo = np.array([l.gimbal.roll_limit[0] for l in model.desc.links])
-    hi = np.array([l.gimbal.roll_limit[1] for l in model.desc.links])
-    plo = np.array([l.gimbal.pitch_limit[0] for l in model.desc.links])
-    pitch_hi = np.array([l.gimbal.pitch_limit[1] for l in model.desc.links])
-    sing = np.zeros(ts.N_SING)
-    lam, phi, theta = np.zeros(n), np.zeros(n), np.zeros(n)
-    info = np.zeros(ts.N_INFO)
-    for _ in range(settle_ticks):
-        out = [np.zeros(n) for _ in range(5)]
-        # zero guesses every tick: near gimbal lock stage 1 has several solutions, the analysis wants one
-        ts.allocate(ts.METHOD_PROPOSED, w, w, np.zeros(3), model.cog_root, model.link_R_root, model.link_o_root,
-                    model.s_fixed, a.total_mass, a.gimbal, model.R_des, np.zeros(n), np.zeros(n), np.zeros((n, 3)),
-                    cfg, lo, hi, plo, pitch_hi, sing, *out, info)
-        lam, phi, theta = out[0], out[1], out[2]
-    return lam, phi, theta, info
 
 
 def volume_at_hover(desc, pose_name: str, registry) -> dict:

@@ -468,4 +468,9 @@ DEFINITIONS: tuple[ParamDef, ...] = (
       "'servo of gimbal N roll stuck'). Healthy realistic SITL flights stay within 0.17 rad, never beyond 0.1 rad "
       "for more than 0.02 s (quad, hex, tri transform; the rhombus with either method); a gimbal servo frozen "
       "during the quad's transform is 0.7-1.1 rad off for 1.5-18 s, and the robot tilts 0.26 rad. 0 = off."),
+    P("XFORM_CHECK", 1, 0, 1, "", "1 = a transform is refused ('Transform: the rotors cannot hold ...') when the "
+      "hover allocation within the description's gimbal and thrust limits leaves more than 2 % of the weight "
+      "unmet at the target pose or a quarter, half or three quarters of the way there "
+      "(flightstack/control/pose_feasibility.py): a quad whose gimbals pitch at most 0.5 rad fell out of its "
+      "'transformed' pose (links pitched 0.6 rad) in silence. 0 = transform anyway.", False, "int"),
 )

@@ -160,6 +160,8 @@ class Commander(CommandHandlerMixin):
         self._land_t0 = 0.0
         self._land_still_since: float | None = None
         self._armed_at = 0.0                      # inputs.now of the last arming (DISARM_DELAY)
+        # (q0, R0, q1, R1) -> None or why the rotors cannot hold the way (set by the vehicle: XFORM_CHECK)
+        self.pose_check = None
         self._transform = None                    # (Profile, q0, q1, R0, log(R0^T R1), pose name)
         self.events: list[tuple[float, str]] = []  # (time, text) of mode changes, for logs and tests
         self.mission = MissionExecutor(self)

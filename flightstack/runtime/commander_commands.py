@@ -117,6 +117,10 @@ class CommandHandlerMixin:
         target = self.desc.pose(pose)
         q0, q1 = self.q_cmd.copy(), np.asarray(target.q, dtype=float)
         R0, R1 = self.body_R.copy(), rot_from_rpy(*target.body_rpy)
+        if self.pose_check is not None and self._p("XFORM_CHECK"):
+            why = self.pose_check(q0, R0, q1, R1)      # the vehicle's: the hover allocation along the way
+            if why:
+                return CommandResult.denied(f"Transform: the rotors cannot hold '{pose}' {why} (XFORM_CHECK)")
         w = so3_log(R0.T @ R1)
         angle = float(np.linalg.norm(w))
         dq = float(np.max(np.abs(q1 - q0))) if self.n_joints else 0.0

@@ -68,6 +68,7 @@ from .sync_kernel import truth_rotation_kernel, window_tick
 
 PERF_TEXT_INTERVAL_S = 10.0     # at most one "PERF:" warning per this much loop time
 POLL_TIMEOUT_S = 2e-4           # real-time pacer: how long one non-blocking frame poll may wait
+XFORM_SHORT_FRACTION = 0.02    # of the weight: a hover shortfall beyond it refuses a transform (XFORM_CHECK)
 LINK_SERVICE_HZ = 100.0         # the GCS link is serviced every tick up to this rate, every k-th tick above it
 HAL_HEALTH_HZ = 10.0            # how often the HAL's device health is read (a new fault: one STATUSTEXT)
 LIFT_SHORT_SAY = 0.98           # the allocation gave up lift (Controller.collective_fraction): said below this share
@@ -124,6 +125,7 @@ class Vehicle:
         # the grasp sequence and the wrench observer (runtime/grasp_sequence.py): joints, internal wrench, payload
         self.grasp = GraspSequence(desc, registry, self.controller, self._statustext, self.failsafes)
         self.commander.grasp_sequence = self.grasp
+        self.commander.pose_check = self._transform_shortfall
         self._effectiveness = [1.0] * desc.n_links   # the module effectiveness last given to the controller
         self._manip_external: list = []      # the manipulate sequence's contact wrench last given to the controller
         self.link = GcsLink(urls, registry, self.commander, signing_key=config.signing_key)
@@ -380,6 +382,20 @@ class Vehicle:
             self._statustext(SEVERITY_WARNING if self._bound_unmet else SEVERITY_INFO, text)
         tel = self.telemetry
         tel.f_min, tel.tau_min, tel.f_min_fixed_roll, tel.tau_min_fixed_roll = self.controller.controllability()
+
+    def _transform_shortfall(self, q0, R0, q1, R1) -> str | None:
+        """Why the rotors cannot hold the way from (q0, R0) to (q1, R1) at hover (the commander's transform check,
+        XFORM_CHECK), or None: the hover allocation within the limits, on the model with its payloads, leaves more
+        than XFORM_SHORT_FRACTION of the weight unmet at a quarter, half, three quarters of the way or at the end."""
+        from flightstack.control.pose_feasibility import path_shortfall
+        from flightstack.model.robot_model import RobotModel
+        desc = self.controller.model.desc
+        model = RobotModel(desc)
+        short, where = path_shortfall(model, q0, R0, q1, R1, self.controller.cfg)
+        if short <= XFORM_SHORT_FRACTION * model.mass * desc.gravity:
+            return None
+        at = "there" if where >= 1.0 else f"{where * 100:.0f} % of the way there"
+        return f"at hover {at}: {short:.1f} (N, Nm) of the hover wrench unmet within the gimbal and thrust limits"
 
     def _judge_pose_for_arming(self) -> None:
         """Disarmed: is the pose on the ground below the controllability bounds of eqs 82-83 (SING_F_MIN,

@@ -133,16 +133,16 @@ def stuck_servo_events(desc) -> tuple[str, ...]:
 
 def stuck_gimbal(desc, start: str = "normal", end: str = "transformed") -> tuple[int, int, str, float]:
     """The gimbal servo fs-gimbal-stuck freezes: of the hover allocation's rolls and pitches (the flight stack's
-    stage 1, singularity avoidance off: tools/analyze_volume.hover_allocation) at the start and the end pose, the
+    stage 1, singularity avoidance off: control/pose_feasibility.hover_allocation) at the start and the end pose, the
     one that changes most. (servo index in wire order: joints, then roll and pitch per link; link index; "roll" or
     "pitch"; its change, rad)."""
     import numpy as np
 
     from flightstack.control import two_stage as ts
     from flightstack.control.controller import allocation_config
+    from flightstack.control.pose_feasibility import hover_allocation
     from flightstack.model.robot_model import RobotModel
     from flightstack.parameters import ParameterRegistry
-    from tools.analyze_volume import hover_allocation
     cfg = allocation_config(ParameterRegistry(), desc, 0.01)
     cfg[ts.CFG_SING_ENABLE] = 0.0
     angles = []
