@@ -31,6 +31,7 @@ from .degraded import capped_allocation, kin_rot
 from .external import ExternalWrench, external_feedforward
 from .gain_scaling import attitude_bandwidth_scale, joint_mode_frequencies, scale_attitude_gains
 from .joint_load import tick_joint_rows
+from .pose_feasibility import gimbal_limits
 from .tick_io import CogState, ControlOutput, Targets, allocation_config, pose_gains
 from .torque_observer import TorqueObserver
 from .two_stage import (
@@ -62,10 +63,7 @@ class Controller:
         self.f_in = np.zeros((n, 3))       # internal vectored forces per rotor, link frames (eqs 70-74)
         self.sing_state = np.zeros(N_SING)
         self.dt = 0.01
-        self.roll_lo = np.array([l.gimbal.roll_limit[0] for l in desc.links])
-        self.roll_hi = np.array([l.gimbal.roll_limit[1] for l in desc.links])
-        self.pitch_lo = np.array([l.gimbal.pitch_limit[0] for l in desc.links])
-        self.pitch_hi = np.array([l.gimbal.pitch_limit[1] for l in desc.links])
+        self.roll_lo, self.roll_hi, self.pitch_lo, self.pitch_hi = gimbal_limits(desc)
         self._phi_cmd = np.zeros(n)
         self._theta_cmd = np.zeros(n)
         self._params_version = -1

@@ -53,6 +53,15 @@ def static_config(cfg) -> np.ndarray:
     return plain
 
 
+def pose_hover_allocation(desc, pose_name: str, cfg):
+    """hover_allocation of a named pose of `desc` (its joints and body attitude; gimbals level before the
+    allocation chooses them), with the static check's configuration (static_config)."""
+    pose = desc.pose(pose_name)
+    model = RobotModel(desc).update(np.asarray(pose.q, dtype=float), np.zeros(desc.n_links), np.zeros(desc.n_links))
+    model.set_pose_attitude(pose.body_rpy)
+    return hover_allocation(model, static_config(cfg))
+
+
 def hover_shortfall(model: RobotModel, q, R_body, cfg) -> float:
     """What the hover allocation leaves unmet (||w - Q lambda||) with the joints at q and the body attitude R_body;
     `model` is updated to that pose (gimbals level: the allocation chooses them)."""

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flightstack.control.controller import Controller
+from flightstack.control.pose_feasibility import path_shortfall
 from flightstack.control.two_stage import (
     INFO_BOUND_UNMET,
     INFO_S2_JOINT_LOAD,
@@ -40,6 +41,7 @@ from flightstack.link import GcsLink, VehicleTelemetry
 from flightstack.link.statustext import SEVERITY_INFO, SEVERITY_WARNING
 from flightstack.link.tlog import TlogWriter
 from flightstack.link.transport import open_transport
+from flightstack.model.robot_model import RobotModel
 from flightstack.parameters import ParameterRegistry
 from hal.esc import EscDriver
 from hal.interface import ActuatorSetpoint, Hal
@@ -387,8 +389,6 @@ class Vehicle:
         """Why the rotors cannot hold the way from (q0, R0) to (q1, R1) at hover (the commander's transform check,
         XFORM_CHECK), or None: the hover allocation within the limits, on the model with its payloads, leaves more
         than XFORM_SHORT_FRACTION of the weight unmet at a quarter, half, three quarters of the way or at the end."""
-        from flightstack.control.pose_feasibility import path_shortfall
-        from flightstack.model.robot_model import RobotModel
         desc = self.controller.model.desc
         model = RobotModel(desc)
         short, where = path_shortfall(model, q0, R0, q1, R1, self.controller.cfg)

@@ -133,26 +133,14 @@ def stuck_servo_events(desc) -> tuple[str, ...]:
 
 def stuck_gimbal(desc, start: str = "normal", end: str = "transformed") -> tuple[int, int, str, float]:
     """The gimbal servo fs-gimbal-stuck freezes: of the hover allocation's rolls and pitches (the flight stack's
-    stage 1, singularity avoidance off: control/pose_feasibility.hover_allocation) at the start and the end pose, the
-    one that changes most. (servo index in wire order: joints, then roll and pitch per link; link index; "roll" or
-    "pitch"; its change, rad)."""
-    import numpy as np
-
-    from flightstack.control import two_stage as ts
+    stage 1 with its defaults, singularity avoidance and Alg. 1 off: control/pose_feasibility.pose_hover_allocation)
+    at the start and the end pose, the one that changes most. (servo index in wire order: joints, then roll and
+    pitch per link; link index; "roll" or "pitch"; its change, rad)."""
     from flightstack.control.controller import allocation_config
-    from flightstack.control.pose_feasibility import hover_allocation
-    from flightstack.model.robot_model import RobotModel
+    from flightstack.control.pose_feasibility import pose_hover_allocation
     from flightstack.parameters import ParameterRegistry
     cfg = allocation_config(ParameterRegistry(), desc, 0.01)
-    cfg[ts.CFG_SING_ENABLE] = 0.0
-    angles = []
-    for name in (start, end):
-        pose = desc.pose(name)
-        model = RobotModel(desc).update(pose.q, np.zeros(desc.n_links), np.zeros(desc.n_links))
-        model.set_pose_attitude(pose.body_rpy)
-        _, phi, theta, _ = hover_allocation(model, cfg)
-        angles.append((phi, theta))
-    (phi0, th0), (phi1, th1) = angles
+    (_, phi0, th0, _), (_, phi1, th1, _) = (pose_hover_allocation(desc, name, cfg) for name in (start, end))
     change = [(abs(float(phi1[i] - phi0[i])), i, 0) for i in range(desc.n_links)]
     change += [(abs(float(th1[i] - th0[i])), i, 1) for i in range(desc.n_links)]
     d, i, k = max(change, key=lambda c: (c[0], -c[1], -c[2]))      # the first of equal changes
