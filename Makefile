@@ -7,7 +7,7 @@ DIALECT := $(VENV)/.dialect-installed
 export NUMBA_CACHE_DIR := $(CURDIR)/build/numba-cache
 export MPLBACKEND := Agg
 
-.PHONY: test lint sitl install clean bytecode
+.PHONY: test lint sitl install clean bytecode kernels
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -28,14 +28,19 @@ install: $(STAMP) $(DIALECT)
 bytecode: $(STAMP) $(DIALECT)
 	$(PY) -m compileall -q params flightstack hal sim_bridge tools > /dev/null
 
-test: bytecode
+# The numba kernels compiled ahead, on every CPU (tools/kernels.py, the list in tools/kernel_manifest.txt): a fresh
+# clone otherwise compiled them one after another on first use, ~200 s on one core of a 2-core VM, ~115 s on both
+kernels: bytecode
+	$(PY) -m tools.kernels precompile
+
+test: kernels
 	$(PY) -m pytest -q --durations=30
 
 # ruff (pinned in the test extra; rules in pyproject.toml): pyflakes, pycodestyle errors, import order, docstrings
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-sitl: bytecode
+sitl: kernels
 	$(VENV)/bin/dragon sitl --scenario transform --report build/sitl_report.json --log build/sitl.tlog
 
 clean:

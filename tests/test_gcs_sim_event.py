@@ -3,6 +3,7 @@ user flying SITL by hand would: accepted and applied, refused with the bridge's 
 sending when it cannot be sent live, and no answer when no bridge listens."""
 import json
 import threading
+import time
 
 from sim_bridge.server import BridgeServer
 from sim_bridge.simulator import SimConfig, Simulator
@@ -31,8 +32,14 @@ def test_a_live_fault_is_applied_and_a_bad_one_refused_with_its_reason():
     rc, out, err = run_cli("gcs", "sim-event", "battery_soc", "1.5", "--control-port", control)
     assert rc == 1 and out == ""
     assert err.strip().endswith("now: sim event: event 'battery_soc': soc must be in [0, 1], got 1.5)")       # the bridge's reason, whole
+    # a time already gone by: the real-time bridge's clock is past 0.05 s first (a busy machine starves its thread;
+    # three in-process commands took less than 50 ms of simulated time there)
+    deadline = time.monotonic() + 5.0
+    while sim.time <= 0.1 and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert sim.time > 0.1
     rc, out, err = run_cli("gcs", "sim-event", "mocap_dropout", "0.2", "--at", "0.05", "--control-port", control)
-    assert rc == 1 and "is past" in err                                 # a time already gone by
+    assert rc == 1 and "is past" in err
     thread.join(10)
     assert [(e["name"], e["args"]) for e in result["events"]] == [("rotor_loss", [1.0, 0.5])]
     assert sim.fan_scale.min() < 1.0
