@@ -34,8 +34,38 @@ def _user_errors() -> tuple[type[Exception], ...]:
     return (ParameterError, DescriptionError)
 
 
+# what a bug report needs beside our own version: the packages whose behaviour the flight and the SITL depend on
+VERSION_PACKAGES = ("numpy", "numba", "mujoco", "pymavlink", "jsbsim")
+
+
+def version_text() -> str:
+    """`dragon --version`: ours (the installed package, as AUTOPILOT_VERSION reports it), Python's and the pinned
+    packages' the results depend on."""
+    from importlib import metadata
+
+    def ver(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+    deps = ", ".join(f"{name} {ver(name)}" for name in VERSION_PACKAGES)
+    return f"dragon {ver('dragon-flightstack')} (Python {sys.version.split()[0]}; {deps})"
+
+
+class _VersionAction(argparse.Action):
+    """--version, the text built only when asked (the CLI starts without reading package metadata)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(version_text())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="dragon", description="DRAGON flight stack: SITL, ground tools, analysis")
+    parser.add_argument("--version", action=_VersionAction, help="the flight stack's version and its dependencies'")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for mod in COMMANDS.values():
