@@ -91,6 +91,9 @@ class SitlTransport:
         self.esc.duty_into(self._duty, np.zeros(self.esc.n_modules), None, True, False)
         pack_actuator_command(self._command_buf, 0, SYSID, COMPID, 0, 0, 0, False, self._duty, self.servo._counts)
         self._delivered: SensorFrame | None = None  # the last frame next_frame returned: write answers it
+        # `dragon fly --timeline` (tools/bench_lockstep.py): perf_counter_ns of every read that brought bytes and of
+        # every command sent; None: not recorded
+        self.timeline: dict | None = None
         self.stats = LinkStats()
         self._sock: socket.socket | None = None
         self._packer = Packer(SYSID, COMPID)  # our packets, one running sequence number (as pymavlink's)
@@ -197,6 +200,8 @@ class SitlTransport:
         if not data:
             self.close()
             raise SitlDisconnected("the SITL bridge closed the link")
+        if self.timeline is not None:
+            self.timeline["bytes_in"].append(time.perf_counter_ns())
         self._pending.extend(self._decoder.feed(data))
 
     def _recv_polling(self, end: float):
@@ -394,6 +399,8 @@ class SitlTransport:
     def _send_bytes(self, data: bytes) -> None:
         """Send all of `data`: at once on the non-blocking socket as a rule (a command is ~150 bytes), waiting
         for room up to SEND_TIMEOUT_S in all when the bridge stops reading."""
+        if self.timeline is not None:
+            self.timeline["command_out"].append(time.perf_counter_ns())
         try:
             sent = self._sock.send(data)
         except BlockingIOError:

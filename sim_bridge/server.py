@@ -49,7 +49,7 @@ class ServerStats:
 class BridgeServer:
     def __init__(self, sim: Simulator, host: str = "127.0.0.1", port: int = 4560, lockstep: bool = True,
                  control_port: int | None = 4561, duration: float | None = None, timeout: float = 30.0,
-                 speed: float = 1.0, log=None, frame_hooks=(), spin: float | None = None):
+                 speed: float = 1.0, log=None, frame_hooks=(), spin: float | None = None, timeline: bool = False):
         if host not in ("127.0.0.1", "localhost"):
             raise ValueError("the bridge listens on loopback only")
         self.sim, self.host, self.port, self.lockstep = sim, host, port, lockstep
@@ -77,6 +77,9 @@ class BridgeServer:
         self.spin_s = (LOCKSTEP_SPIN_S if _cpus() >= 2 else 0.0) if spin is None else float(spin)
         # ... and only while nobody else wants the CPUs (params/lockstep_spin.py)
         self.spin = LockstepSpin(self.spin_s)
+        # lockstep only (`dragon sim --timeline`, tools/bench_lockstep.py): perf_counter_ns when each command was
+        # taken (its period's physics starts) and when the frame after it was sent
+        self.timeline = {"command_in": [], "frame_out": []} if timeline else None
 
     # ------------------------------------------------------------------------------------------ sockets
     def bind(self) -> int:
@@ -275,7 +278,12 @@ class BridgeServer:
                     self.log(f"no actuator command for frame {self.sim.frame_seq} within {self.timeout} s")
                     return "timeout"
                 self._poll(0.0 if now < spin_end else left)
+            timeline = self.timeline
+            if timeline is not None:
+                timeline["command_in"].append(time.perf_counter_ns())
             self._emit(self.sim.step(self._command))
+            if timeline is not None:
+                timeline["frame_out"].append(time.perf_counter_ns())
             self._command = None
         return "duration"
 

@@ -104,6 +104,8 @@ def test_fly_analyze_and_sim_refuse_an_unwritable_output(blocker):
     (["tick", "--profile", "nosuch"], "unknown profile 'nosuch'"),
     (["control", "--ticks", "5"], "--ticks 5: must be at least 10000"),
     (["manip", "--cases", "0"], "--cases 0: must be at least 5"),
+    (["lockstep", "--hover-seconds", "-1"], "--hover-seconds -1"),
+    (["lockstep", "--seed", "-3"], "seed"),
 ])
 def test_bench_refuses_arguments_it_would_have_clipped_or_crashed_on(argv, needle):
     refused(["bench", *argv], needle)

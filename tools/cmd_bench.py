@@ -1,4 +1,4 @@
-"""`dragon bench control|sitl|loop|tick|manip [--json]`: speed is measured here, never asserted by timed tests."""
+"""`dragon bench control|sitl|loop|tick|lockstep|manip [--json]`: speed is measured here, never asserted by timed tests."""
 from __future__ import annotations
 
 import importlib
@@ -42,6 +42,12 @@ def register(sub) -> None:
     tk.add_argument("--profile", default="realistic", metavar="ideal|realistic|FILE.yaml",
                     help="simulated world (default realistic)")
     tk.set_defaults(handler=_runner("tools.bench_tick", "bench_tick"))
+    ls = bsub.add_parser("lockstep", help="where a lockstep SITL hover's wall time goes, period by period: bridge, "
+                                          "hand-offs, flight stack, markers (tools.bench_lockstep)")
+    ls.add_argument("--json", action="store_true", help="print one JSON object")
+    ls.add_argument("--hover-seconds", type=float, default=10.0, help="hover time of the flight (s, default 10)")
+    ls.add_argument("--seed", type=int, default=0, help="seed of the simulated world")
+    ls.set_defaults(handler=_runner("tools.bench_lockstep", "bench_lockstep"))
     mp = bsub.add_parser("manip", help="QP solvers of the whole-body manipulation planning step (Appendix E) and "
                                        "the planning step's cost (tools.bench_manip)")
     mp.add_argument("--json", action="store_true", help="print one JSON object")
@@ -69,7 +75,11 @@ def check_bench_args(args) -> None:
         _positive("--seconds", args.seconds)
     if what == "sitl":
         _at_least("--repeats", args.repeats, 1)
+    if what in ("sitl", "lockstep"):
         _positive("--hover-seconds", args.hover_seconds)
+    if what == "lockstep":
+        from tools.sitl.options import check_seed
+        check_seed(args.seed)
     if what == "loop":
         try:
             rates = [float(r) for r in args.rates.split(",")]

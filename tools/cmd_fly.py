@@ -45,6 +45,9 @@ def register(sub) -> None:
                    help="real-time loop: SCHED_FIFO priority N and locked memory (needs root or CAP_SYS_NICE; "
                         "ArduPilot uses 12; default 0 = normal scheduling)")
     p.add_argument("--summary", default=None, metavar="FILE.json", help="write the run summary (loop statistics)")
+    p.add_argument("--timeline", default=None, metavar="FILE.json",
+                   help="--hal sitl: write when bytes came from the bridge and each command went out (perf_counter "
+                        "ns; dragon bench lockstep reads it)")
     p.add_argument("--quiet", action="store_true", help="no progress messages on stderr")
     from tools.cmd_hil import add_fly_arguments
     add_fly_arguments(p)
@@ -116,7 +119,9 @@ def run(args) -> int:
         raise CommandError("--rt-priority must be 0..99")
     key = load_key(args.key)
     from tools.out_paths import check_output_file
-    for option, path in (("--log", args.log), ("--summary", args.summary)):
+    if args.timeline and args.hal != "sitl":
+        raise CommandError("--timeline records the SITL bridge's exchange: it needs --hal sitl")
+    for option, path in (("--log", args.log), ("--summary", args.summary), ("--timeline", args.timeline)):
         if path:   # checked before the vehicle starts: a summary written only at the end is not lost then
             check_output_file(path, option)
     desc = load_description(args.robot)
@@ -130,6 +135,8 @@ def run(args) -> int:
         transport = open_hardware(args, desc, registry, say)
     else:
         transport = SitlTransport(args.sim_host, args.sim_port, desc)
+        if args.timeline:
+            transport.timeline = {"bytes_in": [], "command_out": []}
     cfg = VehicleConfig(gcs_urls=gcs, sync_url=args.sync, sync_period=args.sync_period,
                         sync_timeout=args.sync_timeout, tlog_path=args.log, duration=args.duration,
                         frame_timeout=args.frame_timeout, rt_priority=args.rt_priority, signing_key=key)
@@ -188,6 +195,9 @@ def run(args) -> int:
     if args.summary:
         with open(args.summary, "w") as f:
             json.dump(summary, f)
+    if args.timeline:
+        with open(args.timeline, "w") as f:
+            json.dump(transport.timeline, f)
     loop = summary["loop"]
     say(f"stopped ({summary['reason']}) at t={summary['sim_time_s']:.2f} s: {loop['ticks']} ticks, "
         f"{loop['overruns']} overruns, tick p50 {loop['tick_us_p50']:.0f} us, p99 {loop['tick_us_p99']:.0f} us")

@@ -66,6 +66,9 @@ def register(sub) -> None:
                    help="render offscreen (MUJOCO_GL=egl): a video, or the last frame as an image")
     p.add_argument("--render-fps", type=float, default=30.0)
     p.add_argument("--json", action="store_true", help="print the run summary as one JSON object")
+    p.add_argument("--timeline", default=None, metavar="FILE.json",
+                   help="lockstep: write when each command was taken and each frame sent (perf_counter ns; "
+                        "dragon bench lockstep reads it)")
     from tools.cmd_hil import add_sim_arguments
     add_sim_arguments(p)
     p.set_defaults(handler=run)
@@ -209,6 +212,11 @@ def run(args) -> int:
         check_output_file(args.render, "--render")
     if args.render and args.physics != "mujoco":
         raise CommandError("--render draws the MuJoCo model: it needs --physics mujoco")
+    if args.timeline:
+        if not args.lockstep:
+            raise CommandError("--timeline records the lockstep exchange: it needs --lockstep")
+        from tools.out_paths import check_output_file
+        check_output_file(args.timeline, "--timeline")
     sim = build_simulator(args)
     if sim.backend.limitations():
         print(f"dragon sim: {sim.backend.limitations()}", file=sys.stderr, flush=True)
@@ -226,7 +234,8 @@ def run(args) -> int:
         hooks.append(recorder.on_frame)
     from sim_bridge.server import BridgeServer
     server = BridgeServer(sim, port=args.port, lockstep=args.lockstep, control_port=args.control_port or None,
-                          duration=args.duration, timeout=args.timeout, speed=args.speed, frame_hooks=hooks)
+                          duration=args.duration, timeout=args.timeout, speed=args.speed, frame_hooks=hooks,
+                          timeline=bool(args.timeline))
     try:
         port = server.bind()
     except OSError as e:
@@ -240,6 +249,9 @@ def run(args) -> int:
     print(f"dragon sim: listening on 127.0.0.1:{port} (scene {args.scene}, "
           f"{'lockstep' if args.lockstep else 'free-running'})", file=sys.stderr, flush=True)
     summary = server.serve()
+    if server.timeline is not None:
+        with open(args.timeline, "w") as f:
+            json.dump(server.timeline, f)
     if recorder is not None:
         summary["render"] = recorder.close()
     summary["scene"] = args.scene

@@ -107,6 +107,9 @@ class SitlGcs:
         self.commands: list[PendingCommand] = []
         self.now = 0.0
         self.markers = 0
+        # `dragon bench lockstep` (tools/bench_lockstep.py): perf_counter_ns at each wait for a marker and at each
+        # datagram read; None: not recorded
+        self.timeline: dict | None = None
         self._next_heartbeat = 0.0
         self.heartbeats = True              # False: this GCS falls silent (the GCS-loss fault scenario)
         self._chunks: dict[int, list[str]] = {}
@@ -123,6 +126,8 @@ class SitlGcs:
         holds what it sends us between markers and sends it with the marker (runtime/sync.py), so this blocks
         and wakes about once per marker. Each datagram is decoded on its own (a truncated one loses only its
         tail)."""
+        if self.timeline is not None:
+            self.timeline["wait"].append(time.perf_counter_ns())
         deadline = time.monotonic() + timeout
         while True:
             left = deadline - time.monotonic()
@@ -134,6 +139,8 @@ class SitlGcs:
                     raise DriverError(f"the flight stack exited (t={self.now:.2f} s)")
                 continue
             data, addr = self.sock.recvfrom(65535)
+            if self.timeline is not None:
+                self.timeline["datagram_in"].append(time.perf_counter_ns())
             self.peer = addr
             marker = None
             for msg in split_packets(bytearray(data), self.framing):
@@ -153,6 +160,8 @@ class SitlGcs:
         markers = [self.next_marker(timeout, alive)]
         while select.select([self.sock], [], [], 0.0)[0]:
             data, addr = self.sock.recvfrom(65535)
+            if self.timeline is not None:
+                self.timeline["datagram_in"].append(time.perf_counter_ns())
             self.peer = addr
             for msg in split_packets(bytearray(data), self.framing):
                 m = self._handle(msg)

@@ -24,6 +24,9 @@ class SitlOptions:
     report: str | None = None
     log: str | None = None
     keep_logs: str | None = None
+    # a folder for the lockstep's per-period wall-clock stamps of the three parties (bridge.json, fly.json,
+    # driver.json; tools/bench_lockstep.py reads them); lockstep through the SITL HAL only
+    timeline: str | None = None
     progress: bool = False
     key: str | None = None
     control_port: int | None = None   # the bridge's UDP control port (None: a free one); dragon gcs sim-event's
@@ -208,6 +211,10 @@ def check_flight(opt: SitlOptions):
             check_output_file(path, option)
     if opt.keep_logs:
         check_output_dir(opt.keep_logs, "--keep-logs")
+    if opt.timeline:
+        if opt.realtime or opt.hal != "sitl":
+            raise CommandError("a timeline records the lockstep exchange: not with --realtime or --hal hardware")
+        check_output_dir(opt.timeline, "timeline")
     for url in opt.gcs:
         try:
             parse_url(url)

@@ -234,6 +234,9 @@ def run_scenario(opt: SitlOptions) -> dict:
                   "--rate-hz", f"{rate:g}", "--physics-hz", f"{physics_hz:g}",
                   "--timeout", f"{BRIDGE_TIMEOUT_S:g}", "--duration", f"{duration + SIM_MARGIN_S:g}"]
         bridge += [] if opt.realtime else ["--lockstep"]
+        if opt.timeline:
+            bridge += ["--timeline", str(Path(opt.timeline) / "bridge.json")]
+            gcs.timeline = {"wait": [], "datagram_in": []}
         # the world's copy of the flight stack's ESC map follows its driver (hal/esc.py, ESC_V_BLEND)
         esc_map = [] if int(registry.get("ESC_V_BLEND")) else ["--esc-nearest"]
         bridge += esc_map
@@ -260,6 +263,7 @@ def run_scenario(opt: SitlOptions) -> dict:
         for s in sets:
             fly += ["--set", s]
         fly += ["--log", opt.log] if opt.log else []
+        fly += ["--timeline", str(Path(opt.timeline) / "fly.json")] if opt.timeline else []
         fly += ["--key", opt.key] if opt.key else []
         proc = children.start("fly", fly)
 
@@ -315,6 +319,8 @@ def run_scenario(opt: SitlOptions) -> dict:
         gcs.close()
         if ctx.bridge_events is not None:
             ctx.bridge_events.close()
+        if opt.timeline and gcs.timeline is not None:
+            (Path(opt.timeline) / "driver.json").write_text(json.dumps(gcs.timeline))
 
     fly_summary = {}
     try:
