@@ -70,7 +70,7 @@ def test_signatures_round_trip_and_literals_are_left_to_their_callers():
     assert kernels.decode_signature(kernels.encode_signature(sig)) == sig
     assert kernels._precompilable(sig)
     assert not kernels._precompilable((F64_1D, types.IntegerLiteral(3)))
-    assert not kernels._precompilable((types.Omitted(False),))
+    assert kernels._precompilable((F64_1D, types.Omitted(None)))     # a Python call omitting a default
     with pytest.raises(ValueError):
         kernels.decode_signature(kernels.encode_signature(sig).replace("A", "!"))
     import base64
@@ -88,3 +88,20 @@ def test_the_committed_manifest_names_kernels_the_code_has():
         for _, text in entries:
             assert kernels._precompilable(kernels.decode_signature(text))
     assert set(after) <= set(by_module) and all(deps <= set(by_module) for deps in after.values())
+
+
+def test_rewriting_the_manifest_adds_the_caches_entries_to_the_files(tmp_path):
+    """`manifest` keeps the file's entries that still name a kernel (a cache from part of the suite does not shrink
+    the list), drops those naming none, adds the cache's, each signature once; `--fresh` keeps the cache's only."""
+    path = tmp_path / "m.txt"
+    odd = (types.unicode_type,)                        # a signature no run compiled: in no cache
+    path.write_text(kernels.HEADER + f"hal.servo\t_counts_kernel\t{kernels.encode_signature(odd)}\tkept\n"
+                    f"hal.servo\tgone_kernel\t{kernels.encode_signature(odd)}\tdropped\n", encoding="utf-8")
+    n = kernels.write_manifest(path)
+    by_module, _ = kernels.read_manifest(path)
+    servo = [kernels.decode_signature(t) for name, t in by_module["hal.servo"] if name == "_counts_kernel"]
+    assert odd in servo and "gone_kernel" not in {name for name, _ in by_module["hal.servo"]}
+    assert kernels.write_manifest(path) == n                 # again: nothing doubled
+    kernels.write_manifest(path, merge=False)
+    by_module, _ = kernels.read_manifest(path)
+    assert odd not in [kernels.decode_signature(t) for _, t in by_module.get("hal.servo", [])]

@@ -11,10 +11,11 @@ cache the tests then read.
 
 An entry the code no longer matches (a kernel renamed, moved or given other argument types) is skipped and counted:
 that kernel compiles on its first call as it always did, so a stale manifest costs time, never a result.
-`python -m tools.kernels manifest` rewrites the list from the current cache (after a run of the suite).
+`python -m tools.kernels manifest` adds the current cache's signatures to the list (after a run of the suite;
+`--fresh`: the cache's alone).
 
-Signatures with literal or omitted arguments are left out: they are the specialisations numba makes of a callee
-for a caller's constants, compiled with that caller.
+Signatures with a literal argument are left out: they are the specialisations numba makes of a callee for a
+caller's constants, compiled with that caller.
 """
 from __future__ import annotations
 
@@ -73,8 +74,11 @@ def dispatchers() -> list[tuple[str, str, object]]:
 
 
 def _precompilable(sig) -> bool:
+    """False for a signature with a literal argument: a callee's specialisation for a caller's constant, compiled
+    with that caller (a call from Python passes no literals). An omitted default is kept: Python calls omit them too
+    (the transform check's allocate(..., phi_guess omitted) compiled for 15 s in the first `make sitl` flight)."""
     from numba.core import types
-    return not any(isinstance(t, (types.Literal, types.Omitted)) for t in sig)
+    return not any(isinstance(t, types.Literal) for t in sig)
 
 
 def cached_signatures(dispatcher) -> list[tuple]:
@@ -97,18 +101,29 @@ def decode_signature(text: str) -> tuple:
     return sig
 
 
-def manifest_lines() -> list[str]:
+def manifest_lines(keep: list[str] = ()) -> list[str]:
     """The manifest's lines: an `@after` line per module naming the modules whose kernels its kernels call (they
-    are compiled first, so two processes do not compile the same callee at once), then the entries."""
+    are compiled first, so two processes do not compile the same callee at once), then the entries: the cache's,
+    and those of `keep` (earlier entry lines) that still name a kernel of the code."""
     from numba.core.dispatcher import Dispatcher
     found = dispatchers()
     home = {id(d): m for m, _, d in found}
-    entries = []
+    known = {(m, n) for m, n, _ in found}
+    by_key: dict[tuple, str] = {}         # (module, kernel, signature) -> line: pickles of equal types may differ
+    for line in keep:
+        module, name, text = line.split("\t")[:3]
+        try:
+            sig = decode_signature(text)
+        except Exception:      # noqa: BLE001 - an entry that no longer decodes is dropped
+            continue
+        if (module, name) in known and _precompilable(sig):
+            by_key.setdefault((module, name, sig), line)
     for module, name, disp in found:
         for sig in cached_signatures(disp):
-            if _precompilable(sig):
+            if _precompilable(sig) and (module, name, sig) not in by_key:
                 readable = ", ".join(map(str, sig)).replace("\t", " ").replace("\n", " ")
-                entries.append(f"{module}\t{name}\t{encode_signature(sig)}\t{readable}")
+                by_key[(module, name, sig)] = f"{module}\t{name}\t{encode_signature(sig)}\t{readable}"
+    entries = list(by_key.values())
     listed = {line.split("\t", 1)[0] for line in entries}
     after = []
     for module in sorted(listed):
@@ -123,8 +138,17 @@ def manifest_lines() -> list[str]:
     return after + sorted(set(entries))
 
 
-def write_manifest(path: Path = MANIFEST) -> int:
-    lines = manifest_lines()
+def write_manifest(path: Path = MANIFEST, merge: bool = True) -> int:
+    """Write the manifest from the cache; with `merge` the entries already in `path` that still name a kernel of
+    the code stay (a cache from part of the suite adds to the list, it does not shrink it)."""
+    keep = []
+    if merge:
+        try:
+            keep = [line for line in Path(path).read_text(encoding="utf-8").splitlines()
+                    if line and not line.startswith(("#", "@")) and len(line.split("\t")) >= 3]
+        except OSError:
+            keep = []
+    lines = manifest_lines(keep)
     Path(path).write_text(HEADER + "".join(line + "\n" for line in lines), encoding="utf-8")
     return sum(1 for line in lines if not line.startswith("@"))
 
@@ -230,6 +254,7 @@ def main(argv: list[str] | None = None) -> int:
     pc.add_argument("--verbose", action="store_true", help="each module's signatures and time")
     mf = sub.add_parser("manifest", help="rewrite the manifest from the current cache")
     mf.add_argument("--out", default=str(MANIFEST))
+    mf.add_argument("--fresh", action="store_true", help="only the cache's signatures (default: added to the file's)")
     args = ap.parse_args(argv)
     if args.what == "precompile":
         if args.jobs is not None and args.jobs < 1:
@@ -240,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kernels: {r['compiled_or_cached']} of {r['entries']} signatures compiled or found in the cache, "
               f"{r['skipped']} stale, {r['jobs']} processes, {r['seconds']} s")
         return 0
-    n = write_manifest(Path(args.out))
+    n = write_manifest(Path(args.out), merge=not args.fresh)
     print(f"kernels: {n} signatures written to {args.out}")
     return 0
 
