@@ -105,3 +105,18 @@ def test_rewriting_the_manifest_adds_the_caches_entries_to_the_files(tmp_path):
     kernels.write_manifest(path, merge=False)
     by_module, _ = kernels.read_manifest(path)
     assert odd not in [kernels.decode_signature(t) for _, t in by_module.get("hal.servo", [])]
+
+
+def test_a_worker_that_dies_leaves_its_kernels_to_their_first_call(tmp_path):
+    """A compiling process that dies (a crash in the compiler, an OOM kill) does not fail `make test`: the modules it
+    and the pool still had are counted as left to their first call, the others are compiled, exit 0."""
+    sig = (F64_1D,) * 7 + (types.Array(types.int64, 1, "C"), types.Array(types.boolean, 1, "C"))
+    manifest = tmp_path / "manifest.txt"
+    manifest.write_text(kernels.HEADER +
+                        f"tests.kernels_crash_helper\tk\t{kernels.encode_signature(sig)}\tx\n"
+                        f"tests.kernels_crash_helper\tk2\t{kernels.encode_signature(sig)}\tx\n"
+                        f"hal.servo\t_counts_kernel\t{kernels.encode_signature(sig)}\tx\n", encoding="utf-8")
+    r = _run(["precompile", "--manifest", str(manifest), "--jobs", "2"], tmp_path / "cache")
+    assert r.returncode == 0, r.stderr
+    assert "signatures are left to their first call" in r.stderr
+    assert "of 3 signatures" in r.stdout

@@ -29,6 +29,7 @@ import sys
 import time
 import types
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -203,11 +204,13 @@ def precompile(path: Path = MANIFEST, jobs: int | None = None, report=None) -> d
     calls into are done, the one with the most entries first; `report(module, compiled, skipped, seconds)` after
     each module."""
     by_module, after = read_manifest(path)
-    jobs = max(1, jobs or len(os.sched_getaffinity(0)))
+    usable = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    jobs = max(1, jobs or usable)
     pending = set(by_module)
     t0 = time.monotonic()
     done = skipped = 0
     finished: set[str] = set()
+    lost: set[str] = set()
 
     def next_ready(in_flight: set[str]) -> str | None:
         ready = [m for m in pending if not (after.get(m, set()) & (pending | in_flight))]
@@ -239,10 +242,18 @@ def precompile(path: Path = MANIFEST, jobs: int | None = None, report=None) -> d
                     running[pool.submit(compile_module, m, by_module[m])] = m
                 finished_now, _ = wait(list(running), return_when=FIRST_COMPLETED)
                 for fut in finished_now:
-                    del running[fut]
-                    take(fut.result())
-    return {"entries": done + skipped, "compiled_or_cached": done, "skipped": skipped, "jobs": jobs,
-            "seconds": round(time.monotonic() - t0, 1)}
+                    m = running.pop(fut)
+                    try:
+                        take(fut.result())
+                    except BrokenProcessPool:
+                        # a worker died (a crash in the compiler, killed): what is left compiles on first use
+                        lost.update([m, *running.values(), *pending])
+                        pending.clear()
+                        running.clear()
+                        break
+    left = sum(len(by_module[m]) for m in lost)
+    return {"entries": done + skipped + left, "compiled_or_cached": done, "skipped": skipped, "jobs": jobs,
+            "not_compiled": left, "seconds": round(time.monotonic() - t0, 1)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -264,6 +275,10 @@ def main(argv: list[str] | None = None) -> int:
         r = precompile(Path(args.manifest), args.jobs, report if args.verbose else None)
         print(f"kernels: {r['compiled_or_cached']} of {r['entries']} signatures compiled or found in the cache, "
               f"{r['skipped']} stale, {r['jobs']} processes, {r['seconds']} s")
+        if r["not_compiled"]:
+            # not an error for `make test`: those kernels compile on their first call, as without a manifest
+            print(f"kernels: a compiling process died; {r['not_compiled']} signatures are left to their first "
+                  f"call", file=sys.stderr)
         return 0
     n = write_manifest(Path(args.out), merge=not args.fresh)
     print(f"kernels: {n} signatures written to {args.out}")
