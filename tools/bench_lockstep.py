@@ -74,7 +74,7 @@ def timeline_figures(bridge: dict, fly: dict, driver: dict | None, bare_us_per_p
         # the driver's work per marker: from its last read to its next wait
         busy = [int(w - got[np.searchsorted(got, w) - 1]) for w in waits if np.searchsorted(got, w) > 0]
         out["driver_us_per_marker_p50"] = round(float(np.median(busy)) / 1000.0, 1) if busy else None
-    touched = marker | np.roll(marker, 1) & (np.arange(len(parts)) > 0)      # a marker period and the one after
+    touched = marker | (np.roll(marker, 1) & (np.arange(len(parts)) > 0))    # a marker period and the one after
     quiet = period[~touched] if (~touched).any() else period
     out["marker_periods"] = int(marker.sum())
     out["quiet_period_us_p50"] = round(float(np.median(quiet)), 1)

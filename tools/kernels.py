@@ -9,8 +9,9 @@ them in `--jobs` processes at once (default: the CPUs this process may use), eac
 queue, largest first, so a kernel's callees are compiled once per process. Everything it compiles lands in the same
 cache the tests then read.
 
-An entry the code no longer matches (a kernel renamed, moved or given other argument types) is skipped and counted:
-that kernel compiles on its first call as it always did, so a stale manifest costs time, never a result.
+An entry the code no longer matches (a kernel renamed or moved, a signature the kernel no longer accepts) is skipped
+and counted: that kernel compiles on its first call as it always did; a signature it still accepts but no caller
+uses compiles for nothing. A stale manifest costs time, never a result.
 `python -m tools.kernels manifest` adds the current cache's signatures to the list (after a run of the suite;
 `--fresh`: the cache's alone).
 
@@ -35,7 +36,7 @@ from pathlib import Path
 
 PACKAGES = ("params", "flightstack", "hal", "sim_bridge", "tools")
 MANIFEST = Path(__file__).with_name("kernel_manifest.txt")
-HEADER = ("# numba signatures compiled ahead by `python -m tools.kernels precompile` (make test); rewritten by\n"
+HEADER = ("# numba signatures compiled ahead by `python -m tools.kernels precompile` (make test); extended by\n"
           "# `python -m tools.kernels manifest` from a warm cache. module<TAB>kernel<TAB>signature (pickled numba "
           "types, base64)<TAB>readable form\n")
 
@@ -78,8 +79,8 @@ def _precompilable(sig) -> bool:
     """False for a signature with a literal argument: a callee's specialisation for a caller's constant, compiled
     with that caller (a call from Python passes no literals). An omitted default is kept: Python calls omit them too
     (the transform check's allocate(..., phi_guess omitted) compiled for 15 s in the first `make sitl` flight)."""
-    from numba.core import types
-    return not any(isinstance(t, types.Literal) for t in sig)
+    from numba.core import types as nbtypes
+    return not any(isinstance(t, nbtypes.Literal) for t in sig)
 
 
 def cached_signatures(dispatcher) -> list[tuple]:
@@ -136,7 +137,7 @@ def manifest_lines(keep: list[str] = ()) -> list[str]:
         deps &= listed
         if deps:
             after.append(f"@after\t{module}\t{' '.join(sorted(deps))}")
-    return after + sorted(set(entries))
+    return after + sorted(entries)
 
 
 def write_manifest(path: Path = MANIFEST, merge: bool = True) -> int:
@@ -209,7 +210,6 @@ def precompile(path: Path = MANIFEST, jobs: int | None = None, report=None) -> d
     pending = set(by_module)
     t0 = time.monotonic()
     done = skipped = 0
-    finished: set[str] = set()
     lost: set[str] = set()
 
     def next_ready(in_flight: set[str]) -> str | None:
@@ -221,7 +221,6 @@ def precompile(path: Path = MANIFEST, jobs: int | None = None, report=None) -> d
     def take(r) -> None:
         nonlocal done, skipped
         done, skipped = done + r[1], skipped + r[2]
-        finished.add(r[0])
         if report is not None:
             report(*r)
 
@@ -263,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     pc.add_argument("--jobs", type=int, default=None, help="processes (default: the usable CPUs)")
     pc.add_argument("--manifest", default=str(MANIFEST))
     pc.add_argument("--verbose", action="store_true", help="each module's signatures and time")
-    mf = sub.add_parser("manifest", help="rewrite the manifest from the current cache")
+    mf = sub.add_parser("manifest", help="add the current cache's signatures to the manifest")
     mf.add_argument("--out", default=str(MANIFEST))
     mf.add_argument("--fresh", action="store_true", help="only the cache's signatures (default: added to the file's)")
     args = ap.parse_args(argv)
